@@ -1,0 +1,455 @@
+//! The logical device: one queue, the allocator, submissions counted by a timeline
+//! semaphore, and the retirement list that frees objects only once the GPU is done with them.
+
+use super::adapter::AdapterInfo;
+use super::commands::Recorder;
+use super::error::vk_error;
+use super::instance::{Diagnostics, Instance, InstanceDesc};
+use anyhow::{bail, Context, Result};
+use ash::{ext, khr, vk};
+use gpu_allocator::vulkan::{
+    Allocation, AllocationCreateDesc, AllocationScheme, Allocator, AllocatorCreateDesc,
+};
+use gpu_allocator::MemoryLocation;
+use std::ffi::CString;
+use std::mem::ManuallyDrop;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+/// How long [`Device::wait`] waits before calling the GPU hung. `SLFVK_GPU_TIMEOUT_S`
+/// overrides it (lavapipe on a loaded 2-core machine is slow, never this slow).
+const DEFAULT_WAIT_TIMEOUT: Duration = Duration::from_secs(600);
+
+/// The timeline value a submission signals when it completes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct SubmissionId(pub(crate) u64);
+
+/// An object the GPU may still use, freed once `retired_after` has completed.
+pub(crate) enum Retired {
+    Buffer(vk::Buffer, Allocation),
+    Image(vk::Image, vk::ImageView, Allocation),
+    Sampler(vk::Sampler),
+    Pipeline(vk::Pipeline, vk::PipelineLayout, vk::DescriptorSetLayout),
+    QueryPool(vk::QueryPool),
+    Commands(vk::CommandPool, Vec<vk::DescriptorPool>),
+}
+
+/// The functions of synchronization2 and dynamic rendering: core on 1.3, KHR on 1.2.
+enum Promoted {
+    Core,
+    Khr(khr::synchronization2::Device, khr::dynamic_rendering::Device),
+}
+
+/// A logical device with one graphics+compute queue. Shared as `Arc<Device>`.
+pub struct Device {
+    pub(crate) raw: ash::Device,
+    pub(crate) adapter: AdapterInfo,
+    pub(crate) instance: Arc<Instance>,
+    queue: Mutex<vk::Queue>,
+    allocator: ManuallyDrop<Mutex<Allocator>>,
+    debug_utils: Option<ext::debug_utils::Device>,
+    promoted: Promoted,
+    timeline: vk::Semaphore,
+    last_submitted: AtomicU64,
+    retired: Mutex<Vec<(u64, Retired)>>,
+    wait_timeout: Duration,
+}
+
+impl Device {
+    /// Instance from the environment (`SLFVK_VALIDATION`), device from `SLFVK_DEVICE` or the
+    /// best suitable one.
+    pub fn open_default() -> Result<Arc<Self>> {
+        let instance = Instance::new(&InstanceDesc::from_env()?)?;
+        let adapter = instance.choose_adapter()?;
+        Self::new(instance, &adapter)
+    }
+
+    /// Creates the logical device on `adapter` (from [`Instance::adapters`] of `instance`).
+    pub fn new(instance: Arc<Instance>, adapter: &AdapterInfo) -> Result<Arc<Self>> {
+        if let Some(reason) = &adapter.unsuitable {
+            bail!("device {:?} cannot run slfvk: {reason}", adapter.name);
+        }
+        let priorities = [1.0];
+        let queue_info = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(adapter.queue_family)
+            .queue_priorities(&priorities)];
+        let extensions = if adapter.is_vulkan_1_3() {
+            vec![]
+        } else {
+            vec![
+                khr::synchronization2::NAME.as_ptr(),
+                khr::dynamic_rendering::NAME.as_ptr(),
+            ]
+        };
+        let mut v12 = vk::PhysicalDeviceVulkan12Features::default().timeline_semaphore(true);
+        let mut sync2 =
+            vk::PhysicalDeviceSynchronization2Features::default().synchronization2(true);
+        let mut dynamic =
+            vk::PhysicalDeviceDynamicRenderingFeatures::default().dynamic_rendering(true);
+        let create_info = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&queue_info)
+            .enabled_extension_names(&extensions)
+            .push_next(&mut v12)
+            .push_next(&mut sync2)
+            .push_next(&mut dynamic);
+        // SAFETY: adapter.raw belongs to instance; the features were checked by the adapter.
+        let raw = unsafe { instance.raw.create_device(adapter.raw, &create_info, None) }
+            .map_err(vk_error)
+            .with_context(|| format!("vkCreateDevice on {:?}", adapter.name))?;
+        // SAFETY: the family and index were requested above.
+        let queue = unsafe { raw.get_device_queue(adapter.queue_family, 0) };
+        let promoted = if adapter.is_vulkan_1_3() {
+            Promoted::Core
+        } else {
+            Promoted::Khr(
+                khr::synchronization2::Device::new(&instance.raw, &raw),
+                khr::dynamic_rendering::Device::new(&instance.raw, &raw),
+            )
+        };
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.raw.clone(),
+            device: raw.clone(),
+            physical_device: adapter.raw,
+            debug_settings: Default::default(),
+            buffer_device_address: false,
+            allocation_sizes: Default::default(),
+        })
+        .context("creating the GPU memory allocator")?;
+        let mut timeline_info = vk::SemaphoreTypeCreateInfo::default()
+            .semaphore_type(vk::SemaphoreType::TIMELINE)
+            .initial_value(0);
+        let semaphore_info = vk::SemaphoreCreateInfo::default().push_next(&mut timeline_info);
+        // SAFETY: valid device.
+        let timeline = unsafe { raw.create_semaphore(&semaphore_info, None) }
+            .map_err(vk_error)
+            .context("creating the submission timeline semaphore")?;
+        let debug_utils = instance
+            .debug_utils
+            .as_ref()
+            .map(|_| ext::debug_utils::Device::new(&instance.raw, &raw));
+        let wait_timeout = std::env::var("SLFVK_GPU_TIMEOUT_S")
+            .ok()
+            .and_then(|s| s.parse::<u64>().ok())
+            .map(Duration::from_secs)
+            .unwrap_or(DEFAULT_WAIT_TIMEOUT);
+
+        let device = Arc::new(Self {
+            raw,
+            adapter: adapter.clone(),
+            instance,
+            queue: Mutex::new(queue),
+            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            debug_utils,
+            promoted,
+            timeline,
+            last_submitted: AtomicU64::new(0),
+            retired: Mutex::new(Vec::new()),
+            wait_timeout,
+        });
+        device.set_name(timeline, "submission timeline");
+        device.set_name(queue, "main queue");
+        Ok(device)
+    }
+
+    /// The physical device this runs on.
+    pub fn adapter(&self) -> &AdapterInfo {
+        &self.adapter
+    }
+
+    /// Whether the instance loaded the validation layer.
+    pub fn instance_validation_enabled(&self) -> bool {
+        self.instance.validation_enabled()
+    }
+
+    /// Validation and leak counters (shared with the instance; outlive the device).
+    pub fn diagnostics(&self) -> Arc<Diagnostics> {
+        self.instance.diagnostics()
+    }
+
+    /// Ends `recorder`'s command buffer and submits it. Objects the recorder owns (staging
+    /// buffers) and its pools are retired behind this submission.
+    pub fn submit(&self, recorder: Recorder<'_>) -> Result<SubmissionId> {
+        let parts = recorder.finish()?;
+        let id = {
+            let queue = self.queue()?;
+            let value = self.last_submitted.load(Ordering::SeqCst) + 1;
+            let values = [value];
+            let mut timeline = vk::TimelineSemaphoreSubmitInfo::default()
+                .signal_semaphore_values(&values);
+            let command_buffers = [parts.command_buffer];
+            let semaphores = [self.timeline];
+            let submit = vk::SubmitInfo::default()
+                .command_buffers(&command_buffers)
+                .signal_semaphores(&semaphores)
+                .push_next(&mut timeline);
+            // SAFETY: the command buffer is fully recorded and every object it references is
+            // borrowed by the recorder or owned below until retirement; the queue is locked.
+            unsafe { self.raw.queue_submit(*queue, &[submit], vk::Fence::null()) }
+                .map_err(vk_error)
+                .with_context(|| format!("submitting {:?}", parts.name))?;
+            self.last_submitted.store(value, Ordering::SeqCst);
+            SubmissionId(value)
+        };
+        for readback in &parts.readbacks {
+            // Each recorder is submitted once, so the cell is still empty.
+            let _ = readback.submitted.set(id);
+        }
+        // Dropped after the store: their retirement tag is this submission.
+        drop(parts.owned);
+        self.retire(Retired::Commands(parts.pool, parts.descriptor_pools));
+        self.collect_retired()?;
+        Ok(id)
+    }
+
+    /// Blocks until submission `id` has completed, then frees what it released.
+    pub fn wait(&self, id: SubmissionId) -> Result<()> {
+        let semaphores = [self.timeline];
+        let values = [id.0];
+        let info = vk::SemaphoreWaitInfo::default()
+            .semaphores(&semaphores)
+            .values(&values);
+        let timeout = u64::try_from(self.wait_timeout.as_nanos()).unwrap_or(u64::MAX);
+        // SAFETY: valid timeline semaphore owned by this device.
+        match unsafe { self.raw.wait_semaphores(&info, timeout) } {
+            Ok(()) => {}
+            Err(vk::Result::TIMEOUT) => bail!(
+                "GPU work did not finish within {} s (a hang?); set SLFVK_GPU_TIMEOUT_S to wait longer",
+                self.wait_timeout.as_secs()
+            ),
+            Err(e) => return Err(vk_error(e)).context("waiting for GPU work"),
+        }
+        self.collect_retired()
+    }
+
+    /// Blocks until everything submitted so far has completed.
+    pub fn wait_idle(&self) -> Result<()> {
+        self.wait(SubmissionId(self.last_submitted.load(Ordering::SeqCst)))
+    }
+
+    /// Gives a Vulkan object a debug name (shown by validation messages and GPU debuggers).
+    pub(crate) fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
+        let Some(utils) = &self.debug_utils else {
+            return;
+        };
+        let Ok(name) = CString::new(name.replace('\0', " ")) else {
+            return;
+        };
+        let info = vk::DebugUtilsObjectNameInfoEXT::default()
+            .object_handle(handle)
+            .object_name(&name);
+        // SAFETY: the handle belongs to this device; naming is advisory, so a failure is ignored.
+        let _ = unsafe { utils.set_debug_utils_object_name(&info) };
+    }
+
+    /// Sub-allocates memory for a resource called `name`.
+    pub(crate) fn allocate(
+        &self,
+        name: &str,
+        requirements: vk::MemoryRequirements,
+        location: MemoryLocation,
+        linear: bool,
+    ) -> Result<Allocation> {
+        let mut allocator = self.allocator()?;
+        allocator
+            .allocate(&AllocationCreateDesc {
+                name,
+                requirements,
+                location,
+                linear,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            })
+            .with_context(|| {
+                format!(
+                    "allocating {} bytes of {location:?} memory for {name:?} on {:?}",
+                    requirements.size, self.adapter.name
+                )
+            })
+    }
+
+    /// Hands an object over for freeing once all work submitted so far has completed.
+    pub(crate) fn retire(&self, item: Retired) {
+        let after = self.last_submitted.load(Ordering::SeqCst);
+        if let Ok(mut retired) = self.retired.lock() {
+            retired.push((after, item));
+        } else {
+            log::error!("retirement list poisoned; leaking a Vulkan object");
+        }
+    }
+
+    /// Frees every retired object whose submission has completed.
+    fn collect_retired(&self) -> Result<()> {
+        // SAFETY: valid timeline semaphore owned by this device.
+        let completed = unsafe { self.raw.get_semaphore_counter_value(self.timeline) }
+            .map_err(vk_error)
+            .context("reading the submission timeline")?;
+        let ready: Vec<Retired> = {
+            let mut retired = self
+                .retired
+                .lock()
+                .map_err(|_| anyhow::anyhow!("retirement list poisoned"))?;
+            let (ready, waiting) = std::mem::take(&mut *retired)
+                .into_iter()
+                .partition(|(after, _)| *after <= completed);
+            *retired = waiting;
+            ready.into_iter().map(|(_, item)| item).collect()
+        };
+        for item in ready {
+            self.free(item);
+        }
+        Ok(())
+    }
+
+    fn free(&self, item: Retired) {
+        let free_memory = |allocation: Allocation| match self.allocator() {
+            Ok(mut allocator) => {
+                if let Err(e) = allocator.free(allocation) {
+                    log::error!("freeing GPU memory: {e}");
+                }
+            }
+            Err(e) => log::error!("{e:#}"),
+        };
+        // SAFETY: the object was retired after its last use and that submission completed
+        // (or the device is idle, in Drop); each handle is destroyed exactly once.
+        unsafe {
+            match item {
+                Retired::Buffer(buffer, allocation) => {
+                    self.raw.destroy_buffer(buffer, None);
+                    free_memory(allocation);
+                }
+                Retired::Image(image, view, allocation) => {
+                    self.raw.destroy_image_view(view, None);
+                    self.raw.destroy_image(image, None);
+                    free_memory(allocation);
+                }
+                Retired::Sampler(sampler) => self.raw.destroy_sampler(sampler, None),
+                Retired::Pipeline(pipeline, layout, set_layout) => {
+                    self.raw.destroy_pipeline(pipeline, None);
+                    self.raw.destroy_pipeline_layout(layout, None);
+                    self.raw.destroy_descriptor_set_layout(set_layout, None);
+                }
+                Retired::QueryPool(pool) => self.raw.destroy_query_pool(pool, None),
+                Retired::Commands(pool, descriptor_pools) => {
+                    for descriptor_pool in descriptor_pools {
+                        self.raw.destroy_descriptor_pool(descriptor_pool, None);
+                    }
+                    self.raw.destroy_command_pool(pool, None);
+                }
+            }
+        }
+    }
+
+    fn allocator(&self) -> Result<MutexGuard<'_, Allocator>> {
+        self.allocator
+            .lock()
+            .map_err(|_| anyhow::anyhow!("GPU allocator lock poisoned"))
+    }
+
+    fn queue(&self) -> Result<MutexGuard<'_, vk::Queue>> {
+        self.queue
+            .lock()
+            .map_err(|_| anyhow::anyhow!("queue lock poisoned"))
+    }
+
+    /// `vkCmdPipelineBarrier2`, core or KHR.
+    ///
+    /// # Safety
+    /// `cmd` is a command buffer of this device in the recording state.
+    pub(crate) unsafe fn cmd_pipeline_barrier2(
+        &self,
+        cmd: vk::CommandBuffer,
+        info: &vk::DependencyInfo<'_>,
+    ) {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            match &self.promoted {
+                Promoted::Core => self.raw.cmd_pipeline_barrier2(cmd, info),
+                Promoted::Khr(sync2, _) => sync2.cmd_pipeline_barrier2(cmd, info),
+            }
+        }
+    }
+
+    /// `vkCmdWriteTimestamp2`, core or KHR.
+    ///
+    /// # Safety
+    /// `cmd` is recording; `pool` is a timestamp pool of this device, `query` in range and reset.
+    pub(crate) unsafe fn cmd_write_timestamp2(
+        &self,
+        cmd: vk::CommandBuffer,
+        pool: vk::QueryPool,
+        query: u32,
+    ) {
+        let stage = vk::PipelineStageFlags2::ALL_COMMANDS;
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            match &self.promoted {
+                Promoted::Core => self.raw.cmd_write_timestamp2(cmd, stage, pool, query),
+                Promoted::Khr(sync2, _) => sync2.cmd_write_timestamp2(cmd, stage, pool, query),
+            }
+        }
+    }
+
+    /// `vkCmdBeginRendering`, core or KHR.
+    ///
+    /// # Safety
+    /// `cmd` is recording outside a rendering scope; the attachments are in the stated layouts.
+    pub(crate) unsafe fn cmd_begin_rendering(
+        &self,
+        cmd: vk::CommandBuffer,
+        info: &vk::RenderingInfo<'_>,
+    ) {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            match &self.promoted {
+                Promoted::Core => self.raw.cmd_begin_rendering(cmd, info),
+                Promoted::Khr(_, dynamic) => dynamic.cmd_begin_rendering(cmd, info),
+            }
+        }
+    }
+
+    /// `vkCmdEndRendering`, core or KHR.
+    ///
+    /// # Safety
+    /// `cmd` is recording inside a rendering scope begun by [`Self::cmd_begin_rendering`].
+    pub(crate) unsafe fn cmd_end_rendering(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            match &self.promoted {
+                Promoted::Core => self.raw.cmd_end_rendering(cmd),
+                Promoted::Khr(_, dynamic) => dynamic.cmd_end_rendering(cmd),
+            }
+        }
+    }
+}
+
+impl Drop for Device {
+    fn drop(&mut self) {
+        // SAFETY: no Arc<Device> is left, so no resource of this device exists any more except
+        // what is retired; after wait-idle nothing is in flight. Order: retired objects →
+        // leak check → allocator → semaphore → device (the instance Arc goes after).
+        unsafe {
+            if let Err(e) = self.raw.device_wait_idle() {
+                log::error!("vkDeviceWaitIdle at teardown: {e}");
+            }
+            let retired = self
+                .retired
+                .get_mut()
+                .map(std::mem::take)
+                .unwrap_or_default();
+            for (_, item) in retired {
+                self.free(item);
+            }
+            if let Ok(allocator) = self.allocator.lock() {
+                for leak in allocator.generate_report().allocations {
+                    self.instance.diagnostics().record_leak(format!(
+                        "GPU memory leak on {:?}: {:?} ({} bytes) still allocated at teardown",
+                        self.adapter.name, leak.name, leak.size
+                    ));
+                }
+            }
+            ManuallyDrop::drop(&mut self.allocator);
+            self.raw.destroy_semaphore(self.timeline, None);
+            self.raw.destroy_device(None);
+        }
+    }
+}

@@ -1,0 +1,34 @@
+//! Vulkan result codes as errors; a lost device gets its own message and type.
+
+use ash::vk;
+use std::fmt;
+
+/// The device was lost (driver crash, GPU reset, hang detection). Nothing on it can be used
+/// again; the message says so instead of surfacing a bare `ERROR_DEVICE_LOST`.
+#[derive(Debug)]
+pub struct DeviceLost;
+
+impl fmt::Display for DeviceLost {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(
+            "the Vulkan device was lost (driver reset or crash); the GPU work in flight is \
+             gone and the device cannot be used again: restart the command",
+        )
+    }
+}
+
+impl std::error::Error for DeviceLost {}
+
+/// Converts a Vulkan result into an error, giving `ERROR_DEVICE_LOST` its own type.
+pub(crate) fn vk_error(result: vk::Result) -> anyhow::Error {
+    if result == vk::Result::ERROR_DEVICE_LOST {
+        anyhow::Error::new(DeviceLost)
+    } else {
+        anyhow::Error::new(result)
+    }
+}
+
+/// Whether `error` (or anything in its context chain) is a lost device.
+pub fn is_device_lost(error: &anyhow::Error) -> bool {
+    error.chain().any(|e| e.is::<DeviceLost>())
+}

@@ -1,0 +1,368 @@
+//! 2D and 3D images with one full view each, and samplers.
+//!
+//! Creation checks the device's support for the format, dimension, usage and extent first and
+//! names what is missing, so an oversized light-field volume fails with the limit, not with a
+//! bare `ERROR_FORMAT_NOT_SUPPORTED`.
+
+use super::device::{Device, Retired};
+use super::error::vk_error;
+use super::sync::Access;
+use anyhow::{bail, Context, Result};
+use ash::vk;
+use gpu_allocator::vulkan::Allocation;
+use gpu_allocator::MemoryLocation;
+use std::sync::{Arc, Mutex};
+
+/// Texel formats slfvk uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Rgba8Unorm,
+    Rgba8Srgb,
+    Rgba16Float,
+    Rgba32Float,
+    R32Float,
+    R32Uint,
+    Depth32Float,
+}
+
+impl Format {
+    pub(crate) fn raw(self) -> vk::Format {
+        match self {
+            Format::Rgba8Unorm => vk::Format::R8G8B8A8_UNORM,
+            Format::Rgba8Srgb => vk::Format::R8G8B8A8_SRGB,
+            Format::Rgba16Float => vk::Format::R16G16B16A16_SFLOAT,
+            Format::Rgba32Float => vk::Format::R32G32B32A32_SFLOAT,
+            Format::R32Float => vk::Format::R32_SFLOAT,
+            Format::R32Uint => vk::Format::R32_UINT,
+            Format::Depth32Float => vk::Format::D32_SFLOAT,
+        }
+    }
+
+    /// Bytes per texel.
+    pub fn texel_bytes(self) -> u64 {
+        match self {
+            Format::Rgba8Unorm | Format::Rgba8Srgb | Format::R32Float | Format::R32Uint => 4,
+            Format::Depth32Float => 4,
+            Format::Rgba16Float => 8,
+            Format::Rgba32Float => 16,
+        }
+    }
+
+    pub(crate) fn aspect(self) -> vk::ImageAspectFlags {
+        match self {
+            Format::Depth32Float => vk::ImageAspectFlags::DEPTH,
+            _ => vk::ImageAspectFlags::COLOR,
+        }
+    }
+}
+
+/// 2D or 3D.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageDimension {
+    D2,
+    D3,
+}
+
+/// What an image is used as (combinable with `|`). Every image can also be a copy source and
+/// destination (uploads, readbacks).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImageUsage(vk::ImageUsageFlags);
+
+impl ImageUsage {
+    pub const SAMPLED: Self = Self(vk::ImageUsageFlags::SAMPLED);
+    pub const STORAGE: Self = Self(vk::ImageUsageFlags::STORAGE);
+    pub const COLOR_ATTACHMENT: Self = Self(vk::ImageUsageFlags::COLOR_ATTACHMENT);
+    pub const DEPTH_ATTACHMENT: Self = Self(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT);
+}
+
+impl std::ops::BitOr for ImageUsage {
+    type Output = Self;
+    fn bitor(self, rhs: Self) -> Self {
+        Self(self.0 | rhs.0)
+    }
+}
+
+/// How to create an [`Image`] (one mip level, one layer, one sample).
+#[derive(Clone, Copy, Debug)]
+pub struct ImageDesc {
+    pub dimension: ImageDimension,
+    pub format: Format,
+    /// Width, height, depth in texels (depth 1 for 2D).
+    pub extent: [u32; 3],
+    pub usage: ImageUsage,
+}
+
+impl ImageDesc {
+    /// A 2D image of `width × height`, sampled by default.
+    pub fn new_2d(format: Format, [width, height]: [u32; 2]) -> Self {
+        Self {
+            dimension: ImageDimension::D2,
+            format,
+            extent: [width, height, 1],
+            usage: ImageUsage::SAMPLED,
+        }
+    }
+
+    /// A 3D image of `width × height × depth`, sampled by default.
+    pub fn new_3d(format: Format, extent: [u32; 3]) -> Self {
+        Self {
+            dimension: ImageDimension::D3,
+            format,
+            extent,
+            usage: ImageUsage::SAMPLED,
+        }
+    }
+
+    /// The same image with `usage` instead.
+    pub fn usage(self, usage: ImageUsage) -> Self {
+        Self { usage, ..self }
+    }
+
+    /// Texels in the image.
+    pub fn texel_count(&self) -> u64 {
+        self.extent.iter().map(|&e| u64::from(e)).product()
+    }
+
+    /// Bytes of a tightly packed copy of the whole image.
+    pub fn byte_size(&self) -> u64 {
+        self.texel_count() * self.format.texel_bytes()
+    }
+
+    fn raw_extent(&self) -> vk::Extent3D {
+        vk::Extent3D {
+            width: self.extent[0],
+            height: self.extent[1],
+            depth: self.extent[2],
+        }
+    }
+}
+
+/// An image, its memory and a view of the whole image. Dropping it retires all three.
+pub struct Image {
+    pub(crate) raw: vk::Image,
+    pub(crate) view: vk::ImageView,
+    allocation: Option<Allocation>,
+    desc: ImageDesc,
+    name: String,
+    /// The last access recorded, for the next barrier and layout transition.
+    pub(crate) last_access: Mutex<Access>,
+    device: Arc<Device>,
+}
+
+impl Image {
+    /// Creates an image; `name` labels the allocation, the image and its view.
+    pub fn new(device: &Arc<Device>, desc: ImageDesc, name: &str) -> Result<Self> {
+        let usage = desc.usage.0
+            | vk::ImageUsageFlags::TRANSFER_SRC
+            | vk::ImageUsageFlags::TRANSFER_DST;
+        let image_type = match desc.dimension {
+            ImageDimension::D2 => vk::ImageType::TYPE_2D,
+            ImageDimension::D3 => vk::ImageType::TYPE_3D,
+        };
+        check_support(device, &desc, image_type, usage, name)?;
+        let info = vk::ImageCreateInfo::default()
+            .image_type(image_type)
+            .format(desc.format.raw())
+            .extent(desc.raw_extent())
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        // SAFETY: valid device; support checked above.
+        let raw = unsafe { device.raw.create_image(&info, None) }
+            .map_err(vk_error)
+            .with_context(|| format!("creating image {name:?} {:?}", desc.extent))?;
+        // SAFETY: raw was just created on this device.
+        let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
+        let allocation =
+            match device.allocate(name, requirements, MemoryLocation::GpuOnly, false) {
+                Ok(a) => a,
+                Err(e) => {
+                    // SAFETY: raw is unused and unbound.
+                    unsafe { device.raw.destroy_image(raw, None) };
+                    return Err(e);
+                }
+            };
+        let mut image = Self {
+            raw,
+            view: vk::ImageView::null(),
+            allocation: Some(allocation),
+            desc,
+            name: name.to_string(),
+            last_access: Mutex::new(Access::Nothing),
+            device: device.clone(),
+        };
+        let allocation = image.allocation.as_ref().context("image memory")?;
+        // SAFETY: the allocation satisfies the image's requirements and is bound once.
+        unsafe {
+            device
+                .raw
+                .bind_image_memory(raw, allocation.memory(), allocation.offset())
+        }
+        .map_err(vk_error)
+        .with_context(|| format!("binding memory of image {name:?}"))?;
+        let view_info = vk::ImageViewCreateInfo::default()
+            .image(raw)
+            .view_type(match desc.dimension {
+                ImageDimension::D2 => vk::ImageViewType::TYPE_2D,
+                ImageDimension::D3 => vk::ImageViewType::TYPE_3D,
+            })
+            .format(desc.format.raw())
+            .subresource_range(
+                vk::ImageSubresourceRange::default()
+                    .aspect_mask(desc.format.aspect())
+                    .level_count(1)
+                    .layer_count(1),
+            );
+        // SAFETY: the image is bound to memory; the view covers its only subresource.
+        image.view = unsafe { device.raw.create_image_view(&view_info, None) }
+            .map_err(vk_error)
+            .with_context(|| format!("creating the view of image {name:?}"))?;
+        device.set_name(raw, name);
+        device.set_name(image.view, &format!("{name} view"));
+        Ok(image)
+    }
+
+    pub fn desc(&self) -> &ImageDesc {
+        &self.desc
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        if let Some(allocation) = self.allocation.take() {
+            self.device
+                .retire(Retired::Image(self.raw, self.view, allocation));
+        }
+    }
+}
+
+/// Fails with a message naming the image, the format and the limit when the device cannot
+/// create `desc`.
+fn check_support(
+    device: &Device,
+    desc: &ImageDesc,
+    image_type: vk::ImageType,
+    usage: vk::ImageUsageFlags,
+    name: &str,
+) -> Result<()> {
+    if desc.extent.contains(&0) {
+        bail!("image {name:?}: extent {:?} has a zero side", desc.extent);
+    }
+    if desc.dimension == ImageDimension::D2 && desc.extent[2] != 1 {
+        bail!("image {name:?}: a 2D image has depth 1, not {}", desc.extent[2]);
+    }
+    // SAFETY: plain query on this device's physical device.
+    let properties = unsafe {
+        device.instance.raw.get_physical_device_image_format_properties(
+            device.adapter.raw,
+            desc.format.raw(),
+            image_type,
+            vk::ImageTiling::OPTIMAL,
+            usage,
+            vk::ImageCreateFlags::empty(),
+        )
+    };
+    let properties = match properties {
+        Ok(p) => p,
+        Err(vk::Result::ERROR_FORMAT_NOT_SUPPORTED) => bail!(
+            "image {name:?}: {:?} {:?} images with usage {:?} are not supported by {:?}",
+            desc.dimension,
+            desc.format,
+            usage,
+            device.adapter.name
+        ),
+        Err(e) => return Err(vk_error(e)).context("vkGetPhysicalDeviceImageFormatProperties"),
+    };
+    let max = properties.max_extent;
+    let max = [max.width, max.height, max.depth];
+    if desc.extent.iter().zip(max).any(|(&e, m)| e > m) {
+        bail!(
+            "image {name:?}: extent {:?} exceeds the device limit {max:?} for {:?} {:?} on {:?}",
+            desc.extent,
+            desc.dimension,
+            desc.format,
+            device.adapter.name
+        );
+    }
+    if desc.byte_size() > properties.max_resource_size {
+        bail!(
+            "image {name:?}: {} bytes exceed the device's maximum resource size {} on {:?}",
+            desc.byte_size(),
+            properties.max_resource_size,
+            device.adapter.name
+        );
+    }
+    Ok(())
+}
+
+/// Texture filtering.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Filter {
+    Nearest,
+    Linear,
+}
+
+/// How to create a [`Sampler`]: one filter for magnification and minification, no mips.
+#[derive(Clone, Copy, Debug)]
+pub struct SamplerDesc {
+    pub filter: Filter,
+    /// Per axis (u, v, w): repeat (`true`) or clamp to edge (`false`).
+    pub repeat: [bool; 3],
+}
+
+impl SamplerDesc {
+    /// Clamp-to-edge on every axis.
+    pub fn clamped(filter: Filter) -> Self {
+        Self { filter, repeat: [false; 3] }
+    }
+}
+
+/// A sampler. Dropping it retires it.
+pub struct Sampler {
+    pub(crate) raw: vk::Sampler,
+    device: Arc<Device>,
+}
+
+impl Sampler {
+    pub fn new(device: &Arc<Device>, desc: SamplerDesc, name: &str) -> Result<Self> {
+        let filter = match desc.filter {
+            Filter::Nearest => vk::Filter::NEAREST,
+            Filter::Linear => vk::Filter::LINEAR,
+        };
+        let address = |repeat: bool| {
+            if repeat {
+                vk::SamplerAddressMode::REPEAT
+            } else {
+                vk::SamplerAddressMode::CLAMP_TO_EDGE
+            }
+        };
+        let info = vk::SamplerCreateInfo::default()
+            .mag_filter(filter)
+            .min_filter(filter)
+            .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
+            .address_mode_u(address(desc.repeat[0]))
+            .address_mode_v(address(desc.repeat[1]))
+            .address_mode_w(address(desc.repeat[2]))
+            .max_lod(0.0);
+        // SAFETY: valid device and create info.
+        let raw = unsafe { device.raw.create_sampler(&info, None) }
+            .map_err(vk_error)
+            .with_context(|| format!("creating sampler {name:?}"))?;
+        device.set_name(raw, name);
+        Ok(Self { raw, device: device.clone() })
+    }
+}
+
+impl Drop for Sampler {
+    fn drop(&mut self) {
+        self.device.retire(Retired::Sampler(self.raw));
+    }
+}

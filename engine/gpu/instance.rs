@@ -1,0 +1,318 @@
+//! The Vulkan instance, the validation layer and the counter of its messages.
+
+use anyhow::{bail, Context, Result};
+use ash::{ext, vk};
+use std::ffi::{c_void, CStr};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+/// Validation messages kept verbatim in [`Diagnostics`] (all are counted and logged).
+const KEPT_MESSAGES: usize = 16;
+
+/// Whether the Khronos validation layer is loaded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Validation {
+    /// Not loaded (release builds by default: the layer costs CPU time on every call).
+    Off,
+    /// Loaded when installed; a warning when it is not.
+    IfAvailable,
+    /// Loaded, or instance creation fails (tests: a silent skip would hide every message).
+    Required,
+}
+
+/// How to create the [`Instance`].
+#[derive(Clone, Debug)]
+pub struct InstanceDesc {
+    /// Validation layer policy. Default: `IfAvailable` in debug builds, `Off` in release.
+    pub validation: Validation,
+    /// Also run the layer's synchronization validation (hazards between commands). Slower.
+    /// Default: off.
+    pub sync_validation: bool,
+}
+
+impl Default for InstanceDesc {
+    fn default() -> Self {
+        Self {
+            validation: if cfg!(debug_assertions) {
+                Validation::IfAvailable
+            } else {
+                Validation::Off
+            },
+            sync_validation: false,
+        }
+    }
+}
+
+impl InstanceDesc {
+    /// The defaults, overridden by `SLFVK_VALIDATION` = `0` | `1` | `required` | `sync`
+    /// (`sync` means required plus synchronization validation).
+    pub fn from_env() -> Result<Self> {
+        let mut desc = Self::default();
+        if let Ok(value) = std::env::var("SLFVK_VALIDATION") {
+            match value.as_str() {
+                "0" | "off" => desc.validation = Validation::Off,
+                "1" | "on" => desc.validation = Validation::IfAvailable,
+                "required" => desc.validation = Validation::Required,
+                "sync" => {
+                    desc.validation = Validation::Required;
+                    desc.sync_validation = true;
+                }
+                other => bail!(
+                    "SLFVK_VALIDATION={other:?} is not one of 0, 1, required, sync"
+                ),
+            }
+        }
+        Ok(desc)
+    }
+}
+
+/// What the validation layer and the allocator reported. Shared by the instance and every
+/// device made from it, and kept alive by whoever holds it, so tests read it after teardown
+/// (the layer reports leaked objects only when the device is destroyed).
+#[derive(Debug, Default)]
+pub struct Diagnostics {
+    validation_messages: AtomicU64,
+    leaked_allocations: AtomicU64,
+    kept: Mutex<Vec<String>>,
+}
+
+impl Diagnostics {
+    /// Validation-layer warnings and errors so far.
+    pub fn validation_messages(&self) -> u64 {
+        self.validation_messages.load(Ordering::SeqCst)
+    }
+
+    /// Allocations still live when a device was destroyed.
+    pub fn leaked_allocations(&self) -> u64 {
+        self.leaked_allocations.load(Ordering::SeqCst)
+    }
+
+    /// The first messages, verbatim (validation messages and leak reports).
+    pub fn messages(&self) -> Vec<String> {
+        self.kept.lock().map(|m| m.clone()).unwrap_or_default()
+    }
+
+    /// `Ok` when nothing was reported; otherwise an error quoting what was.
+    pub fn check_clean(&self) -> Result<()> {
+        let (messages, leaks) = (self.validation_messages(), self.leaked_allocations());
+        if messages == 0 && leaks == 0 {
+            return Ok(());
+        }
+        bail!(
+            "{messages} validation message(s), {leaks} leaked allocation(s):\n{}",
+            self.messages().join("\n")
+        )
+    }
+
+    pub(crate) fn record_leak(&self, what: String) {
+        self.leaked_allocations.fetch_add(1, Ordering::SeqCst);
+        log::error!("{what}");
+        self.keep(what);
+    }
+
+    fn record_validation(&self, message: String) {
+        self.validation_messages.fetch_add(1, Ordering::SeqCst);
+        self.keep(message);
+    }
+
+    fn keep(&self, message: String) {
+        if let Ok(mut kept) = self.kept.lock() {
+            if kept.len() < KEPT_MESSAGES {
+                kept.push(message);
+            }
+        }
+    }
+}
+
+/// A Vulkan instance with `VK_EXT_debug_utils` (when available) and, by policy, validation.
+pub struct Instance {
+    /// Keeps the loader library loaded for as long as the instance lives.
+    _entry: ash::Entry,
+    pub(crate) raw: ash::Instance,
+    pub(crate) debug_utils: Option<ext::debug_utils::Instance>,
+    messenger: vk::DebugUtilsMessengerEXT,
+    validation_enabled: bool,
+    diagnostics: Arc<Diagnostics>,
+}
+
+impl Instance {
+    /// Loads the Vulkan loader and creates an instance for API 1.3 (1.2 where the loader is
+    /// older; devices below 1.2 are refused later).
+    pub fn new(desc: &InstanceDesc) -> Result<Arc<Self>> {
+        // SAFETY: loading libvulkan runs its initialisers; the library is the system loader.
+        let entry = unsafe { ash::Entry::load() }.context(
+            "cannot load the Vulkan loader (libvulkan.so.1): install libvulkan1 and a driver \
+             (tools/setup.sh installs lavapipe)",
+        )?;
+        // SAFETY: plain queries on a loaded entry.
+        let loader_version = unsafe { entry.try_enumerate_instance_version() }?
+            .unwrap_or(vk::API_VERSION_1_0);
+        if loader_version < vk::API_VERSION_1_2 {
+            bail!(
+                "the Vulkan loader supports API {}, slfvk needs 1.2 or newer",
+                version_string(loader_version)
+            );
+        }
+        // SAFETY: plain queries on a loaded entry.
+        let layers = unsafe { entry.enumerate_instance_layer_properties() }?;
+        // SAFETY: plain queries on a loaded entry.
+        let extensions = unsafe { entry.enumerate_instance_extension_properties(None) }?;
+        let has_layer = layers
+            .iter()
+            .any(|l| l.layer_name_as_c_str() == Ok(VALIDATION_LAYER));
+        let has_debug_utils = extensions
+            .iter()
+            .any(|e| e.extension_name_as_c_str() == Ok(ext::debug_utils::NAME));
+
+        let validation_enabled = match desc.validation {
+            Validation::Off => false,
+            Validation::IfAvailable if !has_layer => {
+                log::warn!(
+                    "validation layer {VALIDATION_LAYER:?} not installed; running without it \
+                     (install vulkan-validationlayers)"
+                );
+                false
+            }
+            Validation::IfAvailable => true,
+            Validation::Required if !has_layer => bail!(
+                "validation layer {VALIDATION_LAYER:?} is required but not installed \
+                 (install vulkan-validationlayers, or set SLFVK_VALIDATION=0)"
+            ),
+            Validation::Required => true,
+        };
+        if validation_enabled && !has_debug_utils {
+            bail!("the validation layer needs VK_EXT_debug_utils, which the loader lacks");
+        }
+
+        let diagnostics = Arc::new(Diagnostics::default());
+        let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+            .message_severity(
+                vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+                    | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+            )
+            .message_type(
+                vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                    | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                    | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+            )
+            .pfn_user_callback(Some(debug_callback))
+            .user_data(Arc::as_ptr(&diagnostics) as *mut c_void);
+
+        let app_info = vk::ApplicationInfo::default()
+            .application_name(c"slfvk")
+            .engine_name(c"slfvk")
+            .api_version(loader_version.min(vk::API_VERSION_1_3));
+        let layer_names = if validation_enabled {
+            vec![VALIDATION_LAYER.as_ptr()]
+        } else {
+            vec![]
+        };
+        let extension_names = if has_debug_utils {
+            vec![ext::debug_utils::NAME.as_ptr()]
+        } else {
+            vec![]
+        };
+        let sync_features = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+        let mut validation_features =
+            vk::ValidationFeaturesEXT::default().enabled_validation_features(&sync_features);
+        let mut create_info = vk::InstanceCreateInfo::default()
+            .application_info(&app_info)
+            .enabled_layer_names(&layer_names)
+            .enabled_extension_names(&extension_names);
+        if has_debug_utils {
+            create_info = create_info.push_next(&mut messenger_info);
+        }
+        if validation_enabled && desc.sync_validation {
+            create_info = create_info.push_next(&mut validation_features);
+        }
+        // SAFETY: every pointer in create_info outlives the call; the callback's user data is
+        // the Diagnostics, which this Instance keeps alive until the messenger is destroyed.
+        let raw = unsafe { entry.create_instance(&create_info, None) }
+            .map_err(crate::gpu::error::vk_error)
+            .context("vkCreateInstance")?;
+
+        let (debug_utils, messenger) = if has_debug_utils {
+            let loader = ext::debug_utils::Instance::new(&entry, &raw);
+            // SAFETY: valid instance; same user-data lifetime argument as above.
+            let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
+                .map_err(crate::gpu::error::vk_error)
+                .context("vkCreateDebugUtilsMessengerEXT")?;
+            (Some(loader), messenger)
+        } else {
+            (None, vk::DebugUtilsMessengerEXT::null())
+        };
+
+        Ok(Arc::new(Self {
+            _entry: entry,
+            raw,
+            debug_utils,
+            messenger,
+            validation_enabled,
+            diagnostics,
+        }))
+    }
+
+    /// Whether the validation layer is loaded.
+    pub fn validation_enabled(&self) -> bool {
+        self.validation_enabled
+    }
+
+    /// The message and leak counters shared by this instance and its devices.
+    pub fn diagnostics(&self) -> Arc<Diagnostics> {
+        self.diagnostics.clone()
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        // SAFETY: every device made from this instance holds an Arc to it, so none is left;
+        // the messenger goes first because the instance owns it.
+        unsafe {
+            if let Some(loader) = &self.debug_utils {
+                loader.destroy_debug_utils_messenger(self.messenger, None);
+            }
+            self.raw.destroy_instance(None);
+        }
+    }
+}
+
+/// `major.minor.patch` of a packed Vulkan version.
+pub(crate) fn version_string(v: u32) -> String {
+    format!(
+        "{}.{}.{}",
+        vk::api_version_major(v),
+        vk::api_version_minor(v),
+        vk::api_version_patch(v)
+    )
+}
+
+/// Logs every message; counts validation and performance warnings/errors in [`Diagnostics`].
+unsafe extern "system" fn debug_callback(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    kind: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user_data: *mut c_void,
+) -> vk::Bool32 {
+    // SAFETY: the layer passes valid callback data for the duration of the call.
+    let message = unsafe { data.as_ref() }
+        .and_then(|d| unsafe { d.message_as_c_str() })
+        .map(|m| m.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let counted = kind.intersects(
+        vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+            | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+    );
+    if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
+        log::error!("vulkan {kind:?}: {message}");
+    } else {
+        log::warn!("vulkan {kind:?}: {message}");
+    }
+    if counted {
+        // SAFETY: user_data is the Diagnostics kept alive by the Instance (see Instance::new).
+        if let Some(diagnostics) = unsafe { (user_data as *const Diagnostics).as_ref() } {
+            diagnostics.record_validation(format!("[{severity:?} {kind:?}] {message}"));
+        }
+    }
+    vk::FALSE
+}

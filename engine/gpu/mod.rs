@@ -1,0 +1,48 @@
+//! The Vulkan layer: the only module with `unsafe` and raw `ash`.
+//!
+//! Everything above it (compression, rendering, benchmarks) describes GPU work as small
+//! values (`BufferDesc`, `ImageDesc`, `ComputePipelineDesc`, `Binding`) and records it through a
+//! [`Recorder`]; nothing else touches a raw handle or a pipeline stage mask. This module knows
+//! nothing about light fields.
+//!
+//! Invariants:
+//! - **One owner per object.** Buffers, images, samplers, pipelines and query pools hold an
+//!   `Arc<Device>`; dropping one *retires* its handles and allocation to the device, which
+//!   frees them once every submission made before the drop has completed (a timeline
+//!   semaphore counts submissions). A [`Recorder`] borrows what it records, so nothing it uses
+//!   can be dropped before it is submitted.
+//! - **Teardown order.** `Device::drop` waits idle, frees everything retired, checks the
+//!   allocator's report for leaks, drops the allocator, destroys the device; the instance goes
+//!   last. Leaks and validation messages are counted in [`Diagnostics`], which outlives both.
+//! - **Barriers as access transitions.** Each buffer and image remembers its last [`Access`]
+//!   at record time; stating the next access emits the barrier (synchronization2). This
+//!   assumes recorders are submitted in the order they are recorded, on the one queue.
+//! - **Written for discrete GPUs.** lavapipe's single host-visible device-local memory type
+//!   would forgive a missing staging copy; uploads and readbacks always go through staging.
+
+mod adapter;
+mod buffer;
+mod commands;
+mod device;
+mod error;
+mod image;
+mod instance;
+mod pipeline;
+mod query;
+mod sync;
+mod transfer;
+
+pub use adapter::{AdapterInfo, DeviceType};
+pub use buffer::{Buffer, BufferDesc, BufferUsage, Memory};
+pub use commands::{Binding, ColorAttachment, Recorder, RenderingDesc};
+pub use device::{Device, SubmissionId};
+pub use error::is_device_lost;
+pub use image::{Filter, Format, Image, ImageDesc, ImageDimension, ImageUsage, Sampler, SamplerDesc};
+pub use instance::{Diagnostics, Instance, InstanceDesc, Validation};
+pub use pipeline::{
+    BindingKind, ComputePipeline, ComputePipelineDesc, GraphicsPipeline, GraphicsPipelineDesc,
+    ShaderCode, ShaderStage, VertexAttribute, VertexFormat, VertexLayout,
+};
+pub use query::TimestampQueries;
+pub use sync::Access;
+pub use transfer::Readback;

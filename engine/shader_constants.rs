@@ -1,0 +1,39 @@
+//! Constants shared by Rust and GLSL, declared once.
+//!
+//! `build.rs` includes this file as a module and passes every entry of [`ALL`] to shaderc as
+//! `#define NAME VALUE`, so a workgroup size or a table length cannot drift between the
+//! shader and the code that dispatches it. This file must stay free of crate dependencies:
+//! the build script compiles it on its own.
+
+/// A value that GLSL sees as a literal of the matching type (`4u`). Variants are named after
+/// the Rust type so the declaration macro below can pick them; add one when a shared constant
+/// of a new type appears.
+#[allow(non_camel_case_types)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ShaderConstant {
+    u32(u32),
+}
+
+impl ShaderConstant {
+    /// The GLSL literal for this value.
+    pub fn glsl_literal(self) -> String {
+        match self {
+            ShaderConstant::u32(v) => format!("{v}u"),
+        }
+    }
+}
+
+macro_rules! shader_constants {
+    ($($(#[$doc:meta])* $name:ident: $ty:ident = $value:expr;)*) => {
+        $($(#[$doc])* pub const $name: $ty = $value;)*
+        /// Every shared constant with its name, in declaration order.
+        pub const ALL: &[(&str, ShaderConstant)] = &[$((stringify!($name), ShaderConstant::$ty($name)),)*];
+    };
+}
+
+shader_constants! {
+    /// Workgroup edge of the self-check's 3D-image compute shader (a cube of this size).
+    SELFCHECK_LOCAL_SIZE_3D: u32 = 4;
+    /// Workgroup size of the self-check's buffer compute shader.
+    SELFCHECK_LOCAL_SIZE_1D: u32 = 64;
+}

@@ -1,0 +1,13 @@
+// Interpolated vertex colour times a tint from the push constants.
+#version 460
+
+layout(location = 0) in vec3 v_color;
+layout(location = 0) out vec4 out_color;
+
+layout(push_constant) uniform Push {
+    vec4 tint;
+} push;
+
+void main() {
+    out_color = vec4(v_color, 1.0) * push.tint;
+}
