@@ -37,3 +37,21 @@ shader_constants! {
     /// Workgroup size of the self-check's buffer compute shader.
     SELFCHECK_LOCAL_SIZE_1D: u32 = 64;
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_constant_is_listed_with_its_glsl_literal() {
+        assert!(ALL.contains(&(
+            "SELFCHECK_LOCAL_SIZE_3D",
+            ShaderConstant::u32(SELFCHECK_LOCAL_SIZE_3D)
+        )));
+        assert_eq!(ShaderConstant::u32(64).glsl_literal(), "64u");
+        let mut names: Vec<&str> = ALL.iter().map(|(n, _)| *n).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), ALL.len(), "duplicate shared constant names");
+    }
+}

@@ -29,10 +29,18 @@ pub fn devices_report() -> Result<String> {
             a.max_compute_shared_memory_size >> 10,
             a.max_push_constants_size
         )?;
-        writeln!(out, "    status:  {}", a.unsuitable.as_deref().unwrap_or("usable"))?;
+        writeln!(
+            out,
+            "    status:  {}",
+            a.unsuitable.as_deref().unwrap_or("usable")
+        )?;
     }
     match chosen {
-        Ok(c) => writeln!(out, "slfvk uses: {} (override with SLFVK_DEVICE=<name substring>)", c.name)?,
+        Ok(c) => writeln!(
+            out,
+            "slfvk uses: {} (override with SLFVK_DEVICE=<name substring>)",
+            c.name
+        )?,
         // choose_adapter's error already lists every device and why it is unusable.
         Err(e) => return Err(e),
     }

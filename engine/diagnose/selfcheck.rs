@@ -80,7 +80,12 @@ const _: () = assert!(std::mem::size_of::<FillPush>() == 16);
 /// What `fill_3d_*.comp` writes at texel `p` (see `shaders_glsl/selfcheck/fill_3d_*.comp`).
 fn expected_texel(format: Format, [x, y, z]: [u32; 3], seed: u32) -> [f64; 4] {
     match format {
-        Format::R32Uint => [f64::from(x + 1000 * y + 1_000_000 * z + seed), 0.0, 0.0, 0.0],
+        Format::R32Uint => [
+            f64::from(x + 1000 * y + 1_000_000 * z + seed),
+            0.0,
+            0.0,
+            0.0,
+        ],
         _ => {
             let (x, y, z) = (f64::from(x), f64::from(y), f64::from(z));
             [x + f64::from(seed), y, z, 0.5 * x + 0.25 * y + 0.125 * z]
@@ -129,8 +134,15 @@ fn elapsed_ns(queries: &TimestampQueries) -> Result<f64> {
 
 /// Fills a 3D storage image of `format` and `extent` in a compute shader and compares every
 /// texel (exactly: the values are representable in every format checked).
-pub fn check_image_3d(device: &Arc<Device>, format: Format, extent: [u32; 3]) -> Result<CheckReport> {
-    let name = format!("compute writes 3D {format:?} {}x{}x{}", extent[0], extent[1], extent[2]);
+pub fn check_image_3d(
+    device: &Arc<Device>,
+    format: Format,
+    extent: [u32; 3],
+) -> Result<CheckReport> {
+    let name = format!(
+        "compute writes 3D {format:?} {}x{}x{}",
+        extent[0], extent[1], extent[2]
+    );
     let image = Image::new(
         device,
         ImageDesc::new_3d(format, extent).usage(ImageUsage::STORAGE),
@@ -167,7 +179,9 @@ pub fn check_image_3d(device: &Arc<Device>, format: Format, extent: [u32; 3]) ->
         let i = i as u32;
         let p = [i % w, (i / w) % h, i / (w * h)];
         let want = expected_texel(format, p, seed);
-        cmp.compare(*got == want, || format!("texel {p:?}: expected {want:?}, got {got:?}"));
+        cmp.compare(*got == want, || {
+            format!("texel {p:?}: expected {want:?}, got {got:?}")
+        });
     }
     Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
 }
@@ -187,7 +201,10 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
     if extent.iter().any(|&e| e < 2) {
         bail!("sampled 3D check needs every side ≥ 2, got {extent:?}");
     }
-    let name = format!("linear sampling of 3D Rgba32Float {}x{}x{}", extent[0], extent[1], extent[2]);
+    let name = format!(
+        "linear sampling of 3D Rgba32Float {}x{}x{}",
+        extent[0], extent[1], extent[2]
+    );
     let seed = 3;
     let [w, h, d] = extent;
     let mut texels = Vec::with_capacity((w * h * d) as usize);
@@ -198,8 +215,16 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
             }
         }
     }
-    let image = Image::new(device, ImageDesc::new_3d(Format::Rgba32Float, extent), "selfcheck texture")?;
-    let sampler = Sampler::new(device, SamplerDesc::clamped(Filter::Linear), "selfcheck linear")?;
+    let image = Image::new(
+        device,
+        ImageDesc::new_3d(Format::Rgba32Float, extent),
+        "selfcheck texture",
+    )?;
+    let sampler = Sampler::new(
+        device,
+        SamplerDesc::clamped(Filter::Linear),
+        "selfcheck linear",
+    )?;
     let grid = extent.map(|e| e - 1);
     let samples = Buffer::new(
         device,
@@ -222,7 +247,10 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
     rec.timestamp(&queries, 0)?;
     rec.dispatch(
         &pipeline,
-        &[Binding::sampled(&image, &sampler), Binding::storage_write(&samples)],
+        &[
+            Binding::sampled(&image, &sampler),
+            Binding::storage_write(&samples),
+        ],
         bytemuck::bytes_of(&SamplePush { extent, pad: 0 }),
         groups_3d(grid),
     )?;
@@ -237,12 +265,21 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
     let tolerance = 1e-4 * f64::from(w.max(h).max(d));
     for (i, got) in got.iter().enumerate() {
         let i = i as u32;
-        let p = [i % grid[0], (i / grid[0]) % grid[1], i / (grid[0] * grid[1])];
+        let p = [
+            i % grid[0],
+            (i / grid[0]) % grid[1],
+            i / (grid[0] * grid[1]),
+        ];
         let lo = expected_texel(Format::Rgba32Float, p, seed);
         let hi = expected_texel(Format::Rgba32Float, p.map(|c| c + 1), seed);
         let want: Vec<f64> = lo.iter().zip(hi).map(|(a, b)| 0.5 * (a + b)).collect();
-        let ok = got.iter().zip(&want).all(|(g, w)| (f64::from(*g) - w).abs() <= tolerance);
-        cmp.compare(ok, || format!("sample {p:?}: expected {want:?}, got {got:?}"));
+        let ok = got
+            .iter()
+            .zip(&want)
+            .all(|(g, w)| (f64::from(*g) - w).abs() <= tolerance);
+        cmp.compare(ok, || {
+            format!("sample {p:?}: expected {want:?}, got {got:?}")
+        });
     }
     Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
 }
@@ -272,7 +309,11 @@ fn test_words(count: usize, seed: u64) -> Vec<u32> {
 
 /// Uploads `count` seeded words, XORs them with a key in a compute shader, reads them back
 /// and compares bit for bit.
-pub fn check_buffer_roundtrip(device: &Arc<Device>, count: usize, seed: u64) -> Result<CheckReport> {
+pub fn check_buffer_roundtrip(
+    device: &Arc<Device>,
+    count: usize,
+    seed: u64,
+) -> Result<CheckReport> {
     let name = format!("buffer upload → shader → readback, {count} words");
     let words = test_words(count, seed);
     let key = 0xA5A5_5A5A;
@@ -295,8 +336,14 @@ pub fn check_buffer_roundtrip(device: &Arc<Device>, count: usize, seed: u64) -> 
     rec.timestamp(&queries, 0)?;
     rec.dispatch(
         &pipeline,
-        &[Binding::storage_read(&input), Binding::storage_write(&output)],
-        bytemuck::bytes_of(&XorPush { count: count as u32, key }),
+        &[
+            Binding::storage_read(&input),
+            Binding::storage_write(&output),
+        ],
+        bytemuck::bytes_of(&XorPush {
+            count: count as u32,
+            key,
+        }),
         [(count as u32).div_ceil(SELFCHECK_LOCAL_SIZE_1D), 1, 1],
     )?;
     rec.timestamp(&queries, 1)?;
@@ -306,7 +353,9 @@ pub fn check_buffer_roundtrip(device: &Arc<Device>, count: usize, seed: u64) -> 
 
     let mut cmp = Comparison::new(name);
     for (i, (&w, &g)) in words.iter().zip(&got).enumerate() {
-        cmp.compare(g ^ key == w, || format!("word {i}: expected {:#010x}, got {:#010x}", w ^ key, g));
+        cmp.compare(g ^ key == w, || {
+            format!("word {i}: expected {:#010x}, got {:#010x}", w ^ key, g)
+        });
     }
     Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
 }
@@ -328,21 +377,32 @@ const _: () = assert!(std::mem::size_of::<TrianglePush>() == 16);
 /// The raster check's scene: a coloured triangle at depth 0.5, then a screen-covering
 /// triangle of one colour at depth 0.75 that the depth test must reject where the first is.
 const TRIANGLE: [Vertex; 3] = [
-    Vertex { position: [-0.8, -0.9, 0.5], color: [1.0, 0.0, 0.0] },
-    Vertex { position: [0.9, -0.3, 0.5], color: [0.0, 1.0, 0.0] },
-    Vertex { position: [-0.2, 0.85, 0.5], color: [0.0, 0.0, 1.0] },
+    Vertex {
+        position: [-0.8, -0.9, 0.5],
+        color: [1.0, 0.0, 0.0],
+    },
+    Vertex {
+        position: [0.9, -0.3, 0.5],
+        color: [0.0, 1.0, 0.0],
+    },
+    Vertex {
+        position: [-0.2, 0.85, 0.5],
+        color: [0.0, 0.0, 1.0],
+    },
 ];
 const BACKGROUND: [f32; 3] = [0.1, 0.2, 0.3];
 const TINT: [f32; 4] = [0.5, 1.0, 2.0, 1.0];
 
-/// Draws [`TRIANGLE`] over a background into an offscreen RGBA32F image with a depth
+/// Draws a coloured triangle over a background into an offscreen RGBA32F image with a depth
 /// buffer and compares every pixel whose centre is not within 0.01 px of an edge with the
 /// exactly interpolated colour (inside) or the background (outside).
 pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<CheckReport> {
     let name = format!("raster triangle with depth test {width}x{height}");
     let background = BACKGROUND;
-    let cover = [[-1.0, -1.0], [3.0, -1.0], [-1.0, 3.0]]
-        .map(|[x, y]| Vertex { position: [x, y, 0.75], color: background });
+    let cover = [[-1.0, -1.0], [3.0, -1.0], [-1.0, 3.0]].map(|[x, y]| Vertex {
+        position: [x, y, 0.75],
+        color: background,
+    });
     let vertices: Vec<Vertex> = TRIANGLE.iter().chain(&cover).copied().collect();
     let vertex_buffer = Buffer::new(
         device,
@@ -356,7 +416,8 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
     )?;
     let depth = Image::new(
         device,
-        ImageDesc::new_2d(Format::Depth32Float, [width, height]).usage(ImageUsage::DEPTH_ATTACHMENT),
+        ImageDesc::new_2d(Format::Depth32Float, [width, height])
+            .usage(ImageUsage::DEPTH_ATTACHMENT),
         "selfcheck depth target",
     )?;
     let pipeline = GraphicsPipeline::new(
@@ -369,8 +430,16 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
             vertex_layout: Some(VertexLayout {
                 stride: std::mem::size_of::<Vertex>() as u32,
                 attributes: &[
-                    VertexAttribute { location: 0, format: VertexFormat::Float3, offset: 0 },
-                    VertexAttribute { location: 1, format: VertexFormat::Float3, offset: 12 },
+                    VertexAttribute {
+                        location: 0,
+                        format: VertexFormat::Float3,
+                        offset: 0,
+                    },
+                    VertexAttribute {
+                        location: 1,
+                        format: VertexFormat::Float3,
+                        offset: 12,
+                    },
                 ],
             }),
             color_formats: &[Format::Rgba32Float],
@@ -384,7 +453,10 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
     rec.reset_timestamps(&queries)?;
     rec.timestamp(&queries, 0)?;
     rec.begin_rendering(&RenderingDesc {
-        color: &[ColorAttachment { image: &color, clear: Some([0.0; 4]) }],
+        color: &[ColorAttachment {
+            image: &color,
+            clear: Some([0.0; 4]),
+        }],
         depth: Some((&depth, 1.0)),
         reads: &[],
         vertex_buffers: &[&vertex_buffer],
@@ -405,25 +477,38 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
     let mut cmp = Comparison::new(name);
     let corners = TRIANGLE.map(|v| {
         // Vulkan viewport: x right, y down, NDC [-1, 1] → [0, size].
-        [(f64::from(v.position[0]) + 1.0) * 0.5 * f64::from(width), (f64::from(v.position[1]) + 1.0) * 0.5 * f64::from(height)]
+        [
+            (f64::from(v.position[0]) + 1.0) * 0.5 * f64::from(width),
+            (f64::from(v.position[1]) + 1.0) * 0.5 * f64::from(height),
+        ]
     });
     for (i, got) in pixels.iter().enumerate() {
-        let (px, py) = ((i as u32 % width) as f64 + 0.5, (i as u32 / width) as f64 + 0.5);
+        let (px, py) = (
+            (i as u32 % width) as f64 + 0.5,
+            (i as u32 / width) as f64 + 0.5,
+        );
         let (lambda, edge_distance) = barycentric(&corners, [px, py]);
         if edge_distance.abs() < 0.01 {
             continue; // the rasterisation rules decide; both answers are right
         }
         let rgb: [f64; 3] = if edge_distance > 0.0 {
             std::array::from_fn(|c| {
-                (0..3).map(|k| lambda[k] * f64::from(TRIANGLE[k].color[c])).sum::<f64>()
+                (0..3)
+                    .map(|k| lambda[k] * f64::from(TRIANGLE[k].color[c]))
+                    .sum::<f64>()
             })
         } else {
             background.map(f64::from)
         };
         let want: [f64; 4] = [rgb[0], rgb[1], rgb[2], 1.0];
         let want: [f64; 4] = std::array::from_fn(|c| want[c] * f64::from(TINT[c]));
-        let ok = got.iter().zip(want).all(|(g, w)| (f64::from(*g) - w).abs() <= 1e-3);
-        cmp.compare(ok, || format!("pixel ({px}, {py}): expected {want:?}, got {got:?}"));
+        let ok = got
+            .iter()
+            .zip(want)
+            .all(|(g, w)| (f64::from(*g) - w).abs() <= 1e-3);
+        cmp.compare(ok, || {
+            format!("pixel ({px}, {py}): expected {want:?}, got {got:?}")
+        });
     }
     Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
 }
@@ -431,7 +516,9 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
 /// Barycentric coordinates of `p` in triangle `t`, and the signed distance in pixels from `p`
 /// to the nearest edge (positive inside).
 fn barycentric(t: &[[f64; 2]; 3], p: [f64; 2]) -> ([f64; 3], f64) {
-    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    };
     let area = cross(t[0], t[1], t[2]);
     let mut lambda = [0.0; 3];
     let mut distance = f64::INFINITY;
@@ -467,20 +554,35 @@ pub fn selfcheck_report() -> Result<String> {
     writeln!(
         out,
         "device: {} ({}, {} {}, Vulkan {})",
-        adapter.name, adapter.device_type, adapter.driver_name, adapter.driver_info, adapter.api_version
+        adapter.name,
+        adapter.device_type,
+        adapter.driver_name,
+        adapter.driver_info,
+        adapter.api_version
     )?;
     writeln!(
         out,
         "validation layer: {}",
-        if device.instance_validation_enabled() { "on" } else { "off" }
+        if device.instance_validation_enabled() {
+            "on"
+        } else {
+            "off"
+        }
     )?;
     let reports = run_selfcheck(&device)?;
     drop(device);
     let mut failed = 0;
     for r in &reports {
-        let time = r.gpu_ns.map(|ns| format!("{:.3} ms GPU", ns * 1e-6)).unwrap_or_default();
+        let time = r
+            .gpu_ns
+            .map(|ns| format!("{:.3} ms GPU", ns * 1e-6))
+            .unwrap_or_default();
         let status = if r.passed() { "ok  " } else { "FAIL" };
-        writeln!(out, "{status} {:<48} {:>8} values  {time}", r.name, r.checked)?;
+        writeln!(
+            out,
+            "{status} {:<48} {:>8} values  {time}",
+            r.name, r.checked
+        )?;
         if let Some(m) = &r.first_mismatch {
             writeln!(out, "     {} mismatches; first: {m}", r.mismatches)?;
         }
@@ -489,7 +591,13 @@ pub fn selfcheck_report() -> Result<String> {
     if failed > 0 {
         bail!("{out}{failed} self-check(s) failed");
     }
-    diagnostics.check_clean().map_err(|e| anyhow::anyhow!("{out}{e}"))?;
-    writeln!(out, "all {} checks passed; no validation messages, no leaks", reports.len())?;
+    diagnostics
+        .check_clean()
+        .map_err(|e| anyhow::anyhow!("{out}{e}"))?;
+    writeln!(
+        out,
+        "all {} checks passed; no validation messages, no leaks",
+        reports.len()
+    )?;
     Ok(out)
 }

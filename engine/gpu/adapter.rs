@@ -3,6 +3,7 @@
 //! Order of preference: discrete > integrated > virtual > CPU (lavapipe) > other, first
 //! enumerated wins a tie. `SLFVK_DEVICE=<substring>` picks by name (case-insensitive) instead.
 
+use super::error::NoDevice;
 use super::instance::{version_string, Instance};
 use anyhow::{bail, Result};
 use ash::vk;
@@ -43,6 +44,7 @@ pub struct AdapterInfo {
     /// Why slfvk cannot use this device; `None` when it can.
     pub unsuitable: Option<String>,
     /// Limits that later stages size their work by.
+    pub max_image_dimension_2d: u32,
     pub max_image_dimension_3d: u32,
     pub max_storage_buffer_range: u32,
     pub max_compute_shared_memory_size: u32,
@@ -65,8 +67,8 @@ impl Instance {
     /// Every physical device the loader reports, suitable or not.
     pub fn adapters(&self) -> Result<Vec<AdapterInfo>> {
         // SAFETY: valid instance.
-        let devices = unsafe { self.raw.enumerate_physical_devices() }
-            .map_err(super::error::vk_error)?;
+        let devices =
+            unsafe { self.raw.enumerate_physical_devices() }.map_err(super::error::vk_error)?;
         Ok(devices.into_iter().map(|pd| self.describe(pd)).collect())
     }
 
@@ -112,6 +114,7 @@ impl Instance {
             driver_info: text(driver.driver_info_as_c_str()),
             api_version: version_string(props.api_version),
             unsuitable: None,
+            max_image_dimension_2d: props.limits.max_image_dimension2_d,
             max_image_dimension_3d: props.limits.max_image_dimension3_d,
             max_storage_buffer_range: props.limits.max_storage_buffer_range,
             max_compute_shared_memory_size: props.limits.max_compute_shared_memory_size,
@@ -136,9 +139,8 @@ impl Instance {
         let mut missing = Vec::new();
         if !info.is_vulkan_1_3() {
             // SAFETY: info.raw comes from this instance.
-            let extensions =
-                unsafe { self.raw.enumerate_device_extension_properties(info.raw) }
-                    .unwrap_or_default();
+            let extensions = unsafe { self.raw.enumerate_device_extension_properties(info.raw) }
+                .unwrap_or_default();
             for wanted in [
                 ash::khr::synchronization2::NAME,
                 ash::khr::dynamic_rendering::NAME,
@@ -160,7 +162,10 @@ impl Instance {
             .push_next(&mut dynamic);
         // SAFETY: info.raw comes from this instance; the chained structs are 1.2/1.3 core or
         // their extensions, checked above.
-        unsafe { self.raw.get_physical_device_features2(info.raw, &mut features) };
+        unsafe {
+            self.raw
+                .get_physical_device_features2(info.raw, &mut features)
+        };
         if missing.is_empty() {
             for (ok, name) in [
                 (v12.timeline_semaphore, "timelineSemaphore"),
@@ -187,7 +192,10 @@ fn choose(adapters: Vec<AdapterInfo>, filter: Option<&str>) -> Result<AdapterInf
             .iter()
             .map(|a| {
                 let status = a.unsuitable.as_deref().unwrap_or("usable");
-                format!("  {} ({}, {}, Vulkan {}): {status}", a.name, a.device_type, a.driver_name, a.api_version)
+                format!(
+                    "  {} ({}, {}, Vulkan {}): {status}",
+                    a.name, a.device_type, a.driver_name, a.api_version
+                )
             })
             .collect::<Vec<_>>()
             .join("\n")
@@ -195,7 +203,10 @@ fn choose(adapters: Vec<AdapterInfo>, filter: Option<&str>) -> Result<AdapterInf
     let candidates: Vec<&AdapterInfo> = match filter {
         Some(f) => {
             let f = f.to_lowercase();
-            adapters.iter().filter(|a| a.name.to_lowercase().contains(&f)).collect()
+            adapters
+                .iter()
+                .filter(|a| a.name.to_lowercase().contains(&f))
+                .collect()
         }
         None => adapters.iter().collect(),
     };
@@ -205,11 +216,16 @@ fn choose(adapters: Vec<AdapterInfo>, filter: Option<&str>) -> Result<AdapterInf
         .min_by_key(|a| a.device_type);
     match (best, filter) {
         (Some(a), _) => Ok((*a).clone()),
+        // A filter that matches nothing is a user error, not a missing device.
         (None, Some(f)) => bail!(
             "SLFVK_DEVICE={f:?} matches no usable Vulkan device; the devices are:\n{}",
             listing()
         ),
-        (None, None) => bail!("no usable Vulkan device; the devices are:\n{}", listing()),
+        (None, None) => Err(NoDevice(format!(
+            "no usable Vulkan device; the devices are:\n{}",
+            listing()
+        ))
+        .into()),
     }
 }
 
@@ -225,6 +241,7 @@ mod tests {
             driver_info: String::new(),
             api_version: "1.3.0".into(),
             unsuitable: unsuitable.map(String::from),
+            max_image_dimension_2d: 16384,
             max_image_dimension_3d: 2048,
             max_storage_buffer_range: 1 << 27,
             max_compute_shared_memory_size: 1 << 15,
@@ -265,12 +282,20 @@ mod tests {
         ];
         assert_eq!(choose(list.clone(), Some("LLVM")).unwrap().name, "llvmpipe");
         let err = choose(list, Some("radeon")).unwrap_err().to_string();
-        assert!(err.contains("radeon") && err.contains("llvmpipe") && err.contains("NVIDIA H100"), "{err}");
+        assert!(
+            err.contains("radeon") && err.contains("llvmpipe") && err.contains("NVIDIA H100"),
+            "{err}"
+        );
     }
 
     #[test]
     fn no_device_is_a_clear_error() {
-        let err = choose(vec![], None).unwrap_err().to_string();
-        assert!(err.contains("no usable Vulkan device") && err.contains("mesa-vulkan-drivers"), "{err}");
+        let err = choose(vec![], None).unwrap_err();
+        assert!(crate::gpu::is_no_device(&err));
+        let err = err.to_string();
+        assert!(
+            err.contains("no usable Vulkan device") && err.contains("mesa-vulkan-drivers"),
+            "{err}"
+        );
     }
 }

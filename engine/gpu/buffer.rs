@@ -53,23 +53,43 @@ pub struct BufferDesc {
 impl BufferDesc {
     /// A device-local storage buffer.
     pub fn storage(size: u64) -> Self {
-        Self { size, usage: BufferUsage::STORAGE, memory: Memory::Gpu }
+        Self {
+            size,
+            usage: BufferUsage::STORAGE,
+            memory: Memory::Gpu,
+        }
     }
     /// A device-local vertex buffer.
     pub fn vertex(size: u64) -> Self {
-        Self { size, usage: BufferUsage::VERTEX, memory: Memory::Gpu }
+        Self {
+            size,
+            usage: BufferUsage::VERTEX,
+            memory: Memory::Gpu,
+        }
     }
     /// A device-local uniform buffer.
     pub fn uniform(size: u64) -> Self {
-        Self { size, usage: BufferUsage::UNIFORM, memory: Memory::Gpu }
+        Self {
+            size,
+            usage: BufferUsage::UNIFORM,
+            memory: Memory::Gpu,
+        }
     }
     /// A host-visible staging buffer the CPU writes.
     pub fn upload(size: u64) -> Self {
-        Self { size, usage: BufferUsage::TRANSFER, memory: Memory::Upload }
+        Self {
+            size,
+            usage: BufferUsage::TRANSFER,
+            memory: Memory::Upload,
+        }
     }
     /// A host-visible staging buffer the CPU reads.
     pub fn readback(size: u64) -> Self {
-        Self { size, usage: BufferUsage::TRANSFER, memory: Memory::Readback }
+        Self {
+            size,
+            usage: BufferUsage::TRANSFER,
+            memory: Memory::Readback,
+        }
     }
 }
 
@@ -90,9 +110,8 @@ impl Buffer {
         if desc.size == 0 {
             bail!("buffer {name:?}: size 0 (Vulkan buffers must hold at least one byte)");
         }
-        let usage = desc.usage.0
-            | vk::BufferUsageFlags::TRANSFER_SRC
-            | vk::BufferUsageFlags::TRANSFER_DST;
+        let usage =
+            desc.usage.0 | vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST;
         let info = vk::BufferCreateInfo::default()
             .size(desc.size)
             .usage(usage)
@@ -153,7 +172,12 @@ impl Buffer {
             .mapped_ptr()
             .with_context(|| format!("buffer {:?} is not host-visible", self.name))?;
         if bytes.len() as u64 > self.desc.size {
-            bail!("{} bytes do not fit buffer {:?} of {}", bytes.len(), self.name, self.desc.size);
+            bail!(
+                "{} bytes do not fit buffer {:?} of {}",
+                bytes.len(),
+                self.name,
+                self.desc.size
+            );
         }
         // SAFETY: the mapping covers desc.size ≥ bytes.len() bytes; gpu-allocator's host
         // memory is coherent, and the GPU does not use this buffer until a later submission.

@@ -46,10 +46,16 @@ pub struct Binding<'a> {
 
 impl<'a> Binding<'a> {
     fn buffer(buffer: &'a Buffer, kind: BindingKind, use_: Use) -> Self {
-        Self { resource: Resource::Buffer(buffer, kind), use_ }
+        Self {
+            resource: Resource::Buffer(buffer, kind),
+            use_,
+        }
     }
     fn image(image: &'a Image, sampler: Option<&'a Sampler>, use_: Use) -> Self {
-        Self { resource: Resource::Image(image, sampler), use_ }
+        Self {
+            resource: Resource::Image(image, sampler),
+            use_,
+        }
     }
     /// A storage buffer the shader only reads.
     pub fn storage_read(buffer: &'a Buffer) -> Self {
@@ -219,7 +225,11 @@ impl<'a> Recorder<'a> {
         groups: [u32; 3],
     ) -> Result<()> {
         if self.rendering.is_some() {
-            bail!("{:?}: dispatch of {:?} inside a rendering scope", self.name, pipeline.core.name);
+            bail!(
+                "{:?}: dispatch of {:?} inside a rendering scope",
+                self.name,
+                pipeline.core.name
+            );
         }
         self.check_bindings(&pipeline.core, bindings, push)?;
         let accesses = bindings
@@ -268,7 +278,11 @@ impl<'a> Recorder<'a> {
             .or(desc.depth.map(|d| d.0))
             .with_context(|| format!("{:?}: rendering without attachments", self.name))?;
         let [width, height, _] = first.desc().extent;
-        let attachments = desc.color.iter().map(|c| c.image).chain(desc.depth.map(|d| d.0));
+        let attachments = desc
+            .color
+            .iter()
+            .map(|c| c.image)
+            .chain(desc.depth.map(|d| d.0));
         for image in attachments.clone() {
             if image.desc().extent != first.desc().extent {
                 bail!(
@@ -286,13 +300,19 @@ impl<'a> Recorder<'a> {
             .iter()
             .map(|b| Ok((*b, b.access(true)?)))
             .collect::<Result<Vec<_>>>()?;
-        let mut targets: Vec<(&Image, Access)> =
-            desc.color.iter().map(|c| (c.image, Access::ColorAttachment)).collect();
+        let mut targets: Vec<(&Image, Access)> = desc
+            .color
+            .iter()
+            .map(|c| (c.image, Access::ColorAttachment))
+            .collect();
         if let Some((depth, _)) = desc.depth {
             targets.push((depth, Access::DepthAttachment));
         }
-        let vertex: Vec<(&Buffer, Access)> =
-            desc.vertex_buffers.iter().map(|b| (*b, Access::VertexBuffer)).collect();
+        let vertex: Vec<(&Buffer, Access)> = desc
+            .vertex_buffers
+            .iter()
+            .map(|b| (*b, Access::VertexBuffer))
+            .collect();
         self.transition(&reads, &targets, &vertex)?;
 
         let colors: Vec<vk::RenderingAttachmentInfo> = desc
@@ -309,7 +329,9 @@ impl<'a> Recorder<'a> {
                     })
                     .store_op(vk::AttachmentStoreOp::STORE)
                     .clear_value(vk::ClearValue {
-                        color: vk::ClearColorValue { float32: c.clear.unwrap_or_default() },
+                        color: vk::ClearColorValue {
+                            float32: c.clear.unwrap_or_default(),
+                        },
                     })
             })
             .collect();
@@ -320,7 +342,10 @@ impl<'a> Recorder<'a> {
                 .load_op(vk::AttachmentLoadOp::CLEAR)
                 .store_op(vk::AttachmentStoreOp::STORE)
                 .clear_value(vk::ClearValue {
-                    depth_stencil: vk::ClearDepthStencilValue { depth: clear, stencil: 0 },
+                    depth_stencil: vk::ClearDepthStencilValue {
+                        depth: clear,
+                        stencil: 0,
+                    },
                 })
         });
         let area = vk::Rect2D {
@@ -367,9 +392,14 @@ impl<'a> Recorder<'a> {
     ) -> Result<()> {
         let name = &pipeline.core.name;
         let Some(open) = &self.rendering else {
-            bail!("{:?}: draw of {name:?} outside a rendering scope", self.name);
+            bail!(
+                "{:?}: draw of {name:?} outside a rendering scope",
+                self.name
+            );
         };
-        if open.color_formats != pipeline.color_formats || open.depth_format != pipeline.depth_format {
+        if open.color_formats != pipeline.color_formats
+            || open.depth_format != pipeline.depth_format
+        {
             bail!(
                 "{:?}: pipeline {name:?} renders to {:?}/{:?}, the scope has {:?}/{:?}",
                 self.name,
@@ -462,10 +492,16 @@ impl<'a> Recorder<'a> {
     /// Writes timestamp `index` of `queries` once all earlier commands have completed.
     pub fn timestamp(&mut self, queries: &'a TimestampQueries, index: u32) -> Result<()> {
         if index >= queries.count {
-            bail!("timestamp {index} out of range: the pool has {}", queries.count);
+            bail!(
+                "timestamp {index} out of range: the pool has {}",
+                queries.count
+            );
         }
         // SAFETY: recording; the index is in range; the caller reset the pool.
-        unsafe { self.device.cmd_write_timestamp2(self.cmd, queries.raw, index) };
+        unsafe {
+            self.device
+                .cmd_write_timestamp2(self.cmd, queries.raw, index)
+        };
         Ok(())
     }
 
@@ -485,17 +521,33 @@ impl<'a> Recorder<'a> {
 
     pub(crate) fn transfer_buffers(&mut self, src: &Buffer, dst: &Buffer) -> Result<()> {
         self.outside_rendering("copy")?;
-        self.transition(&[], &[], &[(src, Access::TransferRead), (dst, Access::TransferWrite)])?;
-        let region = vk::BufferCopy { src_offset: 0, dst_offset: 0, size: src.size().min(dst.size()) };
+        self.transition(
+            &[],
+            &[],
+            &[(src, Access::TransferRead), (dst, Access::TransferWrite)],
+        )?;
+        let region = vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: 0,
+            size: src.size().min(dst.size()),
+        };
         // SAFETY: recording; both buffers are in transfer states and large enough.
-        unsafe { self.device.raw.cmd_copy_buffer(self.cmd, src.raw, dst.raw, &[region]) };
+        unsafe {
+            self.device
+                .raw
+                .cmd_copy_buffer(self.cmd, src.raw, dst.raw, &[region])
+        };
         Ok(())
     }
 
     /// Copies tightly packed texels from `src` into all of `dst`.
     pub(crate) fn copy_buffer_to_image(&mut self, src: &Buffer, dst: &Image) -> Result<()> {
         self.outside_rendering("copy")?;
-        self.transition(&[], &[(dst, Access::TransferWrite)], &[(src, Access::TransferRead)])?;
+        self.transition(
+            &[],
+            &[(dst, Access::TransferWrite)],
+            &[(src, Access::TransferRead)],
+        )?;
         let region = image_region(dst);
         // SAFETY: recording; src holds desc.byte_size() bytes (checked by the caller).
         unsafe {
@@ -513,7 +565,11 @@ impl<'a> Recorder<'a> {
     /// Copies all of `src` into `dst`, tightly packed.
     pub(crate) fn copy_image_to_buffer(&mut self, src: &Image, dst: &Buffer) -> Result<()> {
         self.outside_rendering("copy")?;
-        self.transition(&[], &[(src, Access::TransferRead)], &[(dst, Access::TransferWrite)])?;
+        self.transition(
+            &[],
+            &[(src, Access::TransferRead)],
+            &[(dst, Access::TransferWrite)],
+        )?;
         let region = image_region(src);
         // SAFETY: recording; dst holds desc.byte_size() bytes (checked by the caller).
         unsafe {
@@ -581,7 +637,12 @@ impl<'a> Recorder<'a> {
         Ok(())
     }
 
-    fn check_bindings(&self, core: &PipelineCore, bindings: &[Binding<'_>], push: &[u8]) -> Result<()> {
+    fn check_bindings(
+        &self,
+        core: &PipelineCore,
+        bindings: &[Binding<'_>],
+        push: &[u8],
+    ) -> Result<()> {
         let kinds: Vec<BindingKind> = bindings.iter().map(Binding::kind).collect();
         if kinds != core.bindings {
             bail!(
@@ -605,7 +666,11 @@ impl<'a> Recorder<'a> {
     }
 
     /// Allocates and writes the descriptor set of one dispatch or draw.
-    fn descriptor_set(&mut self, core: &PipelineCore, bindings: &[Binding<'_>]) -> Result<vk::DescriptorSet> {
+    fn descriptor_set(
+        &mut self,
+        core: &PipelineCore,
+        bindings: &[Binding<'_>],
+    ) -> Result<vk::DescriptorSet> {
         let set = self.allocate_set(core.set_layout)?;
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = bindings
             .iter()
@@ -671,7 +736,10 @@ impl<'a> Recorder<'a> {
             vk::DescriptorType::STORAGE_IMAGE,
             vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
         ]
-        .map(|ty| vk::DescriptorPoolSize { ty, descriptor_count: SETS_PER_POOL * 4 });
+        .map(|ty| vk::DescriptorPoolSize {
+            ty,
+            descriptor_count: SETS_PER_POOL * 4,
+        });
         let pool_info = vk::DescriptorPoolCreateInfo::default()
             .max_sets(SETS_PER_POOL)
             .pool_sizes(&sizes);
@@ -680,7 +748,8 @@ impl<'a> Recorder<'a> {
             .map_err(vk_error)
             .context("creating a descriptor pool")?;
         self.descriptor_pools.push(pool);
-        self.device.set_name(pool, &format!("{} descriptors", self.name));
+        self.device
+            .set_name(pool, &format!("{} descriptors", self.name));
         let info = vk::DescriptorSetAllocateInfo::default()
             .descriptor_pool(pool)
             .set_layouts(&layouts);
@@ -694,7 +763,10 @@ impl<'a> Recorder<'a> {
     /// Ends recording and hands the pieces to `Device::submit`.
     pub(crate) fn finish(mut self) -> Result<RecordedParts> {
         if self.rendering.is_some() {
-            bail!("{:?}: submitted with a rendering scope still open", self.name);
+            bail!(
+                "{:?}: submitted with a rendering scope still open",
+                self.name
+            );
         }
         // SAFETY: recording, outside a scope.
         unsafe { self.device.raw.end_command_buffer(self.cmd) }
@@ -732,9 +804,14 @@ fn image_region(image: &Image) -> vk::BufferImageCopy {
                 .base_array_layer(0)
                 .layer_count(1),
         )
-        .image_extent(vk::Extent3D { width, height, depth })
+        .image_extent(vk::Extent3D {
+            width,
+            height,
+            depth,
+        })
 }
 
 fn lock<T>(m: &Mutex<T>) -> Result<std::sync::MutexGuard<'_, T>> {
-    m.lock().map_err(|_| anyhow::anyhow!("resource state lock poisoned"))
+    m.lock()
+        .map_err(|_| anyhow::anyhow!("resource state lock poisoned"))
 }

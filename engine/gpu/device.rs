@@ -38,7 +38,10 @@ pub(crate) enum Retired {
 /// The functions of synchronization2 and dynamic rendering: core on 1.3, KHR on 1.2.
 enum Promoted {
     Core,
-    Khr(khr::synchronization2::Device, khr::dynamic_rendering::Device),
+    Khr(
+        khr::synchronization2::Device,
+        khr::dynamic_rendering::Device,
+    ),
 }
 
 /// A logical device with one graphics+compute queue. Shared as `Arc<Device>`.
@@ -175,8 +178,8 @@ impl Device {
             let queue = self.queue()?;
             let value = self.last_submitted.load(Ordering::SeqCst) + 1;
             let values = [value];
-            let mut timeline = vk::TimelineSemaphoreSubmitInfo::default()
-                .signal_semaphore_values(&values);
+            let mut timeline =
+                vk::TimelineSemaphoreSubmitInfo::default().signal_semaphore_values(&values);
             let command_buffers = [parts.command_buffer];
             let semaphores = [self.timeline];
             let submit = vk::SubmitInfo::default()

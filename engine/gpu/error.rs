@@ -32,3 +32,21 @@ pub(crate) fn vk_error(result: vk::Result) -> anyhow::Error {
 pub fn is_device_lost(error: &anyhow::Error) -> bool {
     error.chain().any(|e| e.is::<DeviceLost>())
 }
+
+/// No Vulkan device is usable: the loader or a driver is missing, or every device lacks what
+/// slfvk needs. Tests skip on this (and only this) error; everything else is a failure.
+#[derive(Debug)]
+pub struct NoDevice(pub String);
+
+impl fmt::Display for NoDevice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NoDevice {}
+
+/// Whether `error` (or anything in its context chain) says no Vulkan device is usable.
+pub fn is_no_device(error: &anyhow::Error) -> bool {
+    error.chain().any(|e| e.is::<NoDevice>())
+}

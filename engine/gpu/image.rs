@@ -152,9 +152,8 @@ pub struct Image {
 impl Image {
     /// Creates an image; `name` labels the allocation, the image and its view.
     pub fn new(device: &Arc<Device>, desc: ImageDesc, name: &str) -> Result<Self> {
-        let usage = desc.usage.0
-            | vk::ImageUsageFlags::TRANSFER_SRC
-            | vk::ImageUsageFlags::TRANSFER_DST;
+        let usage =
+            desc.usage.0 | vk::ImageUsageFlags::TRANSFER_SRC | vk::ImageUsageFlags::TRANSFER_DST;
         let image_type = match desc.dimension {
             ImageDimension::D2 => vk::ImageType::TYPE_2D,
             ImageDimension::D3 => vk::ImageType::TYPE_3D,
@@ -177,15 +176,14 @@ impl Image {
             .with_context(|| format!("creating image {name:?} {:?}", desc.extent))?;
         // SAFETY: raw was just created on this device.
         let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
-        let allocation =
-            match device.allocate(name, requirements, MemoryLocation::GpuOnly, false) {
-                Ok(a) => a,
-                Err(e) => {
-                    // SAFETY: raw is unused and unbound.
-                    unsafe { device.raw.destroy_image(raw, None) };
-                    return Err(e);
-                }
-            };
+        let allocation = match device.allocate(name, requirements, MemoryLocation::GpuOnly, false) {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: raw is unused and unbound.
+                unsafe { device.raw.destroy_image(raw, None) };
+                return Err(e);
+            }
+        };
         let mut image = Self {
             raw,
             view: vk::ImageView::null(),
@@ -257,18 +255,36 @@ fn check_support(
         bail!("image {name:?}: extent {:?} has a zero side", desc.extent);
     }
     if desc.dimension == ImageDimension::D2 && desc.extent[2] != 1 {
-        bail!("image {name:?}: a 2D image has depth 1, not {}", desc.extent[2]);
+        bail!(
+            "image {name:?}: a 2D image has depth 1, not {}",
+            desc.extent[2]
+        );
+    }
+    let (limit, limit_name) = match desc.dimension {
+        ImageDimension::D2 => (device.adapter.max_image_dimension_2d, "maxImageDimension2D"),
+        ImageDimension::D3 => (device.adapter.max_image_dimension_3d, "maxImageDimension3D"),
+    };
+    if let Some(side) = desc.extent.iter().find(|&&e| e > limit) {
+        bail!(
+            "image {name:?}: extent {:?} exceeds the device limit {limit_name} = {limit} \
+             (side {side}) on {:?}",
+            desc.extent,
+            device.adapter.name
+        );
     }
     // SAFETY: plain query on this device's physical device.
     let properties = unsafe {
-        device.instance.raw.get_physical_device_image_format_properties(
-            device.adapter.raw,
-            desc.format.raw(),
-            image_type,
-            vk::ImageTiling::OPTIMAL,
-            usage,
-            vk::ImageCreateFlags::empty(),
-        )
+        device
+            .instance
+            .raw
+            .get_physical_device_image_format_properties(
+                device.adapter.raw,
+                desc.format.raw(),
+                image_type,
+                vk::ImageTiling::OPTIMAL,
+                usage,
+                vk::ImageCreateFlags::empty(),
+            )
     };
     let properties = match properties {
         Ok(p) => p,
@@ -321,7 +337,10 @@ pub struct SamplerDesc {
 impl SamplerDesc {
     /// Clamp-to-edge on every axis.
     pub fn clamped(filter: Filter) -> Self {
-        Self { filter, repeat: [false; 3] }
+        Self {
+            filter,
+            repeat: [false; 3],
+        }
     }
 }
 
@@ -357,7 +376,10 @@ impl Sampler {
             .map_err(vk_error)
             .with_context(|| format!("creating sampler {name:?}"))?;
         device.set_name(raw, name);
-        Ok(Self { raw, device: device.clone() })
+        Ok(Self {
+            raw,
+            device: device.clone(),
+        })
     }
 }
 

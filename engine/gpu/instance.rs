@@ -1,5 +1,6 @@
 //! The Vulkan instance, the validation layer and the counter of its messages.
 
+use super::error::{vk_error, NoDevice};
 use anyhow::{bail, Context, Result};
 use ash::{ext, vk};
 use std::ffi::{c_void, CStr};
@@ -58,9 +59,7 @@ impl InstanceDesc {
                     desc.validation = Validation::Required;
                     desc.sync_validation = true;
                 }
-                other => bail!(
-                    "SLFVK_VALIDATION={other:?} is not one of 0, 1, required, sync"
-                ),
+                other => bail!("SLFVK_VALIDATION={other:?} is not one of 0, 1, required, sync"),
             }
         }
         Ok(desc)
@@ -141,13 +140,15 @@ impl Instance {
     /// older; devices below 1.2 are refused later).
     pub fn new(desc: &InstanceDesc) -> Result<Arc<Self>> {
         // SAFETY: loading libvulkan runs its initialisers; the library is the system loader.
-        let entry = unsafe { ash::Entry::load() }.context(
-            "cannot load the Vulkan loader (libvulkan.so.1): install libvulkan1 and a driver \
-             (tools/setup.sh installs lavapipe)",
-        )?;
+        let entry = unsafe { ash::Entry::load() }.map_err(|e| {
+            NoDevice(format!(
+                "cannot load the Vulkan loader (libvulkan.so.1: {e}): install libvulkan1 and a \
+                 driver (tools/setup.sh installs lavapipe)"
+            ))
+        })?;
         // SAFETY: plain queries on a loaded entry.
-        let loader_version = unsafe { entry.try_enumerate_instance_version() }?
-            .unwrap_or(vk::API_VERSION_1_0);
+        let loader_version =
+            unsafe { entry.try_enumerate_instance_version() }?.unwrap_or(vk::API_VERSION_1_0);
         if loader_version < vk::API_VERSION_1_2 {
             bail!(
                 "the Vulkan loader supports API {}, slfvk needs 1.2 or newer",
@@ -228,15 +229,23 @@ impl Instance {
         }
         // SAFETY: every pointer in create_info outlives the call; the callback's user data is
         // the Diagnostics, which this Instance keeps alive until the messenger is destroyed.
-        let raw = unsafe { entry.create_instance(&create_info, None) }
-            .map_err(crate::gpu::error::vk_error)
-            .context("vkCreateInstance")?;
+        let raw =
+            match unsafe { entry.create_instance(&create_info, None) } {
+                Ok(raw) => raw,
+                Err(vk::Result::ERROR_INCOMPATIBLE_DRIVER) => return Err(NoDevice(
+                    "no Vulkan driver found (install mesa-vulkan-drivers for lavapipe, or a GPU \
+                     driver; VK_ICD_FILENAMES/VK_DRIVER_FILES may point elsewhere)"
+                        .into(),
+                )
+                .into()),
+                Err(e) => return Err(vk_error(e)).context("vkCreateInstance"),
+            };
 
         let (debug_utils, messenger) = if has_debug_utils {
             let loader = ext::debug_utils::Instance::new(&entry, &raw);
             // SAFETY: valid instance; same user-data lifetime argument as above.
             let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
-                .map_err(crate::gpu::error::vk_error)
+                .map_err(vk_error)
                 .context("vkCreateDebugUtilsMessengerEXT")?;
             (Some(loader), messenger)
         } else {

@@ -36,8 +36,10 @@ pub use adapter::{AdapterInfo, DeviceType};
 pub use buffer::{Buffer, BufferDesc, BufferUsage, Memory};
 pub use commands::{Binding, ColorAttachment, Recorder, RenderingDesc};
 pub use device::{Device, SubmissionId};
-pub use error::is_device_lost;
-pub use image::{Filter, Format, Image, ImageDesc, ImageDimension, ImageUsage, Sampler, SamplerDesc};
+pub use error::{is_device_lost, is_no_device, DeviceLost, NoDevice};
+pub use image::{
+    Filter, Format, Image, ImageDesc, ImageDimension, ImageUsage, Sampler, SamplerDesc,
+};
 pub use instance::{Diagnostics, Instance, InstanceDesc, Validation};
 pub use pipeline::{
     BindingKind, ComputePipeline, ComputePipelineDesc, GraphicsPipeline, GraphicsPipelineDesc,

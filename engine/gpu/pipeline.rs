@@ -153,10 +153,9 @@ impl ComputePipeline {
                 .raw
                 .create_compute_pipelines(vk::PipelineCache::null(), &[info], None)
         };
-        core.raw = pipelines
-            .map_err(|(_, e)| vk_error(e))
-            .with_context(|| format!("creating compute pipeline {name:?} ({})", desc.shader.path))?
-            [0];
+        core.raw = pipelines.map_err(|(_, e)| vk_error(e)).with_context(|| {
+            format!("creating compute pipeline {name:?} ({})", desc.shader.path)
+        })?[0];
         device.set_name(core.raw, name);
         Ok(Self { core })
     }
@@ -217,16 +216,11 @@ impl GraphicsPipeline {
         let blend =
             vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend_attachments);
         let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
-        let dynamic =
-            vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
-        let color_formats: Vec<vk::Format> =
-            desc.color_formats.iter().map(|f| f.raw()).collect();
+        let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
+        let color_formats: Vec<vk::Format> = desc.color_formats.iter().map(|f| f.raw()).collect();
         let mut rendering = vk::PipelineRenderingCreateInfo::default()
             .color_attachment_formats(&color_formats)
-            .depth_attachment_format(
-                desc.depth_format
-                    .map_or(vk::Format::UNDEFINED, Format::raw),
-            );
+            .depth_attachment_format(desc.depth_format.map_or(vk::Format::UNDEFINED, Format::raw));
         let info = vk::GraphicsPipelineCreateInfo::default()
             .stages(&stages)
             .vertex_input_state(&vertex_input)
@@ -245,14 +239,12 @@ impl GraphicsPipeline {
                 .raw
                 .create_graphics_pipelines(vk::PipelineCache::null(), &[info], None)
         };
-        core.raw = pipelines
-            .map_err(|(_, e)| vk_error(e))
-            .with_context(|| {
-                format!(
-                    "creating graphics pipeline {name:?} ({} + {})",
-                    desc.vertex.path, desc.fragment.path
-                )
-            })?[0];
+        core.raw = pipelines.map_err(|(_, e)| vk_error(e)).with_context(|| {
+            format!(
+                "creating graphics pipeline {name:?} ({} + {})",
+                desc.vertex.path, desc.fragment.path
+            )
+        })?[0];
         device.set_name(core.raw, name);
         Ok(Self {
             core,
@@ -313,7 +305,11 @@ impl PipelineCore {
         let set_layouts = [set_layout];
         let layout_info = vk::PipelineLayoutCreateInfo::default()
             .set_layouts(&set_layouts)
-            .push_constant_ranges(if push_constant_bytes > 0 { &ranges } else { &[] });
+            .push_constant_ranges(if push_constant_bytes > 0 {
+                &ranges
+            } else {
+                &[]
+            });
         // SAFETY: valid device and create info.
         core.layout = unsafe { device.raw.create_pipeline_layout(&layout_info, None) }
             .map_err(vk_error)
@@ -326,7 +322,11 @@ impl PipelineCore {
 
 fn expect_stage(shader: &ShaderCode, stage: ShaderStage) -> Result<()> {
     if shader.stage != stage {
-        bail!("shader {} is a {:?} shader, expected {stage:?}", shader.path, shader.stage);
+        bail!(
+            "shader {} is a {:?} shader, expected {stage:?}",
+            shader.path,
+            shader.stage
+        );
     }
     Ok(())
 }

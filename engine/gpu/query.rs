@@ -18,7 +18,10 @@ pub struct TimestampQueries {
 impl TimestampQueries {
     pub fn new(device: &Arc<Device>, count: u32, name: &str) -> Result<Self> {
         let Some(period_ns) = device.adapter.timestamp_period_ns else {
-            bail!("{:?} has no timestamp queries on its queue", device.adapter.name);
+            bail!(
+                "{:?} has no timestamp queries on its queue",
+                device.adapter.name
+            );
         };
         if count == 0 {
             bail!("timestamp pool {name:?} with 0 queries");

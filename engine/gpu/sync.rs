@@ -68,7 +68,11 @@ impl Access {
                 A::UNIFORM_READ,
                 L::UNDEFINED,
             ),
-            Access::VertexBuffer => (S::VERTEX_ATTRIBUTE_INPUT, A::VERTEX_ATTRIBUTE_READ, L::UNDEFINED),
+            Access::VertexBuffer => (
+                S::VERTEX_ATTRIBUTE_INPUT,
+                A::VERTEX_ATTRIBUTE_READ,
+                L::UNDEFINED,
+            ),
             Access::IndexBuffer => (S::INDEX_INPUT, A::INDEX_READ, L::UNDEFINED),
             Access::ColorAttachment => (
                 S::COLOR_ATTACHMENT_OUTPUT,
@@ -117,7 +121,11 @@ pub(crate) fn buffer_barrier(
     Some(
         vk::BufferMemoryBarrier2::default()
             .src_stage_mask(src.stage)
-            .src_access_mask(if prev.writes() { src.access } else { vk::AccessFlags2::NONE })
+            .src_access_mask(if prev.writes() {
+                src.access
+            } else {
+                vk::AccessFlags2::NONE
+            })
             .dst_stage_mask(dst.stage)
             .dst_access_mask(dst.access)
             .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
@@ -143,7 +151,11 @@ pub(crate) fn image_barrier(
     Some(
         vk::ImageMemoryBarrier2::default()
             .src_stage_mask(src.stage)
-            .src_access_mask(if prev.writes() { src.access } else { vk::AccessFlags2::NONE })
+            .src_access_mask(if prev.writes() {
+                src.access
+            } else {
+                vk::AccessFlags2::NONE
+            })
             .dst_stage_mask(dst.stage)
             .dst_access_mask(dst.access)
             .old_layout(src.layout)
@@ -169,9 +181,15 @@ mod tests {
     #[test]
     fn read_after_read_needs_no_buffer_barrier() {
         let b = vk::Buffer::null();
-        assert!(buffer_barrier(b, Access::ComputeStorageRead, Access::GraphicsShaderRead).is_none());
-        assert!(buffer_barrier(b, Access::ComputeStorageWrite, Access::ComputeStorageRead).is_some());
-        assert!(buffer_barrier(b, Access::ComputeStorageRead, Access::ComputeStorageWrite).is_some());
+        assert!(
+            buffer_barrier(b, Access::ComputeStorageRead, Access::GraphicsShaderRead).is_none()
+        );
+        assert!(
+            buffer_barrier(b, Access::ComputeStorageWrite, Access::ComputeStorageRead).is_some()
+        );
+        assert!(
+            buffer_barrier(b, Access::ComputeStorageRead, Access::ComputeStorageWrite).is_some()
+        );
     }
 
     #[test]

@@ -27,7 +27,10 @@ impl Readback {
     /// Waits for the submission that recorded this readback and returns the bytes.
     pub fn bytes(&self) -> Result<Vec<u8>> {
         let Some(&id) = self.submitted.get() else {
-            bail!("readback {:?} read before its recorder was submitted", self.buffer.name());
+            bail!(
+                "readback {:?} read before its recorder was submitted",
+                self.buffer.name()
+            );
         };
         self.device.wait(id)?;
         Ok(self.buffer.read_mapped()?.to_vec())
@@ -38,7 +41,12 @@ impl<'a> Recorder<'a> {
     /// Copies `bytes` (exactly the buffer's size) into `dst` through a staging buffer.
     pub fn upload_buffer(&mut self, dst: &'a Buffer, bytes: &[u8]) -> Result<()> {
         if bytes.len() as u64 != dst.size() {
-            bail!("upload of {} bytes into buffer {:?} of {} bytes", bytes.len(), dst.name(), dst.size());
+            bail!(
+                "upload of {} bytes into buffer {:?} of {} bytes",
+                bytes.len(),
+                dst.name(),
+                dst.size()
+            );
         }
         let staging = self.staging(bytes, dst.name())?;
         self.transfer_buffers(&staging, dst)?;
@@ -79,23 +87,37 @@ impl<'a> Recorder<'a> {
     }
 
     fn staging(&self, bytes: &[u8], name: &str) -> Result<Arc<Buffer>> {
-        let staging = Buffer::new(&self.device, BufferDesc::upload(bytes.len() as u64), &format!("{name} upload"))?;
+        let staging = Buffer::new(
+            &self.device,
+            BufferDesc::upload(bytes.len() as u64),
+            &format!("{name} upload"),
+        )?;
         // Host writes made before vkQueueSubmit are visible to the submission: no barrier.
         staging.write_mapped(bytes)?;
         Ok(Arc::new(staging))
     }
 
     fn readback_target(&self, size: u64, name: &str) -> Result<Arc<Buffer>> {
-        Ok(Arc::new(Buffer::new(&self.device, BufferDesc::readback(size), &format!("{name} readback"))?))
+        Ok(Arc::new(Buffer::new(
+            &self.device,
+            BufferDesc::readback(size),
+            &format!("{name} readback"),
+        )?))
     }
 
     fn finish_readback(&mut self, target: Arc<Buffer>) -> Result<Readback> {
         // Makes the copy visible to host reads after the wait.
         self.transition(&[], &[], &[(&target, Access::HostRead)])?;
         let submitted = Arc::new(OnceLock::new());
-        self.readbacks.push(PendingReadback { submitted: submitted.clone() });
+        self.readbacks.push(PendingReadback {
+            submitted: submitted.clone(),
+        });
         self.owned.push(target.clone());
-        Ok(Readback { buffer: target, submitted, device: self.device.clone() })
+        Ok(Readback {
+            buffer: target,
+            submitted,
+            device: self.device.clone(),
+        })
     }
 }
 
