@@ -4,6 +4,7 @@
 //! `#define NAME VALUE`, so a workgroup size or a table length cannot drift between the
 //! shader and the code that dispatches it. This file must stay free of crate dependencies:
 //! the build script compiles it on its own.
+#![forbid(unsafe_code)]
 
 /// A value that GLSL sees as a literal of the matching type (`4u`). Variants are named after
 /// the Rust type so the declaration macro below can pick them; add one when a shared constant

@@ -1,4 +1,5 @@
 //! The `slfvk` command line: parses arguments and calls one library function per subcommand.
+#![forbid(unsafe_code)]
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -19,6 +19,7 @@
 //!   assumes recorders are submitted in the order they are recorded, on the one queue.
 //! - **Written for discrete GPUs.** lavapipe's single host-visible device-local memory type
 //!   would forgive a missing staging copy; uploads and readbacks always go through staging.
+#![warn(clippy::undocumented_unsafe_blocks)]
 
 mod adapter;
 mod buffer;

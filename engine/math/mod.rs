@@ -1,0 +1,14 @@
+//! Small numeric building blocks shared by every stage: the seed's lat-long direction map and
+//! the Z×W direction grid, orthonormal frames, deterministic hashing for seeds, and error
+//! statistics (RMSE, PSNR).
+#![forbid(unsafe_code)]
+
+mod direction;
+mod frame;
+mod hash;
+mod stats;
+
+pub use direction::{latlong_coords, latlong_direction, DirectionGrid};
+pub use frame::Frame;
+pub use hash::{hash_u64, hash_words, unit_f32};
+pub use stats::{psnr, relative_rmse, rmse};
