@@ -1,0 +1,6 @@
+//! The bake (seed §2.1, DESIGN §1, §4): position maps, the physically based CPU path tracer
+//! and the radiance matrices F, as the planner decides.
+#![forbid(unsafe_code)]
+
+pub mod brdf;
+pub mod position_map;

@@ -1,0 +1,11 @@
+//! The scene: the model every stage reads ([`Scene`]), glTF import and export, the built-in
+//! scene, texture lookup, and the BVH that rays are traced against.
+#![forbid(unsafe_code)]
+
+pub mod builtin;
+pub mod bvh;
+pub mod export;
+pub mod import;
+mod model;
+
+pub use model::*;

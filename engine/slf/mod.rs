@@ -1,0 +1,4 @@
+//! Surface-light-field data and its files: the raw bake (`.slfraw`, DESIGN §6).
+#![forbid(unsafe_code)]
+
+pub mod raw;
