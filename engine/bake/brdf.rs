@@ -5,8 +5,9 @@
 //! Every direction is a unit vector in the local shading frame (z = shading normal, see
 //! [`crate::math::Frame`]); `wo` points towards the viewer, `wi` towards the light. The BSDF is
 //! **two-sided**: a `wo` below the surface (`wo.z < 0`) is handled as the mirror image (both
-//! directions' z negated), so "above" below always means "on `wo`'s side". A `wo` exactly in the
-//! tangent plane scatters nothing. [`Bsdf::eval`] returns `f(wo, wi)·|cos θi|`.
+//! directions' z negated), so "above" always means "on `wo`'s side" and an opaque material
+//! scatters nothing to the other side. A `wo` exactly in the tangent plane scatters nothing.
+//! [`Bsdf::eval`] returns `f(wo, wi)·|cos θi|`.
 //!
 //! # Lobes
 //! With `α = max(roughness², ALPHA_MIN)`, `h = normalize(wo + wi)`:
@@ -199,9 +200,9 @@ impl Bsdf {
 
     /// Samples `wi` for `wo` with `u ∈ [0, 1)³` (`u[0]` picks the lobe, `u[1..]` the
     /// direction). `None` when the chosen lobe yields no valid direction (a reflection below the
-    /// surface, `wo` in the tangent plane, a BSDF that is zero everywhere). A returned sample may
-    /// carry a zero weight only where the BSDF is zero (e.g. a black base colour's diffuse lobe
-    /// is never chosen, but a lobe floor can pick a lobe whose tint is zero in some channel).
+    /// surface), when `wo` lies in the tangent plane, or when the BSDF is zero everywhere. The
+    /// weight of a returned sample is zero only where `eval` is (a lobe chosen through the
+    /// probability floor whose tint is zero).
     pub fn sample(&self, wo: Vec3, u: [f32; 3]) -> Option<BsdfSample> {
         let flip = wo.z < 0.0;
         let wo_up = if flip { mirror(wo) } else { wo };
@@ -308,13 +309,14 @@ impl Bsdf {
         let metal = self.base_color * a + (Vec3::ONE - self.base_color) * b;
         let e = self.dielectric_albedo(mu_o);
         let base = (1.0 - m) * (1.0 - e) * mean(self.base_color);
+        let tinted = m < 1.0 && self.base_color.max_element() > 0.0;
         let weights = [
             ((1.0 - m) * e + m * mean(metal), m > 0.0 || self.f90 > 0.0),
             (
                 base * (1.0 - self.transmission),
-                m < 1.0 && self.transmission < 1.0,
+                tinted && self.transmission < 1.0,
             ),
-            (base * self.transmission, m < 1.0 && self.transmission > 0.0),
+            (base * self.transmission, tinted && self.transmission > 0.0),
         ];
         let [s, d, t] = lobe_floor(weights);
         LobeProbabilities {
@@ -650,6 +652,19 @@ mod tests {
         assert!((f - base * FRAC_1_PI).abs().max_element() < 1e-7, "{f:?}");
         assert_eq!(b.eval(wo, mirror(wi)), Vec3::ZERO, "opaque: nothing below");
         assert!(!dielectric(0.5).is_diffuse_only());
+    }
+
+    #[test]
+    fn a_black_lambertian_scatters_nothing_and_never_samples() {
+        let b = Bsdf::new(&BsdfParams {
+            base_color: Vec3::ZERO,
+            metallic: 0.0,
+            specular: 0.0,
+            ..BsdfParams::default()
+        });
+        assert!(b.sample(Vec3::Z, [0.3, 0.3, 0.3]).is_none());
+        assert_eq!(b.pdf(Vec3::Z, Vec3::Z), 0.0);
+        assert_eq!(b.albedo_estimate(), Vec3::ZERO);
     }
 
     #[test]
