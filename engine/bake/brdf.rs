@@ -472,7 +472,7 @@ const TABLE_QUADRATURE: usize = 24;
 /// (μ = cos θo, √α), by visible-normal quadrature (weight `G2/G1`). Built once per process,
 /// deterministically.
 #[derive(Debug)]
-pub struct SpecularAlbedoTable {
+struct SpecularAlbedoTable {
     /// `a[j][k]`: √α node j, μ node k.
     a: Vec<[f32; TABLE_N]>,
     b: Vec<[f32; TABLE_N]>,
@@ -490,7 +490,7 @@ struct SpecularAlbedo {
 
 impl SpecularAlbedoTable {
     /// The process-wide table (computed on first use, ≈ 0.6 M GGX samples).
-    pub fn get() -> &'static SpecularAlbedoTable {
+    fn get() -> &'static SpecularAlbedoTable {
         static TABLE: OnceLock<SpecularAlbedoTable> = OnceLock::new();
         TABLE.get_or_init(Self::build)
     }
