@@ -29,13 +29,14 @@
 //! # Why the base layer is weighted by albedo scaling, not by `1 − F(v·h)`
 //! The spec's `fresnel_mix` weights the base layer by `1 − max(F(v·h))`. That is not energy
 //! conserving: at grazing `wo` a smooth white dielectric reflects `F(cos θo) ≈ 1` specularly
-//! *and* keeps ≈ 0.96 of its diffuse albedo (a white-furnace albedo near 2). DESIGN §1 wants a
+//! *and* keeps ≈ 0.96 of its diffuse albedo (measured white-furnace albedo of a smooth white
+//! dielectric: 1.07 at cos θo = 0.4, 1.41 at 0.15, 1.79 at 0.03). DESIGN §1 wants a
 //! physically based path tracer, so the base layer is instead weighted by the specular layer's
 //! directional albedo (albedo scaling, Kulla & Conty 2017 "Revisiting Physically Based Shading
 //! at Imageworks"; the same device the glTF sheen/clearcoat extensions use):
 //! `E(μ) = F0max · A(μ, α) + (F90 − F0max) · B(μ, α)` with `A = ∫ D V cos θi dωi` and
 //! `B = ∫ (1 − v·h)⁵ D V cos θi dωi` (Schlick is linear in F0, F90, so this is exact), tabulated
-//! once ([`SpecularAlbedoTable`]); `Ē = ∫ E(μ) 2μ dμ`. Then
+//! once (`SpecularAlbedoTable`); `Ē = ∫ E(μ) 2μ dμ`. Then
 //! - diffuse: `f_d = (1 − metallic)(1 − transmission) · base/π · (1 − E(μo))(1 − E(μi)) / (1 − Ē)`:
 //!   reciprocal, and its directional albedo is exactly `(1 − E(μo)) · base` (the integral of the
 //!   piecewise-linear table is taken exactly), so a white dielectric has albedo
