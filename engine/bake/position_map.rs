@@ -188,12 +188,11 @@ pub fn rasterize(shape: &Shape, x: u32, y: u32, params: &PositionMapParams) -> R
             })
         })
         .collect();
-    let kinds = (0..grid.texels())
-        .map(|texel| match (claims.owner[texel], sources[texel]) {
-            (owner, _) if owner != NONE => TexelKind::Covered,
-            (_, source) if source != NONE => TexelKind::Gutter,
-            _ => TexelKind::Empty,
-        })
+    let kinds = claims
+        .owner
+        .iter()
+        .zip(&sources)
+        .map(|(&owner, &source)| texel_kind(owner, source))
         .collect();
     Ok(PositionMap {
         width: x,
@@ -202,6 +201,17 @@ pub fn rasterize(shape: &Shape, x: u32, y: u32, params: &PositionMapParams) -> R
         samples,
         warnings,
     })
+}
+
+/// A texel's kind from its owning triangle and its sample source (both [`NONE`] when absent).
+fn texel_kind(owner: u32, source: u32) -> TexelKind {
+    if owner != NONE {
+        TexelKind::Covered
+    } else if source != NONE {
+        TexelKind::Gutter
+    } else {
+        TexelKind::Empty
+    }
 }
 
 /// The texel grid of one map.
@@ -576,7 +586,12 @@ fn gutter_sources(owner: &[u32], grid: Grid, gutter: u32) -> Vec<u32> {
         .enumerate()
         .for_each(|(y, row)| {
             for (x, source) in row.iter_mut().enumerate() {
-                *source = nearest_covered(owner, grid, x as i64, y as i64, i64::from(gutter));
+                let texel = y * width + x;
+                *source = if owner[texel] == NONE {
+                    nearest_covered(owner, grid, x as i64, y as i64, i64::from(gutter))
+                } else {
+                    texel as u32
+                };
             }
         });
     sources
@@ -669,4 +684,72 @@ fn closest_barycentric([a, b, c]: [DVec2; 3], p: DVec2) -> DVec2 {
     }
     let sum = va + vb + vc;
     DVec2::new(vb / sum, vc / sum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TRIANGLE: [DVec2; 3] = [
+        DVec2::new(0.0, 0.0),
+        DVec2::new(2.0, 0.0),
+        DVec2::new(0.0, 1.0),
+    ];
+
+    #[test]
+    fn closest_barycentric_is_the_identity_inside() {
+        let b = closest_barycentric(TRIANGLE, DVec2::new(0.5, 0.25));
+        assert!((b - DVec2::new(0.25, 0.25)).length() < 1e-12, "{b}");
+    }
+
+    #[test]
+    fn closest_barycentric_clamps_to_corners_and_edges() {
+        let cases = [
+            (DVec2::new(-1.0, -1.0), DVec2::ZERO),
+            (DVec2::new(3.0, -0.5), DVec2::X),
+            (DVec2::new(-0.5, 2.0), DVec2::Y),
+            (DVec2::new(1.0, -3.0), DVec2::new(0.5, 0.0)),
+            (DVec2::new(-2.0, 0.5), DVec2::new(0.0, 0.5)),
+            // Beyond the hypotenuse x/2 + y = 1, along its normal (1, 2) from (1, 0.5).
+            (DVec2::new(1.1, 0.7), DVec2::new(0.5, 0.5)),
+        ];
+        for (p, expected) in cases {
+            let b = closest_barycentric(TRIANGLE, p);
+            assert!((b - expected).length() < 1e-12, "{p}: {b} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn texel_span_takes_the_centres_inside_the_range() {
+        // Centres at 0.5, 1.5, 2.5, … texels.
+        assert_eq!(texel_span([0, 3 * TEXEL, TEXEL], 8), Some((0, 2)));
+        assert_eq!(
+            texel_span([HALF_TEXEL, HALF_TEXEL + TEXEL, TEXEL], 8),
+            Some((0, 1))
+        );
+        assert_eq!(
+            texel_span([HALF_TEXEL + 1, TEXEL + HALF_TEXEL - 1, TEXEL], 8),
+            None
+        );
+        assert_eq!(texel_span([-TEXEL, 20 * TEXEL, 0], 8), Some((0, 7)));
+    }
+
+    #[test]
+    fn a_reversed_edge_never_owns_what_the_edge_owns() {
+        let directions = [
+            [1, 0],
+            [-1, 0],
+            [0, 1],
+            [0, -1],
+            [3, 5],
+            [-3, 5],
+            [3, -5],
+            [-3, -5],
+        ];
+        for d in directions {
+            let (a, b) = ([7, 11], [7 + d[0], 11 + d[1]]);
+            assert_ne!(owns_edge(a, b), owns_edge(b, a), "{d:?}");
+            assert_eq!(edge_function(a, b, [2, 9]), -edge_function(b, a, [2, 9]));
+        }
+    }
 }
