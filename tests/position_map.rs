@@ -618,24 +618,3 @@ fn maps_do_not_depend_on_the_thread_count() {
         assert_eq!(map.warnings, reference.warnings);
     }
 }
-
-/// `cargo test --release --test position_map -- --ignored --nocapture timing`
-#[test]
-#[ignore = "timing; run in release"]
-fn timing_1024_squared_10k_triangles() {
-    let mut shape = jittered_grid(71, 0.3); // 10 082 triangles
-    for layout in ["full square", "shrunk to 0.7²"] {
-        let start = std::time::Instant::now();
-        let map = rasterize(&shape, 1024, 1024, &PositionMapParams::default()).unwrap();
-        let elapsed = start.elapsed();
-        println!(
-            "{} triangles at 1024², {layout}: {:.1} ms, covered {:.3}",
-            shape.triangles.len(),
-            elapsed.as_secs_f64() * 1e3,
-            map.covered_fraction()
-        );
-        for uv in &mut shape.uv0 {
-            *uv = *uv * 0.7 + Vec2::splat(0.1);
-        }
-    }
-}

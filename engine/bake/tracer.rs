@@ -1,0 +1,116 @@
+//! Rays against the scene: one BVH over every shape's triangles, and the surface
+//! description at a hit (position, normals, texture coordinates) shared by the path tracer,
+//! the position maps' sample points and the probe.
+
+use crate::scene::bvh::{Bvh, Ray};
+use crate::scene::Scene;
+use glam::{Vec2, Vec3, Vec4};
+
+/// A point on a shape's surface.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceHit {
+    pub shape: u32,
+    pub triangle: u32,
+    /// Weights of vertices 1 and 2.
+    pub barycentric: Vec2,
+    pub position: Vec3,
+    /// Unit normal of the triangle's winding (counter-clockwise front).
+    pub geometric_normal: Vec3,
+    /// Unit interpolated shading normal, flipped to the geometric normal's side.
+    pub shading_normal: Vec3,
+    pub uv0: Vec2,
+    pub uv1: Vec2,
+    /// Interpolated tangent with handedness, when the shape has tangents.
+    pub tangent: Option<Vec4>,
+    /// Distance along the ray that found it (0 for points not found by a ray).
+    pub t: f32,
+}
+
+/// The scene with its BVH; `prims[i]` is the (shape, triangle) of BVH primitive `i`.
+pub struct Tracer<'s> {
+    pub scene: &'s Scene,
+    bvh: Bvh,
+    prims: Vec<(u32, u32)>,
+    /// Ray-origin offset scale: 1e-5 of the scene's extent (at least 1e-6).
+    epsilon: f32,
+}
+
+impl<'s> Tracer<'s> {
+    pub fn new(scene: &'s Scene) -> Self {
+        let mut triangles = Vec::new();
+        let mut prims = Vec::new();
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for (s, shape) in scene.shapes.iter().enumerate() {
+            for t in 0..shape.triangles.len() {
+                let tri = shape.triangle(t);
+                for p in tri {
+                    lo = lo.min(p);
+                    hi = hi.max(p);
+                }
+                triangles.push(tri);
+                prims.push((s as u32, t as u32));
+            }
+        }
+        let extent = if prims.is_empty() { 1.0 } else { (hi - lo).max_element() };
+        Self { scene, bvh: Bvh::build(&triangles), prims, epsilon: (extent * 1e-5).max(1e-6) }
+    }
+
+    /// The scene's ray-offset scale (see [`Self::spawn`]).
+    pub fn epsilon(&self) -> f32 {
+        self.epsilon
+    }
+
+    /// The closest surface along `ray` within (0, t_max).
+    pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<SurfaceHit> {
+        let hit = self.bvh.intersect(ray, 0.0, t_max)?;
+        let (shape, triangle) = self.prims[hit.prim as usize];
+        let mut surface = self.surface(shape, triangle, Vec2::new(hit.u, hit.v));
+        surface.t = hit.t;
+        Some(surface)
+    }
+
+    /// Whether anything blocks the segment from `from` (a surface point, offset already) to
+    /// `to`, excluding its ends.
+    pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
+        self.bvh.occluded(ray, 0.0, t_max)
+    }
+
+    /// A ray leaving surface point `hit` in direction `dir`, its origin offset along the
+    /// geometric normal to the side `dir` goes, so it does not hit its own triangle.
+    pub fn spawn(&self, hit: &SurfaceHit, dir: Vec3) -> Ray {
+        let side = if dir.dot(hit.geometric_normal) >= 0.0 { 1.0 } else { -1.0 };
+        let scale = self.epsilon * (1.0 + hit.position.abs().max_element() * 1e-2);
+        Ray { origin: hit.position + hit.geometric_normal * (side * scale), dir }
+    }
+
+    /// The surface of triangle `triangle` of shape `shape` at barycentric (u, v).
+    pub fn surface(&self, shape: u32, triangle: u32, barycentric: Vec2) -> SurfaceHit {
+        let s = &self.scene.shapes[shape as usize];
+        let [i0, i1, i2] = s.triangles[triangle as usize].map(|i| i as usize);
+        let (u, v) = (barycentric.x, barycentric.y);
+        let w = 1.0 - u - v;
+        let lerp3 = |a: &[Vec3]| a[i0] * w + a[i1] * u + a[i2] * v;
+        let lerp2 = |a: &[Vec2]| if a.is_empty() { Vec2::ZERO } else { a[i0] * w + a[i1] * u + a[i2] * v };
+        let position = lerp3(&s.positions);
+        let [p0, p1, p2] = [i0, i1, i2].map(|i| s.positions[i]);
+        let geometric_normal = (p1 - p0).cross(p2 - p0).normalize_or_zero();
+        let mut shading_normal = lerp3(&s.normals).normalize_or(geometric_normal);
+        if shading_normal.dot(geometric_normal) < 0.0 {
+            shading_normal = -shading_normal;
+        }
+        let tangent = (!s.tangents.is_empty()).then(|| s.tangents[i0] * w + s.tangents[i1] * u + s.tangents[i2] * v);
+        SurfaceHit {
+            shape,
+            triangle,
+            barycentric,
+            position,
+            geometric_normal,
+            shading_normal,
+            uv0: lerp2(&s.uv0),
+            uv1: lerp2(&s.uv1),
+            tangent,
+            t: 0.0,
+        }
+    }
+}
