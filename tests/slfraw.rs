@@ -93,7 +93,7 @@ fn small_header() -> RawHeader {
     }
 }
 
-/// The value of channel `channel` of direction `column` of row `row` of shape `shape`.
+/// The stored float number `float` of row `row` of shape `shape` (a seeded hash in [0, 16)).
 fn value(shape: usize, row: usize, float: usize) -> f32 {
     let mut rng = Rng((shape as u64) << 48 ^ (row as u64) << 24 ^ float as u64);
     (rng.next_u64() >> 40) as f32 / (1u64 << 20) as f32
@@ -416,6 +416,29 @@ fn partial_of_another_bake_is_refused_unless_fresh() {
     );
 }
 
+/// A full disk (the partial file is a link to `/dev/full`) is an error naming the file.
+#[cfg(target_os = "linux")]
+#[test]
+fn write_errors_name_the_file() {
+    let dir = TempDir::new("full");
+    let path = dir.file("full.slfraw");
+    std::os::unix::fs::symlink("/dev/full", partial_path(&path)).expect("symlink");
+    let error = RawWriter::open(&path, &small_header(), false)
+        .err()
+        .expect("a write to /dev/full succeeded");
+    assert!(
+        format!("{error:#}").contains("full.slfraw.partial"),
+        "{error:#}"
+    );
+    let io = error.root_cause().downcast_ref::<std::io::Error>();
+    assert_eq!(
+        io.map(|e| e.kind()),
+        Some(std::io::ErrorKind::StorageFull),
+        "{error:#}"
+    );
+    assert!(!path.exists());
+}
+
 #[test]
 fn writer_refuses_absurd_headers() {
     let dir = TempDir::new("absurd-writer");
@@ -496,7 +519,7 @@ fn reader_rejects_bit_flips_anywhere() {
             );
         }
     }
-    // Random bits of the large file, reading only the shape the flip lands in.
+    // Random bits of the large file (three shapes, several chunks).
     let big = dir.file("big.slfraw");
     bake(&big, &self::header(42), 13);
     let bytes = std::fs::read(&big).expect("read");

@@ -611,7 +611,8 @@ impl RawWriter {
     /// Starts `path` (writing to `path` + ".partial"), or resumes that partial file when its
     /// header equals `header` (a partial file of another scene/settings is an error naming both
     /// hashes; `fresh: true` discards it). A partial file torn inside its header (killed right at
-    /// the start) is restarted silently, since it holds no rows.
+    /// the start) is restarted silently, since it holds no rows. A file already at `path` is
+    /// replaced only by [`RawWriter::finish`].
     pub fn open(path: &Path, header: &RawHeader, fresh: bool) -> Result<RawWriter> {
         let partial = partial_path(path);
         let stored = StoredHeader::canonical(header)
@@ -760,9 +761,9 @@ impl RawWriter {
 
     fn start_fresh(&mut self, header_bytes: &[u8]) -> Result<()> {
         let file = &mut self.file;
-        let result = file
-            .set_len(0)
-            .and_then(|()| write_at(file, 0, header_bytes))
+        // Write first, then cut whatever a torn earlier start left behind.
+        let result = write_at(file, 0, header_bytes)
+            .and_then(|()| file.set_len(header_bytes.len() as u64))
             .and_then(|()| file.sync_all());
         result.with_context(|| format!("writing the header of {}", self.partial.display()))
     }
@@ -1077,5 +1078,54 @@ impl RawReader {
             layout.chunk_first_row(chunk) + layout.chunk_row_count(chunk)
         );
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shape(x: u32, y: u32, z: u32, w: u32) -> RawShapeInfo {
+        RawShapeInfo {
+            name: "shape".to_string(),
+            x,
+            y,
+            z,
+            w,
+            s: 1,
+            k: 1,
+            clusters: 1,
+            spp: 1,
+        }
+    }
+
+    #[test]
+    fn canonical_chunks_hold_about_four_mib_and_at_least_one_row() {
+        // 64×32 directions: 24 KiB rows, ⌊4 MiB / 24 KiB⌋ = 170 rows.
+        assert_eq!(
+            ShapeLayout::canonical_chunk_rows(&shape(20, 20, 64, 32)),
+            170
+        );
+        // 1×1 directions: the whole (small) shape is one chunk.
+        assert_eq!(ShapeLayout::canonical_chunk_rows(&shape(37, 23, 1, 1)), 851);
+        // A 6 MiB row still gets a chunk of its own.
+        assert_eq!(
+            ShapeLayout::canonical_chunk_rows(&shape(2, 1, 1024, 512)),
+            1
+        );
+    }
+
+    #[test]
+    fn chunk_slots_tile_the_shape_without_gaps() {
+        let info = shape(20, 20, 64, 32);
+        let layout = ShapeLayout::new(&info, 170, 100).expect("layout");
+        assert_eq!(layout.chunks, 3);
+        assert_eq!(layout.chunk_row_count(2), 60);
+        let slot = CHUNK_HEADER_BYTES + 170 * layout.row_bytes;
+        assert_eq!(layout.chunk_offset(1), 100 + slot);
+        assert_eq!(
+            layout.payload_offset(2) + layout.chunk_payload_len(2),
+            100 + 3 * CHUNK_HEADER_BYTES + 400 * layout.row_bytes
+        );
     }
 }
