@@ -7,5 +7,6 @@ pub mod bvh;
 pub mod export;
 pub mod import;
 mod model;
+pub mod texture;
 
 pub use model::*;
