@@ -1,6 +1,7 @@
 //! glTF import, export and the built-in scene, on real files nobody here wrote
 //! (`shared/models`), the Khronos validator corpus, and small hand-written files.
 
+use std::f32::consts::{FRAC_1_SQRT_2, FRAC_PI_2};
 use std::path::{Path, PathBuf};
 
 use glam::{Mat4, Vec2, Vec3};
@@ -117,15 +118,14 @@ fn real_model_materials_and_textures() {
 
     let emissive =
         load(&models().join("CompareEmissiveStrength/CompareEmissiveStrength.glb")).unwrap();
-    let brightest = emissive
+    // emissiveFactor [1,1,1] without and with KHR_materials_emissive_strength 3 (JSON read by hand).
+    let mut strengths: Vec<f32> = emissive
         .materials
         .iter()
         .map(|m| m.emissive.max_element())
-        .fold(0.0, f32::max);
-    assert!(
-        (brightest - 4.0).abs() < 1e-3 || brightest > 1.0,
-        "emissive strength read: {brightest}"
-    );
+        .collect();
+    strengths.sort_by(f32::total_cmp);
+    assert_eq!(strengths, vec![1.0, 3.0]);
 
     let cube = load(&models().join("Cube-tinygltf/Cube.gltf")).unwrap();
     let m = &cube.materials[cube.shapes[0].material];
@@ -576,7 +576,7 @@ fn lights_cameras_and_texture_transform_from_a_file() {
             "scenes": [{ "nodes": [0, 1, 2] }],
             "nodes": [
                 { "mesh": 0 },
-                { "name": "lamp", "translation": [1.0, 2.0, 3.0], "rotation": [-0.7071068, 0.0, 0.0, 0.7071068],
+                { "name": "lamp", "translation": [1.0, 2.0, 3.0], "rotation": [-FRAC_1_SQRT_2, 0.0, 0.0, FRAC_1_SQRT_2],
                   "extensions": { "KHR_lights_punctual": { "light": 0 } } },
                 { "name": "eye", "camera": 0, "translation": [0.0, 0.0, 4.0], "scale": [3.0, 3.0, 3.0] }
             ],
@@ -584,14 +584,15 @@ fn lights_cameras_and_texture_transform_from_a_file() {
             "extensions": { "KHR_lights_punctual": { "lights": [
                 { "type": "spot", "color": [1.0, 0.5, 0.25], "intensity": 8.0, "spot": { "outerConeAngle": 0.6 } }
             ] } },
-            "materials": [{ "pbrMetallicRoughness": { "baseColorTexture": { "index": 0,
+            "materials": [{ "pbrMetallicRoughness": { "metallicRoughnessTexture": { "index": 0 }, "baseColorTexture": { "index": 0,
                 "extensions": { "KHR_texture_transform": {
-                    "offset": [0.0, 1.0], "rotation": 1.5707964, "scale": [0.5, 0.5], "texCoord": 1 } } } } }],
+                    "offset": [0.0, 1.0], "rotation": FRAC_PI_2, "scale": [0.5, 0.5], "texCoord": 1 } } } } }],
             "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0 }, "material": 0 }] }],
             "textures": [{ "source": 0 }],
-            "images": [{ "uri": "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==" }],
+            "images": [{ "uri": "gray%20128.png" }],
         }),
     );
+    write_gray_png(&dir.join("gray 128.png"), 128);
     let scene = load(&path).unwrap();
     let light = &scene.lights[0];
     assert_eq!(light.position, Vec3::new(1.0, 2.0, 3.0));
@@ -621,7 +622,28 @@ fn lights_cameras_and_texture_transform_from_a_file() {
     // The extension's example: the lower-left quadrant.
     let corner = reference.uv(Vec2::ZERO, Vec2::new(1.0, 1.0));
     assert!(corner.abs_diff_eq(Vec2::new(0.5, 0.5), 1e-5), "{corner}");
-    // sRGB decoding of the 1×1 base colour PNG.
-    let texel = scene.textures[reference.texture].texels[0];
-    assert!(texel.w > 0.0);
+    // One image used as colour and as data becomes two textures: sRGB-decoded and as stored.
+    assert_eq!(scene.textures.len(), 2);
+    let colour = scene.textures[reference.texture].texels[0];
+    let data = scene.textures[scene.materials[0]
+        .metallic_roughness_texture
+        .unwrap()
+        .texture]
+        .texels[0];
+    assert!((colour.x - 0.215_860_5).abs() < 1e-6, "{colour}");
+    assert!((data.x - 128.0 / 255.0).abs() < 1e-6, "{data}");
+    assert_eq!((colour.w, data.w), (1.0, 1.0));
+}
+
+/// A 1×1 opaque grey RGBA PNG.
+fn write_gray_png(path: &Path, level: u8) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut encoder = png::Encoder::new(file, 1, 1);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().unwrap();
+    writer
+        .write_image_data(&[level, level, level, 255])
+        .unwrap();
+    writer.finish().unwrap();
 }

@@ -7,7 +7,8 @@
 //! case the seed shows per-vertex methods fail on. Inside: a diffuse torus on the floor, a
 //! blue glossy dielectric sphere (roughness 0.2) and a pink glossy metal sphere (roughness
 //! 0.35) whose mesh is bulged and non-uniformly scaled. An emissive quad (17 W/(m²·sr)) just
-//! below the ceiling lights it; a camera at z = 3.9 looks into the box (40° vertical field).
+//! below the ceiling lights it; a camera at z = 3.9 looks into the box (40° vertical field). Closed shapes rest
+//! 1–5 mm above the floor so no surfaces touch.
 //!
 //! Units are metres. Every shape has `TEXCOORD_0` in [0, 1]² with one non-overlapping chart
 //! (quads map to the full square, sphere and torus use their (u, v) parameterisation with a
@@ -101,9 +102,9 @@ pub fn builtin_scene() -> Scene {
             Vec3::X * 0.5,
             Vec3::Z * 0.5,
         ),
-        torus("torus", 4, Vec3::new(0.45, 0.1, 0.4), 0.28, 0.1),
-        sphere("blue_sphere", 5, Vec3::new(-0.45, 0.35, -0.3), 0.35, false),
-        sphere("pink_sphere", 6, Vec3::new(0.35, 0.42, -0.45), 0.3, true),
+        torus("torus", 4, Vec3::new(0.45, 0.101, 0.4), 0.28, 0.1),
+        sphere("blue_sphere", 5, Vec3::new(-0.45, 0.352, -0.3), 0.35, false),
+        sphere("pink_sphere", 6, Vec3::new(0.35, 0.38, -0.45), 0.3, true),
     ];
     Scene {
         name: "built-in".into(),

@@ -62,7 +62,7 @@ pub fn load(path: &Path) -> Result<Scene> {
 
 fn load_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<Scene> {
     let (document, blob) = parse_document(bytes)?;
-    let buffers = load_buffers(&document, base, blob)?;
+    let buffers = load_buffers(&document, base, blob);
     let mut importer = Importer {
         document: &document,
         buffers: &buffers,
@@ -92,9 +92,7 @@ fn parse_document(bytes: &[u8]) -> Result<(Document, Option<Vec<u8>>)> {
     // Checked above against our own list; the gltf crate's list is narrower.
     json.extensions_required.clear();
     check_position_references(&json)?;
-    tolerate_missing_position_bounds(&mut json);
-    let document = Document::from_json(json).context("validating the document")?;
-    Ok((document, blob))
+    Ok((validate(json)?, blob))
 }
 
 /// The GLB header checks the `gltf` crate's reader relies on without making (it underflows on a
@@ -124,7 +122,8 @@ fn check_position_references(json: &gltf::json::Root) -> Result<()> {
             for (semantic, accessor) in &primitive.attributes {
                 ensure!(
                     accessor.value() < json.accessors.len(),
-                    "mesh {m} primitive {p}: attribute {semantic:?} refers to accessor {},                      but there are {} accessors",
+                    "mesh {m} primitive {p}: attribute {semantic:?} refers to accessor {}, \
+                     but there are {} accessors",
                     accessor.value(),
                     json.accessors.len()
                 );
@@ -134,26 +133,28 @@ fn check_position_references(json: &gltf::json::Root) -> Result<()> {
     Ok(())
 }
 
-/// The spec requires `min`/`max` on POSITION accessors; nothing here reads them (bounds are
-/// computed from the data), so a file that omits them is loaded rather than refused.
-fn tolerate_missing_position_bounds(json: &mut gltf::json::Root) {
-    let positions: Vec<usize> = json
-        .meshes
-        .iter()
-        .flat_map(|mesh| &mesh.primitives)
-        .filter_map(|p| {
-            p.attributes
-                .get(&gltf::json::validation::Checked::Valid(Semantic::Positions))
-        })
-        .map(|index| index.value())
-        .collect();
-    for index in positions {
-        if let Some(accessor) = json.accessors.get_mut(index) {
-            let placeholder = || Some(serde_json::json!([0.0, 0.0, 0.0]));
-            accessor.min = accessor.min.take().or_else(placeholder);
-            accessor.max = accessor.max.take().or_else(placeholder);
+/// The `gltf` crate's validation (every index in range, which its API relies on), minus the
+/// rules this importer does not need: an accessor without a buffer view is all zeros (spec
+/// §3.6.2.2, handled by the reader), and POSITION `min`/`max` are never read.
+fn validate(json: gltf::json::Root) -> Result<Document> {
+    use gltf::json::validation::Validate;
+    let mut errors = Vec::new();
+    json.validate(&json, gltf::json::Path::new, &mut |path, error| {
+        let path = path();
+        if !is_tolerated(path.as_str(), &error) {
+            errors.push(format!("{path}: {error}"));
         }
-    }
+    });
+    ensure!(errors.is_empty(), "invalid glTF: {}", errors.join("; "));
+    Ok(Document::from_json_without_validation(json))
+}
+
+fn is_tolerated(path: &str, error: &gltf::json::validation::Error) -> bool {
+    let missing = matches!(error, gltf::json::validation::Error::Missing);
+    let accessor_view = path.starts_with("accessors[") && path.ends_with("].bufferView");
+    let position_bounds = path.ends_with(".attributes[\"POSITION\"].min")
+        || path.ends_with(".attributes[\"POSITION\"].max");
+    missing && (accessor_view || position_bounds)
 }
 
 /// Errors on a required extension we cannot honour; warns on an unknown used one.
@@ -176,32 +177,33 @@ fn check_extensions(required: &[String], used: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// A buffer's bytes, or why they could not be loaded (reported only when an accessor or image
+/// actually reads the buffer, so an unused broken buffer does not fail a load).
+type BufferData = std::result::Result<Vec<u8>, String>;
+
 /// Loads every buffer: the GLB binary chunk, data URIs, or files relative to `base`.
-fn load_buffers(document: &Document, base: &Path, blob: Option<Vec<u8>>) -> Result<Vec<Vec<u8>>> {
+fn load_buffers(document: &Document, base: &Path, blob: Option<Vec<u8>>) -> Vec<BufferData> {
     let mut blob = blob;
-    let mut buffers = Vec::new();
-    for buffer in document.buffers() {
-        let data = match buffer.source() {
-            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
-                anyhow!(
-                    "buffer {} refers to a missing GLB binary chunk",
-                    buffer.index()
-                )
-            })?,
-            gltf::buffer::Source::Uri(uri) => {
-                read_uri(base, uri).with_context(|| format!("loading buffer {}", buffer.index()))?
+    document
+        .buffers()
+        .map(|buffer| {
+            let data = match buffer.source() {
+                gltf::buffer::Source::Bin => blob
+                    .take()
+                    .ok_or_else(|| anyhow!("it has no URI and there is no GLB binary chunk")),
+                gltf::buffer::Source::Uri(uri) => read_uri(base, uri),
+            };
+            let data = data.map_err(|e| format!("{e:#}"))?;
+            if data.len() < buffer.length() {
+                return Err(format!(
+                    "it declares {} bytes but holds {}",
+                    buffer.length(),
+                    data.len()
+                ));
             }
-        };
-        ensure!(
-            data.len() >= buffer.length(),
-            "buffer {} declares {} bytes but holds {}",
-            buffer.index(),
-            buffer.length(),
-            data.len()
-        );
-        buffers.push(data);
-    }
-    Ok(buffers)
+            Ok(data)
+        })
+        .collect()
 }
 
 /// The bytes behind a URI: a base64 `data:` URI or a (percent-encoded) path relative to `base`.
@@ -268,7 +270,7 @@ struct DecodedImage {
 /// caches that map glTF indices to scene indices.
 struct Importer<'a> {
     document: &'a Document,
-    buffers: &'a [Vec<u8>],
+    buffers: &'a [BufferData],
     base: &'a Path,
     scene: Scene,
     /// glTF material index (`None`: the default material) → scene material.
@@ -923,12 +925,15 @@ fn import_camera(instance: &Instance, camera: &gltf::Camera) -> Option<Camera> {
         }
         gltf::camera::Projection::Perspective(p) => {
             let (_, rotation, translation) = instance.world.to_scale_rotation_translation();
+            let world_from_camera =
+                Mat4::from_rotation_translation(rotation.normalize(), translation);
+            if !world_from_camera.is_finite() {
+                log::warn!("camera {name} has a singular transform; skipping it");
+                return None;
+            }
             Some(Camera {
                 name,
-                world_from_camera: Mat4::from_rotation_translation(
-                    rotation.normalize(),
-                    translation,
-                ),
+                world_from_camera,
                 yfov: p.yfov(),
                 aspect: p.aspect_ratio(),
                 znear: p.znear(),
@@ -989,7 +994,10 @@ pub(crate) fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SlfO
 
 /// Reads a float vector accessor (`N` components), converting normalized integers per the
 /// glTF spec (§3.11) and plain integers (`KHR_mesh_quantization`) by value.
-fn read_vectors<const N: usize>(accessor: &Accessor, buffers: &[Vec<u8>]) -> Result<Vec<[f32; N]>> {
+fn read_vectors<const N: usize>(
+    accessor: &Accessor,
+    buffers: &[BufferData],
+) -> Result<Vec<[f32; N]>> {
     let dims = accessor.dimensions().multiplicity();
     ensure!(
         dims == N && !matches!(accessor.dimensions(), Dimensions::Mat2),
@@ -1023,7 +1031,11 @@ fn to_float(value: f64, ty: DataType, normalized: bool) -> f32 {
 }
 
 /// Reads an index accessor and checks every index against the vertex count.
-fn read_indices(accessor: &Accessor, buffers: &[Vec<u8>], vertex_count: usize) -> Result<Vec<u32>> {
+fn read_indices(
+    accessor: &Accessor,
+    buffers: &[BufferData],
+    vertex_count: usize,
+) -> Result<Vec<u32>> {
     ensure!(
         accessor.dimensions() == Dimensions::Scalar
             && matches!(
@@ -1051,7 +1063,7 @@ fn read_indices(accessor: &Accessor, buffers: &[Vec<u8>], vertex_count: usize) -
 
 /// All components of an accessor (elements × components, row-major), with sparse
 /// substitution, as f64 (exact for every glTF component type).
-fn read_components(accessor: &Accessor, buffers: &[Vec<u8>]) -> Result<Vec<f64>> {
+fn read_components(accessor: &Accessor, buffers: &[BufferData]) -> Result<Vec<f64>> {
     let dims = accessor.dimensions().multiplicity();
     let count = accessor.count();
     let total = count
@@ -1091,7 +1103,7 @@ fn apply_sparse(
     sparse: &gltf::accessor::sparse::Sparse,
     dims: usize,
     ty: DataType,
-    buffers: &[Vec<u8>],
+    buffers: &[BufferData],
 ) -> Result<()> {
     use gltf::accessor::sparse::IndexType;
     let count = sparse.count();
@@ -1131,10 +1143,13 @@ fn apply_sparse(
 }
 
 /// The bytes of a buffer view, checked against its buffer.
-fn view_bytes<'b>(view: &gltf::buffer::View, buffers: &'b [Vec<u8>]) -> Result<&'b [u8]> {
+fn view_bytes<'b>(view: &gltf::buffer::View, buffers: &'b [BufferData]) -> Result<&'b [u8]> {
+    let index = view.buffer().index();
     let buffer = buffers
-        .get(view.buffer().index())
-        .ok_or_else(|| anyhow!("buffer view {} refers to a missing buffer", view.index()))?;
+        .get(index)
+        .ok_or_else(|| anyhow!("buffer view {} refers to a missing buffer", view.index()))?
+        .as_ref()
+        .map_err(|reason| anyhow!("buffer {index} could not be loaded: {reason}"))?;
     view.offset()
         .checked_add(view.length())
         .and_then(|end| buffer.get(view.offset()..end))
