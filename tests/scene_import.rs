@@ -4,12 +4,12 @@
 use std::f32::consts::{FRAC_1_SQRT_2, FRAC_PI_2};
 use std::path::{Path, PathBuf};
 
-use glam::{Mat4, Vec2, Vec3};
+use glam::{Affine2, Mat4, Vec2, Vec3};
 use serde_json::{json, Value};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::export::export;
 use slfvk::scene::import::load;
-use slfvk::scene::{LightKind, Scene};
+use slfvk::scene::{LightKind, Scene, TextureRef};
 
 fn models() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
@@ -163,9 +163,15 @@ fn validator_corpus_never_panics() {
     files.sort();
     assert!(files.len() > 300, "found {} files", files.len());
     let (mut loaded, mut refused, mut panicked) = (0, 0, Vec::new());
+    let (mut valid, mut valid_loaded) = (0, 0);
     for file in &files {
+        let declared_valid = validator_errors(file) == Some(0);
+        valid += usize::from(declared_valid);
         match std::panic::catch_unwind(|| load(file)) {
-            Ok(Ok(_)) => loaded += 1,
+            Ok(Ok(_)) => {
+                loaded += 1;
+                valid_loaded += usize::from(declared_valid);
+            }
             Ok(Err(error)) => {
                 let message = format!("{error:#}");
                 assert!(message.contains(&file.display().to_string()), "{message}");
@@ -178,8 +184,21 @@ fn validator_corpus_never_panics() {
         "validator corpus: {loaded} loaded, {refused} refused, {} panicked",
         panicked.len()
     );
+    eprintln!("validator corpus: {valid_loaded} of {valid} files without validator errors loaded");
     assert!(panicked.is_empty(), "panicked on {panicked:?}");
-    assert!(loaded > 50, "only {loaded} loaded");
+    // Regression floor, measured: the rest are refused by the gltf crate's parser (textures
+    // without a source, integers written as floats, animation targets without a node, ...).
+    assert!(
+        valid_loaded >= 96,
+        "only {valid_loaded} of {valid} valid files loaded"
+    );
+}
+
+/// `issues.numErrors` of the validator's report beside a test file.
+fn validator_errors(file: &Path) -> Option<u64> {
+    let report = std::fs::read_to_string(format!("{}.report.json", file.display())).ok()?;
+    let report: Value = serde_json::from_str(&report).ok()?;
+    report["issues"]["numErrors"].as_u64()
 }
 
 #[test]
@@ -275,6 +294,7 @@ fn assert_scenes_equal(a: &Scene, b: &Scene) {
             (n.specular, n.specular_color, n.transmission)
         );
         assert_eq!(m.double_sided, n.double_sided);
+        assert_eq!(m.normal_scale, n.normal_scale);
         for (s, t) in [
             (m.base_color_texture, n.base_color_texture),
             (m.metallic_roughness_texture, n.metallic_roughness_texture),
@@ -296,7 +316,12 @@ fn assert_scenes_equal(a: &Scene, b: &Scene) {
                     .zip(&q.texels)
                     .map(|(u, v)| (*u - *v).abs().max_element())
                     .fold(0.0, f32::max);
-                assert!(worst < 1e-6, "texture {} differs by {worst}", p.name);
+                // 8-bit data is exact; other values go through 16 bits (±0.5/65535).
+                assert!(
+                    worst <= 0.5 / 65535.0,
+                    "texture {} differs by {worst}",
+                    p.name
+                );
             }
         }
     }
@@ -341,6 +366,25 @@ fn builtin_scene_round_trips_through_gltf_and_glb() {
     scene.materials[5].ior = 1.33;
     scene.materials[5].specular = 0.5;
     scene.materials[5].transmission = 0.25;
+    // The checker as colour on the left wall and, transformed, as a normal map on the blue
+    // sphere: the file must hold it twice (sRGB and linear).
+    let checker = scene.materials[1].base_color_texture.unwrap();
+    scene.materials[5].normal_texture = Some(TextureRef {
+        texcoord: 0,
+        transform: Affine2::from_scale_angle_translation(
+            Vec2::new(4.0, 2.0),
+            0.3,
+            Vec2::new(0.5, 0.25),
+        ),
+        ..checker
+    });
+    scene.materials[5].normal_scale = 0.5;
+    let blue = scene.shapes.iter_mut().find(|s| s.material == 5).unwrap();
+    blue.tangents = blue
+        .normals
+        .iter()
+        .map(|n| n.any_orthonormal_vector().extend(1.0))
+        .collect();
     for file in ["builtin.gltf", "builtin.glb"] {
         let path = dir.join(file);
         export(&scene, &path).unwrap();

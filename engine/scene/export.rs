@@ -7,14 +7,15 @@
 //! name for both). Materials keep their extensions (`KHR_materials_emissive_strength` when the
 //! emission exceeds 1, specular, IOR, transmission, `KHR_texture_transform` as offset,
 //! rotation and scale: a sheared transform cannot be expressed and is written approximately,
-//! with a warning). Textures become embedded PNGs: colour textures (base colour, emissive,
-//! specular colour) sRGB-encoded again; 8 bits per channel when that is lossless (values on
-//! the 8-bit grid), else 16. Lights and cameras are nodes with their transform.
+//! with a warning). Textures become embedded PNGs: sRGB-encoded again where a material uses
+//! them as colour (base colour, emissive, specular colour), as stored where it uses them as
+//! data, and twice when it uses them both ways (as the importer splits them); 8 bits per
+//! channel when that is lossless (values on the 8-bit grid), else 16. Lights and cameras are nodes with their transform.
 //!
 //! The file is written atomically: a temporary file in the same directory, then a rename, so
 //! an error never leaves a half-written file in place of an existing one.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -56,6 +57,8 @@ struct DocumentWriter {
     views: Vec<Value>,
     accessors: Vec<Value>,
     extensions: BTreeSet<&'static str>,
+    /// (scene texture, stored as sRGB) → glTF texture index.
+    texture_slots: BTreeMap<(usize, bool), usize>,
 }
 
 /// glTF component types and buffer-view targets.
@@ -89,12 +92,12 @@ impl DocumentWriter {
                 "matrix": camera.world_from_camera.to_cols_array(),
             }));
         }
+        let (textures, samplers, images) = self.textures(scene)?;
         let materials = scene
             .materials
             .iter()
             .map(|m| self.material(m))
             .collect::<Result<Vec<_>>>()?;
-        let (textures, samplers, images) = self.textures(scene)?;
         if !lights.is_empty() {
             self.extensions.insert("KHR_lights_punctual");
         }
@@ -327,7 +330,14 @@ impl DocumentWriter {
     /// Sets `object[key]` to a textureInfo for `texture` when there is one.
     fn set_texture(&mut self, object: &mut Value, key: &str, texture: Option<&TextureRef>) {
         if let Some(texture) = texture {
-            let mut info = json!({ "index": texture.texture, "texCoord": texture.texcoord });
+            let slot = (texture.texture, is_colour_slot(key));
+            // Every reference has a slot: `textures` ran first and checked the indices.
+            let index = self
+                .texture_slots
+                .get(&slot)
+                .copied()
+                .unwrap_or(texture.texture);
+            let mut info = json!({ "index": index, "texCoord": texture.texcoord });
             if texture.transform != Affine2::IDENTITY {
                 info["extensions"] =
                     json!({ "KHR_texture_transform": transform_json(&texture.transform) });
@@ -337,24 +347,41 @@ impl DocumentWriter {
         }
     }
 
-    /// glTF textures, samplers and images (one of each per scene texture).
+    /// glTF textures, samplers and images: one of each per scene texture and colour space it
+    /// is used in (sRGB-encoded for colour slots, as stored otherwise; unused ones as stored).
     fn textures(&mut self, scene: &Scene) -> Result<(Vec<Value>, Vec<Value>, Vec<Value>)> {
-        let colour = colour_textures(scene);
+        let uses = texture_uses(scene);
+        if let Some(&(missing, _)) = uses.iter().find(|(t, _)| *t >= scene.textures.len()) {
+            bail!(
+                "a material refers to texture {missing}, but there are {}",
+                scene.textures.len()
+            );
+        }
         let (mut textures, mut samplers, mut images) = (Vec::new(), Vec::new(), Vec::new());
         for (i, texture) in scene.textures.iter().enumerate() {
-            let png = encode_png(texture, colour.contains(&i))
-                .with_context(|| format!("encoding texture {}", texture.name))?;
-            let view = self.view(&png, None);
-            images
-                .push(json!({ "name": texture.name, "bufferView": view, "mimeType": "image/png" }));
-            let filter = if texture.linear { 9729 } else { 9728 };
-            samplers.push(json!({
-                "magFilter": filter,
-                "minFilter": filter,
-                "wrapS": wrap_code(texture.wrap[0]),
-                "wrapT": wrap_code(texture.wrap[1]),
-            }));
-            textures.push(json!({ "name": texture.name, "source": i, "sampler": i }));
+            let spaces = match (uses.contains(&(i, true)), uses.contains(&(i, false))) {
+                (true, true) => vec![true, false],
+                (true, false) => vec![true],
+                _ => vec![false],
+            };
+            for srgb in spaces {
+                let png = encode_png(texture, srgb)
+                    .with_context(|| format!("encoding texture {}", texture.name))?;
+                let view = self.view(&png, None);
+                let index = textures.len();
+                images.push(
+                    json!({ "name": texture.name, "bufferView": view, "mimeType": "image/png" }),
+                );
+                let filter = if texture.linear { 9729 } else { 9728 };
+                samplers.push(json!({
+                    "magFilter": filter,
+                    "minFilter": filter,
+                    "wrapS": wrap_code(texture.wrap[0]),
+                    "wrapT": wrap_code(texture.wrap[1]),
+                }));
+                textures.push(json!({ "name": texture.name, "source": index, "sampler": index }));
+                self.texture_slots.insert((i, srgb), index);
+            }
         }
         Ok((textures, samplers, images))
     }
@@ -526,20 +553,32 @@ fn wrap_code(wrap: Wrap) -> u32 {
     }
 }
 
-/// Indices of textures some material uses as colour (stored sRGB in the file).
-fn colour_textures(scene: &Scene) -> BTreeSet<usize> {
+/// Whether a textureInfo key holds colour (sRGB in the file): base colour, emissive and
+/// specular colour.
+fn is_colour_slot(key: &str) -> bool {
+    matches!(
+        key,
+        "baseColorTexture" | "emissiveTexture" | "specularColorTexture"
+    )
+}
+
+/// (texture, used as colour) for every texture reference of every material.
+fn texture_uses(scene: &Scene) -> BTreeSet<(usize, bool)> {
     scene
         .materials
         .iter()
         .flat_map(|m| {
             [
-                m.base_color_texture,
-                m.emissive_texture,
-                m.specular_color_texture,
+                (m.base_color_texture, true),
+                (m.emissive_texture, true),
+                (m.specular_color_texture, true),
+                (m.metallic_roughness_texture, false),
+                (m.normal_texture, false),
+                (m.specular_texture, false),
+                (m.transmission_texture, false),
             ]
         })
-        .flatten()
-        .map(|r| r.texture)
+        .filter_map(|(r, colour)| r.map(|r| (r.texture, colour)))
         .collect()
 }
 
