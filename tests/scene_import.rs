@@ -574,7 +574,7 @@ fn slf_extras_are_read_and_validated() {
     );
     let message = format!("{:#}", load(&bad).unwrap_err());
     assert!(
-        message.contains("tri") && message.contains("slf.z"),
+        message.contains("tri/m#0") && message.contains("slf.z"),
         "{message}"
     );
 }

@@ -353,9 +353,6 @@ impl<'a> Importer<'a> {
             );
             return Ok(());
         }
-        let mesh_slf = parse_slf(mesh.extras(), &format!("mesh {mesh_name}"))?;
-        let node_slf = parse_slf(instance.node.extras(), &format!("node {}", instance.name))?;
-        let slf = merge_slf(mesh_slf, node_slf);
         for primitive in mesh.primitives() {
             let name = self.unique_name(format!(
                 "{}/{mesh_name}#{}",
@@ -370,7 +367,7 @@ impl<'a> Importer<'a> {
                 continue;
             }
             let shape = self
-                .import_primitive(instance, &primitive, name.clone(), slf)
+                .import_primitive(instance, mesh, &primitive, name.clone())
                 .with_context(|| format!("importing shape {name}"))?;
             self.scene.shapes.push(shape);
         }
@@ -390,10 +387,14 @@ impl<'a> Importer<'a> {
     fn import_primitive(
         &mut self,
         instance: &Instance,
+        mesh: &gltf::Mesh,
         primitive: &gltf::Primitive,
         name: String,
-        slf: SlfOverrides,
     ) -> Result<Shape> {
+        let slf = merge_slf(
+            parse_slf(mesh.extras(), "the mesh")?,
+            parse_slf(instance.node.extras(), "the node")?,
+        );
         if primitive.morph_targets().len() > 0 {
             log::warn!("shape {name}: morph targets are ignored (the base mesh is baked)");
         }

@@ -36,9 +36,11 @@ impl Texture {
         let (x, y) = (x - 0.5, y - 0.5);
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
+        // `as` saturates huge and maps NaN to 0; saturating steps keep that panic-free.
         let (i, j) = (x0 as i64, y0 as i64);
-        let top = self.texel(i, j).lerp(self.texel(i + 1, j), fx);
-        let bottom = self.texel(i, j + 1).lerp(self.texel(i + 1, j + 1), fx);
+        let (i1, j1) = (i.saturating_add(1), j.saturating_add(1));
+        let top = self.texel(i, j).lerp(self.texel(i1, j), fx);
+        let bottom = self.texel(i, j1).lerp(self.texel(i1, j1), fx);
         top.lerp(bottom, fy)
     }
 
@@ -156,6 +158,20 @@ mod tests {
         assert_eq!(wrap_index(4, 4, Wrap::MirroredRepeat), 3);
         assert_eq!(wrap_index(-1, 4, Wrap::MirroredRepeat), 0);
         assert_eq!(wrap_index(8, 4, Wrap::MirroredRepeat), 0);
+    }
+
+    #[test]
+    fn extreme_coordinates_do_not_panic() {
+        for linear in [true, false] {
+            let t = texture_2x2(linear, Wrap::MirroredRepeat);
+            for uv in [
+                Vec2::splat(f32::MAX),
+                Vec2::splat(f32::MIN),
+                Vec2::splat(f32::NAN),
+            ] {
+                t.sample(uv);
+            }
+        }
     }
 
     #[test]
