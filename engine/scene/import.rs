@@ -959,7 +959,7 @@ fn merge_slf(mesh: SlfOverrides, node: SlfOverrides) -> SlfOverrides {
 
 /// Reads `extras.slf` (DESIGN §1): every key one of x, y, z, w, s, k, clusters with a positive
 /// integer value; `owner` names the node or mesh in errors.
-pub(crate) fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SlfOverrides> {
+fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SlfOverrides> {
     let mut slf = SlfOverrides::default();
     let Some(raw) = extras else {
         return Ok(slf);
