@@ -1,14 +1,15 @@
 //! glTF import, export and the built-in scene, on real files nobody here wrote
 //! (`shared/models`), the Khronos validator corpus, and small hand-written files.
 
+use std::f32::consts::{FRAC_1_SQRT_2, FRAC_PI_2};
 use std::path::{Path, PathBuf};
 
-use glam::{Mat4, Vec2, Vec3};
+use glam::{Affine2, Mat4, Vec2, Vec3};
 use serde_json::{json, Value};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::export::export;
 use slfvk::scene::import::load;
-use slfvk::scene::{LightKind, Scene};
+use slfvk::scene::{LightKind, Scene, TextureRef};
 
 fn models() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
@@ -117,15 +118,14 @@ fn real_model_materials_and_textures() {
 
     let emissive =
         load(&models().join("CompareEmissiveStrength/CompareEmissiveStrength.glb")).unwrap();
-    let brightest = emissive
+    // emissiveFactor [1,1,1] without and with KHR_materials_emissive_strength 3 (JSON read by hand).
+    let mut strengths: Vec<f32> = emissive
         .materials
         .iter()
         .map(|m| m.emissive.max_element())
-        .fold(0.0, f32::max);
-    assert!(
-        (brightest - 4.0).abs() < 1e-3 || brightest > 1.0,
-        "emissive strength read: {brightest}"
-    );
+        .collect();
+    strengths.sort_by(f32::total_cmp);
+    assert_eq!(strengths, vec![1.0, 3.0]);
 
     let cube = load(&models().join("Cube-tinygltf/Cube.gltf")).unwrap();
     let m = &cube.materials[cube.shapes[0].material];
@@ -163,9 +163,15 @@ fn validator_corpus_never_panics() {
     files.sort();
     assert!(files.len() > 300, "found {} files", files.len());
     let (mut loaded, mut refused, mut panicked) = (0, 0, Vec::new());
+    let (mut valid, mut valid_loaded) = (0, 0);
     for file in &files {
+        let declared_valid = validator_errors(file) == Some(0);
+        valid += usize::from(declared_valid);
         match std::panic::catch_unwind(|| load(file)) {
-            Ok(Ok(_)) => loaded += 1,
+            Ok(Ok(_)) => {
+                loaded += 1;
+                valid_loaded += usize::from(declared_valid);
+            }
             Ok(Err(error)) => {
                 let message = format!("{error:#}");
                 assert!(message.contains(&file.display().to_string()), "{message}");
@@ -178,8 +184,21 @@ fn validator_corpus_never_panics() {
         "validator corpus: {loaded} loaded, {refused} refused, {} panicked",
         panicked.len()
     );
+    eprintln!("validator corpus: {valid_loaded} of {valid} files without validator errors loaded");
     assert!(panicked.is_empty(), "panicked on {panicked:?}");
-    assert!(loaded > 50, "only {loaded} loaded");
+    // Regression floor, measured: the rest are refused by the gltf crate's parser (textures
+    // without a source, integers written as floats, animation targets without a node, ...).
+    assert!(
+        valid_loaded >= 96,
+        "only {valid_loaded} of {valid} valid files loaded"
+    );
+}
+
+/// `issues.numErrors` of the validator's report beside a test file.
+fn validator_errors(file: &Path) -> Option<u64> {
+    let report = std::fs::read_to_string(format!("{}.report.json", file.display())).ok()?;
+    let report: Value = serde_json::from_str(&report).ok()?;
+    report["issues"]["numErrors"].as_u64()
 }
 
 #[test]
@@ -275,6 +294,7 @@ fn assert_scenes_equal(a: &Scene, b: &Scene) {
             (n.specular, n.specular_color, n.transmission)
         );
         assert_eq!(m.double_sided, n.double_sided);
+        assert_eq!(m.normal_scale, n.normal_scale);
         for (s, t) in [
             (m.base_color_texture, n.base_color_texture),
             (m.metallic_roughness_texture, n.metallic_roughness_texture),
@@ -296,7 +316,12 @@ fn assert_scenes_equal(a: &Scene, b: &Scene) {
                     .zip(&q.texels)
                     .map(|(u, v)| (*u - *v).abs().max_element())
                     .fold(0.0, f32::max);
-                assert!(worst < 1e-6, "texture {} differs by {worst}", p.name);
+                // 8-bit data is exact; other values go through 16 bits (±0.5/65535).
+                assert!(
+                    worst <= 0.5 / 65535.0,
+                    "texture {} differs by {worst}",
+                    p.name
+                );
             }
         }
     }
@@ -341,6 +366,25 @@ fn builtin_scene_round_trips_through_gltf_and_glb() {
     scene.materials[5].ior = 1.33;
     scene.materials[5].specular = 0.5;
     scene.materials[5].transmission = 0.25;
+    // The checker as colour on the left wall and, transformed, as a normal map on the blue
+    // sphere: the file must hold it twice (sRGB and linear).
+    let checker = scene.materials[1].base_color_texture.unwrap();
+    scene.materials[5].normal_texture = Some(TextureRef {
+        texcoord: 0,
+        transform: Affine2::from_scale_angle_translation(
+            Vec2::new(4.0, 2.0),
+            0.3,
+            Vec2::new(0.5, 0.25),
+        ),
+        ..checker
+    });
+    scene.materials[5].normal_scale = 0.5;
+    let blue = scene.shapes.iter_mut().find(|s| s.material == 5).unwrap();
+    blue.tangents = blue
+        .normals
+        .iter()
+        .map(|n| n.any_orthonormal_vector().extend(1.0))
+        .collect();
     for file in ["builtin.gltf", "builtin.glb"] {
         let path = dir.join(file);
         export(&scene, &path).unwrap();
@@ -530,7 +574,7 @@ fn slf_extras_are_read_and_validated() {
     );
     let message = format!("{:#}", load(&bad).unwrap_err());
     assert!(
-        message.contains("tri") && message.contains("slf.z"),
+        message.contains("tri/m#0") && message.contains("slf.z"),
         "{message}"
     );
 }
@@ -576,7 +620,7 @@ fn lights_cameras_and_texture_transform_from_a_file() {
             "scenes": [{ "nodes": [0, 1, 2] }],
             "nodes": [
                 { "mesh": 0 },
-                { "name": "lamp", "translation": [1.0, 2.0, 3.0], "rotation": [-0.7071068, 0.0, 0.0, 0.7071068],
+                { "name": "lamp", "translation": [1.0, 2.0, 3.0], "rotation": [-FRAC_1_SQRT_2, 0.0, 0.0, FRAC_1_SQRT_2],
                   "extensions": { "KHR_lights_punctual": { "light": 0 } } },
                 { "name": "eye", "camera": 0, "translation": [0.0, 0.0, 4.0], "scale": [3.0, 3.0, 3.0] }
             ],
@@ -584,14 +628,15 @@ fn lights_cameras_and_texture_transform_from_a_file() {
             "extensions": { "KHR_lights_punctual": { "lights": [
                 { "type": "spot", "color": [1.0, 0.5, 0.25], "intensity": 8.0, "spot": { "outerConeAngle": 0.6 } }
             ] } },
-            "materials": [{ "pbrMetallicRoughness": { "baseColorTexture": { "index": 0,
+            "materials": [{ "pbrMetallicRoughness": { "metallicRoughnessTexture": { "index": 0 }, "baseColorTexture": { "index": 0,
                 "extensions": { "KHR_texture_transform": {
-                    "offset": [0.0, 1.0], "rotation": 1.5707964, "scale": [0.5, 0.5], "texCoord": 1 } } } } }],
+                    "offset": [0.0, 1.0], "rotation": FRAC_PI_2, "scale": [0.5, 0.5], "texCoord": 1 } } } } }],
             "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0 }, "material": 0 }] }],
             "textures": [{ "source": 0 }],
-            "images": [{ "uri": "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==" }],
+            "images": [{ "uri": "gray%20128.png" }],
         }),
     );
+    write_gray_png(&dir.join("gray 128.png"), 128);
     let scene = load(&path).unwrap();
     let light = &scene.lights[0];
     assert_eq!(light.position, Vec3::new(1.0, 2.0, 3.0));
@@ -621,7 +666,28 @@ fn lights_cameras_and_texture_transform_from_a_file() {
     // The extension's example: the lower-left quadrant.
     let corner = reference.uv(Vec2::ZERO, Vec2::new(1.0, 1.0));
     assert!(corner.abs_diff_eq(Vec2::new(0.5, 0.5), 1e-5), "{corner}");
-    // sRGB decoding of the 1×1 base colour PNG.
-    let texel = scene.textures[reference.texture].texels[0];
-    assert!(texel.w > 0.0);
+    // One image used as colour and as data becomes two textures: sRGB-decoded and as stored.
+    assert_eq!(scene.textures.len(), 2);
+    let colour = scene.textures[reference.texture].texels[0];
+    let data = scene.textures[scene.materials[0]
+        .metallic_roughness_texture
+        .unwrap()
+        .texture]
+        .texels[0];
+    assert!((colour.x - 0.215_860_5).abs() < 1e-6, "{colour}");
+    assert!((data.x - 128.0 / 255.0).abs() < 1e-6, "{data}");
+    assert_eq!((colour.w, data.w), (1.0, 1.0));
+}
+
+/// A 1×1 opaque grey RGBA PNG.
+fn write_gray_png(path: &Path, level: u8) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut encoder = png::Encoder::new(file, 1, 1);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().unwrap();
+    writer
+        .write_image_data(&[level, level, level, 255])
+        .unwrap();
+    writer.finish().unwrap();
 }
