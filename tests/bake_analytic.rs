@@ -28,7 +28,12 @@ fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {
     let row = seg + 1;
     for r in 0..rings {
         for s in 0..seg {
-            let (a, b, c, d) = (r * row + s, r * row + s + 1, (r + 1) * row + s, (r + 1) * row + s + 1);
+            let (a, b, c, d) = (
+                r * row + s,
+                r * row + s + 1,
+                (r + 1) * row + s,
+                (r + 1) * row + s + 1,
+            );
             // Counter-clockwise seen from inside; no zero-area triangles at the poles.
             if r > 0 {
                 triangles.push([a, c, b]);
@@ -38,7 +43,14 @@ fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {
             }
         }
     }
-    Shape { name: "sphere".into(), positions, normals, uv0, triangles, ..Default::default() }
+    Shape {
+        name: "sphere".into(),
+        positions,
+        normals,
+        uv0,
+        triangles,
+        ..Default::default()
+    }
 }
 
 fn lambert(albedo: f32, emissive: f32) -> Material {
@@ -86,10 +98,16 @@ fn furnace_closed_emissive_lambertian_sphere_gives_le_over_one_minus_albedo() {
             materials: vec![lambert(albedo, le)],
             ..Default::default()
         };
-        let params = PathParams { max_bounces: 128, roulette_after: 3 };
+        let params = PathParams {
+            max_bounces: 128,
+            roulette_after: 3,
+        };
         let got = mean_radiance(&scene, 2048, params);
         let want = le / (1.0 - albedo);
-        assert!((got - want).abs() <= 0.01 * want, "albedo {albedo}: L = {got}, expected {want}");
+        assert!(
+            (got - want).abs() <= 0.01 * want,
+            "albedo {albedo}: L = {got}, expected {want}"
+        );
     }
 }
 
@@ -111,10 +129,15 @@ fn point_light_at_the_centre_of_a_lambertian_sphere_matches_the_analytic_radianc
             }],
             ..Default::default()
         };
-        let params = PathParams { max_bounces: 128, roulette_after: 3 };
+        let params = PathParams {
+            max_bounces: 128,
+            roulette_after: 3,
+        };
         let got = mean_radiance(&scene, 1024, params);
         let want = albedo * intensity / (std::f32::consts::PI * radius * radius * (1.0 - albedo));
-        assert!((got - want).abs() <= 0.02 * want, "albedo {albedo}: L = {got}, expected {want}");
+        assert!(
+            (got - want).abs() <= 0.02 * want,
+            "albedo {albedo}: L = {got}, expected {want}"
+        );
     }
 }
-

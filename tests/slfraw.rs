@@ -6,7 +6,6 @@
 use slfvk::slf::raw::{partial_path, RawHeader, RawReader, RawShapeInfo, RawWriter};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::Instant;
 
 /// A unique directory under the system temp dir, removed on drop.
 struct TempDir(PathBuf);
@@ -690,48 +689,4 @@ fn reader_survives_random_header_bodies() {
             assert!(shapes.iter().all(|s| s.len() < 1 << 20), "round {round}");
         }
     }
-}
-
-/// Throughput on a ~200 MB bake (256×256 points, 16×16 directions, 64-row tiles):
-/// `cargo test --release --test slfraw -- --ignored --nocapture throughput`.
-#[test]
-#[ignore = "a benchmark: writes and reads 200 MB"]
-fn throughput() {
-    let dir = TempDir::new("throughput");
-    let path = dir.file("big.slfraw");
-    let header = RawHeader {
-        shapes: vec![shape("big", 256, 256, 16, 16)],
-        ..small_header()
-    };
-    let info = &header.shapes[0];
-    let tile_rows = 64;
-    let tile: Vec<f32> = (0..tile_rows * info.row_floats())
-        .map(|i| i as f32)
-        .collect();
-    let start = Instant::now();
-    let mut writer = RawWriter::open(&path, &header, true).expect("open");
-    for first in (0..info.rows()).step_by(tile_rows) {
-        writer.write_rows(0, first, &tile).expect("write");
-    }
-    writer.finish().expect("finish");
-    let write_s = start.elapsed().as_secs_f64();
-    let megabytes = std::fs::metadata(&path).expect("size").len() as f64 / 1e6;
-
-    let start = Instant::now();
-    let reader = RawReader::open(&path).expect("open");
-    let matrix = reader.read_shape(0).expect("read");
-    let read_s = start.elapsed().as_secs_f64();
-    assert_eq!(matrix.len(), info.rows() * info.row_floats());
-
-    std::fs::copy(&path, partial_path(&path)).expect("copy to the partial name");
-    let start = Instant::now();
-    let writer = RawWriter::open(&path, &header, false).expect("resume");
-    assert_eq!(writer.rows_done(0), info.rows());
-    let verify_s = start.elapsed().as_secs_f64();
-    println!(
-        "{megabytes:.0} MB: write {:.0} MB/s, read_shape {:.0} MB/s, resume verify {:.0} MB/s",
-        megabytes / write_s,
-        megabytes / read_s,
-        megabytes / verify_s
-    );
 }

@@ -2,10 +2,13 @@
 #![forbid(unsafe_code)]
 
 use clap::{Parser, Subcommand};
+use slfvk::app;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
-/// slfvk: surface light fields: a CPU path-traced bake, Vulkan CPCA compression, real-time
-/// Vulkan rendering.
+/// slfvk: surface light fields. A CPU path tracer bakes a glTF scene's global illumination,
+/// Vulkan compute compresses it with clustered PCA, a Vulkan renderer shows it.
 #[derive(Parser)]
 #[command(version, about, long_about = None)]
 struct Cli {
@@ -15,6 +18,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Print the bake plan: per shape X, Y, Z, W, s, k, η, spp and why; the effects enabled.
+    Plan(app::PlanArgs),
+    /// Bake the surface light field into a .slfraw file (resumes an interrupted bake).
+    Bake(app::BakeArgs),
+    /// Radiance at surface points and directions from a CSV (x,y,z,dx,dy,dz).
+    Probe(app::ProbeArgs),
+    /// Render an image (--reference: path-traced ground truth) to .exr or .png.
+    Render(app::RenderArgs),
+    /// Write a scene (the built-in one by default) as glTF 2.0.
+    ExportScene(app::ExportArgs),
     /// List the Vulkan devices, their drivers and API versions, and the one slfvk would use
     /// (SLFVK_DEVICE=<name substring> overrides the choice).
     Devices,
@@ -27,7 +40,21 @@ enum Command {
 fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let cli = Cli::parse();
-    let result = match cli.command {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let flag = cancel.clone();
+    // First Ctrl-C: stop after the current piece of work and keep what is done; second: exit.
+    let _ = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping after the current tile (Ctrl-C again to quit at once)");
+    });
+    let result = match &cli.command {
+        Command::Plan(args) => app::plan_command(args),
+        Command::Bake(args) => app::bake_command(args, cancel.clone()),
+        Command::Probe(args) => app::probe_command(args),
+        Command::Render(args) => app::render_command(args),
+        Command::ExportScene(args) => app::export_command(args),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };
@@ -38,7 +65,11 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            ExitCode::from(if cancel.load(Ordering::SeqCst) {
+                130
+            } else {
+                1
+            })
         }
     }
 }

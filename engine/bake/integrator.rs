@@ -23,7 +23,10 @@ pub struct PathParams {
 
 impl Default for PathParams {
     fn default() -> Self {
-        Self { max_bounces: 16, roulette_after: 3 }
+        Self {
+            max_bounces: 16,
+            roulette_after: 3,
+        }
     }
 }
 
@@ -46,7 +49,11 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
 impl<'s> Integrator<'s> {
     pub fn new(tracer: Tracer<'s>, params: PathParams) -> Self {
         let lights = Lights::new(tracer.scene);
-        Self { tracer, lights, params }
+        Self {
+            tracer,
+            lights,
+            params,
+        }
     }
 
     /// One estimate of the radiance leaving surface point `hit` in direction `wo` (unit,
@@ -63,7 +70,13 @@ impl<'s> Integrator<'s> {
     /// One estimate of the radiance arriving along `ray` (towards its origin).
     pub fn radiance_along(&self, ray: &Ray, sampler: &mut Sampler) -> Vec3 {
         let dir = ray.dir.normalize_or_zero();
-        match self.tracer.intersect(&Ray { origin: ray.origin, dir }, f32::INFINITY) {
+        match self.tracer.intersect(
+            &Ray {
+                origin: ray.origin,
+                dir,
+            },
+            f32::INFINITY,
+        ) {
             Some(hit) => self.radiance_from(&hit, -dir, sampler),
             None => Vec3::ZERO,
         }
@@ -94,11 +107,17 @@ impl<'s> Integrator<'s> {
             let light_u = sampler.next_2d();
             let [u0, u1] = sampler.next_2d();
             let [u2, rr] = sampler.next_2d();
-            radiance += throughput * self.direct_light(&hit, &shading, &bsdf, wo_local, pick, light_u);
+            radiance +=
+                throughput * self.direct_light(&hit, &shading, &bsdf, wo_local, pick, light_u);
 
-            let Some(sample) = bsdf.sample(wo_local, [u0, u1, u2]) else { break };
+            let Some(sample) = bsdf.sample(wo_local, [u0, u1, u2]) else {
+                break;
+            };
             let wi = shading.frame.to_world(sample.wi);
-            if sample.pdf <= 0.0 || !sample.weight.is_finite() || wi.dot(shading.geometric_normal) * sample.wi.z < 0.0 {
+            if sample.pdf <= 0.0
+                || !sample.weight.is_finite()
+                || wi.dot(shading.geometric_normal) * sample.wi.z < 0.0
+            {
                 break;
             }
             throughput *= sample.weight;
@@ -110,7 +129,9 @@ impl<'s> Integrator<'s> {
                 throughput /= survive;
             }
             let ray = self.tracer.spawn(&hit, wi);
-            let Some(next) = self.tracer.intersect(&ray, f32::INFINITY) else { break };
+            let Some(next) = self.tracer.intersect(&ray, f32::INFINITY) else {
+                break;
+            };
             bsdf_pdf = Some((sample.pdf, hit.position));
             hit = next;
             wo = -wi;
@@ -145,7 +166,11 @@ impl<'s> Integrator<'s> {
         if self.tracer.occluded(&ray, reach) {
             return Vec3::ZERO;
         }
-        let weight = if light.pdf > 0.0 { power_heuristic(light.pdf, bsdf.pdf(wo_local, wi_local)) } else { 1.0 };
+        let weight = if light.pdf > 0.0 {
+            power_heuristic(light.pdf, bsdf.pdf(wo_local, wi_local))
+        } else {
+            1.0
+        };
         f * light.weighted_radiance * weight
     }
 }

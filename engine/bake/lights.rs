@@ -14,7 +14,11 @@ use std::f32::consts::PI;
 /// One light the sampler can pick.
 #[derive(Clone, Copy, Debug)]
 enum Emitter {
-    Triangle { shape: u32, triangle: u32, area: f32 },
+    Triangle {
+        shape: u32,
+        triangle: u32,
+        area: f32,
+    },
     Punctual(usize),
 }
 
@@ -64,7 +68,11 @@ impl Lights {
                     let area = 0.5 * (b - a).cross(c - a).length();
                     if area > 0.0 && area.is_finite() {
                         *id = emitters.len() as u32;
-                        emitters.push(Emitter::Triangle { shape: s as u32, triangle: t as u32, area });
+                        emitters.push(Emitter::Triangle {
+                            shape: s as u32,
+                            triangle: t as u32,
+                            area,
+                        });
                         weights.push(luminance(material.emissive) * area * PI * sides);
                     }
                 }
@@ -75,14 +83,19 @@ impl Lights {
             let power = luminance(light.intensity)
                 * match light.kind {
                     LightKind::Point => 4.0 * PI,
-                    LightKind::Spot { outer_cone, .. } => 2.0 * PI * (1.0 - outer_cone.cos()).max(1e-4),
+                    LightKind::Spot { outer_cone, .. } => {
+                        2.0 * PI * (1.0 - outer_cone.cos()).max(1e-4)
+                    }
                     LightKind::Directional => PI * scene_radius * scene_radius,
                 };
             emitters.push(Emitter::Punctual(i));
             weights.push(power);
         }
         let total: f32 = weights.iter().sum();
-        let probability: Vec<f32> = weights.iter().map(|w| if total > 0.0 { w / total } else { 0.0 }).collect();
+        let probability: Vec<f32> = weights
+            .iter()
+            .map(|w| if total > 0.0 { w / total } else { 0.0 })
+            .collect();
         let mut acc = 0.0;
         let mut cdf: Vec<f32> = probability
             .iter()
@@ -109,17 +122,30 @@ impl Lights {
     }
 
     /// Samples a light as seen from `p`: `pick` chooses the light, `u` the point on it.
-    pub fn sample(&self, tracer: &Tracer<'_>, p: Vec3, pick: f32, u: [f32; 2]) -> Option<LightSample> {
+    pub fn sample(
+        &self,
+        tracer: &Tracer<'_>,
+        p: Vec3,
+        pick: f32,
+        u: [f32; 2],
+    ) -> Option<LightSample> {
         if self.is_empty() {
             return None;
         }
-        let i = self.cdf.partition_point(|&c| c <= pick).min(self.emitters.len() - 1);
+        let i = self
+            .cdf
+            .partition_point(|&c| c <= pick)
+            .min(self.emitters.len() - 1);
         let chosen = self.probability[i];
         if chosen <= 0.0 {
             return None;
         }
         match self.emitters[i] {
-            Emitter::Triangle { shape, triangle, area } => {
+            Emitter::Triangle {
+                shape,
+                triangle,
+                area,
+            } => {
                 let (su, sv) = (u[0].sqrt(), u[1]);
                 let bary = Vec2::new(su * (1.0 - sv), su * sv);
                 let light_point = tracer.surface(shape, triangle, bary);
@@ -136,7 +162,12 @@ impl Lights {
                     return None;
                 }
                 let pdf = chosen * distance_sq / (cos_light * area);
-                Some(LightSample { wi, distance, weighted_radiance: shading.emitted / pdf, pdf })
+                Some(LightSample {
+                    wi,
+                    distance,
+                    weighted_radiance: shading.emitted / pdf,
+                    pdf,
+                })
             }
             Emitter::Punctual(l) => self.sample_punctual(l, p, chosen),
         }
@@ -154,9 +185,14 @@ impl Lights {
                     return None;
                 }
                 let wi = to_light / d;
-                let window = light.range.map_or(1.0, |r| (1.0 - (d / r).powi(4)).clamp(0.0, 1.0).powi(2));
+                let window = light
+                    .range
+                    .map_or(1.0, |r| (1.0 - (d / r).powi(4)).clamp(0.0, 1.0).powi(2));
                 let cone = match light.kind {
-                    LightKind::Spot { inner_cone, outer_cone } => {
+                    LightKind::Spot {
+                        inner_cone,
+                        outer_cone,
+                    } => {
                         let cos = (-wi).dot(light.direction);
                         let (ci, co) = (inner_cone.cos(), outer_cone.cos());
                         let t = ((cos - co) / (ci - co).max(1e-4)).clamp(0.0, 1.0);
@@ -170,7 +206,12 @@ impl Lights {
         if incident == Vec3::ZERO {
             return None;
         }
-        Some(LightSample { wi, distance, weighted_radiance: incident / chosen, pdf: 0.0 })
+        Some(LightSample {
+            wi,
+            distance,
+            weighted_radiance: incident / chosen,
+            pdf: 0.0,
+        })
     }
 
     /// The solid-angle pdf with which [`Self::sample`] would have produced the emissive point
@@ -188,7 +229,9 @@ impl Lights {
         };
         let to_light = hit.position - p;
         let d2 = to_light.length_squared();
-        let cos_light = (to_light.normalize_or_zero()).dot(hit.geometric_normal).abs();
+        let cos_light = (to_light.normalize_or_zero())
+            .dot(hit.geometric_normal)
+            .abs();
         if cos_light <= 0.0 {
             return 0.0;
         }

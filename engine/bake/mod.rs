@@ -3,4 +3,12 @@
 #![forbid(unsafe_code)]
 
 pub mod brdf;
+pub mod integrator;
+pub mod lights;
+pub mod plan;
 pub mod position_map;
+pub mod probe;
+pub mod run;
+pub mod sampler;
+pub mod shading;
+pub mod tracer;

@@ -72,7 +72,11 @@ pub struct Sampler {
 impl Sampler {
     /// A sequence for `seed` (hash the bake seed with the point and direction ids).
     pub fn new(seed: u64) -> Self {
-        Self { seed, index: 0, dimension: 0 }
+        Self {
+            seed,
+            index: 0,
+            dimension: 0,
+        }
     }
 
     /// Starts sample `index` of the sequence at dimension 0.
@@ -87,7 +91,10 @@ impl Sampler {
         self.dimension += 2;
         let shuffled = owen_scramble(self.index, h as u32);
         let (x, y) = sobol_2d(shuffled);
-        [to_unit(owen_scramble(x, (h >> 32) as u32)), to_unit(owen_scramble(y, (h >> 16) as u32 ^ 0x5bd1_e995))]
+        [
+            to_unit(owen_scramble(x, (h >> 32) as u32)),
+            to_unit(owen_scramble(y, (h >> 16) as u32 ^ 0x5bd1_e995)),
+        ]
     }
 
     /// The next dimension of the current sample, in [0, 1).
@@ -110,8 +117,8 @@ mod tests {
             let mut cells = vec![0; (side * side) as usize];
             for i in 0..n {
                 let (x, y) = sobol_2d(i);
-                let cx = (u64::from(x) * u64::from(side) >> 32) as u32;
-                let cy = (u64::from(y) * u64::from(side) >> 32) as u32;
+                let cx = ((u64::from(x) * u64::from(side)) >> 32) as u32;
+                let cy = ((u64::from(y) * u64::from(side)) >> 32) as u32;
                 cells[(cy * side + cx) as usize] += 1;
             }
             assert!(cells.iter().all(|&c| c == 1), "m = {m}: {cells:?}");
@@ -141,7 +148,11 @@ mod tests {
         };
         assert_eq!(draw(7, 3), draw(7, 3));
         assert_ne!(draw(7, 3), draw(8, 3));
-        assert_ne!(draw(7, 3)[0], draw(7, 3)[1], "dimension pairs are decorrelated");
+        assert_ne!(
+            draw(7, 3)[0],
+            draw(7, 3)[1],
+            "dimension pairs are decorrelated"
+        );
     }
 
     #[test]

@@ -46,7 +46,8 @@ pub fn shade(scene: &Scene, hit: &SurfaceHit, wo: Vec3) -> Shading {
     let base = m.base_color * texel(scene, &m.base_color_texture, uv0, uv1);
     let mr = texel(scene, &m.metallic_roughness_texture, uv0, uv1);
     let specular = m.specular * texel(scene, &m.specular_texture, uv0, uv1).w;
-    let specular_color = m.specular_color * texel(scene, &m.specular_color_texture, uv0, uv1).truncate();
+    let specular_color =
+        m.specular_color * texel(scene, &m.specular_color_texture, uv0, uv1).truncate();
     let transmission = m.transmission * texel(scene, &m.transmission_texture, uv0, uv1).x;
     let emits = front || m.double_sided;
     let emitted = if emits && m.is_emissive() {
@@ -79,6 +80,10 @@ fn apply_normal_map(raw: Vec4, scale: f32, n: Vec3, tangent: Vec4) -> Vec3 {
         return n;
     }
     let b = n.cross(t) * tangent.w.signum();
-    let local = Vec3::new((2.0 * raw.x - 1.0) * scale, (2.0 * raw.y - 1.0) * scale, 2.0 * raw.z - 1.0);
+    let local = Vec3::new(
+        (2.0 * raw.x - 1.0) * scale,
+        (2.0 * raw.y - 1.0) * scale,
+        2.0 * raw.z - 1.0,
+    );
     (t * local.x + b * local.y + n * local.z).normalize_or(n)
 }

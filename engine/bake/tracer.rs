@@ -52,8 +52,17 @@ impl<'s> Tracer<'s> {
                 prims.push((s as u32, t as u32));
             }
         }
-        let extent = if prims.is_empty() { 1.0 } else { (hi - lo).max_element() };
-        Self { scene, bvh: Bvh::build(&triangles), prims, epsilon: (extent * 1e-5).max(1e-6) }
+        let extent = if prims.is_empty() {
+            1.0
+        } else {
+            (hi - lo).max_element()
+        };
+        Self {
+            scene,
+            bvh: Bvh::build(&triangles),
+            prims,
+            epsilon: (extent * 1e-5).max(1e-6),
+        }
     }
 
     /// The scene's ray-offset scale (see [`Self::spawn`]).
@@ -79,9 +88,16 @@ impl<'s> Tracer<'s> {
     /// A ray leaving surface point `hit` in direction `dir`, its origin offset along the
     /// geometric normal to the side `dir` goes, so it does not hit its own triangle.
     pub fn spawn(&self, hit: &SurfaceHit, dir: Vec3) -> Ray {
-        let side = if dir.dot(hit.geometric_normal) >= 0.0 { 1.0 } else { -1.0 };
+        let side = if dir.dot(hit.geometric_normal) >= 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
         let scale = self.epsilon * (1.0 + hit.position.abs().max_element() * 1e-2);
-        Ray { origin: hit.position + hit.geometric_normal * (side * scale), dir }
+        Ray {
+            origin: hit.position + hit.geometric_normal * (side * scale),
+            dir,
+        }
     }
 
     /// The surface of triangle `triangle` of shape `shape` at barycentric (u, v).
@@ -91,7 +107,13 @@ impl<'s> Tracer<'s> {
         let (u, v) = (barycentric.x, barycentric.y);
         let w = 1.0 - u - v;
         let lerp3 = |a: &[Vec3]| a[i0] * w + a[i1] * u + a[i2] * v;
-        let lerp2 = |a: &[Vec2]| if a.is_empty() { Vec2::ZERO } else { a[i0] * w + a[i1] * u + a[i2] * v };
+        let lerp2 = |a: &[Vec2]| {
+            if a.is_empty() {
+                Vec2::ZERO
+            } else {
+                a[i0] * w + a[i1] * u + a[i2] * v
+            }
+        };
         let position = lerp3(&s.positions);
         let [p0, p1, p2] = [i0, i1, i2].map(|i| s.positions[i]);
         let geometric_normal = (p1 - p0).cross(p2 - p0).normalize_or_zero();
@@ -99,7 +121,8 @@ impl<'s> Tracer<'s> {
         if shading_normal.dot(geometric_normal) < 0.0 {
             shading_normal = -shading_normal;
         }
-        let tangent = (!s.tangents.is_empty()).then(|| s.tangents[i0] * w + s.tangents[i1] * u + s.tangents[i2] * v);
+        let tangent = (!s.tangents.is_empty())
+            .then(|| s.tangents[i0] * w + s.tangents[i1] * u + s.tangents[i2] * v);
         SurfaceHit {
             shape,
             triangle,

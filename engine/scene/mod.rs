@@ -4,7 +4,9 @@
 
 pub mod builtin;
 pub mod bvh;
+mod camera;
 pub mod export;
+mod hash;
 pub mod import;
 mod model;
 pub mod texture;

@@ -1,0 +1,276 @@
+//! One function per subcommand.
+
+use crate::bake::integrator::{Integrator, PathParams};
+use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use crate::bake::probe::{probe_reference, read_probe_csv, write_probe_csv};
+use crate::bake::run::{bake, BakeOptions};
+use crate::bake::tracer::Tracer;
+use crate::render::reference::{render_reference, ReferenceParams};
+use crate::scene::{self, Scene};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// The seed of every random number unless `--seed` says otherwise.
+pub const DEFAULT_SEED: u64 = 0x5EED_51F0;
+
+/// Loads `path`, or the built-in scene when `None`.
+pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
+    match path {
+        Some(p) => scene::import::load(p),
+        None => Ok(scene::builtin::builtin_scene()),
+    }
+}
+
+/// Options every planned command shares.
+#[derive(Args, Clone, Debug)]
+pub struct PlanArgs {
+    /// glTF 2.0 scene (.gltf or .glb); the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// Quality preset: draft | preview | final | paper (paper = the seed's Table 3.1).
+    #[arg(long, default_value = "preview")]
+    pub quality: String,
+    /// Path samples per sub-direction (per point for view-independent shapes).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Override X (spatial samples along U) for every shape.
+    #[arg(long)]
+    pub x: Option<u32>,
+    /// Override Y (spatial samples along V).
+    #[arg(long)]
+    pub y: Option<u32>,
+    /// Override Z (direction samples in azimuth).
+    #[arg(long)]
+    pub z: Option<u32>,
+    /// Override W (direction samples in polar angle).
+    #[arg(long)]
+    pub w: Option<u32>,
+    /// Override s (s×s super-sampling per direction).
+    #[arg(long)]
+    pub s: Option<u32>,
+    /// Override k (PCA terms, used by compression).
+    #[arg(long)]
+    pub k: Option<u32>,
+    /// Override η (clusters, used by compression).
+    #[arg(long)]
+    pub clusters: Option<u32>,
+    /// Seed of every random number.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+}
+
+impl PlanArgs {
+    fn plan(&self, scene: &Scene) -> Result<BakePlan> {
+        let overrides = PlanOverrides {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            w: self.w,
+            s: self.s,
+            k: self.k,
+            clusters: self.clusters,
+            spp: self.spp,
+        };
+        plan(scene, Quality::parse(&self.quality)?, &overrides, self.seed)
+    }
+}
+
+/// `slfvk plan`: the plan and why.
+pub fn plan_command(args: &PlanArgs) -> Result<String> {
+    let scene = load_scene(args.scene.as_deref())?;
+    let plan = args.plan(&scene)?;
+    Ok(format!(
+        "scene {:?}: {} shapes\n{plan}",
+        scene.name,
+        scene.shapes.len()
+    ))
+}
+
+/// `slfvk bake` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct BakeArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    /// Output `.slfraw` file (a partial bake beside it is resumed).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Start over instead of resuming a partial bake.
+    #[arg(long)]
+    pub fresh: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// `slfvk bake`: plans, then bakes with progress; Ctrl-C stops after the current tile and
+/// keeps what is done for the next run to resume.
+pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> {
+    let scene = load_scene(args.plan.scene.as_deref())?;
+    let plan = args.plan.plan(&scene)?;
+    let options = BakeOptions {
+        output: args.output.clone(),
+        fresh: args.fresh,
+        progress: true,
+    };
+    let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
+    let mut out = String::new();
+    for w in &report.warnings {
+        out.push_str(&format!("warning: {w}\n"));
+    }
+    for (name, seconds) in &report.shape_seconds {
+        out.push_str(&format!("{name:<32} {seconds:>9.2} s\n"));
+    }
+    let rate = report.paths as f64 / report.elapsed.as_secs_f64().max(1e-9);
+    out.push_str(&format!(
+        "{} rows baked ({} resumed), {} paths in {:.2} s: {:.3} M paths/s\n",
+        report.rows_computed,
+        report.rows_resumed,
+        report.paths,
+        report.elapsed.as_secs_f64(),
+        rate * 1e-6
+    ));
+    if report.cancelled || cancel.load(Ordering::SeqCst) {
+        bail!("{out}interrupted: the finished rows are kept; run the same command to resume");
+    }
+    out.push_str(&format!("wrote {}\n", args.output.display()));
+    Ok(out)
+}
+
+/// `slfvk probe` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct ProbeArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// CSV with header x,y,z,dx,dy,dz: surface points and outgoing directions.
+    #[arg(long)]
+    pub rays: PathBuf,
+    /// Answer by path tracing (the ground truth).
+    #[arg(long)]
+    pub reference: bool,
+    /// Paths per probe.
+    #[arg(long, default_value_t = 1024)]
+    pub spp: u32,
+    /// Output CSV (the input columns plus r,g,b).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+}
+
+/// `slfvk probe`: radiance at given points and directions.
+pub fn probe_command(args: &ProbeArgs) -> Result<String> {
+    if !args.reference {
+        bail!("probe needs --reference (path tracing); probing .slf/.slfraw files comes with compression");
+    }
+    if args.spp == 0 {
+        bail!("--spp 0: at least one path per probe");
+    }
+    let scene = load_scene(args.scene.as_deref())?;
+    let rays = read_probe_csv(&args.rays)?;
+    let integrator = Integrator::new(Tracer::new(&scene), PathParams::default());
+    if integrator.lights.is_empty() {
+        bail!(
+            "scene {:?} has no light: every probe would be black",
+            scene.name
+        );
+    }
+    let radiance = probe_reference(&integrator, &rays, args.spp, args.seed)?;
+    write_probe_csv(&args.output, &rays, &radiance)?;
+    Ok(format!(
+        "{} probes, {} paths each → {}\n",
+        rays.len(),
+        args.spp,
+        args.output.display()
+    ))
+}
+
+/// `slfvk render` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct RenderArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// Path-trace every pixel (the ground truth).
+    #[arg(long)]
+    pub reference: bool,
+    /// Output image: .exr (linear) or .png (tone-mapped sRGB).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[arg(long, default_value_t = 512)]
+    pub width: u32,
+    #[arg(long, default_value_t = 512)]
+    pub height: u32,
+    /// Paths per pixel.
+    #[arg(long, default_value_t = 64)]
+    pub spp: u32,
+    /// glTF camera index (default: the first camera, else one framing the scene).
+    #[arg(long)]
+    pub camera: Option<usize>,
+    /// Exposure in stops for .png output.
+    #[arg(long, default_value_t = 0.0)]
+    pub exposure: f32,
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+}
+
+/// `slfvk render --reference`: a path-traced image.
+pub fn render_command(args: &RenderArgs) -> Result<String> {
+    if !args.reference {
+        bail!("render needs --reference for now (rendering from a .slf comes with compression)");
+    }
+    let scene = load_scene(args.scene.as_deref())?;
+    let started = std::time::Instant::now();
+    let params = ReferenceParams {
+        width: args.width,
+        height: args.height,
+        spp: args.spp,
+        camera: args.camera,
+        seed: args.seed,
+        max_bounces: PathParams::default().max_bounces,
+    };
+    let image = render_reference(&scene, &params)?;
+    let seconds = started.elapsed().as_secs_f64();
+    image.write(&args.output, args.exposure)?;
+    Ok(format!(
+        "{}×{} at {} spp in {seconds:.2} s → {}\n",
+        args.width,
+        args.height,
+        args.spp,
+        args.output.display()
+    ))
+}
+
+/// `slfvk export-scene` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct ExportArgs {
+    /// Scene to export; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// Output .gltf or .glb.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// `slfvk export-scene`: writes the (built-in) scene as glTF 2.0.
+pub fn export_command(args: &ExportArgs) -> Result<String> {
+    let scene = load_scene(args.scene.as_deref())?;
+    scene::export::export(&scene, &args.output)?;
+    Ok(format!(
+        "{} shapes → {}\n",
+        scene.shapes.len(),
+        args.output.display()
+    ))
+}
+
+/// Runs `f` on a rayon pool of `threads` (all cores when `None`).
+fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T> {
+    match threads {
+        None => Ok(f()),
+        Some(0) => bail!("--threads 0: at least one thread"),
+        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .context("creating the worker threads")?
+            .install(f)),
+    }
+}

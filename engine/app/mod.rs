@@ -1,0 +1,9 @@
+//! The subcommands of `slfvk`: their arguments (clap) and one function each, so the binary
+//! only parses and dispatches. Shared conventions (DESIGN §5): the scene is the first
+//! positional argument (the built-in scene when absent), `-o/--output` the output,
+//! `--width/--height`, `--spp`, `--camera`, `--quality`; errors exit with code 1.
+#![forbid(unsafe_code)]
+
+mod commands;
+
+pub use commands::*;

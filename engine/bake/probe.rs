@@ -1,0 +1,155 @@
+//! Point queries of the path-traced radiance L(x→ω) (`slfvk probe --reference`, DESIGN §5).
+//!
+//! Input CSV: header `x,y,z,dx,dy,dz`; each row a point on a surface and the outgoing
+//! direction. The surface is found by tracing from `x + ε·d` towards `−d` with ε = 1e-4 of the
+//! scene's diagonal; no surface within 2ε is an error naming the row. Output: the same
+//! columns plus `r,g,b`. Directions below an opaque surface have zero radiance, as in the bake.
+
+use super::integrator::Integrator;
+use super::sampler::Sampler;
+use crate::files::write_atomically;
+use crate::math::hash_words;
+use crate::scene::bvh::Ray;
+use anyhow::{bail, Context, Result};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::io::Write as _;
+use std::path::Path;
+
+/// One probe: a surface point and an outgoing direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProbeRay {
+    pub point: Vec3,
+    pub direction: Vec3,
+}
+
+/// Reads a probe CSV, naming the file and line of anything malformed.
+pub fn read_probe_csv(path: &Path) -> Result<Vec<ProbeRay>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else {
+        bail!(
+            "{}: empty file (expected the header x,y,z,dx,dy,dz)",
+            path.display()
+        );
+    };
+    let columns: Vec<&str> = header.split(',').map(str::trim).collect();
+    if columns != ["x", "y", "z", "dx", "dy", "dz"] {
+        bail!(
+            "{}: header is {header:?}, expected x,y,z,dx,dy,dz",
+            path.display()
+        );
+    }
+    let mut rays = Vec::new();
+    for (number, line) in lines {
+        let values: Vec<f32> = line
+            .split(',')
+            .map(|v| v.trim().parse::<f32>())
+            .collect::<Result<_, _>>()
+            .with_context(|| {
+                format!(
+                    "{} line {}: not six numbers: {line:?}",
+                    path.display(),
+                    number + 1
+                )
+            })?;
+        let [x, y, z, dx, dy, dz] = values[..] else {
+            bail!(
+                "{} line {}: {} values, expected 6",
+                path.display(),
+                number + 1,
+                values.len()
+            );
+        };
+        let direction = Vec3::new(dx, dy, dz);
+        if !values.iter().all(|v| v.is_finite()) || direction.length_squared() == 0.0 {
+            bail!(
+                "{} line {}: non-finite value or zero direction",
+                path.display(),
+                number + 1
+            );
+        }
+        rays.push(ProbeRay {
+            point: Vec3::new(x, y, z),
+            direction: direction.normalize(),
+        });
+    }
+    Ok(rays)
+}
+
+/// The path-traced radiance of every probe with `spp` paths each; errors name the probe's
+/// data row.
+pub fn probe_reference(
+    integrator: &Integrator<'_>,
+    rays: &[ProbeRay],
+    spp: u32,
+    seed: u64,
+) -> Result<Vec<Vec3>> {
+    let scene = integrator.tracer.scene;
+    let diagonal = scene_diagonal(scene);
+    let epsilon = 1e-4 * diagonal;
+    rays.par_iter()
+        .enumerate()
+        .map(|(i, probe)| {
+            let ray = Ray {
+                origin: probe.point + probe.direction * epsilon,
+                dir: -probe.direction,
+            };
+            let Some(hit) = integrator.tracer.intersect(&ray, 2.0 * epsilon) else {
+                bail!(
+                    "probe data row {}: no surface within {:.3e} of ({}, {}, {})",
+                    i + 1,
+                    2.0 * epsilon,
+                    probe.point.x,
+                    probe.point.y,
+                    probe.point.z
+                );
+            };
+            let material = &scene.materials[scene.shapes[hit.shape as usize].material];
+            if material.transmission == 0.0 && probe.direction.dot(hit.geometric_normal) <= 0.0 {
+                return Ok(Vec3::ZERO);
+            }
+            let mut sampler = Sampler::new(hash_words(&[seed, 0x9e0b, i as u64]));
+            let mut sum = Vec3::ZERO;
+            for s in 0..spp {
+                sampler.start(s);
+                sum += integrator.radiance_from(&hit, probe.direction, &mut sampler);
+            }
+            Ok(sum / spp.max(1) as f32)
+        })
+        .collect()
+}
+
+/// Writes the probes with their radiance as CSV (atomically).
+pub fn write_probe_csv(path: &Path, rays: &[ProbeRay], radiance: &[Vec3]) -> Result<()> {
+    write_atomically(path, |out| {
+        writeln!(out, "x,y,z,dx,dy,dz,r,g,b")?;
+        for (p, l) in rays.iter().zip(radiance) {
+            let (x, d) = (p.point, p.direction);
+            writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{}",
+                x.x, x.y, x.z, d.x, d.y, d.z, l.x, l.y, l.z
+            )?;
+        }
+        Ok(())
+    })
+}
+
+fn scene_diagonal(scene: &crate::scene::Scene) -> f32 {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for p in scene.shapes.iter().flat_map(|s| &s.positions) {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    if lo.x > hi.x {
+        1.0
+    } else {
+        (hi - lo).length().max(1e-6)
+    }
+}

@@ -1,0 +1,307 @@
+//! The bake driver: for each planned shape, its position map, then the radiance matrix F
+//! row by row (one row = one point, all Z·W directions, RGB), streamed to the `.slfraw` file
+//! in tiles as they are produced, in parallel over the rows of a tile (rayon).
+//!
+//! Every radiance estimate's random numbers are seeded by (plan seed, shape, point, direction)
+//! and tiles are written in order, so the file is bit-identical for any thread count, and a
+//! bake interrupted (Ctrl-C, a kill) resumes from the rows already on disk.
+//!
+//! Direction (u, v) of a point averages `spp` paths in each of its s×s sub-directions (a box
+//! filter, seed §2.1). Directions below the geometric surface of an opaque shape carry zero
+//! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
+
+use super::integrator::{Integrator, PathParams};
+use super::plan::{BakePlan, ShapePlan};
+use super::position_map::{rasterize, PositionMap, PositionMapParams};
+use super::sampler::Sampler;
+use super::tracer::{SurfaceHit, Tracer};
+use crate::math::{hash_words, DirectionGrid};
+use crate::scene::Scene;
+use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
+use anyhow::{Context, Result};
+use glam::Vec3;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Rows computed (and written) together.
+const TILE_ROWS: usize = 16;
+
+/// How to run a bake.
+#[derive(Clone, Debug)]
+pub struct BakeOptions {
+    pub output: PathBuf,
+    /// Discard a partial bake of the same output instead of resuming it.
+    pub fresh: bool,
+    /// Draw progress bars on stderr.
+    pub progress: bool,
+}
+
+/// What a bake did.
+#[derive(Clone, Debug, Default)]
+pub struct BakeReport {
+    /// Whether it stopped early (cancelled); the partial file is kept for resuming.
+    pub cancelled: bool,
+    /// Rows computed in this run, and rows found already done.
+    pub rows_computed: usize,
+    pub rows_resumed: usize,
+    /// Path samples (radiance estimates) computed in this run.
+    pub paths: u64,
+    pub elapsed: Duration,
+    /// Per shape: name and seconds spent in this run.
+    pub shape_seconds: Vec<(String, f64)>,
+    /// Position-map warnings, per shape.
+    pub warnings: Vec<String>,
+}
+
+/// The `.slfraw` header a plan produces.
+pub fn raw_header(scene: &Scene, plan: &BakePlan) -> RawHeader {
+    let shapes: Vec<RawShapeInfo> = plan
+        .shapes
+        .iter()
+        .map(|p| RawShapeInfo {
+            name: p.name.clone(),
+            x: p.x,
+            y: p.y,
+            z: p.z,
+            w: p.w,
+            s: p.s,
+            k: p.k,
+            clusters: p.clusters,
+            spp: p.spp,
+        })
+        .collect();
+    let settings: Vec<u64> = shapes
+        .iter()
+        .flat_map(|s| [s.x, s.y, s.z, s.w, s.s, s.spp].map(u64::from))
+        .chain([plan.seed, u64::from(plan.max_bounces)])
+        .collect();
+    RawHeader {
+        scene_hash: scene.content_hash(),
+        settings_hash: hash_words(&settings),
+        seed: plan.seed,
+        quality: plan.quality.name().to_string(),
+        shapes,
+    }
+}
+
+/// Bakes `plan` into `options.output`, resuming a partial file of the same scene and plan.
+/// Stops between tiles when `cancel` becomes true.
+pub fn bake(
+    scene: &Scene,
+    plan: &BakePlan,
+    options: &BakeOptions,
+    cancel: &AtomicBool,
+) -> Result<BakeReport> {
+    let started = Instant::now();
+    let header = raw_header(scene, plan);
+    let mut writer = RawWriter::open(&options.output, &header, options.fresh)?;
+    let integrator = Integrator::new(
+        Tracer::new(scene),
+        PathParams {
+            max_bounces: plan.max_bounces,
+            ..PathParams::default()
+        },
+    );
+    let total_rows: usize = header.shapes.iter().map(|s| s.rows()).sum();
+    let done_rows: usize = (0..header.shapes.len()).map(|i| writer.rows_done(i)).sum();
+    let bars = Progress::new(options.progress, total_rows, done_rows);
+    let mut report = BakeReport {
+        rows_resumed: done_rows,
+        ..Default::default()
+    };
+    for (index, shape_plan) in plan.shapes.iter().enumerate() {
+        let shape_started = Instant::now();
+        let rows = header.shapes[index].rows();
+        let mut next = writer.rows_done(index);
+        if next >= rows {
+            continue;
+        }
+        let shape = &scene.shapes[shape_plan.shape];
+        let map = rasterize(
+            shape,
+            shape_plan.x,
+            shape_plan.y,
+            &PositionMapParams::default(),
+        )
+        .with_context(|| format!("position map of shape {:?}", shape.name))?;
+        report
+            .warnings
+            .extend(map.warnings.iter().map(|w| format!("{}: {w}", shape.name)));
+        let job = ShapeJob {
+            integrator: &integrator,
+            plan: shape_plan,
+            map: &map,
+            shape_index: index as u64,
+            seed: plan.seed,
+        };
+        let bar = bars.shape(&shape_plan.name, rows, next);
+        while next < rows {
+            if cancel.load(Ordering::SeqCst) {
+                report.cancelled = true;
+                break;
+            }
+            let end = (next + TILE_ROWS).min(rows);
+            let tile: Vec<f32> = (next..end)
+                .into_par_iter()
+                .map(|row| job.row(row))
+                .collect::<Vec<_>>()
+                .concat();
+            writer.write_rows(index, next, &tile)?;
+            report.rows_computed += end - next;
+            report.paths += (end - next) as u64 * job.paths_per_row();
+            bars.advance(&bar, (end - next) as u64);
+            next = end;
+        }
+        bar.finish_and_clear();
+        report.shape_seconds.push((
+            shape_plan.name.clone(),
+            shape_started.elapsed().as_secs_f64(),
+        ));
+        if report.cancelled {
+            break;
+        }
+    }
+    bars.finish();
+    if !report.cancelled {
+        writer.finish()?;
+    }
+    report.elapsed = started.elapsed();
+    Ok(report)
+}
+
+/// One shape's bake: the plan, its points, the integrator.
+struct ShapeJob<'a, 's> {
+    integrator: &'a Integrator<'s>,
+    plan: &'a ShapePlan,
+    map: &'a PositionMap,
+    shape_index: u64,
+    seed: u64,
+}
+
+impl ShapeJob<'_, '_> {
+    fn grid(&self) -> DirectionGrid {
+        DirectionGrid {
+            z: self.plan.z,
+            w: self.plan.w,
+            s: self.plan.s,
+        }
+    }
+
+    /// Paths one row costs (cells × sub-directions × spp; below-surface ones are skipped).
+    fn paths_per_row(&self) -> u64 {
+        let grid = self.grid();
+        grid.len() as u64 * u64::from(grid.s * grid.s * self.plan.spp)
+    }
+
+    /// Row `row` of F: the point of texel `row` (x = row mod X, y = row div X), Z·W
+    /// directions × RGB.
+    fn row(&self, row: usize) -> Vec<f32> {
+        self.point(row)
+            .into_iter()
+            .flat_map(|c| c.to_array())
+            .collect()
+    }
+
+    /// Radiance of texel `texel` in every direction of the grid.
+    fn point(&self, texel: usize) -> Vec<Vec3> {
+        let grid = self.grid();
+        let Some(sample) = self.map.samples[texel] else {
+            return vec![Vec3::ZERO; grid.len()];
+        };
+        let tracer = &self.integrator.tracer;
+        let hit = tracer.surface(self.plan.shape as u32, sample.triangle, sample.barycentric);
+        let hit = SurfaceHit {
+            position: sample.position,
+            ..hit
+        };
+        let seed =
+            |column: usize| hash_words(&[self.seed, self.shape_index, texel as u64, column as u64]);
+        if grid.len() == 1 {
+            return vec![self.estimate(&hit, &[hit.shading_normal], seed(0))];
+        }
+        let mut radiance = Vec::with_capacity(grid.len());
+        for v in 0..grid.w {
+            for u in 0..grid.z {
+                let subs: Vec<Vec3> = (0..grid.s * grid.s)
+                    .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
+                    .collect();
+                radiance.push(self.estimate(&hit, &subs, seed(grid.column(u, v))));
+            }
+        }
+        radiance
+    }
+
+    /// Box-filtered radiance over `directions` (the sub-directions of one cell), `spp` paths
+    /// each, from one Sobol sequence; below-surface directions of opaque shapes count zero.
+    fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
+        let mut sampler = Sampler::new(seed);
+        let spp = self.plan.spp;
+        let mut sum = Vec3::ZERO;
+        for (d, &dir) in directions.iter().enumerate() {
+            if !self.plan.transmissive && dir.dot(hit.geometric_normal) <= 0.0 {
+                continue;
+            }
+            for i in 0..spp {
+                sampler.start(d as u32 * spp + i);
+                sum += self.integrator.radiance_from(hit, dir, &mut sampler);
+            }
+        }
+        sum / (directions.len() as f32 * spp as f32)
+    }
+}
+
+/// Progress bars with ETA: one overall, one for the current shape.
+struct Progress {
+    multi: Option<MultiProgress>,
+    overall: ProgressBar,
+}
+
+impl Progress {
+    fn new(enabled: bool, total: usize, done: usize) -> Self {
+        if !enabled {
+            return Self {
+                multi: None,
+                overall: ProgressBar::hidden(),
+            };
+        }
+        let multi = MultiProgress::new();
+        let overall = multi.add(ProgressBar::new(total as u64));
+        overall.set_style(style(
+            "bake {bar:30} {pos}/{len} rows  {elapsed} elapsed, ETA {eta}",
+        ));
+        overall.set_position(done as u64);
+        overall.reset_eta();
+        Self {
+            multi: Some(multi),
+            overall,
+        }
+    }
+
+    fn shape(&self, name: &str, rows: usize, done: usize) -> ProgressBar {
+        let Some(multi) = &self.multi else {
+            return ProgressBar::hidden();
+        };
+        let bar = multi.add(ProgressBar::new(rows as u64));
+        bar.set_style(style("{prefix:>24} {bar:30} {pos}/{len} rows  ETA {eta}"));
+        bar.set_prefix(name.chars().take(24).collect::<String>());
+        bar.set_position(done as u64);
+        bar.reset_eta();
+        bar
+    }
+
+    fn advance(&self, bar: &ProgressBar, rows: u64) {
+        bar.inc(rows);
+        self.overall.inc(rows);
+    }
+
+    fn finish(&self) {
+        self.overall.finish_and_clear();
+    }
+}
+
+fn style(template: &str) -> ProgressStyle {
+    ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar())
+}

@@ -1,0 +1,75 @@
+//! The path-traced reference image (`slfvk render --reference`): the ground truth that SLF
+//! renders are measured against. Pixels are independent Sobol sequences seeded by (seed,
+//! pixel), jittered within the pixel, so the image is identical for any thread count.
+
+use super::image_file::Image;
+use crate::bake::integrator::{Integrator, PathParams};
+use crate::bake::sampler::Sampler;
+use crate::bake::tracer::Tracer;
+use crate::math::hash_words;
+use crate::scene::Scene;
+use anyhow::{bail, Result};
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+/// Settings of a reference render.
+#[derive(Clone, Copy, Debug)]
+pub struct ReferenceParams {
+    pub width: u32,
+    pub height: u32,
+    /// Paths per pixel.
+    pub spp: u32,
+    /// `--camera N`; `None`: the first camera or a framing default.
+    pub camera: Option<usize>,
+    pub seed: u64,
+    pub max_bounces: u32,
+}
+
+/// Renders `scene` by path tracing every pixel.
+pub fn render_reference(scene: &Scene, params: &ReferenceParams) -> Result<Image> {
+    if params.width == 0 || params.height == 0 || params.spp == 0 {
+        bail!(
+            "render size {}×{} with {} spp: every value must be at least 1",
+            params.width,
+            params.height,
+            params.spp
+        );
+    }
+    if u64::from(params.width) * u64::from(params.height) > 1 << 28 {
+        bail!(
+            "render size {}×{} is too large",
+            params.width,
+            params.height
+        );
+    }
+    let camera = scene.camera_or_default(params.camera)?;
+    let aspect = params.width as f32 / params.height as f32;
+    let integrator = Integrator::new(
+        Tracer::new(scene),
+        PathParams {
+            max_bounces: params.max_bounces,
+            ..PathParams::default()
+        },
+    );
+    let (w, h) = (params.width, params.height);
+    let pixels: Vec<Vec3> = (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let mut sampler = Sampler::new(hash_words(&[params.seed, 0x1ef, u64::from(i)]));
+            let mut sum = Vec3::ZERO;
+            for s in 0..params.spp {
+                sampler.start(s);
+                let [jx, jy] = sampler.next_2d();
+                let film = Vec2::new((x as f32 + jx) / w as f32, (y as f32 + jy) / h as f32);
+                sum += integrator.radiance_along(&camera.ray(film, aspect), &mut sampler);
+            }
+            sum / params.spp as f32
+        })
+        .collect();
+    Ok(Image {
+        width: w,
+        height: h,
+        pixels,
+    })
+}
