@@ -78,7 +78,7 @@ fn temp(name: &str) -> PathBuf {
 fn bake_with(scene: &Scene, overrides: &PlanOverrides, threads: usize, output: &Path) {
     let p = plan(scene, Quality::Draft, overrides, 7).unwrap();
     let options = BakeOptions {
-        output: output.clone(),
+        output: output.to_path_buf(),
         fresh: true,
         progress: false,
     };
