@@ -34,7 +34,7 @@
 //!   time (they could never be hit in exact arithmetic), so they never hit and never crash.
 //!   Rays with a zero or non-finite direction hit nothing.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 /// A ray `origin + t·dir`; `dir` need not be unit length (then `t` is in units of `|dir|`).
@@ -65,9 +65,13 @@ const PARALLEL_MIN_PRIMS: usize = 4096;
 /// From this depth on the builder splits at the object median, so the tree depth stays below
 /// `MEDIAN_SPLIT_DEPTH + log2(n)`.
 const MEDIAN_SPLIT_DEPTH: usize = 40;
-/// Traversal stack entries. Each 4-wide level pushes at most 3 entries net, and the depth is at
-/// most `MEDIAN_SPLIT_DEPTH + 32` for `u32` primitive counts: `3·72 + 4 < 256`.
-const STACK_SIZE: usize = 256;
+/// Traversal stack entries for any tree. Each 4-wide level pushes at most 3 entries net, and the
+/// depth is at most `MEDIAN_SPLIT_DEPTH + 32` for `u32` primitive counts: `3·72 + 1 < 256`.
+const LARGE_STACK: usize = 256;
+/// The stack used when the tree is shallow enough (`3·depth + 1 ≤ 64`, i.e. depth ≤ 21, which
+/// SAH trees of millions of triangles are): clearing 256 entries per ray cost a fifth of the
+/// traversal time.
+const SMALL_STACK: usize = 64;
 /// `1 + 2γ₃` with `γₙ = nε/(1-nε)`: widening the far box distance by this keeps the slab test
 /// conservative under f32 rounding (Ize, "Robust BVH Ray Traversal", JCGT 2013).
 const FAR_WIDENING: f32 = 1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
@@ -144,15 +148,17 @@ impl BuildNode {
 
 /// One 4-wide node. Slot `i` is a leaf when `count[i] > 0` (triangles
 /// `child[i] .. child[i] + count[i]` of the leaf-ordered array), an inner node `child[i]` when
-/// `count[i] == 0`, and unused when its box is empty (an empty box is never hit).
+/// `count[i] == 0`, and unused when its box is empty (an empty box is never hit). The bounds are
+/// glam `Vec4`s, i.e. SSE registers, one per plane; aligned to a cache line.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
 struct Node4 {
-    min_x: [f32; 4],
-    min_y: [f32; 4],
-    min_z: [f32; 4],
-    max_x: [f32; 4],
-    max_y: [f32; 4],
-    max_z: [f32; 4],
+    min_x: Vec4,
+    min_y: Vec4,
+    min_z: Vec4,
+    max_x: Vec4,
+    max_y: Vec4,
+    max_z: Vec4,
     child: [u32; 4],
     count: [u32; 4],
 }
@@ -161,12 +167,12 @@ const _: () = assert!(std::mem::size_of::<Node4>() == 128);
 
 impl Node4 {
     const EMPTY: Node4 = Node4 {
-        min_x: [f32::INFINITY; 4],
-        min_y: [f32::INFINITY; 4],
-        min_z: [f32::INFINITY; 4],
-        max_x: [f32::NEG_INFINITY; 4],
-        max_y: [f32::NEG_INFINITY; 4],
-        max_z: [f32::NEG_INFINITY; 4],
+        min_x: Vec4::INFINITY,
+        min_y: Vec4::INFINITY,
+        min_z: Vec4::INFINITY,
+        max_x: Vec4::NEG_INFINITY,
+        max_y: Vec4::NEG_INFINITY,
+        max_z: Vec4::NEG_INFINITY,
         child: [0; 4],
         count: [0; 4],
     };
@@ -190,6 +196,8 @@ pub struct Bvh {
     prim_ids: Vec<u32>,
     /// Number of triangles given to [`Bvh::build`], degenerate ones included.
     input_count: usize,
+    /// Stack entries a traversal can need: `3·depth + 1` for `depth` levels of 4-wide nodes.
+    stack_needed: usize,
 }
 
 impl Bvh {
@@ -208,13 +216,14 @@ impl Bvh {
             nodes: Vec::new(),
             triangles: Vec::with_capacity(prims.len()),
             prim_ids: Vec::with_capacity(prims.len()),
+            max_depth: 1,
         };
         match &root {
             Some(BuildNode::Inner { children, .. }) => {
-                flat.emit(&collect_wide_children(children));
+                flat.emit(&collect_wide_children(children), 1);
             }
             Some(leaf) => {
-                flat.emit(&[leaf]);
+                flat.emit(&[leaf], 1);
             }
             None => flat.nodes.push(Node4::EMPTY),
         }
@@ -223,6 +232,7 @@ impl Bvh {
             triangles: flat.triangles,
             prim_ids: flat.prim_ids,
             input_count: triangles.len(),
+            stack_needed: 3 * flat.max_depth + 1,
         }
     }
 
@@ -239,10 +249,10 @@ impl Bvh {
     /// The closest hit with `t_min < t < t_max`, or `None`.
     pub fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         let setup = RaySetup::new(ray)?;
-        match setup.kz {
-            0 => self.closest::<0>(&setup, t_min, t_max),
-            1 => self.closest::<1>(&setup, t_min, t_max),
-            _ => self.closest::<2>(&setup, t_min, t_max),
+        if self.stack_needed <= SMALL_STACK {
+            self.closest_on_axis::<SMALL_STACK>(&setup, t_min, t_max)
+        } else {
+            self.closest_on_axis::<LARGE_STACK>(&setup, t_min, t_max)
         }
     }
 
@@ -251,37 +261,70 @@ impl Bvh {
         let Some(setup) = RaySetup::new(ray) else {
             return false;
         };
-        match setup.kz {
-            0 => self.any::<0>(&setup, t_min, t_max),
-            1 => self.any::<1>(&setup, t_min, t_max),
-            _ => self.any::<2>(&setup, t_min, t_max),
+        if self.stack_needed <= SMALL_STACK {
+            self.any_on_axis::<SMALL_STACK>(&setup, t_min, t_max)
+        } else {
+            self.any_on_axis::<LARGE_STACK>(&setup, t_min, t_max)
         }
     }
 
-    /// Closest-hit traversal for rays whose dominant axis is `KZ`.
-    fn closest<const KZ: usize>(&self, ray: &RaySetup, t_min: f32, t_max: f32) -> Option<Hit> {
-        let mut stack = [StackEntry::ROOT; STACK_SIZE];
-        let mut depth = 1;
+    /// Dispatches to the traversal specialised for the ray's dominant axis.
+    fn closest_on_axis<const STACK: usize>(
+        &self,
+        setup: &RaySetup,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        match setup.kz {
+            0 => self.closest::<0, STACK>(setup, t_min, t_max),
+            1 => self.closest::<1, STACK>(setup, t_min, t_max),
+            _ => self.closest::<2, STACK>(setup, t_min, t_max),
+        }
+    }
+
+    /// Dispatches to the traversal specialised for the ray's dominant axis.
+    fn any_on_axis<const STACK: usize>(&self, setup: &RaySetup, t_min: f32, t_max: f32) -> bool {
+        match setup.kz {
+            0 => self.any::<0, STACK>(setup, t_min, t_max),
+            1 => self.any::<1, STACK>(setup, t_min, t_max),
+            _ => self.any::<2, STACK>(setup, t_min, t_max),
+        }
+    }
+
+    /// Closest-hit traversal for rays whose dominant axis is `KZ`. The nearest hit child is
+    /// visited next without a trip through the stack; the others wait on it, far to near.
+    fn closest<const KZ: usize, const STACK: usize>(
+        &self,
+        ray: &RaySetup,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        let mut stack = [StackEntry::ROOT; STACK];
+        let mut depth = 0;
+        let mut current = StackEntry::ROOT;
         let mut t_far = t_max;
         let mut best: Option<(f32, usize, f32, f32)> = None;
-        while depth > 0 {
-            depth -= 1;
-            let entry = stack[depth];
-            if entry.t_near > t_far {
-                continue;
-            }
-            if entry.count > 0 {
-                let first = entry.child as usize;
-                let leaf = first..first + entry.count as usize;
+        loop {
+            if current.count > 0 {
+                let first = current.child as usize;
+                let leaf = first..first + current.count as usize;
                 if let Some(hit) = self.closest_in_leaf::<KZ>(ray, leaf, t_min, t_far) {
                     t_far = hit.0;
                     best = Some(hit);
                 }
-                continue;
+            } else {
+                let node = &self.nodes[current.child as usize];
+                let (t_near, mask) = ray.slab_test(node, t_min, t_far);
+                if let Some(nearest) = push_far_children(&mut stack, &mut depth, node, t_near, mask)
+                {
+                    current = nearest;
+                    continue;
+                }
             }
-            let node = &self.nodes[entry.child as usize];
-            let t_near = ray.slab_test(node, t_min, t_far);
-            depth = push_hit_children(&mut stack, depth, node, &t_near);
+            match pop_within(&stack, &mut depth, t_far) {
+                Some(next) => current = next,
+                None => break,
+            }
         }
         best.map(|(t, index, u, v)| Hit {
             t,
@@ -292,8 +335,13 @@ impl Bvh {
     }
 
     /// Any-hit traversal for rays whose dominant axis is `KZ`; no ordering, early exit.
-    fn any<const KZ: usize>(&self, ray: &RaySetup, t_min: f32, t_max: f32) -> bool {
-        let mut stack = [StackEntry::ROOT; STACK_SIZE];
+    fn any<const KZ: usize, const STACK: usize>(
+        &self,
+        ray: &RaySetup,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
+        let mut stack = [StackEntry::ROOT; STACK];
         let mut depth = 1;
         while depth > 0 {
             depth -= 1;
@@ -310,12 +358,12 @@ impl Bvh {
                 continue;
             }
             let node = &self.nodes[entry.child as usize];
-            let t_near = ray.slab_test(node, t_min, t_max);
-            for slot in 0..4 {
-                if t_near[slot] < f32::INFINITY {
-                    stack[depth] = StackEntry::slot(node, slot, t_near[slot]);
-                    depth += 1;
-                }
+            let (t_near, mut mask) = ray.slab_test(node, t_min, t_max);
+            while mask != 0 {
+                let slot = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                stack[depth] = StackEntry::slot(node, slot, t_near[slot]);
+                depth += 1;
             }
         }
         false
@@ -352,10 +400,11 @@ struct StackEntry {
 }
 
 impl StackEntry {
+    /// The root node; all-zero bits, so clearing a stack of them is a `memset`.
     const ROOT: StackEntry = StackEntry {
         child: 0,
         count: 0,
-        t_near: f32::NEG_INFINITY,
+        t_near: 0.0,
     };
 
     #[inline]
@@ -368,41 +417,67 @@ impl StackEntry {
     }
 }
 
-/// Pushes the children with a finite entry distance far-to-near (so the nearest is popped
-/// first) and returns the new stack depth.
+/// For the hit slots in `mask`, returns the nearest and pushes the others far-to-near (so the
+/// next nearest is popped first); `None` when nothing was hit.
 #[inline]
-fn push_hit_children(
-    stack: &mut [StackEntry; STACK_SIZE],
-    mut depth: usize,
+fn push_far_children(
+    stack: &mut [StackEntry],
+    depth: &mut usize,
     node: &Node4,
-    t_near: &[f32; 4],
-) -> usize {
-    let mut order = [0usize; 4];
-    let mut hits = 0;
-    for (slot, &t) in t_near.iter().enumerate() {
-        if t < f32::INFINITY {
-            // Insertion sort, descending by distance.
-            let mut i = hits;
-            while i > 0 && t_near[order[i - 1]] < t {
-                order[i] = order[i - 1];
-                i -= 1;
-            }
-            order[i] = slot;
-            hits += 1;
+    t_near: Vec4,
+    mask: u32,
+) -> Option<StackEntry> {
+    if mask == 0 {
+        return None;
+    }
+    let t_near = t_near.to_array();
+    let first = mask.trailing_zeros() as usize;
+    let rest = mask & (mask - 1);
+    if rest == 0 {
+        return Some(StackEntry::slot(node, first, t_near[first]));
+    }
+    // Two or more hits: insertion sort of the slots by descending distance.
+    let mut order = [first; 4];
+    let mut hits = 1;
+    let mut remaining = rest;
+    while remaining != 0 {
+        let slot = remaining.trailing_zeros() as usize;
+        remaining &= remaining - 1;
+        let mut i = hits;
+        while i > 0 && t_near[order[i - 1]] < t_near[slot] {
+            order[i] = order[i - 1];
+            i -= 1;
+        }
+        order[i] = slot;
+        hits += 1;
+    }
+    for &slot in &order[..hits - 1] {
+        stack[*depth] = StackEntry::slot(node, slot, t_near[slot]);
+        *depth += 1;
+    }
+    let nearest = order[hits - 1];
+    Some(StackEntry::slot(node, nearest, t_near[nearest]))
+}
+
+/// Pops entries until one starts before `t_far`; `None` when the stack runs out.
+#[inline]
+fn pop_within(stack: &[StackEntry], depth: &mut usize, t_far: f32) -> Option<StackEntry> {
+    while *depth > 0 {
+        *depth -= 1;
+        let entry = stack[*depth];
+        if entry.t_near <= t_far {
+            return Some(entry);
         }
     }
-    for &slot in &order[..hits] {
-        stack[depth] = StackEntry::slot(node, slot, t_near[slot]);
-        depth += 1;
-    }
-    depth
+    None
 }
 
 /// Everything about a ray that the traversal precomputes once.
 struct RaySetup {
     origin: Vec3,
-    /// `1 / dir`, infinite where a component is zero.
-    inv_dir: Vec3,
+    /// Origin and `1 / dir` (infinite where a component is zero), per axis in all four lanes.
+    origin_splat: [Vec4; 3],
+    inv_dir_splat: [Vec4; 3],
     /// Whether `inv_dir` is negative per axis, i.e. the near plane is the box's max.
     negative: [bool; 3],
     /// Woop's dominant axis and shear constants: `S = (-d_x/d_z, -d_y/d_z, 1/d_z)` in the
@@ -424,36 +499,34 @@ impl RaySetup {
         let inv_dir = d.recip();
         Some(RaySetup {
             origin: ray.origin,
-            inv_dir,
+            origin_splat: ray.origin.to_array().map(Vec4::splat),
+            inv_dir_splat: inv_dir.to_array().map(Vec4::splat),
             negative: [inv_dir.x < 0.0, inv_dir.y < 0.0, inv_dir.z < 0.0],
             kz,
             shear: Vec3::new(-d[kx] / d[kz], -d[ky] / d[kz], 1.0 / d[kz]),
         })
     }
 
-    /// Entry distance into each of the node's four boxes, `+∞` where the box is missed or
-    /// entered beyond `t_far` (or lies before `t_min`).
+    /// Entry distance into each of the node's four boxes, and a bit mask of the boxes that are
+    /// entered within `[t_min, t_far]`. Four boxes at once in SSE registers. `candidate.max(acc)`
+    /// keeps `acc` when `candidate` is NaN (SSE `maxps` returns its second operand then, as
+    /// `f32::max` returns the non-NaN one), which is how a `0 · ∞` axis is ignored.
     #[inline]
-    fn slab_test(&self, node: &Node4, t_min: f32, t_far: f32) -> [f32; 4] {
+    fn slab_test(&self, node: &Node4, t_min: f32, t_far: f32) -> (Vec4, u32) {
         let (near_x, far_x) = near_far(self.negative[0], &node.min_x, &node.max_x);
         let (near_y, far_y) = near_far(self.negative[1], &node.min_y, &node.max_y);
         let (near_z, far_z) = near_far(self.negative[2], &node.min_z, &node.max_z);
-        let (o, inv) = (self.origin, self.inv_dir);
-        let mut result = [f32::INFINITY; 4];
-        for i in 0..4 {
-            let t0x = (near_x[i] - o.x) * inv.x;
-            let t0y = (near_y[i] - o.y) * inv.y;
-            let t0z = (near_z[i] - o.z) * inv.z;
-            let t1x = (far_x[i] - o.x) * inv.x;
-            let t1y = (far_y[i] - o.y) * inv.y;
-            let t1z = (far_z[i] - o.z) * inv.z;
-            let enter = t0x.max(t0y).max(t0z).max(t_min);
-            let exit = t1x.min(t1y).min(t1z).min(t_far) * FAR_WIDENING;
-            if enter <= exit {
-                result[i] = enter;
-            }
-        }
-        result
+        let o = self.origin_splat;
+        let inv = self.inv_dir_splat;
+        let t0x = (*near_x - o[0]) * inv[0];
+        let t0y = (*near_y - o[1]) * inv[1];
+        let t0z = (*near_z - o[2]) * inv[2];
+        let t1x = (*far_x - o[0]) * inv[0];
+        let t1y = (*far_y - o[1]) * inv[1];
+        let t1z = (*far_z - o[2]) * inv[2];
+        let enter = t0z.max(t0y.max(t0x.max(Vec4::splat(t_min))));
+        let exit = t1z.min(t1y.min(t1x.min(Vec4::splat(t_far)))) * FAR_WIDENING;
+        (enter, enter.cmple(exit).bitmask())
     }
 
     /// Woop–Benthin–Wald watertight test against one triangle: `(t, u, v)` for a hit with
@@ -518,11 +591,7 @@ fn edges_f64(a: Vec3, b: Vec3, c: Vec3) -> [f32; 3] {
 
 /// `(near, far)` planes of four boxes along one axis for a ray going in that axis' direction.
 #[inline]
-fn near_far<'a>(
-    negative: bool,
-    min: &'a [f32; 4],
-    max: &'a [f32; 4],
-) -> (&'a [f32; 4], &'a [f32; 4]) {
+fn near_far<'a>(negative: bool, min: &'a Vec4, max: &'a Vec4) -> (&'a Vec4, &'a Vec4) {
     if negative {
         (max, min)
     } else {
@@ -753,11 +822,15 @@ struct Flattener<'a> {
     nodes: Vec<Node4>,
     triangles: Vec<[Vec3; 3]>,
     prim_ids: Vec<u32>,
+    /// Levels of 4-wide nodes seen so far (the root is level 1).
+    max_depth: usize,
 }
 
 impl Flattener<'_> {
-    /// Emits one 4-wide node over `children` (at most four) and returns its index.
-    fn emit(&mut self, children: &[&BuildNode]) -> u32 {
+    /// Emits one 4-wide node at level `depth` over `children` (at most four) and returns its
+    /// index.
+    fn emit(&mut self, children: &[&BuildNode], depth: usize) -> u32 {
+        self.max_depth = self.max_depth.max(depth);
         let index = self.nodes.len();
         self.nodes.push(Node4::EMPTY);
         let mut node = Node4::EMPTY;
@@ -773,7 +846,7 @@ impl Flattener<'_> {
                     }
                 }
                 BuildNode::Inner { children, .. } => {
-                    node.child[slot] = self.emit(&collect_wide_children(children));
+                    node.child[slot] = self.emit(&collect_wide_children(children), depth + 1);
                 }
             }
         }
