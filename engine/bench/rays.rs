@@ -44,15 +44,27 @@ impl Default for RaysBenchParams {
 #[derive(Clone, Copy, Debug)]
 pub struct Throughput {
     pub threads: usize,
+    /// Wall-clock seconds.
     pub seconds: f64,
+    /// CPU seconds the pool's threads ran (user + system), where the OS reports it (Linux
+    /// `/proc`). On a shared machine this is the figure that still measures the code: wall
+    /// time also counts the time other processes held the cores.
+    pub cpu_seconds: Option<f64>,
     /// Rays that hit something (the same rays, so closest-hit and occlusion must agree).
     pub hits: usize,
 }
 
 impl Throughput {
-    /// Millions of rays per second.
+    /// Millions of rays per wall-clock second.
     pub fn mrays_per_s(&self, rays: usize) -> f64 {
         rays as f64 / self.seconds / 1e6
+    }
+
+    /// Millions of rays per CPU second of one thread (a per-core figure).
+    pub fn mrays_per_cpu_s(&self, rays: usize) -> Option<f64> {
+        self.cpu_seconds
+            .filter(|&s| s > 0.0)
+            .map(|s| rays as f64 / s / 1e6)
     }
 }
 
@@ -120,19 +132,42 @@ fn thread_pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
         .with_context(|| format!("building a {threads}-thread pool for `bench rays`"))
 }
 
-/// Runs `trace` (which returns the hit count) on `pool` and times it.
+/// Runs `trace` (which returns the hit count) on `pool` and times it in wall-clock and CPU time.
 fn time_on(
     pool: &rayon::ThreadPool,
     threads: usize,
     trace: impl Fn() -> usize + Send,
 ) -> Throughput {
+    let cpu_before = pool_cpu_seconds(pool);
     let start = Instant::now();
     let hits = pool.install(trace);
+    let seconds = start.elapsed().as_secs_f64();
+    let cpu_after = pool_cpu_seconds(pool);
     Throughput {
         threads,
-        seconds: start.elapsed().as_secs_f64(),
+        seconds,
+        cpu_seconds: cpu_before.zip(cpu_after).map(|(b, a)| a - b),
         hits,
     }
+}
+
+/// CPU seconds run so far by all threads of `pool`; `None` where a thread cannot tell.
+fn pool_cpu_seconds(pool: &rayon::ThreadPool) -> Option<f64> {
+    pool.broadcast(|_| thread_cpu_seconds()).into_iter().sum()
+}
+
+/// Clock ticks per second of `/proc` times (`USER_HZ`, which Linux fixes at 100 for user space).
+const PROC_TICKS_PER_S: f64 = 100.0;
+
+/// CPU seconds (user + system) run by the calling thread, from `/proc/thread-self/stat`
+/// (fields 14 and 15, counted after the parenthesised command name, which may hold spaces).
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let after_name = &stat[stat.rfind(')')? + 1..];
+    let mut fields = after_name.split_whitespace().skip(11);
+    let user: u64 = fields.next()?.parse().ok()?;
+    let system: u64 = fields.next()?.parse().ok()?;
+    Some((user + system) as f64 / PROC_TICKS_PER_S)
 }
 
 impl fmt::Display for RaysBenchReport {
@@ -157,16 +192,24 @@ impl fmt::Display for RaysBenchReport {
             ("closest-hit", self.closest_n),
             ("occlusion", self.occluded_n),
         ] {
+            let per_core = match t.mrays_per_cpu_s(self.rays) {
+                Some(m) => format!("{m:>6.2} Mrays/CPU-s"),
+                None => "CPU time n/a".to_string(),
+            };
             writeln!(
                 f,
-                "  {name:<11} {:>2} thread(s) {:>7.2} Mrays/s  ({:.3} s, {:.1}% hit)",
+                "  {name:<11} {:>2} thread(s) {:>7.2} Mrays/s   {per_core}  ({:.3} s, {:.1}% hit)",
                 t.threads,
                 t.mrays_per_s(self.rays),
                 t.seconds,
                 100.0 * t.hits as f64 / self.rays.max(1) as f64
             )?;
         }
-        Ok(())
+        writeln!(
+            f,
+            "  (Mrays/s is wall clock; Mrays/CPU-s is per core busy time, the figure to compare when\n   \
+             the machine is shared: wall clock then also counts other processes' time.)"
+        )
     }
 }
 

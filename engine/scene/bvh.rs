@@ -890,6 +890,83 @@ mod tests {
         );
     }
 
+    /// Corner triangles growing geometrically: every centroid but the largest falls in SAH's
+    /// first bin, so SAH peels one triangle per level and the tree is as deep as the
+    /// median-split fallback allows.
+    fn nested_triangles(n: usize) -> Vec<[Vec3; 3]> {
+        (0..n)
+            .map(|i| {
+                let s = 1.5f32.powi(i as i32);
+                let z = 0.001 * i as f32;
+                [
+                    Vec3::new(0.0, 0.0, z),
+                    Vec3::new(s, 0.0, z),
+                    Vec3::new(0.0, s, z),
+                ]
+            })
+            .collect()
+    }
+
+    /// The closest hit by testing every triangle on its own.
+    fn brute_force(tris: &[[Vec3; 3]], ray: &Ray) -> Option<(f32, u32)> {
+        tris.iter()
+            .enumerate()
+            .filter_map(|(i, tri)| {
+                let hit = Bvh::build(&[*tri]).intersect(ray, 0.0, f32::INFINITY)?;
+                Some((hit.t, i as u32))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    #[test]
+    fn deep_trees_take_the_large_stack_and_still_find_the_closest_hit() {
+        let tris = nested_triangles(120);
+        let bvh = Bvh::build(&tris);
+        assert!(bvh.stack_needed > SMALL_STACK, "{}", bvh.stack_needed);
+        assert!(bvh.stack_needed <= LARGE_STACK, "{}", bvh.stack_needed);
+        let mut hits = 0;
+        for i in 0..50 {
+            let x = 1.3f32.powi(i) * 0.1;
+            for dir in [Vec3::Z, -Vec3::Z, Vec3::new(0.1, 0.05, 1.0)] {
+                let origin = Vec3::new(x, 0.3 * x, if dir.z > 0.0 { -1.0 } else { 5.0 });
+                let ray = Ray { origin, dir };
+                let got = bvh
+                    .intersect(&ray, 0.0, f32::INFINITY)
+                    .map(|h| (h.t, h.prim));
+                assert_eq!(got, brute_force(&tris, &ray));
+                assert_eq!(bvh.occluded(&ray, 0.0, f32::INFINITY), got.is_some());
+                hits += got.is_some() as usize;
+            }
+        }
+        assert!(hits > 100, "{hits}");
+    }
+
+    #[test]
+    fn node_arrays_are_identical_for_any_thread_count() {
+        let tris: Vec<[Vec3; 3]> = (0..20_000)
+            .map(|i| {
+                let h = |d: u64| crate::math::unit_f32(crate::math::hash_words(&[i, d]));
+                let c = Vec3::new(h(0), h(1), h(2)) * 10.0;
+                [
+                    c,
+                    c + Vec3::new(h(3), 0.0, h(4)),
+                    c + Vec3::new(0.0, h(5), h(6)),
+                ]
+            })
+            .collect();
+        let build_on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool");
+            pool.install(|| Bvh::build(&tris))
+        };
+        let (one, two) = (build_on(1), build_on(2));
+        assert!(one.nodes.len() > 1000);
+        assert!(one.nodes == two.nodes, "node arrays differ");
+        assert_eq!(one.prim_ids, two.prim_ids);
+    }
+
     #[test]
     fn degenerate_rays_hit_nothing() {
         let bvh = Bvh::build(&[unit_triangle()]);
