@@ -5,7 +5,10 @@
 //! Rays are incoherent, as in a path tracer's secondary bounces: origins uniform in the scene's
 //! bounding box, directions uniform on the sphere, both pure functions of the ray index
 //! (STYLE rule 8). Closest-hit and occlusion traversal are timed on a 1-thread rayon pool and
-//! on an N-thread pool, each over the same rays, with an unbounded `t_max`.
+//! on an N-thread pool, each over the same rays, with an unbounded `t_max`. About 44% of the
+//! default rays hit something; the rest leave through the open sky, after a full traversal.
+//! Besides wall-clock Mrays/s the report gives Mrays per CPU-second from `/proc`, because on a
+//! shared machine wall time also counts other processes.
 
 use std::fmt;
 use std::time::{Duration, Instant};

@@ -2,20 +2,22 @@
 //! triangles, built by binned SAH and traversed with a watertight ray–triangle test.
 //!
 //! Design, and why:
-//! - **Build**: a binary tree by binned SAH ([`SAH_BINS`] bins over the centroid bounds of each
-//!   node, all three axes), split recursively with `rayon::join` above [`PARALLEL_MIN_PRIMS`]
-//!   primitives. Every decision depends on the primitives only, and the subtrees are flattened
-//!   serially afterwards, so the result is bit-identical for any thread count.
-//!   Below [`MEDIAN_SPLIT_DEPTH`] the builder stops trusting SAH and splits at the object median,
-//!   which bounds the depth (and so the fixed traversal stack) for any input.
-//! - **Layout**: the binary tree is collapsed into 4-wide nodes (128 bytes, two cache lines)
-//!   whose child boxes are stored as structure-of-arrays, so one node visit tests four boxes in
-//!   a loop the compiler turns into SIMD. Leaves live in the parent's child slots; their
-//!   triangles are copied into one contiguous array in leaf order, so a leaf is one linear read.
-//!   Nodes are stored depth-first from the root at index 0.
-//! - **Traversal**: an explicit stack on the call stack (no allocation per ray), children pushed
-//!   far-to-near so the nearest is visited first, and entries whose entry distance is beyond the
-//!   current closest hit are dropped when popped. Box tests select near/far planes by the sign
+//! - **Build**: a binary tree by binned SAH (`SAH_BINS` bins over the centroid bounds of each
+//!   node, all three axes, leaves of at most `MAX_LEAF_PRIMS`), split recursively with
+//!   `rayon::join` above `PARALLEL_MIN_PRIMS` primitives. Every decision depends on the
+//!   primitives only (partitions are stable, ties broken by input index), and the subtrees are
+//!   flattened serially afterwards, so the result is bit-identical for any thread count.
+//!   From depth `MEDIAN_SPLIT_DEPTH` on the builder stops trusting SAH and splits at the object
+//!   median, which bounds the depth (and so the fixed traversal stack) for any input.
+//! - **Layout**: the binary tree is collapsed into 4-wide nodes (128 bytes, cache-line aligned)
+//!   whose child boxes are stored as structure-of-arrays in glam `Vec4`s, so one node visit
+//!   tests four boxes with SSE operations (safe code: glam owns the intrinsics). Leaves live in
+//!   the parent's child slots; their triangles are copied into one contiguous array in leaf
+//!   order, so a leaf is one linear read. Nodes are stored depth-first from the root at index 0.
+//! - **Traversal**: an explicit stack on the call stack (no allocation per ray; 64 entries
+//!   unless the tree is unusually deep, because clearing the stack is a per-ray cost). The
+//!   nearest hit child is visited next, the others are pushed far-to-near, and entries whose
+//!   entry distance is beyond the current closest hit are dropped when popped. Box tests select near/far planes by the sign
 //!   of the inverse direction and widen the far distance by `1 + 2γ₃` (Ize 2013), so rounding
 //!   never culls a box that a grazing ray touches. A zero direction component gives an infinite
 //!   inverse; the one NaN that can then appear (`0 · ∞`, a ray lying in a box's face plane) is
@@ -33,6 +35,11 @@
 //! - **Bad input**: triangles with a non-finite vertex or exactly zero area are left out at build
 //!   time (they could never be hit in exact arithmetic), so they never hit and never crash.
 //!   Rays with a zero or non-finite direction hit nothing.
+//!
+//! Why not the `obvhs` crate (CWBVH): its triangle test is Möller–Trumbore, which is not
+//! watertight (its source says so), and on the `bench rays` scene (102k triangles, incoherent
+//! rays, one thread, same process, same rays) this BVH measured 3.6–4.0 Mrays per CPU-second
+//! against obvhs 0.4's 3.3–3.6 on this shared 2-core machine, so wrapping it would buy nothing.
 
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
