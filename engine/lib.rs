@@ -10,6 +10,7 @@
 //! - [`math`]: lat-long directions, frames, deterministic hashing, error statistics.
 //! - [`scene`]: the scene model, glTF import/export, the built-in scene, the BVH.
 //! - [`bake`]: position maps, BRDF, the CPU path tracer, the planner.
+//! - [`bench`](mod@bench): benchmark scenarios and their reports (`slfvk bench …`).
 //! - [`slf`]: the raw (`.slfraw`) light-field file.
 //! - [`render`]: the path-traced reference image and image files.
 //! - [`files`]: atomic file output.
@@ -24,6 +25,7 @@
 
 pub mod app;
 pub mod bake;
+pub mod bench;
 pub mod diagnose;
 pub mod files;
 #[allow(unsafe_code)]
