@@ -1,6 +1,6 @@
 //! The BVH against an independent brute-force reference, plus the properties the bake relies
 //! on: watertight edges and vertices, `t` limits, bad input, determinism across thread counts.
-//! The ignored `bench_rays` test prints the benchmark report (run it in release mode).
+//! Speed is measured by `slfvk bench rays`, never asserted here.
 
 use glam::{DVec3, Vec3};
 use slfvk::bench::rays::{benchmark_rays, benchmark_scene, rays_benchmark, RaysBenchParams};
@@ -442,11 +442,4 @@ fn large_coordinates_stay_watertight() {
     let verts: Vec<Vec3> = verts.iter().map(|&v| v * 10.0 + offset).collect();
     let origins = [offset, offset + Vec3::new(3.0, -2.0, 1.0)];
     assert_watertight("far cube", &verts, &faces, &origins);
-}
-
-#[test]
-#[ignore = "benchmark: run with `cargo test --release --test bvh -- --ignored --nocapture`"]
-fn bench_rays() {
-    let report = rays_benchmark(&RaysBenchParams::default()).expect("benchmark");
-    println!("{report}");
 }

@@ -28,6 +28,9 @@ enum Command {
     Render(app::RenderArgs),
     /// Write a scene (the built-in one by default) as glTF 2.0.
     ExportScene(app::ExportArgs),
+    /// Benchmarks that print figures (timings are never asserted in tests).
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// List the Vulkan devices, their drivers and API versions, and the one slfvk would use
     /// (SLFVK_DEVICE=<name substring> overrides the choice).
     Devices,
@@ -35,6 +38,13 @@ enum Command {
     /// the chosen device and compare every value; fails on any mismatch or validation message
     /// (SLFVK_VALIDATION=required|sync|0 controls the validation layer).
     Selfcheck,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// BVH build time and Mrays/s (closest hit, occlusion) for incoherent rays on a
+    /// procedural ~100k-triangle scene, on one thread and on all.
+    Rays(app::RaysArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +65,7 @@ fn main() -> ExitCode {
         Command::Probe(args) => app::probe_command(args),
         Command::Render(args) => app::render_command(args),
         Command::ExportScene(args) => app::export_command(args),
+        Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

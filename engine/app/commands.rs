@@ -274,3 +274,30 @@ fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -
             .install(f)),
     }
 }
+
+/// `slfvk bench rays` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct RaysArgs {
+    /// Triangles of the procedural scene.
+    #[arg(long, default_value_t = crate::bench::rays::RaysBenchParams::default().triangles_target)]
+    pub triangles: usize,
+    /// Incoherent rays per measurement.
+    #[arg(long, default_value_t = crate::bench::rays::RaysBenchParams::default().rays)]
+    pub rays: usize,
+    /// Threads of the multi-threaded measurement (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// `slfvk bench rays`: BVH build time and Mrays/s for incoherent rays.
+pub fn bench_rays_command(args: &RaysArgs) -> Result<String> {
+    let params = crate::bench::rays::RaysBenchParams {
+        triangles_target: args.triangles,
+        rays: args.rays,
+        threads: args.threads,
+    };
+    Ok(format!(
+        "{}\n",
+        crate::bench::rays::rays_benchmark(&params)?
+    ))
+}

@@ -52,7 +52,7 @@ pub struct BakeReport {
     pub elapsed: Duration,
     /// Per shape: name and seconds spent in this run.
     pub shape_seconds: Vec<(String, f64)>,
-    /// Position-map warnings, per shape.
+    /// Position-map warnings (each names its shape).
     pub warnings: Vec<String>,
 }
 
