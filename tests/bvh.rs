@@ -3,7 +3,7 @@
 //! Speed is measured by `slfvk bench rays`, never asserted here.
 
 use glam::{DVec3, Vec3};
-use slfvk::bench::rays::{benchmark_rays, benchmark_scene, rays_benchmark, RaysBenchParams};
+use slfvk::bench::rays::{benchmark_rays, benchmark_scene};
 use slfvk::math::{hash_words, unit_f32};
 use slfvk::scene::bvh::{Bvh, Hit, Ray};
 
