@@ -45,6 +45,9 @@ enum BenchCommand {
     /// BVH build time and Mrays/s (closest hit, occlusion) for incoherent rays on a
     /// procedural ~100k-triangle scene, on one thread and on all.
     Rays(app::RaysArgs),
+    /// Bake throughput: paths per second per shape at a plan's settings, the bake time it
+    /// implies, and the ratio to the seed's figure.
+    Paths(app::PathsArgs),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
         Command::Render(args) => app::render_command(args),
         Command::ExportScene(args) => app::export_command(args),
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
+        Command::Bench(BenchCommand::Paths(args)) => app::bench_paths_command(args),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

@@ -301,3 +301,25 @@ pub fn bench_rays_command(args: &RaysArgs) -> Result<String> {
         crate::bench::rays::rays_benchmark(&params)?
     ))
 }
+
+/// `slfvk bench paths` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct PathsArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    /// Wall-clock seconds of baking per shape.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+}
+
+/// `slfvk bench paths`: paths per second per shape at the plan's settings, and the bake time
+/// they imply.
+pub fn bench_paths_command(args: &PathsArgs) -> Result<String> {
+    if !(args.seconds > 0.0 && args.seconds.is_finite()) {
+        bail!("--seconds {}: must be a positive number", args.seconds);
+    }
+    let scene = load_scene(args.plan.scene.as_deref())?;
+    let plan = args.plan.plan(&scene)?;
+    let budget = std::time::Duration::from_secs_f64(args.seconds);
+    Ok(format!("{}", crate::bench::paths::paths_benchmark(&scene, &plan, budget)?))
+}

@@ -173,12 +173,13 @@ pub fn bake(
 }
 
 /// One shape's bake: the plan, its points, the integrator.
-struct ShapeJob<'a, 's> {
-    integrator: &'a Integrator<'s>,
-    plan: &'a ShapePlan,
-    map: &'a PositionMap,
-    shape_index: u64,
-    seed: u64,
+pub(crate) struct ShapeJob<'a, 's> {
+    pub integrator: &'a Integrator<'s>,
+    pub plan: &'a ShapePlan,
+    pub map: &'a PositionMap,
+    /// Index of the shape in the plan (part of every seed).
+    pub shape_index: u64,
+    pub seed: u64,
 }
 
 impl ShapeJob<'_, '_> {
@@ -191,14 +192,14 @@ impl ShapeJob<'_, '_> {
     }
 
     /// Paths one row costs (cells × sub-directions × spp; below-surface ones are skipped).
-    fn paths_per_row(&self) -> u64 {
+    pub fn paths_per_row(&self) -> u64 {
         let grid = self.grid();
         grid.len() as u64 * u64::from(grid.s * grid.s * self.plan.spp)
     }
 
     /// Row `row` of F: the point of texel `row` (x = row mod X, y = row div X), Z·W
     /// directions × RGB.
-    fn row(&self, row: usize) -> Vec<f32> {
+    pub fn row(&self, row: usize) -> Vec<f32> {
         self.point(row)
             .into_iter()
             .flat_map(|c| c.to_array())

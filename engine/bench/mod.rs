@@ -4,4 +4,5 @@
 //! measure the same work.
 #![forbid(unsafe_code)]
 
+pub mod paths;
 pub mod rays;
