@@ -341,7 +341,9 @@ impl Bvh {
         })
     }
 
-    /// Any-hit traversal for rays whose dominant axis is `KZ`; no ordering, early exit.
+    /// Any-hit traversal for rays whose dominant axis is `KZ`: the same near-first order as
+    /// [`Bvh::closest`] (measured faster than unordered: the nearest child skips the stack, and
+    /// near boxes are the likely blockers), returning at the first hit.
     fn any<const KZ: usize, const STACK: usize>(
         &self,
         ray: &RaySetup,
@@ -349,31 +351,32 @@ impl Bvh {
         t_max: f32,
     ) -> bool {
         let mut stack = [StackEntry::ROOT; STACK];
-        let mut depth = 1;
-        while depth > 0 {
-            depth -= 1;
-            let entry = stack[depth];
-            if entry.count > 0 {
-                let first = entry.child as usize;
-                let leaf = &self.triangles[first..first + entry.count as usize];
+        let mut depth = 0;
+        let mut current = StackEntry::ROOT;
+        loop {
+            if current.count > 0 {
+                let first = current.child as usize;
+                let leaf = &self.triangles[first..first + current.count as usize];
                 if leaf
                     .iter()
                     .any(|tri| ray.triangle::<KZ>(tri, t_min, t_max).is_some())
                 {
                     return true;
                 }
-                continue;
+            } else {
+                let node = &self.nodes[current.child as usize];
+                let (t_near, mask) = ray.slab_test(node, t_min, t_max);
+                if let Some(nearest) = push_far_children(&mut stack, &mut depth, node, t_near, mask)
+                {
+                    current = nearest;
+                    continue;
+                }
             }
-            let node = &self.nodes[entry.child as usize];
-            let (t_near, mut mask) = ray.slab_test(node, t_min, t_max);
-            while mask != 0 {
-                let slot = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                stack[depth] = StackEntry::slot(node, slot, t_near[slot]);
-                depth += 1;
+            match pop_within(&stack, &mut depth, t_max) {
+                Some(next) => current = next,
+                None => return false,
             }
         }
-        false
     }
 
     /// The closest hit in one leaf as `(t, leaf-order index, u, v)`.
