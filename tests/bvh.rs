@@ -344,7 +344,7 @@ fn rays_through_shared_edges_and_vertices_never_leak() {
 }
 
 #[test]
-fn degenerate_and_nan_triangles_never_hit_or_crash() {
+fn degenerate_nan_and_overflowing_triangles_never_crash() {
     let good = [
         Vec3::new(0.0, 0.0, 1.0),
         Vec3::new(1.0, 0.0, 1.0),
@@ -379,6 +379,21 @@ fn degenerate_and_nan_triangles_never_hit_or_crash() {
                 "a degenerate triangle was hit: {hit:?}"
             );
         }
+    }
+    let huge: Vec<[Vec3; 3]> = (0..64)
+        .map(|i| {
+            let s = f32::MAX * (0.5 + i as f32 / 200.0);
+            [
+                Vec3::new(-s, -s, i as f32),
+                Vec3::new(s, -s, 0.0),
+                Vec3::new(0.0, s, -s),
+            ]
+        })
+        .collect();
+    let huge_bvh = Bvh::build(&huge);
+    for ray in random_rays(12, 200) {
+        let _ = huge_bvh.intersect(&ray, 0.0, f32::INFINITY);
+        let _ = huge_bvh.occluded(&ray, 0.0, f32::INFINITY);
     }
     let down = Ray {
         origin: Vec3::new(0.2, 0.2, 2.0),

@@ -654,7 +654,12 @@ fn build_subtree(prims: &mut [PrimRef], offset: usize, depth: usize) -> BuildNod
     }
     let left_len = match choose_split(prims, bounds, depth) {
         Split::Leaf => return leaf(),
-        Split::Sah(split) => partition(prims, |p| split.goes_left(p)),
+        Split::Sah(split) => match partition(prims, |p| split.goes_left(p)) {
+            // Only when the costs were not finite (overflowing areas); never leave a side empty.
+            0 => median_split(prims, split.axis),
+            n if n == prims.len() => median_split(prims, split.axis),
+            n => n,
+        },
         Split::Median(axis) => median_split(prims, axis),
     };
     let (left, right) = prims.split_at_mut(left_len);
