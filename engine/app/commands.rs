@@ -321,5 +321,8 @@ pub fn bench_paths_command(args: &PathsArgs) -> Result<String> {
     let scene = load_scene(args.plan.scene.as_deref())?;
     let plan = args.plan.plan(&scene)?;
     let budget = std::time::Duration::from_secs_f64(args.seconds);
-    Ok(format!("{}", crate::bench::paths::paths_benchmark(&scene, &plan, budget)?))
+    Ok(format!(
+        "{}",
+        crate::bench::paths::paths_benchmark(&scene, &plan, budget)?
+    ))
 }

@@ -45,22 +45,46 @@ pub struct PathsBenchReport {
 }
 
 /// Bakes rows of each shape of `plan` for about `budget` each and reports the rates.
-pub fn paths_benchmark(scene: &Scene, plan: &BakePlan, budget: Duration) -> Result<PathsBenchReport> {
-    let integrator = Integrator::new(Tracer::new(scene), PathParams { max_bounces: plan.max_bounces, ..PathParams::default() });
+pub fn paths_benchmark(
+    scene: &Scene,
+    plan: &BakePlan,
+    budget: Duration,
+) -> Result<PathsBenchReport> {
+    let integrator = Integrator::new(
+        Tracer::new(scene),
+        PathParams {
+            max_bounces: plan.max_bounces,
+            ..PathParams::default()
+        },
+    );
     let mut shapes = Vec::new();
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
         let shape = &scene.shapes[shape_plan.shape];
-        let map = rasterize(shape, shape_plan.x, shape_plan.y, &PositionMapParams::default())
-            .with_context(|| format!("position map of shape {:?}", shape.name))?;
-        let covered: Vec<usize> = (0..map.kinds.len()).filter(|&i| map.kinds[i] == TexelKind::Covered).collect();
-        let job = ShapeJob { integrator: &integrator, plan: shape_plan, map: &map, shape_index: index as u64, seed: plan.seed };
+        let map = rasterize(
+            shape,
+            shape_plan.x,
+            shape_plan.y,
+            &PositionMapParams::default(),
+        )
+        .with_context(|| format!("position map of shape {:?}", shape.name))?;
+        let covered: Vec<usize> = (0..map.kinds.len())
+            .filter(|&i| map.kinds[i] == TexelKind::Covered)
+            .collect();
+        let job = ShapeJob {
+            integrator: &integrator,
+            plan: shape_plan,
+            map: &map,
+            shape_index: index as u64,
+            seed: plan.seed,
+        };
         let batch = rayon::current_num_threads().max(1) * 2;
         let started = Instant::now();
         let mut rows = 0usize;
         // Evenly spread rows (a golden-ratio stride over the covered texels), in batches.
         while started.elapsed() < budget && !covered.is_empty() {
             (rows..rows + batch).into_par_iter().for_each(|i| {
-                let texel = covered[(i as f64 * 0.618_034 * covered.len() as f64) as usize % covered.len()];
+                let texel =
+                    covered[(i as f64 * 0.618_034 * covered.len() as f64) as usize % covered.len()];
                 std::hint::black_box(job.row(texel));
             });
             rows += batch;
@@ -72,13 +96,25 @@ pub fn paths_benchmark(scene: &Scene, plan: &BakePlan, budget: Duration) -> Resu
             planned_paths: map.kinds.len() as u64 * job.paths_per_row(),
         });
     }
-    Ok(PathsBenchReport { quality: plan.quality.name().into(), threads: rayon::current_num_threads(), shapes })
+    Ok(PathsBenchReport {
+        quality: plan.quality.name().into(),
+        threads: rayon::current_num_threads(),
+        shapes,
+    })
 }
 
 impl fmt::Display for PathsBenchReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "bench paths: quality {}, {} threads", self.quality, self.threads)?;
-        writeln!(f, "{:<28} {:>14} {:>14} {:>12}", "shape", "paths/s", "paths/core-s", "bake (est.)")?;
+        writeln!(
+            f,
+            "bench paths: quality {}, {} threads",
+            self.quality, self.threads
+        )?;
+        writeln!(
+            f,
+            "{:<28} {:>14} {:>14} {:>12}",
+            "shape", "paths/s", "paths/core-s", "bake (est.)"
+        )?;
         let (mut paths, mut seconds, mut planned_seconds) = (0u64, 0f64, 0f64);
         for s in &self.shapes {
             let rate = s.paths_per_s();

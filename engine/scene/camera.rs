@@ -53,7 +53,7 @@ impl Scene {
 }
 
 impl Camera {
-    /// The primary ray through `film` ∈ [0,1]² (x right, y down) of an image with aspect
+    /// The primary ray through `film` ∈ \[0,1\]² (x right, y down) of an image with aspect
     /// `aspect` (width / height).
     pub fn ray(&self, film: Vec2, aspect: f32) -> Ray {
         let tan = (0.5 * self.yfov).tan();
