@@ -104,7 +104,10 @@ fn the_bake_is_bit_identical_with_one_or_two_threads() {
     let (one, two) = (temp("t1"), temp("t2"));
     bake_with(&scene, &overrides, 1, &one);
     bake_with(&scene, &overrides, 2, &two);
-    assert_eq!(std::fs::read(&one).unwrap(), std::fs::read(&two).unwrap());
+    assert!(
+        std::fs::read(&one).unwrap() == std::fs::read(&two).unwrap(),
+        "files differ"
+    );
 }
 
 #[test]
@@ -162,4 +165,55 @@ fn a_lambertian_shape_has_the_same_radiance_in_every_direction_above_it() {
         }
     }
     assert!(compared > 100);
+}
+
+#[test]
+fn a_stopped_bake_resumes_to_the_same_file_as_an_uninterrupted_one() {
+    let scene = small_scene();
+    let overrides = PlanOverrides {
+        x: Some(32),
+        y: Some(32),
+        spp: Some(2),
+        ..Default::default()
+    };
+    // The same plan (seed 7) as bake_with.
+    let p = plan(&scene, Quality::Draft, &overrides, 7).unwrap();
+    let (whole, resumed) = (temp("whole"), temp("resumed"));
+    bake_with(&scene, &overrides, 2, &whole);
+    // Stop the second bake once its partial file holds the floor's chunk (1024 rows of 12
+    // bytes: one chunk, the unit the file keeps), then resume it.
+    let options = BakeOptions {
+        output: resumed.clone(),
+        fresh: true,
+        progress: false,
+    };
+    let cancel = AtomicBool::new(false);
+    let partial = slfvk::slf::raw::partial_path(&resumed);
+    let first = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            while !cancel.load(std::sync::atomic::Ordering::SeqCst) {
+                if std::fs::metadata(&partial).map(|m| m.len()).unwrap_or(0) > 12 * 1024 + 64 {
+                    cancel.store(true, std::sync::atomic::Ordering::SeqCst);
+                }
+                std::thread::yield_now();
+            }
+        });
+        let report = bake(&scene, &p, &options, &cancel).unwrap();
+        cancel.store(true, std::sync::atomic::Ordering::SeqCst);
+        report
+    });
+    let resume = BakeOptions {
+        fresh: false,
+        ..options
+    };
+    let second = bake(&scene, &p, &resume, &AtomicBool::new(false)).unwrap();
+    assert!(!second.cancelled);
+    // Resumption keeps whole chunks: here the floor, when the stop came after it.
+    if first.cancelled && first.rows_computed >= 1024 {
+        assert_eq!(second.rows_resumed, 1024, "{first:?} / {second:?}");
+    }
+    assert!(
+        std::fs::read(&whole).unwrap() == std::fs::read(&resumed).unwrap(),
+        "resumed file differs"
+    );
 }

@@ -1,0 +1,195 @@
+//! The bake-side commands of `slfvk` end to end: plan, bake, probe, render, export-scene,
+//! with the built-in scene by default, and clear errors (exit code 1) on bad input.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn slfvk(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slfvk"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn text(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("slfvk-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn models() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
+}
+
+#[test]
+fn plan_of_the_built_in_scene_lists_every_shape_with_reasons_and_effects() {
+    let out = slfvk(&["plan", "--quality", "draft"]);
+    let plan = text(&out);
+    assert!(out.status.success(), "{plan}");
+    for needle in [
+        "left_wall",
+        "torus",
+        "blue_sphere",
+        "pink_sphere",
+        "light",
+        "effects: area lights on",
+        "one direction per point",
+        "GGX lobe",
+    ] {
+        assert!(plan.contains(needle), "missing {needle:?} in\n{plan}");
+    }
+}
+
+#[test]
+fn a_scene_without_light_and_a_bad_quality_are_errors_with_exit_code_1() {
+    let no_light = models().join("Box-Embedded/Box.gltf");
+    let out = slfvk(&["plan", no_light.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out));
+    assert!(text(&out).contains("has no light"), "{}", text(&out));
+    let out = slfvk(&["plan", "--quality", "ultra"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out).contains("\"ultra\""), "{}", text(&out));
+    let out = slfvk(&["plan", "/nonexistent/scene.gltf"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out).contains("/nonexistent/scene.gltf"),
+        "{}",
+        text(&out)
+    );
+}
+
+#[test]
+fn export_then_bake_the_exported_scene() {
+    let dir = temp_dir("export");
+    let gltf = dir.join("default.gltf");
+    let out = slfvk(&["export-scene", "-o", gltf.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", text(&out));
+    let raw = dir.join("scene.slfraw");
+    let args = [
+        "bake",
+        gltf.to_str().unwrap(),
+        "-o",
+        raw.to_str().unwrap(),
+        "--quality",
+        "draft",
+        "--x",
+        "4",
+        "--y",
+        "4",
+        "--spp",
+        "1",
+    ];
+    let out = slfvk(&args);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("rows baked"), "{}", text(&out));
+    let reader = slfvk::slf::raw::RawReader::open(&raw).unwrap();
+    assert_eq!(reader.header().shapes.len(), 9);
+    assert!(reader.header().shapes.iter().all(|s| s.x == 4 && s.y == 4));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn probe_answers_points_on_surfaces_and_names_a_row_off_every_surface() {
+    let dir = temp_dir("probe");
+    let rays = dir.join("rays.csv");
+    let output = dir.join("out.csv");
+    // The built-in floor is y = 0 inside x, z ∈ [−1, 1]; the light hangs below y = 2.
+    std::fs::write(&rays, "x,y,z,dx,dy,dz\n0.2,0,0.3,0,1,0\n0.2,0,0.3,0,-1,0\n").unwrap();
+    let args = [
+        "probe",
+        "--rays",
+        rays.to_str().unwrap(),
+        "--reference",
+        "--spp",
+        "64",
+        "-o",
+        output.to_str().unwrap(),
+    ];
+    let out = slfvk(&args);
+    assert!(out.status.success(), "{}", text(&out));
+    let csv = std::fs::read_to_string(&output).unwrap();
+    let rows: Vec<Vec<f32>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(csv.lines().next(), Some("x,y,z,dx,dy,dz,r,g,b"));
+    assert!(rows[0][6] > 0.0 && rows[0][7] > 0.0, "lit floor: {csv}");
+    assert_eq!(
+        &rows[1][6..],
+        &[0.0, 0.0, 0.0],
+        "below an opaque floor: {csv}"
+    );
+
+    std::fs::write(
+        &rays,
+        "x,y,z,dx,dy,dz\n0.2,0,0.3,0,1,0\n0.2,0.5,0.3,0,1,0\n",
+    )
+    .unwrap();
+    let out = slfvk(&args);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out).contains("row 2"), "{}", text(&out));
+    std::fs::write(&rays, "x,y,z\n1,2,3\n").unwrap();
+    let out = slfvk(&args);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out).contains("expected x,y,z,dx,dy,dz"),
+        "{}",
+        text(&out)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn reference_render_writes_png_and_exr_and_refuses_zero_sizes() {
+    let dir = temp_dir("render");
+    for name in ["img.png", "img.exr"] {
+        let path = dir.join(name);
+        let out = slfvk(&[
+            "render",
+            "--reference",
+            "--width",
+            "16",
+            "--height",
+            "12",
+            "--spp",
+            "2",
+            "-o",
+            path.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", text(&out));
+        let bytes = std::fs::read(&path).unwrap();
+        let magic: &[u8] = if name.ends_with("png") {
+            b"\x89PNG"
+        } else {
+            &[0x76, 0x2f, 0x31, 0x01]
+        };
+        assert_eq!(&bytes[..4], magic, "{name}");
+    }
+    let path = dir.join("zero.png");
+    let out = slfvk(&[
+        "render",
+        "--reference",
+        "--width",
+        "0",
+        "-o",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(!path.exists());
+    let out = slfvk(&[
+        "render",
+        "--reference",
+        "--camera",
+        "7",
+        "-o",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out).contains("--camera 7"), "{}", text(&out));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
