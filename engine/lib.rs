@@ -11,6 +11,7 @@
 //! - [`scene`]: the scene model, glTF import/export, the built-in scene, the BVH.
 //! - [`bake`]: position maps, BRDF, the CPU path tracer, the planner.
 //! - [`bench`](mod@bench): benchmark scenarios and their reports (`slfvk bench …`).
+//! - [`cpca`]: clustered PCA compression (CPU specification and Vulkan compute).
 //! - [`slf`]: the raw (`.slfraw`) light-field file.
 //! - [`render`]: the path-traced reference image and image files.
 //! - [`files`]: atomic file output.
@@ -26,6 +27,7 @@
 pub mod app;
 pub mod bake;
 pub mod bench;
+pub mod cpca;
 pub mod diagnose;
 pub mod files;
 #[allow(unsafe_code)]

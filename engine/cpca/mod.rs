@@ -1,0 +1,207 @@
+//! Clustered PCA (seed §2.2, Appendix A; DESIGN §2): one shape's radiance matrix F (m points ×
+//! n directions × RGB) becomes a mean map, one cluster id per point, a surface map U and one
+//! view map V per cluster, so that F ≈ μ + U_i V_iᵀ per channel.
+//!
+//! [`cpu`] is the specification; [`gpu`] runs the same algorithm in Vulkan compute from the
+//! same initialisation. The algorithm, which both follow:
+//!
+//! 1. **Mean** μ[r][c] = (1/n) Σ_j F[r][j][c], accumulated in f64. Residual G = F − μ.
+//! 2. **Initial centres** ([`kmeans_plus_plus`], shared by both backends, on the CPU in f64):
+//!    k-means++ over the rows of G as vectors of 3n values (RGB jointly): the first centre is
+//!    row ⌊u₀·m⌋, each next one is drawn with probability ∝ D² (squared distance to the
+//!    nearest chosen centre) using u_i = `unit(hash_words(&[seed, i]))`; when every D² is 0
+//!    (fewer distinct rows than η) seeding stops and η becomes the number of centres found.
+//! 3. **Lloyd iterations**: assign every row to its nearest centre (squared Euclidean distance,
+//!    ties to the lowest cluster index), then set each centre to the mean of its rows (f64
+//!    sums). An empty cluster is re-seeded with the row farthest from its own centre (ties to
+//!    the lowest row index), which moves there. Stop when no assignment changes, when the
+//!    objective Σ min-distance² decreased by less than `tolerance` (relative), or after
+//!    `max_iterations`. The objective never increases.
+//! 4. **Per cluster i and channel c**, the rank-k approximation of G_i^c (m_i × n) by the seed's
+//!    modified power iteration: on G Gᵀ when m_i < n, else on Gᵀ G; each term by power
+//!    iteration from a deterministic start, stopped when the Rayleigh quotient changes by less
+//!    than `power_tolerance` (relative) or after `max_power_iterations`, then deflated; terms
+//!    come out in decreasing energy. k_i = min(k, m_i, n); missing terms are zero.
+//! 5. **κ balancing** (Appendix A): each term's (u, v) is rescaled by κ, 1/κ so that
+//!    max|u| = max|v| (zero terms stay zero), so U and V quantise alike.
+//!
+//! Layouts (all f32, row-major, RGB innermost): `mean` m×3; `cluster_of` m; `surface`
+//! m×k×3 (point, term, channel); `view` η×n×k×3 (cluster, direction, term, channel). The
+//! reconstruction of point r, direction j, channel c is
+//! `mean[r][c] + Σ_t surface[r][t][c] · view[cluster_of[r]][j][t][c]`.
+#![forbid(unsafe_code)]
+
+use crate::math::{hash_words, unit_f32};
+use anyhow::{bail, Result};
+
+/// Settings of one compression.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CpcaParams {
+    /// PCA terms k per cluster and channel.
+    pub terms: usize,
+    /// Clusters η (reduced to the number of distinct rows when there are fewer).
+    pub clusters: usize,
+    /// Lloyd iterations at most. Default 30.
+    pub max_iterations: usize,
+    /// Relative objective decrease below which Lloyd stops. Default 1e-6.
+    pub tolerance: f64,
+    /// Power iterations per term at most. Default 500.
+    pub max_power_iterations: usize,
+    /// Relative Rayleigh-quotient change below which a term has converged. Default 1e-9.
+    pub power_tolerance: f64,
+    /// Seed of the k-means++ draws.
+    pub seed: u64,
+}
+
+impl CpcaParams {
+    /// `terms` and `clusters` with the documented defaults for the rest.
+    pub fn new(terms: usize, clusters: usize) -> Self {
+        Self {
+            terms,
+            clusters,
+            max_iterations: 30,
+            tolerance: 1e-6,
+            max_power_iterations: 500,
+            power_tolerance: 1e-9,
+            seed: 0x00C9_CA00,
+        }
+    }
+}
+
+/// One shape's radiance matrix, borrowed: `data` is m rows × n columns × RGB (the `.slfraw`
+/// row layout).
+#[derive(Clone, Copy, Debug)]
+pub struct ShapeMatrix<'a> {
+    pub name: &'a str,
+    pub rows: usize,
+    pub columns: usize,
+    pub data: &'a [f32],
+}
+
+impl ShapeMatrix<'_> {
+    /// Checks the size and that every value is finite, naming the shape and row otherwise.
+    pub fn validate(&self) -> Result<()> {
+        let expected = self
+            .rows
+            .checked_mul(self.columns)
+            .and_then(|v| v.checked_mul(3));
+        if expected != Some(self.data.len()) {
+            bail!(
+                "shape {:?}: {} values for {} rows × {} columns × RGB",
+                self.name,
+                self.data.len(),
+                self.rows,
+                self.columns
+            );
+        }
+        if self.rows == 0 || self.columns == 0 {
+            bail!(
+                "shape {:?}: empty matrix ({} × {})",
+                self.name,
+                self.rows,
+                self.columns
+            );
+        }
+        if let Some(i) = self.data.iter().position(|v| !v.is_finite()) {
+            let row = i / (3 * self.columns);
+            let column = (i / 3) % self.columns;
+            bail!(
+                "shape {:?}: row {row} (direction {column}, channel {}) is {} — the bake must not contain NaN or Inf",
+                self.name,
+                i % 3,
+                self.data[i]
+            );
+        }
+        Ok(())
+    }
+
+    /// Row `r`: n × RGB values.
+    pub fn row(&self, r: usize) -> &[f32] {
+        &self.data[r * self.columns * 3..(r + 1) * self.columns * 3]
+    }
+}
+
+/// A compressed shape (layouts in the module docs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Compressed {
+    pub rows: usize,
+    pub columns: usize,
+    pub terms: usize,
+    /// Clusters actually used (≤ the requested η).
+    pub clusters: usize,
+    pub mean: Vec<f32>,
+    pub cluster_of: Vec<u32>,
+    pub surface: Vec<f32>,
+    pub view: Vec<f32>,
+}
+
+impl Compressed {
+    /// The reconstruction of point `row`, direction `column` (RGB), with the first `terms`
+    /// terms (≤ k).
+    pub fn reconstruct(&self, row: usize, column: usize, terms: usize) -> [f32; 3] {
+        let k = self.terms;
+        let cluster = self.cluster_of[row] as usize;
+        std::array::from_fn(|c| {
+            let mut v = self.mean[row * 3 + c];
+            for t in 0..terms.min(k) {
+                v += self.surface[(row * k + t) * 3 + c]
+                    * self.view[((cluster * self.columns + column) * k + t) * 3 + c];
+            }
+            v
+        })
+    }
+
+    /// Seed Eq. 2.5 memory in bytes for `bytes_per_value` (4 for f32, 2 for f16): U, V, μ
+    /// (RGB) and χ (one 4-byte id per point).
+    pub fn memory_bytes(&self, bytes_per_value: usize) -> usize {
+        (self.surface.len() + self.view.len() + self.mean.len()) * bytes_per_value
+            + self.cluster_of.len() * 4
+    }
+}
+
+/// The k-means++ initial centres (row indices of distinct rows), as the module docs specify.
+/// `distance2(a, b)` is the squared distance between rows a and b of the residual.
+pub fn kmeans_plus_plus(
+    rows: usize,
+    clusters: usize,
+    seed: u64,
+    distance2: impl Fn(usize, usize) -> f64,
+) -> Vec<usize> {
+    if rows == 0 || clusters == 0 {
+        return Vec::new();
+    }
+    let first = ((unit_f32(hash_words(&[seed, 0])) as f64 * rows as f64) as usize).min(rows - 1);
+    let mut centres = vec![first];
+    let mut nearest: Vec<f64> = (0..rows).map(|r| distance2(r, first)).collect();
+    while centres.len() < clusters {
+        let total: f64 = nearest.iter().sum();
+        if total <= 0.0 {
+            break;
+        }
+        let target = f64::from(unit_f32(hash_words(&[seed, centres.len() as u64]))) * total;
+        let mut acc = 0.0;
+        let mut chosen = rows - 1;
+        for (r, &d) in nearest.iter().enumerate() {
+            acc += d;
+            if acc > target && d > 0.0 {
+                chosen = r;
+                break;
+            }
+        }
+        if nearest[chosen] <= 0.0 {
+            // Rounding put the draw past the end: take the last row with weight.
+            match nearest.iter().rposition(|&d| d > 0.0) {
+                Some(r) => chosen = r,
+                None => break,
+            }
+        }
+        centres.push(chosen);
+        for (r, d) in nearest.iter_mut().enumerate() {
+            *d = d.min(distance2(r, chosen));
+        }
+    }
+    centres
+}
+
+pub mod cpu;
+pub mod gpu;
