@@ -1,5 +1,10 @@
-//! Surface-light-field data and its files: the raw bake (`.slfraw`, DESIGN §6).
+//! Surface-light-field data and its files: the raw bake (`.slfraw`), the compressed shape
+//! and its file (`.slf`, DESIGN §6), and radiance lookup with interpolation (DESIGN §3).
 #![forbid(unsafe_code)]
 
 pub mod compressed;
+pub mod lookup;
+mod model;
 pub mod raw;
+
+pub use model::Compressed;
