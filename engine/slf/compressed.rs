@@ -35,7 +35,7 @@
 //!   each block's CRC-32 is its entry's crc
 //! ```
 //!
-//! Every byte of a valid file is covered by exactly one CRC, so any flipped bit is detected.
+//! Every byte of a valid file is covered by a CRC (or is one), so any flipped bit is detected.
 //! Block offsets and lengths follow from the table alone; they are stored anyway so the table
 //! says where everything is, and a version-1 reader demands that they equal the canonical
 //! back-to-back placement, which rules out gaps, overlaps and blocks past the end. Blocks are
@@ -44,7 +44,7 @@
 //! # Writing
 //!
 //! [`write_slf`] first validates everything (dimensions consistent, cluster ids below η, every
-//! value finite, and in f16 every value within ±65504, else an error naming the shape, the map
+//! value finite, and in f16 every value within ±65504 after rounding, else an error naming the shape, the map
 //! and the largest value), then writes atomically through [`write_atomically`]: the table with
 //! zero block CRCs, then the blocks, encoded in pieces while they are hashed, then the table
 //! again with the CRCs. Beyond the maps it was given it holds one piece (1 MiB) in memory.
@@ -582,7 +582,8 @@ fn check_cluster_ids(cluster_of: &[u32], clusters: u32) -> Result<()> {
     Ok(())
 }
 
-/// Every value finite, and in f16 within ±65504 (the largest value is named otherwise).
+/// Every value finite, and in f16 one that rounds to a finite half (|v| < 65520; the largest
+/// half is 65504); the largest value is named otherwise.
 fn check_storable(values: &[f32], map: Map, precision: Precision) -> Result<()> {
     check_finite(values, map)?;
     if precision == Precision::F16 {
@@ -613,7 +614,9 @@ fn check_finite(values: &[f32], map: Map) -> Result<()> {
 /// refuses).
 pub fn quantize_f16(c: &Compressed) -> Compressed {
     let round = |values: &[f32]| -> Vec<f32> {
-        let halves: Vec<f16> = values.iter().map(|&v| f16::from_f32(v)).collect();
+        // The writer's conversion, so the rounding is the same bit for bit.
+        let mut halves = vec![f16::ZERO; values.len()];
+        halves.convert_from_f32_slice(values);
         let mut out = vec![0f32; values.len()];
         halves.convert_to_f32_slice(&mut out);
         out
