@@ -44,10 +44,11 @@
 //! # Writing
 //!
 //! [`write_slf`] first validates everything (dimensions consistent, cluster ids below η, every
-//! value finite, and in f16 every value within ±65504 after rounding, else an error naming the shape, the map
-//! and the largest value), then writes atomically through [`write_atomically`]: the table with
-//! zero block CRCs, then the blocks, encoded in pieces while they are hashed, then the table
-//! again with the CRCs. Beyond the maps it was given it holds one piece (1 MiB) in memory.
+//! value finite, and in f16 every value within ±65504 after rounding, else an error naming the
+//! shape, the map and the largest value), then writes atomically through [`write_atomically`]:
+//! the table with zero block CRCs, then the blocks, encoded in pieces while they are hashed,
+//! then the table again with the CRCs. Beyond the maps it was given it holds one piece (1 MiB)
+//! in memory.
 //!
 //! # Reading
 //!
