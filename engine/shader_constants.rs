@@ -37,6 +37,13 @@ shader_constants! {
     SELFCHECK_LOCAL_SIZE_3D: u32 = 4;
     /// Workgroup size of the self-check's buffer compute shader.
     SELFCHECK_LOCAL_SIZE_1D: u32 = 64;
+    /// Tile edge of the CPCA tiled kernels (k-means distances, Gram matrices): a
+    /// `CPCA_TILE × CPCA_TILE` workgroup.
+    CPCA_TILE: u32 = 16;
+    /// Workgroup size of the CPCA element-wise kernels.
+    CPCA_LOCAL_SIZE_1D: u32 = 64;
+    /// Workgroup size of the CPCA reduction kernels (power of two).
+    CPCA_REDUCE_SIZE: u32 = 256;
 }
 
 #[cfg(test)]

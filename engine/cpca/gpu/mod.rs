@@ -1,0 +1,306 @@
+//! CPCA in Vulkan compute: the algorithm of [`crate::cpca`] (module docs there), from the same
+//! k-means++ initialisation, with every heavy step a compute pipeline (`shaders_glsl/cpca/`):
+//!
+//! | stage | shader | what |
+//! |---|---|---|
+//! | mean | `row_mean.comp` | μ per row and channel, one workgroup per row, tree reduction |
+//! | residual | `residual.comp` | G = F − μ in place |
+//! | k-means assignment | `assign.comp` | rows × centres distances in shared-memory tiles, argmin, ties to the lowest index |
+//! | centre update | `update_centres.comp` | per-cluster sums over a row list sorted by cluster, Kahan in f32, no atomics |
+//! | cluster matrix | `gather.comp` | one channel of a cluster's rows into a dense chunk |
+//! | Gram | `gram.comp` | GᵀG (m_i ≥ n, summed over chunks) or GGᵀ (m_i < n), tiled |
+//! | power iteration | `power.comp` | rank-k eigenvectors with deflation, one workgroup per (cluster, channel) |
+//! | U and V | `project.comp` | the other factor: U = G E or V = Gᵀ E |
+//! | κ balancing | `balance.comp` | max\|u\| = max\|v\| per term |
+//!
+//! The CPU keeps what is small and sequential: the k-means++ draws ([`kmeans_plus_plus`], in
+//! f64 on the input), the objective (f64 sum of the read-back per-row distances), the
+//! convergence test, empty-cluster re-seeding and the row lists by cluster (counting sort).
+//!
+//! **Pieces.** A binding covers a whole buffer, and a buffer may not exceed the device's
+//! `maxStorageBufferRange` (128 MiB on lavapipe), so the rows are split into pieces of at most
+//! [`GpuLimits::max_rows_per_piece`] rows (and never more than fit that range or 65535
+//! workgroups); each piece has its own buffers and every per-row kernel runs once per piece.
+//! Sums over a cluster (centres, GᵀG) are carried from piece to piece in row order, so the
+//! result does not depend on how the rows are cut (the `pieces` test checks equality). A
+//! cluster's channel matrix is gathered chunk by chunk (chunks a multiple of `CPCA_TILE`
+//! rows); with m_i < n it is one chunk of m_i × n < n² values. Limits that remain: the centres
+//! (η × 3n), one n × n Gram matrix and one cluster's m_i × k surface factors must each fit
+//! one buffer, and all pieces must fit device memory at once.
+//!
+//! **Differences from the f64 CPU specification.** Everything on the GPU is f32: the mean is
+//! a tree sum in f32, distances are f32 direct sums, so rows whose two nearest centres are
+//! within f32 rounding of each other may be assigned differently from the CPU; centre sums
+//! use Kahan summation (close to f64); Gram matrices use blocked f32 sums. The power
+//! iteration stops at a relative Rayleigh-quotient change of max(`power_tolerance`,
+//! [`F32_POWER_TOLERANCE`]), since f32 cannot resolve 1e-9. Terms are reordered by energy on
+//! the host after the power iteration, so they are in decreasing energy even when deflation
+//! found two nearly equal ones out of order. The eigenvector signs are those the iteration
+//! converged to. At least one assignment is made even with `max_iterations` = 0.
+#![forbid(unsafe_code)]
+
+mod kernels;
+mod kmeans;
+mod pca;
+mod timing;
+
+use super::{kmeans_plus_plus, Compressed, CpcaParams, ShapeMatrix};
+use crate::gpu::{Binding, Buffer, BufferDesc, Device, Recorder};
+use crate::shader_constants::{CPCA_LOCAL_SIZE_1D, CPCA_TILE};
+use anyhow::{bail, Context, Result};
+use kernels::{Kernels, RowPush};
+use std::cell::RefCell;
+use std::sync::Arc;
+use std::time::Instant;
+use timing::{Marks, StageTimes};
+
+/// The smallest relative Rayleigh-quotient change the f32 power iteration stops at.
+pub const F32_POWER_TOLERANCE: f64 = 1e-6;
+
+/// Most workgroups along one dispatch dimension that every Vulkan device supports.
+const MAX_GROUPS: usize = 65535;
+
+/// Limits on how the GPU backend cuts its work, beyond the device's own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GpuLimits {
+    /// Rows per piece at most (pieces also never exceed `maxStorageBufferRange`). Default:
+    /// no limit beyond the device's. Small values force many pieces (tests, memory caps).
+    pub max_rows_per_piece: usize,
+}
+
+impl Default for GpuLimits {
+    fn default() -> Self {
+        Self {
+            max_rows_per_piece: usize::MAX,
+        }
+    }
+}
+
+/// What one GPU compression measured.
+#[derive(Clone, Debug, Default)]
+pub struct GpuReport {
+    /// Wall-clock seconds per stage (recording, submission and wait), in first-run order.
+    pub stage_seconds: Vec<(&'static str, f64)>,
+    /// GPU milliseconds per stage from timestamp queries (empty without timestamps).
+    pub gpu_ms: Vec<(&'static str, f64)>,
+    /// Lloyd iterations run (assignments made).
+    pub iterations: usize,
+    /// k-means objective Σ min-distance² after each assignment.
+    pub objective_history: Vec<f64>,
+}
+
+/// Compresses `matrix` with `params` on `device` ([`GpuLimits::default`]).
+pub fn compress(
+    device: &Arc<Device>,
+    matrix: &ShapeMatrix,
+    params: &CpcaParams,
+) -> Result<(Compressed, GpuReport)> {
+    compress_with_limits(device, matrix, params, &GpuLimits::default())
+}
+
+/// One piece of rows and its buffers.
+pub(crate) struct Piece {
+    pub rows: usize,
+    /// F, then G in place: rows × n × 3.
+    pub data: Buffer,
+    pub mean: Buffer,
+    pub ids: Buffer,
+    pub dist: Buffer,
+}
+
+/// What every stage needs.
+pub(crate) struct Job<'m> {
+    pub device: Arc<Device>,
+    pub kernels: Kernels,
+    pub matrix: &'m ShapeMatrix<'m>,
+    pub params: CpcaParams,
+    pub pieces: Vec<Piece>,
+    pub rows_per_piece: usize,
+    /// Rows per gathered cluster chunk (a multiple of `CPCA_TILE`).
+    pub chunk_rows: usize,
+    pub times: RefCell<StageTimes>,
+}
+
+impl Job<'_> {
+    /// Bytes one storage buffer may hold.
+    pub fn max_buffer_bytes(&self) -> u64 {
+        u64::from(self.device.adapter().max_storage_buffer_range)
+    }
+
+    /// A device-local storage buffer of `values` 4-byte values, checked against the range.
+    pub fn storage(&self, values: usize, name: &str) -> Result<Buffer> {
+        let bytes = (values.max(1) * 4) as u64;
+        if bytes > self.max_buffer_bytes() {
+            bail!(
+                "shape {:?}: {name} needs {bytes} bytes, more than one storage buffer may hold ({})",
+                self.matrix.name,
+                self.max_buffer_bytes()
+            );
+        }
+        Buffer::new(&self.device, BufferDesc::storage(bytes), name)
+    }
+
+    pub fn piece_of(&self, row: usize) -> usize {
+        row / self.rows_per_piece
+    }
+}
+
+/// [`compress`] with explicit [`GpuLimits`].
+pub fn compress_with_limits(
+    device: &Arc<Device>,
+    matrix: &ShapeMatrix,
+    params: &CpcaParams,
+    limits: &GpuLimits,
+) -> Result<(Compressed, GpuReport)> {
+    matrix.validate()?;
+    if params.terms == 0 {
+        bail!(
+            "shape {:?}: CPCA needs at least 1 term (terms = 0)",
+            matrix.name
+        );
+    }
+    if params.clusters == 0 {
+        bail!(
+            "shape {:?}: CPCA needs at least 1 cluster (clusters = 0)",
+            matrix.name
+        );
+    }
+    let row_bytes = (matrix.columns * 3 * 4) as u64;
+    let range = u64::from(device.adapter().max_storage_buffer_range);
+    let fit = (range / row_bytes) as usize;
+    if fit == 0 {
+        bail!(
+            "shape {:?}: one row of {} directions × RGB ({row_bytes} bytes) exceeds maxStorageBufferRange ({range})",
+            matrix.name,
+            matrix.columns
+        );
+    }
+    let rows_per_piece = fit.min(limits.max_rows_per_piece.max(1)).min(MAX_GROUPS);
+    let tile = CPCA_TILE as usize;
+    let chunk_rows = (rows_per_piece / tile).max(1) * tile;
+    let mut ctx = Job {
+        device: device.clone(),
+        kernels: Kernels::new(device)?,
+        matrix,
+        params: *params,
+        pieces: Vec::new(),
+        rows_per_piece,
+        chunk_rows,
+        times: RefCell::new(StageTimes::default()),
+    };
+    let mean = mean_and_residual(&mut ctx).context("CPCA mean and residual")?;
+    let started = Instant::now();
+    let centres = initial_centres(matrix, params);
+    ctx.times
+        .borrow_mut()
+        .wall_seconds
+        .push(("k-means++ init (CPU)", started.elapsed().as_secs_f64()));
+    let clustering = kmeans::lloyd(&ctx, &centres).context("CPCA k-means")?;
+    let (surface, view) = pca::all_clusters(&ctx, &clustering.cluster_of, centres.len())
+        .context("CPCA per-cluster PCA")?;
+    let compressed = Compressed {
+        rows: matrix.rows,
+        columns: matrix.columns,
+        terms: params.terms,
+        clusters: centres.len(),
+        mean,
+        cluster_of: clustering.cluster_of,
+        surface,
+        view,
+    };
+    let times = ctx.times.into_inner();
+    let report = GpuReport {
+        stage_seconds: times.wall_seconds,
+        gpu_ms: times.gpu_ms,
+        iterations: clustering.objective_history.len(),
+        objective_history: clustering.objective_history,
+    };
+    Ok((compressed, report))
+}
+
+/// Uploads each piece, computes its mean and residual, reads the means back (m × 3).
+fn mean_and_residual(ctx: &mut Job) -> Result<Vec<f32>> {
+    let (m, n) = (ctx.matrix.rows, ctx.matrix.columns);
+    let mut mean = Vec::with_capacity(m * 3);
+    for first_row in (0..m).step_by(ctx.rows_per_piece) {
+        let rows = ctx.rows_per_piece.min(m - first_row);
+        let name = format!("cpca {} rows {first_row}+{rows}", ctx.matrix.name);
+        let piece = Piece {
+            rows,
+            data: ctx.storage(rows * n * 3, &format!("{name} residual"))?,
+            mean: ctx.storage(rows * 3, &format!("{name} mean"))?,
+            ids: ctx.storage(rows, &format!("{name} cluster ids"))?,
+            dist: ctx.storage(rows, &format!("{name} distances"))?,
+        };
+        let values = &ctx.matrix.data[first_row * n * 3..(first_row + rows) * n * 3];
+        let push = RowPush {
+            rows: rows as u32,
+            columns: n as u32,
+        };
+        let marks = Marks::new(&ctx.device, "cpca mean")?;
+        let mut rec = Recorder::new(&ctx.device, "cpca mean and residual")?;
+        marks.begin(&mut rec)?;
+        rec.upload_buffer(&piece.data, bytemuck::cast_slice(values))?;
+        marks.stage(&mut rec, "upload")?;
+        let k = &ctx.kernels;
+        let groups = [rows as u32, 1, 1];
+        rec.dispatch(
+            &k.row_mean,
+            &[
+                Binding::storage_read(&piece.data),
+                Binding::storage_write(&piece.mean),
+            ],
+            bytemuck::bytes_of(&push),
+            groups,
+        )?;
+        marks.stage(&mut rec, "row means")?;
+        rec.dispatch(
+            &k.residual,
+            &[
+                Binding::storage_read_write(&piece.data),
+                Binding::storage_read(&piece.mean),
+            ],
+            bytemuck::bytes_of(&push),
+            groups,
+        )?;
+        marks.stage(&mut rec, "residual")?;
+        let means = rec.readback_buffer(&piece.mean)?;
+        marks.submit(&ctx.device, rec, "mean + residual", &ctx.times)?;
+        mean.extend_from_slice(bytemuck::cast_slice::<u8, f32>(&means.bytes()?));
+        ctx.pieces.push(piece);
+    }
+    Ok(mean)
+}
+
+/// The k-means++ centres as residual rows (f32 of the f64 residual, clusters × 3n), from the
+/// shared CPU initialisation on the input itself.
+fn initial_centres(matrix: &ShapeMatrix, params: &CpcaParams) -> Vec<Vec<f32>> {
+    let n = matrix.columns;
+    let means: Vec<[f64; 3]> = (0..matrix.rows)
+        .map(|r| {
+            let mut sum = [0.0f64; 3];
+            for (i, &v) in matrix.row(r).iter().enumerate() {
+                sum[i % 3] += f64::from(v);
+            }
+            sum.map(|s| s / n as f64)
+        })
+        .collect();
+    let residual = |r: usize, i: usize| f64::from(matrix.row(r)[i]) - means[r][i % 3];
+    let distance2 = |a: usize, b: usize| {
+        (0..3 * n)
+            .map(|i| {
+                let d = residual(a, i) - residual(b, i);
+                d * d
+            })
+            .sum::<f64>()
+    };
+    kmeans_plus_plus(matrix.rows, params.clusters, params.seed, distance2)
+        .into_iter()
+        .map(|r| (0..3 * n).map(|i| residual(r, i) as f32).collect())
+        .collect()
+}
+
+/// Workgroups to cover `count` invocations of `CPCA_LOCAL_SIZE_1D`.
+pub(crate) fn groups_1d(count: usize) -> u32 {
+    count.div_ceil(CPCA_LOCAL_SIZE_1D as usize) as u32
+}

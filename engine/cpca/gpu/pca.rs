@@ -1,0 +1,270 @@
+//! Per-cluster, per-channel rank-k factors on the GPU: gather the cluster's channel matrix
+//! chunk by chunk, Gram matrix (GᵀG summed over chunks when m_i ≥ n, else GGᵀ of the one
+//! chunk), power iteration with deflation, the other factor by projection, κ balancing; the
+//! host reads U and V back, orders the terms by energy and scatters them into the layouts of
+//! [`Compressed`](crate::cpca::Compressed).
+
+use super::kernels::{BalancePush, GatherPush, GramPush, PowerPush, ProjectPush};
+use super::kmeans::RowLists;
+use super::timing::Marks;
+use super::{groups_1d, Job, F32_POWER_TOLERANCE, MAX_GROUPS};
+use crate::gpu::{Binding, Buffer, Recorder};
+use crate::shader_constants::CPCA_TILE;
+use anyhow::{Context as _, Result};
+
+/// Surface (m × k × 3) and view (clusters × n × k × 3) maps of every cluster.
+pub fn all_clusters(
+    ctx: &Job,
+    cluster_of: &[u32],
+    clusters: usize,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    let (m, n, k) = (ctx.matrix.rows, ctx.matrix.columns, ctx.params.terms);
+    let lists = RowLists::new(cluster_of, clusters);
+    let list = ctx.storage(m, "cpca rows by cluster (final)")?;
+    ctx.device.write_buffer(
+        &list,
+        bytemuck::cast_slice(&lists.local_rows(ctx.rows_per_piece)),
+    )?;
+    let mut maps = Maps {
+        surface: vec![0.0; m * k * 3],
+        view: vec![0.0; clusters * n * k * 3],
+    };
+    for cluster in 0..clusters {
+        if !lists.rows_of(cluster).is_empty() {
+            let job = ClusterJob {
+                cluster,
+                lists: &lists,
+                list: &list,
+            };
+            job.run(ctx, &mut maps)
+                .with_context(|| format!("cluster {cluster}"))?;
+        }
+    }
+    Ok((maps.surface, maps.view))
+}
+
+struct Maps {
+    surface: Vec<f32>,
+    view: Vec<f32>,
+}
+
+/// One cluster's factors.
+struct ClusterJob<'l> {
+    cluster: usize,
+    lists: &'l RowLists,
+    /// Piece-local rows in `lists` order, on the GPU.
+    list: &'l Buffer,
+}
+
+/// A cluster's buffers, shared by its three channels.
+struct ClusterBuffers {
+    /// A chunk of the cluster's channel matrix: chunk rows × n.
+    chunk: Buffer,
+    gram: Buffer,
+    /// Eigenvectors, p × k: V (GᵀG) or U (GGᵀ).
+    vectors: Buffer,
+    scratch: Buffer,
+    values: Buffer,
+    /// The projected factor: U (m_i × k, GᵀG) or V (n × k, GGᵀ).
+    projected: Buffer,
+}
+
+impl ClusterJob<'_> {
+    fn rows(&self) -> &[usize] {
+        self.lists.rows_of(self.cluster)
+    }
+
+    fn run(&self, ctx: &Job, maps: &mut Maps) -> Result<()> {
+        let (n, k) = (ctx.matrix.columns, ctx.params.terms);
+        let m_i = self.rows().len();
+        // The seed's choice: the smaller Gram matrix.
+        let by_rows = m_i < n;
+        let dim = if by_rows { m_i } else { n };
+        let chunk_rows = if by_rows {
+            m_i
+        } else {
+            m_i.min(ctx.chunk_rows)
+        };
+        let chunks: Vec<(usize, usize)> = (0..m_i)
+            .step_by(chunk_rows)
+            .map(|s| (s, (s + chunk_rows).min(m_i)))
+            .collect();
+        let name = format!("cpca cluster {}", self.cluster);
+        let buffers = ClusterBuffers {
+            chunk: ctx.storage(chunk_rows * n, &format!("{name} chunk"))?,
+            gram: ctx.storage(dim * dim, &format!("{name} gram"))?,
+            vectors: ctx.storage(dim * k, &format!("{name} eigenvectors"))?,
+            scratch: ctx.storage(dim, &format!("{name} power scratch"))?,
+            values: ctx.storage(k, &format!("{name} eigenvalues"))?,
+            projected: ctx.storage(
+                if by_rows { n } else { m_i } * k,
+                &format!("{name} projected"),
+            )?,
+        };
+        let (u, v) = if by_rows {
+            (&buffers.vectors, &buffers.projected)
+        } else {
+            (&buffers.projected, &buffers.vectors)
+        };
+        let mode = u32::from(by_rows);
+        for channel in 0..3 {
+            let marks = Marks::new(&ctx.device, "cpca pca")?;
+            let mut rec = Recorder::new(&ctx.device, &format!("{name} channel {channel}"))?;
+            marks.begin(&mut rec)?;
+            for (i, &(s, e)) in chunks.iter().enumerate() {
+                self.gather(ctx, &mut rec, &buffers.chunk, self.list, (s, e), channel)?;
+                let push = GramPush {
+                    rows: (e - s) as u32,
+                    cols: n as u32,
+                    mode,
+                    accumulate: u32::from(i > 0),
+                };
+                let tiles = dim.div_ceil(CPCA_TILE as usize) as u32;
+                rec.dispatch(
+                    &ctx.kernels.gram,
+                    &[
+                        Binding::storage_read(&buffers.chunk),
+                        Binding::storage_read_write(&buffers.gram),
+                    ],
+                    bytemuck::bytes_of(&push),
+                    [tiles, tiles, 1],
+                )?;
+            }
+            marks.stage(&mut rec, "gather + gram")?;
+            let push = PowerPush {
+                dim: dim as u32,
+                terms: k as u32,
+                active_terms: k.min(m_i).min(n) as u32,
+                max_iterations: ctx.params.max_power_iterations as u32,
+                tolerance: ctx.params.power_tolerance.max(F32_POWER_TOLERANCE) as f32,
+            };
+            rec.dispatch(
+                &ctx.kernels.power,
+                &[
+                    Binding::storage_read(&buffers.gram),
+                    Binding::storage_read_write(&buffers.vectors),
+                    Binding::storage_read_write(&buffers.scratch),
+                    Binding::storage_write(&buffers.values),
+                ],
+                bytemuck::bytes_of(&push),
+                [1, 1, 1],
+            )?;
+            marks.stage(&mut rec, "power iteration")?;
+            for &(s, e) in &chunks {
+                if chunks.len() > 1 {
+                    self.gather(ctx, &mut rec, &buffers.chunk, self.list, (s, e), channel)?;
+                }
+                let push = ProjectPush {
+                    rows: (e - s) as u32,
+                    cols: n as u32,
+                    terms: k as u32,
+                    mode,
+                    out_row: s as u32,
+                };
+                let threads = if by_rows { n } else { e - s };
+                rec.dispatch(
+                    &ctx.kernels.project,
+                    &[
+                        Binding::storage_read(&buffers.chunk),
+                        Binding::storage_read(&buffers.vectors),
+                        Binding::storage_write(&buffers.projected),
+                    ],
+                    bytemuck::bytes_of(&push),
+                    [groups_1d(threads), 1, 1],
+                )?;
+            }
+            marks.stage(&mut rec, "project U/V")?;
+            let push = BalancePush {
+                u_rows: m_i as u32,
+                v_rows: n as u32,
+                terms: k as u32,
+            };
+            rec.dispatch(
+                &ctx.kernels.balance,
+                &[
+                    Binding::storage_read_write(u),
+                    Binding::storage_read_write(v),
+                ],
+                bytemuck::bytes_of(&push),
+                [k as u32, 1, 1],
+            )?;
+            marks.stage(&mut rec, "kappa balance")?;
+            let u_back = rec.readback_buffer(u)?;
+            let v_back = rec.readback_buffer(v)?;
+            let values_back = rec.readback_buffer(&buffers.values)?;
+            marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
+            let factors = Factors {
+                u: bytemuck::pod_collect_to_vec(&u_back.bytes()?),
+                v: bytemuck::pod_collect_to_vec(&v_back.bytes()?),
+                values: bytemuck::pod_collect_to_vec(&values_back.bytes()?),
+            };
+            self.scatter(&factors, channel, n, k, maps);
+        }
+        Ok(())
+    }
+
+    /// Records the gathers of cluster-list positions `span` of `channel` into `chunk`, one
+    /// dispatch per run of rows from the same piece.
+    fn gather<'a>(
+        &self,
+        ctx: &'a Job,
+        rec: &mut Recorder<'a>,
+        chunk: &'a Buffer,
+        list: &'a Buffer,
+        span: (usize, usize),
+        channel: usize,
+    ) -> Result<()> {
+        let rows = self.rows();
+        let base = self.lists.starts[self.cluster];
+        let mut start = span.0;
+        while start < span.1 {
+            let piece = ctx.piece_of(rows[start]);
+            let mut end = start + 1;
+            while end < span.1 && end - start < MAX_GROUPS && ctx.piece_of(rows[end]) == piece {
+                end += 1;
+            }
+            let push = GatherPush {
+                columns: ctx.matrix.columns as u32,
+                list_offset: (base + start) as u32,
+                count: (end - start) as u32,
+                dst_row: (start - span.0) as u32,
+                channel: channel as u32,
+            };
+            rec.dispatch(
+                &ctx.kernels.gather,
+                &[
+                    Binding::storage_read(&ctx.pieces[piece].data),
+                    Binding::storage_read(list),
+                    Binding::storage_write(chunk),
+                ],
+                bytemuck::bytes_of(&push),
+                [groups_1d(ctx.matrix.columns), (end - start) as u32, 1],
+            )?;
+            start = end;
+        }
+        Ok(())
+    }
+
+    /// Writes one channel's factors into the maps, terms in decreasing energy.
+    fn scatter(&self, f: &Factors, channel: usize, n: usize, k: usize, maps: &mut Maps) {
+        let mut order: Vec<usize> = (0..k).collect();
+        order.sort_by(|&a, &b| f.values[b].total_cmp(&f.values[a]));
+        for (r, &row) in self.rows().iter().enumerate() {
+            for (t, &src) in order.iter().enumerate() {
+                maps.surface[(row * k + t) * 3 + channel] = f.u[r * k + src];
+            }
+        }
+        for j in 0..n {
+            for (t, &src) in order.iter().enumerate() {
+                maps.view[((self.cluster * n + j) * k + t) * 3 + channel] = f.v[j * k + src];
+            }
+        }
+    }
+}
+
+/// One channel's read-back factors: U (m_i × k), V (n × k), eigenvalues (k).
+struct Factors {
+    u: Vec<f32>,
+    v: Vec<f32>,
+    values: Vec<f32>,
+}
