@@ -108,13 +108,17 @@ impl Access {
     }
 }
 
-/// The barrier from `prev` to `next` for a buffer, or `None` when read follows read.
+/// The barrier from `prev` to `next` for a buffer, or `None` when the same read follows
+/// itself. A read by a different stage still gets one (no source access): the barrier that
+/// made the last write visible covered only the earlier reader's stage, and this one chains
+/// onto it so the write becomes visible to the new reader too (compute write → compute read
+/// → transfer read is the case sync validation caught).
 pub(crate) fn buffer_barrier(
     buffer: vk::Buffer,
     prev: Access,
     next: Access,
 ) -> Option<vk::BufferMemoryBarrier2<'static>> {
-    if !prev.writes() && !next.writes() {
+    if !prev.writes() && !next.writes() && (prev == next || prev == Access::Nothing) {
         return None;
     }
     let (src, dst) = (prev.scope(), next.scope());
@@ -179,11 +183,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn read_after_read_needs_no_buffer_barrier() {
+    fn the_same_read_again_needs_no_buffer_barrier_another_reader_does() {
         let b = vk::Buffer::null();
         assert!(
-            buffer_barrier(b, Access::ComputeStorageRead, Access::GraphicsShaderRead).is_none()
+            buffer_barrier(b, Access::ComputeStorageRead, Access::ComputeStorageRead).is_none()
         );
+        // A new reader stage chains onto the barrier that made the last write visible.
+        let chained = buffer_barrier(b, Access::ComputeStorageRead, Access::TransferRead).unwrap();
+        assert_eq!(chained.src_access_mask, vk::AccessFlags2::NONE);
         assert!(
             buffer_barrier(b, Access::ComputeStorageWrite, Access::ComputeStorageRead).is_some()
         );
