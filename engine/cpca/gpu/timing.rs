@@ -2,7 +2,7 @@
 //! milliseconds from timestamp queries written between the stages of a recorder.
 
 use crate::gpu::{Device, Recorder, TimestampQueries};
-use anyhow::Result;
+use anyhow::{bail, Result};
 use std::cell::RefCell;
 use std::sync::Arc;
 use std::time::Instant;
@@ -60,9 +60,13 @@ impl Marks {
         names.push(name);
         if let Some(q) = &self.queries {
             let index = names.len() as u32;
-            if index < MARKS_PER_RECORDER {
-                rec.timestamp(q, index)?;
+            if index >= MARKS_PER_RECORDER {
+                bail!(
+                    "more than {} stages in one recorder",
+                    MARKS_PER_RECORDER - 1
+                );
             }
+            rec.timestamp(q, index)?;
         }
         Ok(())
     }
