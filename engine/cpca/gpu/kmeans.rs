@@ -5,7 +5,7 @@
 use super::kernels::{AssignPush, UpdatePush};
 use super::timing::Marks;
 use super::{groups_1d, Job};
-use crate::gpu::{Binding, Recorder};
+use crate::gpu::{Binding, Buffer, Recorder};
 use crate::shader_constants::CPCA_TILE;
 use anyhow::Result;
 
@@ -60,21 +60,23 @@ pub fn lloyd(ctx: &Job, centres: &[Vec<f32>]) -> Result<Clustering> {
     let dims = ctx.matrix.columns * 3;
     let pieces = ctx.pieces.len();
     let m = ctx.matrix.rows;
-    let centre_buffer = ctx.storage(clusters * dims, "cpca centres")?;
-    let sums = ctx.storage(clusters * dims, "cpca centre sums")?;
-    let compensation = ctx.storage(clusters * dims, "cpca centre sum compensation")?;
-    let counts = ctx.storage(clusters, "cpca cluster sizes")?;
-    let segments = ctx.storage(clusters * pieces * 2, "cpca cluster segments")?;
-    let rows = ctx.storage(m, "cpca rows by cluster")?;
+    let buffers = KmeansBuffers {
+        centres: ctx.storage(clusters * dims, "cpca centres")?,
+        sums: ctx.storage(clusters * dims, "cpca centre sums")?,
+        compensation: ctx.storage(clusters * dims, "cpca centre sum compensation")?,
+        counts: ctx.storage(clusters, "cpca cluster sizes")?,
+        segments: ctx.storage(clusters * pieces * 2, "cpca cluster segments")?,
+        rows: ctx.storage(m, "cpca rows by cluster")?,
+    };
     ctx.device
-        .write_buffer(&centre_buffer, bytemuck::cast_slice(&centres.concat()))?;
+        .write_buffer(&buffers.centres, bytemuck::cast_slice(&centres.concat()))?;
 
     let mut history: Vec<f64> = Vec::new();
     let mut previous: Option<Vec<u32>> = None;
     let iterations = ctx.params.max_iterations.max(1);
     let mut iteration = 0;
     loop {
-        let (mut ids, mut dist) = assign(ctx, &centre_buffer, clusters)?;
+        let (mut ids, mut dist) = assign(ctx, &buffers.centres, clusters)?;
         let objective: f64 = dist.iter().map(|&d| f64::from(d)).sum();
         let changed = previous.as_ref() != Some(&ids);
         let stalled = history
@@ -89,63 +91,77 @@ pub fn lloyd(ctx: &Job, centres: &[Vec<f32>]) -> Result<Clustering> {
             });
         }
 
-        let lists = RowLists::new(&ids, clusters);
-        let sizes: Vec<u32> = (0..clusters)
-            .map(|c| lists.rows_of(c).len() as u32)
-            .collect();
-        let mut segment_table = vec![0u32; clusters * pieces * 2];
-        for c in 0..clusters {
-            for (at, &row) in (lists.starts[c]..).zip(lists.rows_of(c)) {
-                let slot = (c * pieces + ctx.piece_of(row)) * 2;
-                if segment_table[slot + 1] == 0 {
-                    segment_table[slot] = at as u32;
-                }
-                segment_table[slot + 1] += 1;
-            }
-        }
-        let local = lists.local_rows(ctx.rows_per_piece);
-        let marks = Marks::new(&ctx.device, "cpca update")?;
-        let mut rec = Recorder::new(&ctx.device, "cpca k-means update")?;
-        marks.begin(&mut rec)?;
-        rec.upload_buffer(&rows, bytemuck::cast_slice(&local))?;
-        rec.upload_buffer(&segments, bytemuck::cast_slice(&segment_table))?;
-        rec.upload_buffer(&counts, bytemuck::cast_slice(&sizes))?;
-        marks.stage(&mut rec, "upload")?;
-        for (p, piece) in ctx.pieces.iter().enumerate() {
-            let push = UpdatePush {
-                dims: dims as u32,
-                pieces: pieces as u32,
-                piece: p as u32,
-                flags: u32::from(p == 0) | (u32::from(p + 1 == pieces) << 1),
-            };
-            rec.dispatch(
-                &ctx.kernels.update_centres,
-                &[
-                    Binding::storage_read(&piece.data),
-                    Binding::storage_read(&rows),
-                    Binding::storage_read(&segments),
-                    Binding::storage_read(&counts),
-                    Binding::storage_read_write(&sums),
-                    Binding::storage_read_write(&compensation),
-                    Binding::storage_read_write(&centre_buffer),
-                ],
-                bytemuck::bytes_of(&push),
-                [groups_1d(dims), clusters as u32, 1],
-            )?;
-        }
-        marks.stage(&mut rec, "k-means centre update")?;
-        marks.submit(&ctx.device, rec, "k-means update", &ctx.times)?;
+        update_centres(ctx, &buffers, &ids, clusters)?;
         previous = Some(ids);
         iteration += 1;
     }
 }
 
+/// The buffers of the Lloyd iterations.
+struct KmeansBuffers {
+    centres: Buffer,
+    sums: Buffer,
+    compensation: Buffer,
+    counts: Buffer,
+    segments: Buffer,
+    rows: Buffer,
+}
+
+/// Sets every centre to the mean of its rows under `ids` (an empty cluster keeps its centre).
+fn update_centres(ctx: &Job, buffers: &KmeansBuffers, ids: &[u32], clusters: usize) -> Result<()> {
+    let dims = ctx.matrix.columns * 3;
+    let pieces = ctx.pieces.len();
+    let lists = RowLists::new(ids, clusters);
+    let sizes: Vec<u32> = (0..clusters)
+        .map(|c| lists.rows_of(c).len() as u32)
+        .collect();
+    let mut segment_table = vec![0u32; clusters * pieces * 2];
+    for c in 0..clusters {
+        for (at, &row) in (lists.starts[c]..).zip(lists.rows_of(c)) {
+            let slot = (c * pieces + ctx.piece_of(row)) * 2;
+            if segment_table[slot + 1] == 0 {
+                segment_table[slot] = at as u32;
+            }
+            segment_table[slot + 1] += 1;
+        }
+    }
+    let local = lists.local_rows(ctx.rows_per_piece);
+    let marks = Marks::new(&ctx.device, "cpca update")?;
+    let mut rec = Recorder::new(&ctx.device, "cpca k-means update")?;
+    marks.begin(&mut rec)?;
+    rec.upload_buffer(&buffers.rows, bytemuck::cast_slice(&local))?;
+    rec.upload_buffer(&buffers.segments, bytemuck::cast_slice(&segment_table))?;
+    rec.upload_buffer(&buffers.counts, bytemuck::cast_slice(&sizes))?;
+    marks.stage(&mut rec, "upload")?;
+    for (p, piece) in ctx.pieces.iter().enumerate() {
+        let push = UpdatePush {
+            dims: dims as u32,
+            pieces: pieces as u32,
+            piece: p as u32,
+            flags: u32::from(p == 0) | (u32::from(p + 1 == pieces) << 1),
+        };
+        rec.dispatch(
+            &ctx.kernels.update_centres,
+            &[
+                Binding::storage_read(&piece.data),
+                Binding::storage_read(&buffers.rows),
+                Binding::storage_read(&buffers.segments),
+                Binding::storage_read(&buffers.counts),
+                Binding::storage_read_write(&buffers.sums),
+                Binding::storage_read_write(&buffers.compensation),
+                Binding::storage_read_write(&buffers.centres),
+            ],
+            bytemuck::bytes_of(&push),
+            [groups_1d(dims), clusters as u32, 1],
+        )?;
+    }
+    marks.stage(&mut rec, "k-means centre update")?;
+    marks.submit(&ctx.device, rec, "k-means update", &ctx.times)?;
+    Ok(())
+}
+
 /// Assigns every row to its nearest centre; returns the ids and squared distances.
-fn assign(
-    ctx: &Job,
-    centres: &crate::gpu::Buffer,
-    clusters: usize,
-) -> Result<(Vec<u32>, Vec<f32>)> {
+fn assign(ctx: &Job, centres: &Buffer, clusters: usize) -> Result<(Vec<u32>, Vec<f32>)> {
     let dims = ctx.matrix.columns * 3;
     let marks = Marks::new(&ctx.device, "cpca assign")?;
     let mut rec = Recorder::new(&ctx.device, "cpca k-means assignment")?;
