@@ -229,3 +229,32 @@ pub fn reseed_empty(ids: &mut [u32], dist: &mut [f32], clusters: usize) {
         dist[far] = 0.0;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_lists_group_by_cluster_in_row_order() {
+        let lists = RowLists::new(&[2, 0, 2, 1, 0], 4);
+        assert_eq!(lists.rows_of(0), &[1, 4]);
+        assert_eq!(lists.rows_of(1), &[3]);
+        assert_eq!(lists.rows_of(2), &[0, 2]);
+        assert!(lists.rows_of(3).is_empty());
+        assert_eq!(lists.local_rows(2), vec![1, 0, 1, 0, 0]);
+    }
+
+    #[test]
+    fn empty_clusters_take_the_farthest_rows_lowest_index_first() {
+        let mut ids = vec![0, 0, 0, 0];
+        let mut dist = vec![1.0, 3.0, 3.0, 2.0];
+        reseed_empty(&mut ids, &mut dist, 3);
+        assert_eq!(ids, vec![0, 1, 2, 0]);
+        assert_eq!(dist, vec![1.0, 0.0, 0.0, 2.0]);
+        // Nothing away from its centre: the cluster stays empty.
+        let mut ids = vec![0, 0];
+        let mut dist = vec![0.0, 0.0];
+        reseed_empty(&mut ids, &mut dist, 2);
+        assert_eq!(ids, vec![0, 0]);
+    }
+}
