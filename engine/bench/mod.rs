@@ -4,5 +4,6 @@
 //! measure the same work.
 #![forbid(unsafe_code)]
 
+pub mod cpca;
 pub mod paths;
 pub mod rays;

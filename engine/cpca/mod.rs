@@ -167,12 +167,30 @@ pub fn kmeans_plus_plus(
     seed: u64,
     distance2: impl Fn(usize, usize) -> f64,
 ) -> Vec<usize> {
+    kmeans_plus_plus_batched(rows, clusters, seed, |centre, nearest| {
+        for (r, d) in nearest.iter_mut().enumerate() {
+            *d = d.min(distance2(r, centre));
+        }
+    })
+}
+
+/// [`kmeans_plus_plus`] with the distance update batched, so that a backend can run it in
+/// parallel and skip rows the triangle inequality rules out: `lower(centre, nearest)` must set
+/// every `nearest[r]` to min(`nearest[r]`, D²(r, `centre`)); `nearest` starts at +∞. The draws
+/// are the same, so both entry points choose the same centres for the same distances.
+pub fn kmeans_plus_plus_batched(
+    rows: usize,
+    clusters: usize,
+    seed: u64,
+    mut lower: impl FnMut(usize, &mut [f64]),
+) -> Vec<usize> {
     if rows == 0 || clusters == 0 {
         return Vec::new();
     }
     let first = ((unit_f32(hash_words(&[seed, 0])) as f64 * rows as f64) as usize).min(rows - 1);
     let mut centres = vec![first];
-    let mut nearest: Vec<f64> = (0..rows).map(|r| distance2(r, first)).collect();
+    let mut nearest = vec![f64::INFINITY; rows];
+    lower(first, &mut nearest);
     while centres.len() < clusters {
         let total: f64 = nearest.iter().sum();
         if total <= 0.0 {
@@ -196,9 +214,7 @@ pub fn kmeans_plus_plus(
             }
         }
         centres.push(chosen);
-        for (r, d) in nearest.iter_mut().enumerate() {
-            *d = d.min(distance2(r, chosen));
-        }
+        lower(chosen, &mut nearest);
     }
     centres
 }

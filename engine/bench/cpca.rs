@@ -1,0 +1,249 @@
+//! `slfvk bench cpca`: the CPU CPCA ([`crate::cpca::cpu`]) on a synthetic, seeded matrix that
+//! looks like a glossy surface light field, at the size of the seed's Table 3.1 sphere by
+//! default (65536 points × 2048 directions × RGB, k = 8, η = 256).
+//!
+//! The matrix ([`synthetic_slf`]): each point belongs to one of `groups` materials (a hash of
+//! its index); its radiance is an albedo (constant over directions: the mean map takes it), a
+//! rank-`rank` smooth directional part from its material's basis (cosines of the direction
+//! grid's angles with material-specific frequencies and phases, RGB-tinted), an HDR highlight
+//! (a Gaussian lobe of peak 40 around the material's mirror direction, scaled per point) and
+//! uniform noise. Every value is a pure function of (seed, point, direction), so two runs
+//! measure the same work. Timings are printed, never asserted.
+
+use std::fmt;
+use std::time::Instant;
+
+use anyhow::Result;
+use rayon::prelude::*;
+
+use crate::cpca::cpu::{compress, error_stats, CpuReport, ErrorStats};
+use crate::cpca::{CpcaParams, ShapeMatrix};
+use crate::math::{hash_words, unit_f32};
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct CpcaBenchParams {
+    /// Points m. Default 65 536.
+    pub rows: usize,
+    /// Directions n (a 64-wide lat-long grid when n = 2048). Default 2048.
+    pub columns: usize,
+    /// Materials of the synthetic matrix. Default 256.
+    pub groups: usize,
+    /// Rank of each material's smooth directional part. Default 4.
+    pub rank: usize,
+    /// Amplitude of the uniform noise. Default 0.01.
+    pub noise: f32,
+    /// Compression settings. Default `CpcaParams::new(8, 256)`.
+    pub cpca: CpcaParams,
+    /// Seed of the synthetic matrix. Default 1.
+    pub seed: u64,
+    /// Threads; `None` (the default) uses rayon's global pool.
+    pub threads: Option<usize>,
+}
+
+impl Default for CpcaBenchParams {
+    fn default() -> Self {
+        Self {
+            rows: 65_536,
+            columns: 2048,
+            groups: 256,
+            rank: 4,
+            noise: 0.01,
+            cpca: CpcaParams::new(8, 256),
+            seed: 1,
+            threads: None,
+        }
+    }
+}
+
+/// What one benchmark run measured.
+#[derive(Clone, Debug)]
+pub struct CpcaBenchReport {
+    pub params: CpcaBenchParams,
+    pub threads: usize,
+    /// Seconds to generate the matrix.
+    pub generate_seconds: f64,
+    pub cpu: CpuReport,
+    pub error: ErrorStats,
+    /// Seconds of [`error_stats`].
+    pub error_seconds: f64,
+    /// Raw f32 bytes / seed Eq. 2.5 bytes in f32.
+    pub compression_ratio: f64,
+}
+
+/// A glossy-SLF-like matrix (module docs), m × n × RGB row-major.
+pub fn synthetic_slf(
+    rows: usize,
+    columns: usize,
+    groups: usize,
+    rank: usize,
+    noise: f32,
+    seed: u64,
+) -> Vec<f32> {
+    let u = |words: &[u64]| unit_f32(hash_words(words));
+    let groups = groups.max(1);
+    let grid = (columns as f64).sqrt().ceil().max(1.0) as usize * 2;
+    let grid = grid.min(columns).max(1);
+    let angle = |j: usize| {
+        let (x, y) = (j % grid, j / grid);
+        (
+            std::f32::consts::TAU * x as f32 / grid as f32,
+            std::f32::consts::PI * (y as f32 + 0.5) / columns.div_ceil(grid) as f32,
+        )
+    };
+    // basis[g][l][j][c] and highlight[g][j][c].
+    let basis: Vec<f32> = (0..groups * rank * columns * 3)
+        .into_par_iter()
+        .map(|i| {
+            let (c, j, l, g) = (
+                i % 3,
+                (i / 3) % columns,
+                (i / (3 * columns)) % rank,
+                i / (3 * columns * rank),
+            );
+            let (phi, theta) = angle(j);
+            let w = [g as u64, l as u64];
+            let fx = 1.0 + (u(&[seed, 1, w[0], w[1]]) * 3.0).floor();
+            let fy = 1.0 + (u(&[seed, 2, w[0], w[1]]) * 3.0).floor();
+            let phase = std::f32::consts::TAU * u(&[seed, 3, w[0], w[1]]);
+            let tint = 0.5 + u(&[seed, 4, w[0], w[1], c as u64]);
+            0.3 * tint * (fx * phi + phase).cos() * (fy * theta).cos()
+        })
+        .collect();
+    let highlight: Vec<f32> = (0..groups * columns * 3)
+        .into_par_iter()
+        .map(|i| {
+            let (c, j, g) = (i % 3, (i / 3) % columns, i / (3 * columns));
+            let centre = (u(&[seed, 5, g as u64]) * columns as f32) as usize % columns;
+            let (p0, t0) = angle(centre);
+            let (p, t) = angle(j);
+            let d2 = (p - p0).powi(2) + (t - t0).powi(2);
+            let tint = 0.7 + 0.3 * u(&[seed, 6, g as u64, c as u64]);
+            40.0 * tint * (-d2 / 0.02).exp()
+        })
+        .collect();
+    let width = columns * 3;
+    let mut data = vec![0f32; rows * width];
+    data.par_chunks_mut(width).enumerate().for_each(|(r, row)| {
+        let r64 = r as u64;
+        let g = (hash_words(&[seed, 7, r64]) % groups as u64) as usize;
+        let albedo: [f32; 3] = std::array::from_fn(|c| 0.1 + 0.8 * u(&[seed, 8, r64, c as u64]));
+        let a: Vec<f32> = (0..rank)
+            .map(|l| 0.5 + u(&[seed, 9, r64, l as u64]))
+            .collect();
+        let gloss = u(&[seed, 10, r64]);
+        let mut state = hash_words(&[seed, 11, r64]) | 1;
+        let b = &basis[g * rank * width..(g + 1) * rank * width];
+        let h = &highlight[g * width..(g + 1) * width];
+        for (i, v) in row.iter_mut().enumerate() {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let n = (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5;
+            let smooth: f32 = (0..rank).map(|l| a[l] * b[l * width + i]).sum();
+            *v = albedo[i % 3] * (1.0 + smooth) + gloss * h[i] + noise * n;
+        }
+    });
+    data
+}
+
+/// Generates the matrix, compresses it and measures the error.
+pub fn cpca_benchmark(params: &CpcaBenchParams) -> Result<CpcaBenchReport> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(params.threads.unwrap_or(0))
+        .build()?;
+    pool.install(|| {
+        let clock = Instant::now();
+        let data = synthetic_slf(
+            params.rows,
+            params.columns,
+            params.groups,
+            params.rank,
+            params.noise,
+            params.seed,
+        );
+        let generate_seconds = clock.elapsed().as_secs_f64();
+        let matrix = ShapeMatrix {
+            name: "bench",
+            rows: params.rows,
+            columns: params.columns,
+            data: &data,
+        };
+        let (compressed, cpu) = compress(&matrix, &params.cpca)?;
+        let clock = Instant::now();
+        let error = error_stats(&matrix, &compressed);
+        let error_seconds = clock.elapsed().as_secs_f64();
+        Ok(CpcaBenchReport {
+            params: params.clone(),
+            threads: rayon::current_num_threads(),
+            generate_seconds,
+            compression_ratio: (data.len() * 4) as f64 / compressed.memory_bytes(4) as f64,
+            cpu,
+            error,
+            error_seconds,
+        })
+    })
+}
+
+impl fmt::Display for CpcaBenchReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = &self.params;
+        let cpu = &self.cpu;
+        writeln!(
+            f,
+            "bench cpca: CPU CPCA, {} × {} × RGB, k = {}, η = {} ({} threads)",
+            p.rows, p.columns, p.cpca.terms, p.cpca.clusters, self.threads
+        )?;
+        writeln!(
+            f,
+            "  matrix         synthetic glossy SLF: {} materials of rank {}, HDR highlight, noise {} ({:.2} s to generate)",
+            p.groups, p.rank, p.noise, self.generate_seconds
+        )?;
+        let kmeans = cpu.seconds("kmeans");
+        let lloyd = (kmeans - cpu.kmeans_init_seconds).max(0.0);
+        for (name, seconds) in &cpu.stage_seconds {
+            write!(f, "  {name:<14} {seconds:>8.3} s")?;
+            match *name {
+                "kmeans" => write!(
+                    f,
+                    "  (k-means++ {:.3} s; {} Lloyd steps, {:.3} s each; screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
+                    cpu.kmeans_init_seconds,
+                    cpu.iterations,
+                    lloyd / cpu.iterations.max(1) as f64,
+                    cpu.distance_flops / lloyd.max(1e-12) / 1e9,
+                    cpu.exact_distances as f64 / (p.rows * cpu.iterations.max(1)) as f64
+                )?,
+                "pca" => write!(
+                    f,
+                    "  (f64 Gram {:.1} GFLOP/s over the stage; {} power iterations)",
+                    cpu.gram_flops / seconds.max(1e-12) / 1e9,
+                    cpu.power_iterations
+                )?,
+                _ => {}
+            }
+            writeln!(f)?;
+        }
+        writeln!(
+            f,
+            "  total          {:>8.3} s",
+            cpu.stage_seconds.iter().map(|(_, s)| s).sum::<f64>()
+        )?;
+        writeln!(f, "  clusters used  {:>8}", cpu.clusters)?;
+        writeln!(
+            f,
+            "  objective      {:.6e} → {:.6e}",
+            cpu.objective_history.first().copied().unwrap_or(0.0),
+            cpu.objective_history.last().copied().unwrap_or(0.0)
+        )?;
+        writeln!(
+            f,
+            "  error          Eq. 2.4 {:.6e}, relative RMSE {:.3e}, PSNR {:.2} dB ({:.2} s)",
+            self.error.eq24_error, self.error.relative_rmse, self.error.psnr_db, self.error_seconds
+        )?;
+        writeln!(
+            f,
+            "  compression    {:.1}:1 (f32, seed Eq. 2.5)",
+            self.compression_ratio
+        )
+    }
+}

@@ -1,0 +1,267 @@
+//! Steps 2–3: k-means++ initial centres and Lloyd iterations on the rows of the residual G as
+//! vectors of d = 3n values (RGB jointly).
+//!
+//! **Initial centres**: [`kmeans_plus_plus_batched`] with exact f64 distances, in parallel over
+//! rows. A row is skipped when the triangle inequality proves the new centre b cannot be
+//! nearer than its current nearest centre o: ‖b − o‖² ≥ 4·D²(r)·(1 + 1e-9) ⇒ ‖x_r − b‖ ≥
+//! ‖x_r − o‖. The margin covers the f64 rounding, so the result is the unpruned one.
+//!
+//! **Assignment** (exact rule: nearest centre by the f64 squared distance Σ (x − c)², ties to
+//! the lowest index): a screening distance D̃(r, q) = ‖x_r‖² + ‖c_q‖² − 2·x_r·c_q with the
+//! dot products by one f32 matrix product (faer) on blocks of rows, then the exact f64
+//! distance for every centre that the error bound cannot rule out. For a dot product of
+//! d terms in any order |x·c − fl(x·c)| ≤ γ_d‖x‖‖c‖ (γ_d = dε/(1 − dε), ε = 2⁻²⁴), plus ε‖x‖‖c‖
+//! for rounding c to f32 and the product to f32, and ‖x‖‖c‖ ≤ (‖x‖² + ‖c‖²)/2, so
+//! |D̃ − D| ≤ δ = 1.01·(γ_d + 2ε)·(‖x‖² + ‖c‖²). Centre q is a candidate when
+//! D̃(q) − δ(q) ≤ min_p (D̃(p) + δ(p)). The true nearest centre is always a candidate, so the
+//! assignment is the exact rule's whatever the matrix product's rounding or thread count.
+//!
+//! **Update**: centres are kept in f64, each the mean of its rows summed in row order (in
+//! parallel over clusters). An empty cluster is re-seeded with the row farthest from its own
+//! centre (ties to the lowest row, rows with distance 0 never), which moves there; that row's
+//! distance becomes 0. The objective J = Σ_r D(r) is recorded after each assignment (and
+//! re-seeding); it never increases: assignment minimises J for fixed centres, the mean
+//! minimises it for a fixed assignment.
+
+use super::super::{kmeans_plus_plus_batched, CpcaParams};
+use super::mean::Residual;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+use rayon::prelude::*;
+
+/// Rows per block of the screening matrix product (block × η f32 distances in memory).
+const BLOCK_ROWS: usize = 4096;
+
+/// The clustering of one shape.
+pub(super) struct Clustering {
+    pub cluster_of: Vec<u32>,
+    /// Clusters found (≤ requested; fewer when there are fewer distinct rows).
+    pub clusters: usize,
+    /// Seconds of the k-means++ initialisation.
+    pub init_seconds: f64,
+    /// Lloyd assignment steps run (≥ 1).
+    pub iterations: usize,
+    /// J after each assignment step.
+    pub objective_history: Vec<f64>,
+    /// Floating-point operations of the screening products (2·m·η·d per iteration).
+    pub distance_flops: f64,
+    /// Exact f64 distances evaluated in the assignments (≥ m per iteration).
+    pub exact_distances: usize,
+}
+
+/// Exact squared distance between an f32 row and an f32 or f64 vector, in f64.
+fn distance2_f32(x: &[f32], y: &[f32]) -> f64 {
+    x.iter()
+        .zip(y)
+        .map(|(&a, &b)| {
+            let t = f64::from(a) - f64::from(b);
+            t * t
+        })
+        .sum()
+}
+
+fn distance2_f64(x: &[f32], y: &[f64]) -> f64 {
+    x.iter()
+        .zip(y)
+        .map(|(&a, &b)| {
+            let t = f64::from(a) - b;
+            t * t
+        })
+        .sum()
+}
+
+/// The k-means++ centres (row indices) of the residual, as [`kmeans_plus_plus_batched`]
+/// specifies, with exact f64 distances; public so that other backends start from the same
+/// centres.
+pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64) -> Vec<usize> {
+    let rows = values.len() / width;
+    let row = |r: usize| &values[r * width..(r + 1) * width];
+    let mut chosen: Vec<usize> = Vec::new();
+    let mut owner = vec![0u32; rows];
+    kmeans_plus_plus_batched(rows, clusters.min(rows), seed, |b, nearest| {
+        let to_centres: Vec<f64> = chosen
+            .par_iter()
+            .map(|&q| distance2_f32(row(q), row(b)))
+            .collect();
+        let index = chosen.len() as u32;
+        nearest
+            .par_iter_mut()
+            .zip(owner.par_iter_mut())
+            .enumerate()
+            .for_each(|(r, (d, o))| {
+                if d.is_finite() && to_centres[*o as usize] >= 4.0 * *d * (1.0 + 1e-9) {
+                    return;
+                }
+                let e = distance2_f32(row(r), row(b));
+                if e < *d {
+                    *d = e;
+                    *o = index;
+                }
+            });
+        chosen.push(b);
+    })
+}
+
+/// Runs k-means on the rows of `residual` (each `width` = 3n values).
+pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) -> Clustering {
+    let values = &residual.values;
+    let rows = residual.norms2.len();
+    let clock = std::time::Instant::now();
+    let seeds = initial_centres(values, width, params.clusters, params.seed);
+    let init_seconds = clock.elapsed().as_secs_f64();
+    let eta = seeds.len();
+    let mut centres: Vec<f64> = seeds
+        .iter()
+        .flat_map(|&r| {
+            values[r * width..(r + 1) * width]
+                .iter()
+                .map(|&v| f64::from(v))
+        })
+        .collect();
+
+    let eps = f64::from(f32::EPSILON) / 2.0;
+    let de = width as f64 * eps;
+    let bound = 1.01 * (de / (1.0 - de) + 2.0 * eps);
+
+    let mut cluster_of = vec![u32::MAX; rows];
+    let mut nearest = vec![0f64; rows];
+    let mut history = Vec::new();
+    let mut distance_flops = 0f64;
+    let mut exact_distances = 0usize;
+    let mut iterations = 0;
+    for _ in 0..params.max_iterations.max(1) {
+        iterations += 1;
+        // Assignment.
+        let centres32 = Mat::<f32>::from_fn(width, eta, |i, q| centres[q * width + i] as f32);
+        let cc: Vec<f64> = centres
+            .par_chunks(width)
+            .map(|c| c.iter().map(|v| v * v).sum())
+            .collect();
+        let mut changed = 0usize;
+        for start in (0..rows).step_by(BLOCK_ROWS) {
+            let end = (start + BLOCK_ROWS).min(rows);
+            let block = MatRef::from_row_major_slice(
+                &values[start * width..end * width],
+                end - start,
+                width,
+            );
+            let mut dots = Mat::<f32>::zeros(end - start, eta);
+            matmul(
+                dots.as_mut(),
+                Accum::Replace,
+                block,
+                centres32.as_ref(),
+                1.0,
+                Par::rayon(0),
+            );
+            distance_flops += 2.0 * ((end - start) * eta * width) as f64;
+            let results: Vec<(u32, f64, usize)> = (start..end)
+                .into_par_iter()
+                .map(|r| {
+                    let xx = residual.norms2[r];
+                    let screen = |q: usize| {
+                        let d = xx + cc[q] - 2.0 * f64::from(dots[(r - start, q)]);
+                        (d, bound * (xx + cc[q]))
+                    };
+                    let upper = (0..eta)
+                        .map(|q| {
+                            let (d, e) = screen(q);
+                            d + e
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    let x = &values[r * width..(r + 1) * width];
+                    let mut best = (u32::MAX, f64::INFINITY);
+                    let mut evaluated = 0;
+                    for q in 0..eta {
+                        let (d, e) = screen(q);
+                        if d - e <= upper {
+                            evaluated += 1;
+                            let exact = distance2_f64(x, &centres[q * width..(q + 1) * width]);
+                            if exact < best.1 {
+                                best = (q as u32, exact);
+                            }
+                        }
+                    }
+                    (best.0, best.1, evaluated)
+                })
+                .collect();
+            for (r, (q, d, evaluated)) in (start..end).zip(results) {
+                if cluster_of[r] != q {
+                    changed += 1;
+                }
+                cluster_of[r] = q;
+                nearest[r] = d;
+                exact_distances += evaluated;
+            }
+        }
+        // Re-seed empty clusters.
+        let mut counts = vec![0usize; eta];
+        for &q in &cluster_of {
+            counts[q as usize] += 1;
+        }
+        for q in 0..eta {
+            if counts[q] > 0 {
+                continue;
+            }
+            let farthest =
+                nearest
+                    .iter()
+                    .enumerate()
+                    .fold(None, |best: Option<(usize, f64)>, (r, &d)| match best {
+                        Some((_, bd)) if bd >= d => best,
+                        _ if d > 0.0 => Some((r, d)),
+                        _ => best,
+                    });
+            if let Some((r, _)) = farthest {
+                counts[cluster_of[r] as usize] -= 1;
+                counts[q] = 1;
+                cluster_of[r] = q as u32;
+                nearest[r] = 0.0;
+                changed += 1;
+            }
+        }
+        let objective: f64 = nearest.iter().sum();
+        let previous = history.last().copied();
+        history.push(objective);
+        let stalled = previous.is_some_and(|p: f64| p - objective <= params.tolerance * p);
+        if changed == 0 || objective == 0.0 || stalled {
+            break;
+        }
+        // Update: centres are the f64 means of their rows, summed in row order.
+        let members = members_of(&cluster_of, eta);
+        centres
+            .par_chunks_mut(width)
+            .zip(members.par_iter())
+            .for_each(|(centre, rows_of)| {
+                if rows_of.is_empty() {
+                    return;
+                }
+                centre.fill(0.0);
+                for &r in rows_of {
+                    for (c, &v) in centre.iter_mut().zip(&values[r * width..(r + 1) * width]) {
+                        *c += f64::from(v);
+                    }
+                }
+                let scale = 1.0 / rows_of.len() as f64;
+                centre.iter_mut().for_each(|c| *c *= scale);
+            });
+    }
+    Clustering {
+        cluster_of,
+        clusters: eta,
+        init_seconds,
+        iterations,
+        objective_history: history,
+        distance_flops,
+        exact_distances,
+    }
+}
+
+/// The rows of each cluster, in increasing order.
+pub(super) fn members_of(cluster_of: &[u32], clusters: usize) -> Vec<Vec<usize>> {
+    let mut members = vec![Vec::new(); clusters];
+    for (r, &q) in cluster_of.iter().enumerate() {
+        members[q as usize].push(r);
+    }
+    members
+}

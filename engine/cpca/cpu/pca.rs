@@ -1,0 +1,315 @@
+//! Step 4: per cluster i and channel c, the rank-k approximation of G = G_i^c (m_i × n).
+//!
+//! 1. Gram matrix in f64 (faer matrix product of the f64 copy of G): A = G Gᵀ (m_i × m_i) when
+//!    m_i < n, else A = Gᵀ G (n × n); s = min(m_i, n), k_i = min(k, s).
+//! 2. Term t by power iteration from the deterministic start x₀[j] = u(hash(t, j)) − ½:
+//!    y = A x, λ = xᵀy, y ← (I − B Bᵀ) y (projection against the terms found, B orthonormal:
+//!    the deflation A ← (I − BBᵀ) A (I − BBᵀ), which stays exact when a term has not fully
+//!    converged), x = y/‖y‖; stop when |λ − λ_prev| ≤ `power_tolerance`·|λ| or after
+//!    `max_power_iterations`. y = 0 (the residual is exhausted) ends the terms; the rest are 0.
+//!    The new x is projected against B twice ("twice is enough") and normalised.
+//! 3. **Rayleigh–Ritz** on the span of B: H = Bᵀ A B (k_i × k_i) by cyclic Jacobi, B ← B Q with
+//!    the eigenvalues descending. When two eigenvalues are nearly equal, power iteration
+//!    converges slowly to a mix of them; Rayleigh–Ritz makes the result the best rank-k_i
+//!    approximation within span(B), with the terms in decreasing energy.
+//! 4. The other side by one product in f64: for A = Gᵀ G, V = B and U = G V; for A = G Gᵀ,
+//!    U = B and V = Gᵀ U. So U Vᵀ = G B Bᵀ (or B Bᵀ G), an orthogonal projection of G: the
+//!    error ‖G − U Vᵀ‖² = ‖G‖² − Σ λ_t is never worse than truncating G's exact SVD to a
+//!    subspace that B approximates.
+
+use super::super::CpcaParams;
+use super::mean::Residual;
+use crate::math::{hash_words, unit_f32};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
+use rayon::prelude::*;
+
+/// U (m × k × 3) and V (η × n × k × 3) before balancing.
+pub(super) struct Factors {
+    pub surface: Vec<f32>,
+    pub view: Vec<f32>,
+    /// Power iterations over all terms, clusters and channels.
+    pub power_iterations: usize,
+    /// Floating-point operations of the Gram products: Σ 2·m_i·n·s.
+    pub gram_flops: f64,
+}
+
+/// One cluster and channel: u (m_i × k_i, column-major), v (n × k_i, column-major).
+struct Task {
+    u: Mat<f64>,
+    v: Mat<f64>,
+    iterations: usize,
+}
+
+pub(super) fn factorise(
+    residual: &Residual,
+    columns: usize,
+    members: &[Vec<usize>],
+    params: &CpcaParams,
+) -> Factors {
+    let k = params.terms;
+    let rows = residual.norms2.len();
+    let eta = members.len();
+    let tasks: Vec<(usize, usize)> = (0..eta).flat_map(|q| (0..3).map(move |c| (q, c))).collect();
+    // Few large tasks: let faer split each product; many: one task per thread.
+    let inner = if tasks.len() >= 2 * rayon::current_num_threads() {
+        Par::Seq
+    } else {
+        Par::rayon(0)
+    };
+    let results: Vec<Task> = tasks
+        .par_iter()
+        .map(|&(q, c)| factorise_one(residual, columns, &members[q], c, params, inner))
+        .collect();
+
+    let mut surface = vec![0f32; rows * k * 3];
+    let mut view = vec![0f32; eta * columns * k * 3];
+    let mut power_iterations = 0;
+    let mut gram_flops = 0f64;
+    for (&(q, c), task) in tasks.iter().zip(&results) {
+        power_iterations += task.iterations;
+        let mi = members[q].len();
+        gram_flops += 2.0 * (mi * columns * mi.min(columns)) as f64;
+        for t in 0..task.u.ncols() {
+            for (a, &r) in members[q].iter().enumerate() {
+                surface[(r * k + t) * 3 + c] = task.u[(a, t)] as f32;
+            }
+            for j in 0..columns {
+                view[((q * columns + j) * k + t) * 3 + c] = task.v[(j, t)] as f32;
+            }
+        }
+    }
+    Factors {
+        surface,
+        view,
+        power_iterations,
+        gram_flops,
+    }
+}
+
+fn factorise_one(
+    residual: &Residual,
+    columns: usize,
+    members: &[usize],
+    channel: usize,
+    params: &CpcaParams,
+    par: Par,
+) -> Task {
+    let mi = members.len();
+    if mi == 0 {
+        return Task {
+            u: Mat::zeros(0, 0),
+            v: Mat::zeros(columns, 0),
+            iterations: 0,
+        };
+    }
+    let width = columns * 3;
+    let g = Mat::<f64>::from_fn(mi, columns, |a, j| {
+        f64::from(residual.values[members[a] * width + j * 3 + channel])
+    });
+    let wide = mi < columns;
+    let s = mi.min(columns);
+    let mut gram = Mat::<f64>::zeros(s, s);
+    if wide {
+        matmul(
+            gram.as_mut(),
+            Accum::Replace,
+            g.as_ref(),
+            g.transpose(),
+            1.0,
+            par,
+        );
+    } else {
+        matmul(
+            gram.as_mut(),
+            Accum::Replace,
+            g.transpose(),
+            g.as_ref(),
+            1.0,
+            par,
+        );
+    }
+    let (basis, iterations) = power_iteration(&gram, params.terms.min(s), params);
+    let b = rayleigh_ritz(&gram, &basis);
+    let other = if wide {
+        let mut v = Mat::<f64>::zeros(columns, b.ncols());
+        matmul(
+            v.as_mut(),
+            Accum::Replace,
+            g.transpose(),
+            b.as_ref(),
+            1.0,
+            par,
+        );
+        v
+    } else {
+        let mut u = Mat::<f64>::zeros(mi, b.ncols());
+        matmul(u.as_mut(), Accum::Replace, g.as_ref(), b.as_ref(), 1.0, par);
+        u
+    };
+    let (u, v) = if wide { (b, other) } else { (other, b) };
+    Task { u, v, iterations }
+}
+
+/// y = A x for the symmetric `a` (column axpys).
+fn apply(a: &Mat<f64>, x: &[f64], y: &mut [f64]) {
+    y.fill(0.0);
+    for (j, &xj) in x.iter().enumerate() {
+        if xj != 0.0 {
+            for (yi, &aij) in y.iter_mut().zip(a.col_as_slice(j)) {
+                *yi += aij * xj;
+            }
+        }
+    }
+}
+
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    x.iter().zip(y).map(|(a, b)| a * b).sum()
+}
+
+/// y ← (I − B Bᵀ) y, modified Gram–Schmidt.
+fn project_out(basis: &[Vec<f64>], y: &mut [f64]) {
+    for b in basis {
+        let p = dot(b, y);
+        for (yi, &bi) in y.iter_mut().zip(b) {
+            *yi -= p * bi;
+        }
+    }
+}
+
+/// Normalises `y` in place; false when it is 0.
+fn normalise(y: &mut [f64]) -> bool {
+    let norm = dot(y, y).sqrt();
+    if norm <= f64::MIN_POSITIVE || !norm.is_finite() {
+        return false;
+    }
+    y.iter_mut().for_each(|v| *v /= norm);
+    true
+}
+
+/// Up to `terms` orthonormal vectors by power iteration with projection deflation; stops
+/// early when the deflated matrix is 0. Returns the vectors and the iterations used.
+fn power_iteration(a: &Mat<f64>, terms: usize, params: &CpcaParams) -> (Vec<Vec<f64>>, usize) {
+    let s = a.nrows();
+    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(terms);
+    let mut iterations = 0;
+    let mut y = vec![0f64; s];
+    for t in 0..terms {
+        let mut x: Vec<f64> = (0..s)
+            .map(|j| f64::from(unit_f32(hash_words(&[0xC9CA_5EED, t as u64, j as u64]))) - 0.5)
+            .collect();
+        project_out(&basis, &mut x);
+        project_out(&basis, &mut x);
+        if !normalise(&mut x) {
+            break;
+        }
+        let mut previous: Option<f64> = None;
+        let mut exhausted = false;
+        for _ in 0..params.max_power_iterations.max(1) {
+            iterations += 1;
+            apply(a, &x, &mut y);
+            let lambda = dot(&x, &y);
+            project_out(&basis, &mut y);
+            if !normalise(&mut y) {
+                exhausted = true;
+                break;
+            }
+            std::mem::swap(&mut x, &mut y);
+            if previous.is_some_and(|p| (lambda - p).abs() <= params.power_tolerance * lambda.abs())
+            {
+                break;
+            }
+            previous = Some(lambda);
+        }
+        if exhausted {
+            break;
+        }
+        project_out(&basis, &mut x);
+        project_out(&basis, &mut x);
+        if !normalise(&mut x) {
+            break;
+        }
+        basis.push(x.clone());
+    }
+    (basis, iterations)
+}
+
+/// B Q where Bᵀ A B = Q Λ Qᵀ with Λ descending: s × k_i, column-major.
+fn rayleigh_ritz(a: &Mat<f64>, basis: &[Vec<f64>]) -> Mat<f64> {
+    let s = a.nrows();
+    let k = basis.len();
+    let mut ab = vec![0f64; s];
+    let mut h = vec![0f64; k * k];
+    for (j, bj) in basis.iter().enumerate() {
+        apply(a, bj, &mut ab);
+        for (i, bi) in basis.iter().enumerate() {
+            h[i * k + j] = dot(bi, &ab);
+        }
+    }
+    // Symmetrise the rounding.
+    for i in 0..k {
+        for j in 0..i {
+            let m = 0.5 * (h[i * k + j] + h[j * k + i]);
+            h[i * k + j] = m;
+            h[j * k + i] = m;
+        }
+    }
+    let (values, q) = jacobi_eigen(h, k);
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&x, &y| values[y].total_cmp(&values[x]).then(x.cmp(&y)));
+    Mat::from_fn(s, k, |row, col| {
+        let e = order[col];
+        basis
+            .iter()
+            .enumerate()
+            .map(|(p, b)| b[row] * q[p * k + e])
+            .sum()
+    })
+}
+
+/// Eigenvalues and eigenvectors (columns of the row-major k × k result) of the symmetric
+/// row-major `a` by cyclic Jacobi rotations, until the off-diagonal part is below
+/// ε·‖A‖_F (at most 64 sweeps).
+pub(super) fn jacobi_eigen(mut a: Vec<f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut v = vec![0f64; k * k];
+    for i in 0..k {
+        v[i * k + i] = 1.0;
+    }
+    let norm: f64 = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for _ in 0..64 {
+        let off: f64 = (0..k)
+            .flat_map(|i| (0..k).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i * k + j] * a[i * k + j])
+            .sum::<f64>()
+            .sqrt();
+        if off <= f64::EPSILON * norm {
+            break;
+        }
+        for p in 0..k {
+            for q in p + 1..k {
+                let apq = a[p * k + q];
+                if apq == 0.0 {
+                    continue;
+                }
+                let theta = (a[q * k + q] - a[p * k + p]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for i in 0..k {
+                    let (aip, aiq) = (a[i * k + p], a[i * k + q]);
+                    a[i * k + p] = c * aip - s * aiq;
+                    a[i * k + q] = s * aip + c * aiq;
+                    let (vip, viq) = (v[i * k + p], v[i * k + q]);
+                    v[i * k + p] = c * vip - s * viq;
+                    v[i * k + q] = s * vip + c * viq;
+                }
+                for i in 0..k {
+                    let (api, aqi) = (a[p * k + i], a[q * k + i]);
+                    a[p * k + i] = c * api - s * aqi;
+                    a[q * k + i] = s * api + c * aqi;
+                }
+            }
+        }
+    }
+    ((0..k).map(|i| a[i * k + i]).collect(), v)
+}
