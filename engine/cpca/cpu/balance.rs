@@ -60,3 +60,61 @@ pub(super) fn balance(
             }
         });
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cpca::cpu::kmeans::members_of;
+    use crate::cpca::Compressed;
+    use crate::math::{hash_words, unit_f32};
+
+    #[test]
+    fn balancing_keeps_the_reconstruction() {
+        let (rows, columns, terms, clusters) = (40, 7, 3, 3);
+        let value = |tag: u64, i: usize| {
+            10f32.powf(4.0 * unit_f32(hash_words(&[tag, i as u64])) - 2.0) - 0.5
+        };
+        let cluster_of: Vec<u32> = (0..rows as u32).map(|r| r % clusters as u32).collect();
+        let mut c = Compressed {
+            rows,
+            columns,
+            terms,
+            clusters,
+            mean: vec![0.0; rows * 3],
+            cluster_of: cluster_of.clone(),
+            surface: (0..rows * terms * 3).map(|i| value(1, i)).collect(),
+            view: (0..clusters * columns * terms * 3)
+                .map(|i| value(2, i))
+                .collect(),
+        };
+        // One zero term side: the term is dropped on both.
+        for j in 0..columns {
+            c.view[((columns + j) * terms + 2) * 3 + 1] = 0.0;
+        }
+        let before = c.clone();
+        let members = members_of(&cluster_of, clusters);
+        balance(
+            &mut c.surface,
+            &mut c.view,
+            &cluster_of,
+            &members,
+            columns,
+            terms,
+        );
+        for r in 0..rows {
+            for j in 0..columns {
+                let (a, b) = (before.reconstruct(r, j, terms), c.reconstruct(r, j, terms));
+                let scale: f32 = (0..terms * 3)
+                    .map(|i| before.surface[r * terms * 3 + i].abs())
+                    .sum::<f32>()
+                    * 1e2;
+                for ch in 0..3 {
+                    assert!(
+                        (a[ch] - b[ch]).abs() <= 4.0 * f32::EPSILON * scale,
+                        "{a:?} {b:?}"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -265,3 +265,67 @@ pub(super) fn members_of(cluster_of: &[u32], clusters: usize) -> Vec<Vec<usize>>
     }
     members
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cpca::{kmeans_plus_plus, ShapeMatrix};
+    use crate::math::{hash_words, unit_f32};
+
+    /// Rows around `groups` random centres, with some exact duplicates.
+    fn data(rows: usize, width: usize, groups: usize, spread: f32) -> Vec<f32> {
+        (0..rows * width)
+            .map(|i| {
+                let (r, d) = (i / width, i % width);
+                let g = (r % groups) as u64;
+                let r = if r % 5 == 0 { r - r % 10 } else { r } as u64;
+                10.0 * unit_f32(hash_words(&[1, g, d as u64]))
+                    + spread * unit_f32(hash_words(&[2, r, d as u64]))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn pruned_initialisation_equals_the_plain_one() {
+        for &(rows, width, groups, eta) in &[(300, 12, 7, 20), (200, 30, 40, 40), (50, 3, 2, 60)] {
+            let values = data(rows, width, groups, 3.0);
+            let row = |r: usize| &values[r * width..(r + 1) * width];
+            let plain = kmeans_plus_plus(rows, eta, 9, |a, b| distance2_f32(row(a), row(b)));
+            assert_eq!(initial_centres(&values, width, eta, 9), plain);
+        }
+    }
+
+    #[test]
+    fn screened_assignment_is_the_exact_rule() {
+        for &(rows, columns, eta) in &[(500, 8, 16), (300, 40, 9)] {
+            let f = data(rows, columns * 3, 6, 8.0);
+            let matrix = ShapeMatrix {
+                name: "t",
+                rows,
+                columns,
+                data: &f,
+            };
+            let residual = super::super::mean::residual(&matrix);
+            let width = columns * 3;
+            let mut params = CpcaParams::new(1, eta);
+            params.max_iterations = 1;
+            let got = cluster(&residual, width, &params);
+            let seeds = initial_centres(&residual.values, width, eta, params.seed);
+            let row = |r: usize| &residual.values[r * width..(r + 1) * width];
+            let mut objective = 0.0;
+            for r in 0..rows {
+                let (q, d) = seeds
+                    .iter()
+                    .map(|&s| distance2_f32(row(r), row(s)))
+                    .enumerate()
+                    .fold(
+                        (0, f64::INFINITY),
+                        |b, (q, d)| if d < b.1 { (q, d) } else { b },
+                    );
+                assert_eq!(got.cluster_of[r] as usize, q, "row {r}");
+                objective += d;
+            }
+            assert_eq!(got.objective_history, vec![objective]);
+        }
+    }
+}

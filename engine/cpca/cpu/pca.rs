@@ -313,3 +313,35 @@ pub(super) fn jacobi_eigen(mut a: Vec<f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
     }
     ((0..k).map(|i| a[i * k + i]).collect(), v)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobi_diagonalises() {
+        for k in [1, 2, 5, 9] {
+            let a0: Vec<f64> = (0..k * k)
+                .map(|i| {
+                    let (r, c) = (i / k, i % k);
+                    let (lo, hi) = (r.min(c) as u64, r.max(c) as u64);
+                    f64::from(unit_f32(hash_words(&[k as u64, lo, hi]))) - 0.5
+                })
+                .collect();
+            let (values, v) = jacobi_eigen(a0.clone(), k);
+            for e in 0..k {
+                for i in 0..k {
+                    let av: f64 = (0..k).map(|j| a0[i * k + j] * v[j * k + e]).sum();
+                    assert!(
+                        (av - values[e] * v[i * k + e]).abs() <= 64.0 * f64::EPSILON * k as f64
+                    );
+                }
+                for f in 0..k {
+                    let d: f64 = (0..k).map(|i| v[i * k + e] * v[i * k + f]).sum();
+                    let expect = if e == f { 1.0 } else { 0.0 };
+                    assert!((d - expect).abs() <= 64.0 * f64::EPSILON * k as f64);
+                }
+            }
+        }
+    }
+}
