@@ -14,14 +14,22 @@
 //! 3. **Lloyd iterations**: assign every row to its nearest centre (squared Euclidean distance,
 //!    ties to the lowest cluster index), then set each centre to the mean of its rows (f64
 //!    sums). An empty cluster is re-seeded with the row farthest from its own centre (ties to
-//!    the lowest row index), which moves there. Stop when no assignment changes, when the
-//!    objective Σ min-distance² decreased by less than `tolerance` (relative), or after
-//!    `max_iterations`. The objective never increases.
+//!    the lowest row index; rows at distance 0 never), which moves there. Stop when no
+//!    assignment changes, when the objective Σ min-distance² (recorded after each assignment
+//!    and re-seeding) decreased by less than `tolerance` (relative), or after `max_iterations`
+//!    (at least one assignment runs). The objective never increases.
 //! 4. **Per cluster i and channel c**, the rank-k approximation of G_i^c (m_i × n) by the seed's
-//!    modified power iteration: on G Gᵀ when m_i < n, else on Gᵀ G; each term by power
-//!    iteration from a deterministic start, stopped when the Rayleigh quotient changes by less
-//!    than `power_tolerance` (relative) or after `max_power_iterations`, then deflated; terms
-//!    come out in decreasing energy. k_i = min(k, m_i, n); missing terms are zero.
+//!    modified power iteration: on A = G Gᵀ when m_i < n, else on A = Gᵀ G (accumulated in
+//!    f64); each term by power iteration from a deterministic start, stopped when the Rayleigh
+//!    quotient changes by less than `power_tolerance` (relative) or after
+//!    `max_power_iterations`, and deflated by projection (each iterate is made orthogonal to
+//!    the terms found, i.e. iteration on (I − BBᵀ)A(I − BBᵀ), which stays exact when a term
+//!    has not fully converged); then a **Rayleigh–Ritz** step: the k_i × k_i matrix BᵀAB is
+//!    diagonalised and B rotated by its eigenvectors, eigenvalues descending, so nearly equal
+//!    values still give the best subspace found and the terms come out in decreasing energy.
+//!    The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so UVᵀ is an orthogonal
+//!    projection of G. k_i = min(k, m_i, n); missing terms are zero. ([`cpu`]'s `pca.rs`
+//!    gives the start vector and the exact stopping rule.)
 //! 5. **κ balancing** (Appendix A): each term's (u, v) is rescaled by κ, 1/κ so that
 //!    max|u| = max|v| (zero terms stay zero), so U and V quantise alike.
 //!

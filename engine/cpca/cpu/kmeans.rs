@@ -25,6 +25,7 @@
 
 use super::super::{kmeans_plus_plus_batched, CpcaParams};
 use super::mean::Residual;
+use super::sums::{distance2_f32, distance2_f64};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
@@ -47,27 +48,6 @@ pub(super) struct Clustering {
     pub distance_flops: f64,
     /// Exact f64 distances evaluated in the assignments (≥ m per iteration).
     pub exact_distances: usize,
-}
-
-/// Exact squared distance between an f32 row and an f32 or f64 vector, in f64.
-fn distance2_f32(x: &[f32], y: &[f32]) -> f64 {
-    x.iter()
-        .zip(y)
-        .map(|(&a, &b)| {
-            let t = f64::from(a) - f64::from(b);
-            t * t
-        })
-        .sum()
-}
-
-fn distance2_f64(x: &[f32], y: &[f64]) -> f64 {
-    x.iter()
-        .zip(y)
-        .map(|(&a, &b)| {
-            let t = f64::from(a) - b;
-            t * t
-        })
-        .sum()
 }
 
 /// The k-means++ centres (row indices) of the residual, as [`kmeans_plus_plus_batched`]

@@ -3,6 +3,7 @@
 //! μ + G reproduces F to one f32 rounding with the μ that is stored.
 
 use super::super::ShapeMatrix;
+use super::sums::norm2_f32;
 use rayon::prelude::*;
 
 /// The mean map and the residual of one shape.
@@ -36,15 +37,12 @@ pub(super) fn residual(matrix: &ShapeMatrix) -> Residual {
             for c in 0..3 {
                 mu[c] = (sums[c] / matrix.columns as f64) as f32;
             }
-            let mut acc = 0f64;
             for (gd, fd) in g.chunks_exact_mut(3).zip(row.chunks_exact(3)) {
                 for c in 0..3 {
-                    let v = (f64::from(fd[c]) - f64::from(mu[c])) as f32;
-                    gd[c] = v;
-                    acc += f64::from(v) * f64::from(v);
+                    gd[c] = (f64::from(fd[c]) - f64::from(mu[c])) as f32;
                 }
             }
-            *norm2 = acc;
+            *norm2 = norm2_f32(g);
         });
     Residual {
         mean,

@@ -27,6 +27,7 @@ mod error;
 pub mod kmeans;
 mod mean;
 mod pca;
+mod sums;
 
 pub use error::{error_stats, ErrorStats};
 

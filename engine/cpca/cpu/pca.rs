@@ -19,6 +19,7 @@
 
 use super::super::CpcaParams;
 use super::mean::Residual;
+use super::sums::dot;
 use crate::math::{hash_words, unit_f32};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -161,10 +162,6 @@ fn apply(a: &Mat<f64>, x: &[f64], y: &mut [f64]) {
             }
         }
     }
-}
-
-fn dot(x: &[f64], y: &[f64]) -> f64 {
-    x.iter().zip(y).map(|(a, b)| a * b).sum()
 }
 
 /// y ← (I − B Bᵀ) y, modified Gram–Schmidt.
