@@ -1,6 +1,7 @@
 //! Step 4: per cluster i and channel c, the rank-k approximation of G = G_i^c (m_i × n).
 //!
-//! 1. Gram matrix in f64 (faer matrix product of the f64 copy of G): A = G Gᵀ (m_i × m_i) when
+//! 1. Gram matrix in f64 (faer triangular product of the f64 copy of G, lower half mirrored):
+//!    A = G Gᵀ (m_i × m_i) when
 //!    m_i < n, else A = Gᵀ G (n × n); s = min(m_i, n), k_i = min(k, s).
 //! 2. Term t by power iteration from the deterministic start x₀[j] = u(hash(t, j)) − ½:
 //!    y = A x, λ = xᵀy, y ← (I − B Bᵀ) y (projection against the terms found, B orthonormal:
@@ -22,6 +23,7 @@ use super::mean::Residual;
 use super::sums::dot;
 use crate::math::{hash_words, unit_f32};
 use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, Par};
 use rayon::prelude::*;
 
@@ -31,7 +33,8 @@ pub(super) struct Factors {
     pub view: Vec<f32>,
     /// Power iterations over all terms, clusters and channels.
     pub power_iterations: usize,
-    /// Floating-point operations of the Gram products: Σ 2·m_i·n·s.
+    /// Floating-point operations of the Gram products counted as full products: Σ 2·m_i·n·s
+    /// (the lower triangle alone is about half).
     pub gram_flops: f64,
 }
 
@@ -110,25 +113,28 @@ fn factorise_one(
     });
     let wide = mi < columns;
     let s = mi.min(columns);
+    // The lower triangle by faer's triangular product (half the work), mirrored.
     let mut gram = Mat::<f64>::zeros(s, s);
-    if wide {
-        matmul(
-            gram.as_mut(),
-            Accum::Replace,
-            g.as_ref(),
-            g.transpose(),
-            1.0,
-            par,
-        );
+    let (lhs, rhs) = if wide {
+        (g.as_ref(), g.transpose())
     } else {
-        matmul(
-            gram.as_mut(),
-            Accum::Replace,
-            g.transpose(),
-            g.as_ref(),
-            1.0,
-            par,
-        );
+        (g.transpose(), g.as_ref())
+    };
+    triangular::matmul(
+        gram.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Replace,
+        lhs,
+        BlockStructure::Rectangular,
+        rhs,
+        BlockStructure::Rectangular,
+        1.0,
+        par,
+    );
+    for j in 0..s {
+        for i in 0..j {
+            gram[(i, j)] = gram[(j, i)];
+        }
     }
     let (basis, iterations) = power_iteration(&gram, params.terms.min(s), params);
     let b = rayleigh_ritz(&gram, &basis);
