@@ -14,14 +14,22 @@
 //! 3. **Lloyd iterations**: assign every row to its nearest centre (squared Euclidean distance,
 //!    ties to the lowest cluster index), then set each centre to the mean of its rows (f64
 //!    sums). An empty cluster is re-seeded with the row farthest from its own centre (ties to
-//!    the lowest row index), which moves there. Stop when no assignment changes, when the
-//!    objective Σ min-distance² decreased by less than `tolerance` (relative), or after
-//!    `max_iterations`. The objective never increases.
+//!    the lowest row index; rows at distance 0 never), which moves there. Stop when no
+//!    assignment changes, when the objective Σ min-distance² (recorded after each assignment
+//!    and re-seeding) decreased by less than `tolerance` (relative), or after `max_iterations`
+//!    (at least one assignment runs). The objective never increases.
 //! 4. **Per cluster i and channel c**, the rank-k approximation of G_i^c (m_i × n) by the seed's
-//!    modified power iteration: on G Gᵀ when m_i < n, else on Gᵀ G; each term by power
-//!    iteration from a deterministic start, stopped when the Rayleigh quotient changes by less
-//!    than `power_tolerance` (relative) or after `max_power_iterations`, then deflated; terms
-//!    come out in decreasing energy. k_i = min(k, m_i, n); missing terms are zero.
+//!    modified power iteration: on A = G Gᵀ when m_i < n, else on A = Gᵀ G (accumulated in
+//!    f64); each term by power iteration from a deterministic start, stopped when the Rayleigh
+//!    quotient changes by less than `power_tolerance` (relative) or after
+//!    `max_power_iterations`, and deflated by projection (each iterate is made orthogonal to
+//!    the terms found, i.e. iteration on (I − BBᵀ)A(I − BBᵀ), which stays exact when a term
+//!    has not fully converged); then a **Rayleigh–Ritz** step: the k_i × k_i matrix BᵀAB is
+//!    diagonalised and B rotated by its eigenvectors, eigenvalues descending, so nearly equal
+//!    values still give the best subspace found and the terms come out in decreasing energy.
+//!    The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so UVᵀ is an orthogonal
+//!    projection of G. k_i = min(k, m_i, n); missing terms are zero. ([`cpu`]'s `pca.rs`
+//!    gives the start vector and the exact stopping rule.)
 //! 5. **κ balancing** (Appendix A): each term's (u, v) is rescaled by κ, 1/κ so that
 //!    max|u| = max|v| (zero terms stay zero), so U and V quantise alike.
 //!
@@ -131,12 +139,30 @@ pub fn kmeans_plus_plus(
     seed: u64,
     distance2: impl Fn(usize, usize) -> f64,
 ) -> Vec<usize> {
+    kmeans_plus_plus_batched(rows, clusters, seed, |centre, nearest| {
+        for (r, d) in nearest.iter_mut().enumerate() {
+            *d = d.min(distance2(r, centre));
+        }
+    })
+}
+
+/// [`kmeans_plus_plus`] with the distance update batched, so that a backend can run it in
+/// parallel and skip rows the triangle inequality rules out: `lower(centre, nearest)` must set
+/// every `nearest[r]` to min(`nearest[r]`, D²(r, `centre`)); `nearest` starts at +∞. The draws
+/// are the same, so both entry points choose the same centres for the same distances.
+pub fn kmeans_plus_plus_batched(
+    rows: usize,
+    clusters: usize,
+    seed: u64,
+    mut lower: impl FnMut(usize, &mut [f64]),
+) -> Vec<usize> {
     if rows == 0 || clusters == 0 {
         return Vec::new();
     }
     let first = ((unit_f32(hash_words(&[seed, 0])) as f64 * rows as f64) as usize).min(rows - 1);
     let mut centres = vec![first];
-    let mut nearest: Vec<f64> = (0..rows).map(|r| distance2(r, first)).collect();
+    let mut nearest = vec![f64::INFINITY; rows];
+    lower(first, &mut nearest);
     while centres.len() < clusters {
         let total: f64 = nearest.iter().sum();
         if total <= 0.0 {
@@ -160,9 +186,7 @@ pub fn kmeans_plus_plus(
             }
         }
         centres.push(chosen);
-        for (r, d) in nearest.iter_mut().enumerate() {
-            *d = d.min(distance2(r, chosen));
-        }
+        lower(chosen, &mut nearest);
     }
     centres
 }
