@@ -22,7 +22,12 @@ enum Command {
     Plan(app::PlanArgs),
     /// Bake the surface light field into a .slfraw file (resumes an interrupted bake).
     Bake(app::BakeArgs),
-    /// Radiance at surface points and directions from a CSV (x,y,z,dx,dy,dz).
+    /// Compress a bake with clustered PCA (Vulkan compute or the CPU reference) into a .slf.
+    Compress(app::CompressArgs),
+    /// Print the contents of a .slfraw or .slf file.
+    Info(app::InfoArgs),
+    /// Radiance at surface points and directions from a CSV (x,y,z,dx,dy,dz): path-traced
+    /// (--reference) or looked up in a .slf / .slfraw.
     Probe(app::ProbeArgs),
     /// Render an image (--reference: path-traced ground truth) to .exr or .png.
     Render(app::RenderArgs),
@@ -48,6 +53,9 @@ enum BenchCommand {
     /// Bake throughput: paths per second per shape at a plan's settings, the bake time it
     /// implies, and the ratio to the seed's figure.
     Paths(app::PathsArgs),
+    /// CPU compression stages (mean, k-means, PCA, balancing) on a synthetic glossy matrix,
+    /// default the seed's sphere (65536 × 2048, k = 8, η = 256).
+    Cpca(app::CpcaBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -65,11 +73,14 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Plan(args) => app::plan_command(args),
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
+        Command::Compress(args) => app::compress_command(args),
+        Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),
         Command::Render(args) => app::render_command(args),
         Command::ExportScene(args) => app::export_command(args),
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
         Command::Bench(BenchCommand::Paths(args)) => app::bench_paths_command(args),
+        Command::Bench(BenchCommand::Cpca(args)) => app::bench_cpca_command(args),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

@@ -2,7 +2,7 @@
 
 use crate::bake::integrator::{Integrator, PathParams};
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
-use crate::bake::probe::{probe_reference, read_probe_csv, write_probe_csv};
+use crate::bake::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bake::tracer::Tracer;
 use crate::render::reference::{render_reference, ReferenceParams};
@@ -147,8 +147,14 @@ pub struct ProbeArgs {
     #[arg(long)]
     pub rays: PathBuf,
     /// Answer by path tracing (the ground truth).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["slf", "slfraw"])]
     pub reference: bool,
+    /// Answer from a compressed `.slf` (reconstruction with interpolation).
+    #[arg(long, conflicts_with = "slfraw")]
+    pub slf: Option<PathBuf>,
+    /// Answer from a raw bake `.slfraw` (interpolation of the uncompressed data).
+    #[arg(long)]
+    pub slfraw: Option<PathBuf>,
     /// Paths per probe.
     #[arg(long, default_value_t = 1024)]
     pub spp: u32,
@@ -159,29 +165,44 @@ pub struct ProbeArgs {
     pub seed: u64,
 }
 
-/// `slfvk probe`: radiance at given points and directions.
+/// `slfvk probe`: radiance at given points and directions, path-traced (`--reference`) or
+/// looked up in a `.slf`/`.slfraw` file of the same scene.
 pub fn probe_command(args: &ProbeArgs) -> Result<String> {
-    if !args.reference {
-        bail!("probe needs --reference (path tracing); probing .slf/.slfraw files comes with compression");
-    }
     if args.spp == 0 {
         bail!("--spp 0: at least one path per probe");
     }
     let scene = load_scene(args.scene.as_deref())?;
     let rays = read_probe_csv(&args.rays)?;
-    let integrator = Integrator::new(Tracer::new(&scene), PathParams::default());
-    if integrator.lights.is_empty() {
-        bail!(
-            "scene {:?} has no light: every probe would be black",
-            scene.name
-        );
-    }
-    let radiance = probe_reference(&integrator, &rays, args.spp, args.seed)?;
+    let tracer = Tracer::new(&scene);
+    let hits = locate(&tracer, &rays)?;
+    let (radiance, how) = match (&args.slf, &args.slfraw, args.reference) {
+        (Some(path), _, _) => (
+            super::compress::probe_file(&scene, path, true, &rays, &hits)?,
+            format!("from {}", path.display()),
+        ),
+        (_, Some(path), _) => (
+            super::compress::probe_file(&scene, path, false, &rays, &hits)?,
+            format!("from {}", path.display()),
+        ),
+        (None, None, true) => {
+            let integrator = Integrator::new(tracer, PathParams::default());
+            if integrator.lights.is_empty() {
+                bail!(
+                    "scene {:?} has no light: every probe would be black",
+                    scene.name
+                );
+            }
+            (
+                probe_reference(&integrator, &rays, &hits, args.spp, args.seed),
+                format!("{} paths each", args.spp),
+            )
+        }
+        (None, None, false) => bail!("probe needs one of --reference, --slf FILE, --slfraw FILE"),
+    };
     write_probe_csv(&args.output, &rays, &radiance)?;
     Ok(format!(
-        "{} probes, {} paths each → {}\n",
+        "{} probes, {how} → {}\n",
         rays.len(),
-        args.spp,
         args.output.display()
     ))
 }
@@ -324,5 +345,35 @@ pub fn bench_paths_command(args: &PathsArgs) -> Result<String> {
     Ok(format!(
         "{}",
         crate::bench::paths::paths_benchmark(&scene, &plan, budget)?
+    ))
+}
+
+/// `slfvk bench cpca` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct CpcaBenchArgs {
+    /// Points m of the synthetic glossy matrix (default: the seed's sphere, 65536).
+    #[arg(long)]
+    pub rows: Option<usize>,
+    /// Directions n (default 2048).
+    #[arg(long)]
+    pub columns: Option<usize>,
+    /// PCA terms k (default 8).
+    #[arg(long)]
+    pub terms: Option<usize>,
+    /// Clusters η (default 256).
+    #[arg(long)]
+    pub clusters: Option<usize>,
+}
+
+/// `slfvk bench cpca`: the CPU compression stages on a synthetic glossy SLF matrix.
+pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
+    let mut params = crate::bench::cpca::CpcaBenchParams::default();
+    params.rows = args.rows.unwrap_or(params.rows);
+    params.columns = args.columns.unwrap_or(params.columns);
+    params.cpca.terms = args.terms.unwrap_or(params.cpca.terms);
+    params.cpca.clusters = args.clusters.unwrap_or(params.cpca.clusters);
+    Ok(format!(
+        "{}\n",
+        crate::bench::cpca::cpca_benchmark(&params)?
     ))
 }

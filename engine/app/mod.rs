@@ -5,5 +5,7 @@
 #![forbid(unsafe_code)]
 
 mod commands;
+mod compress;
 
 pub use commands::*;
+pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};

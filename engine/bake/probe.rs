@@ -7,6 +7,7 @@
 
 use super::integrator::Integrator;
 use super::sampler::Sampler;
+use super::tracer::{SurfaceHit, Tracer};
 use crate::files::write_atomically;
 use crate::math::hash_words;
 use crate::scene::bvh::Ray;
@@ -81,17 +82,10 @@ pub fn read_probe_csv(path: &Path) -> Result<Vec<ProbeRay>> {
     Ok(rays)
 }
 
-/// The path-traced radiance of every probe with `spp` paths each; errors name the probe's
-/// data row.
-pub fn probe_reference(
-    integrator: &Integrator<'_>,
-    rays: &[ProbeRay],
-    spp: u32,
-    seed: u64,
-) -> Result<Vec<Vec3>> {
-    let scene = integrator.tracer.scene;
-    let diagonal = scene_diagonal(scene);
-    let epsilon = 1e-4 * diagonal;
+/// The surface point of every probe: traced from `x + ε·d` towards `−d` (ε = 1e-4 of the
+/// scene's diagonal); no surface within 2ε is an error naming the probe's data row.
+pub fn locate(tracer: &Tracer<'_>, rays: &[ProbeRay]) -> Result<Vec<SurfaceHit>> {
+    let epsilon = 1e-4 * scene_diagonal(tracer.scene);
     rays.par_iter()
         .enumerate()
         .map(|(i, probe)| {
@@ -99,27 +93,45 @@ pub fn probe_reference(
                 origin: probe.point + probe.direction * epsilon,
                 dir: -probe.direction,
             };
-            let Some(hit) = integrator.tracer.intersect(&ray, 2.0 * epsilon) else {
-                bail!(
+            tracer.intersect(&ray, 2.0 * epsilon).with_context(|| {
+                format!(
                     "probe data row {}: no surface within {:.3e} of ({}, {}, {})",
                     i + 1,
                     2.0 * epsilon,
                     probe.point.x,
                     probe.point.y,
                     probe.point.z
-                );
-            };
+                )
+            })
+        })
+        .collect()
+}
+
+/// The path-traced radiance of every probe at its located surface point, `spp` paths each.
+/// Directions below an opaque surface have zero radiance.
+pub fn probe_reference(
+    integrator: &Integrator<'_>,
+    rays: &[ProbeRay],
+    hits: &[SurfaceHit],
+    spp: u32,
+    seed: u64,
+) -> Vec<Vec3> {
+    let scene = integrator.tracer.scene;
+    rays.par_iter()
+        .zip(hits)
+        .enumerate()
+        .map(|(i, (probe, hit))| {
             let material = &scene.materials[scene.shapes[hit.shape as usize].material];
             if material.transmission == 0.0 && probe.direction.dot(hit.geometric_normal) <= 0.0 {
-                return Ok(Vec3::ZERO);
+                return Vec3::ZERO;
             }
             let mut sampler = Sampler::new(hash_words(&[seed, 0x9e0b, i as u64]));
             let mut sum = Vec3::ZERO;
             for s in 0..spp {
                 sampler.start(s);
-                sum += integrator.radiance_from(&hit, probe.direction, &mut sampler);
+                sum += integrator.radiance_from(hit, probe.direction, &mut sampler);
             }
-            Ok(sum / spp.max(1) as f32)
+            sum / spp.max(1) as f32
         })
         .collect()
 }

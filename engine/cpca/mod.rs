@@ -5,7 +5,7 @@
 //! [`cpu`] is the specification; [`gpu`] runs the same algorithm in Vulkan compute from the
 //! same initialisation. The algorithm, which both follow:
 //!
-//! 1. **Mean** μ[r][c] = (1/n) Σ_j F[r][j][c], accumulated in f64. Residual G = F − μ.
+//! 1. **Mean** `μ[r][c] = (1/n) Σ_j F[r][j][c]`, accumulated in f64. Residual G = F − μ.
 //! 2. **Initial centres** ([`kmeans_plus_plus`], shared by both backends, on the CPU in f64):
 //!    k-means++ over the rows of G as vectors of 3n values (RGB jointly): the first centre is
 //!    row ⌊u₀·m⌋, each next one is drawn with probability ∝ D² (squared distance to the

@@ -1,0 +1,412 @@
+//! `slfvk compress`, `slfvk info` and the probe of `.slf`/`.slfraw` files.
+
+use crate::cpca::{self, CpcaParams, ShapeMatrix};
+use crate::gpu::Device;
+use crate::math::DirectionGrid;
+use crate::slf::compressed::{
+    quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
+};
+use crate::slf::lookup::{interpolate, CompressedTable, RadianceTable, RawTable};
+use crate::slf::raw::{RawReader, RawShapeInfo};
+use crate::slf::Compressed;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// `slfvk compress` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct CompressArgs {
+    /// The raw bake (`.slfraw`).
+    pub input: PathBuf,
+    /// Output `.slf`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// gpu (Vulkan compute) or cpu (the reference).
+    #[arg(long, default_value = "gpu")]
+    pub backend: String,
+    /// PCA terms k (overrides the plan carried in the bake).
+    #[arg(long)]
+    pub terms: Option<u32>,
+    /// Clusters η (overrides the plan).
+    #[arg(long)]
+    pub clusters: Option<u32>,
+    /// Apply --terms/--clusters to this shape only.
+    #[arg(long)]
+    pub shape: Option<String>,
+    /// Map storage: f32 or f16 (the f16 error is measured and reported either way).
+    #[arg(long, default_value = "f32")]
+    pub precision: String,
+    /// Seed of the k-means++ initialisation.
+    #[arg(long, default_value_t = CpcaParams::new(1, 1).seed)]
+    pub seed: u64,
+}
+
+enum Backend {
+    Cpu,
+    Gpu(Arc<Device>),
+}
+
+impl Backend {
+    fn run(
+        &self,
+        matrix: &ShapeMatrix,
+        params: &CpcaParams,
+    ) -> Result<(Compressed, Vec<(String, f64)>)> {
+        match self {
+            Backend::Cpu => {
+                let (c, report) = cpca::cpu::compress(matrix, params)?;
+                Ok((
+                    c,
+                    report
+                        .stage_seconds
+                        .iter()
+                        .map(|(s, t)| (s.to_string(), *t))
+                        .collect(),
+                ))
+            }
+            Backend::Gpu(device) => {
+                let (c, report) = cpca::gpu::compress(device, matrix, params)?;
+                Ok((
+                    c,
+                    report
+                        .stage_seconds
+                        .iter()
+                        .map(|(s, t)| (s.to_string(), *t))
+                        .collect(),
+                ))
+            }
+        }
+    }
+
+    fn name(&self) -> String {
+        match self {
+            Backend::Cpu => "cpu".into(),
+            Backend::Gpu(device) => format!("gpu ({})", device.adapter().name),
+        }
+    }
+}
+
+/// `slfvk compress`: every shape of a bake, with its figures.
+pub fn compress_command(args: &CompressArgs) -> Result<String> {
+    let precision = match args.precision.as_str() {
+        "f32" => Precision::F32,
+        "f16" => Precision::F16,
+        other => bail!("--precision {other:?} is not f32 or f16"),
+    };
+    let backend = match args.backend.as_str() {
+        "cpu" => Backend::Cpu,
+        "gpu" => Backend::Gpu(
+            Device::open_default()
+                .context("--backend gpu needs a Vulkan device (or use --backend cpu)")?,
+        ),
+        other => bail!("--backend {other:?} is not gpu or cpu"),
+    };
+    let reader = RawReader::open(&args.input)?;
+    let header = reader.header().clone();
+    if let Some(name) = &args.shape {
+        if !header.shapes.iter().any(|s| &s.name == name) {
+            let names: Vec<&str> = header.shapes.iter().map(|s| s.name.as_str()).collect();
+            bail!(
+                "{}: no shape {name:?}; the shapes are {names:?}",
+                args.input.display()
+            );
+        }
+    }
+    let mut out = String::new();
+    let mut shapes = Vec::new();
+    for (index, info) in header.shapes.iter().enumerate() {
+        let data = reader.read_shape(index)?;
+        let matrix = ShapeMatrix {
+            name: &info.name,
+            rows: info.rows(),
+            columns: info.columns(),
+            data: &data,
+        };
+        let applies = args.shape.as_ref().is_none_or(|n| n == &info.name);
+        let terms = if applies {
+            args.terms.unwrap_or(info.k)
+        } else {
+            info.k
+        };
+        let clusters = if applies {
+            args.clusters.unwrap_or(info.clusters)
+        } else {
+            info.clusters
+        };
+        let params = CpcaParams {
+            seed: args.seed,
+            ..CpcaParams::new(terms as usize, clusters as usize)
+        };
+        let shape = compress_shape(&backend, &matrix, info, &params).with_context(|| {
+            format!(
+                "compressing shape {:?} of {}",
+                info.name,
+                args.input.display()
+            )
+        })?;
+        describe(&mut out, &shape.info, &shape.figures)?;
+        shapes.push(shape);
+    }
+    write_slf(
+        &args.output,
+        header.scene_hash,
+        header.settings_hash,
+        precision,
+        &shapes,
+    )?;
+    writeln!(
+        out,
+        "wrote {} ({} shapes, {:?})",
+        args.output.display(),
+        shapes.len(),
+        precision
+    )?;
+    Ok(out)
+}
+
+fn compress_shape(
+    backend: &Backend,
+    matrix: &ShapeMatrix,
+    info: &RawShapeInfo,
+    params: &CpcaParams,
+) -> Result<SlfShape> {
+    let (data, stage_seconds) = backend.run(matrix, params)?;
+    let stats = cpca::cpu::error_stats(matrix, &data);
+    let f16_stats = cpca::cpu::error_stats(matrix, &quantize_f16(&data));
+    let raw_bytes = (matrix.data.len() * 4) as u64;
+    let memory_bytes = data.memory_bytes(4) as u64;
+    Ok(SlfShape {
+        info: CompressedShapeInfo {
+            name: info.name.clone(),
+            x: info.x,
+            y: info.y,
+            z: info.z,
+            w: info.w,
+            s: info.s,
+            spp: info.spp,
+            terms: data.terms as u32,
+            clusters: data.clusters as u32,
+        },
+        figures: ShapeFigures {
+            memory_bytes,
+            raw_bytes,
+            compression_ratio: raw_bytes as f64 / memory_bytes.max(1) as f64,
+            eq24_error: stats.eq24_error,
+            relative_rmse: stats.relative_rmse,
+            psnr_db: stats.psnr_db,
+            f16_relative_rmse: Some(f16_stats.relative_rmse),
+            backend: backend.name(),
+            stage_seconds,
+        },
+        data,
+    })
+}
+
+fn describe(out: &mut String, i: &CompressedShapeInfo, f: &ShapeFigures) -> Result<()> {
+    writeln!(
+        out,
+        "{} ({}×{} points, {}×{} directions, k={}, η={}, {})",
+        i.name, i.x, i.y, i.z, i.w, i.terms, i.clusters, f.backend
+    )?;
+    writeln!(
+        out,
+        "    memory {:.2} MiB (Eq. 2.5, f32), ratio {:.1}:1, Eq. 2.4 error {:.4e}, relative RMSE {:.3e}, PSNR {:.1} dB, f16 relative RMSE {:.3e}",
+        f.memory_bytes as f64 / (1 << 20) as f64,
+        f.compression_ratio,
+        f.eq24_error,
+        f.relative_rmse,
+        f.psnr_db,
+        f.f16_relative_rmse.unwrap_or(f64::NAN)
+    )?;
+    let stages: Vec<String> = f
+        .stage_seconds
+        .iter()
+        .map(|(s, t)| format!("{s} {t:.3} s"))
+        .collect();
+    writeln!(out, "    {}", stages.join(", "))?;
+    Ok(())
+}
+
+/// `slfvk info` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct InfoArgs {
+    /// A `.slfraw` or `.slf` file.
+    pub file: PathBuf,
+}
+
+/// `slfvk info`: the contents of a `.slfraw` or `.slf` file.
+pub fn info_command(args: &InfoArgs) -> Result<String> {
+    let mut magic = [0u8; 8];
+    std::io::Read::read_exact(
+        &mut std::fs::File::open(&args.file)
+            .with_context(|| format!("opening {}", args.file.display()))?,
+        &mut magic,
+    )
+    .with_context(|| format!("{}: too short for a slfvk file", args.file.display()))?;
+    let mut out = String::new();
+    if &magic == b"SLFRAW\0\0" {
+        let reader = RawReader::open(&args.file)?;
+        let h = reader.header();
+        writeln!(
+            out,
+            "{}: raw bake, quality {}, scene {:016x}, settings {:016x}, seed {}",
+            args.file.display(),
+            h.quality,
+            h.scene_hash,
+            h.settings_hash,
+            h.seed
+        )?;
+        for s in &h.shapes {
+            writeln!(
+                out,
+                "  {:<32} {}×{} points, {}×{} directions, s={}, spp={}, plan k={} η={}, {:.1} MiB",
+                s.name,
+                s.x,
+                s.y,
+                s.z,
+                s.w,
+                s.s,
+                s.spp,
+                s.k,
+                s.clusters,
+                (s.rows() * s.row_floats() * 4) as f64 / (1 << 20) as f64
+            )?;
+        }
+    } else {
+        let reader = SlfReader::open(&args.file)?;
+        let h = reader.header();
+        writeln!(
+            out,
+            "{}: compressed, {:?}, scene {:016x}, settings {:016x}",
+            args.file.display(),
+            h.precision,
+            h.scene_hash,
+            h.settings_hash
+        )?;
+        for (info, figures) in reader.shapes() {
+            describe(&mut out, info, figures)?;
+        }
+    }
+    Ok(out)
+}
+
+/// A shape's radiance from a `.slf` or `.slfraw` file, for probes.
+pub(crate) enum ShapeTable {
+    Raw {
+        info: RawShapeInfo,
+        data: Vec<f32>,
+    },
+    Compressed {
+        info: CompressedShapeInfo,
+        data: Compressed,
+    },
+}
+
+impl ShapeTable {
+    pub(crate) fn lookup(&self, uv: glam::Vec2, dir: glam::Vec3) -> glam::Vec3 {
+        match self {
+            ShapeTable::Raw { info, data } => {
+                let grid = DirectionGrid {
+                    z: info.z,
+                    w: info.w,
+                    s: info.s,
+                };
+                interpolate(
+                    &RawTable {
+                        x: info.x,
+                        y: info.y,
+                        grid,
+                        data,
+                    },
+                    uv,
+                    dir,
+                )
+            }
+            ShapeTable::Compressed { info, data } => {
+                let grid = DirectionGrid {
+                    z: info.z,
+                    w: info.w,
+                    s: info.s,
+                };
+                let table = CompressedTable {
+                    x: info.x,
+                    y: info.y,
+                    grid,
+                    data,
+                    terms: data.terms,
+                };
+                interpolate(&table as &dyn RadianceTable, uv, dir)
+            }
+        }
+    }
+}
+
+/// Every shape of a `.slf` (`compressed`) or `.slfraw` file by name.
+pub(crate) fn load_tables(path: &Path, compressed: bool) -> Result<Vec<(String, ShapeTable)>> {
+    if compressed {
+        let reader = SlfReader::open(path)?;
+        (0..reader.shapes().len())
+            .map(|i| {
+                let shape = reader.read_shape(i)?;
+                Ok((
+                    shape.info.name.clone(),
+                    ShapeTable::Compressed {
+                        info: shape.info,
+                        data: shape.data,
+                    },
+                ))
+            })
+            .collect()
+    } else {
+        let reader = RawReader::open(path)?;
+        let shapes = reader.header().shapes.clone();
+        shapes
+            .into_iter()
+            .enumerate()
+            .map(|(i, info)| {
+                Ok((
+                    info.name.clone(),
+                    ShapeTable::Raw {
+                        data: reader.read_shape(i)?,
+                        info,
+                    },
+                ))
+            })
+            .collect()
+    }
+}
+
+/// Probe answers looked up in a `.slf` (`compressed`) or `.slfraw` file baked from `scene`:
+/// each hit's shape is found by name, its lightmap UV addresses the maps.
+pub(crate) fn probe_file(
+    scene: &crate::scene::Scene,
+    path: &Path,
+    compressed: bool,
+    rays: &[crate::bake::probe::ProbeRay],
+    hits: &[crate::bake::tracer::SurfaceHit],
+) -> Result<Vec<glam::Vec3>> {
+    let tables = load_tables(path, compressed)?;
+    rays.iter()
+        .zip(hits)
+        .enumerate()
+        .map(|(i, (probe, hit))| {
+            let shape = &scene.shapes[hit.shape as usize];
+            let Some((_, table)) = tables.iter().find(|(name, _)| name == &shape.name) else {
+                bail!(
+                    "probe data row {}: shape {:?} is not in {}",
+                    i + 1,
+                    shape.name,
+                    path.display()
+                );
+            };
+            let uv = if shape.uv1.is_empty() {
+                hit.uv0
+            } else {
+                hit.uv1
+            };
+            Ok(table.lookup(uv, probe.direction))
+        })
+        .collect()
+}

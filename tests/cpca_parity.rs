@@ -1,0 +1,81 @@
+//! The Vulkan compute CPCA against the CPU specification on the same input (lavapipe in CI):
+//! the same cluster ids except on exact ties, reconstructions within 1e-4 relative, and a
+//! non-increasing k-means objective on the GPU.
+
+mod common;
+
+use slfvk::cpca::{self, CpcaParams, ShapeMatrix};
+use slfvk::math::{hash_words, unit_f32};
+
+/// m rows of n RGB directions: `clusters` well-separated groups (a strong per-cluster
+/// directional pattern), each varying within by `rank` patterns with per-row weights of
+/// distinct sizes (clear eigen-gaps), plus 1e-5 noise; deterministic. Poorly separated or
+/// nearly degenerate data is where f32 GPU and f64 CPU may legitimately part; the CPU and GPU
+/// test files cover those cases against the optimum separately.
+fn synthetic(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
+    let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
+    let mut data = vec![0.0f32; m * n * 3];
+    for r in 0..m {
+        let c = r % clusters;
+        for j in 0..n {
+            for ch in 0..3 {
+                let mut v = 1.0 + c as f32 + 8.0 * u(((c * 4096 + j) * 3 + ch) as u64 + 3_000_000);
+                for t in 0..rank {
+                    let basis = u(((c * 64 + t) * 4096 + j * 3 + ch) as u64 + 1_000_000);
+                    let weight = 0.5 + 0.5 * u((r * 64 + t) as u64 + 2_000_000).abs();
+                    v += basis * weight / (t + 1) as f32;
+                }
+                data[(r * n + j) * 3 + ch] = v + 1e-5 * u((r * n + j) as u64 * 3 + ch as u64);
+            }
+        }
+    }
+    data
+}
+
+#[test]
+fn gpu_compression_equals_the_cpu_specification() {
+    let Some(gpu) = common::gpu("gpu_compression_equals_the_cpu_specification") else {
+        return;
+    };
+    for (m, n, k, clusters, rank) in [(192, 24, 3, 6, 2), (48, 80, 4, 3, 3), (64, 64, 3, 1, 2)] {
+        let data = synthetic(m, n, clusters, rank, m as u64);
+        let matrix = ShapeMatrix {
+            name: "synthetic",
+            rows: m,
+            columns: n,
+            data: &data,
+        };
+        let params = CpcaParams::new(k, clusters);
+        let (cpu, _) = cpca::cpu::compress(&matrix, &params).unwrap();
+        let (gpu_result, report) = cpca::gpu::compress(&gpu.device, &matrix, &params).unwrap();
+        assert_eq!(cpu.clusters, gpu_result.clusters, "{m}×{n}");
+        let same = cpu
+            .cluster_of
+            .iter()
+            .zip(&gpu_result.cluster_of)
+            .filter(|(a, b)| a == b)
+            .count();
+        assert_eq!(same, m, "{m}×{n}: cluster ids differ on {} rows", m - same);
+        let (mut diff, mut norm) = (0f64, 0f64);
+        for r in 0..m {
+            for j in 0..n {
+                let (a, b) = (cpu.reconstruct(r, j, k), gpu_result.reconstruct(r, j, k));
+                for c in 0..3 {
+                    diff += f64::from(a[c] - b[c]).powi(2);
+                    norm += f64::from(data[(r * n + j) * 3 + c]).powi(2);
+                }
+            }
+        }
+        let relative = (diff / norm).sqrt();
+        assert!(
+            relative <= 1e-4,
+            "{m}×{n}: GPU and CPU reconstructions differ by {relative:.2e} relative"
+        );
+        let history = &report.objective_history;
+        assert!(
+            history.windows(2).all(|w| w[1] <= w[0] * (1.0 + 1e-6)),
+            "{m}×{n}: objective rose: {history:?}"
+        );
+    }
+    gpu.finish();
+}
