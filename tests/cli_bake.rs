@@ -193,3 +193,107 @@ fn reference_render_writes_png_and_exr_and_refuses_zero_sizes() {
     assert!(text(&out).contains("--camera 7"), "{}", text(&out));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn compress_then_info_then_probe_the_compressed_file() {
+    let dir = temp_dir("compress");
+    let raw = dir.join("b.slfraw");
+    let slf = dir.join("b.slf");
+    let bake = [
+        "bake",
+        "-o",
+        raw.to_str().unwrap(),
+        "--quality",
+        "draft",
+        "--x",
+        "6",
+        "--y",
+        "6",
+        "--spp",
+        "1",
+    ];
+    assert!(slfvk(&bake).status.success());
+    let out = slfvk(&[
+        "compress",
+        raw.to_str().unwrap(),
+        "-o",
+        slf.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--terms",
+        "2",
+        "--clusters",
+        "3",
+        "--shape",
+        "blue_sphere/blue_sphere#0",
+    ]);
+    let report = text(&out);
+    assert!(out.status.success(), "{report}");
+    for needle in [
+        "Eq. 2.5",
+        "ratio",
+        "Eq. 2.4 error",
+        "relative RMSE",
+        "PSNR",
+        "f16 relative RMSE",
+        "kmeans",
+    ] {
+        assert!(report.contains(needle), "missing {needle:?}:\n{report}");
+    }
+    assert!(
+        report.contains("blue_sphere/blue_sphere#0 (6×6 points, 16×8 directions, k=2, η=3"),
+        "{report}"
+    );
+    let out = slfvk(&["info", slf.to_str().unwrap()]);
+    assert!(
+        out.status.success() && text(&out).contains("compressed, F32"),
+        "{}",
+        text(&out)
+    );
+    let out = slfvk(&["info", raw.to_str().unwrap()]);
+    assert!(
+        out.status.success() && text(&out).contains("raw bake, quality draft"),
+        "{}",
+        text(&out)
+    );
+    let rays = dir.join("rays.csv");
+    std::fs::write(&rays, "x,y,z,dx,dy,dz\n-0.6,0,-0.6,0,1,0\n").unwrap();
+    let answer = |source: &str, file: &PathBuf| {
+        let output = dir.join(format!("{source}.csv"));
+        let out = slfvk(&[
+            "probe",
+            "--rays",
+            rays.to_str().unwrap(),
+            source,
+            file.to_str().unwrap(),
+            "-o",
+            output.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", text(&out));
+        std::fs::read_to_string(&output).unwrap()
+    };
+    // A diffuse floor: k = 1, η = 1 reconstructs the raw data exactly.
+    assert_eq!(answer("--slf", &slf), answer("--slfraw", &raw));
+    let out = slfvk(&[
+        "compress",
+        raw.to_str().unwrap(),
+        "-o",
+        slf.to_str().unwrap(),
+        "--backend",
+        "tpu",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let out = slfvk(&[
+        "compress",
+        raw.to_str().unwrap(),
+        "-o",
+        slf.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--shape",
+        "nope",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out).contains("no shape \"nope\""), "{}", text(&out));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
