@@ -51,11 +51,13 @@ pub fn builtin_scene() -> Scene {
         diffuse("torus", Vec3::new(0.75, 0.7, 0.3)),
         Material {
             roughness: 0.2,
+            specular: 1.0,
             ..diffuse("blue", Vec3::new(0.1, 0.2, 0.8))
         },
         Material {
             metallic: 1.0,
             roughness: 0.35,
+            specular: 1.0,
             ..diffuse("pink", Vec3::new(0.95, 0.45, 0.65))
         },
     ];
@@ -123,13 +125,15 @@ pub fn builtin_scene() -> Scene {
     }
 }
 
-/// An opaque, single-sided Lambertian material.
+/// An opaque, single-sided Lambertian material (specular 0 through `KHR_materials_specular`:
+/// no dielectric Fresnel lobe, so the planner bakes it view-independent exactly).
 fn diffuse(name: &str, color: Vec3) -> Material {
     Material {
         name: name.into(),
         base_color: color.extend(1.0),
         metallic: 0.0,
         roughness: 1.0,
+        specular: 0.0,
         ..Material::default()
     }
 }
