@@ -71,7 +71,8 @@ use anyhow::{bail, ensure, Context, Result};
 use half::f16;
 use half::slice::HalfFloatSliceExt;
 
-use crate::cpca::Compressed;
+use super::codec::{le_u32, put_string, put_u32, put_u64, Cursor};
+use super::Compressed;
 use crate::files::write_atomically;
 
 /// The first 8 bytes of every compressed SLF file.
@@ -910,14 +911,14 @@ fn check_placement(table: Table, blocks_start: u64, len: u64) -> Result<Table> {
 }
 
 fn decode_body(body: &[u8]) -> Result<Table> {
-    let mut cursor = Cursor { bytes: body };
+    let mut cursor = Cursor::new(body, "the table");
     let scene_hash = cursor.u64("scene_hash")?;
     let settings_hash = cursor.u64("settings_hash")?;
     let precision = Precision::from_code(cursor.u32("precision")?)?;
     let shape_count = cursor.u32("shape count")?;
     let count = shape_count as usize;
     ensure!(
-        count <= MAX_SHAPES && count <= cursor.bytes.len() / MIN_ENTRY_BYTES,
+        count <= MAX_SHAPES && count <= cursor.remaining() / MIN_ENTRY_BYTES,
         "shape count {count} does not fit the {}-byte table",
         body.len()
     );
@@ -927,9 +928,9 @@ fn decode_body(body: &[u8]) -> Result<Table> {
         entries.push(entry);
     }
     ensure!(
-        cursor.bytes.is_empty(),
+        cursor.remaining() == 0,
         "{} unexpected bytes after the last shape",
-        cursor.bytes.len()
+        cursor.remaining()
     );
     let header = SlfHeader {
         scene_hash,
@@ -974,7 +975,7 @@ fn decode_entry(cursor: &mut Cursor<'_>) -> Result<TableEntry> {
     let backend = cursor.string(MAX_BACKEND_BYTES, "backend")?;
     let stages = cursor.u32("stage count")? as usize;
     ensure!(
-        stages <= MAX_STAGES && stages <= cursor.bytes.len() / MIN_STAGE_BYTES,
+        stages <= MAX_STAGES && stages <= cursor.remaining() / MIN_STAGE_BYTES,
         "stage count {stages} exceeds {MAX_STAGES} or the table"
     );
     let mut stage_seconds = Vec::with_capacity(stages);
@@ -1063,65 +1064,6 @@ fn read_block(file: &mut File, block: &BlockEntry, target: &mut [u8]) -> Result<
         block.crc
     );
     Ok(())
-}
-
-fn put_u32(out: &mut Vec<u8>, value: u32) {
-    out.extend_from_slice(&value.to_le_bytes());
-}
-
-fn put_u64(out: &mut Vec<u8>, value: u64) {
-    out.extend_from_slice(&value.to_le_bytes());
-}
-
-fn put_string(out: &mut Vec<u8>, value: &str) {
-    // Lengths are bounded by `Table::validate` before a table is written.
-    put_u32(out, value.len() as u32);
-    out.extend_from_slice(value.as_bytes());
-}
-
-/// Reads fields from the table body; every read is bounds-checked.
-struct Cursor<'a> {
-    bytes: &'a [u8],
-}
-
-impl<'a> Cursor<'a> {
-    fn take(&mut self, count: usize, what: &str) -> Result<&'a [u8]> {
-        ensure!(
-            count <= self.bytes.len(),
-            "the table ends inside {what} ({count} bytes needed, {} left)",
-            self.bytes.len()
-        );
-        let (taken, rest) = self.bytes.split_at(count);
-        self.bytes = rest;
-        Ok(taken)
-    }
-
-    fn u32(&mut self, what: &str) -> Result<u32> {
-        self.take(4, what).map(le_u32)
-    }
-
-    fn u64(&mut self, what: &str) -> Result<u64> {
-        let mut array = [0u8; 8];
-        array.copy_from_slice(self.take(8, what)?);
-        Ok(u64::from_le_bytes(array))
-    }
-
-    fn f64(&mut self, what: &str) -> Result<f64> {
-        self.u64(what).map(f64::from_bits)
-    }
-
-    fn string(&mut self, limit: usize, what: &str) -> Result<String> {
-        let len = self.u32(what)? as usize;
-        ensure!(len <= limit, "{what} is {len} bytes long (limit {limit})");
-        let bytes = self.take(len, what)?;
-        String::from_utf8(bytes.to_vec()).with_context(|| format!("{what} is not UTF-8"))
-    }
-}
-
-fn le_u32(bytes: &[u8]) -> u32 {
-    let mut array = [0u8; 4];
-    array.copy_from_slice(&bytes[..4]);
-    u32::from_le_bytes(array)
 }
 
 fn read_at(file: &mut File, offset: u64, buf: &mut [u8]) -> Result<()> {

@@ -2,6 +2,7 @@
 //! and its file (`.slf`, DESIGN §6), and radiance lookup with interpolation (DESIGN §3).
 #![forbid(unsafe_code)]
 
+mod codec;
 pub mod compressed;
 pub mod lookup;
 mod model;

@@ -70,6 +70,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, PoisonError};
 
+use super::codec::{le_u32, put_string, put_u32, Cursor};
 use anyhow::{bail, ensure, Context, Result};
 
 /// The first 8 bytes of every raw bake.
@@ -420,54 +421,8 @@ fn encode_body(header: &RawHeader, chunk_rows: &[u32]) -> Vec<u8> {
     out
 }
 
-fn put_u32(out: &mut Vec<u8>, value: u32) {
-    out.extend_from_slice(&value.to_le_bytes());
-}
-
-fn put_string(out: &mut Vec<u8>, value: &str) {
-    // Lengths are bounded by `validate_header` before a header is written.
-    put_u32(out, value.len() as u32);
-    out.extend_from_slice(value.as_bytes());
-}
-
-/// Reads fields from the header body; every read is bounds-checked.
-struct Cursor<'a> {
-    bytes: &'a [u8],
-}
-
-impl<'a> Cursor<'a> {
-    fn take(&mut self, count: usize, what: &str) -> Result<&'a [u8]> {
-        ensure!(
-            count <= self.bytes.len(),
-            "header body ends inside {what} ({count} bytes needed, {} left)",
-            self.bytes.len()
-        );
-        let (taken, rest) = self.bytes.split_at(count);
-        self.bytes = rest;
-        Ok(taken)
-    }
-
-    fn u32(&mut self, what: &str) -> Result<u32> {
-        self.take(4, what).map(le_u32)
-    }
-
-    fn u64(&mut self, what: &str) -> Result<u64> {
-        let bytes = self.take(8, what)?;
-        let mut array = [0u8; 8];
-        array.copy_from_slice(bytes);
-        Ok(u64::from_le_bytes(array))
-    }
-
-    fn string(&mut self, limit: usize, what: &str) -> Result<String> {
-        let len = self.u32(what)? as usize;
-        ensure!(len <= limit, "{what} is {len} bytes long (limit {limit})");
-        let bytes = self.take(len, what)?;
-        String::from_utf8(bytes.to_vec()).with_context(|| format!("{what} is not UTF-8"))
-    }
-}
-
 fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
-    let mut cursor = Cursor { bytes: body };
+    let mut cursor = Cursor::new(body, "header body");
     let scene_hash = cursor.u64("scene_hash")?;
     let settings_hash = cursor.u64("settings_hash")?;
     let seed = cursor.u64("seed")?;
@@ -475,7 +430,7 @@ fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
     let count = cursor.u32("shape count")? as usize;
     // Each shape takes at least 40 bytes, so the body length bounds the count.
     ensure!(
-        count <= MAX_SHAPES && count <= cursor.bytes.len() / 40,
+        count <= MAX_SHAPES && count <= cursor.remaining() / 40,
         "shape count {count} does not fit the {}-byte header",
         body.len()
     );
@@ -502,9 +457,9 @@ fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
         chunk_rows.push(rows);
     }
     ensure!(
-        cursor.bytes.is_empty(),
+        cursor.remaining() == 0,
         "{} unexpected bytes after the last shape",
-        cursor.bytes.len()
+        cursor.remaining()
     );
     let header = RawHeader {
         scene_hash,
@@ -514,12 +469,6 @@ fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
         shapes,
     };
     Ok((header, chunk_rows))
-}
-
-fn le_u32(bytes: &[u8]) -> u32 {
-    let mut array = [0u8; 4];
-    array.copy_from_slice(&bytes[..4]);
-    u32::from_le_bytes(array)
 }
 
 fn read_at(file: &mut File, offset: u64, buf: &mut [u8]) -> std::io::Result<()> {
