@@ -79,3 +79,62 @@ fn gpu_compression_equals_the_cpu_specification() {
     }
     gpu.finish();
 }
+
+/// Poorly separated data: `clusters` groups whose own directional patterns (amplitude 0.3) are
+/// weak against the variation within them, each of `rank` > k patterns with nearly equal
+/// weights (1 / (1 + 0.05 t): close singular values, so the k-th and (k+1)-th terms are hard
+/// to tell apart), plus 1e-3 noise; deterministic.
+fn poorly_separated(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
+    let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
+    let mut data = vec![0.0f32; m * n * 3];
+    for r in 0..m {
+        let c = r % clusters;
+        for j in 0..n {
+            for ch in 0..3 {
+                let mut v = 1.0 + 0.3 * u(((c * 4096 + j) * 3 + ch) as u64 + 3_000_000);
+                for t in 0..rank {
+                    let basis = u(((c * 64 + t) * 4096 + j * 3 + ch) as u64 + 1_000_000);
+                    let weight = u((r * 64 + t) as u64 + 2_000_000);
+                    v += basis * weight / (1.0 + 0.05 * t as f32);
+                }
+                data[(r * n + j) * 3 + ch] = v + 1e-3 * u((r * n + j) as u64 * 3 + ch as u64);
+            }
+        }
+    }
+    data
+}
+
+#[test]
+fn gpu_error_matches_the_cpu_on_poorly_separated_data() {
+    let Some(gpu) = common::gpu("gpu_error_matches_the_cpu_on_poorly_separated_data") else {
+        return;
+    };
+    for (m, n, k, clusters, rank) in [(240, 32, 4, 4, 8), (48, 96, 4, 2, 8)] {
+        let data = poorly_separated(m, n, clusters, rank, 7 + m as u64);
+        let matrix = ShapeMatrix {
+            name: "poorly separated",
+            rows: m,
+            columns: n,
+            data: &data,
+        };
+        let params = CpcaParams::new(k, clusters);
+        let (cpu, _) = cpca::cpu::compress(&matrix, &params).unwrap();
+        let (gpu_result, _) = cpca::gpu::compress(&gpu.device, &matrix, &params).unwrap();
+        let same = cpu
+            .cluster_of
+            .iter()
+            .zip(&gpu_result.cluster_of)
+            .filter(|(a, b)| a == b)
+            .count();
+        assert_eq!(same, m, "{m}×{n}: cluster ids differ on {} rows", m - same);
+        let cpu_error = cpca::cpu::error_stats(&matrix, &cpu).eq24_error;
+        let gpu_error = cpca::cpu::error_stats(&matrix, &gpu_result).eq24_error;
+        let relative = (gpu_error - cpu_error) / cpu_error;
+        eprintln!("{m}×{n}: Eq. 2.4 CPU {cpu_error:.6e}, GPU {gpu_error:.6e}, GPU − CPU {relative:.3e} relative");
+        assert!(
+            relative.abs() <= 1e-3,
+            "{m}×{n}: GPU Eq. 2.4 error {gpu_error:.6e} vs CPU {cpu_error:.6e} ({relative:.3e} relative)"
+        );
+    }
+    gpu.finish();
+}
