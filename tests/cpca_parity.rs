@@ -1,6 +1,8 @@
 //! The Vulkan compute CPCA against the CPU specification on the same input (lavapipe in CI):
 //! the same cluster ids except on exact ties, reconstructions within 1e-4 relative, and a
-//! non-increasing k-means objective on the GPU.
+//! non-increasing k-means objective on the GPU; on poorly separated data with close singular
+//! values, the same Eq. 2.4 error and the same truncated errors (same method: projection
+//! deflation and Rayleigh–Ritz).
 
 mod common;
 
@@ -10,8 +12,9 @@ use slfvk::math::{hash_words, unit_f32};
 /// m rows of n RGB directions: `clusters` well-separated groups (a strong per-cluster
 /// directional pattern), each varying within by `rank` patterns with per-row weights of
 /// distinct sizes (clear eigen-gaps), plus 1e-5 noise; deterministic. Poorly separated or
-/// nearly degenerate data is where f32 GPU and f64 CPU may legitimately part; the CPU and GPU
-/// test files cover those cases against the optimum separately.
+/// nearly degenerate data is where f32 GPU and f64 CPU may legitimately part: see
+/// [`poorly_separated`] (errors compared, not factors); the CPU and GPU test files cover those
+/// cases against the optimum separately.
 fn synthetic(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
     let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
     let mut data = vec![0.0f32; m * n * 3];
@@ -131,10 +134,40 @@ fn gpu_error_matches_the_cpu_on_poorly_separated_data() {
         let gpu_error = cpca::cpu::error_stats(&matrix, &gpu_result).eq24_error;
         let relative = (gpu_error - cpu_error) / cpu_error;
         eprintln!("{m}×{n}: Eq. 2.4 CPU {cpu_error:.6e}, GPU {gpu_error:.6e}, GPU − CPU {relative:.3e} relative");
+        // Measured ≈ 3e-7 (f32 Gram, basis and stored factors); the brief's bound is 1e-3.
         assert!(
-            relative.abs() <= 1e-3,
+            relative.abs() <= 1e-5,
             "{m}×{n}: GPU Eq. 2.4 error {gpu_error:.6e} vs CPU {cpu_error:.6e} ({relative:.3e} relative)"
         );
+        // Rayleigh–Ritz orders the terms by energy and makes each prefix the best within the
+        // span found, so the truncations to t < k terms agree too: measured ≤ 3e-9 with it,
+        // up to 1.2e-6 without (the power iteration's order and mixes of close terms).
+        for t in 1..k {
+            let (cpu_t, gpu_t) = (
+                truncated_error(&matrix, &cpu, t),
+                truncated_error(&matrix, &gpu_result, t),
+            );
+            let relative = (gpu_t - cpu_t) / cpu_t;
+            eprintln!("{m}×{n}, {t} of {k} terms: CPU {cpu_t:.6e}, GPU {gpu_t:.6e}, {relative:.3e} relative");
+            assert!(
+                relative.abs() <= 1e-7,
+                "{m}×{n}, {t} of {k} terms: GPU error {gpu_t:.6e} vs CPU {cpu_t:.6e} ({relative:.3e} relative)"
+            );
+        }
     }
     gpu.finish();
+}
+
+/// Σ (F − F̂)² with only the first `terms` terms, in f64.
+fn truncated_error(matrix: &ShapeMatrix, out: &cpca::Compressed, terms: usize) -> f64 {
+    let mut err = 0.0;
+    for r in 0..matrix.rows {
+        for (j, f) in matrix.row(r).chunks_exact(3).enumerate() {
+            let fhat = out.reconstruct(r, j, terms);
+            err += (0..3)
+                .map(|c| f64::from(f[c] - fhat[c]).powi(2))
+                .sum::<f64>();
+        }
+    }
+    err
 }

@@ -29,7 +29,10 @@
 //!    values still give the best subspace found and the terms come out in decreasing energy.
 //!    The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so UVᵀ is an orthogonal
 //!    projection of G. k_i = min(k, m_i, n); missing terms are zero. ([`cpu`]'s `pca.rs`
-//!    gives the start vector and the exact stopping rule.)
+//!    gives the start vector and the exact stopping rule.) [`gpu`] follows the same method
+//!    (projection deflation, the same Rayleigh–Ritz routine on the host in f64, the same
+//!    products) in f32, with its own start vectors and a tolerance of at least
+//!    [`gpu::F32_POWER_TOLERANCE`].
 //! 5. **κ balancing** (Appendix A): each term's (u, v) is rescaled by κ, 1/κ so that
 //!    max|u| = max|v| (zero terms stay zero), so U and V quantise alike.
 //!

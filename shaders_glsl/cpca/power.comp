@@ -1,15 +1,16 @@
 // Rank-k eigenvectors of one symmetric Gram matrix (dim × dim) by power iteration with
-// deflation, in one workgroup: term t starts from a hashed vector, orthogonalised against
-// terms < t; each step y = C x, y −= Σ_s (e_s·y) e_s, λ = x·y, x = y/‖y‖; it stops when λ
-// changes by ≤ tolerance·|λ| or after max_iterations. A zero ‖y‖ ends the spectrum: that
-// term and every later one are zero. Terms ≥ active_terms are zero. Output e: dim × terms.
+// projection deflation, in one workgroup: term t starts from a hashed vector, orthogonalised
+// against terms < t; each step y = C x, then y is made orthogonal to terms < t by modified
+// Gram–Schmidt, twice ("twice is enough" in f32: the iteration on (I − BBᵀ)C(I − BBᵀ)),
+// λ = x·y, x = y/‖y‖; it stops when λ changes by ≤ tolerance·|λ| or after max_iterations.
+// A zero ‖y‖ ends the spectrum: that term and every later one are zero. Terms ≥ active_terms
+// are zero. Output e: dim × terms (the host then applies Rayleigh–Ritz to span(e)).
 #version 460
 layout(local_size_x = CPCA_REDUCE_SIZE) in;
 
 layout(set = 0, binding = 0, std430) readonly buffer Gram { float gram[]; };      // dim × dim
 layout(set = 0, binding = 1, std430) buffer Vectors { float e[]; };               // dim × terms
 layout(set = 0, binding = 2, std430) buffer Scratch { float y[]; };               // dim
-layout(set = 0, binding = 3, std430) writeonly buffer Values { float values[]; }; // terms
 
 layout(push_constant) uniform Push {
     uint dim;
@@ -72,12 +73,12 @@ void main() {
     uint k = pc.terms;
     bool exhausted = false;
     for (uint t = 0u; t < k; ++t) {
-        float lambda = 0.0;
         if (t < pc.active_terms && !exhausted) {
             for (uint i = tid; i < pc.dim; i += CPCA_REDUCE_SIZE) {
                 e[i * k + t] = float(hash_u32(i * 0x9e3779b9u + t * 0x85ebca6bu + 1u)) * (1.0 / 4294967296.0) - 0.5;
             }
             sync_workgroup();
+            orthogonalise(t, false);
             orthogonalise(t, false);
             float norm = norm_of_term(t);
             if (norm > 0.0) {
@@ -96,13 +97,14 @@ void main() {
                 }
                 sync_workgroup();
                 orthogonalise(t, true);
+                orthogonalise(t, true);
                 float rayleigh = 0.0;
                 float norm2 = 0.0;
                 for (uint i = tid; i < pc.dim; i += CPCA_REDUCE_SIZE) {
                     rayleigh += e[i * k + t] * y[i];
                     norm2 += y[i] * y[i];
                 }
-                lambda = reduce_sum(rayleigh);
+                float lambda = reduce_sum(rayleigh);
                 norm2 = reduce_sum(norm2);
                 if (!(norm2 > 0.0)) {
                     exhausted = true;
@@ -122,11 +124,7 @@ void main() {
             exhausted = true;
         }
         if (exhausted) {
-            lambda = 0.0;
             scale_term(t, 0.0);
-        }
-        if (tid == 0u) {
-            values[t] = lambda;
         }
     }
 }

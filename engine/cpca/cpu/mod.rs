@@ -26,7 +26,7 @@ mod balance;
 mod error;
 pub mod kmeans;
 mod mean;
-mod pca;
+pub(crate) mod pca;
 mod sums;
 
 pub use error::{error_stats, ErrorStats};

@@ -171,7 +171,7 @@ fn apply(a: &Mat<f64>, x: &[f64], y: &mut [f64]) {
 }
 
 /// y ← (I − B Bᵀ) y, modified Gram–Schmidt.
-fn project_out(basis: &[Vec<f64>], y: &mut [f64]) {
+pub(crate) fn project_out(basis: &[Vec<f64>], y: &mut [f64]) {
     for b in basis {
         let p = dot(b, y);
         for (yi, &bi) in y.iter_mut().zip(b) {
@@ -181,7 +181,7 @@ fn project_out(basis: &[Vec<f64>], y: &mut [f64]) {
 }
 
 /// Normalises `y` in place; false when it is 0.
-fn normalise(y: &mut [f64]) -> bool {
+pub(crate) fn normalise(y: &mut [f64]) -> bool {
     let norm = dot(y, y).sqrt();
     if norm <= f64::MIN_POSITIVE || !norm.is_finite() {
         return false;
@@ -237,8 +237,9 @@ fn power_iteration(a: &Mat<f64>, terms: usize, params: &CpcaParams) -> (Vec<Vec<
     (basis, iterations)
 }
 
-/// B Q where Bᵀ A B = Q Λ Qᵀ with Λ descending: s × k_i, column-major.
-fn rayleigh_ritz(a: &Mat<f64>, basis: &[Vec<f64>]) -> Mat<f64> {
+/// B Q where Bᵀ A B = Q Λ Qᵀ with Λ descending: s × k_i, column-major (also the GPU
+/// backend's, on its read-back f32 Gram matrix and basis).
+pub(crate) fn rayleigh_ritz(a: &Mat<f64>, basis: &[Vec<f64>]) -> Mat<f64> {
     let s = a.nrows();
     let k = basis.len();
     let mut ab = vec![0f64; s];

@@ -157,7 +157,7 @@ impl Kernels {
             gram: make(&shaders::GRAM_COMP, 2, size_of::<GramPush>(), "cpca gram")?,
             power: make(
                 &shaders::POWER_COMP,
-                4,
+                3,
                 size_of::<PowerPush>(),
                 "cpca power iteration",
             )?,

@@ -9,7 +9,8 @@
 //! | centre update | `update_centres.comp` | per-cluster sums over a row list sorted by cluster, Kahan in f32, no atomics |
 //! | cluster matrix | `gather.comp` | one channel of a cluster's rows into a dense chunk |
 //! | Gram | `gram.comp` | GᵀG (m_i ≥ n, summed over chunks) or GGᵀ (m_i < n), tiled |
-//! | power iteration | `power.comp` | rank-k eigenvectors with deflation, one workgroup per (cluster, channel) |
+//! | power iteration | `power.comp` | rank-k basis with projection deflation (Gram–Schmidt twice per step), one workgroup per (cluster, channel) |
+//! | Rayleigh–Ritz | host, f64 | the CPU's step on the read-back Gram matrix and basis: BᵀAB diagonalised, basis rotated, terms by energy |
 //! | U and V | `project.comp` | the other factor: U = G E or V = Gᵀ E |
 //! | κ balancing | `balance.comp` | max\|u\| = max\|v\| per term |
 //!
@@ -33,10 +34,12 @@
 //! within f32 rounding of each other may be assigned differently from the CPU; centre sums
 //! use Kahan summation (close to f64); Gram matrices use blocked f32 sums. The power
 //! iteration stops at a relative Rayleigh-quotient change of max(`power_tolerance`,
-//! [`F32_POWER_TOLERANCE`]), since f32 cannot resolve 1e-9. Terms are reordered by energy on
-//! the host after the power iteration, so they are in decreasing energy even when deflation
-//! found two nearly equal ones out of order. The eigenvector signs are those the iteration
-//! converged to. At least one assignment is made even with `max_iterations` = 0.
+//! [`F32_POWER_TOLERANCE`]), since f32 cannot resolve 1e-9. The method is the CPU's: the
+//! basis is re-orthonormalised in f64 on the host and rotated by the same Rayleigh–Ritz step
+//! (the CPU's `rayleigh_ritz`, on the f32 Gram matrix), so the terms come out in decreasing
+//! energy and UVᵀ is an orthogonal projection of G up to f32 rounding. The eigenvector
+//! signs are those the iteration converged to. At least one assignment is made even with
+//! `max_iterations` = 0.
 #![forbid(unsafe_code)]
 
 mod kernels;

@@ -1,16 +1,20 @@
 //! Per-cluster, per-channel rank-k factors on the GPU: gather the cluster's channel matrix
 //! chunk by chunk, Gram matrix (GᵀG summed over chunks when m_i ≥ n, else GGᵀ of the one
-//! chunk), power iteration with deflation, the other factor by projection, κ balancing; the
-//! host reads U and V back, orders the terms by energy and scatters them into the layouts of
-//! [`Compressed`](crate::cpca::Compressed).
+//! chunk), power iteration with projection deflation; the host reads the Gram matrix and the
+//! basis back, re-orthonormalises the basis in f64 and applies the CPU's Rayleigh–Ritz step
+//! (terms in decreasing energy), uploads it; then the other factor by projection, κ
+//! balancing, and the host scatters U and V into the layouts of
+//! [`Compressed`](crate::cpca::Compressed). Two submissions per channel.
 
 use super::kernels::{BalancePush, GatherPush, GramPush, PowerPush, ProjectPush};
 use super::kmeans::RowLists;
 use super::timing::Marks;
 use super::{groups_1d, Job, F32_POWER_TOLERANCE, MAX_GROUPS};
+use crate::cpca::cpu::pca::{normalise, project_out, rayleigh_ritz};
 use crate::gpu::{Binding, Buffer, Recorder};
 use crate::shader_constants::CPCA_TILE;
 use anyhow::{Context as _, Result};
+use faer::Mat;
 
 /// Surface (m × k × 3) and view (clusters × n × k × 3) maps of every cluster.
 pub fn all_clusters(
@@ -64,7 +68,6 @@ struct ClusterBuffers {
     /// Eigenvectors, p × k: V (GᵀG) or U (GGᵀ).
     vectors: Buffer,
     scratch: Buffer,
-    values: Buffer,
     /// The projected factor: U (m_i × k, GᵀG) or V (n × k, GGᵀ).
     projected: Buffer,
 }
@@ -95,7 +98,6 @@ impl ClusterJob<'_> {
             gram: ctx.storage(dim * dim, &format!("{name} gram"))?,
             vectors: ctx.storage(dim * k, &format!("{name} eigenvectors"))?,
             scratch: ctx.storage(dim, &format!("{name} power scratch"))?,
-            values: ctx.storage(k, &format!("{name} eigenvalues"))?,
             projected: ctx.storage(
                 if by_rows { n } else { m_i } * k,
                 &format!("{name} projected"),
@@ -144,12 +146,26 @@ impl ClusterJob<'_> {
                     Binding::storage_read(&buffers.gram),
                     Binding::storage_read_write(&buffers.vectors),
                     Binding::storage_read_write(&buffers.scratch),
-                    Binding::storage_write(&buffers.values),
                 ],
                 bytemuck::bytes_of(&push),
                 [1, 1, 1],
             )?;
             marks.stage(&mut rec, "power iteration")?;
+            let gram_back = rec.readback_buffer(&buffers.gram)?;
+            let basis_back = rec.readback_buffer(&buffers.vectors)?;
+            marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
+            let basis = rotated_basis(
+                &bytemuck::pod_collect_to_vec(&gram_back.bytes()?),
+                &bytemuck::pod_collect_to_vec(&basis_back.bytes()?),
+                dim,
+                k,
+            );
+
+            let marks = Marks::new(&ctx.device, "cpca pca")?;
+            let mut rec = Recorder::new(&ctx.device, &format!("{name} channel {channel} U/V"))?;
+            marks.begin(&mut rec)?;
+            rec.upload_buffer(&buffers.vectors, bytemuck::cast_slice(&basis))?;
+            marks.stage(&mut rec, "upload Rayleigh-Ritz basis")?;
             for &(s, e) in &chunks {
                 if chunks.len() > 1 {
                     self.gather(ctx, &mut rec, &buffers.chunk, self.list, (s, e), channel)?;
@@ -191,12 +207,10 @@ impl ClusterJob<'_> {
             marks.stage(&mut rec, "kappa balance")?;
             let u_back = rec.readback_buffer(u)?;
             let v_back = rec.readback_buffer(v)?;
-            let values_back = rec.readback_buffer(&buffers.values)?;
             marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
             let factors = Factors {
                 u: bytemuck::pod_collect_to_vec(&u_back.bytes()?),
                 v: bytemuck::pod_collect_to_vec(&v_back.bytes()?),
-                values: bytemuck::pod_collect_to_vec(&values_back.bytes()?),
             };
             self.scatter(&factors, channel, n, k, maps);
         }
@@ -245,26 +259,50 @@ impl ClusterJob<'_> {
         Ok(())
     }
 
-    /// Writes one channel's factors into the maps, terms in decreasing energy.
+    /// Writes one channel's factors (terms already in decreasing energy) into the maps.
     fn scatter(&self, f: &Factors, channel: usize, n: usize, k: usize, maps: &mut Maps) {
-        let mut order: Vec<usize> = (0..k).collect();
-        order.sort_by(|&a, &b| f.values[b].total_cmp(&f.values[a]));
         for (r, &row) in self.rows().iter().enumerate() {
-            for (t, &src) in order.iter().enumerate() {
-                maps.surface[(row * k + t) * 3 + channel] = f.u[r * k + src];
+            for t in 0..k {
+                maps.surface[(row * k + t) * 3 + channel] = f.u[r * k + t];
             }
         }
         for j in 0..n {
-            for (t, &src) in order.iter().enumerate() {
-                maps.view[((self.cluster * n + j) * k + t) * 3 + channel] = f.v[j * k + src];
+            for t in 0..k {
+                maps.view[((self.cluster * n + j) * k + t) * 3 + channel] = f.v[j * k + t];
             }
         }
     }
 }
 
-/// One channel's read-back factors: U (m_i × k), V (n × k), eigenvalues (k).
+/// One channel's read-back factors: U (m_i × k), V (n × k).
 struct Factors {
     u: Vec<f32>,
     v: Vec<f32>,
-    values: Vec<f32>,
+}
+
+/// The power iteration's basis (`vectors`, dim × k, zero columns after the terms found)
+/// after the CPU's Rayleigh–Ritz step on the f32 Gram matrix (dim × dim), in f64: the columns
+/// found are re-orthonormalised by modified Gram–Schmidt, twice (a column that vanishes ends
+/// them), then rotated by the eigenvectors of BᵀAB, eigenvalues descending. Same layout;
+/// missing terms stay zero.
+fn rotated_basis(gram: &[f32], vectors: &[f32], dim: usize, k: usize) -> Vec<f32> {
+    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(k);
+    for t in 0..k {
+        let mut x: Vec<f64> = (0..dim).map(|i| f64::from(vectors[i * k + t])).collect();
+        project_out(&basis, &mut x);
+        project_out(&basis, &mut x);
+        if !normalise(&mut x) {
+            break;
+        }
+        basis.push(x);
+    }
+    let a = Mat::<f64>::from_fn(dim, dim, |i, j| f64::from(gram[i * dim + j]));
+    let b = rayleigh_ritz(&a, &basis);
+    let mut out = vec![0f32; dim * k];
+    for t in 0..b.ncols() {
+        for i in 0..dim {
+            out[i * k + t] = b[(i, t)] as f32;
+        }
+    }
+    out
 }
