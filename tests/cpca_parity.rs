@@ -1,6 +1,8 @@
 //! The Vulkan compute CPCA against the CPU specification on the same input (lavapipe in CI):
 //! the same cluster ids except on exact ties, reconstructions within 1e-4 relative, and a
-//! non-increasing k-means objective on the GPU.
+//! non-increasing k-means objective on the GPU; on poorly separated data with close singular
+//! values, the same Eq. 2.4 error and the same truncated errors (same method: projection
+//! deflation and Rayleigh–Ritz).
 
 mod common;
 
@@ -10,8 +12,9 @@ use slfvk::math::{hash_words, unit_f32};
 /// m rows of n RGB directions: `clusters` well-separated groups (a strong per-cluster
 /// directional pattern), each varying within by `rank` patterns with per-row weights of
 /// distinct sizes (clear eigen-gaps), plus 1e-5 noise; deterministic. Poorly separated or
-/// nearly degenerate data is where f32 GPU and f64 CPU may legitimately part; the CPU and GPU
-/// test files cover those cases against the optimum separately.
+/// nearly degenerate data is where f32 GPU and f64 CPU may legitimately part: see
+/// [`poorly_separated`] (errors compared, not factors); the CPU and GPU test files cover those
+/// cases against the optimum separately.
 fn synthetic(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
     let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
     let mut data = vec![0.0f32; m * n * 3];
@@ -78,4 +81,93 @@ fn gpu_compression_equals_the_cpu_specification() {
         );
     }
     gpu.finish();
+}
+
+/// Poorly separated data: `clusters` groups whose own directional patterns (amplitude 0.3) are
+/// weak against the variation within them, each of `rank` > k patterns with nearly equal
+/// weights (1 / (1 + 0.05 t): close singular values, so the k-th and (k+1)-th terms are hard
+/// to tell apart), plus 1e-3 noise; deterministic.
+fn poorly_separated(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
+    let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
+    let mut data = vec![0.0f32; m * n * 3];
+    for r in 0..m {
+        let c = r % clusters;
+        for j in 0..n {
+            for ch in 0..3 {
+                let mut v = 1.0 + 0.3 * u(((c * 4096 + j) * 3 + ch) as u64 + 3_000_000);
+                for t in 0..rank {
+                    let basis = u(((c * 64 + t) * 4096 + j * 3 + ch) as u64 + 1_000_000);
+                    let weight = u((r * 64 + t) as u64 + 2_000_000);
+                    v += basis * weight / (1.0 + 0.05 * t as f32);
+                }
+                data[(r * n + j) * 3 + ch] = v + 1e-3 * u((r * n + j) as u64 * 3 + ch as u64);
+            }
+        }
+    }
+    data
+}
+
+#[test]
+fn gpu_error_matches_the_cpu_on_poorly_separated_data() {
+    let Some(gpu) = common::gpu("gpu_error_matches_the_cpu_on_poorly_separated_data") else {
+        return;
+    };
+    for (m, n, k, clusters, rank) in [(240, 32, 4, 4, 8), (48, 96, 4, 2, 8)] {
+        let data = poorly_separated(m, n, clusters, rank, 7 + m as u64);
+        let matrix = ShapeMatrix {
+            name: "poorly separated",
+            rows: m,
+            columns: n,
+            data: &data,
+        };
+        let params = CpcaParams::new(k, clusters);
+        let (cpu, _) = cpca::cpu::compress(&matrix, &params).unwrap();
+        let (gpu_result, _) = cpca::gpu::compress(&gpu.device, &matrix, &params).unwrap();
+        let same = cpu
+            .cluster_of
+            .iter()
+            .zip(&gpu_result.cluster_of)
+            .filter(|(a, b)| a == b)
+            .count();
+        assert_eq!(same, m, "{m}×{n}: cluster ids differ on {} rows", m - same);
+        let cpu_error = cpca::cpu::error_stats(&matrix, &cpu).eq24_error;
+        let gpu_error = cpca::cpu::error_stats(&matrix, &gpu_result).eq24_error;
+        let relative = (gpu_error - cpu_error) / cpu_error;
+        eprintln!("{m}×{n}: Eq. 2.4 CPU {cpu_error:.6e}, GPU {gpu_error:.6e}, GPU − CPU {relative:.3e} relative");
+        // Measured ≈ 3e-7 (f32 Gram, basis and stored factors); the brief's bound is 1e-3.
+        assert!(
+            relative.abs() <= 1e-5,
+            "{m}×{n}: GPU Eq. 2.4 error {gpu_error:.6e} vs CPU {cpu_error:.6e} ({relative:.3e} relative)"
+        );
+        // Rayleigh–Ritz orders the terms by energy and makes each prefix the best within the
+        // span found, so the truncations to t < k terms agree too: measured ≤ 3e-9 with it,
+        // up to 1.2e-6 without (the power iteration's order and mixes of close terms).
+        for t in 1..k {
+            let (cpu_t, gpu_t) = (
+                truncated_error(&matrix, &cpu, t),
+                truncated_error(&matrix, &gpu_result, t),
+            );
+            let relative = (gpu_t - cpu_t) / cpu_t;
+            eprintln!("{m}×{n}, {t} of {k} terms: CPU {cpu_t:.6e}, GPU {gpu_t:.6e}, {relative:.3e} relative");
+            assert!(
+                relative.abs() <= 1e-7,
+                "{m}×{n}, {t} of {k} terms: GPU error {gpu_t:.6e} vs CPU {cpu_t:.6e} ({relative:.3e} relative)"
+            );
+        }
+    }
+    gpu.finish();
+}
+
+/// Σ (F − F̂)² with only the first `terms` terms, in f64.
+fn truncated_error(matrix: &ShapeMatrix, out: &cpca::Compressed, terms: usize) -> f64 {
+    let mut err = 0.0;
+    for r in 0..matrix.rows {
+        for (j, f) in matrix.row(r).chunks_exact(3).enumerate() {
+            let fhat = out.reconstruct(r, j, terms);
+            err += (0..3)
+                .map(|c| f64::from(f[c] - fhat[c]).powi(2))
+                .sum::<f64>();
+        }
+    }
+    err
 }
