@@ -171,3 +171,51 @@ fn truncated_error(matrix: &ShapeMatrix, out: &cpca::Compressed, terms: usize) -
     }
     err
 }
+
+/// Rows whose rank-`rank` variation has random signs, so k-means groups them by magnitude and
+/// the clusters mix the generating patterns: the case where the GPU's first power iteration
+/// (without Rayleigh–Ritz) measured a 19% higher Eq. 2.4 error than the CPU.
+fn mixed_clusters(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
+    let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
+    let mut data = vec![0.0f32; m * n * 3];
+    for r in 0..m {
+        let c = r % clusters;
+        for j in 0..n {
+            for ch in 0..3 {
+                let mut v = 1.0 + c as f32;
+                for t in 0..rank {
+                    let basis = u(((c * 64 + t) * 4096 + j * 3 + ch) as u64 + 1_000_000);
+                    let weight = u((r * 64 + t) as u64 + 2_000_000);
+                    v += basis * weight * (2.0 / (t + 1) as f32);
+                }
+                data[(r * n + j) * 3 + ch] = v + 1e-3 * u((r * n + j) as u64 * 3 + ch as u64);
+            }
+        }
+    }
+    data
+}
+
+#[test]
+fn gpu_error_matches_the_cpu_where_clusters_mix() {
+    let Some(gpu) = common::gpu("gpu_error_matches_the_cpu_where_clusters_mix") else {
+        return;
+    };
+    let (m, n, k, clusters) = (192, 24, 3, 6);
+    let data = mixed_clusters(m, n, clusters, 2, m as u64);
+    let matrix = ShapeMatrix {
+        name: "mixed",
+        rows: m,
+        columns: n,
+        data: &data,
+    };
+    let params = CpcaParams::new(k, clusters);
+    let (cpu, _) = cpca::cpu::compress(&matrix, &params).unwrap();
+    let (gpu_result, _) = cpca::gpu::compress(&gpu.device, &matrix, &params).unwrap();
+    assert_eq!(cpu.cluster_of, gpu_result.cluster_of);
+    let (a, b) = (
+        cpca::cpu::error_stats(&matrix, &cpu).eq24_error,
+        cpca::cpu::error_stats(&matrix, &gpu_result).eq24_error,
+    );
+    assert!((b - a).abs() <= 1e-5 * a, "Eq. 2.4 error: GPU {b}, CPU {a}");
+    gpu.finish();
+}
