@@ -9,26 +9,60 @@ mod common;
 use slfvk::cpca::{self, CpcaParams, ShapeMatrix};
 use slfvk::math::{hash_words, unit_f32};
 
-/// m rows of n RGB directions: `clusters` well-separated groups (a strong per-cluster
-/// directional pattern), each varying within by `rank` patterns with per-row weights of
-/// distinct sizes (clear eigen-gaps), plus 1e-5 noise; deterministic. Poorly separated or
-/// nearly degenerate data is where f32 GPU and f64 CPU may legitimately part: see
-/// [`poorly_separated`] (errors compared, not factors); the CPU and GPU test files cover those
-/// cases against the optimum separately.
-fn synthetic(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
+/// How [`clustered`] builds its rows.
+#[derive(Clone, Copy)]
+struct Mix {
+    /// Amplitude of each cluster's own directional pattern (separates the clusters).
+    pattern: f32,
+    /// Per-row weights of the rank patterns: signed in [−1, 1] (rows of one cluster then
+    /// differ mostly by magnitude, so k-means mixes the clusters) or positive in [½, 1].
+    signed_weights: bool,
+    /// Scale of the rank patterns (term t gets `scale / (t + 1)`).
+    scale: f32,
+    noise: f32,
+}
+
+/// Well separated: a strong per-cluster pattern, weights of distinct sizes (clear eigen-gaps),
+/// 1e-5 noise. Poorly separated or nearly degenerate data is where f32 GPU and f64 CPU may
+/// legitimately part: see [`poorly_separated`] and [`MIXED`] (errors compared, not factors).
+const SEPARATED: Mix = Mix {
+    pattern: 8.0,
+    signed_weights: false,
+    scale: 1.0,
+    noise: 1e-5,
+};
+
+/// No cluster pattern and signed weights: the case where the GPU's first power iteration
+/// (without Rayleigh–Ritz) measured a 19% higher Eq. 2.4 error than the CPU.
+const MIXED: Mix = Mix {
+    pattern: 0.0,
+    signed_weights: true,
+    scale: 2.0,
+    noise: 1e-3,
+};
+
+/// m rows of n RGB directions in `clusters` groups (row r in group r mod clusters), each
+/// varying within by `rank` patterns as `mix` says; deterministic.
+fn clustered(m: usize, n: usize, clusters: usize, rank: usize, seed: u64, mix: Mix) -> Vec<f32> {
     let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
     let mut data = vec![0.0f32; m * n * 3];
     for r in 0..m {
         let c = r % clusters;
         for j in 0..n {
             for ch in 0..3 {
-                let mut v = 1.0 + c as f32 + 8.0 * u(((c * 4096 + j) * 3 + ch) as u64 + 3_000_000);
+                let mut v =
+                    1.0 + c as f32 + mix.pattern * u(((c * 4096 + j) * 3 + ch) as u64 + 3_000_000);
                 for t in 0..rank {
                     let basis = u(((c * 64 + t) * 4096 + j * 3 + ch) as u64 + 1_000_000);
-                    let weight = 0.5 + 0.5 * u((r * 64 + t) as u64 + 2_000_000).abs();
-                    v += basis * weight / (t + 1) as f32;
+                    let w = u((r * 64 + t) as u64 + 2_000_000);
+                    let weight = if mix.signed_weights {
+                        w
+                    } else {
+                        0.5 + 0.5 * w.abs()
+                    };
+                    v += basis * weight * (mix.scale / (t + 1) as f32);
                 }
-                data[(r * n + j) * 3 + ch] = v + 1e-5 * u((r * n + j) as u64 * 3 + ch as u64);
+                data[(r * n + j) * 3 + ch] = v + mix.noise * u((r * n + j) as u64 * 3 + ch as u64);
             }
         }
     }
@@ -41,7 +75,7 @@ fn gpu_compression_equals_the_cpu_specification() {
         return;
     };
     for (m, n, k, clusters, rank) in [(192, 24, 3, 6, 2), (48, 80, 4, 3, 3), (64, 64, 3, 1, 2)] {
-        let data = synthetic(m, n, clusters, rank, m as u64);
+        let data = clustered(m, n, clusters, rank, m as u64, SEPARATED);
         let matrix = ShapeMatrix {
             name: "synthetic",
             rows: m,
@@ -172,36 +206,13 @@ fn truncated_error(matrix: &ShapeMatrix, out: &cpca::Compressed, terms: usize) -
     err
 }
 
-/// Rows whose rank-`rank` variation has random signs, so k-means groups them by magnitude and
-/// the clusters mix the generating patterns: the case where the GPU's first power iteration
-/// (without Rayleigh–Ritz) measured a 19% higher Eq. 2.4 error than the CPU.
-fn mixed_clusters(m: usize, n: usize, clusters: usize, rank: usize, seed: u64) -> Vec<f32> {
-    let u = |i: u64| unit_f32(hash_words(&[seed, i])) * 2.0 - 1.0;
-    let mut data = vec![0.0f32; m * n * 3];
-    for r in 0..m {
-        let c = r % clusters;
-        for j in 0..n {
-            for ch in 0..3 {
-                let mut v = 1.0 + c as f32;
-                for t in 0..rank {
-                    let basis = u(((c * 64 + t) * 4096 + j * 3 + ch) as u64 + 1_000_000);
-                    let weight = u((r * 64 + t) as u64 + 2_000_000);
-                    v += basis * weight * (2.0 / (t + 1) as f32);
-                }
-                data[(r * n + j) * 3 + ch] = v + 1e-3 * u((r * n + j) as u64 * 3 + ch as u64);
-            }
-        }
-    }
-    data
-}
-
 #[test]
 fn gpu_error_matches_the_cpu_where_clusters_mix() {
     let Some(gpu) = common::gpu("gpu_error_matches_the_cpu_where_clusters_mix") else {
         return;
     };
     let (m, n, k, clusters) = (192, 24, 3, 6);
-    let data = mixed_clusters(m, n, clusters, 2, m as u64);
+    let data = clustered(m, n, clusters, 2, m as u64, MIXED);
     let matrix = ShapeMatrix {
         name: "mixed",
         rows: m,

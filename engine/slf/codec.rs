@@ -4,6 +4,18 @@
 
 use anyhow::{ensure, Context, Result};
 
+/// magic (8) + version (4) + header/table length (4), the start of both formats.
+pub(super) const PREAMBLE_BYTES: u64 = 16;
+/// Limits both formats enforce before allocating by a number read from a file.
+pub(super) const MAX_SHAPES: usize = 1 << 16;
+pub(super) const MAX_NAME_BYTES: usize = 1024;
+/// Largest X, Y, Z or W.
+pub(super) const MAX_GRID: u32 = 1 << 16;
+/// Largest n = Z·W (a raw row of 192 MiB).
+pub(super) const MAX_COLUMNS: u64 = 1 << 24;
+/// Largest s, spp, k or clusters: far beyond any plan, small enough to catch garbage.
+pub(super) const MAX_PARAM: u32 = 1 << 20;
+
 pub(super) fn put_u32(out: &mut Vec<u8>, value: u32) {
     out.extend_from_slice(&value.to_le_bytes());
 }

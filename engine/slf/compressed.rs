@@ -71,7 +71,10 @@ use anyhow::{bail, ensure, Context, Result};
 use half::f16;
 use half::slice::HalfFloatSliceExt;
 
-use super::codec::{le_u32, put_string, put_u32, put_u64, Cursor};
+use super::codec::{
+    le_u32, put_string, put_u32, put_u64, Cursor, MAX_COLUMNS, MAX_GRID, MAX_NAME_BYTES, MAX_PARAM,
+    MAX_SHAPES, PREAMBLE_BYTES,
+};
 use super::Compressed;
 use crate::files::write_atomically;
 
@@ -80,21 +83,11 @@ pub const MAGIC: [u8; 8] = *b"SLFCPCA\0";
 /// The format version this build writes and the newest it reads.
 pub const FORMAT_VERSION: u32 = 1;
 
-/// magic + version + table_len.
-const PREAMBLE_BYTES: u64 = 16;
 const TABLE_CRC_BYTES: u64 = 4;
 const MAX_TABLE_BYTES: u64 = 16 << 20;
-const MAX_SHAPES: usize = 1 << 16;
-const MAX_NAME_BYTES: usize = 1024;
 const MAX_BACKEND_BYTES: usize = 64;
 const MAX_STAGES: usize = 64;
 const MAX_STAGE_NAME_BYTES: usize = 64;
-/// Largest X, Y, Z or W.
-const MAX_GRID: u32 = 1 << 16;
-/// Largest n = Z·W.
-const MAX_COLUMNS: u64 = 1 << 24;
-/// Largest s, spp, terms or clusters: far beyond any plan, small enough to catch garbage.
-const MAX_PARAM: u32 = 1 << 20;
 /// Largest map block in bytes (256 TiB), so that offset sums stay far from overflowing.
 const MAX_BLOCK_BYTES: u64 = 1 << 48;
 /// The smallest table entry of one shape (empty strings, no stages): bounds the shape count

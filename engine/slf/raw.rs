@@ -70,7 +70,10 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, PoisonError};
 
-use super::codec::{le_u32, put_string, put_u32, Cursor};
+use super::codec::{
+    le_u32, put_string, put_u32, Cursor, MAX_COLUMNS, MAX_GRID, MAX_NAME_BYTES, MAX_PARAM,
+    MAX_SHAPES, PREAMBLE_BYTES,
+};
 use anyhow::{bail, ensure, Context, Result};
 
 /// The first 8 bytes of every raw bake.
@@ -83,19 +86,9 @@ pub const CHUNK_TARGET_BYTES: u64 = 4 << 20;
 
 const CHUNK_TAG: [u8; 4] = *b"CHNK";
 const CHUNK_HEADER_BYTES: u64 = 32;
-/// magic + version + header_len.
-const PREAMBLE_BYTES: u64 = 16;
 const HEADER_CRC_BYTES: u64 = 4;
 const MAX_HEADER_BYTES: u64 = 16 << 20;
-const MAX_SHAPES: usize = 1 << 16;
-const MAX_NAME_BYTES: usize = 1024;
 const MAX_QUALITY_BYTES: usize = 64;
-/// Largest X, Y, Z or W.
-const MAX_GRID: u32 = 1 << 16;
-/// Largest n = Z·W (a row of 192 MiB).
-const MAX_COLUMNS: u64 = 1 << 24;
-/// Largest s, k, clusters or spp: far beyond any plan, small enough to catch garbage.
-const MAX_PARAM: u32 = 1 << 20;
 /// Largest matrix of one shape in bytes (256 TiB), so that every offset sum fits in a u64.
 const MAX_SHAPE_BYTES: u64 = 1 << 48;
 /// Bytes of one f32 RGB triple.
