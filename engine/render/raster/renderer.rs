@@ -1,0 +1,430 @@
+//! The raster renderer: a geometry pass (one draw per shape, depth-tested) into an RGBA16F HDR
+//! target, then a fullscreen tone-mapping pass into the output image; GPU timestamps around
+//! both passes.
+#![forbid(unsafe_code)]
+
+use super::scene::{GpuScene, GpuShape, ShapeLook, VERTEX_FLOATS};
+use crate::gpu::{
+    Binding, BindingKind, ColorAttachment, Device, Format, GraphicsPipeline, GraphicsPipelineDesc,
+    Image, ImageDesc, ImageUsage, Recorder, RenderingDesc, TimestampQueries, VertexAttribute,
+    VertexFormat, VertexLayout,
+};
+use crate::scene::Camera;
+use crate::shaders::raster as shaders;
+use anyhow::{bail, Context, Result};
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat4, Vec3, Vec4};
+use std::sync::Arc;
+
+/// The HDR target's format.
+pub const HDR_FORMAT: Format = Format::Rgba16Float;
+const DEPTH_FORMAT: Format = Format::Depth32Float;
+
+/// What the geometry pass shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// The reconstructed radiance (tone-mapped with the view's exposure).
+    Radiance,
+    /// A stable colour per cluster id of the nearest texel (seed Fig. 3.2), not tone-mapped.
+    Clusters,
+    /// |reconstruction − raw| / |raw| as a heat map (black 0, red ≥ 10%) where raw data is
+    /// attached ([`GpuScene::attach_raw`]); dark grey elsewhere.
+    Error,
+}
+
+impl Mode {
+    fn code(self) -> u32 {
+        match self {
+            Mode::Radiance => 0,
+            Mode::Clusters => 1,
+            Mode::Error => 2,
+        }
+    }
+}
+
+/// One frame's view.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// World → Vulkan clip space (y down, depth 0..1).
+    pub view_proj: Mat4,
+    /// The camera position (the reconstruction looks up the direction towards it).
+    pub eye: Vec3,
+    /// PCA terms used, clamped to each shape's k.
+    pub terms: u32,
+    /// Exposure in stops (×2^exposure before the tone curve).
+    pub exposure: f32,
+    pub mode: Mode,
+}
+
+impl View {
+    /// The view of `camera` for an image of aspect `aspect` (width / height). Pixel centre
+    /// (px + ½, py + ½) of a W×H target sees exactly along `camera.ray` at film
+    /// ((px + ½)/W, (py + ½)/H): the projection is the ray's pinhole with Vulkan's y-down clip
+    /// space. Depth runs from 0 at `znear` to 1 at `zfar` (at infinity when the camera has
+    /// none).
+    pub fn from_camera(camera: &Camera, aspect: f32, terms: u32, exposure: f32) -> View {
+        let znear = camera.znear.max(1e-6);
+        // Camera space looks down −Z with +Y up; clip x = f/aspect·x, clip y = −f·y (Vulkan's
+        // y points down, as film y does), clip w = −z, so clip/w is `Camera::ray`'s film.
+        let f = 1.0 / (0.5 * camera.yfov).tan();
+        let (depth_scale, depth_offset) = match camera.zfar {
+            Some(zfar) if zfar > znear => (zfar / (znear - zfar), znear * zfar / (znear - zfar)),
+            _ => (-1.0, -znear),
+        };
+        let projection = Mat4::from_cols(
+            Vec4::new(f / aspect, 0.0, 0.0, 0.0),
+            Vec4::new(0.0, -f, 0.0, 0.0),
+            Vec4::new(0.0, 0.0, depth_scale, -1.0),
+            Vec4::new(0.0, 0.0, depth_offset, 0.0),
+        );
+        View {
+            view_proj: projection * camera.world_from_camera.inverse(),
+            eye: camera.world_from_camera.transform_point3(Vec3::ZERO),
+            terms,
+            exposure,
+            mode: Mode::Radiance,
+        }
+    }
+
+    /// The same view in another mode.
+    pub fn with_mode(self, mode: Mode) -> View {
+        View { mode, ..self }
+    }
+}
+
+/// The geometry pass's push constants (`shaders_glsl/raster/surface.glsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct SurfacePush {
+    view_proj: [f32; 16],
+    eye: [f32; 4],
+    spatial_grid: [u32; 4],
+    /// terms, mode, kind (0 SLF, 1 plain), has raw data.
+    params: [u32; 4],
+    color: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<SurfacePush>() == 128);
+
+/// The tone-mapping pass's push constants (`shaders_glsl/raster/tonemap.frag`).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct TonemapPush {
+    exposure: f32,
+    apply_curve: u32,
+    encode_srgb: u32,
+    unused: u32,
+}
+const _: () = assert!(std::mem::size_of::<TonemapPush>() == 16);
+
+/// GPU time of each pass of the last frame read back, in milliseconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PassTimes {
+    pub geometry_ms: f64,
+    pub tonemap_ms: f64,
+}
+
+/// The size-dependent targets.
+struct Targets {
+    extent: [u32; 2],
+    hdr: Image,
+    depth: Image,
+}
+
+/// The raster renderer for one output format.
+pub struct Renderer {
+    device: Arc<Device>,
+    output_format: Format,
+    surface: GraphicsPipeline,
+    tonemap: GraphicsPipeline,
+    targets: Option<Targets>,
+    /// Start, after the geometry pass, after the tone-mapping pass.
+    timestamps: Option<TimestampQueries>,
+}
+
+/// Bindings of the geometry pass: the five SLF maps, then the raw bake.
+const SURFACE_BINDINGS: [BindingKind; 6] = [BindingKind::SampledImage; 6];
+
+impl Renderer {
+    /// Pipelines for drawing into images of `output_format` (the HDR target is RGBA16F).
+    /// `Rgba8Unorm` outputs get sRGB-encoded values from the shader, `Rgba8Srgb` outputs from
+    /// the hardware; float outputs get the tone-mapped linear values.
+    pub fn new(device: &Arc<Device>, output_format: Format) -> Result<Renderer> {
+        let attributes = [
+            VertexAttribute {
+                location: 0,
+                format: VertexFormat::Float3,
+                offset: 0,
+            },
+            VertexAttribute {
+                location: 1,
+                format: VertexFormat::Float3,
+                offset: 12,
+            },
+            VertexAttribute {
+                location: 2,
+                format: VertexFormat::Float2,
+                offset: 24,
+            },
+        ];
+        let surface = GraphicsPipeline::new(
+            device,
+            &GraphicsPipelineDesc {
+                vertex: &shaders::SURFACE_VERT,
+                fragment: &shaders::SURFACE_FRAG,
+                bindings: &SURFACE_BINDINGS,
+                push_constant_bytes: std::mem::size_of::<SurfacePush>() as u32,
+                vertex_layout: Some(VertexLayout {
+                    stride: (VERTEX_FLOATS * 4) as u32,
+                    attributes: &attributes,
+                }),
+                color_formats: &[HDR_FORMAT],
+                depth_format: Some(DEPTH_FORMAT),
+            },
+            "raster geometry",
+        )?;
+        let tonemap = GraphicsPipeline::new(
+            device,
+            &GraphicsPipelineDesc {
+                vertex: &shaders::TONEMAP_VERT,
+                fragment: &shaders::TONEMAP_FRAG,
+                bindings: &[BindingKind::SampledImage],
+                push_constant_bytes: std::mem::size_of::<TonemapPush>() as u32,
+                vertex_layout: None,
+                color_formats: &[output_format],
+                depth_format: None,
+            },
+            "raster tone mapping",
+        )?;
+        // Devices without timestamps still render; they just report no pass times.
+        let timestamps = TimestampQueries::new(device, 3, "raster pass times").ok();
+        Ok(Renderer {
+            device: device.clone(),
+            output_format,
+            surface,
+            tonemap,
+            targets: None,
+            timestamps,
+        })
+    }
+
+    /// (Re)creates the HDR and depth targets for `extent` (width, height) when it changed.
+    /// Call it outside any recording that uses the old targets' borrows.
+    pub fn prepare(&mut self, extent: [u32; 2]) -> Result<()> {
+        if self.targets.as_ref().is_some_and(|t| t.extent == extent) {
+            return Ok(());
+        }
+        let hdr = Image::new(
+            &self.device,
+            ImageDesc::new_2d(HDR_FORMAT, extent)
+                .usage(ImageUsage::COLOR_ATTACHMENT | ImageUsage::SAMPLED),
+            "raster HDR target",
+        )
+        .with_context(|| format!("the {extent:?} HDR target"))?;
+        let depth = Image::new(
+            &self.device,
+            ImageDesc::new_2d(DEPTH_FORMAT, extent).usage(ImageUsage::DEPTH_ATTACHMENT),
+            "raster depth",
+        )
+        .with_context(|| format!("the {extent:?} depth target"))?;
+        self.targets = Some(Targets { extent, hdr, depth });
+        Ok(())
+    }
+
+    /// The output format this renderer draws into.
+    pub fn output_format(&self) -> Format {
+        self.output_format
+    }
+
+    /// The HDR target of the last [`prepare`](Self::prepare) (linear radiance, RGBA16F).
+    pub fn hdr_target(&self) -> Option<&Image> {
+        self.targets.as_ref().map(|t| &t.hdr)
+    }
+
+    /// Records the geometry pass into the HDR target and the tone-mapping pass into `output`
+    /// (of the renderer's format and the prepared extent).
+    pub fn record<'a>(
+        &'a self,
+        rec: &mut Recorder<'a>,
+        scene: &'a GpuScene,
+        output: &'a Image,
+        view: &View,
+    ) -> Result<()> {
+        let targets = self.targets_for(output)?;
+        if output.desc().format != self.output_format {
+            bail!(
+                "output {:?} is {:?}; this renderer draws {:?}",
+                output.name(),
+                output.desc().format,
+                self.output_format
+            );
+        }
+        if let Some(queries) = &self.timestamps {
+            rec.reset_timestamps(queries)?;
+            rec.timestamp(queries, 0)?;
+        }
+        self.record_geometry(rec, scene, targets, view)?;
+        if let Some(queries) = &self.timestamps {
+            rec.timestamp(queries, 1)?;
+        }
+        let push = TonemapPush {
+            exposure: view.exposure,
+            apply_curve: u32::from(view.mode == Mode::Radiance),
+            encode_srgb: u32::from(self.output_format == Format::Rgba8Unorm),
+            unused: 0,
+        };
+        let reads = [Binding::sampled(&targets.hdr, &scene.nearest)];
+        rec.begin_rendering(&RenderingDesc {
+            color: &[ColorAttachment {
+                image: output,
+                clear: None,
+            }],
+            depth: None,
+            reads: &reads,
+            vertex_buffers: &[],
+        })?;
+        rec.draw(&self.tonemap, &reads, bytemuck::bytes_of(&push), None, 3)?;
+        rec.end_rendering()?;
+        if let Some(queries) = &self.timestamps {
+            rec.timestamp(queries, 2)?;
+        }
+        Ok(())
+    }
+
+    /// Records only the geometry pass (into the HDR target).
+    pub fn record_hdr<'a>(
+        &'a self,
+        rec: &mut Recorder<'a>,
+        scene: &'a GpuScene,
+        view: &View,
+    ) -> Result<()> {
+        let targets = self
+            .targets
+            .as_ref()
+            .context("Renderer::record_hdr before Renderer::prepare")?;
+        self.record_geometry(rec, scene, targets, view)
+    }
+
+    /// The GPU time of each pass of the last recorded frame; call after its submission
+    /// completed. `None` on a device without timestamps.
+    pub fn pass_times(&self) -> Result<Option<PassTimes>> {
+        let Some(queries) = &self.timestamps else {
+            return Ok(None);
+        };
+        let ns = queries.read_ns()?;
+        Ok(Some(PassTimes {
+            geometry_ms: (ns[1] - ns[0]) * 1e-6,
+            tonemap_ms: (ns[2] - ns[1]) * 1e-6,
+        }))
+    }
+
+    fn targets_for(&self, output: &Image) -> Result<&Targets> {
+        let targets = self
+            .targets
+            .as_ref()
+            .context("Renderer::record before Renderer::prepare")?;
+        let [w, h, _] = output.desc().extent;
+        if [w, h] != targets.extent {
+            bail!(
+                "output {:?} is {w}×{h}; the renderer was prepared for {:?}",
+                output.name(),
+                targets.extent
+            );
+        }
+        Ok(targets)
+    }
+
+    fn record_geometry<'a>(
+        &'a self,
+        rec: &mut Recorder<'a>,
+        scene: &'a GpuScene,
+        targets: &'a Targets,
+        view: &View,
+    ) -> Result<()> {
+        let draws: Vec<([Binding<'a>; 6], SurfacePush, &'a GpuShape)> = scene
+            .shapes
+            .iter()
+            .map(|shape| {
+                (
+                    shape_bindings(scene, shape),
+                    surface_push(shape, view),
+                    shape,
+                )
+            })
+            .collect();
+        let reads: Vec<Binding<'a>> = draws.iter().flat_map(|d| d.0).collect();
+        let vertex_buffers: Vec<_> = scene.shapes.iter().map(|s| &s.vertices).collect();
+        rec.begin_rendering(&RenderingDesc {
+            color: &[ColorAttachment {
+                image: &targets.hdr,
+                clear: Some([0.0, 0.0, 0.0, 1.0]),
+            }],
+            depth: Some((&targets.depth, 1.0)),
+            reads: &reads,
+            vertex_buffers: &vertex_buffers,
+        })?;
+        for (bindings, push, shape) in &draws {
+            rec.draw(
+                &self.surface,
+                bindings,
+                bytemuck::bytes_of(push),
+                Some(&shape.vertices),
+                shape.vertex_count,
+            )
+            .with_context(|| format!("drawing shape {:?}", shape.name))?;
+        }
+        rec.end_rendering()
+    }
+}
+
+/// The six images one shape's draw reads, placeholders where it has none.
+fn shape_bindings<'a>(scene: &'a GpuScene, shape: &'a GpuShape) -> [Binding<'a>; 6] {
+    let linear = &scene.linear;
+    let nearest = &scene.nearest;
+    let volume = &scene.placeholder_float;
+    let raw = Binding::sampled(shape.raw.as_ref().unwrap_or(volume), nearest);
+    match &shape.look {
+        ShapeLook::Slf(t) => [
+            Binding::sampled(t.surface.as_ref().unwrap_or(volume), nearest),
+            Binding::sampled(t.atlas.as_ref().unwrap_or(volume), linear),
+            Binding::sampled(&t.mean, nearest),
+            Binding::sampled(&t.cluster_ids, nearest),
+            Binding::sampled(&t.tile_corners, nearest),
+            raw,
+        ],
+        ShapeLook::Plain { .. } => [
+            Binding::sampled(volume, nearest),
+            Binding::sampled(volume, linear),
+            Binding::sampled(&scene.placeholder_2d, nearest),
+            Binding::sampled(&scene.placeholder_uint, nearest),
+            Binding::sampled(&scene.placeholder_uint, nearest),
+            raw,
+        ],
+    }
+}
+
+fn surface_push(shape: &GpuShape, view: &View) -> SurfacePush {
+    let eye = Vec4::from((view.eye, 1.0)).to_array();
+    let mut push = SurfacePush {
+        view_proj: view.view_proj.to_cols_array(),
+        eye,
+        spatial_grid: [1; 4],
+        params: [0, view.mode.code(), 0, u32::from(shape.raw.is_some())],
+        color: [0.0; 4],
+    };
+    match &shape.look {
+        ShapeLook::Slf(t) => {
+            let info = t.layout_info;
+            push.spatial_grid = [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]];
+            push.params[0] = if info.mean_only {
+                0
+            } else {
+                view.terms.min(info.terms)
+            };
+        }
+        ShapeLook::Plain { color, emitted } => {
+            push.params[2] = 1;
+            push.color = Vec4::from((*color, if *emitted { 1.0 } else { 0.0 })).to_array();
+        }
+    }
+    push
+}

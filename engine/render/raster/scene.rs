@@ -1,0 +1,245 @@
+//! A scene on the GPU: per shape its world-space triangles (one vertex buffer each: position,
+//! normal, lightmap UV, non-indexed) and, when the `.slf` holds the shape (matched by name),
+//! its SLF textures; otherwise a plain colour (the emission of a light, else the base colour).
+//! Optionally the raw bake of each shape, for the reconstruction-error view.
+#![forbid(unsafe_code)]
+
+use super::textures::{map_format, texel_bytes, ShapeLayout, ShapeTextures};
+use crate::gpu::{
+    Buffer, BufferDesc, Device, Filter, Format, Image, ImageDesc, Sampler, SamplerDesc,
+};
+use crate::scene::{Scene, Shape};
+use crate::slf::compressed::SlfReader;
+use crate::slf::raw::RawReader;
+use anyhow::{bail, Context, Result};
+use glam::{Vec2, Vec3};
+use std::sync::Arc;
+
+/// Floats per vertex: position (3), normal (3), lightmap UV (2).
+pub(crate) const VERTEX_FLOATS: usize = 8;
+
+/// How one shape is drawn.
+pub(crate) enum ShapeLook {
+    /// From its SLF maps.
+    Slf(Box<ShapeTextures>),
+    /// A plain colour: `emitted` colours are drawn as they are, others shaded by a headlight.
+    Plain { color: Vec3, emitted: bool },
+}
+
+/// One drawable shape.
+pub(crate) struct GpuShape {
+    pub name: String,
+    pub vertices: Buffer,
+    pub vertex_count: u32,
+    pub look: ShapeLook,
+    /// The raw bake as X×Y×(Z·W) RGBA32F, when attached.
+    pub raw: Option<Image>,
+}
+
+/// The scene's shapes on the GPU, with the samplers and placeholders their draws bind.
+pub struct GpuScene {
+    pub(crate) device: Arc<Device>,
+    pub(crate) shapes: Vec<GpuShape>,
+    /// Bilinear, clamped: the view atlas (the gutters make clamping and wrapping exact).
+    pub(crate) linear: Sampler,
+    /// For texelFetch-only images.
+    pub(crate) nearest: Sampler,
+    /// 1×1×1 zero volumes bound where a shape has no surface map / atlas / raw data.
+    pub(crate) placeholder_float: Image,
+    /// 1×1 zero R32UI, bound as cluster ids / cluster map of plain shapes.
+    pub(crate) placeholder_uint: Image,
+    /// 1×1 zero RGBA, bound as the mean map of plain shapes.
+    pub(crate) placeholder_2d: Image,
+}
+
+impl GpuScene {
+    /// Uploads `scene`'s triangles and, for every shape `slf` holds, its maps (RGBA16F when the
+    /// file stores f16, RGBA32F for f32). Errors name the shape and the limit or file.
+    pub fn upload(device: &Arc<Device>, scene: &Scene, slf: &SlfReader) -> Result<GpuScene> {
+        let format = map_format(slf.header().precision);
+        let mut shapes = Vec::with_capacity(scene.shapes.len());
+        for shape in &scene.shapes {
+            let look = match slf.find(&shape.name) {
+                Some(index) => {
+                    let stored = slf.read_shape(index)?;
+                    let layout = ShapeLayout::new(&stored.info, &stored.data)
+                        .with_context(|| format!("{}", slf.path().display()))?;
+                    ShapeLook::Slf(Box::new(ShapeTextures::upload(
+                        device,
+                        &shape.name,
+                        &layout,
+                        format,
+                    )?))
+                }
+                None => {
+                    let material = scene.materials.get(shape.material).with_context(|| {
+                        format!(
+                            "shape {:?}: material {} does not exist",
+                            shape.name, shape.material
+                        )
+                    })?;
+                    if material.is_emissive() {
+                        ShapeLook::Plain {
+                            color: material.emissive,
+                            emitted: true,
+                        }
+                    } else {
+                        ShapeLook::Plain {
+                            color: material.base_color.truncate(),
+                            emitted: false,
+                        }
+                    }
+                }
+            };
+            if let Some(gpu_shape) = upload_shape(device, shape, look)? {
+                shapes.push(gpu_shape);
+            }
+        }
+        let placeholder = |desc: ImageDesc, name: &str, bytes: &[u8]| -> Result<Image> {
+            let image = Image::new(device, desc, name)?;
+            device.write_image(&image, bytes)?;
+            Ok(image)
+        };
+        Ok(GpuScene {
+            device: device.clone(),
+            shapes,
+            linear: Sampler::new(device, SamplerDesc::clamped(Filter::Linear), "slf linear")?,
+            nearest: Sampler::new(device, SamplerDesc::clamped(Filter::Nearest), "slf nearest")?,
+            placeholder_float: placeholder(
+                ImageDesc::new_3d(Format::Rgba32Float, [1, 1, 1]),
+                "placeholder volume",
+                &[0; 16],
+            )?,
+            placeholder_uint: placeholder(
+                ImageDesc::new_2d(Format::R32Uint, [1, 1]),
+                "placeholder ids",
+                &[0; 4],
+            )?,
+            placeholder_2d: placeholder(
+                ImageDesc::new_2d(Format::Rgba32Float, [1, 1]),
+                "placeholder mean",
+                &[0; 16],
+            )?,
+        })
+    }
+
+    /// Uploads the raw bake of every shape both `raw` and this scene hold with the same grid,
+    /// for [`Mode::Error`](super::Mode::Error); returns how many shapes got raw data. A shape
+    /// whose directions exceed the device's 3D-image depth is an error naming it.
+    pub fn attach_raw(&mut self, raw: &RawReader) -> Result<usize> {
+        let mut attached = 0;
+        for shape in &mut self.shapes {
+            let ShapeLook::Slf(textures) = &shape.look else {
+                continue;
+            };
+            let info = textures.layout_info;
+            let Some(index) = raw
+                .header()
+                .shapes
+                .iter()
+                .position(|s| s.name == shape.name)
+            else {
+                continue;
+            };
+            let raw_info = &raw.header().shapes[index];
+            if [raw_info.x, raw_info.y, raw_info.z, raw_info.w]
+                != [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]]
+            {
+                bail!(
+                    "{}: shape {:?} is {}×{} × {}×{} in the raw bake but {:?} × {:?} in the .slf",
+                    raw.path().display(),
+                    shape.name,
+                    raw_info.x,
+                    raw_info.y,
+                    raw_info.z,
+                    raw_info.w,
+                    info.spatial,
+                    info.grid
+                );
+            }
+            let data = raw.read_shape(index)?;
+            let texels: Vec<[f32; 4]> = data
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2], 0.0])
+                .collect();
+            // F is row-major (point, direction): point fastest in the image, direction = depth.
+            let (rows, columns) = (raw_info.rows(), raw_info.columns());
+            let mut ordered = vec![[0.0; 4]; texels.len()];
+            for row in 0..rows {
+                for column in 0..columns {
+                    ordered[column * rows + row] = texels[row * columns + column];
+                }
+            }
+            let desc = ImageDesc::new_3d(
+                Format::Rgba32Float,
+                [info.spatial[0], info.spatial[1], columns as u32],
+            );
+            let name = format!("{} raw bake", shape.name);
+            let image = Image::new(&self.device, desc, &name)
+                .with_context(|| format!("the raw bake of shape {:?}", shape.name))?;
+            self.device
+                .write_image(&image, &texel_bytes(&ordered, Format::Rgba32Float)?)?;
+            shape.raw = Some(image);
+            attached += 1;
+        }
+        Ok(attached)
+    }
+
+    /// The names of the shapes drawn from SLF maps.
+    pub fn slf_shapes(&self) -> Vec<&str> {
+        self.shapes
+            .iter()
+            .filter(|s| matches!(s.look, ShapeLook::Slf(_)))
+            .map(|s| s.name.as_str())
+            .collect()
+    }
+
+    /// The names of the shapes drawn with a plain colour (not in the `.slf`).
+    pub fn plain_shapes(&self) -> Vec<&str> {
+        self.shapes
+            .iter()
+            .filter(|s| matches!(s.look, ShapeLook::Plain { .. }))
+            .map(|s| s.name.as_str())
+            .collect()
+    }
+}
+
+/// The vertex buffer of `shape`; `None` for a shape without triangles.
+fn upload_shape(device: &Arc<Device>, shape: &Shape, look: ShapeLook) -> Result<Option<GpuShape>> {
+    let uvs = shape.lightmap_uvs();
+    let mut vertices = Vec::with_capacity(shape.triangles.len() * 3 * VERTEX_FLOATS);
+    for (t, triangle) in shape.triangles.iter().enumerate() {
+        for &v in triangle {
+            let v = v as usize;
+            let position = shape.positions.get(v).with_context(|| {
+                format!(
+                    "shape {:?}: triangle {t} uses vertex {v} of {}",
+                    shape.name,
+                    shape.positions.len()
+                )
+            })?;
+            let normal = shape.normals.get(v).copied().unwrap_or(Vec3::Z);
+            let uv = uvs.get(v).copied().unwrap_or(Vec2::ZERO);
+            vertices.extend_from_slice(&position.to_array());
+            vertices.extend_from_slice(&normal.to_array());
+            vertices.extend_from_slice(&uv.to_array());
+        }
+    }
+    if vertices.is_empty() {
+        return Ok(None);
+    }
+    let bytes: &[u8] = bytemuck::cast_slice(&vertices);
+    let buffer = Buffer::new(
+        device,
+        BufferDesc::vertex(bytes.len() as u64),
+        &format!("{} vertices", shape.name),
+    )?;
+    device.write_buffer(&buffer, bytes)?;
+    Ok(Some(GpuShape {
+        name: shape.name.clone(),
+        vertex_count: (vertices.len() / VERTEX_FLOATS) as u32,
+        vertices: buffer,
+        look,
+        raw: None,
+    }))
+}

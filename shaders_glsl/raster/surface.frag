@@ -1,0 +1,88 @@
+// The geometry pass: per pixel the SLF reconstruction of the visible shape in the direction
+// towards the eye (linear HDR), its cluster colour, or its error against the raw bake.
+#version 460
+
+#include "surface.glsl"
+#define SLF_BINDING 0
+#include "reconstruct.glsl"
+#include "cluster_color.glsl"
+
+// The raw bake of the shape (MODE_ERROR only): X×Y×(Z·W), RGB of direction column v·Z + u.
+layout(set = 0, binding = 5) uniform sampler3D raw_radiance;
+
+layout(location = 0) in vec3 v_position;
+layout(location = 1) in vec3 v_normal;
+layout(location = 2) in vec2 v_uv;
+
+layout(location = 0) out vec4 out_color;
+
+// The raw bake's radiance with the same interpolation as the reconstruction (all fetched).
+vec3 raw_lookup(SlfShape s, vec2 uv, vec3 dir) {
+    uv = clamp(uv, vec2(0.0), vec2(1.0));
+    float tx, ty, tu, tv;
+    ivec2 xs = slf_neighbours(uv.x * float(s.spatial.x), s.spatial.x, tx);
+    ivec2 ys = slf_neighbours(uv.y * float(s.spatial.y), s.spatial.y, ty);
+    ivec2 us = ivec2(0);
+    ivec2 vs = ivec2(0);
+    tu = 0.0;
+    tv = 0.0;
+    if (s.grid.x * s.grid.y != 1u) {
+        vec2 cell = slf_cell_coords(s.grid, dir);
+        float shifted = cell.x - 0.5;
+        float base = floor(shifted);
+        tu = shifted - base;
+        int z = int(s.grid.x);
+        // base ≥ −1 (cell.x ≥ 0), so both sums are non-negative before the modulo.
+        us = ivec2((int(base) + z) % z, (int(base) + 1 + z) % z);
+        vs = slf_neighbours(cell.y, s.grid.y, tv);
+    }
+    vec3 result = vec3(0.0);
+    for (int j = 0; j < 2; j++) {
+        for (int i = 0; i < 2; i++) {
+            ivec2 p = ivec2(xs[i], ys[j]);
+            vec3 top = mix(texelFetch(raw_radiance, ivec3(p, vs.x * int(s.grid.x) + us.x), 0).rgb,
+                           texelFetch(raw_radiance, ivec3(p, vs.x * int(s.grid.x) + us.y), 0).rgb, tu);
+            vec3 bottom = mix(texelFetch(raw_radiance, ivec3(p, vs.y * int(s.grid.x) + us.x), 0).rgb,
+                              texelFetch(raw_radiance, ivec3(p, vs.y * int(s.grid.x) + us.y), 0).rgb, tu);
+            float w = (i == 0 ? 1.0 - tx : tx) * (j == 0 ? 1.0 - ty : ty);
+            result += w * mix(top, bottom, tv);
+        }
+    }
+    return result;
+}
+
+// Relative error as a heat map: black (0) → blue → green → yellow → red (≥ 10%).
+vec3 heat(float e) {
+    float x = clamp(e / 0.1, 0.0, 1.0);
+    return clamp(vec3(4.0 * x - 2.0, 2.0 - abs(4.0 * x - 2.0), 2.0 - 4.0 * x), 0.0, 1.0)
+        * min(1.0, 8.0 * x + 0.05);
+}
+
+void main() {
+    uint mode = push.params.y;
+    if (push.params.z == KIND_PLAIN) {
+        // No SLF maps: lights show their emission, anything else its colour under a headlight.
+        float facing = abs(dot(normalize(v_normal), normalize(push.eye.xyz - v_position)));
+        vec3 shade = push.color.a > 0.5 ? push.color.rgb : push.color.rgb * (0.2 + 0.8 * facing);
+        out_color = vec4(mode == MODE_RADIANCE ? shade : vec3(0.05), 1.0);
+        return;
+    }
+    SlfShape s = SlfShape(push.spatial_grid.xy, push.spatial_grid.zw, push.params.x);
+    if (mode == MODE_CLUSTERS) {
+        out_color = vec4(cluster_color(slf_nearest_cluster(s, v_uv)), 1.0);
+        return;
+    }
+    vec3 dir = normalize(push.eye.xyz - v_position);
+    vec3 radiance = slf_reconstruct(s, v_uv, dir);
+    if (mode == MODE_ERROR) {
+        if (push.params.w == 0u) {
+            out_color = vec4(vec3(0.05), 1.0);  // no raw data for this shape
+            return;
+        }
+        vec3 raw = raw_lookup(s, v_uv, dir);
+        float e = length(radiance - raw) / max(length(raw), 1e-3);
+        out_color = vec4(heat(e), 1.0);
+        return;
+    }
+    out_color = vec4(radiance, 1.0);
+}

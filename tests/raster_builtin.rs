@@ -1,0 +1,101 @@
+//! The built-in scene end to end through the library: a draft bake (tiny X×Y so it takes
+//! seconds), CPU compression to an f16 `.slf`, upload, offscreen render from the scene's
+//! camera in every mode, under validation; the image is finite, deterministic and lit.
+
+mod common;
+
+use slfvk::app::{compress_command, CompressArgs};
+use slfvk::bake::plan::{plan, PlanOverrides, Quality};
+use slfvk::bake::run::{bake, BakeOptions};
+use slfvk::render::raster::{render_offscreen, GpuScene, Mode, View};
+use slfvk::scene::builtin::builtin_scene;
+use slfvk::slf::compressed::SlfReader;
+use std::sync::atomic::AtomicBool;
+
+#[test]
+fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messages() {
+    let Some(gpu) = common::gpu("the_built_in_scene_bakes_compresses_and_renders") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("slfvk-raster-builtin-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (raw, slf) = (dir.join("scene.slfraw"), dir.join("scene.slf"));
+    let scene = builtin_scene();
+    let overrides = PlanOverrides {
+        x: Some(8),
+        y: Some(8),
+        spp: Some(1),
+        ..Default::default()
+    };
+    let plan = plan(&scene, Quality::Draft, &overrides, 7).unwrap();
+    let options = BakeOptions {
+        output: raw.clone(),
+        fresh: true,
+        progress: false,
+    };
+    bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
+    compress_command(&CompressArgs {
+        input: raw.clone(),
+        output: slf.clone(),
+        backend: "cpu".into(),
+        terms: None,
+        clusters: None,
+        shape: None,
+        precision: "f16".into(),
+        seed: 1,
+    })
+    .unwrap();
+
+    let reader = SlfReader::open(&slf).unwrap();
+    let mut gpu_scene = GpuScene::upload(&gpu.device, &scene, &reader).unwrap();
+    assert!(
+        gpu_scene.plain_shapes().is_empty(),
+        "every built-in shape is baked"
+    );
+    let raw_reader = slfvk::slf::raw::RawReader::open(&raw).unwrap();
+    assert_eq!(
+        gpu_scene.attach_raw(&raw_reader).unwrap(),
+        scene.shapes.len()
+    );
+    let camera = scene.camera_or_default(None).unwrap();
+    let (width, height) = (64, 48);
+    let view = View::from_camera(&camera, width as f32 / height as f32, 4, 0.0);
+    let image = render_offscreen(&gpu.device, &gpu_scene, width, height, &view).unwrap();
+    assert!(image.pixels.iter().all(|p| p.is_finite()));
+    let lit = image
+        .pixels
+        .iter()
+        .filter(|p| p.max_element() > 0.01)
+        .count();
+    assert!(
+        lit > image.pixels.len() / 2,
+        "{lit} of {} pixels lit",
+        image.pixels.len()
+    );
+    let mean = image
+        .pixels
+        .iter()
+        .map(|p| p.element_sum() / 3.0)
+        .sum::<f32>()
+        / image.pixels.len() as f32;
+    assert!((0.02..20.0).contains(&mean), "mean radiance {mean}");
+    let again = render_offscreen(&gpu.device, &gpu_scene, width, height, &view).unwrap();
+    assert_eq!(
+        image.pixels, again.pixels,
+        "render_offscreen is deterministic"
+    );
+    for mode in [Mode::Clusters, Mode::Error] {
+        let other = render_offscreen(
+            &gpu.device,
+            &gpu_scene,
+            width,
+            height,
+            &view.with_mode(mode),
+        )
+        .unwrap();
+        assert!(other.pixels.iter().all(|p| p.is_finite()), "{mode:?}");
+    }
+    drop(gpu_scene);
+    gpu.finish();
+    let _ = std::fs::remove_dir_all(&dir);
+}
