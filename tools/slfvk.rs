@@ -56,6 +56,9 @@ enum BenchCommand {
     /// CPU compression stages (mean, k-means, PCA, balancing) on a synthetic glossy matrix,
     /// default the seed's sphere (65536 × 2048, k = 8, η = 256).
     Cpca(app::CpcaBenchArgs),
+    /// Raster renderer FPS offscreen on a camera orbit, per term count (default 1920×1080,
+    /// terms 1,2,4,8): frame-time mean/median/p1/p99 and GPU time per pass.
+    Fps(slfvk::bench::fps::FpsArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
         Command::Bench(BenchCommand::Paths(args)) => app::bench_paths_command(args),
         Command::Bench(BenchCommand::Cpca(args)) => app::bench_cpca_command(args),
+        Command::Bench(BenchCommand::Fps(args)) => slfvk::bench::fps::fps_command(args),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

@@ -5,5 +5,6 @@
 #![forbid(unsafe_code)]
 
 pub mod cpca;
+pub mod fps;
 pub mod paths;
 pub mod rays;

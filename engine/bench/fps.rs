@@ -1,0 +1,245 @@
+//! `slfvk bench fps`: frames per second of the raster renderer, offscreen, on a fixed camera
+//! orbit (a ±10° yaw sway of the scene camera about the scene's centre), for a list of term
+//! counts. Per term count: `warmup` frames, then `frames` measured ones, each recorded,
+//! submitted and waited for on its own (so a frame's wall time includes recording and the
+//! queue round trip, what an interactive loop without frames in flight sees), plus the GPU
+//! timestamps of the geometry and the tone-mapping pass.
+//!
+//! On lavapipe the "GPU" is the CPU: say so when reporting.
+#![forbid(unsafe_code)]
+
+use crate::gpu::{Device, Format, Image, ImageDesc, ImageUsage, Recorder};
+use crate::render::raster::{GpuScene, Renderer, View};
+use crate::scene::{Camera, Scene};
+use crate::slf::compressed::SlfReader;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use glam::{Mat4, Vec3};
+use std::fmt;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// `slfvk bench fps` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct FpsArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// The compressed light field of the scene.
+    #[arg(long)]
+    pub slf: PathBuf,
+    #[arg(long, default_value_t = 1920)]
+    pub width: u32,
+    #[arg(long, default_value_t = 1080)]
+    pub height: u32,
+    /// Measured frames per term count.
+    #[arg(long, default_value_t = 60)]
+    pub frames: u32,
+    /// Unmeasured frames before them.
+    #[arg(long, default_value_t = 5)]
+    pub warmup: u32,
+    /// Term counts, comma-separated.
+    #[arg(long, default_value = "1,2,4,8", value_delimiter = ',')]
+    pub terms: Vec<u32>,
+    /// glTF camera index (default: the first camera, else one framing the scene).
+    #[arg(long)]
+    pub camera: Option<usize>,
+}
+
+/// What the benchmark renders.
+#[derive(Clone, Debug)]
+pub struct FpsParams {
+    pub width: u32,
+    pub height: u32,
+    pub frames: u32,
+    pub warmup: u32,
+    pub terms: Vec<u32>,
+}
+
+/// Figures of one term count.
+#[derive(Clone, Debug)]
+pub struct FpsRow {
+    pub terms: u32,
+    /// Wall time per frame in ms: mean, median, 1st and 99th percentile.
+    pub mean_ms: f64,
+    pub median_ms: f64,
+    pub p1_ms: f64,
+    pub p99_ms: f64,
+    /// GPU time per pass in ms (means), when the device has timestamps.
+    pub geometry_ms: Option<f64>,
+    pub tonemap_ms: Option<f64>,
+}
+
+/// The report `slfvk bench fps` prints.
+#[derive(Clone, Debug)]
+pub struct FpsReport {
+    pub device: String,
+    pub width: u32,
+    pub height: u32,
+    pub frames: u32,
+    pub rows: Vec<FpsRow>,
+}
+
+impl fmt::Display for FpsReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "raster FPS on {} at {}×{}, {} frames per row (wall time per frame, waited)",
+            self.device, self.width, self.height, self.frames
+        )?;
+        writeln!(
+            f,
+            "terms  mean ms  median ms  p1 ms  p99 ms     FPS  geometry ms  tonemap ms"
+        )?;
+        let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
+        for r in &self.rows {
+            writeln!(
+                f,
+                "{:>5}  {:>7.2}  {:>9.2}  {:>5.2}  {:>6.2}  {:>6.1}  {:>11}  {:>10}",
+                r.terms,
+                r.mean_ms,
+                r.median_ms,
+                r.p1_ms,
+                r.p99_ms,
+                1e3 / r.mean_ms,
+                ms(r.geometry_ms),
+                ms(r.tonemap_ms)
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// `slfvk bench fps`.
+pub fn fps_command(args: &FpsArgs) -> Result<String> {
+    let scene = crate::app::load_scene(args.scene.as_deref())?;
+    let camera = scene.camera_or_default(args.camera)?;
+    let slf = SlfReader::open(&args.slf)?;
+    let device = Device::open_default().context("bench fps needs a Vulkan device")?;
+    let gpu_scene = GpuScene::upload(&device, &scene, &slf)?;
+    let params = FpsParams {
+        width: args.width,
+        height: args.height,
+        frames: args.frames,
+        warmup: args.warmup,
+        terms: args.terms.clone(),
+    };
+    Ok(fps_benchmark(&device, &scene, &gpu_scene, &camera, &params)?.to_string())
+}
+
+/// Renders `params.frames` frames per term count and measures them.
+pub fn fps_benchmark(
+    device: &Arc<Device>,
+    scene: &Scene,
+    gpu_scene: &GpuScene,
+    camera: &Camera,
+    params: &FpsParams,
+) -> Result<FpsReport> {
+    if params.frames == 0 || params.terms.is_empty() {
+        bail!("bench fps needs at least one frame and one term count");
+    }
+    let (width, height) = (params.width, params.height);
+    let mut renderer = Renderer::new(device, Format::Rgba8Unorm)?;
+    renderer.prepare([width, height])?;
+    let output = Image::new(
+        device,
+        ImageDesc::new_2d(Format::Rgba8Unorm, [width, height]).usage(ImageUsage::COLOR_ATTACHMENT),
+        "bench fps output",
+    )?;
+    let centre = scene_centre(scene);
+    let aspect = width as f32 / height as f32;
+    let mut rows = Vec::new();
+    for &terms in &params.terms {
+        let mut frame_ms = Vec::new();
+        let (mut geometry, mut tonemap) = (Vec::new(), Vec::new());
+        for i in 0..params.warmup + params.frames {
+            let phase = i as f32 / params.frames as f32 * std::f32::consts::TAU;
+            let view = View::from_camera(&orbit(camera, centre, phase), aspect, terms, 0.0);
+            let start = Instant::now();
+            let mut rec = Recorder::new(device, "bench fps frame")?;
+            renderer.record(&mut rec, gpu_scene, &output, &view)?;
+            let id = device.submit(rec)?;
+            device.wait(id)?;
+            let elapsed = start.elapsed().as_secs_f64() * 1e3;
+            if i >= params.warmup {
+                frame_ms.push(elapsed);
+                if let Some(times) = renderer.pass_times()? {
+                    geometry.push(times.geometry_ms);
+                    tonemap.push(times.tonemap_ms);
+                }
+            }
+        }
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        frame_ms.sort_by(f64::total_cmp);
+        rows.push(FpsRow {
+            terms,
+            mean_ms: mean(&frame_ms).unwrap_or(0.0),
+            median_ms: percentile(&frame_ms, 50.0),
+            p1_ms: percentile(&frame_ms, 1.0),
+            p99_ms: percentile(&frame_ms, 99.0),
+            geometry_ms: mean(&geometry),
+            tonemap_ms: mean(&tonemap),
+        });
+    }
+    Ok(FpsReport {
+        device: format!(
+            "{} ({:?})",
+            device.adapter().name,
+            device.adapter().device_type
+        ),
+        width,
+        height,
+        frames: params.frames,
+        rows,
+    })
+}
+
+/// The `p`-th percentile of sorted values (nearest rank).
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = (p / 100.0 * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// The centre of the scene's bounding box.
+fn scene_centre(scene: &Scene) -> Vec3 {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for p in scene.shapes.iter().flat_map(|s| &s.positions) {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    if lo.x > hi.x {
+        Vec3::ZERO
+    } else {
+        (lo + hi) * 0.5
+    }
+}
+
+/// `camera` yawed by ±10° (sin of `phase`) about the vertical axis through `centre`.
+fn orbit(camera: &Camera, centre: Vec3, phase: f32) -> Camera {
+    let yaw = 10f32.to_radians() * phase.sin();
+    let about = Mat4::from_translation(centre)
+        * Mat4::from_rotation_y(yaw)
+        * Mat4::from_translation(-centre);
+    Camera {
+        world_from_camera: about * camera.world_from_camera,
+        ..camera.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_take_the_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 1.0), 1.0);
+        assert_eq!(percentile(&v, 50.0), 50.0);
+        assert_eq!(percentile(&v, 99.0), 99.0);
+        assert_eq!(percentile(&[3.0], 99.0), 3.0);
+    }
+}
