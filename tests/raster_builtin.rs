@@ -84,17 +84,42 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
         image.pixels, again.pixels,
         "render_offscreen is deterministic"
     );
-    for mode in [Mode::Clusters, Mode::Error] {
-        let other = render_offscreen(
-            &gpu.device,
-            &gpu_scene,
-            width,
-            height,
-            &view.with_mode(mode),
-        )
-        .unwrap();
-        assert!(other.pixels.iter().all(|p| p.is_finite()), "{mode:?}");
-    }
+    let clusters = render_offscreen(
+        &gpu.device,
+        &gpu_scene,
+        width,
+        height,
+        &view.with_mode(Mode::Clusters),
+    )
+    .unwrap();
+    // Every cluster colour has each channel ≥ 0.15: only the background is darker.
+    let coloured = clusters
+        .pixels
+        .iter()
+        .filter(|p| p.min_element() > 0.14)
+        .count();
+    assert!(coloured > clusters.pixels.len() / 2, "{coloured} coloured");
+    // The diffuse walls reconstruct their raw bake up to f16 rounding (~2e-4 relative): the
+    // error view is dark there (heat 0 is black, 10% is bright red).
+    let error = render_offscreen(
+        &gpu.device,
+        &gpu_scene,
+        width,
+        height,
+        &view.with_mode(Mode::Error),
+    )
+    .unwrap();
+    assert!(error.pixels.iter().all(|p| p.is_finite()));
+    let dark = error
+        .pixels
+        .iter()
+        .filter(|p| p.max_element() < 0.1)
+        .count();
+    assert!(
+        dark > error.pixels.len() / 2,
+        "{dark} of {} dark",
+        error.pixels.len()
+    );
     drop(gpu_scene);
     gpu.finish();
     let _ = std::fs::remove_dir_all(&dir);
