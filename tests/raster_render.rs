@@ -2,16 +2,18 @@
 //! the test writes (radiance linear in u; constant radiance per cluster), checked pixel by
 //! pixel against `slf::lookup::interpolate` at the point and direction of `Camera::ray`
 //! through each pixel centre; the cluster view's colours; the tone-mapping pass against
-//! `image_file::tone_map`; a shape outside the `.slf` drawn with its emission; a map larger
-//! than the device allows is an error naming the shape.
+//! `image_file::tone_map` (shader-encoded for UNORM, hardware-encoded for sRGB outputs); a shape
+//! outside the `.slf` drawn with its emission; a map larger than the device allows is an error
+//! naming the shape.
 
 mod common;
 
 use glam::{Mat4, Vec2, Vec3, Vec4};
+use slfvk::gpu::{Format, Image, ImageDesc, ImageUsage, Recorder};
 use slfvk::math::DirectionGrid;
 use slfvk::render::image_file::tone_map;
 use slfvk::render::raster::{
-    cluster_color, render_offscreen, render_offscreen_frame, GpuScene, Mode, View,
+    cluster_color, render_offscreen, render_offscreen_frame, GpuScene, Mode, Renderer, View,
 };
 use slfvk::scene::{Camera, Material, Scene, Shape};
 use slfvk::slf::compressed::{
@@ -326,7 +328,35 @@ fn the_cluster_view_shows_each_clusters_colour_and_tone_mapping_matches_the_cpu_
             );
         }
     }
-    drop(gpu_scene);
+    // An sRGB output gets the same bytes from the hardware's encoding.
+    let mut renderer = Renderer::new(&gpu.device, Format::Rgba8Srgb).unwrap();
+    renderer.prepare(SIZE).unwrap();
+    let output = Image::new(
+        &gpu.device,
+        ImageDesc::new_2d(Format::Rgba8Srgb, SIZE).usage(ImageUsage::COLOR_ATTACHMENT),
+        "srgb output",
+    )
+    .unwrap();
+    let mut rec = Recorder::new(&gpu.device, "srgb frame").unwrap();
+    renderer
+        .record(&mut rec, &gpu_scene, &output, &view)
+        .unwrap();
+    let readback = rec.readback_image(&output).unwrap();
+    gpu.device.submit(rec).unwrap();
+    let srgb = readback.bytes().unwrap();
+    for (i, (hw, shader)) in srgb.chunks_exact(4).zip(&frame.display).enumerate() {
+        for c in 0..3 {
+            assert!(
+                (i32::from(hw[c]) - i32::from(shader[c])).abs() <= 1,
+                "pixel {i}: sRGB output {hw:?}, UNORM output {shader:?}"
+            );
+        }
+    }
+    assert!(renderer
+        .pass_times()
+        .unwrap()
+        .is_some_and(|t| t.geometry_ms >= 0.0));
+    drop((readback, renderer, output, gpu_scene));
     gpu.finish();
 }
 

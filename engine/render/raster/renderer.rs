@@ -149,6 +149,9 @@ impl Renderer {
     /// `Rgba8Unorm` outputs get sRGB-encoded values from the shader, `Rgba8Srgb` outputs from
     /// the hardware; float outputs get the tone-mapped linear values.
     pub fn new(device: &Arc<Device>, output_format: Format) -> Result<Renderer> {
+        if matches!(output_format, Format::Depth32Float | Format::R32Uint) {
+            bail!("the raster renderer draws colour; {output_format:?} is not an output format");
+        }
         let attributes = [
             VertexAttribute {
                 location: 0,
@@ -269,7 +272,7 @@ impl Renderer {
         let push = TonemapPush {
             exposure: view.exposure,
             apply_curve: u32::from(view.mode == Mode::Radiance),
-            encode_srgb: u32::from(self.output_format == Format::Rgba8Unorm),
+            encode_srgb: u32::from(shader_encodes_srgb(self.output_format)),
             unused: 0,
         };
         let reads = [Binding::sampled(&targets.hdr, &scene.nearest)];
@@ -373,6 +376,17 @@ impl Renderer {
             .with_context(|| format!("drawing shape {:?}", shape.name))?;
         }
         rec.end_rendering()
+    }
+}
+
+/// Whether the tone-mapping shader must sRGB-encode for `format`: UNORM colour outputs want
+/// encoded values, sRGB formats encode in hardware, float outputs keep linear values. The match
+/// is exhaustive on purpose: a new output format (a swapchain's BGRA) must decide here.
+fn shader_encodes_srgb(format: Format) -> bool {
+    match format {
+        Format::Rgba8Unorm => true,
+        Format::Rgba8Srgb | Format::Rgba16Float | Format::Rgba32Float => false,
+        Format::R32Float | Format::R32Uint | Format::Depth32Float => false,
     }
 }
 
