@@ -76,9 +76,37 @@ impl ShapeLayout {
                  surface and a {z}×{w} grid"
             );
         }
+        let lengths = [
+            (data.mean.len(), rows * 3),
+            (data.cluster_of.len(), rows),
+            (data.surface.len(), rows * k * 3),
+            (data.view.len(), data.clusters * columns * k * 3),
+        ];
+        if lengths.iter().any(|(got, want)| got != want) {
+            bail!("shape {name:?}: map lengths (got, expected) {lengths:?} disagree");
+        }
+        if let Some(id) = data
+            .cluster_of
+            .iter()
+            .find(|&&id| id as usize >= data.clusters)
+        {
+            bail!(
+                "shape {name:?}: cluster id {id} of {} clusters",
+                data.clusters
+            );
+        }
         let clusters = u32::try_from(data.clusters.max(1))
             .with_context(|| format!("shape {name:?}: {} clusters", data.clusters))?;
         let t = tiles_per_side(clusters);
+        let atlas_side = |cells: u32| u64::from(t) * (u64::from(cells) + 2 * u64::from(GUTTER));
+        if atlas_side(z).max(atlas_side(w)) > u64::from(u16::MAX) {
+            bail!(
+                "shape {name:?}: a view atlas of {}×{} texels ({t}×{t} tiles of {z}×{w} plus \
+                 gutters) exceeds the 65535 texels a tile corner can address",
+                atlas_side(z),
+                atlas_side(w)
+            );
+        }
         let k32 = u32::try_from(k).with_context(|| format!("shape {name:?}: {k} terms"))?;
         let mean_only = columns == 1 && products_vanish(data);
         let mean = (0..rows)
@@ -301,5 +329,101 @@ impl ShapeTextures {
             cluster_ids,
             tile_corners,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiles_per_side_is_the_ceiling_of_the_square_root() {
+        let expected = [
+            (1, 1),
+            (2, 2),
+            (4, 2),
+            (5, 3),
+            (9, 3),
+            (10, 4),
+            (256, 16),
+            (257, 17),
+        ];
+        for (clusters, t) in expected {
+            assert_eq!(tiles_per_side(clusters), t, "η = {clusters}");
+        }
+    }
+
+    /// V(cluster, u, v, term) = 100·cluster + 10·v + u + term/10 in every channel.
+    fn tagged(z: u32, w: u32, clusters: usize) -> (CompressedShapeInfo, Compressed) {
+        let columns = (z * w) as usize;
+        let k = 2;
+        let view = (0..clusters * columns * k)
+            .flat_map(|i| {
+                let (term, column, cluster) = (i % k, (i / k) % columns, i / (k * columns));
+                let (u, v) = (column as u32 % z, column as u32 / z);
+                [100.0 * cluster as f32 + 10.0 * v as f32 + u as f32 + term as f32 / 10.0; 3]
+            })
+            .collect();
+        let data = Compressed {
+            rows: 2,
+            columns,
+            terms: k,
+            clusters,
+            mean: vec![0.0; 6],
+            cluster_of: vec![0, (clusters - 1) as u32],
+            surface: vec![1.0; 2 * k * 3],
+            view,
+        };
+        let info = CompressedShapeInfo {
+            name: "tagged".into(),
+            x: 2,
+            y: 1,
+            z,
+            w,
+            s: 1,
+            spp: 1,
+            terms: k as u32,
+            clusters: clusters as u32,
+        };
+        (info, data)
+    }
+
+    #[test]
+    fn atlas_gutters_wrap_the_azimuth_and_clamp_the_polar_angle() {
+        let (z, w) = (4, 3);
+        let (info, data) = tagged(z, w, 3);
+        let layout = ShapeLayout::new(&info, &data).unwrap();
+        assert_eq!(layout.tiles_per_side, 2);
+        let [width, height, depth] = layout.atlas_extent();
+        assert_eq!([width, height, depth], [12, 10, 2]);
+        let at =
+            |x: u32, y: u32, term: u32| layout.atlas[((term * height + y) * width + x) as usize][0];
+        // Cluster 2 sits in tile (0, 1): corner (0, 5).
+        let (cx, cy) = (0, 5);
+        assert_eq!(layout.tile_corners[2], cx | (cy << 16));
+        let cell = |u: u32, v: u32| 200.0 + 10.0 * v as f32 + u as f32 + 0.1;
+        assert_eq!(at(cx + 1, cy + 1, 1), cell(0, 0));
+        // Left gutter = last column, right gutter = first column (wrap).
+        assert_eq!(at(cx, cy + 2, 1), cell(z - 1, 1));
+        assert_eq!(at(cx + z + 1, cy + 2, 1), cell(0, 1));
+        // Top gutter = first row, bottom gutter = last row (clamp); corners do both.
+        assert_eq!(at(cx + 2, cy, 1), cell(1, 0));
+        assert_eq!(at(cx + 2, cy + w + 1, 1), cell(1, w - 1));
+        assert_eq!(at(cx, cy, 1), cell(z - 1, 0));
+        assert_eq!(at(cx + z + 1, cy + w + 1, 1), cell(0, w - 1));
+        // The unused fourth tile stays zero.
+        assert_eq!(at(6 + 2, 5 + 2, 0), 0.0);
+    }
+
+    #[test]
+    fn maps_that_disagree_with_their_grid_are_errors_naming_the_shape() {
+        let (mut info, data) = tagged(4, 3, 2);
+        info.z = 5;
+        let error = ShapeLayout::new(&info, &data).unwrap_err().to_string();
+        assert!(error.contains("\"tagged\""), "{error}");
+        let (info, mut data) = tagged(4, 3, 2);
+        data.cluster_of[1] = 7;
+        let error = ShapeLayout::new(&info, &data).unwrap_err().to_string();
+        assert!(error.contains("cluster id 7"), "{error}");
     }
 }
