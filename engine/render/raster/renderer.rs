@@ -308,7 +308,8 @@ impl Renderer {
     }
 
     /// The GPU time of each pass of the last recorded frame; call after its submission
-    /// completed. `None` on a device without timestamps.
+    /// completed. `None` on a device without timestamps. One query pool serves every frame: with
+    /// several frames in flight, read it after waiting for the latest one.
     pub fn pass_times(&self) -> Result<Option<PassTimes>> {
         let Some(queries) = &self.timestamps else {
             return Ok(None);
