@@ -29,7 +29,9 @@ enum Command {
     /// Radiance at surface points and directions from a CSV (x,y,z,dx,dy,dz): path-traced
     /// (--reference) or looked up in a .slf / .slfraw.
     Probe(app::ProbeArgs),
-    /// Render an image (--reference: path-traced ground truth) to .exr or .png.
+    /// Render an image to .exr or .png: ray-cast from a light field (--slf file.slf, or
+    /// --slfraw file.slfraw uncompressed; other shapes path-traced) or path-traced
+    /// (--reference, the ground truth).
     Render(app::RenderArgs),
     /// Write a scene (the built-in one by default) as glTF 2.0.
     ExportScene(app::ExportArgs),

@@ -5,7 +5,6 @@ use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use crate::bake::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bake::tracer::Tracer;
-use crate::render::reference::{render_reference, ReferenceParams};
 use crate::scene::{self, Scene};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -203,61 +202,6 @@ pub fn probe_command(args: &ProbeArgs) -> Result<String> {
     Ok(format!(
         "{} probes, {how} → {}\n",
         rays.len(),
-        args.output.display()
-    ))
-}
-
-/// `slfvk render` arguments.
-#[derive(Args, Clone, Debug)]
-pub struct RenderArgs {
-    /// glTF 2.0 scene; the built-in scene when absent.
-    pub scene: Option<PathBuf>,
-    /// Path-trace every pixel (the ground truth).
-    #[arg(long)]
-    pub reference: bool,
-    /// Output image: .exr (linear) or .png (tone-mapped sRGB).
-    #[arg(short, long)]
-    pub output: PathBuf,
-    #[arg(long, default_value_t = 512)]
-    pub width: u32,
-    #[arg(long, default_value_t = 512)]
-    pub height: u32,
-    /// Paths per pixel.
-    #[arg(long, default_value_t = 64)]
-    pub spp: u32,
-    /// glTF camera index (default: the first camera, else one framing the scene).
-    #[arg(long)]
-    pub camera: Option<usize>,
-    /// Exposure in stops for .png output.
-    #[arg(long, default_value_t = 0.0)]
-    pub exposure: f32,
-    #[arg(long, default_value_t = DEFAULT_SEED)]
-    pub seed: u64,
-}
-
-/// `slfvk render --reference`: a path-traced image.
-pub fn render_command(args: &RenderArgs) -> Result<String> {
-    if !args.reference {
-        bail!("render needs --reference for now (rendering from a .slf comes with compression)");
-    }
-    let scene = load_scene(args.scene.as_deref())?;
-    let started = std::time::Instant::now();
-    let params = ReferenceParams {
-        width: args.width,
-        height: args.height,
-        spp: args.spp,
-        camera: args.camera,
-        seed: args.seed,
-        max_bounces: PathParams::default().max_bounces,
-    };
-    let image = render_reference(&scene, &params)?;
-    let seconds = started.elapsed().as_secs_f64();
-    image.write(&args.output, args.exposure)?;
-    Ok(format!(
-        "{}×{} at {} spp in {seconds:.2} s → {}\n",
-        args.width,
-        args.height,
-        args.spp,
         args.output.display()
     ))
 }

@@ -6,6 +6,8 @@
 
 mod commands;
 mod compress;
+mod render;
 
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
+pub use render::{mean_colour, render_command, RenderArgs};

@@ -3,7 +3,7 @@
 //! the position maps' sample points and the probe.
 
 use crate::scene::bvh::{Bvh, Ray};
-use crate::scene::Scene;
+use crate::scene::{Scene, Shape};
 use glam::{Vec2, Vec3, Vec4};
 
 /// A point on a shape's surface.
@@ -24,6 +24,19 @@ pub struct SurfaceHit {
     pub tangent: Option<Vec4>,
     /// Distance along the ray that found it (0 for points not found by a ray).
     pub t: f32,
+}
+
+impl SurfaceHit {
+    /// The hit's coordinate in the lightmap UV set the bake parameterises over
+    /// ([`Shape::lightmap_uvs`]: `TEXCOORD_1` if the shape has it, else `TEXCOORD_0`), where
+    /// light-field lookups address the shape's maps. `shape` is the hit's shape.
+    pub fn lightmap_uv(&self, shape: &Shape) -> Vec2 {
+        if shape.uv1.is_empty() {
+            self.uv0
+        } else {
+            self.uv1
+        }
+    }
 }
 
 /// The scene with its BVH; `prims[i]` is the (shape, triangle) of BVH primitive `i`.

@@ -3,4 +3,5 @@
 #![forbid(unsafe_code)]
 
 pub mod image_file;
+pub mod offline;
 pub mod reference;

@@ -1,0 +1,189 @@
+//! `slfvk render`: an image of a scene, path-traced (`--reference`, the ground truth) or
+//! ray-cast from its surface light field (`--slf` compressed, `--slfraw` the uncompressed
+//! bake), to `.exr` (linear) or `.png` (tone-mapped).
+//!
+//! Every input is checked before the render starts (output type, file, scene, terms), so a
+//! mistake costs no render time. The report names the size, the time and the mean colour of
+//! the linear image, a figure two renders of the same view can be compared by at a glance.
+
+use super::commands::{load_scene, DEFAULT_SEED};
+use crate::bake::integrator::PathParams;
+use crate::render::image_file::Image;
+use crate::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
+use crate::render::reference::{render_reference, ReferenceParams};
+use anyhow::{bail, Result};
+use clap::Args;
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Paths per pixel of a reference render unless `--spp` says otherwise.
+const REFERENCE_SPP: u32 = 64;
+/// Primary rays per pixel from a light field unless `--spp` says otherwise: they only
+/// antialias, the light field already holds the converged radiance.
+const FIELD_SPP: u32 = 8;
+
+/// `slfvk render` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct RenderArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// Path-trace every pixel (the ground truth).
+    #[arg(long, conflicts_with_all = ["slf", "slfraw"])]
+    pub reference: bool,
+    /// Ray-cast from a compressed `.slf` of the scene (shapes not in it are path-traced).
+    #[arg(long, conflicts_with = "slfraw")]
+    pub slf: Option<PathBuf>,
+    /// Ray-cast from a raw bake `.slfraw` of the scene (the uncompressed reference).
+    #[arg(long)]
+    pub slfraw: Option<PathBuf>,
+    /// PCA terms used from a `.slf` (each shape uses at most its own k; 0: the mean map
+    /// alone); default all.
+    #[arg(long)]
+    pub terms: Option<u32>,
+    /// Use a `.slf`/`.slfraw` baked from another scene, matching shapes by name.
+    #[arg(long)]
+    pub force: bool,
+    /// Output image: .exr (linear) or .png (tone-mapped sRGB).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[arg(long, default_value_t = 512)]
+    pub width: u32,
+    #[arg(long, default_value_t = 512)]
+    pub height: u32,
+    /// Samples per pixel: paths with --reference (default 64), jittered primary rays from a
+    /// light field (default 8).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// glTF camera index (default: the first camera, else one framing the scene).
+    #[arg(long)]
+    pub camera: Option<usize>,
+    /// Exposure in stops for .png output.
+    #[arg(long, default_value_t = 0.0)]
+    pub exposure: f32,
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+}
+
+/// `slfvk render`: a path-traced (`--reference`) or light-field (`--slf`, `--slfraw`) image.
+pub fn render_command(args: &RenderArgs) -> Result<String> {
+    let field = match (&args.slf, &args.slfraw, args.reference) {
+        (Some(path), _, _) => Some((path, FieldFormat::Compressed)),
+        (_, Some(path), _) => Some((path, FieldFormat::Raw)),
+        (None, None, true) => None,
+        (None, None, false) => {
+            bail!("render needs one of --reference, --slf FILE.slf, --slfraw FILE.slfraw")
+        }
+    };
+    if field.is_none() && args.terms.is_some() {
+        bail!("--terms applies to --slf renders only");
+    }
+    check_image_type(&args.output)?;
+    if !args.exposure.is_finite() {
+        bail!("--exposure {}: must be a finite number", args.exposure);
+    }
+    let scene = load_scene(args.scene.as_deref())?;
+    let max_bounces = PathParams::default().max_bounces;
+    // The clock covers everything a render needs past the scene: the BVH, the light field's
+    // reads, the pixels.
+    let started = Instant::now();
+    let (image, spp, how) = match field {
+        None => {
+            let spp = args.spp.unwrap_or(REFERENCE_SPP);
+            let params = ReferenceParams {
+                width: args.width,
+                height: args.height,
+                spp,
+                camera: args.camera,
+                seed: args.seed,
+                max_bounces,
+            };
+            let image = render_reference(&scene, &params)?;
+            (image, spp, "path-traced".to_string())
+        }
+        Some((path, format)) => {
+            check_field_type(path, format)?;
+            let spp = args.spp.unwrap_or(FIELD_SPP);
+            let field = LightField::open(path, format, &scene, args.force)?;
+            let params = OfflineParams {
+                width: args.width,
+                height: args.height,
+                spp,
+                camera: args.camera,
+                seed: args.seed,
+                terms: args.terms.map(|t| t as usize),
+                max_bounces,
+            };
+            let renderer = OfflineRenderer::new(&scene, &field, params.terms, max_bounces)?;
+            let render = renderer.render(&params)?;
+            let total = (render.field_samples + render.traced_samples).max(1);
+            let terms = match format {
+                FieldFormat::Compressed => format!(", {} terms", renderer.terms()),
+                FieldFormat::Raw => String::new(),
+            };
+            let how = format!(
+                "from {} ({} of {} shapes{terms}; {:.1}% of the samples from the light field, \
+                 the rest path-traced)",
+                path.display(),
+                field.covered_shapes(),
+                scene.shapes.len(),
+                100.0 * render.field_samples as f64 / total as f64
+            );
+            (render.image, spp, how)
+        }
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    image.write(&args.output, args.exposure)?;
+    let mean = mean_colour(&image);
+    Ok(format!(
+        "{}×{} at {spp} spp {how} in {seconds:.2} s, mean colour ({:.4}, {:.4}, {:.4}) → {}\n",
+        image.width,
+        image.height,
+        mean.x,
+        mean.y,
+        mean.z,
+        args.output.display()
+    ))
+}
+
+/// The average linear RGB of an image's pixels.
+pub fn mean_colour(image: &Image) -> Vec3 {
+    let sum = image.pixels.iter().fold([0f64; 3], |acc, p| {
+        std::array::from_fn(|c| acc[c] + f64::from(p[c]))
+    });
+    let n = image.pixels.len().max(1) as f64;
+    Vec3::from_array(sum.map(|s| (s / n) as f32))
+}
+
+/// Refuses an output path that is neither `.exr` nor `.png` before any work is done.
+fn check_image_type(path: &Path) -> Result<()> {
+    match lowercase_extension(path).as_deref() {
+        Some("exr" | "png") => Ok(()),
+        _ => bail!("{}: unknown image type (use .exr or .png)", path.display()),
+    }
+}
+
+/// Refuses a light-field path whose extension names the other format (`--slf x.slfraw`),
+/// with the flag that would read it; other names are left to the file's own magic number.
+fn check_field_type(path: &Path, format: FieldFormat) -> Result<()> {
+    let other = match format {
+        FieldFormat::Compressed => FieldFormat::Raw,
+        FieldFormat::Raw => FieldFormat::Compressed,
+    };
+    if lowercase_extension(path).as_deref() == Some(other.extension()) {
+        bail!(
+            "{}: a .{} file given to --{}; use --{} for it",
+            path.display(),
+            other.extension(),
+            format.extension(),
+            other.extension()
+        );
+    }
+    Ok(())
+}
+
+fn lowercase_extension(path: &Path) -> Option<String> {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+}
