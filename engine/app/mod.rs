@@ -10,4 +10,4 @@ mod render;
 
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
-pub use render::{mean_colour, render_command, RenderArgs};
+pub use render::{render_command, RenderArgs};

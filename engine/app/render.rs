@@ -147,7 +147,7 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
 }
 
 /// The average linear RGB of an image's pixels.
-pub fn mean_colour(image: &Image) -> Vec3 {
+fn mean_colour(image: &Image) -> Vec3 {
     let sum = image.pixels.iter().fold([0f64; 3], |acc, p| {
         std::array::from_fn(|c| acc[c] + f64::from(p[c]))
     });

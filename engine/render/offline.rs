@@ -161,7 +161,7 @@ impl LightField {
         if scene_hash != expected && !force {
             bail!(
                 "{} was baked from another scene (scene hash {scene_hash:016x}; scene {:?} has \
-                 {expected:016x}): bake this scene again, or force it to match shapes by name",
+                 {expected:016x}): bake this scene again, or force it (--force) to match shapes by name",
                 path.display(),
                 scene.name
             );
@@ -205,11 +205,6 @@ impl LightField {
     /// (0 for a raw bake, which has no terms).
     pub fn max_terms(&self) -> usize {
         self.max_terms
-    }
-
-    /// Whether scene shape `shape` has a light field in this file.
-    pub fn covers(&self, shape: usize) -> bool {
-        self.file_shape.get(shape).is_some_and(Option::is_some)
     }
 
     /// How many of the scene's shapes this file covers.
