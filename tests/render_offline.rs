@@ -550,6 +550,7 @@ fn draft_chain_render_is_close_to_the_path_traced_reference() {
         seed: DEFAULT_SEED,
         terms: None,
         max_bounces: MAX_BOUNCES,
+        jitter: true,
     };
     let started = std::time::Instant::now();
     let reference = render_reference(
@@ -628,6 +629,7 @@ fn path_traced_answers_equal_the_reference_exactly() {
             seed: 7,
             terms: None,
             max_bounces: MAX_BOUNCES,
+            jitter: true,
         },
     )
     .unwrap();

@@ -8,9 +8,13 @@
 
 use super::commands::{load_scene, DEFAULT_SEED};
 use crate::bake::integrator::PathParams;
+use crate::gpu::Device;
 use crate::render::image_file::Image;
 use crate::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
+use crate::render::raster::{render_offscreen, GpuScene, View};
 use crate::render::reference::{render_reference, ReferenceParams};
+use crate::scene::Scene;
+use crate::slf::compressed::SlfReader;
 use anyhow::{bail, Result};
 use clap::Args;
 use glam::Vec3;
@@ -41,6 +45,10 @@ pub struct RenderArgs {
     /// alone); default all.
     #[arg(long)]
     pub terms: Option<u32>,
+    /// Render the `.slf` with the GPU raster renderer offscreen (one sample at each pixel
+    /// centre) instead of the CPU ray caster.
+    #[arg(long, requires = "slf")]
+    pub gpu: bool,
     /// Use a `.slf`/`.slfraw` baked from another scene, matching shapes by name.
     #[arg(long)]
     pub force: bool,
@@ -78,6 +86,9 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
     if field.is_none() && args.terms.is_some() {
         bail!("--terms applies to --slf renders only");
     }
+    if args.gpu && args.spp.is_some() {
+        bail!("--spp does not apply to --gpu: the raster renderer samples each pixel centre once");
+    }
     check_image_type(&args.output)?;
     if !args.exposure.is_finite() {
         bail!("--exposure {}: must be a finite number", args.exposure);
@@ -103,33 +114,39 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
         }
         Some((path, format)) => {
             check_field_type(path, format)?;
-            let spp = args.spp.unwrap_or(FIELD_SPP);
             let field = LightField::open(path, format, &scene, args.force)?;
-            let params = OfflineParams {
-                width: args.width,
-                height: args.height,
-                spp,
-                camera: args.camera,
-                seed: args.seed,
-                terms: args.terms.map(|t| t as usize),
-                max_bounces,
-            };
-            let renderer = OfflineRenderer::new(&scene, &field, params.terms, max_bounces)?;
-            let render = renderer.render(&params)?;
-            let total = (render.field_samples + render.traced_samples).max(1);
-            let terms = match format {
-                FieldFormat::Compressed => format!(", {} terms", renderer.terms()),
-                FieldFormat::Raw => String::new(),
-            };
-            let how = format!(
-                "from {} ({} of {} shapes{terms}; {:.1}% of the samples from the light field, \
+            if args.gpu {
+                let (image, how) = render_gpu(&scene, &field, args)?;
+                (image, 1, how)
+            } else {
+                let spp = args.spp.unwrap_or(FIELD_SPP);
+                let params = OfflineParams {
+                    width: args.width,
+                    height: args.height,
+                    spp,
+                    camera: args.camera,
+                    seed: args.seed,
+                    terms: args.terms.map(|t| t as usize),
+                    max_bounces,
+                    jitter: true,
+                };
+                let renderer = OfflineRenderer::new(&scene, &field, params.terms, max_bounces)?;
+                let render = renderer.render(&params)?;
+                let total = (render.field_samples + render.traced_samples).max(1);
+                let terms = match format {
+                    FieldFormat::Compressed => format!(", {} terms", renderer.terms()),
+                    FieldFormat::Raw => String::new(),
+                };
+                let how = format!(
+                    "from {} ({} of {} shapes{terms}; {:.1}% of the samples from the light field, \
                  the rest path-traced)",
-                path.display(),
-                field.covered_shapes(),
-                scene.shapes.len(),
-                100.0 * render.field_samples as f64 / total as f64
-            );
-            (render.image, spp, how)
+                    path.display(),
+                    field.covered_shapes(),
+                    scene.shapes.len(),
+                    100.0 * render.field_samples as f64 / total as f64
+                );
+                (render.image, spp, how)
+            }
         }
     };
     let seconds = started.elapsed().as_secs_f64();
@@ -144,6 +161,35 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
         mean.z,
         args.output.display()
     ))
+}
+
+/// `--gpu`: the raster renderer's offscreen image of the `.slf` `field` (already checked
+/// against the scene and the terms), and how it was made.
+fn render_gpu(scene: &Scene, field: &LightField, args: &RenderArgs) -> Result<(Image, String)> {
+    let terms = match args.terms {
+        Some(t) if t as usize > field.max_terms() => bail!(
+            "terms {t} exceeds k = {}, the most terms a shape of {} stores",
+            field.max_terms(),
+            field.path().display()
+        ),
+        Some(t) => t,
+        None => field.max_terms() as u32,
+    };
+    let device = Device::open_default()?;
+    let slf = SlfReader::open(field.path())?;
+    let gpu_scene = GpuScene::upload(&device, scene, &slf)?;
+    let camera = scene.camera_or_default(args.camera)?;
+    let aspect = args.width as f32 / args.height as f32;
+    let view = View::from_camera(&camera, aspect, terms, args.exposure);
+    let image = render_offscreen(&device, &gpu_scene, args.width, args.height, &view)?;
+    let how = format!(
+        "from {} on {} ({} of {} shapes, {terms} terms; the rest drawn flat: emission or lit base colour)",
+        field.path().display(),
+        device.adapter().name,
+        field.covered_shapes(),
+        scene.shapes.len(),
+    );
+    Ok((image, how))
 }
 
 /// The average linear RGB of an image's pixels.

@@ -5,9 +5,9 @@
 
 use crate::gpu::{
     Binding, BindingKind, Buffer, BufferDesc, ColorAttachment, ComputePipeline,
-    ComputePipelineDesc, Device, Filter, Format, GraphicsPipeline, GraphicsPipelineDesc, Image,
-    ImageDesc, ImageUsage, Recorder, RenderingDesc, Sampler, SamplerDesc, ShaderCode,
-    TimestampQueries, VertexAttribute, VertexFormat, VertexLayout,
+    ComputePipelineDesc, DepthCompare, Device, Filter, Format, GraphicsPipeline,
+    GraphicsPipelineDesc, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc, Sampler,
+    SamplerDesc, ShaderCode, TimestampQueries, VertexAttribute, VertexFormat, VertexLayout,
 };
 use crate::shader_constants::{SELFCHECK_LOCAL_SIZE_1D, SELFCHECK_LOCAL_SIZE_3D};
 use crate::shaders::selfcheck as shaders;
@@ -443,6 +443,7 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
                 ],
             }),
             color_formats: &[Format::Rgba32Float],
+            depth_compare: DepthCompare::Less,
             depth_format: Some(Format::Depth32Float),
         },
         "selfcheck triangle",

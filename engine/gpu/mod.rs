@@ -43,8 +43,8 @@ pub use image::{
 };
 pub use instance::{Diagnostics, Instance, InstanceDesc, Validation};
 pub use pipeline::{
-    BindingKind, ComputePipeline, ComputePipelineDesc, GraphicsPipeline, GraphicsPipelineDesc,
-    ShaderCode, ShaderStage, VertexAttribute, VertexFormat, VertexLayout,
+    BindingKind, ComputePipeline, ComputePipelineDesc, DepthCompare, GraphicsPipeline,
+    GraphicsPipelineDesc, ShaderCode, ShaderStage, VertexAttribute, VertexFormat, VertexLayout,
 };
 pub use query::TimestampQueries;
 pub use sync::Access;

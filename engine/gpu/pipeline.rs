@@ -82,8 +82,18 @@ pub struct VertexLayout<'a> {
     pub attributes: &'a [VertexAttribute],
 }
 
+/// Which fragments the depth test keeps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DepthCompare {
+    /// Nearer is smaller (depth cleared to 1).
+    Less,
+    /// Nearer is larger: reversed Z (depth cleared to 0), which with a float depth buffer
+    /// keeps nearly uniform relative precision over the whole depth range.
+    Greater,
+}
+
 /// How to create a [`GraphicsPipeline`]: triangle lists, no culling, no blending, depth test
-/// `LESS` with writes when a depth format is given.
+/// (`depth_compare`) with writes when a depth format is given.
 #[derive(Clone, Copy, Debug)]
 pub struct GraphicsPipelineDesc<'a> {
     pub vertex: &'a ShaderCode,
@@ -95,6 +105,7 @@ pub struct GraphicsPipelineDesc<'a> {
     pub vertex_layout: Option<VertexLayout<'a>>,
     pub color_formats: &'a [Format],
     pub depth_format: Option<Format>,
+    pub depth_compare: DepthCompare,
 }
 
 /// What both pipeline kinds share: the layouts and the declaration checked at record time.
@@ -204,7 +215,10 @@ impl GraphicsPipeline {
         let depth = vk::PipelineDepthStencilStateCreateInfo::default()
             .depth_test_enable(has_depth)
             .depth_write_enable(has_depth)
-            .depth_compare_op(vk::CompareOp::LESS);
+            .depth_compare_op(match desc.depth_compare {
+                DepthCompare::Less => vk::CompareOp::LESS,
+                DepthCompare::Greater => vk::CompareOp::GREATER,
+            });
         let blend_attachments: Vec<_> = desc
             .color_formats
             .iter()

@@ -259,6 +259,10 @@ pub struct OfflineParams {
     pub terms: Option<usize>,
     /// Bounces of the path tracer where it answers.
     pub max_bounces: u32,
+    /// Jitter the primary rays within the pixel (antialiasing); `false` casts every sample
+    /// through the pixel centre, as the raster renderer samples, so the two compare pixel
+    /// for pixel.
+    pub jitter: bool,
 }
 
 /// Where one primary ray's answer came from.
@@ -382,6 +386,7 @@ impl<'s> OfflineRenderer<'s> {
                 for s in 0..params.spp {
                     sampler.start(s);
                     let [jx, jy] = sampler.next_2d();
+                    let (jx, jy) = if params.jitter { (jx, jy) } else { (0.5, 0.5) };
                     let film = Vec2::new((x as f32 + jx) / w as f32, (y as f32 + jy) / h as f32);
                     let (radiance, answer) =
                         self.radiance_along(&camera.ray(film, aspect), &mut sampler)?;

@@ -5,9 +5,9 @@
 
 use super::scene::{GpuScene, GpuShape, ShapeLook, VERTEX_FLOATS};
 use crate::gpu::{
-    Binding, BindingKind, ColorAttachment, Device, Format, GraphicsPipeline, GraphicsPipelineDesc,
-    Image, ImageDesc, ImageUsage, Recorder, RenderingDesc, TimestampQueries, VertexAttribute,
-    VertexFormat, VertexLayout,
+    Binding, BindingKind, ColorAttachment, DepthCompare, Device, Format, GraphicsPipeline,
+    GraphicsPipelineDesc, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc, TimestampQueries,
+    VertexAttribute, VertexFormat, VertexLayout,
 };
 use crate::scene::Camera;
 use crate::shaders::raster as shaders;
@@ -60,16 +60,17 @@ impl View {
     /// The view of `camera` for an image of aspect `aspect` (width / height). Pixel centre
     /// (px + ½, py + ½) of a W×H target sees exactly along `camera.ray` at film
     /// ((px + ½)/W, (py + ½)/H): the projection is the ray's pinhole with Vulkan's y-down clip
-    /// space. Depth runs from 0 at `znear` to 1 at `zfar` (at infinity when the camera has
-    /// none).
+    /// space. Depth is reversed (a float depth buffer then resolves the corners where walls
+    /// meet as exactly as the ray caster does): 1 at `znear`, 0 at `zfar` (at infinity when
+    /// the camera has none).
     pub fn from_camera(camera: &Camera, aspect: f32, terms: u32, exposure: f32) -> View {
         let znear = camera.znear.max(1e-6);
         // Camera space looks down −Z with +Y up; clip x = f/aspect·x, clip y = −f·y (Vulkan's
         // y points down, as film y does), clip w = −z, so clip/w is `Camera::ray`'s film.
         let f = 1.0 / (0.5 * camera.yfov).tan();
         let (depth_scale, depth_offset) = match camera.zfar {
-            Some(zfar) if zfar > znear => (zfar / (znear - zfar), znear * zfar / (znear - zfar)),
-            _ => (-1.0, -znear),
+            Some(zfar) if zfar > znear => (znear / (zfar - znear), znear * zfar / (zfar - znear)),
+            _ => (0.0, znear),
         };
         let projection = Mat4::from_cols(
             Vec4::new(f / aspect, 0.0, 0.0, 0.0),
@@ -182,6 +183,7 @@ impl Renderer {
                 }),
                 color_formats: &[HDR_FORMAT],
                 depth_format: Some(DEPTH_FORMAT),
+                depth_compare: DepthCompare::Greater,
             },
             "raster geometry",
         )?;
@@ -195,6 +197,7 @@ impl Renderer {
                 vertex_layout: None,
                 color_formats: &[output_format],
                 depth_format: None,
+                depth_compare: DepthCompare::Greater,
             },
             "raster tone mapping",
         )?;
@@ -362,7 +365,7 @@ impl Renderer {
                 image: &targets.hdr,
                 clear: Some([0.0, 0.0, 0.0, 1.0]),
             }],
-            depth: Some((&targets.depth, 1.0)),
+            depth: Some((&targets.depth, 0.0)),
             reads: &reads,
             vertex_buffers: &vertex_buffers,
         })?;
