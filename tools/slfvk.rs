@@ -31,6 +31,9 @@ enum Command {
     Probe(app::ProbeArgs),
     /// Render an image (--reference: path-traced ground truth) to .exr or .png.
     Render(app::RenderArgs),
+    /// View a scene in a window (baking and compressing it first when no up-to-date .slf
+    /// exists beside it or in the cache); headless PNG frames when there is no display.
+    Run(app::RunArgs),
     /// Write a scene (the built-in one by default) as glTF 2.0.
     ExportScene(app::ExportArgs),
     /// Benchmarks that print figures (timings are never asserted in tests).
@@ -77,6 +80,7 @@ fn main() -> ExitCode {
         Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),
         Command::Render(args) => app::render_command(args),
+        Command::Run(args) => app::run_command(args, &cancel),
         Command::ExportScene(args) => app::export_command(args),
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
         Command::Bench(BenchCommand::Paths(args)) => app::bench_paths_command(args),

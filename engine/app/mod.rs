@@ -6,6 +6,10 @@
 
 mod commands;
 mod compress;
+mod run;
 
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
+pub use run::{
+    cache_dir, find_or_build_slf, run_command, slf_candidates, RunArgs, SlfKey, SlfSource,
+};

@@ -630,7 +630,7 @@ impl<'a> Recorder<'a> {
         Ok(())
     }
 
-    fn outside_rendering(&self, what: &str) -> Result<()> {
+    pub(crate) fn outside_rendering(&self, what: &str) -> Result<()> {
         if self.rendering.is_some() {
             bail!("{:?}: {what} inside a rendering scope", self.name);
         }

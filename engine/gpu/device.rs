@@ -29,6 +29,8 @@ pub struct SubmissionId(pub(crate) u64);
 pub(crate) enum Retired {
     Buffer(vk::Buffer, Allocation),
     Image(vk::Image, vk::ImageView, Allocation),
+    /// The view of an image the device does not own (a swapchain image).
+    ImageView(vk::ImageView),
     Sampler(vk::Sampler),
     Pipeline(vk::Pipeline, vk::PipelineLayout, vk::DescriptorSetLayout),
     QueryPool(vk::QueryPool),
@@ -52,6 +54,9 @@ pub struct Device {
     queue: Mutex<vk::Queue>,
     allocator: ManuallyDrop<Mutex<Allocator>>,
     debug_utils: Option<ext::debug_utils::Device>,
+    /// `VK_KHR_swapchain`, enabled when the instance was made for a window and the device
+    /// has it.
+    pub(crate) swapchain: Option<khr::swapchain::Device>,
     promoted: Promoted,
     timeline: vk::Semaphore,
     last_submitted: AtomicU64,
@@ -77,7 +82,7 @@ impl Device {
         let queue_info = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(adapter.queue_family)
             .queue_priorities(&priorities)];
-        let extensions = if adapter.is_vulkan_1_3() {
+        let mut extensions = if adapter.is_vulkan_1_3() {
             vec![]
         } else {
             vec![
@@ -85,6 +90,10 @@ impl Device {
                 khr::dynamic_rendering::NAME.as_ptr(),
             ]
         };
+        let presents = instance.surface.is_some() && instance.has_swapchain(adapter);
+        if presents {
+            extensions.push(khr::swapchain::NAME.as_ptr());
+        }
         let mut v12 = vk::PhysicalDeviceVulkan12Features::default().timeline_semaphore(true);
         let mut sync2 =
             vk::PhysicalDeviceSynchronization2Features::default().synchronization2(true);
@@ -131,6 +140,7 @@ impl Device {
             .debug_utils
             .as_ref()
             .map(|_| ext::debug_utils::Device::new(&instance.raw, &raw));
+        let swapchain = presents.then(|| khr::swapchain::Device::new(&instance.raw, &raw));
         let wait_timeout = std::env::var("SLFVK_GPU_TIMEOUT_S")
             .ok()
             .and_then(|s| s.parse::<u64>().ok())
@@ -144,6 +154,7 @@ impl Device {
             queue: Mutex::new(queue),
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
             debug_utils,
+            swapchain,
             promoted,
             timeline,
             last_submitted: AtomicU64::new(0),
@@ -173,17 +184,41 @@ impl Device {
     /// Ends `recorder`'s command buffer and submits it. Objects the recorder owns (staging
     /// buffers) and its pools are retired behind this submission.
     pub fn submit(&self, recorder: Recorder<'_>) -> Result<SubmissionId> {
+        self.submit_synced(recorder, None, None)
+    }
+
+    /// [`Self::submit`] for a presented frame: the commands from `COLOR_ATTACHMENT_OUTPUT`
+    /// on wait for `wait` (the swapchain image's acquire semaphore) and, besides the
+    /// timeline, the submission signals the binary semaphore `signal` (what the present
+    /// waits for).
+    pub(crate) fn submit_synced(
+        &self,
+        recorder: Recorder<'_>,
+        wait: Option<vk::Semaphore>,
+        signal: Option<vk::Semaphore>,
+    ) -> Result<SubmissionId> {
         let parts = recorder.finish()?;
         let id = {
             let queue = self.queue()?;
             let value = self.last_submitted.load(Ordering::SeqCst) + 1;
-            let values = [value];
-            let mut timeline =
-                vk::TimelineSemaphoreSubmitInfo::default().signal_semaphore_values(&values);
+            // A binary semaphore's value is ignored, but the arrays must match in length.
+            let values: Vec<u64> = std::iter::once(value).chain(signal.map(|_| 0)).collect();
+            let wait_values: Vec<u64> = wait.iter().map(|_| 0).collect();
+            let mut timeline = vk::TimelineSemaphoreSubmitInfo::default()
+                .signal_semaphore_values(&values)
+                .wait_semaphore_values(&wait_values);
             let command_buffers = [parts.command_buffer];
-            let semaphores = [self.timeline];
+            let semaphores: Vec<vk::Semaphore> =
+                std::iter::once(self.timeline).chain(signal).collect();
+            let wait_semaphores: Vec<vk::Semaphore> = wait.into_iter().collect();
+            let wait_stages: Vec<vk::PipelineStageFlags> = wait_semaphores
+                .iter()
+                .map(|_| vk::PipelineStageFlags::COLOR_ATTACHMENT_OUTPUT)
+                .collect();
             let submit = vk::SubmitInfo::default()
                 .command_buffers(&command_buffers)
+                .wait_semaphores(&wait_semaphores)
+                .wait_dst_stage_mask(&wait_stages)
                 .signal_semaphores(&semaphores)
                 .push_next(&mut timeline);
             // SAFETY: the command buffer is fully recorded and every object it references is
@@ -228,6 +263,32 @@ impl Device {
     /// Blocks until everything submitted so far has completed.
     pub fn wait_idle(&self) -> Result<()> {
         self.wait(SubmissionId(self.last_submitted.load(Ordering::SeqCst)))
+    }
+
+    /// `vkDeviceWaitIdle` (the queue locked): unlike [`Self::wait_idle`] it also waits for
+    /// presentation, so a swapchain and its semaphores can be destroyed afterwards.
+    pub(crate) fn wait_device_idle(&self) -> Result<()> {
+        {
+            let _queue = self.queue()?;
+            // SAFETY: valid device; the queue lock gives the external synchronization it needs.
+            unsafe { self.raw.device_wait_idle() }
+                .map_err(vk_error)
+                .context("vkDeviceWaitIdle")?;
+        }
+        self.collect_retired()
+    }
+
+    /// `vkQueuePresentKHR` on the device's queue. `Ok(true)` when the swapchain no longer
+    /// matches the surface (suboptimal) and should be recreated.
+    pub(crate) fn present(&self, info: &vk::PresentInfoKHR<'_>) -> ash::prelude::VkResult<bool> {
+        let loader = self
+            .swapchain
+            .as_ref()
+            .ok_or(vk::Result::ERROR_EXTENSION_NOT_PRESENT)?;
+        let queue = self.queue().map_err(|_| vk::Result::ERROR_UNKNOWN)?;
+        // SAFETY: the caller passes a swapchain of this device with an acquired image and a
+        // semaphore signalled by a submission on this queue; the queue is locked.
+        unsafe { loader.queue_present(*queue, info) }
     }
 
     /// Gives a Vulkan object a debug name (shown by validation messages and GPU debuggers).
@@ -325,6 +386,7 @@ impl Device {
                     self.raw.destroy_image(image, None);
                     free_memory(allocation);
                 }
+                Retired::ImageView(view) => self.raw.destroy_image_view(view, None),
                 Retired::Sampler(sampler) => self.raw.destroy_sampler(sampler, None),
                 Retired::Pipeline(pipeline, layout, set_layout) => {
                     self.raw.destroy_pipeline(pipeline, None);

@@ -18,6 +18,9 @@ use std::sync::{Arc, Mutex};
 pub enum Format {
     Rgba8Unorm,
     Rgba8Srgb,
+    /// The usual swapchain formats (B, G, R, A byte order).
+    Bgra8Unorm,
+    Bgra8Srgb,
     Rgba16Float,
     Rgba32Float,
     R32Float,
@@ -30,6 +33,8 @@ impl Format {
         match self {
             Format::Rgba8Unorm => vk::Format::R8G8B8A8_UNORM,
             Format::Rgba8Srgb => vk::Format::R8G8B8A8_SRGB,
+            Format::Bgra8Unorm => vk::Format::B8G8R8A8_UNORM,
+            Format::Bgra8Srgb => vk::Format::B8G8R8A8_SRGB,
             Format::Rgba16Float => vk::Format::R16G16B16A16_SFLOAT,
             Format::Rgba32Float => vk::Format::R32G32B32A32_SFLOAT,
             Format::R32Float => vk::Format::R32_SFLOAT,
@@ -42,6 +47,7 @@ impl Format {
     pub fn texel_bytes(self) -> u64 {
         match self {
             Format::Rgba8Unorm | Format::Rgba8Srgb | Format::R32Float | Format::R32Uint => 4,
+            Format::Bgra8Unorm | Format::Bgra8Srgb => 4,
             Format::Depth32Float => 4,
             Format::Rgba16Float => 8,
             Format::Rgba32Float => 16,
@@ -137,10 +143,12 @@ impl ImageDesc {
     }
 }
 
-/// An image, its memory and a view of the whole image. Dropping it retires all three.
+/// An image, its memory and a view of the whole image. Dropping it retires all three; an
+/// image it does not own (a swapchain image, see [`Image::borrowed`]) retires only the view.
 pub struct Image {
     pub(crate) raw: vk::Image,
     pub(crate) view: vk::ImageView,
+    /// `None` only for a borrowed image, whose VkImage belongs to someone else.
     allocation: Option<Allocation>,
     desc: ImageDesc,
     name: String,
@@ -224,6 +232,45 @@ impl Image {
         Ok(image)
     }
 
+    /// Wraps `raw`, a 2D colour image owned elsewhere (a swapchain's), with a view of its own,
+    /// so recorders draw into it like into any image. Its contents start undefined.
+    ///
+    /// # Safety
+    /// `raw` is an image of `device` matching `desc` (2D, one level, one layer) and outlives
+    /// the returned value and every submission that uses it.
+    pub(crate) unsafe fn borrowed(
+        device: &Arc<Device>,
+        raw: vk::Image,
+        desc: ImageDesc,
+        name: &str,
+    ) -> Result<Self> {
+        let view_info = vk::ImageViewCreateInfo::default()
+            .image(raw)
+            .view_type(vk::ImageViewType::TYPE_2D)
+            .format(desc.format.raw())
+            .subresource_range(
+                vk::ImageSubresourceRange::default()
+                    .aspect_mask(desc.format.aspect())
+                    .level_count(1)
+                    .layer_count(1),
+            );
+        // SAFETY: the caller guarantees raw is a live image of this device matching desc.
+        let view = unsafe { device.raw.create_image_view(&view_info, None) }
+            .map_err(vk_error)
+            .with_context(|| format!("creating the view of image {name:?}"))?;
+        device.set_name(raw, name);
+        device.set_name(view, &format!("{name} view"));
+        Ok(Self {
+            raw,
+            view,
+            allocation: None,
+            desc,
+            name: name.to_string(),
+            last_access: Mutex::new(Access::Nothing),
+            device: device.clone(),
+        })
+    }
+
     pub fn desc(&self) -> &ImageDesc {
         &self.desc
     }
@@ -235,9 +282,11 @@ impl Image {
 
 impl Drop for Image {
     fn drop(&mut self) {
-        if let Some(allocation) = self.allocation.take() {
-            self.device
-                .retire(Retired::Image(self.raw, self.view, allocation));
+        match self.allocation.take() {
+            Some(allocation) => self
+                .device
+                .retire(Retired::Image(self.raw, self.view, allocation)),
+            None => self.device.retire(Retired::ImageView(self.view)),
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use super::error::{vk_error, NoDevice};
 use anyhow::{bail, Context, Result};
-use ash::{ext, vk};
+use ash::{ext, khr, vk};
 use std::ffi::{c_void, CStr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -30,6 +30,11 @@ pub struct InstanceDesc {
     /// Also run the layer's synchronization validation (hazards between commands). Slower.
     /// Default: off.
     pub sync_validation: bool,
+    /// The windowing system's display when the instance will present to a window: enables
+    /// `VK_KHR_surface` and that platform's surface extension (and, on devices made from this
+    /// instance, `VK_KHR_swapchain`). Default `None`: headless, so compression, offscreen
+    /// rendering and tests need no display and no surface extension.
+    pub display: Option<raw_window_handle::RawDisplayHandle>,
 }
 
 impl Default for InstanceDesc {
@@ -41,6 +46,7 @@ impl Default for InstanceDesc {
                 Validation::Off
             },
             sync_validation: false,
+            display: None,
         }
     }
 }
@@ -126,9 +132,12 @@ impl Diagnostics {
 
 /// A Vulkan instance with `VK_EXT_debug_utils` (when available) and, by policy, validation.
 pub struct Instance {
-    /// Keeps the loader library loaded for as long as the instance lives.
-    _entry: ash::Entry,
+    /// The loader library, loaded for as long as the instance lives (surfaces are created
+    /// through it).
+    pub(crate) entry: ash::Entry,
     pub(crate) raw: ash::Instance,
+    /// `VK_KHR_surface`, present when [`InstanceDesc::display`] asked for a window.
+    pub(crate) surface: Option<khr::surface::Instance>,
     pub(crate) debug_utils: Option<ext::debug_utils::Instance>,
     messenger: vk::DebugUtilsMessengerEXT,
     validation_enabled: bool,
@@ -209,11 +218,30 @@ impl Instance {
         } else {
             vec![]
         };
-        let extension_names = if has_debug_utils {
+        let mut extension_names = if has_debug_utils {
             vec![ext::debug_utils::NAME.as_ptr()]
         } else {
             vec![]
         };
+        if let Some(display) = desc.display {
+            let surface_extensions = ash_window::enumerate_required_extensions(display)
+                .map_err(vk_error)
+                .context("the Vulkan surface extensions this display needs")?;
+            for wanted in surface_extensions {
+                // SAFETY: ash-window returns pointers to static NUL-terminated names.
+                let name = unsafe { CStr::from_ptr(*wanted) };
+                if !extensions
+                    .iter()
+                    .any(|e| e.extension_name_as_c_str() == Ok(name))
+                {
+                    bail!(
+                        "the Vulkan loader lacks {name:?}, needed to present to this window \
+                         (run headless with --headless)"
+                    );
+                }
+            }
+            extension_names.extend_from_slice(surface_extensions);
+        }
         let sync_features = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
         let mut validation_features =
             vk::ValidationFeaturesEXT::default().enabled_validation_features(&sync_features);
@@ -252,9 +280,13 @@ impl Instance {
             (None, vk::DebugUtilsMessengerEXT::null())
         };
 
+        let surface = desc
+            .display
+            .map(|_| khr::surface::Instance::new(&entry, &raw));
         Ok(Arc::new(Self {
-            _entry: entry,
+            entry,
             raw,
+            surface,
             debug_utils,
             messenger,
             validation_enabled,

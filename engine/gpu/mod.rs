@@ -17,6 +17,10 @@
 //! - **Barriers as access transitions.** Each buffer and image remembers its last [`Access`]
 //!   at record time; stating the next access emits the barrier (synchronization2). This
 //!   assumes recorders are submitted in the order they are recorded, on the one queue.
+//! - **Presenting is opt-in.** Surface extensions are enabled only for an instance made with
+//!   `InstanceDesc::display`, and `VK_KHR_swapchain` only on devices of such an instance, so
+//!   the headless paths (compression, offscreen rendering, tests) need no display. Swapchain
+//!   images are [`Image`]s that do not own their VkImage (see `swapchain.rs`).
 //! - **Written for discrete GPUs.** lavapipe's single host-visible device-local memory type
 //!   would forgive a missing staging copy; uploads and readbacks always go through staging.
 #![warn(clippy::undocumented_unsafe_blocks)]
@@ -30,6 +34,7 @@ mod image;
 mod instance;
 mod pipeline;
 mod query;
+mod swapchain;
 mod sync;
 mod transfer;
 
@@ -47,5 +52,6 @@ pub use pipeline::{
     ShaderCode, ShaderStage, VertexAttribute, VertexFormat, VertexLayout,
 };
 pub use query::TimestampQueries;
+pub use swapchain::{Frame, Swapchain, SwapchainDesc};
 pub use sync::Access;
 pub use transfer::Readback;

@@ -1,6 +1,7 @@
 //! Rendering: the path-traced reference image (the ground truth later renders are compared
-//! with) and image files.
+//! with), image files and the viewer.
 #![forbid(unsafe_code)]
 
 pub mod image_file;
 pub mod reference;
+pub mod viewer;

@@ -1,0 +1,417 @@
+//! The window: a winit event loop drawing one frame per redraw into the swapchain.
+//!
+//! The instance is created for the event loop's display (surface extensions only then), the
+//! window and its swapchain in `resumed`. Errors inside event handlers are kept and end the
+//! loop; a window or surface that cannot be made ends it with [`Outcome::NoWindow`], and the
+//! caller runs headless. While the window is minimised (extent 0) nothing is drawn and the
+//! loop waits for events instead of spinning.
+
+use super::camera::MoveInput;
+use super::paint::Painter;
+use super::{start_view, validation_line, write_png, ViewState, ViewerDesc, ViewerInput};
+use crate::gpu::{Device, Format, Instance, InstanceDesc, Recorder, Swapchain, SwapchainDesc};
+use anyhow::{Context, Result};
+use raw_window_handle::HasDisplayHandle;
+use std::collections::HashSet;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use winit::application::ApplicationHandler;
+use winit::dpi::PhysicalSize;
+use winit::event::{
+    DeviceEvent, DeviceId, ElementState, KeyEvent, MouseButton, MouseScrollDelta, WindowEvent,
+};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{KeyCode, PhysicalKey};
+use winit::window::{Fullscreen, Window, WindowId};
+
+/// How often the title's frame rate is refreshed.
+const TITLE_INTERVAL: Duration = Duration::from_millis(500);
+/// Longest time step the camera integrates (a stalled frame does not jump the camera).
+const MAX_STEP_S: f32 = 0.1;
+
+/// How the window run ended.
+pub(super) enum Outcome {
+    /// It ran; the report.
+    Ran(String),
+    /// No window could be opened; why (the caller runs headless).
+    NoWindow(String),
+}
+
+/// Runs the viewer in a window until it is closed, Esc, or `desc.frames` frames.
+pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome> {
+    let event_loop = match EventLoop::new() {
+        Ok(event_loop) => event_loop,
+        Err(e) => {
+            return Ok(Outcome::NoWindow(format!(
+                "cannot connect to the window system ({e})"
+            )))
+        }
+    };
+    let display = event_loop
+        .display_handle()
+        .map_err(|e| anyhow::anyhow!("the window system's display handle: {e}"))?
+        .as_raw();
+    let mut instance_desc = InstanceDesc::from_env()?;
+    instance_desc.display = Some(display);
+    let instance = Instance::new(&instance_desc)?;
+    let adapter = instance.choose_adapter()?;
+    let device = Device::new(instance, &adapter)?;
+    let diagnostics = device.diagnostics();
+    let validation = device.instance_validation_enabled();
+
+    let mut app = App {
+        input,
+        desc,
+        device,
+        view: start_view(input)?,
+        open: None,
+        held: HashSet::new(),
+        shift: false,
+        looking: false,
+        fullscreen: false,
+        screenshot_requested: false,
+        frames: 0,
+        started: Instant::now(),
+        last_step: Instant::now(),
+        title_frames: (Instant::now(), 0),
+        fps: 0.0,
+        extents: Vec::new(),
+        screenshots: Vec::new(),
+        error: None,
+        no_window: None,
+    };
+    event_loop
+        .run_app(&mut app)
+        .context("the window event loop")?;
+    let elapsed = app.started.elapsed();
+    let App {
+        open,
+        frames,
+        extents,
+        screenshots,
+        error,
+        no_window,
+        device,
+        ..
+    } = app;
+    let format = open.as_ref().map(|o| o.swapchain.format());
+    let images = open.as_ref().map_or(0, |o| o.swapchain.image_count());
+    // Swapchain before window before device.
+    drop(open);
+    drop(device);
+    if let Some(e) = error {
+        return Err(e);
+    }
+    if let Some(reason) = no_window {
+        return Ok(Outcome::NoWindow(reason));
+    }
+    let mut report = String::new();
+    writeln!(
+        report,
+        "window: {frames} frames presented in {:.2} s ({:.1} FPS), {} swapchain images of {:?}",
+        elapsed.as_secs_f64(),
+        frames as f64 / elapsed.as_secs_f64().max(1e-9),
+        images,
+        format
+    )?;
+    let extents: Vec<String> = extents.iter().map(|[w, h]| format!("{w}×{h}")).collect();
+    writeln!(report, "swapchain extents: {}", extents.join(", "))?;
+    for path in &screenshots {
+        writeln!(report, "screenshot {}", path.display())?;
+    }
+    report.push_str(&validation_line(validation, &diagnostics));
+    Ok(Outcome::Ran(report))
+}
+
+/// The window and what draws into it.
+struct Open {
+    // Field order is drop order: the swapchain goes before its window.
+    swapchain: Swapchain,
+    painter: Painter,
+    window: Arc<Window>,
+}
+
+struct App<'v, 'i> {
+    input: &'v ViewerInput<'i>,
+    desc: &'v ViewerDesc,
+    device: Arc<Device>,
+    view: ViewState,
+    open: Option<Open>,
+    held: HashSet<KeyCode>,
+    shift: bool,
+    looking: bool,
+    fullscreen: bool,
+    screenshot_requested: bool,
+    frames: usize,
+    started: Instant,
+    last_step: Instant,
+    /// Start and frame count of the current title interval.
+    title_frames: (Instant, usize),
+    fps: f64,
+    /// Every swapchain extent used, in order (the resize test reads it).
+    extents: Vec<[u32; 2]>,
+    screenshots: Vec<PathBuf>,
+    error: Option<anyhow::Error>,
+    no_window: Option<String>,
+}
+
+impl ApplicationHandler for App<'_, '_> {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.open.is_some() || self.error.is_some() {
+            return;
+        }
+        match self.open_window(event_loop) {
+            Ok(open) => {
+                self.extents.push(open.swapchain.extent());
+                self.open = Some(open);
+                self.started = Instant::now();
+                self.last_step = self.started;
+                self.title_frames = (self.started, 0);
+            }
+            Err(e) => {
+                self.no_window = Some(format!("cannot open a window ({e:#})"));
+                event_loop.exit();
+            }
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        if let Err(e) = self.handle(event_loop, event) {
+            self.error = Some(e);
+            event_loop.exit();
+        }
+    }
+
+    fn device_event(&mut self, _loop: &ActiveEventLoop, _id: DeviceId, event: DeviceEvent) {
+        if let DeviceEvent::MouseMotion { delta } = event {
+            if self.looking {
+                self.view.camera.look(delta.0 as f32, delta.1 as f32);
+            }
+        }
+    }
+
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        match &self.open {
+            Some(open) if open.swapchain.extent() != [0, 0] => {
+                event_loop.set_control_flow(ControlFlow::Poll);
+                open.window.request_redraw();
+            }
+            // Minimised: sleep until the next event (a resize) instead of spinning.
+            _ => event_loop.set_control_flow(ControlFlow::Wait),
+        }
+    }
+}
+
+impl App<'_, '_> {
+    fn open_window(&self, event_loop: &ActiveEventLoop) -> Result<Open> {
+        let attributes = Window::default_attributes()
+            .with_title("slfvk")
+            .with_inner_size(PhysicalSize::new(self.desc.width, self.desc.height));
+        let window = Arc::new(event_loop.create_window(attributes)?);
+        let size = window.inner_size();
+        let swapchain = Swapchain::new(
+            &self.device,
+            window.clone(),
+            SwapchainDesc {
+                vsync: self.desc.vsync,
+                ..SwapchainDesc::new([size.width, size.height])
+            },
+        )?;
+        let painter = Painter::new(swapchain.format());
+        Ok(Open {
+            swapchain,
+            painter,
+            window,
+        })
+    }
+
+    fn handle(&mut self, event_loop: &ActiveEventLoop, event: WindowEvent) -> Result<()> {
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(size) => {
+                if let Some(open) = &mut self.open {
+                    open.swapchain.resize([size.width, size.height])?;
+                    self.extents.push(open.swapchain.extent());
+                }
+            }
+            WindowEvent::ModifiersChanged(modifiers) => self.shift = modifiers.state().shift_key(),
+            WindowEvent::KeyboardInput { event, .. } => self.key(event_loop, &event),
+            WindowEvent::MouseInput { state, button, .. } => {
+                if matches!(button, MouseButton::Right | MouseButton::Left) {
+                    self.looking = state == ElementState::Pressed;
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let steps = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => (p.y / 40.0) as f32,
+                };
+                self.view.camera.change_speed(steps);
+            }
+            WindowEvent::RedrawRequested => self.redraw(event_loop)?,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn key(&mut self, event_loop: &ActiveEventLoop, event: &KeyEvent) {
+        let PhysicalKey::Code(code) = event.physical_key else {
+            return;
+        };
+        if event.state == ElementState::Released {
+            self.held.remove(&code);
+            return;
+        }
+        self.held.insert(code);
+        if event.repeat && !matches!(code, KeyCode::Equal | KeyCode::Minus) {
+            return;
+        }
+        let plus = matches!(code, KeyCode::Equal | KeyCode::NumpadAdd);
+        let minus = matches!(code, KeyCode::Minus | KeyCode::NumpadSubtract);
+        match code {
+            KeyCode::Escape => event_loop.exit(),
+            _ if (plus || minus) && self.shift => {
+                self.view.camera.change_speed(if plus { 1.0 } else { -1.0 })
+            }
+            _ if plus || minus => self.view.change_terms(if plus { 1 } else { -1 }),
+            KeyCode::KeyM => self.view.mode = self.view.mode.next(),
+            KeyCode::BracketLeft => self.view.exposure -= 0.5,
+            KeyCode::BracketRight => self.view.exposure += 0.5,
+            KeyCode::F11 => {
+                self.fullscreen = !self.fullscreen;
+                if let Some(open) = &self.open {
+                    open.window
+                        .set_fullscreen(self.fullscreen.then_some(Fullscreen::Borderless(None)));
+                }
+            }
+            KeyCode::KeyP | KeyCode::F12 => self.screenshot_requested = true,
+            _ => {}
+        }
+    }
+
+    /// The movement the held keys ask for.
+    fn movement(&self) -> MoveInput {
+        let axis = |plus: &[KeyCode], minus: &[KeyCode]| {
+            let held = |keys: &[KeyCode]| keys.iter().any(|k| self.held.contains(k));
+            f32::from(u8::from(held(plus))) - f32::from(u8::from(held(minus)))
+        };
+        MoveInput {
+            forward: axis(
+                &[KeyCode::KeyW, KeyCode::ArrowUp],
+                &[KeyCode::KeyS, KeyCode::ArrowDown],
+            ),
+            right: axis(
+                &[KeyCode::KeyD, KeyCode::ArrowRight],
+                &[KeyCode::KeyA, KeyCode::ArrowLeft],
+            ),
+            up: axis(&[KeyCode::KeyE, KeyCode::Space], &[KeyCode::KeyQ]),
+        }
+    }
+
+    fn redraw(&mut self, event_loop: &ActiveEventLoop) -> Result<()> {
+        let now = Instant::now();
+        let step = now
+            .duration_since(self.last_step)
+            .as_secs_f32()
+            .min(MAX_STEP_S);
+        self.last_step = now;
+        let movement = self.movement();
+        self.view.camera.advance(movement, step);
+        self.resize_hook()?;
+        let screenshot = std::mem::take(&mut self.screenshot_requested)
+            || self.desc.screenshot_at == Some(self.frames);
+        let Some(open) = &mut self.open else {
+            return Ok(());
+        };
+        if open.swapchain.is_stale() {
+            let size = open.window.inner_size();
+            open.swapchain.resize([size.width, size.height])?;
+            self.extents.push(open.swapchain.extent());
+        }
+        let mut recorder = Recorder::new(&self.device, "viewer frame")?;
+        let Some(frame) = open.swapchain.acquire(&mut recorder)? else {
+            return Ok(());
+        };
+        open.painter
+            .record(&mut recorder, frame.image(), &self.view)?;
+        let shot = if screenshot {
+            Some((
+                recorder.readback_image(frame.image())?,
+                *frame.image().desc(),
+            ))
+        } else {
+            None
+        };
+        open.swapchain.present(recorder, frame)?;
+        self.frames += 1;
+        if let Some((readback, desc)) = shot {
+            let mut pixels = readback.bytes()?;
+            if matches!(desc.format, Format::Bgra8Srgb | Format::Bgra8Unorm) {
+                for texel in pixels.chunks_exact_mut(4) {
+                    texel.swap(0, 2);
+                }
+            }
+            let dir = self.desc.out.clone().unwrap_or_else(|| PathBuf::from("."));
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let path = dir.join(format!(
+                "slfvk-screenshot-{:04}.png",
+                self.screenshots.len()
+            ));
+            write_png(&path, desc.extent[0], desc.extent[1], &pixels)?;
+            eprintln!("screenshot {}", path.display());
+            self.screenshots.push(path);
+        }
+        self.update_title(now);
+        if self.desc.frames.is_some_and(|n| self.frames >= n) {
+            event_loop.exit();
+        }
+        Ok(())
+    }
+
+    /// The resize test hook: at half of `--frames`, asks for `resize_to`.
+    fn resize_hook(&mut self) -> Result<()> {
+        let (Some(size), Some(frames), Some(open)) =
+            (self.desc.resize_to, self.desc.frames, &self.open)
+        else {
+            return Ok(());
+        };
+        if self.frames == frames / 2 && !self.extents.contains(&size) {
+            // `None`: the request is asynchronous; `Resized` follows.
+            if let Some(applied) = open
+                .window
+                .request_inner_size(PhysicalSize::new(size[0], size[1]))
+            {
+                let open = self.open.as_mut().context("window")?;
+                open.swapchain.resize([applied.width, applied.height])?;
+                self.extents.push(open.swapchain.extent());
+            }
+        }
+        Ok(())
+    }
+
+    fn update_title(&mut self, now: Instant) {
+        let (since, count) = self.title_frames;
+        let count = count + 1;
+        let elapsed = now.duration_since(since);
+        if elapsed < TITLE_INTERVAL {
+            self.title_frames = (since, count);
+            return;
+        }
+        self.fps = count as f64 / elapsed.as_secs_f64();
+        self.title_frames = (now, 0);
+        if let Some(open) = &self.open {
+            let v = &self.view;
+            open.window.set_title(&format!(
+                "slfvk — {} — {:.1} FPS — {}/{} terms — {} — {:+.1} EV",
+                self.input.scene.name,
+                self.fps,
+                v.terms,
+                v.max_terms,
+                v.mode.name(),
+                v.exposure
+            ));
+        }
+    }
+}

@@ -1,0 +1,457 @@
+//! The viewer: camera controller math, the `.slf` cache key, headless frames, and a real
+//! window under Xvfb on lavapipe (frames presented, a resize, a screenshot, zero validation
+//! messages).
+
+mod common;
+
+use glam::{Mat4, Vec3};
+use slfvk::app::{find_or_build_slf, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED};
+use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use slfvk::render::viewer::camera::{FreeCamera, MoveInput, MAX_PITCH, SPEED_STEP};
+use slfvk::scene::builtin::builtin_scene;
+use slfvk::scene::{Camera, Scene};
+use slfvk::slf::compressed::{write_slf, Precision};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+// ---- camera controller ----
+
+fn start() -> FreeCamera {
+    let camera = Camera {
+        name: "c".into(),
+        world_from_camera: Mat4::from_translation(Vec3::new(0.0, 1.0, 5.0)),
+        yfov: 0.8,
+        aspect: None,
+        znear: 0.01,
+        zfar: Some(100.0),
+    };
+    FreeCamera::from_camera(&camera, 2.0)
+}
+
+#[test]
+fn camera_frame_is_orthonormal_and_right_handed() {
+    let mut c = start();
+    c.look(123.0, -45.0);
+    let (f, r, u) = (c.forward(), c.right(), c.up());
+    for v in [f, r, u] {
+        assert!((v.length() - 1.0).abs() < 1e-5);
+    }
+    assert!(f.dot(r).abs() < 1e-5 && f.dot(u).abs() < 1e-5 && r.dot(u).abs() < 1e-5);
+    // right × up = back (−forward), as for a camera looking down −Z.
+    assert!((r.cross(u) + f).length() < 1e-5);
+}
+
+#[test]
+fn camera_round_trips_a_scene_camera() {
+    let c = start();
+    assert!(c.yaw.abs() < 1e-6 && c.pitch.abs() < 1e-6);
+    let camera = c.camera();
+    let back = FreeCamera::from_camera(&camera, 2.0);
+    assert!((back.position - Vec3::new(0.0, 1.0, 5.0)).length() < 1e-6);
+    assert!((back.forward() - Vec3::NEG_Z).length() < 1e-6);
+    let m = camera.world_from_camera;
+    assert!((m.transform_vector3(Vec3::NEG_Z) - c.forward()).length() < 1e-6);
+    assert!((m.transform_vector3(Vec3::Y) - c.up()).length() < 1e-6);
+    // The primary ray through the film centre looks along the controller's forward.
+    let ray = camera.ray(glam::Vec2::splat(0.5), 1.5);
+    assert!((ray.dir - c.forward()).length() < 1e-5);
+}
+
+#[test]
+fn camera_turned_round_trips_its_direction() {
+    let mut c = start();
+    c.look(300.0, 100.0);
+    let back = FreeCamera::from_camera(&c.camera(), 2.0);
+    assert!((back.forward() - c.forward()).length() < 1e-5);
+    assert!((back.yaw - c.yaw).abs() < 1e-4 && (back.pitch - c.pitch).abs() < 1e-4);
+}
+
+#[test]
+fn camera_moves_along_the_view_at_its_speed_diagonals_not_faster() {
+    let mut c = start();
+    let before = c.position;
+    c.advance(
+        MoveInput {
+            forward: 1.0,
+            ..Default::default()
+        },
+        2.0,
+    );
+    assert!((c.position - before - Vec3::NEG_Z * c.speed * 2.0).length() < 1e-5);
+    let before = c.position;
+    c.advance(
+        MoveInput {
+            forward: 1.0,
+            right: 1.0,
+            up: 0.0,
+        },
+        1.0,
+    );
+    assert!(((c.position - before).length() - c.speed).abs() < 1e-5);
+    let before = c.position;
+    c.advance(
+        MoveInput {
+            up: 1.0,
+            ..Default::default()
+        },
+        1.0,
+    );
+    assert!((c.position - before - Vec3::Y * c.speed).length() < 1e-5);
+    let before = c.position;
+    c.advance(MoveInput::default(), 1.0);
+    assert_eq!(c.position, before);
+}
+
+#[test]
+fn camera_mouse_right_turns_right_mouse_up_looks_up_pitch_clamped() {
+    let mut c = start();
+    c.look(100.0, 0.0);
+    assert!(c.forward().x > 0.0);
+    let mut c = start();
+    c.look(0.0, -100.0);
+    assert!(c.forward().y > 0.0);
+    c.look(0.0, -1e6);
+    assert_eq!(c.pitch, MAX_PITCH);
+    c.look(0.0, 1e6);
+    assert_eq!(c.pitch, -MAX_PITCH);
+}
+
+#[test]
+fn camera_speed_steps_multiply_and_stay_bounded() {
+    let mut c = start();
+    let s = c.speed;
+    c.change_speed(2.0);
+    assert!((c.speed - s * SPEED_STEP * SPEED_STEP).abs() < 1e-5);
+    c.change_speed(-2.0);
+    assert!((c.speed - s).abs() < 1e-5);
+    c.change_speed(1000.0);
+    assert_eq!(c.speed, 1e4);
+}
+
+#[test]
+fn camera_path_starts_at_the_start_and_stays_near_it() {
+    let c = start();
+    assert_eq!(c.path_frame(0, 10), c);
+    for i in 0..10 {
+        let p = c.path_frame(i, 10);
+        assert!((p.position - c.position).length() <= c.speed * 0.5 + 1e-5);
+        assert!((p.yaw - c.yaw).abs() <= 20f32.to_radians() + 1e-5);
+    }
+}
+
+// ---- the .slf cache ----
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("slfvk-viewer-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn draft_plan(scene: &Scene, seed: u64) -> BakePlan {
+    plan(scene, Quality::Draft, &PlanOverrides::default(), seed).unwrap()
+}
+
+/// A header-only `.slf` carrying `key` (enough for the cache check and an empty view).
+fn write_keyed_slf(path: &Path, key: &SlfKey) {
+    write_slf(path, key.scene_hash, key.settings_hash, Precision::F32, &[]).unwrap();
+}
+
+#[test]
+fn cache_key_changes_with_the_scene_and_the_settings() {
+    let scene = builtin_scene();
+    let key = SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED));
+    assert_eq!(key, SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED)));
+    let mut changed = scene.clone();
+    changed.materials[0].base_color *= 0.5;
+    let changed_key = SlfKey::new(&changed, &draft_plan(&changed, DEFAULT_SEED));
+    assert_ne!(changed_key.scene_hash, key.scene_hash);
+    let reseeded = SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED + 1));
+    assert_eq!(reseeded.scene_hash, key.scene_hash);
+    assert_ne!(reseeded.settings_hash, key.settings_hash);
+    let preview = plan(
+        &scene,
+        Quality::Preview,
+        &PlanOverrides::default(),
+        DEFAULT_SEED,
+    )
+    .unwrap();
+    assert_ne!(
+        SlfKey::new(&scene, &preview).settings_hash,
+        key.settings_hash
+    );
+    assert_ne!(key.cache_name("builtin"), changed_key.cache_name("builtin"));
+}
+
+#[test]
+fn cache_an_up_to_date_slf_is_reused_a_stale_or_damaged_one_is_not() {
+    let dir = temp_dir("cache");
+    let scene = builtin_scene();
+    let plan = draft_plan(&scene, DEFAULT_SEED);
+    let key = SlfKey::new(&scene, &plan);
+    let candidates = slf_candidates(None, &key, &dir);
+    assert_eq!(candidates, vec![dir.join(key.cache_name("builtin"))]);
+    let cached = &candidates[0];
+    assert!(!key.matches(cached), "a missing file is not up to date");
+    write_keyed_slf(cached, &key);
+    assert!(key.matches(cached));
+    let source = find_or_build_slf(&scene, None, &plan, &dir, &AtomicBool::new(false)).unwrap();
+    assert_eq!(source, SlfSource::Found(cached.clone()));
+
+    // A file under the right name but for another scene or settings is not trusted.
+    let stale = SlfKey {
+        settings_hash: key.settings_hash ^ 1,
+        ..key
+    };
+    write_keyed_slf(cached, &stale);
+    assert!(!key.matches(cached));
+    std::fs::write(cached, b"SLF? not really").unwrap();
+    assert!(!key.matches(cached));
+
+    // Beside a scene file: `scene.slf` first, then the cache.
+    let scene_path = dir.join("room.gltf");
+    let candidates = slf_candidates(Some(&scene_path), &key, &dir);
+    assert_eq!(
+        candidates,
+        vec![dir.join("room.slf"), dir.join(key.cache_name("room"))]
+    );
+    write_keyed_slf(&candidates[0], &key);
+    let source = find_or_build_slf(
+        &scene,
+        Some(&scene_path),
+        &plan,
+        &dir,
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    assert_eq!(source, SlfSource::Found(dir.join("room.slf")));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn cache_a_missing_slf_is_baked_and_compressed_then_reused() {
+    let dir = temp_dir("build");
+    let scene = builtin_scene();
+    let tiny = PlanOverrides {
+        x: Some(4),
+        y: Some(4),
+        z: Some(2),
+        w: Some(2),
+        s: Some(1),
+        k: Some(1),
+        clusters: Some(1),
+        spp: Some(1),
+    };
+    let plan = plan(&scene, Quality::Draft, &tiny, DEFAULT_SEED).unwrap();
+    let cancel = AtomicBool::new(false);
+    let built = find_or_build_slf(&scene, None, &plan, &dir, &cancel).unwrap();
+    let SlfSource::Built(path) = &built else {
+        panic!("expected a build, got {built:?}");
+    };
+    assert!(SlfKey::new(&scene, &plan).matches(path));
+    assert!(
+        !path.with_extension("slfraw").exists(),
+        "the raw bake is removed after compression"
+    );
+    let again = find_or_build_slf(&scene, None, &plan, &dir, &cancel).unwrap();
+    assert_eq!(again, SlfSource::Found(path.clone()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// ---- the binary: headless and windowed ----
+
+/// A cache directory holding a header-only `.slf` for the built-in scene at draft quality,
+/// so `slfvk run` opens at once instead of baking.
+fn prepared_cache(name: &str) -> PathBuf {
+    let dir = temp_dir(name);
+    let scene = builtin_scene();
+    let key = SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED));
+    let cache = dir.join("slfvk");
+    std::fs::create_dir_all(&cache).unwrap();
+    write_keyed_slf(&cache.join(key.cache_name("builtin")), &key);
+    dir
+}
+
+fn run_slfvk(args: &[&str], cache: &Path, display: Option<&str>) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_slfvk"));
+    cmd.arg("run")
+        .args(args)
+        .env("XDG_CACHE_HOME", cache)
+        .env("SLFVK_VALIDATION", "required")
+        .env_remove("WAYLAND_DISPLAY");
+    match display {
+        Some(d) => cmd.env("DISPLAY", d),
+        None => cmd.env_remove("DISPLAY"),
+    };
+    cmd.output().unwrap()
+}
+
+fn text(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
+}
+
+/// Decodes a PNG written by the viewer into (width, height, RGBA bytes).
+fn read_png(path: &Path) -> (u32, u32, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    pixels.truncate(info.buffer_size());
+    (info.width, info.height, pixels)
+}
+
+#[test]
+fn headless_without_a_display_writes_the_png_frames() {
+    let Some(gpu) = common::gpu("headless_without_a_display_writes_the_png_frames") else {
+        return;
+    };
+    gpu.finish();
+    let dir = prepared_cache("headless");
+    let frames = dir.join("frames");
+    let out = run_slfvk(
+        &[
+            "--frames",
+            "3",
+            "--width",
+            "64",
+            "--height",
+            "48",
+            "--out",
+            frames.to_str().unwrap(),
+        ],
+        &dir,
+        None,
+    );
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(
+        log.contains("no display") && log.contains("running headless"),
+        "{log}"
+    );
+    assert!(log.contains("headless: 3 frames of 64×48"), "{log}");
+    assert!(log.contains("validation: 0 message(s), 0 leaked"), "{log}");
+    for i in 0..3 {
+        let (w, h, pixels) = read_png(&frames.join(format!("frame-{i:04}.png")));
+        assert_eq!((w, h, pixels.len()), (64, 48, 64 * 48 * 4));
+    }
+    assert!(!frames.join("frame-0003.png").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// An Xvfb server on a free display number, stopped on drop.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Xvfb {
+    /// Starts one, or says why not (`None` + message) when Xvfb is not installed.
+    fn start() -> Option<Self> {
+        for n in 90..190 {
+            if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists()
+                || Path::new(&format!("/tmp/.X{n}-lock")).exists()
+            {
+                continue;
+            }
+            let child = match Command::new("Xvfb")
+                .args([
+                    &format!(":{n}"),
+                    "-screen",
+                    "0",
+                    "1280x720x24",
+                    "-nolisten",
+                    "tcp",
+                ])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+            {
+                Ok(child) => child,
+                Err(_) => return None,
+            };
+            let mut xvfb = Xvfb {
+                child,
+                display: format!(":{n}"),
+            };
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < deadline {
+                if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() {
+                    return Some(xvfb);
+                }
+                if let Ok(Some(_)) = xvfb.child.try_wait() {
+                    break; // lost a race for this number; try the next
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = xvfb.child.kill();
+            let _ = xvfb.child.wait();
+        }
+        None
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn window_under_xvfb_presents_resizes_screenshots_and_exits_after_frames() {
+    let Some(gpu) = common::gpu("window_under_xvfb") else {
+        return;
+    };
+    gpu.finish();
+    let Some(xvfb) = Xvfb::start() else {
+        if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
+            panic!("SLFVK_REQUIRE_GPU=1 but Xvfb cannot be started (tools/setup.sh installs xvfb)");
+        }
+        eprintln!("SKIP window_under_xvfb: Xvfb is not installed (tools/setup.sh installs xvfb)");
+        return;
+    };
+    let dir = prepared_cache("window");
+    let shots = dir.join("shots");
+    let out = run_slfvk(
+        &[
+            "--frames",
+            "12",
+            "--width",
+            "160",
+            "--height",
+            "120",
+            "--test-resize",
+            "200x100",
+            "--screenshot-at",
+            "8",
+            "--out",
+            shots.to_str().unwrap(),
+        ],
+        &dir,
+        Some(&xvfb.display),
+    );
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(!log.contains("headless"), "a display exists: {log}");
+    assert!(log.contains("window: 12 frames presented"), "{log}");
+    assert!(log.contains("swapchain extents: 160×120, 200×100"), "{log}");
+    assert!(log.contains("validation: 0 message(s), 0 leaked"), "{log}");
+    // The screenshot is read back from the swapchain image after the resize.
+    let (w, h, pixels) = read_png(&shots.join("slfvk-screenshot-0000.png"));
+    assert_eq!((w, h), (200, 100));
+    // Until the raster renderer is wired in, a frame is the background colour, sRGB-encoded.
+    let expected = [0.02f32, 0.03, 0.05]
+        .map(|c| (slfvk::render::image_file::srgb_encode(c) * 255.0).round() as i32);
+    for texel in pixels.chunks_exact(4) {
+        for c in 0..3 {
+            assert!(
+                (i32::from(texel[c]) - expected[c]).abs() <= 1,
+                "{texel:?} vs {expected:?}"
+            );
+        }
+    }
+    drop(xvfb);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
