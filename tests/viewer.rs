@@ -340,6 +340,43 @@ fn headless_without_a_display_writes_the_png_frames() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn headless_when_the_display_cannot_be_opened() {
+    let Some(gpu) = common::gpu("headless_when_the_display_cannot_be_opened") else {
+        return;
+    };
+    gpu.finish();
+    let Some(unused) = (200..300).find(|n| !Path::new(&format!("/tmp/.X11-unix/X{n}")).exists())
+    else {
+        panic!("no unused X display number in 200..300");
+    };
+    let dir = prepared_cache("nodisplay");
+    let frames = dir.join("frames");
+    let display = format!(":{unused}");
+    let out = run_slfvk(
+        &[
+            "--frames",
+            "1",
+            "--width",
+            "16",
+            "--height",
+            "16",
+            "--out",
+            frames.to_str().unwrap(),
+        ],
+        &dir,
+        Some(&display),
+    );
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(
+        log.contains("cannot connect to the window system") && log.contains("running headless"),
+        "{log}"
+    );
+    assert!(frames.join("frame-0000.png").exists(), "{log}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// An Xvfb server on a free display number, stopped on drop.
 struct Xvfb {
     child: Child,
