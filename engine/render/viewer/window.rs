@@ -73,6 +73,8 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome>
         fullscreen: false,
         screenshot_requested: false,
         frames: 0,
+        elapsed: Duration::ZERO,
+        swapchain_summary: String::new(),
         started: Instant::now(),
         last_step: Instant::now(),
         title_frames: (Instant::now(), 0),
@@ -85,10 +87,11 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome>
     event_loop
         .run_app(&mut app)
         .context("the window event loop")?;
-    let elapsed = app.started.elapsed();
     let App {
         open,
         frames,
+        elapsed,
+        swapchain_summary,
         extents,
         screenshots,
         error,
@@ -96,9 +99,7 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome>
         device,
         ..
     } = app;
-    let format = open.as_ref().map(|o| o.swapchain.format());
-    let images = open.as_ref().map_or(0, |o| o.swapchain.image_count());
-    // Swapchain before window before device.
+    // `exiting` closed the window already; this covers a loop that ended without it.
     drop(open);
     drop(device);
     if let Some(e) = error {
@@ -110,11 +111,9 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome>
     let mut report = String::new();
     writeln!(
         report,
-        "window: {frames} frames presented in {:.2} s ({:.1} FPS), {} swapchain images of {:?}",
+        "window: {frames} frames presented in {:.2} s ({:.1} FPS), {swapchain_summary}",
         elapsed.as_secs_f64(),
         frames as f64 / elapsed.as_secs_f64().max(1e-9),
-        images,
-        format
     )?;
     let extents: Vec<String> = extents.iter().map(|[w, h]| format!("{w}×{h}")).collect();
     writeln!(report, "swapchain extents: {}", extents.join(", "))?;
@@ -145,6 +144,10 @@ struct App<'v, 'i> {
     fullscreen: bool,
     screenshot_requested: bool,
     frames: usize,
+    /// From the window's opening to its closing.
+    elapsed: Duration,
+    /// Image count and format of the swapchain, noted when it is destroyed.
+    swapchain_summary: String,
     started: Instant,
     last_step: Instant,
     /// Start and frame count of the current title interval.
@@ -189,6 +192,18 @@ impl ApplicationHandler for App<'_, '_> {
             if self.looking {
                 self.view.camera.look(delta.0 as f32, delta.1 as f32);
             }
+        }
+    }
+
+    fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
+        // Swapchain and surface go while the event loop's display connection still exists.
+        if let Some(open) = self.open.take() {
+            self.elapsed = self.started.elapsed();
+            self.swapchain_summary = format!(
+                "{} swapchain images of {:?}",
+                open.swapchain.image_count(),
+                open.swapchain.format()
+            );
         }
     }
 
