@@ -3,5 +3,6 @@
 #![forbid(unsafe_code)]
 
 pub mod image_file;
+pub mod raster;
 pub mod reference;
 pub mod viewer;
