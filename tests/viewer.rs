@@ -5,12 +5,13 @@
 mod common;
 
 use glam::{Mat4, Vec3};
-use slfvk::app::{find_or_build_slf, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED};
+use slfvk::app::{find_or_build_slf, raw_beside, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED};
 use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use slfvk::render::raster::{render_offscreen_frame, GpuScene, View};
 use slfvk::render::viewer::camera::{FreeCamera, MoveInput, MAX_PITCH, SPEED_STEP};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
-use slfvk::slf::compressed::{write_slf, Precision};
+use slfvk::slf::compressed::{write_slf, Precision, SlfReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::AtomicBool;
@@ -251,9 +252,10 @@ fn cache_a_missing_slf_is_baked_and_compressed_then_reused() {
         panic!("expected a build, got {built:?}");
     };
     assert!(SlfKey::new(&scene, &plan).matches(path));
-    assert!(
-        !path.with_extension("slfraw").exists(),
-        "the raw bake is removed after compression"
+    assert_eq!(
+        raw_beside(path, &SlfKey::new(&scene, &plan)),
+        Some(path.with_extension("slfraw")),
+        "the raw bake stays beside the .slf for the error view"
     );
     let again = find_or_build_slf(&scene, None, &plan, &dir, &cancel).unwrap();
     assert_eq!(again, SlfSource::Found(path.clone()));
@@ -436,21 +438,64 @@ impl Drop for Xvfb {
     }
 }
 
+/// Channel differences between two RGBA8 images of one size: (largest, fraction above 2).
+fn rgb_difference(a: &[u8], b: &[u8]) -> (u8, f64) {
+    assert_eq!(a.len(), b.len());
+    let mut largest = 0;
+    let mut above = 0usize;
+    let mut count = 0usize;
+    for (p, q) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
+        for c in 0..3 {
+            let d = p[c].abs_diff(q[c]);
+            largest = largest.max(d);
+            above += usize::from(d > 2);
+            count += 1;
+        }
+    }
+    (largest, above as f64 / count as f64)
+}
+
 #[test]
-fn window_under_xvfb_presents_resizes_screenshots_and_exits_after_frames() {
+fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_render() {
     let Some(gpu) = common::gpu("window_under_xvfb") else {
         return;
     };
-    gpu.finish();
     let Some(xvfb) = Xvfb::start() else {
         if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
             panic!("SLFVK_REQUIRE_GPU=1 but Xvfb cannot be started (tools/setup.sh installs xvfb)");
         }
         eprintln!("SKIP window_under_xvfb: Xvfb is not installed (tools/setup.sh installs xvfb)");
+        gpu.finish();
         return;
     };
-    let dir = prepared_cache("window");
-    let shots = dir.join("shots");
+    // A first run with an empty cache bakes and compresses the built-in scene (draft).
+    let dir = temp_dir("window");
+    let (frames, shots) = (dir.join("frames"), dir.join("shots"));
+    let size = ["--width", "200", "--height", "100"];
+    let first = run_slfvk(
+        &[
+            &[
+                "--headless",
+                "--frames",
+                "1",
+                "--out",
+                frames.to_str().unwrap(),
+            ],
+            &size[..],
+        ]
+        .concat(),
+        &dir,
+        Some(&xvfb.display),
+    );
+    let log = text(&first);
+    assert!(first.status.success(), "{log}");
+    assert!(
+        log.contains("no up-to-date .slf") && log.contains("built "),
+        "{log}"
+    );
+
+    // Then the window: it reuses the cache, starts at 160×120, is resized to 200×100, takes a
+    // screenshot from the swapchain image and exits after 12 frames.
     let out = run_slfvk(
         &[
             "--frames",
@@ -471,24 +516,50 @@ fn window_under_xvfb_presents_resizes_screenshots_and_exits_after_frames() {
     );
     let log = text(&out);
     assert!(out.status.success(), "{log}");
-    assert!(!log.contains("headless"), "a display exists: {log}");
+    assert!(
+        !log.contains("headless") && !log.contains("baking"),
+        "{log}"
+    );
+    assert!(log.contains("using "), "{log}");
     assert!(log.contains("window: 12 frames presented"), "{log}");
     assert!(log.contains("swapchain extents: 160×120, 200×100"), "{log}");
     assert!(log.contains("validation: 0 message(s), 0 leaked"), "{log}");
-    // The screenshot is read back from the swapchain image after the resize.
-    let (w, h, pixels) = read_png(&shots.join("slfvk-screenshot-0000.png"));
-    assert_eq!((w, h), (200, 100));
-    // Until the raster renderer is wired in, a frame is the background colour, sRGB-encoded.
-    let expected = [0.02f32, 0.03, 0.05]
-        .map(|c| (slfvk::render::image_file::srgb_encode(c) * 255.0).round() as i32);
-    for texel in pixels.chunks_exact(4) {
-        for c in 0..3 {
-            assert!(
-                (i32::from(texel[c]) - expected[c]).abs() <= 1,
-                "{texel:?} vs {expected:?}"
-            );
-        }
-    }
     drop(xvfb);
+
+    let (w, h, screenshot) = read_png(&shots.join("slfvk-screenshot-0000.png"));
+    assert_eq!((w, h), (200, 100));
+    // The headless frame of the same (start) camera went through the same renderer.
+    let (_, _, headless) = read_png(&frames.join("frame-0000.png"));
+    let (largest, above) = rgb_difference(&screenshot, &headless);
+    assert!(
+        largest <= 2,
+        "screenshot vs headless frame: largest difference {largest}"
+    );
+    assert_eq!(above, 0.0);
+
+    // And the library's offscreen render of that camera (RGBA8 UNORM, sRGB-encoded by the
+    // shader rather than by the hardware: a rounding step apart).
+    let scene = builtin_scene();
+    let key = SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED));
+    let slf = SlfReader::open(&dir.join("slfvk").join(key.cache_name("builtin"))).unwrap();
+    let terms = slf
+        .shapes()
+        .iter()
+        .map(|(info, _)| info.terms)
+        .max()
+        .unwrap();
+    let gpu_scene = GpuScene::upload(&gpu.device, &scene, &slf).unwrap();
+    let start = FreeCamera::from_camera(&scene.camera_or_default(None).unwrap(), 1.0);
+    let view = View::from_camera(&start.camera(), 2.0, terms, 0.0);
+    let offscreen = render_offscreen_frame(&gpu.device, &gpu_scene, 200, 100, &view).unwrap();
+    let offscreen: Vec<u8> = offscreen.display.concat();
+    let (largest, above) = rgb_difference(&screenshot, &offscreen);
+    assert!(
+        largest <= 8 && above < 0.01,
+        "screenshot vs render_offscreen_frame: largest {largest}, {:.2}% above 2",
+        above * 100.0
+    );
+    drop(gpu_scene);
+    gpu.finish();
     std::fs::remove_dir_all(&dir).unwrap();
 }

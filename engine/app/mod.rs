@@ -11,5 +11,6 @@ mod run;
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
 pub use run::{
-    cache_dir, find_or_build_slf, run_command, slf_candidates, RunArgs, SlfKey, SlfSource,
+    cache_dir, find_or_build_slf, raw_beside, run_command, slf_candidates, RunArgs, SlfKey,
+    SlfSource,
 };

@@ -8,8 +8,10 @@
 //! (`scene.slf`) and in the cache, `$XDG_CACHE_HOME/slfvk` or `~/.cache/slfvk`, under a name
 //! that carries both hashes (`<scene>-<scene hash>-<settings hash>.slf`), so several scenes
 //! and qualities live side by side. The built-in scene has only the cache. New files go to the
-//! cache; the intermediate `.slfraw` is kept there until compression succeeds (an interrupted
-//! bake resumes), then removed.
+//! cache. The raw bake (`.slfraw`) stays beside its `.slf`: an interrupted bake resumes from
+//! it, a lost `.slf` is recompressed without baking again, and the viewer's error view
+//! compares the reconstruction with it. It is the larger file (3.4 MB beside 0.96 MB for the
+//! built-in scene at draft quality); deleting it only costs the error view.
 
 use super::commands::{load_scene, DEFAULT_SEED};
 use super::compress::{compress_command, CompressArgs};
@@ -18,6 +20,7 @@ use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::render::viewer::{self, ViewerDesc, ViewerInput};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
+use crate::slf::raw::RawReader;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -195,7 +198,6 @@ pub fn find_or_build_slf(
     );
     let figures = compress_any_backend(&raw, &target)?;
     eprint!("{figures}");
-    std::fs::remove_file(&raw).with_context(|| format!("removing {}", raw.display()))?;
     if !key.matches(&target) {
         bail!(
             "{} was just written but does not match scene {:?}'s key {key:?}",
@@ -204,6 +206,15 @@ pub fn find_or_build_slf(
         );
     }
     Ok(SlfSource::Built(target))
+}
+
+/// The raw bake beside `slf` (same name, `.slfraw`) when it exists and has `key`.
+pub fn raw_beside(slf: &Path, key: &SlfKey) -> Option<PathBuf> {
+    let raw = slf.with_extension("slfraw");
+    let reader = RawReader::open(&raw).ok()?;
+    let header = reader.header();
+    (header.scene_hash == key.scene_hash && header.settings_hash == key.settings_hash)
+        .then_some(raw)
 }
 
 /// `slfvk compress` of `raw` into `slf`: on the GPU, on the CPU when no device exists.
@@ -252,9 +263,11 @@ pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
         resize_to: args.test_resize,
         screenshot_at: args.screenshot_at,
     };
+    let raw = raw_beside(source.path(), &SlfKey::new(&scene, &plan));
     let input = ViewerInput {
         scene: &scene,
         slf: source.path(),
+        raw: raw.as_deref(),
         max_terms,
     };
     let how = match &source {

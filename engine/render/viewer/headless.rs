@@ -36,7 +36,8 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
     let started = Instant::now();
     {
         // The same format as an sRGB swapchain, so headless frames equal screenshots.
-        let painter = Painter::new(Format::Rgba8Srgb);
+        let mut painter = Painter::new(&device, input, Format::Rgba8Srgb)?;
+        painter.prepare([width, height])?;
         let target = Image::new(
             &device,
             ImageDesc::new_2d(painter.format(), [width, height])

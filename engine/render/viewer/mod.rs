@@ -4,12 +4,12 @@
 //! - `window`: the winit event loop, the swapchain, the controls and the title bar.
 //! - `headless`: when no display exists (no `DISPLAY`/`WAYLAND_DISPLAY`, or the event loop or
 //!   the surface cannot be made), a camera path rendered offscreen into PNG frames.
-//! - `paint`: what a frame draws, shared by both, so a screenshot, a headless frame and the
-//!   window show the same image.
+//! - `paint`: what a frame draws (the raster renderer), shared by both, so a screenshot, a
+//!   headless frame and the window show the same image.
 //!
 //! Controls: W/A/S/D move, E/Space up, Q down, hold the right mouse button (or left) to look,
 //! wheel or Shift+`+`/`−` change the speed, `+`/`−` the PCA terms, M cycles radiance /
-//! clusters / error, `[`/`]` exposure by half a stop, F11 fullscreen, P or F12 a screenshot
+//! clusters / error (error needs the raw bake beside the `.slf`), `[`/`]` exposure by half a stop, F11 fullscreen, P or F12 a screenshot
 //! (PNG, written atomically), Esc quits. The title shows the frame rate and the terms.
 #![forbid(unsafe_code)]
 
@@ -19,39 +19,28 @@ mod paint;
 mod window;
 
 use crate::gpu::Diagnostics;
+use crate::render::raster::Mode;
 use crate::scene::Scene;
 use anyhow::Result;
 use camera::FreeCamera;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// What the viewer shows of the light field.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DisplayMode {
-    /// The reconstructed radiance.
-    Radiance,
-    /// Each point's cluster as a colour.
-    Clusters,
-    /// The reconstruction error.
-    Error,
+/// The next mode of the M key's cycle: radiance → clusters → error → radiance.
+pub fn next_mode(mode: Mode) -> Mode {
+    match mode {
+        Mode::Radiance => Mode::Clusters,
+        Mode::Clusters => Mode::Error,
+        Mode::Error => Mode::Radiance,
+    }
 }
 
-impl DisplayMode {
-    /// The next mode of the M key's cycle.
-    pub fn next(self) -> Self {
-        match self {
-            DisplayMode::Radiance => DisplayMode::Clusters,
-            DisplayMode::Clusters => DisplayMode::Error,
-            DisplayMode::Error => DisplayMode::Radiance,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            DisplayMode::Radiance => "radiance",
-            DisplayMode::Clusters => "clusters",
-            DisplayMode::Error => "error",
-        }
+/// The mode's name in the title bar.
+pub fn mode_name(mode: Mode) -> &'static str {
+    match mode {
+        Mode::Radiance => "radiance",
+        Mode::Clusters => "clusters",
+        Mode::Error => "error",
     }
 }
 
@@ -65,7 +54,7 @@ pub struct ViewState {
     pub max_terms: u32,
     /// Stops of exposure before tone mapping.
     pub exposure: f32,
-    pub mode: DisplayMode,
+    pub mode: Mode,
 }
 
 impl ViewState {
@@ -77,7 +66,7 @@ impl ViewState {
             terms: max_terms,
             max_terms,
             exposure: 0.0,
-            mode: DisplayMode::Radiance,
+            mode: Mode::Radiance,
         }
     }
 
@@ -130,6 +119,9 @@ pub struct ViewerInput<'a> {
     pub scene: &'a Scene,
     /// The `.slf` of `scene`.
     pub slf: &'a Path,
+    /// The raw bake the `.slf` was compressed from, for the error view (`None`: the error
+    /// view shows no data).
+    pub raw: Option<&'a Path>,
     /// Largest number of terms stored in the `.slf` (the `+` key's limit).
     pub max_terms: u32,
 }

@@ -1,50 +1,69 @@
 //! What one frame draws into its target, the same for the window, a screenshot and a
-//! headless frame.
-//!
-//! Until the raster renderer (`render::raster`, issue 5) is merged, a frame is the cleared
-//! background: it exercises the whole path (acquire, record into a swapchain or offscreen
-//! image, readback, present) with a known colour that the tests check.
+//! headless frame: the raster renderer (`render::raster`) over the scene's [`GpuScene`].
 
-use super::ViewState;
-use crate::gpu::{ColorAttachment, Format, Image, Recorder, RenderingDesc};
-use anyhow::Result;
+use super::{ViewState, ViewerInput};
+use crate::gpu::{Device, Format, Image, Recorder};
+use crate::render::raster::{GpuScene, Renderer, View};
+use crate::slf::compressed::SlfReader;
+use crate::slf::raw::RawReader;
+use anyhow::{Context, Result};
+use std::sync::Arc;
 
-/// The background, linear RGBA (an sRGB target stores it encoded).
-pub(super) const BACKGROUND: [f32; 4] = [0.02, 0.03, 0.05, 1.0];
-
-/// Records frames into targets of one format.
+/// The renderer and the scene it draws, for targets of one format.
 pub(super) struct Painter {
-    format: Format,
+    renderer: Renderer,
+    scene: GpuScene,
 }
 
 impl Painter {
-    /// A painter for targets of `format` (the swapchain's, or the offscreen frame's).
-    pub(super) fn new(format: Format) -> Self {
-        Self { format }
+    /// Uploads `input`'s scene and light field (and its raw bake, for the error view, when
+    /// there is one) and makes a renderer for targets of `format`.
+    pub(super) fn new(
+        device: &Arc<Device>,
+        input: &ViewerInput<'_>,
+        format: Format,
+    ) -> Result<Self> {
+        let slf = SlfReader::open(input.slf)?;
+        let mut scene = GpuScene::upload(device, input.scene, &slf)
+            .with_context(|| format!("uploading {}", input.slf.display()))?;
+        if let Some(raw) = input.raw {
+            let raw = RawReader::open(raw)?;
+            scene
+                .attach_raw(&raw)
+                .with_context(|| format!("uploading {}", raw.path().display()))?;
+        }
+        Ok(Self {
+            renderer: Renderer::new(device, format)?,
+            scene,
+        })
     }
 
     /// The targets' format.
     pub(super) fn format(&self) -> Format {
-        self.format
+        self.renderer.output_format()
     }
 
-    /// Records the frame of `view` into `target` (the view is not drawn before the raster
-    /// renderer is merged; see the module docs).
+    /// Sizes the renderer's intermediate targets for `extent` (a no-op when unchanged).
+    pub(super) fn prepare(&mut self, extent: [u32; 2]) -> Result<()> {
+        self.renderer.prepare(extent)
+    }
+
+    /// Records the frame of `view` into `target` (of the prepared extent).
     pub(super) fn record<'a>(
         &'a self,
         recorder: &mut Recorder<'a>,
         target: &'a Image,
-        _view: &ViewState,
+        view: &ViewState,
     ) -> Result<()> {
-        recorder.begin_rendering(&RenderingDesc {
-            color: &[ColorAttachment {
-                image: target,
-                clear: Some(BACKGROUND),
-            }],
-            depth: None,
-            reads: &[],
-            vertex_buffers: &[],
-        })?;
-        recorder.end_rendering()
+        let [width, height, _] = target.desc().extent;
+        let frame_view = View::from_camera(
+            &view.camera.camera(),
+            width as f32 / height.max(1) as f32,
+            view.terms,
+            view.exposure,
+        )
+        .with_mode(view.mode);
+        self.renderer
+            .record(recorder, &self.scene, target, &frame_view)
     }
 }

@@ -8,7 +8,10 @@
 
 use super::camera::MoveInput;
 use super::paint::Painter;
-use super::{start_view, validation_line, write_png, ViewState, ViewerDesc, ViewerInput};
+use super::{
+    mode_name, next_mode, start_view, validation_line, write_png, ViewState, ViewerDesc,
+    ViewerInput,
+};
 use crate::gpu::{Device, Format, Instance, InstanceDesc, Recorder, Swapchain, SwapchainDesc};
 use anyhow::{Context, Result};
 use raw_window_handle::HasDisplayHandle;
@@ -234,7 +237,7 @@ impl App<'_, '_> {
                 ..SwapchainDesc::new([size.width, size.height])
             },
         )?;
-        let painter = Painter::new(swapchain.format());
+        let painter = Painter::new(&self.device, self.input, swapchain.format())?;
         Ok(Open {
             swapchain,
             painter,
@@ -291,7 +294,7 @@ impl App<'_, '_> {
                 self.view.camera.change_speed(if plus { 1.0 } else { -1.0 })
             }
             _ if plus || minus => self.view.change_terms(if plus { 1 } else { -1 }),
-            KeyCode::KeyM => self.view.mode = self.view.mode.next(),
+            KeyCode::KeyM => self.view.mode = next_mode(self.view.mode),
             KeyCode::BracketLeft => self.view.exposure -= 0.5,
             KeyCode::BracketRight => self.view.exposure += 0.5,
             KeyCode::F11 => {
@@ -345,6 +348,11 @@ impl App<'_, '_> {
             open.swapchain.resize([size.width, size.height])?;
             self.extents.push(open.swapchain.extent());
         }
+        let extent = open.swapchain.extent();
+        if extent == [0, 0] {
+            return Ok(()); // minimised
+        }
+        open.painter.prepare(extent)?;
         let mut recorder = Recorder::new(&self.device, "viewer frame")?;
         let Some(frame) = open.swapchain.acquire(&mut recorder)? else {
             return Ok(());
@@ -424,7 +432,7 @@ impl App<'_, '_> {
                 self.fps,
                 v.terms,
                 v.max_terms,
-                v.mode.name(),
+                mode_name(v.mode),
                 v.exposure
             ));
         }
