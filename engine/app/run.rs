@@ -269,6 +269,7 @@ pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
         slf: source.path(),
         raw: raw.as_deref(),
         max_terms,
+        stop: cancel,
     };
     let how = match &source {
         SlfSource::Found(p) => format!("using {}", p.display()),

@@ -6,6 +6,7 @@ use crate::gpu::{Device, Format, Image, ImageDesc, ImageUsage, Recorder};
 use anyhow::{bail, Context, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Frames rendered when `--frames` is not given.
@@ -33,6 +34,7 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
     let validation = device.instance_validation_enabled();
     let start = start_view(input)?;
     let mut render_time = Duration::ZERO;
+    let mut written = 0usize;
     let started = Instant::now();
     {
         // The same format as an sRGB swapchain, so headless frames equal screenshots.
@@ -45,6 +47,10 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
             "headless frame",
         )?;
         for index in 0..frames {
+            if input.stop.load(Ordering::SeqCst) {
+                eprintln!("stopped after {index} frames");
+                break;
+            }
             let mut view = start.clone();
             view.camera = start.camera.path_frame(index, frames);
             let frame_started = Instant::now();
@@ -56,15 +62,16 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
             render_time += frame_started.elapsed();
             let path = out.join(format!("frame-{index:04}.png"));
             write_png(&path, width, height, &rgba)?;
+            written += 1;
         }
     }
     let total = started.elapsed();
     drop(device);
-    let rate = |d: Duration| frames as f64 / d.as_secs_f64().max(1e-9);
+    let rate = |d: Duration| written as f64 / d.as_secs_f64().max(1e-9);
     let mut report = String::new();
     writeln!(
         report,
-        "headless: {frames} frames of {width}×{height} → {}",
+        "headless: {written} frames of {width}×{height} → {}",
         out.display()
     )?;
     writeln!(

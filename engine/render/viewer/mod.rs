@@ -24,6 +24,7 @@ use crate::scene::Scene;
 use anyhow::Result;
 use camera::FreeCamera;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 /// The next mode of the M key's cycle: radiance → clusters → error → radiance.
@@ -124,6 +125,8 @@ pub struct ViewerInput<'a> {
     pub raw: Option<&'a Path>,
     /// Largest number of terms stored in the `.slf` (the `+` key's limit).
     pub max_terms: u32,
+    /// Set (by Ctrl-C) to end the window loop or the headless path after the current frame.
+    pub stop: &'a AtomicBool,
 }
 
 /// Opens a window on `input` (or runs headless, saying why) and returns the report: frames,

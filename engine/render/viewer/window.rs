@@ -18,6 +18,7 @@ use raw_window_handle::HasDisplayHandle;
 use std::collections::HashSet;
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use winit::application::ApplicationHandler;
@@ -211,6 +212,10 @@ impl ApplicationHandler for App<'_, '_> {
     }
 
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        if self.input.stop.load(Ordering::SeqCst) {
+            event_loop.exit();
+            return;
+        }
         match &self.open {
             Some(open) if open.swapchain.extent() != [0, 0] => {
                 event_loop.set_control_flow(ControlFlow::Poll);
