@@ -7,15 +7,20 @@ mod common;
 use glam::{Mat4, Vec3};
 use slfvk::app::{find_or_build_slf, raw_beside, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED};
 use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use slfvk::render::raster::Mode;
 use slfvk::render::raster::{render_offscreen_frame, GpuScene, View};
 use slfvk::render::viewer::camera::{FreeCamera, MoveInput, MAX_PITCH, SPEED_STEP};
+use slfvk::render::viewer::controls::{key_action, movement, KeyAction, EXPOSURE_STEP};
+use slfvk::render::viewer::next_mode;
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::{write_slf, Precision, SlfReader};
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
+use winit::keyboard::KeyCode;
 
 // ---- camera controller ----
 
@@ -140,6 +145,64 @@ fn camera_path_starts_at_the_start_and_stays_near_it() {
         assert!((p.position - c.position).length() <= c.speed * 0.5 + 1e-5);
         assert!((p.yaw - c.yaw).abs() <= 20f32.to_radians() + 1e-5);
     }
+}
+
+// ---- the keyboard map ----
+
+#[test]
+fn keys_plus_minus_change_terms_or_with_shift_the_speed_and_repeat() {
+    for (code, sign) in [
+        (KeyCode::Equal, 1),
+        (KeyCode::NumpadAdd, 1),
+        (KeyCode::Minus, -1),
+        (KeyCode::NumpadSubtract, -1),
+    ] {
+        assert_eq!(key_action(code, false, false), Some(KeyAction::Terms(sign)));
+        assert_eq!(key_action(code, false, true), Some(KeyAction::Terms(sign)));
+        assert_eq!(
+            key_action(code, true, false),
+            Some(KeyAction::Speed(sign as f32))
+        );
+    }
+}
+
+#[test]
+fn keys_for_mode_exposure_fullscreen_screenshot_and_quit_ignore_repeats() {
+    let cases = [
+        (KeyCode::Escape, KeyAction::Quit),
+        (KeyCode::KeyM, KeyAction::NextMode),
+        (KeyCode::BracketLeft, KeyAction::Exposure(-EXPOSURE_STEP)),
+        (KeyCode::BracketRight, KeyAction::Exposure(EXPOSURE_STEP)),
+        (KeyCode::F11, KeyAction::ToggleFullscreen),
+        (KeyCode::KeyP, KeyAction::Screenshot),
+        (KeyCode::F12, KeyAction::Screenshot),
+    ];
+    for (code, action) in cases {
+        assert_eq!(key_action(code, false, false), Some(action), "{code:?}");
+        assert_eq!(key_action(code, false, true), None, "{code:?} repeated");
+    }
+    assert_eq!(
+        key_action(KeyCode::KeyW, false, false),
+        None,
+        "W only moves"
+    );
+    let mut mode = Mode::Radiance;
+    for expected in [Mode::Clusters, Mode::Error, Mode::Radiance] {
+        mode = next_mode(mode);
+        assert_eq!(mode, expected);
+    }
+}
+
+#[test]
+fn held_keys_move_and_opposite_keys_cancel() {
+    let held = |keys: &[KeyCode]| keys.iter().copied().collect::<HashSet<_>>();
+    assert_eq!(movement(&held(&[])), MoveInput::default());
+    let m = movement(&held(&[KeyCode::KeyW, KeyCode::KeyD, KeyCode::Space]));
+    assert_eq!((m.forward, m.right, m.up), (1.0, 1.0, 1.0));
+    let m = movement(&held(&[KeyCode::KeyS, KeyCode::KeyA, KeyCode::KeyQ]));
+    assert_eq!((m.forward, m.right, m.up), (-1.0, -1.0, -1.0));
+    let m = movement(&held(&[KeyCode::KeyW, KeyCode::KeyS, KeyCode::ArrowUp]));
+    assert_eq!(m.forward, 0.0);
 }
 
 // ---- the .slf cache ----

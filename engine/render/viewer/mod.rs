@@ -1,6 +1,7 @@
 //! `slfvk run`: the interactive viewer, and its headless twin.
 //!
 //! - [`camera`]: the free camera (WASD + mouse look), pure math.
+//! - [`controls`]: the keyboard map, pure functions of key codes.
 //! - `window`: the winit event loop, the swapchain, the controls and the title bar.
 //! - `headless`: when no display exists (no `DISPLAY`/`WAYLAND_DISPLAY`, or the event loop or
 //!   the surface cannot be made), a camera path rendered offscreen into PNG frames.
@@ -14,6 +15,7 @@
 #![forbid(unsafe_code)]
 
 pub mod camera;
+pub mod controls;
 mod headless;
 mod paint;
 mod window;

@@ -6,13 +6,15 @@
 //! caller runs headless. While the window is minimised (extent 0) nothing is drawn and the
 //! loop waits for events instead of spinning.
 
-use super::camera::MoveInput;
+use super::controls::{key_action, movement, KeyAction};
 use super::paint::Painter;
 use super::{
     mode_name, next_mode, start_view, validation_line, write_png, ViewState, ViewerDesc,
     ViewerInput,
 };
-use crate::gpu::{Device, Format, Instance, InstanceDesc, Recorder, Swapchain, SwapchainDesc};
+use crate::gpu::{
+    is_no_device, Device, Format, Instance, InstanceDesc, Recorder, Swapchain, SwapchainDesc,
+};
 use anyhow::{Context, Result};
 use raw_window_handle::HasDisplayHandle;
 use std::collections::HashSet;
@@ -59,7 +61,16 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome>
         .as_raw();
     let mut instance_desc = InstanceDesc::from_env()?;
     instance_desc.display = Some(display);
-    let instance = Instance::new(&instance_desc)?;
+    let instance = match Instance::new(&instance_desc) {
+        Ok(instance) => instance,
+        // Without any device headless fails too: say that, not "no window".
+        Err(e) if is_no_device(&e) => return Err(e),
+        Err(e) => {
+            return Ok(Outcome::NoWindow(format!(
+                "cannot present to this display ({e:#})"
+            )))
+        }
+    };
     let adapter = instance.choose_adapter()?;
     let device = Device::new(instance, &adapter)?;
     let diagnostics = device.diagnostics();
@@ -288,48 +299,23 @@ impl App<'_, '_> {
             return;
         }
         self.held.insert(code);
-        if event.repeat && !matches!(code, KeyCode::Equal | KeyCode::Minus) {
+        let Some(action) = key_action(code, self.shift, event.repeat) else {
             return;
-        }
-        let plus = matches!(code, KeyCode::Equal | KeyCode::NumpadAdd);
-        let minus = matches!(code, KeyCode::Minus | KeyCode::NumpadSubtract);
-        match code {
-            KeyCode::Escape => event_loop.exit(),
-            _ if (plus || minus) && self.shift => {
-                self.view.camera.change_speed(if plus { 1.0 } else { -1.0 })
-            }
-            _ if plus || minus => self.view.change_terms(if plus { 1 } else { -1 }),
-            KeyCode::KeyM => self.view.mode = next_mode(self.view.mode),
-            KeyCode::BracketLeft => self.view.exposure -= 0.5,
-            KeyCode::BracketRight => self.view.exposure += 0.5,
-            KeyCode::F11 => {
+        };
+        match action {
+            KeyAction::Quit => event_loop.exit(),
+            KeyAction::Speed(steps) => self.view.camera.change_speed(steps),
+            KeyAction::Terms(delta) => self.view.change_terms(delta),
+            KeyAction::NextMode => self.view.mode = next_mode(self.view.mode),
+            KeyAction::Exposure(stops) => self.view.exposure += stops,
+            KeyAction::ToggleFullscreen => {
                 self.fullscreen = !self.fullscreen;
                 if let Some(open) = &self.open {
                     open.window
                         .set_fullscreen(self.fullscreen.then_some(Fullscreen::Borderless(None)));
                 }
             }
-            KeyCode::KeyP | KeyCode::F12 => self.screenshot_requested = true,
-            _ => {}
-        }
-    }
-
-    /// The movement the held keys ask for.
-    fn movement(&self) -> MoveInput {
-        let axis = |plus: &[KeyCode], minus: &[KeyCode]| {
-            let held = |keys: &[KeyCode]| keys.iter().any(|k| self.held.contains(k));
-            f32::from(u8::from(held(plus))) - f32::from(u8::from(held(minus)))
-        };
-        MoveInput {
-            forward: axis(
-                &[KeyCode::KeyW, KeyCode::ArrowUp],
-                &[KeyCode::KeyS, KeyCode::ArrowDown],
-            ),
-            right: axis(
-                &[KeyCode::KeyD, KeyCode::ArrowRight],
-                &[KeyCode::KeyA, KeyCode::ArrowLeft],
-            ),
-            up: axis(&[KeyCode::KeyE, KeyCode::Space], &[KeyCode::KeyQ]),
+            KeyAction::Screenshot => self.screenshot_requested = true,
         }
     }
 
@@ -340,7 +326,7 @@ impl App<'_, '_> {
             .as_secs_f32()
             .min(MAX_STEP_S);
         self.last_step = now;
-        let movement = self.movement();
+        let movement = movement(&self.held);
         self.view.camera.advance(movement, step);
         self.resize_hook()?;
         let screenshot = std::mem::take(&mut self.screenshot_requested)
