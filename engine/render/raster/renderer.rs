@@ -384,8 +384,8 @@ impl Renderer {
 /// is exhaustive on purpose: a new output format (a swapchain's BGRA) must decide here.
 fn shader_encodes_srgb(format: Format) -> bool {
     match format {
-        Format::Rgba8Unorm => true,
-        Format::Rgba8Srgb | Format::Rgba16Float | Format::Rgba32Float => false,
+        Format::Rgba8Unorm | Format::Bgra8Unorm => true,
+        Format::Rgba8Srgb | Format::Bgra8Srgb | Format::Rgba16Float | Format::Rgba32Float => false,
         Format::R32Float | Format::R32Uint | Format::Depth32Float => false,
     }
 }
