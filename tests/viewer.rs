@@ -171,6 +171,7 @@ fn keys_for_mode_exposure_fullscreen_screenshot_and_quit_ignore_repeats() {
     let cases = [
         (KeyCode::Escape, KeyAction::Quit),
         (KeyCode::KeyM, KeyAction::NextMode),
+        (KeyCode::KeyC, KeyAction::ToggleClusters),
         (KeyCode::BracketLeft, KeyAction::Exposure(-EXPOSURE_STEP)),
         (KeyCode::BracketRight, KeyAction::Exposure(EXPOSURE_STEP)),
         (KeyCode::F11, KeyAction::ToggleFullscreen),

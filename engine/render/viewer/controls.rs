@@ -20,6 +20,8 @@ pub enum KeyAction {
     Terms(i32),
     /// M: radiance → clusters → error.
     NextMode,
+    /// C: the cluster view on or off (back to radiance).
+    ToggleClusters,
     /// `[`/`]`: stops of exposure.
     Exposure(f32),
     /// F11.
@@ -49,6 +51,7 @@ pub fn key_action(code: KeyCode, shift: bool, repeat: bool) -> Option<KeyAction>
     Some(match code {
         KeyCode::Escape => KeyAction::Quit,
         KeyCode::KeyM => KeyAction::NextMode,
+        KeyCode::KeyC => KeyAction::ToggleClusters,
         KeyCode::BracketLeft => KeyAction::Exposure(-EXPOSURE_STEP),
         KeyCode::BracketRight => KeyAction::Exposure(EXPOSURE_STEP),
         KeyCode::F11 => KeyAction::ToggleFullscreen,

@@ -9,9 +9,10 @@
 //!   headless frame and the window show the same image.
 //!
 //! Controls: W/A/S/D move, E/Space up, Q down, hold the right mouse button (or left) to look,
-//! wheel or Shift+`+`/`−` change the speed, `+`/`−` the PCA terms, M cycles radiance /
-//! clusters / error (error needs the raw bake beside the `.slf`), `[`/`]` exposure by half a
-//! stop, F11 fullscreen, P or F12 a screenshot (PNG, written atomically), Esc or Ctrl-C quits.
+//! wheel or Shift+`+`/`−` change the speed, `+`/`−` the PCA terms, C the cluster view, M
+//! cycles radiance / clusters / error (error needs the raw bake beside the `.slf`), `[`/`]`
+//! exposure by half a stop, F11 fullscreen, P or F12 a screenshot (PNG, written atomically),
+//! Esc or Ctrl-C quits.
 //! The title shows the frame rate, the terms, the mode and the exposure.
 #![forbid(unsafe_code)]
 

@@ -15,6 +15,7 @@ use super::{
 use crate::gpu::{
     is_no_device, Device, Format, Instance, InstanceDesc, Recorder, Swapchain, SwapchainDesc,
 };
+use crate::render::raster::Mode;
 use anyhow::{Context, Result};
 use raw_window_handle::HasDisplayHandle;
 use std::collections::HashSet;
@@ -307,6 +308,13 @@ impl App<'_, '_> {
             KeyAction::Speed(steps) => self.view.camera.change_speed(steps),
             KeyAction::Terms(delta) => self.view.change_terms(delta),
             KeyAction::NextMode => self.view.mode = next_mode(self.view.mode),
+            KeyAction::ToggleClusters => {
+                self.view.mode = if self.view.mode == Mode::Clusters {
+                    Mode::Radiance
+                } else {
+                    Mode::Clusters
+                }
+            }
             KeyAction::Exposure(stops) => self.view.exposure += stops,
             KeyAction::ToggleFullscreen => {
                 self.fullscreen = !self.fullscreen;
