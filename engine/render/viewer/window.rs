@@ -337,8 +337,8 @@ impl App<'_, '_> {
         let movement = movement(&self.held);
         self.view.camera.advance(movement, step);
         self.resize_hook()?;
-        let screenshot = std::mem::take(&mut self.screenshot_requested)
-            || self.desc.screenshot_at == Some(self.frames);
+        // Read now, cleared only once a frame was drawn (a skipped frame keeps the request).
+        let screenshot = self.screenshot_requested || self.desc.screenshot_at == Some(self.frames);
         let Some(open) = &mut self.open else {
             return Ok(());
         };
@@ -368,6 +368,7 @@ impl App<'_, '_> {
         };
         open.swapchain.present(recorder, frame)?;
         self.frames += 1;
+        self.screenshot_requested = false;
         if let Some((readback, desc)) = shot {
             let mut pixels = readback.bytes()?;
             if matches!(desc.format, Format::Bgra8Srgb | Format::Bgra8Unorm) {
