@@ -7,7 +7,12 @@
 mod commands;
 mod compress;
 mod render;
+mod run;
 
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
 pub use render::{render_command, RenderArgs};
+pub use run::{
+    cache_dir, find_or_build_slf, raw_beside, run_command, slf_candidates, RunArgs, SlfKey,
+    SlfSource,
+};

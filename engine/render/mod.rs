@@ -6,9 +6,11 @@
 //!   the light field path-traced.
 //! - [`reference`]: the path-traced ground truth every render is measured against.
 //! - [`image_file`]: linear HDR images and their EXR/PNG files (ACES tone curve).
+//! - [`viewer`]: `slfvk run`, the window (or headless frames) over the raster renderer.
 #![forbid(unsafe_code)]
 
 pub mod image_file;
 pub mod offline;
 pub mod raster;
 pub mod reference;
+pub mod viewer;
