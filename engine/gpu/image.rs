@@ -144,7 +144,7 @@ impl ImageDesc {
 }
 
 /// An image, its memory and a view of the whole image. Dropping it retires all three; an
-/// image it does not own (a swapchain image, see [`Image::borrowed`]) retires only the view.
+/// image it does not own (a swapchain image, see `Image::borrowed`) retires only the view.
 pub struct Image {
     pub(crate) raw: vk::Image,
     pub(crate) view: vk::ImageView,
