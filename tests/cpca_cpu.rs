@@ -241,13 +241,13 @@ fn repeated_and_close_singular_values() {
                     "σ {sigma:?} {rows}×{columns} k {k}: {err} vs {opt}"
                 );
                 assert_decreasing_energy(&c);
-                // Equal or 1e-7-close values converge in the Rayleigh quotient at once; the
-                // 0.2%-apart ones converge slowly and stop at the cap, and Rayleigh–Ritz still
-                // makes the subspace optimal.
-                let cap = 3 * k * p.max_power_iterations;
+                // The block iteration's stop is on the captured energy, which converges fast
+                // whether the values are equal, 1e-7-close or 0.2% apart: the iteration stops
+                // well before the cap (3 channels × `max_power_iterations`).
+                let cap = 3 * p.max_power_iterations;
                 let used = report.power_iterations;
                 assert!(
-                    if i == 2 { used <= cap } else { used < cap / 10 },
+                    used < cap / 10,
                     "σ {sigma:?} {rows}×{columns} k {k}: {used} power iterations"
                 );
             }
@@ -277,7 +277,12 @@ fn degenerate_clusters() {
         .map(|i| ((i / (16 * 3)) % 7) as f32 * 0.25)
         .collect();
     let c = exact(30, 16, &diffuse, &params(4, 3));
-    assert!(c.surface.iter().chain(&c.view).all(|&v| v == 0.0));
+    assert_eq!(
+        (c.terms, c.clusters),
+        (0, 1),
+        "constant rows are stored as the mean alone"
+    );
+    assert!(c.surface.is_empty() && c.view.is_empty());
     // Duplicate points: 3 distinct rows, 5 clusters requested.
     let distinct = low_rank_plus_noise(3, 12, 3, 0.1, 3);
     let dup: Vec<f32> = (0..50)
@@ -396,4 +401,30 @@ fn kappa_balances_terms() {
         }
     }
     assert!(balanced > 0);
+}
+
+#[test]
+fn a_diffuse_shape_is_its_mean_alone() {
+    // One direction per point (the planner's Lambertian shapes): the residual is exactly 0.
+    let (rows, columns) = (50, 1);
+    let mut rng = Rng(8);
+    let data: Vec<f32> = (0..rows * 3)
+        .map(|_| (2.0 + rng.symmetric()) as f32)
+        .collect();
+    let (c, report) = run(rows, columns, &data, &params(1, 1));
+    assert_eq!((c.terms, c.clusters, report.iterations), (0, 1, 0));
+    assert_eq!(c.mean, data, "the mean of one direction is that direction");
+    assert_eq!(c.cluster_of, vec![0; rows]);
+    assert!(c.surface.is_empty() && c.view.is_empty());
+    // The mean map alone: as large as the raw data, never larger.
+    assert_eq!(c.memory_bytes(4), data.len() * 4);
+    assert_eq!(
+        error_stats(&shape(rows, columns, &data), &c).eq24_error,
+        0.0
+    );
+    // A row that varies is compressed as usual.
+    let mut glossy = vec![1.0f32; 4 * 2 * 3];
+    glossy[5] = 3.0;
+    let (c, _) = run(4, 2, &glossy, &params(1, 1));
+    assert_eq!(c.terms, 1);
 }

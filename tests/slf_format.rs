@@ -572,3 +572,54 @@ fn a_failed_write_keeps_the_existing_file() {
         Precision::F16
     );
 }
+
+#[test]
+fn a_mean_only_shape_stores_the_mean_alone() {
+    let dir = TempDir::new("mean-only");
+    let path = dir.file("scene.slf");
+    // A diffuse wall (terms 0: every point in cluster 0, no U, V or cluster ids) beside a glossy shape.
+    let mixed = vec![
+        shape("wall", [9, 7, 1, 1], 0, 1, 4),
+        shape("teapot/teapot#0", [8, 6, 8, 4], 4, 5, 2),
+    ];
+    assert_eq!(mixed[0].data.memory_bytes(4), 9 * 7 * 3 * 4);
+    for precision in [Precision::F32, Precision::F16] {
+        write(&path, precision, &mixed);
+        let read = open_and_read_all(&path).expect("read");
+        let expected = match precision {
+            Precision::F32 => mixed[0].data.clone(),
+            Precision::F16 => quantize_f16(&mixed[0].data),
+        };
+        assert_maps_bit_equal(&read[0].data, &expected);
+        assert_eq!(read[0].data.cluster_of, vec![0; 63]);
+        assert_eq!(read[0].data.reconstruct(5, 0, 8), {
+            let m = &expected.mean[15..18];
+            [m[0], m[1], m[2]]
+        });
+        let bytes = std::fs::read(&path).expect("read");
+        let maps: usize = mixed
+            .iter()
+            .map(|s| s.data.memory_bytes(precision.bytes_per_value()))
+            .sum();
+        assert_eq!(bytes.len() - 20 - table_len(&bytes), maps, "{precision}");
+    }
+    // Terms 0 with more than one cluster is not a mean-only shape.
+    let mut bad = shape("wall", [9, 7, 1, 1], 0, 1, 4);
+    bad.info.clusters = 2;
+    bad.data.clusters = 2;
+    let message = format!(
+        "{:#}",
+        write_slf(&path, SCENE_HASH, SETTINGS_HASH, Precision::F32, &[bad]).unwrap_err()
+    );
+    assert!(message.contains("mean-only"), "{message}");
+    // A file whose table says terms 0 for a shape with maps is refused.
+    write(&path, Precision::F32, &shapes()[..1]);
+    let mut bytes = std::fs::read(&path).expect("read");
+    let terms_at = 44 + 13 + 24;
+    bytes[terms_at..terms_at + 4].copy_from_slice(&0u32.to_le_bytes());
+    fix_table_crc(&mut bytes);
+    let bad = dir.file("bad.slf");
+    std::fs::write(&bad, &bytes).expect("write");
+    let message = error_of(&bad);
+    assert!(!message.is_empty());
+}

@@ -207,8 +207,16 @@ fn compress_shape(
 fn describe(out: &mut String, i: &CompressedShapeInfo, f: &ShapeFigures) -> Result<()> {
     writeln!(
         out,
-        "{} ({}×{} points, {}×{} directions, k={}, η={}, {})",
-        i.name, i.x, i.y, i.z, i.w, i.terms, i.clusters, f.backend
+        "{} ({}×{} points, {}×{} directions, k={}{}, η={}, {})",
+        i.name,
+        i.x,
+        i.y,
+        i.z,
+        i.w,
+        i.terms,
+        if i.terms == 0 { " (mean only)" } else { "" },
+        i.clusters,
+        f.backend
     )?;
     writeln!(
         out,

@@ -9,6 +9,16 @@
 //! (a Gaussian lobe of peak 40 around the material's mirror direction, scaled per point) and
 //! uniform noise. Every value is a pure function of (seed, point, direction), so two runs
 //! measure the same work. Timings are printed, never asserted.
+//!
+//! Each stage is printed beside its anchor from issue 4, scaled to the size measured (the
+//! anchors were measured for 65536 × 2048 on this machine's 2 threads): the mean beside
+//! reading F once at 27 GB/s; a Lloyd step beside the faer Lloyd baseline (0.34 s per step
+//! for 65536 × 2048 single-channel rows and η = 256, so ≈ 1.0 s for RGB rows), scaled by
+//! m·3n·η; the PCA beside block power iteration for the top 8 of a whole 65536 × 2048 matrix
+//! (1.0 s), once per channel and scaled by m·n·k/8; k-means++ beside the issue's target of a
+//! few seconds. The aim is within 2× of each. Each stage's CPU time (all threads, from
+//! `/proc`, 10 ms resolution) is printed beside its wall time, since the machine is shared:
+//! with t threads, wall ≈ CPU/t on a quiet machine.
 
 use std::fmt;
 use std::time::Instant;
@@ -201,32 +211,50 @@ impl fmt::Display for CpcaBenchReport {
         )?;
         let kmeans = cpu.seconds("kmeans");
         let lloyd = (kmeans - cpu.kmeans_init_seconds).max(0.0);
-        for (name, seconds) in &cpu.stage_seconds {
-            write!(f, "  {name:<14} {seconds:>8.3} s")?;
+        let anchors = Anchors::new(p);
+        for ((name, seconds), cpu_s) in cpu.stage_seconds.iter().zip(&cpu.stage_cpu_seconds) {
+            write!(
+                f,
+                "  {name:<14} {seconds:>8.3} s  {:>7} CPU-s",
+                cpu_figure(*cpu_s)
+            )?;
             match *name {
+                "mean" => write!(
+                    f,
+                    "  (anchor: reading F once {:.3} s at 27 GB/s)",
+                    anchors.read_once
+                )?,
                 "kmeans" => write!(
                     f,
-                    "  (k-means++ {:.3} s; {} Lloyd steps, {:.3} s each; screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
+                    "  (k-means++ {:.3} s, anchor a few s; {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
+                     screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
                     cpu.kmeans_init_seconds,
                     cpu.iterations,
                     lloyd / cpu.iterations.max(1) as f64,
+                    anchors.lloyd_step,
                     cpu.distance_flops / lloyd.max(1e-12) / 1e9,
                     cpu.exact_distances as f64 / (p.rows * cpu.iterations.max(1)) as f64
                 )?,
                 "pca" => write!(
                     f,
-                    "  (f64 Gram {:.1} GFLOP/s over the stage; {} power iterations)",
+                    "  (anchor {:.3} s; f64 Gram {:.1} GFLOP/s over the stage; {} block power iterations, {:.1} per cluster and channel)",
+                    anchors.pca,
                     cpu.gram_flops / seconds.max(1e-12) / 1e9,
-                    cpu.power_iterations
+                    cpu.power_iterations,
+                    cpu.power_iterations as f64 / (3 * cpu.clusters).max(1) as f64
                 )?,
                 _ => {}
             }
             writeln!(f)?;
         }
+        let total = cpu.stage_seconds.iter().map(|(_, s)| s).sum::<f64>();
+        let total_cpu: Option<f64> = cpu.stage_cpu_seconds.iter().copied().sum();
         writeln!(
             f,
-            "  total          {:>8.3} s",
-            cpu.stage_seconds.iter().map(|(_, s)| s).sum::<f64>()
+            "  total          {total:>8.3} s  {:>7} CPU-s  ({:.2} of {} threads busy on average)",
+            cpu_figure(total_cpu),
+            total_cpu.unwrap_or(f64::NAN) / total.max(1e-12),
+            self.threads
         )?;
         writeln!(f, "  clusters used  {:>8}", cpu.clusters)?;
         writeln!(
@@ -246,4 +274,28 @@ impl fmt::Display for CpcaBenchReport {
             self.compression_ratio
         )
     }
+}
+
+/// The issue's anchors (module docs), scaled to the size of one run.
+struct Anchors {
+    read_once: f64,
+    lloyd_step: f64,
+    pca: f64,
+}
+
+impl Anchors {
+    fn new(p: &CpcaBenchParams) -> Anchors {
+        let (m, n) = (p.rows as f64, p.columns as f64);
+        let full = 65_536.0 * 2048.0;
+        Anchors {
+            read_once: m * n * 3.0 * 4.0 / 27e9,
+            lloyd_step: 0.34 * (m * 3.0 * n * p.cpca.clusters as f64) / (full * 256.0),
+            pca: 3.0 * 1.0 * (m * n / full) * (p.cpca.terms as f64 / 8.0),
+        }
+    }
+}
+
+/// CPU seconds for the table ("n/a" without `/proc`).
+fn cpu_figure(seconds: Option<f64>) -> String {
+    seconds.map_or_else(|| "n/a".to_string(), |s| format!("{s:.2}"))
 }

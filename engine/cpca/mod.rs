@@ -6,7 +6,8 @@
 //! same initialisation. The algorithm, which both follow:
 //!
 //! 1. **Mean** `μ[r][c] = (1/n) Σ_j F[r][j][c]`, accumulated in f64. Residual G = F − μ.
-//! 2. **Initial centres** ([`kmeans_plus_plus`], shared by both backends, on the CPU in f64):
+//! 2. **Initial centres** ([`kmeans_plus_plus`] through [`cpu::initial_centres`], shared by
+//!    both backends, on the CPU with f64 distances of the f32 residual):
 //!    k-means++ over the rows of G as vectors of 3n values (RGB jointly): the first centre is
 //!    row ⌊u₀·m⌋, each next one is drawn with probability ∝ D² (squared distance to the
 //!    nearest chosen centre) using u_i = `unit(hash_words(&[seed, i]))`; when every D² is 0
@@ -20,21 +21,24 @@
 //!    (at least one assignment runs). The objective never increases.
 //! 4. **Per cluster i and channel c**, the rank-k approximation of G_i^c (m_i × n) by the seed's
 //!    modified power iteration: on A = G Gᵀ when m_i < n, else on A = Gᵀ G (accumulated in
-//!    f64); each term by power iteration from a deterministic start, stopped when the Rayleigh
-//!    quotient changes by less than `power_tolerance` (relative) or after
-//!    `max_power_iterations`, and deflated by projection (each iterate is made orthogonal to
-//!    the terms found, i.e. iteration on (I − BBᵀ)A(I − BBᵀ), which stays exact when a term
-//!    has not fully converged); then a **Rayleigh–Ritz** step: the k_i × k_i matrix BᵀAB is
-//!    diagonalised and B rotated by its eigenvectors, eigenvalues descending, so nearly equal
-//!    values still give the best subspace found and the terms come out in decreasing energy.
-//!    The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so UVᵀ is an orthogonal
-//!    projection of G. k_i = min(k, m_i, n); missing terms are zero. ([`cpu`]'s `pca.rs`
-//!    gives the start vector and the exact stopping rule.) [`gpu`] follows the same method
-//!    (projection deflation, the same Rayleigh–Ritz routine on the host in f64, the same
-//!    products) in f32, with its own start vectors and a tolerance of at least
-//!    [`gpu::F32_POWER_TOLERANCE`].
+//!    f64). [`cpu`] iterates on a block of all k terms at once (subspace iteration, with a
+//!    **Rayleigh–Ritz** step after every product and a stop when the captured energy
+//!    Σθ_t has converged relative to the error, `power_tolerance`, or after
+//!    `max_power_iterations`); [`gpu`] finds one term after the other by power iteration
+//!    with projection deflation (each iterate made orthogonal to the terms found), stopped
+//!    when the Rayleigh quotient changes by less than max(`power_tolerance`,
+//!    [`gpu::F32_POWER_TOLERANCE`]), then the same Rayleigh–Ritz step on the host in f64.
+//!    Either way the k_i × k_i matrix BᵀAB is diagonalised and B rotated by its
+//!    eigenvectors, eigenvalues descending, so nearly equal values still give the best
+//!    subspace found and the terms come out in decreasing energy, and the converged
+//!    subspaces agree. The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so
+//!    UVᵀ is an orthogonal projection of G. k_i = min(k, m_i, n); missing terms are zero.
+//!    ([`cpu`]'s `pca.rs` gives the start vectors and the exact stopping rule.)
 //! 5. **κ balancing** (Appendix A): each term's (u, v) is rescaled by κ, 1/κ so that
 //!    max|u| = max|v| (zero terms stay zero), so U and V quantise alike.
+//!
+//! A shape whose every row is constant over its directions (diffuse) is stored as its mean
+//! alone ([`mean_only`], terms 0), by both backends.
 //!
 //! Layouts (all f32, row-major, RGB innermost): `mean` m×3; `cluster_of` m; `surface`
 //! m×k×3 (point, term, channel); `view` η×n×k×3 (cluster, direction, term, channel). The
@@ -56,9 +60,12 @@ pub struct CpcaParams {
     pub max_iterations: usize,
     /// Relative objective decrease below which Lloyd stops. Default 1e-6.
     pub tolerance: f64,
-    /// Power iterations per term at most. Default 500.
+    /// Power iterations at most: per cluster and channel on the CPU (block iteration), per
+    /// term on the GPU. Default 500.
     pub max_power_iterations: usize,
-    /// Relative Rayleigh-quotient change below which a term has converged. Default 1e-9.
+    /// Convergence tolerance of the power iteration. CPU: the captured energy grew by at
+    /// most this fraction of the remaining error in one step; GPU: the relative change of
+    /// each term's Rayleigh quotient (at least [`gpu::F32_POWER_TOLERANCE`]). Default 1e-9.
     pub power_tolerance: f64,
     /// Seed of the k-means++ draws.
     pub seed: u64,
@@ -133,6 +140,34 @@ impl ShapeMatrix<'_> {
 }
 
 pub use crate::slf::Compressed;
+
+/// The compression of a shape whose every row is constant over its directions (a diffuse
+/// shape: n = 1 always, or a view-independent bake): its residual G = F − μ is exactly zero,
+/// so the mean map alone reconstructs F exactly and U, V and the cluster map would only cost
+/// memory. Terms 0, one cluster, every point in it (a mean-only `.slf` shape). `None` when
+/// some row varies over its directions; both backends call this first.
+pub fn mean_only(matrix: &ShapeMatrix) -> Option<Compressed> {
+    use rayon::prelude::*;
+    let width = matrix.columns * 3;
+    let constant = matrix.data.par_chunks(width).all(|row| {
+        let first = &row[..3];
+        row.chunks_exact(3).all(|direction| direction == first)
+    });
+    constant.then(|| Compressed {
+        rows: matrix.rows,
+        columns: matrix.columns,
+        terms: 0,
+        clusters: 1,
+        mean: matrix
+            .data
+            .chunks_exact(width)
+            .flat_map(|row| row[..3].iter().copied())
+            .collect(),
+        cluster_of: vec![0; matrix.rows],
+        surface: Vec::new(),
+        view: Vec::new(),
+    })
+}
 
 /// The k-means++ initial centres (row indices of distinct rows), as the module docs specify.
 /// `distance2(a, b)` is the squared distance between rows a and b of the residual.

@@ -30,10 +30,15 @@
 //!             b = 4 bytes per value in f32, 2 in f16; row-major, RGB innermost):
 //!   mean         m × 3           (point, RGB)                         m·3·b bytes
 //!   cluster ids  m × u32 < η     (always u32, whatever the precision)  m·4 bytes
+//!                (none when k = 0)
 //!   surface      m × k × 3       (point, term, RGB)                   m·k·3·b bytes
 //!   view         η × n × k × 3   (cluster, direction, term, RGB)      η·n·k·3·b bytes
 //!   each block's CRC-32 is its entry's crc
 //! ```
+//!
+//! A shape with k = 0 terms is **mean only** (a diffuse shape: its residual after the mean is
+//! exactly zero, so the mean map reconstructs it exactly): η must be 1, and its cluster-id,
+//! surface and view blocks are empty; a reader gives every point cluster 0.
 //!
 //! Every byte of a valid file is covered by a CRC (or is one), so any flipped bit is detected.
 //! Block offsets and lengths follow from the table alone; they are stored anyway so the table
@@ -263,7 +268,8 @@ impl Map {
         let (k, clusters) = (u64::from(info.terms), u64::from(info.clusters));
         match self {
             Map::Mean => m.checked_mul(3),
-            Map::ClusterIds => Some(m),
+            // A mean-only shape (k = 0) stores no ids: every point is in cluster 0.
+            Map::ClusterIds => Some(if k == 0 { 0 } else { m }),
             Map::Surface => m.checked_mul(k)?.checked_mul(3),
             Map::View => clusters.checked_mul(n)?.checked_mul(k)?.checked_mul(3),
         }
@@ -295,6 +301,15 @@ impl Map {
                 info.clusters
             )
         })
+    }
+
+    /// The cluster ids `data` stores: none for a mean-only shape (k = 0).
+    fn stored_ids(data: &Compressed) -> &[u32] {
+        if data.terms == 0 {
+            &[]
+        } else {
+            &data.cluster_of
+        }
     }
 
     /// The float map of `data` (`None` for the cluster ids).
@@ -464,12 +479,22 @@ fn validate_info(info: &CompressedShapeInfo) -> Result<()> {
             "{field} = {value} is outside 1..={MAX_GRID}"
         );
     }
-    for (field, value) in [("s", info.s), ("spp", info.spp), ("terms", info.terms)] {
+    for (field, value) in [("s", info.s), ("spp", info.spp)] {
         ensure!(
             (1..=MAX_PARAM).contains(&value),
             "{field} = {value} is outside 1..={MAX_PARAM}"
         );
     }
+    ensure!(
+        info.terms <= MAX_PARAM,
+        "terms = {} is outside 0..={MAX_PARAM}",
+        info.terms
+    );
+    ensure!(
+        info.terms > 0 || info.clusters == 1,
+        "a mean-only shape (terms = 0) has one cluster, not {}",
+        info.clusters
+    );
     let rows = info.rows();
     ensure!(
         rows <= u64::from(u32::MAX),
@@ -548,7 +573,7 @@ fn validate_shape_data(shape: &SlfShape, precision: Precision) -> Result<()> {
     for map in MAPS {
         let len = match map.floats(data) {
             Some(values) => values.len(),
-            None => data.cluster_of.len(),
+            None => Map::stored_ids(data).len(),
         };
         // `values` cannot overflow: `block_bytes` was checked by `place_blocks`.
         let expected = map.values(info).unwrap_or(u64::MAX);
@@ -558,6 +583,12 @@ fn validate_shape_data(shape: &SlfShape, precision: Precision) -> Result<()> {
             map.name()
         );
     }
+    ensure!(
+        data.cluster_of.len() as u64 == info.rows(),
+        "the cluster ids are {} for {} points",
+        data.cluster_of.len(),
+        info.rows()
+    );
     check_cluster_ids(&data.cluster_of, info.clusters)?;
     for map in MAPS {
         if let Some(values) = map.floats(data) {
@@ -694,7 +725,7 @@ fn write_block(
     };
     match (map.floats(data), precision) {
         (None, _) => {
-            for piece in data.cluster_of.chunks(PIECE_VALUES) {
+            for piece in Map::stored_ids(data).chunks(PIECE_VALUES) {
                 bytes.clear();
                 bytes.extend(piece.iter().flat_map(|id| id.to_le_bytes()));
                 emit(&bytes)?;
@@ -799,6 +830,13 @@ impl SlfReader {
         let mean = floats(&mut file, Map::Mean).with_context(context)?;
         let cluster_of = read_ids(&mut file, &blocks[Map::ClusterIds as usize])
             .and_then(|ids| check_cluster_ids(&ids, info.clusters).map(|()| ids))
+            .map(|ids| {
+                if info.terms == 0 {
+                    vec![0; info.rows() as usize]
+                } else {
+                    ids
+                }
+            })
             .with_context(|| format!("{}: the {}", context(), Map::ClusterIds.name()))?;
         let surface = floats(&mut file, Map::Surface).with_context(context)?;
         let view = floats(&mut file, Map::View).with_context(context)?;

@@ -1,7 +1,8 @@
 //! The compressed surface light field of one shape, as compression produces it and the
 //! `.slf` file, the lookup and the renderers consume it. Layouts (all f32, row-major, RGB
 //! innermost): `mean` m×3; `cluster_of` m; `surface` m×k×3 (point, term, channel); `view`
-//! η×n×k×3 (cluster, direction, term, channel).
+//! η×n×k×3 (cluster, direction, term, channel). k = 0 is a mean-only shape (η = 1, every
+//! point in cluster 0, `surface` and `view` empty): its residual after the mean is zero.
 
 /// A compressed shape (layouts in the module docs).
 #[derive(Clone, Debug, PartialEq)]
@@ -34,9 +35,13 @@ impl Compressed {
     }
 
     /// Seed Eq. 2.5 memory in bytes for `bytes_per_value` (4 for f32, 2 for f16): U, V, μ
-    /// (RGB) and χ (one 4-byte id per point).
+    /// (RGB) and χ (one 4-byte id per point; none for a mean-only shape, whose ids are all 0).
     pub fn memory_bytes(&self, bytes_per_value: usize) -> usize {
-        (self.surface.len() + self.view.len() + self.mean.len()) * bytes_per_value
-            + self.cluster_of.len() * 4
+        let ids = if self.terms == 0 {
+            0
+        } else {
+            self.cluster_of.len()
+        };
+        (self.surface.len() + self.view.len() + self.mean.len()) * bytes_per_value + ids * 4
     }
 }

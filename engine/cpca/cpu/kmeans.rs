@@ -2,9 +2,19 @@
 //! vectors of d = 3n values (RGB jointly).
 //!
 //! **Initial centres**: [`kmeans_plus_plus_batched`] with exact f64 distances, in parallel over
-//! rows. A row is skipped when the triangle inequality proves the new centre b cannot be
-//! nearer than its current nearest centre o: ‖b − o‖² ≥ 4·D²(r)·(1 + 1e-9) ⇒ ‖x_r − b‖ ≥
-//! ‖x_r − o‖. The margin covers the f64 rounding, so the result is the unpruned one.
+//! chunks of rows. Each pass (one new centre b) must lower every row's D²(r) to its distance
+//! from b where that is smaller; a row is skipped, without reading it, when one of two lower
+//! bounds proves ‖x_r − b‖² ≥ D²(r)·(1 + 1e-9) (the margin covers the f64 rounding of the
+//! exact distance, so the result is the unpruned one, bit for bit):
+//! - the triangle inequality: ‖b − o‖² ≥ 4·D²(r)·(1 + 1e-9), o the row's nearest centre;
+//! - a **sketch**: an orthonormal projection P onto p = 64 dominant directions of the rows
+//!   (a randomized range finder on 2048 evenly spaced rows, two power steps, Gram–Schmidt
+//!   twice in f64, rounded to f32 P̃), and every row's image y_r = fl(P̃ x_r) from one f32
+//!   product. Since ‖P̃‖₂ ≤ 1 + 1e-6 and each of the p components of y_r is within
+//!   (γ_d + ε)·‖x_r‖·(1 + 1e-6) of the exact P̃ x_r (d = 3n, any summation order),
+//!   ‖x_r − b‖ ≥ (‖y_r − y_b‖ − s_r − s_b)/(1 + 1e-6) with s_r = 1.01·√p·(γ_d + ε)·(1 + 1e-6)·‖x_r‖.
+//!   Reading p values instead of 3n, a pass costs what the rows that the bounds cannot rule
+//!   out cost; the sketch (one m × 3n × p product) is paid once.
 //!
 //! **Assignment** (exact rule: nearest centre by the f64 squared distance Σ (x − c)², ties to
 //! the lowest index): a screening distance D̃(r, q) = ‖x_r‖² + ‖c_q‖² − 2·x_r·c_q with the
@@ -25,7 +35,9 @@
 
 use super::super::{kmeans_plus_plus_batched, CpcaParams};
 use super::mean::Residual;
-use super::sums::{distance2_f32, distance2_f64};
+use super::pca::orthonormalise;
+use super::sums::{distance2_f32, distance2_f64, norm2_f32};
+use crate::math::{hash_words, unit_f32};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
@@ -50,12 +62,123 @@ pub(super) struct Clustering {
     pub exact_distances: usize,
 }
 
+/// Dimension of the projection that bounds the k-means++ distances from below.
+const SKETCH_DIMENSION: usize = 64;
+/// Rows of the sample the projection basis is fitted to.
+const SKETCH_SAMPLE: usize = 2048;
+/// Power steps of the randomized range finder on the sample.
+const SKETCH_POWER_STEPS: usize = 2;
+
+/// An orthonormal projection P (p × d) fitted to the dominant directions of the rows, and
+/// every row's image P x in f32, with the bounds that make ‖P̃x − P̃b‖ a rigorous lower
+/// bound of ‖x − b‖ (module docs).
+struct Sketch {
+    /// p values per row: the f32 product of the row with the f32 basis.
+    images: Vec<f32>,
+    /// Per row, a bound on ‖P̃x − fl(P̃x)‖ (the product's rounding).
+    slack: Vec<f64>,
+    dimension: usize,
+}
+
+impl Sketch {
+    /// The projection of `rows` rows of `values` (each `width` long) whose norms are `norms2`.
+    fn new(values: &[f32], width: usize, norms2: &[f64]) -> Sketch {
+        let rows = norms2.len();
+        let p = SKETCH_DIMENSION.min(width).min(rows);
+        let basis = range_basis(values, width, rows, p);
+        let p = basis.ncols();
+        let data = MatRef::from_row_major_slice(values, rows, width);
+        let mut images = Mat::<f32>::zeros(p, rows);
+        // images = Pᵀ Xᵀ: column r is row r's image, contiguous.
+        matmul(
+            images.as_mut(),
+            Accum::Replace,
+            basis.transpose(),
+            data.transpose(),
+            1.0,
+            Par::rayon(0),
+        );
+        let eps = f64::from(f32::EPSILON) / 2.0;
+        let de = width as f64 * eps;
+        // |fl(p·x) − p·x| ≤ γ_d Σ|p_i||x_i| + ε|p·x| ≤ (γ_d + ε)‖p‖‖x‖ per component, ‖p‖ ≤ 1 + 1e-6.
+        let per_norm = 1.01 * (p as f64).sqrt() * (de / (1.0 - de) + eps) * (1.0 + 1e-6);
+        let slack = norms2.iter().map(|n| per_norm * n.sqrt()).collect();
+        let images = (0..rows)
+            .flat_map(|r| (0..p).map(move |i| (r, i)))
+            .map(|(r, i)| images[(i, r)])
+            .collect();
+        Sketch {
+            images,
+            slack,
+            dimension: p,
+        }
+    }
+
+    fn image(&self, r: usize) -> &[f32] {
+        &self.images[r * self.dimension..(r + 1) * self.dimension]
+    }
+
+    /// A lower bound of ‖x_a − x_b‖².
+    fn lower_bound2(&self, a: usize, b: usize) -> f64 {
+        let d = distance2_f32(self.image(a), self.image(b)).sqrt() * (1.0 - 1e-12);
+        // ‖P̃‖₂ ≤ 1 + 1e-6: the f32 rounding of an orthonormal f64 basis of ≤ 64 columns.
+        let lower = (d - self.slack[a] - self.slack[b]).max(0.0) / (1.0 + 1e-6);
+        lower * lower
+    }
+}
+
+/// An orthonormal basis (d × p, f32 columns, orthonormal in f64 before rounding) of the
+/// dominant row space of an evenly spaced sample of the rows: a randomized range finder
+/// (Z = Sᵀ W for a seeded W, then `SKETCH_POWER_STEPS` steps Z ← Sᵀ S Z), orthonormalised by
+/// Gram–Schmidt twice in f64. Its quality only decides how many rows the bound prunes.
+fn range_basis(values: &[f32], width: usize, rows: usize, p: usize) -> Mat<f32> {
+    let sample_rows = SKETCH_SAMPLE.min(rows);
+    let sample = Mat::<f32>::from_fn(sample_rows, width, |a, i| {
+        values[(a * rows / sample_rows) * width + i]
+    });
+    let w = Mat::<f32>::from_fn(sample_rows, p, |a, t| {
+        unit_f32(hash_words(&[0x5EED_5CE7, a as u64, t as u64])) - 0.5
+    });
+    let product = |lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>| {
+        let mut out = Mat::<f32>::zeros(lhs.nrows(), rhs.ncols());
+        matmul(out.as_mut(), Accum::Replace, lhs, rhs, 1.0, Par::rayon(0));
+        out
+    };
+    let mut z = product(sample.transpose(), w.as_ref());
+    for _ in 0..SKETCH_POWER_STEPS {
+        let columns = orthonormal_columns(&z);
+        z = Mat::<f32>::from_fn(width, columns.len(), |i, t| columns[t][i] as f32);
+        let sz = product(sample.as_ref(), z.as_ref());
+        z = product(sample.transpose(), sz.as_ref());
+    }
+    let columns = orthonormal_columns(&z);
+    Mat::<f32>::from_fn(width, columns.len(), |i, t| columns[t][i] as f32)
+}
+
+/// The columns of `z` in f64, orthonormalised by Gram–Schmidt twice (vanishing ones dropped).
+fn orthonormal_columns(z: &Mat<f32>) -> Vec<Vec<f64>> {
+    orthonormalise(
+        (0..z.ncols())
+            .map(|t| z.col_as_slice(t).iter().map(|&v| f64::from(v)).collect())
+            .collect(),
+    )
+}
+
 /// The k-means++ centres (row indices) of the residual, as [`kmeans_plus_plus_batched`]
 /// specifies, with exact f64 distances; public so that other backends start from the same
-/// centres.
+/// centres. Rows the bounds of the module docs rule out are skipped, which does not change
+/// the result.
 pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64) -> Vec<usize> {
     let rows = values.len() / width;
+    if rows == 0 || clusters == 0 {
+        return Vec::new();
+    }
     let row = |r: usize| &values[r * width..(r + 1) * width];
+    let norms2: Vec<f64> = (0..rows)
+        .into_par_iter()
+        .map(|r| norm2_f32(row(r)))
+        .collect();
+    let sketch = Sketch::new(values, width, &norms2);
     let mut chosen: Vec<usize> = Vec::new();
     let mut owner = vec![0u32; rows];
     kmeans_plus_plus_batched(rows, clusters.min(rows), seed, |b, nearest| {
@@ -65,22 +188,33 @@ pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64)
             .collect();
         let index = chosen.len() as u32;
         nearest
-            .par_iter_mut()
-            .zip(owner.par_iter_mut())
+            .par_chunks_mut(PASS_CHUNK)
+            .zip(owner.par_chunks_mut(PASS_CHUNK))
             .enumerate()
-            .for_each(|(r, (d, o))| {
-                if d.is_finite() && to_centres[*o as usize] >= 4.0 * *d * (1.0 + 1e-9) {
-                    return;
-                }
-                let e = distance2_f32(row(r), row(b));
-                if e < *d {
-                    *d = e;
-                    *o = index;
+            .for_each(|(chunk, (nearest, owner))| {
+                for (i, (d, o)) in nearest.iter_mut().zip(owner).enumerate() {
+                    let r = chunk * PASS_CHUNK + i;
+                    if d.is_finite() {
+                        let margin = *d * (1.0 + 1e-9);
+                        if to_centres[*o as usize] >= 4.0 * margin
+                            || sketch.lower_bound2(r, b) >= margin
+                        {
+                            continue;
+                        }
+                    }
+                    let e = distance2_f32(row(r), row(b));
+                    if e < *d {
+                        *d = e;
+                        *o = index;
+                    }
                 }
             });
         chosen.push(b);
     })
 }
+
+/// Rows per parallel task of a k-means++ pass.
+const PASS_CHUNK: usize = 256;
 
 /// Runs k-means on the rows of `residual` (each `width` = 3n values).
 pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) -> Clustering {
@@ -112,25 +246,27 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
     for _ in 0..params.max_iterations.max(1) {
         iterations += 1;
         // Assignment.
-        let centres32 = Mat::<f32>::from_fn(width, eta, |i, q| centres[q * width + i] as f32);
+        // Cᵀ (η × d) times Xᵀ (d × rows, the row-major rows as columns): column r of the
+        // product holds row r's η dot products contiguously.
+        let centres32 = Mat::<f32>::from_fn(eta, width, |q, i| centres[q * width + i] as f32);
         let cc: Vec<f64> = centres
             .par_chunks(width)
             .map(|c| c.iter().map(|v| v * v).sum())
             .collect();
         let mut changed = 0usize;
+        let mut dots = Mat::<f32>::zeros(eta, BLOCK_ROWS.min(rows));
         for start in (0..rows).step_by(BLOCK_ROWS) {
             let end = (start + BLOCK_ROWS).min(rows);
-            let block = MatRef::from_row_major_slice(
+            let block = MatRef::from_column_major_slice(
                 &values[start * width..end * width],
-                end - start,
                 width,
+                end - start,
             );
-            let mut dots = Mat::<f32>::zeros(end - start, eta);
             matmul(
-                dots.as_mut(),
+                dots.as_mut().subcols_mut(0, end - start),
                 Accum::Replace,
-                block,
                 centres32.as_ref(),
+                block,
                 1.0,
                 Par::rayon(0),
             );
@@ -139,8 +275,9 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
                 .into_par_iter()
                 .map(|r| {
                     let xx = residual.norms2[r];
+                    let column = &dots.col_as_slice(r - start)[..eta];
                     let screen = |q: usize| {
-                        let d = xx + cc[q] - 2.0 * f64::from(dots[(r - start, q)]);
+                        let d = xx + cc[q] - 2.0 * f64::from(column[q]);
                         (d, bound * (xx + cc[q]))
                     };
                     let upper = (0..eta)

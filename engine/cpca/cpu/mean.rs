@@ -1,6 +1,7 @@
 //! Step 1: the mean map μ[r][c] = (1/n) Σ_j F[r][j][c] (f64 sums, stored as f32) and the
 //! residual G = F − μ, computed as (F − f32(μ)) in f64 and rounded once, so that
-//! μ + G reproduces F to one f32 rounding with the μ that is stored.
+//! μ + G reproduces F to one f32 rounding with the μ that is stored. One pass over F, in
+//! parallel over rows, every loop over a row vectorisable (24-value steps: 8 directions × RGB).
 
 use super::super::ShapeMatrix;
 use super::sums::norm2_f32;
@@ -16,6 +17,9 @@ pub(super) struct Residual {
     pub norms2: Vec<f64>,
 }
 
+/// Values per vector step: 8 directions × RGB, so that lane i always holds channel i mod 3.
+const STEP: usize = 24;
+
 pub(super) fn residual(matrix: &ShapeMatrix) -> Residual {
     let width = matrix.columns * 3;
     let mut mean = vec![0f32; matrix.rows * 3];
@@ -28,19 +32,22 @@ pub(super) fn residual(matrix: &ShapeMatrix) -> Residual {
         .enumerate()
         .for_each(|(r, ((g, mu), norm2))| {
             let row = matrix.row(r);
-            let mut sums = [0f64; 3];
-            for direction in row.chunks_exact(3) {
-                for c in 0..3 {
-                    sums[c] += f64::from(direction[c]);
-                }
-            }
+            let sums = channel_sums(row);
             for c in 0..3 {
                 mu[c] = (sums[c] / matrix.columns as f64) as f32;
             }
-            for (gd, fd) in g.chunks_exact_mut(3).zip(row.chunks_exact(3)) {
-                for c in 0..3 {
-                    gd[c] = (f64::from(fd[c]) - f64::from(mu[c])) as f32;
+            let pattern: [f64; STEP] = std::array::from_fn(|i| f64::from(mu[i % 3]));
+            let body = width / STEP * STEP;
+            for (gs, fs) in g[..body]
+                .chunks_exact_mut(STEP)
+                .zip(row[..body].chunks_exact(STEP))
+            {
+                for i in 0..STEP {
+                    gs[i] = (f64::from(fs[i]) - pattern[i]) as f32;
                 }
+            }
+            for (i, (gv, &fv)) in g[body..].iter_mut().zip(&row[body..]).enumerate() {
+                *gv = (f64::from(fv) - pattern[i % 3]) as f32;
             }
             *norm2 = norm2_f32(g);
         });
@@ -49,4 +56,25 @@ pub(super) fn residual(matrix: &ShapeMatrix) -> Residual {
         values,
         norms2,
     }
+}
+
+/// Σ_j F[j][c] per channel of one row (n × RGB), in f64: [`STEP`] interleaved partial sums
+/// (lane i gets channel i mod 3), added in a fixed order, then the tail: vectorisable, and
+/// the order depends only on the length.
+fn channel_sums(row: &[f32]) -> [f64; 3] {
+    let body = row.len() / STEP * STEP;
+    let mut lanes = [0f64; STEP];
+    for chunk in row[..body].chunks_exact(STEP) {
+        for i in 0..STEP {
+            lanes[i] += f64::from(chunk[i]);
+        }
+    }
+    let mut sums = [0f64; 3];
+    for (i, lane) in lanes.iter().enumerate() {
+        sums[i % 3] += lane;
+    }
+    for (i, &v) in row[body..].iter().enumerate() {
+        sums[i % 3] += f64::from(v);
+    }
+    sums
 }

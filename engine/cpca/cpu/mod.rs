@@ -1,6 +1,6 @@
 //! The CPU CPCA, the specification of the algorithm in [`super`]'s module docs, one file per
 //! step: `mean` (μ, G = F − μ), [`kmeans`] (k-means++ and Lloyd), `pca` (Gram matrices,
-//! power iteration, Rayleigh–Ritz), `balance` (κ), and `error` (seed Eq. 2.4, for every
+//! block power iteration with Rayleigh–Ritz), `balance` (κ), and `error` (seed Eq. 2.4, for every
 //! backend).
 //!
 //! **Precision.** Input and outputs are f32; every sum that decides a result is f64: the means,
@@ -16,7 +16,8 @@
 //! assignment is the exact f64 rule whatever the screening product's rounding, and faer's
 //! products split only the output, not the inner sum.
 //!
-//! **Degenerate input.** `clusters` is clamped to the number of distinct rows (k-means++ stops
+//! **Degenerate input.** A shape whose rows are all constant is its mean alone
+//! ([`super::mean_only`]: terms 0, one cluster; only the "mean" stage is timed). `clusters` is clamped to the number of distinct rows (k-means++ stops
 //! when every remaining row coincides with a centre); a cluster with fewer than k points (or
 //! an exhausted residual: constant rows) gets its first min(k, m_i, n) terms and zeros after;
 //! an empty cluster has zero terms.
@@ -38,17 +39,22 @@ use std::time::Instant;
 /// What one CPU compression did and how long it took.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CpuReport {
-    /// Seconds per stage, in order: "mean", "kmeans", "pca", "balance".
+    /// Seconds per stage, in order: "mean", "kmeans", "pca", "balance" (only "mean" for a
+    /// mean-only shape).
     pub stage_seconds: Vec<(&'static str, f64)>,
+    /// CPU seconds (user + system, all threads of the process) per stage, in the same order;
+    /// `None` where `/proc/self/stat` cannot be read. On a shared machine the wall time of a
+    /// stage depends on the load; its CPU time much less.
+    pub stage_cpu_seconds: Vec<Option<f64>>,
     /// Seconds of the k-means++ initialisation (part of "kmeans").
     pub kmeans_init_seconds: f64,
-    /// Lloyd assignment steps run.
+    /// Lloyd assignment steps run (0 for a mean-only shape).
     pub iterations: usize,
     /// k-means objective Σ_r min_q ‖G_r − c_q‖² after each assignment step (non-increasing).
     pub objective_history: Vec<f64>,
     /// Clusters used (≤ requested).
     pub clusters: usize,
-    /// Power iterations over all terms, clusters and channels.
+    /// Block power iterations (one product A·X each) over all clusters and channels.
     pub power_iterations: usize,
     /// Floating-point operations of the f32 screening products of the k-means assignments.
     pub distance_flops: f64,
@@ -68,6 +74,18 @@ impl CpuReport {
     }
 }
 
+/// The k-means++ initial centres of `matrix` as rows of its residual (f32, 3n values each), as
+/// [`compress`] computes them (module docs of [`super`], step 2): the initialisation every
+/// backend shares. Expects a validated matrix.
+pub fn initial_centres(matrix: &ShapeMatrix, clusters: usize, seed: u64) -> Vec<Vec<f32>> {
+    let width = matrix.columns * 3;
+    let residual = mean::residual(matrix);
+    kmeans::initial_centres(&residual.values, width, clusters, seed)
+        .into_iter()
+        .map(|r| residual.values[r * width..(r + 1) * width].to_vec())
+        .collect()
+}
+
 /// Compresses one shape: validates it (NaN/Inf name the shape and row), then runs the steps of
 /// [`super`]. Errors on `terms == 0` or `clusters == 0`.
 pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed, CpuReport)> {
@@ -85,22 +103,33 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
         );
     }
     let width = matrix.columns * 3;
-    let mut stage_seconds = Vec::with_capacity(4);
-
-    let clock = Instant::now();
+    let mut clock = StageClock::default();
+    if let Some(compressed) = super::mean_only(matrix) {
+        clock.stage("mean");
+        let report = CpuReport {
+            stage_seconds: clock.seconds,
+            stage_cpu_seconds: clock.cpu_seconds,
+            kmeans_init_seconds: 0.0,
+            iterations: 0,
+            objective_history: Vec::new(),
+            clusters: 1,
+            power_iterations: 0,
+            distance_flops: 0.0,
+            exact_distances: 0,
+            gram_flops: 0.0,
+        };
+        return Ok((compressed, report));
+    }
     let residual = mean::residual(matrix);
-    stage_seconds.push(("mean", clock.elapsed().as_secs_f64()));
+    clock.stage("mean");
 
-    let clock = Instant::now();
     let clustering = kmeans::cluster(&residual, width, params);
     let members = kmeans::members_of(&clustering.cluster_of, clustering.clusters);
-    stage_seconds.push(("kmeans", clock.elapsed().as_secs_f64()));
+    clock.stage("kmeans");
 
-    let clock = Instant::now();
     let factors = pca::factorise(&residual, matrix.columns, &members, params);
-    stage_seconds.push(("pca", clock.elapsed().as_secs_f64()));
+    clock.stage("pca");
 
-    let clock = Instant::now();
     let (mut surface, mut view) = (factors.surface, factors.view);
     balance::balance(
         &mut surface,
@@ -110,7 +139,7 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
         matrix.columns,
         params.terms,
     );
-    stage_seconds.push(("balance", clock.elapsed().as_secs_f64()));
+    clock.stage("balance");
 
     let compressed = Compressed {
         rows: matrix.rows,
@@ -123,7 +152,8 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
         view,
     };
     let report = CpuReport {
-        stage_seconds,
+        stage_seconds: clock.seconds,
+        stage_cpu_seconds: clock.cpu_seconds,
         kmeans_init_seconds: clustering.init_seconds,
         iterations: clustering.iterations,
         objective_history: clustering.objective_history,
@@ -134,4 +164,49 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
         gram_flops: factors.gram_flops,
     };
     Ok((compressed, report))
+}
+
+/// Wall and CPU seconds of consecutive stages.
+struct StageClock {
+    wall: Instant,
+    cpu: Option<f64>,
+    seconds: Vec<(&'static str, f64)>,
+    cpu_seconds: Vec<Option<f64>>,
+}
+
+impl Default for StageClock {
+    fn default() -> Self {
+        Self {
+            wall: Instant::now(),
+            cpu: process_cpu_seconds(),
+            seconds: Vec::with_capacity(4),
+            cpu_seconds: Vec::with_capacity(4),
+        }
+    }
+}
+
+impl StageClock {
+    /// Ends stage `name` (begun at the previous stage's end) and begins the next.
+    fn stage(&mut self, name: &'static str) {
+        let cpu = process_cpu_seconds();
+        self.seconds.push((name, self.wall.elapsed().as_secs_f64()));
+        self.cpu_seconds
+            .push(cpu.zip(self.cpu).map(|(now, then)| now - then));
+        self.wall = Instant::now();
+        self.cpu = cpu;
+    }
+}
+
+/// Clock ticks per second of `/proc` times (`USER_HZ`, which Linux fixes at 100).
+const PROC_TICKS_PER_S: f64 = 100.0;
+
+/// CPU seconds (user + system) of every thread of the process so far, from `/proc/self/stat`
+/// (fields 14 and 15, counted after the parenthesised command name, which may hold spaces).
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after_name = &stat[stat.rfind(')')? + 1..];
+    let mut fields = after_name.split_whitespace().skip(11);
+    let user: u64 = fields.next()?.parse().ok()?;
+    let system: u64 = fields.next()?.parse().ok()?;
+    Some((user + system) as f64 / PROC_TICKS_PER_S)
 }

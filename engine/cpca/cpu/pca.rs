@@ -3,16 +3,21 @@
 //! 1. Gram matrix in f64 (faer triangular product of the f64 copy of G, lower half mirrored):
 //!    A = G Gᵀ (m_i × m_i) when
 //!    m_i < n, else A = Gᵀ G (n × n); s = min(m_i, n), k_i = min(k, s).
-//! 2. Term t by power iteration from the deterministic start x₀[j] = u(hash(t, j)) − ½:
-//!    y = A x, λ = xᵀy, y ← (I − B Bᵀ) y (projection against the terms found, B orthonormal:
-//!    the deflation A ← (I − BBᵀ) A (I − BBᵀ), which stays exact when a term has not fully
-//!    converged), x = y/‖y‖; stop when |λ − λ_prev| ≤ `power_tolerance`·|λ| or after
-//!    `max_power_iterations`. y = 0 (the residual is exhausted) ends the terms; the rest are 0.
-//!    The new x is projected against B twice ("twice is enough") and normalised.
-//! 3. **Rayleigh–Ritz** on the span of B: H = Bᵀ A B (k_i × k_i) by cyclic Jacobi, B ← B Q with
-//!    the eigenvalues descending. When two eigenvalues are nearly equal, power iteration
-//!    converges slowly to a mix of them; Rayleigh–Ritz makes the result the best rank-k_i
-//!    approximation within span(B), with the terms in decreasing energy.
+//! 2. **Block power (subspace) iteration** for all terms at once: a block X of p = k_i +
+//!    max(k_i, 4) columns (at most s) from the deterministic start X₀[j][t] = u(hash(t, j)) − ½,
+//!    orthonormalised. Each step: Y = A X (one faer product), the **Rayleigh–Ritz** step
+//!    H = Xᵀ Y = Q Θ Qᵀ (cyclic Jacobi, Ritz values θ descending), then X ← orth(Y Q) by
+//!    Gram–Schmidt twice, in the Ritz order (a column that vanishes is dropped: A's range is
+//!    exhausted). The extra columns make the k-th term converge like (λ_{p+1}/λ_k)^{2j}
+//!    instead of (λ_{k+1}/λ_k)^{2j}.
+//! 3. **Convergence**: E = Σ_{t<k_i} θ_t is the energy the rank-k_i approximation captures,
+//!    so trace(A) − E is its error (seed Eq. 2.4 for this cluster and channel). Stop when E
+//!    grew by at most `power_tolerance`·(trace(A) − E) + s·ε·trace(A) in one step (the
+//!    error has converged to that relative tolerance, or E changes within the rounding of
+//!    A), or after `max_power_iterations` steps. Nearly equal eigenvalues converge slowly as
+//!    vectors but fast in E, which is what the error depends on; the result is then the
+//!    best rank-k_i subspace of span(X) with the terms in decreasing energy. The basis
+//!    returned is X Q restricted to the top k_i Ritz values that are positive (A = 0: none).
 //! 4. The other side by one product in f64: for A = Gᵀ G, V = B and U = G V; for A = G Gᵀ,
 //!    U = B and V = Gᵀ U. So U Vᵀ = G B Bᵀ (or B Bᵀ G), an orthogonal projection of G: the
 //!    error ‖G − U Vᵀ‖² = ‖G‖² − Σ λ_t is never worse than truncating G's exact SVD to a
@@ -31,7 +36,7 @@ use rayon::prelude::*;
 pub(super) struct Factors {
     pub surface: Vec<f32>,
     pub view: Vec<f32>,
-    /// Power iterations over all terms, clusters and channels.
+    /// Block power iterations (one product A·X each) over all clusters and channels.
     pub power_iterations: usize,
     /// Floating-point operations of the Gram products counted as full products: Σ 2·m_i·n·s
     /// (the lower triangle alone is about half).
@@ -136,8 +141,7 @@ fn factorise_one(
             gram[(i, j)] = gram[(j, i)];
         }
     }
-    let (basis, iterations) = power_iteration(&gram, params.terms.min(s), params);
-    let b = rayleigh_ritz(&gram, &basis);
+    let (b, iterations) = subspace_iteration(&gram, params.terms.min(s), params, par);
     let other = if wide {
         let mut v = Mat::<f64>::zeros(columns, b.ncols());
         matmul(
@@ -190,51 +194,133 @@ pub(crate) fn normalise(y: &mut [f64]) -> bool {
     true
 }
 
-/// Up to `terms` orthonormal vectors by power iteration with projection deflation; stops
-/// early when the deflated matrix is 0. Returns the vectors and the iterations used.
-fn power_iteration(a: &Mat<f64>, terms: usize, params: &CpcaParams) -> (Vec<Vec<f64>>, usize) {
-    let s = a.nrows();
-    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(terms);
-    let mut iterations = 0;
-    let mut y = vec![0f64; s];
-    for t in 0..terms {
-        let mut x: Vec<f64> = (0..s)
-            .map(|j| f64::from(unit_f32(hash_words(&[0xC9CA_5EED, t as u64, j as u64]))) - 0.5)
-            .collect();
-        project_out(&basis, &mut x);
-        project_out(&basis, &mut x);
-        if !normalise(&mut x) {
-            break;
+/// Orthonormalises `columns` in order by Gram–Schmidt against the columns kept so far, twice
+/// ("twice is enough"); a column that vanishes (the block has become rank-deficient: the
+/// residual is exhausted) is dropped.
+pub(super) fn orthonormalise(columns: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut kept: Vec<Vec<f64>> = Vec::with_capacity(columns.len());
+    for mut x in columns {
+        project_out(&kept, &mut x);
+        project_out(&kept, &mut x);
+        if normalise(&mut x) {
+            kept.push(x);
         }
-        let mut previous: Option<f64> = None;
-        let mut exhausted = false;
-        for _ in 0..params.max_power_iterations.max(1) {
-            iterations += 1;
-            apply(a, &x, &mut y);
-            let lambda = dot(&x, &y);
-            project_out(&basis, &mut y);
-            if !normalise(&mut y) {
-                exhausted = true;
-                break;
-            }
-            std::mem::swap(&mut x, &mut y);
-            if previous.is_some_and(|p| (lambda - p).abs() <= params.power_tolerance * lambda.abs())
-            {
-                break;
-            }
-            previous = Some(lambda);
-        }
-        if exhausted {
-            break;
-        }
-        project_out(&basis, &mut x);
-        project_out(&basis, &mut x);
-        if !normalise(&mut x) {
-            break;
-        }
-        basis.push(x.clone());
     }
-    (basis, iterations)
+    kept
+}
+
+/// The columns of `x` (s × p, column-major) as vectors.
+fn columns_of(x: &Mat<f64>) -> Vec<Vec<f64>> {
+    (0..x.ncols()).map(|t| x.col_as_slice(t).to_vec()).collect()
+}
+
+/// The Rayleigh–Ritz step on span(X) (orthonormal columns) given A·X: the Ritz values
+/// descending and Q (p × p, its columns in that order) with (XQ)ᵀ A (XQ) = diag(values).
+fn ritz(x: &Mat<f64>, ax: &Mat<f64>, par: Par) -> (Vec<f64>, Mat<f64>) {
+    let p = x.ncols();
+    let mut h = Mat::<f64>::zeros(p, p);
+    matmul(
+        h.as_mut(),
+        Accum::Replace,
+        x.transpose(),
+        ax.as_ref(),
+        1.0,
+        par,
+    );
+    let h: Vec<f64> = (0..p * p)
+        .map(|i| {
+            let (r, c) = (i / p, i % p);
+            0.5 * (h[(r, c)] + h[(c, r)])
+        })
+        .collect();
+    let (values, q) = jacobi_eigen(h, p);
+    let mut order: Vec<usize> = (0..p).collect();
+    order.sort_by(|&a, &b| values[b].total_cmp(&values[a]).then(a.cmp(&b)));
+    let q = Mat::<f64>::from_fn(p, p, |r, c| q[r * p + order[c]]);
+    (order.iter().map(|&e| values[e]).collect(), q)
+}
+
+/// `x` · `q`.
+fn times(x: &Mat<f64>, q: &Mat<f64>, par: Par) -> Mat<f64> {
+    let mut out = Mat::<f64>::zeros(x.nrows(), q.ncols());
+    matmul(
+        out.as_mut(),
+        Accum::Replace,
+        x.as_ref(),
+        q.as_ref(),
+        1.0,
+        par,
+    );
+    out
+}
+
+/// Extra block columns beyond the k terms: the captured energy of term t converges like
+/// (λ_{p+1}/λ_t)^{2j} after j iterations with a block of p columns, so a few more columns
+/// than terms speed up the last terms far more than they cost.
+fn block_columns(terms: usize, dim: usize) -> usize {
+    (terms + terms.max(4)).min(dim)
+}
+
+/// The best rank-`terms` subspace of the symmetric positive semi-definite `a` (s × s) by
+/// block power (subspace) iteration with Rayleigh–Ritz after every step (module docs): the
+/// Ritz vectors of the top `terms` Ritz values, descending (s × k_i, k_i ≤ `terms`; fewer
+/// when A's range is exhausted, none when A = 0), and the iterations run.
+fn subspace_iteration(
+    a: &Mat<f64>,
+    terms: usize,
+    params: &CpcaParams,
+    par: Par,
+) -> (Mat<f64>, usize) {
+    let s = a.nrows();
+    let trace: f64 = (0..s).map(|i| a[(i, i)]).sum();
+    if terms == 0 || trace <= 0.0 {
+        return (Mat::zeros(s, 0), 0);
+    }
+    let p = block_columns(terms, s);
+    let start: Vec<Vec<f64>> = (0..p)
+        .map(|t| {
+            (0..s)
+                .map(|j| f64::from(unit_f32(hash_words(&[0xC9CA_5EED, t as u64, j as u64]))) - 0.5)
+                .collect()
+        })
+        .collect();
+    let mut basis = orthonormalise(start);
+    // Changes of the captured energy below the rounding of the Gram matrix's trace are noise.
+    let rounding = s as f64 * f64::EPSILON * trace;
+    let mut previous: Option<f64> = None;
+    let mut iterations = 0;
+    loop {
+        iterations += 1;
+        let x = Mat::<f64>::from_fn(s, basis.len(), |i, t| basis[t][i]);
+        let mut ax = Mat::<f64>::zeros(s, x.ncols());
+        matmul(
+            ax.as_mut(),
+            Accum::Replace,
+            a.as_ref(),
+            x.as_ref(),
+            1.0,
+            par,
+        );
+        let (values, q) = ritz(&x, &ax, par);
+        let kept = terms.min(values.len());
+        let energy: f64 = values[..kept].iter().sum();
+        let converged = previous.is_some_and(|e| {
+            energy - e <= params.power_tolerance * (trace - energy).max(0.0) + rounding
+        });
+        if converged || iterations >= params.max_power_iterations.max(1) {
+            let k = values[..kept].iter().take_while(|&&v| v > 0.0).count();
+            let q = q.subcols(0, k).to_owned();
+            return (times(&x, &q, par), iterations);
+        }
+        previous = Some(energy);
+        // The next block: A·X in the Ritz order (A·X·Q), so that Gram–Schmidt keeps the
+        // leading Ritz directions first.
+        let next = orthonormalise(columns_of(&times(&ax, &q, par)));
+        if next.is_empty() {
+            return (Mat::zeros(s, 0), iterations);
+        }
+        basis = next;
+    }
 }
 
 /// B Q where Bᵀ A B = Q Λ Qᵀ with Λ descending: s × k_i, column-major (also the GPU

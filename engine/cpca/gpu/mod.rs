@@ -14,8 +14,10 @@
 //! | U and V | `project.comp` | the other factor: U = G E or V = Gᵀ E |
 //! | κ balancing | `balance.comp` | max\|u\| = max\|v\| per term |
 //!
-//! The CPU keeps what is small and sequential: the k-means++ draws ([`kmeans_plus_plus`], in
-//! f64 on the input), the objective (f64 sum of the read-back per-row distances), the
+//! A shape whose rows are all constant is stored as its mean alone ([`super::mean_only`], on
+//! the host, before any upload). The CPU keeps what is small and sequential: the k-means++
+//! initialisation (the CPU backend's own, [`crate::cpca::cpu::initial_centres`], on a host
+//! copy of the residual, so both backends start from the same centres), the objective (f64 sum of the read-back per-row distances), the
 //! convergence test, empty-cluster re-seeding and the row lists by cluster (counting sort).
 //!
 //! **Pieces.** A binding covers a whole buffer, and a buffer may not exceed the device's
@@ -47,7 +49,7 @@ mod kmeans;
 mod pca;
 mod timing;
 
-use super::{kmeans_plus_plus, Compressed, CpcaParams, ShapeMatrix};
+use super::{Compressed, CpcaParams, ShapeMatrix};
 use crate::gpu::{Binding, Buffer, BufferDesc, Device, Recorder};
 use crate::shader_constants::{CPCA_LOCAL_SIZE_1D, CPCA_TILE};
 use anyhow::{bail, Context, Result};
@@ -168,6 +170,14 @@ pub fn compress_with_limits(
             matrix.name
         );
     }
+    let started = Instant::now();
+    if let Some(compressed) = super::mean_only(matrix) {
+        let report = GpuReport {
+            stage_seconds: vec![("mean only (CPU)", started.elapsed().as_secs_f64())],
+            ..GpuReport::default()
+        };
+        return Ok((compressed, report));
+    }
     let row_bytes = (matrix.columns * 3 * 4) as u64;
     let range = u64::from(device.adapter().max_storage_buffer_range);
     let fit = (range / row_bytes) as usize;
@@ -193,7 +203,7 @@ pub fn compress_with_limits(
     };
     let mean = mean_and_residual(&mut ctx).context("CPCA mean and residual")?;
     let started = Instant::now();
-    let centres = initial_centres(matrix, params);
+    let centres = crate::cpca::cpu::initial_centres(matrix, params.clusters, params.seed);
     ctx.times
         .borrow_mut()
         .wall_seconds
@@ -273,34 +283,6 @@ fn mean_and_residual(ctx: &mut Job) -> Result<Vec<f32>> {
         ctx.pieces.push(piece);
     }
     Ok(mean)
-}
-
-/// The k-means++ centres as residual rows (f32 of the f64 residual, clusters × 3n), from the
-/// shared CPU initialisation on the input itself.
-fn initial_centres(matrix: &ShapeMatrix, params: &CpcaParams) -> Vec<Vec<f32>> {
-    let n = matrix.columns;
-    let means: Vec<[f64; 3]> = (0..matrix.rows)
-        .map(|r| {
-            let mut sum = [0.0f64; 3];
-            for (i, &v) in matrix.row(r).iter().enumerate() {
-                sum[i % 3] += f64::from(v);
-            }
-            sum.map(|s| s / n as f64)
-        })
-        .collect();
-    let residual = |r: usize, i: usize| f64::from(matrix.row(r)[i]) - means[r][i % 3];
-    let distance2 = |a: usize, b: usize| {
-        (0..3 * n)
-            .map(|i| {
-                let d = residual(a, i) - residual(b, i);
-                d * d
-            })
-            .sum::<f64>()
-    };
-    kmeans_plus_plus(matrix.rows, params.clusters, params.seed, distance2)
-        .into_iter()
-        .map(|r| (0..3 * n).map(|i| residual(r, i) as f32).collect())
-        .collect()
 }
 
 /// Workgroups to cover `count` invocations of `CPCA_LOCAL_SIZE_1D`.
