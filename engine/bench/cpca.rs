@@ -226,9 +226,10 @@ impl fmt::Display for CpcaBenchReport {
                 )?,
                 "kmeans" => write!(
                     f,
-                    "  (k-means++ {:.3} s, anchor a few s; {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
+                    "  (k-means++ {:.3} s {} CPU-s, anchor a few s; {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
                      screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
                     cpu.kmeans_init_seconds,
+                    cpu_figure(cpu.kmeans_init_cpu_seconds),
                     cpu.iterations,
                     lloyd / cpu.iterations.max(1) as f64,
                     anchors.lloyd_step,

@@ -26,6 +26,16 @@
 //! D̃(q) − δ(q) ≤ min_p (D̃(p) + δ(p)). The true nearest centre is always a candidate, so the
 //! assignment is the exact rule's whatever the matrix product's rounding or thread count.
 //!
+//! **Skipping unchanged rows** (Hamerly's bounds): each row keeps an upper bound u of its
+//! distance to its centre and a lower bound l of its distance to every other centre (from
+//! the exact distance and the screening's D̃ − δ after it is screened; after each update
+//! u += the distance its centre moved, l −= the largest distance another centre moved). When
+//! u < l·(1 − 1e-9) its centre is strictly nearest, by a margin far beyond the f64 rounding of
+//! the exact distances, so the exact rule keeps it: the row skips the screening product and
+//! only its exact distance to its centre is computed (for J). A re-seeded row is screened
+//! again. The result is the one without skipping, bit for bit; late steps, where few rows
+//! move, cost a pass over the rows instead of a product with every centre.
+//!
 //! **Update**: centres are kept in f64, each the mean of its rows summed in row order (in
 //! parallel over clusters). An empty cluster is re-seeded with the row farthest from its own
 //! centre (ties to the lowest row, rows with distance 0 never), which moves there; that row's
@@ -52,6 +62,8 @@ pub(super) struct Clustering {
     pub clusters: usize,
     /// Seconds of the k-means++ initialisation.
     pub init_seconds: f64,
+    /// CPU seconds of the k-means++ initialisation (`None` without `/proc`).
+    pub init_cpu_seconds: Option<f64>,
     /// Lloyd assignment steps run (≥ 1).
     pub iterations: usize,
     /// J after each assignment step.
@@ -216,13 +228,72 @@ pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64)
 /// Rows per parallel task of a k-means++ pass.
 const PASS_CHUNK: usize = 256;
 
+/// One screened row's assignment.
+struct Screened {
+    cluster: u32,
+    distance2: f64,
+    /// A lower bound of the distance² to every other centre.
+    others2: f64,
+    evaluated: usize,
+}
+
+/// Per-row bounds (Hamerly's) in distance, not distance²: `upper[r]` ≥ the distance of row r
+/// to its centre, `lower[r]` ≤ its distance to every other centre (module docs).
+struct Bounds {
+    upper: Vec<f64>,
+    lower: Vec<f64>,
+}
+
+impl Bounds {
+    /// After the centres moved from `before` to `after`: by the triangle inequality the
+    /// distance to a centre changes by at most the distance δ_q it moved, so upper += δ of
+    /// the row's centre and lower −= the largest δ of the others (δ rounded up by 1e-9).
+    fn moved(&mut self, before: &[f64], after: &[f64], width: usize, cluster_of: &[u32]) {
+        let delta: Vec<f64> = before
+            .par_chunks(width)
+            .zip(after.par_chunks(width))
+            .map(|(b, a)| {
+                let d2: f64 = b.iter().zip(a).map(|(x, y)| (x - y) * (x - y)).sum();
+                d2.sqrt() * (1.0 + 1e-9)
+            })
+            .collect();
+        // The largest δ and the largest of the others.
+        let (mut first, mut second) = ((0usize, 0f64), 0f64);
+        for (q, &d) in delta.iter().enumerate() {
+            if d > first.1 {
+                second = first.1;
+                first = (q, d);
+            } else if d > second {
+                second = d;
+            }
+        }
+        self.upper
+            .par_iter_mut()
+            .zip(self.lower.par_iter_mut())
+            .zip(cluster_of.par_iter())
+            .for_each(|((upper, lower), &q)| {
+                *upper += delta[q as usize];
+                let others = if q as usize == first.0 {
+                    second
+                } else {
+                    first.1
+                };
+                *lower = (*lower - others).max(0.0);
+            });
+    }
+}
+
 /// Runs k-means on the rows of `residual` (each `width` = 3n values).
 pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) -> Clustering {
     let values = &residual.values;
     let rows = residual.norms2.len();
     let clock = std::time::Instant::now();
+    let cpu_clock = super::process_cpu_seconds();
     let seeds = initial_centres(values, width, params.clusters, params.seed);
     let init_seconds = clock.elapsed().as_secs_f64();
+    let init_cpu_seconds = super::process_cpu_seconds()
+        .zip(cpu_clock)
+        .map(|(now, then)| now - then);
     let eta = seeds.len();
     let mut centres: Vec<f64> = seeds
         .iter()
@@ -237,15 +308,36 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
     let de = width as f64 * eps;
     let bound = 1.01 * (de / (1.0 - de) + 2.0 * eps);
 
+    let row = |r: usize| &values[r * width..(r + 1) * width];
     let mut cluster_of = vec![u32::MAX; rows];
     let mut nearest = vec![0f64; rows];
+    let mut bounds = Bounds {
+        upper: vec![f64::INFINITY; rows],
+        lower: vec![0.0; rows],
+    };
     let mut history = Vec::new();
     let mut distance_flops = 0f64;
     let mut exact_distances = 0usize;
     let mut iterations = 0;
     for _ in 0..params.max_iterations.max(1) {
         iterations += 1;
-        // Assignment.
+        // Assignment. Rows the bounds prove unchanged keep their centre; the exact distance
+        // to it is still computed (it is part of J).
+        let skip: Vec<bool> = (0..rows)
+            .map(|r| cluster_of[r] != u32::MAX && bounds.upper[r] < bounds.lower[r] * (1.0 - 1e-9))
+            .collect();
+        let centre = |q: u32| &centres[q as usize * width..(q as usize + 1) * width];
+        nearest
+            .par_iter_mut()
+            .zip(bounds.upper.par_iter_mut())
+            .enumerate()
+            .filter(|(r, _)| skip[*r])
+            .for_each(|(r, (d, upper))| {
+                *d = distance2_f64(row(r), centre(cluster_of[r]));
+                *upper = d.sqrt() * (1.0 + 1e-9);
+            });
+        let screened: Vec<usize> = (0..rows).filter(|&r| !skip[r]).collect();
+        exact_distances += rows - screened.len();
         // Cᵀ (η × d) times Xᵀ (d × rows, the row-major rows as columns): column r of the
         // product holds row r's η dot products contiguously.
         let centres32 = Mat::<f32>::from_fn(eta, width, |q, i| centres[q * width + i] as f32);
@@ -255,27 +347,33 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
             .collect();
         let mut changed = 0usize;
         let mut dots = Mat::<f32>::zeros(eta, BLOCK_ROWS.min(rows));
-        for start in (0..rows).step_by(BLOCK_ROWS) {
-            let end = (start + BLOCK_ROWS).min(rows);
-            let block = MatRef::from_column_major_slice(
-                &values[start * width..end * width],
-                width,
-                end - start,
-            );
+        let mut gathered: Vec<f32> = Vec::new();
+        for chunk in screened.chunks(BLOCK_ROWS) {
+            let first = chunk[0];
+            let block = if chunk[chunk.len() - 1] - first + 1 == chunk.len() {
+                &values[first * width..(first + chunk.len()) * width]
+            } else {
+                gathered.clear();
+                chunk
+                    .iter()
+                    .for_each(|&r| gathered.extend_from_slice(row(r)));
+                &gathered[..]
+            };
             matmul(
-                dots.as_mut().subcols_mut(0, end - start),
+                dots.as_mut().subcols_mut(0, chunk.len()),
                 Accum::Replace,
                 centres32.as_ref(),
-                block,
+                MatRef::from_column_major_slice(block, width, chunk.len()),
                 1.0,
                 Par::rayon(0),
             );
-            distance_flops += 2.0 * ((end - start) * eta * width) as f64;
-            let results: Vec<(u32, f64, usize)> = (start..end)
-                .into_par_iter()
-                .map(|r| {
+            distance_flops += 2.0 * (chunk.len() * eta * width) as f64;
+            let results: Vec<Screened> = chunk
+                .par_iter()
+                .enumerate()
+                .map(|(i, &r)| {
                     let xx = residual.norms2[r];
-                    let column = &dots.col_as_slice(r - start)[..eta];
+                    let column = &dots.col_as_slice(i)[..eta];
                     let screen = |q: usize| {
                         let d = xx + cc[q] - 2.0 * f64::from(column[q]);
                         (d, bound * (xx + cc[q]))
@@ -286,29 +384,44 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
                             d + e
                         })
                         .fold(f64::INFINITY, f64::min);
-                    let x = &values[r * width..(r + 1) * width];
+                    let x = row(r);
                     let mut best = (u32::MAX, f64::INFINITY);
                     let mut evaluated = 0;
                     for q in 0..eta {
                         let (d, e) = screen(q);
                         if d - e <= upper {
                             evaluated += 1;
-                            let exact = distance2_f64(x, &centres[q * width..(q + 1) * width]);
+                            let exact = distance2_f64(x, centre(q as u32));
                             if exact < best.1 {
                                 best = (q as u32, exact);
                             }
                         }
                     }
-                    (best.0, best.1, evaluated)
+                    // A lower bound of the distance² to every other centre.
+                    let others = (0..eta)
+                        .filter(|&q| q != best.0 as usize)
+                        .map(|q| {
+                            let (d, e) = screen(q);
+                            d - e
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    Screened {
+                        cluster: best.0,
+                        distance2: best.1,
+                        others2: others,
+                        evaluated,
+                    }
                 })
                 .collect();
-            for (r, (q, d, evaluated)) in (start..end).zip(results) {
-                if cluster_of[r] != q {
+            for (&r, result) in chunk.iter().zip(results) {
+                if cluster_of[r] != result.cluster {
                     changed += 1;
                 }
-                cluster_of[r] = q;
-                nearest[r] = d;
-                exact_distances += evaluated;
+                cluster_of[r] = result.cluster;
+                nearest[r] = result.distance2;
+                bounds.upper[r] = result.distance2.sqrt() * (1.0 + 1e-9);
+                bounds.lower[r] = result.others2.max(0.0).sqrt() * (1.0 - 1e-9);
+                exact_distances += result.evaluated;
             }
         }
         // Re-seed empty clusters.
@@ -334,6 +447,9 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
                 counts[q] = 1;
                 cluster_of[r] = q as u32;
                 nearest[r] = 0.0;
+                // Its bounds refer to the old centres: screen it again.
+                bounds.upper[r] = f64::INFINITY;
+                bounds.lower[r] = 0.0;
                 changed += 1;
             }
         }
@@ -345,6 +461,7 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
             break;
         }
         // Update: centres are the f64 means of their rows, summed in row order.
+        let previous_centres = centres.clone();
         let members = members_of(&cluster_of, eta);
         centres
             .par_chunks_mut(width)
@@ -362,11 +479,13 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
                 let scale = 1.0 / rows_of.len() as f64;
                 centre.iter_mut().for_each(|c| *c *= scale);
             });
+        bounds.moved(&previous_centres, &centres, width, &cluster_of);
     }
     Clustering {
         cluster_of,
         clusters: eta,
         init_seconds,
+        init_cpu_seconds,
         iterations,
         objective_history: history,
         distance_flops,

@@ -48,6 +48,8 @@ pub struct CpuReport {
     pub stage_cpu_seconds: Vec<Option<f64>>,
     /// Seconds of the k-means++ initialisation (part of "kmeans").
     pub kmeans_init_seconds: f64,
+    /// CPU seconds of the k-means++ initialisation (`None` without `/proc`).
+    pub kmeans_init_cpu_seconds: Option<f64>,
     /// Lloyd assignment steps run (0 for a mean-only shape).
     pub iterations: usize,
     /// k-means objective Σ_r min_q ‖G_r − c_q‖² after each assignment step (non-increasing).
@@ -110,6 +112,7 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
             stage_seconds: clock.seconds,
             stage_cpu_seconds: clock.cpu_seconds,
             kmeans_init_seconds: 0.0,
+            kmeans_init_cpu_seconds: Some(0.0),
             iterations: 0,
             objective_history: Vec::new(),
             clusters: 1,
@@ -155,6 +158,7 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
         stage_seconds: clock.seconds,
         stage_cpu_seconds: clock.cpu_seconds,
         kmeans_init_seconds: clustering.init_seconds,
+        kmeans_init_cpu_seconds: clustering.init_cpu_seconds,
         iterations: clustering.iterations,
         objective_history: clustering.objective_history,
         clusters: clustering.clusters,
@@ -202,7 +206,7 @@ const PROC_TICKS_PER_S: f64 = 100.0;
 
 /// CPU seconds (user + system) of every thread of the process so far, from `/proc/self/stat`
 /// (fields 14 and 15, counted after the parenthesised command name, which may hold spaces).
-fn process_cpu_seconds() -> Option<f64> {
+pub(super) fn process_cpu_seconds() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     let after_name = &stat[stat.rfind(')')? + 1..];
     let mut fields = after_name.split_whitespace().skip(11);
