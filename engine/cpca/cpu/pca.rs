@@ -113,17 +113,20 @@ fn factorise_one(
         };
     }
     let width = columns * 3;
-    let g = Mat::<f64>::from_fn(mi, columns, |a, j| {
+    // Gᵀ (n × m_i, column-major): each column is one member row's channel, so the copy reads
+    // every row once, in order (G itself, column-major, would touch every row per column).
+    let gt = Mat::<f64>::from_fn(columns, mi, |j, a| {
         f64::from(residual.values[members[a] * width + j * 3 + channel])
     });
+    let g = gt.transpose();
     let wide = mi < columns;
     let s = mi.min(columns);
     // The lower triangle by faer's triangular product (half the work), mirrored.
     let mut gram = Mat::<f64>::zeros(s, s);
     let (lhs, rhs) = if wide {
-        (g.as_ref(), g.transpose())
+        (g, gt.as_ref())
     } else {
-        (g.transpose(), g.as_ref())
+        (gt.as_ref(), g)
     };
     triangular::matmul(
         gram.as_mut(),
@@ -147,7 +150,7 @@ fn factorise_one(
         matmul(
             v.as_mut(),
             Accum::Replace,
-            g.transpose(),
+            gt.as_ref(),
             b.as_ref(),
             1.0,
             par,
@@ -155,7 +158,7 @@ fn factorise_one(
         v
     } else {
         let mut u = Mat::<f64>::zeros(mi, b.ncols());
-        matmul(u.as_mut(), Accum::Replace, g.as_ref(), b.as_ref(), 1.0, par);
+        matmul(u.as_mut(), Accum::Replace, g, b.as_ref(), 1.0, par);
         u
     };
     let (u, v) = if wide { (b, other) } else { (other, b) };
