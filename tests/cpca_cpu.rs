@@ -428,3 +428,40 @@ fn a_diffuse_shape_is_its_mean_alone() {
     let (c, _) = run(4, 2, &glossy, &params(1, 1));
     assert_eq!(c.terms, 1);
 }
+
+/// More terms than the residual's rank add nothing: the extra terms must reconstruct zero,
+/// not noise (identical rows with half their columns dark are rank 1 after the mean; rows
+/// with half their columns zero and the rest random are rank ≤ n/2).
+#[test]
+fn terms_beyond_the_rank_add_nothing() {
+    let (rows, columns) = (64, 32);
+    let identical: Vec<f32> = (0..rows * columns * 3)
+        .map(|i| if (i / 3) % columns < 16 { 17.0 } else { 0.0 })
+        .collect();
+    let mut rng = Rng(11);
+    let half_zero: Vec<f32> = (0..rows * columns * 3)
+        .map(|i| {
+            if (i / 3) % columns < 16 {
+                (rng.symmetric() + 1.0) as f32
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    for (name, data, ranks) in [
+        ("identical rows", &identical, [1, 2, 8, 32]),
+        ("half-zero rows", &half_zero, [8, 16, 17, 32]),
+    ] {
+        for k in ranks {
+            let (c, _) = run(rows, columns, data, &params(k, 1));
+            let stats = error_stats(&shape(rows, columns, data), &c);
+            let optimal = optimal_error(rows, columns, data, k);
+            let energy = residual_energy(rows, columns, data);
+            assert!(
+                stats.eq24_error <= optimal + 1e-3 * energy.max(1e-30),
+                "{name}, k = {k}: Eq. 2.4 error {} above the optimal {optimal} (energy {energy})",
+                stats.eq24_error
+            );
+        }
+    }
+}

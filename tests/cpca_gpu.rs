@@ -354,3 +354,29 @@ fn bad_parameters_and_input_are_errors() {
     assert!(compress(&gpu.device, &matrix(4, 2, &bad), &CpcaParams::new(1, 1)).is_err());
     gpu.finish();
 }
+
+/// More terms than the residual's rank add nothing (identical rows, half their columns dark:
+/// rank 1 after the mean), as on the CPU (`cpca_cpu::terms_beyond_the_rank_add_nothing`).
+#[test]
+fn terms_beyond_the_rank_add_nothing() {
+    let Some(gpu) = common::gpu("terms_beyond_the_rank_add_nothing") else {
+        return;
+    };
+    let (rows, n) = (64, 32);
+    let data: Vec<f32> = (0..rows * n * 3)
+        .map(|i| if (i / 3) % n < 16 { 17.0 } else { 0.0 })
+        .collect();
+    let m = matrix(rows, n, &data);
+    for k in [1, 2, 8] {
+        let (out, _) = compress(&gpu.device, &m, &CpcaParams::new(k, 1)).unwrap();
+        assert_finite(&out);
+        let (err, energy) = errors(&m, &out);
+        assert!(
+            err.iter()
+                .zip(&energy)
+                .all(|(e, g)| e.sqrt() <= 1e-4 * g.sqrt()),
+            "k = {k}: errors {err:?} of energies {energy:?}"
+        );
+    }
+    gpu.finish();
+}

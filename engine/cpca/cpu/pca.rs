@@ -197,15 +197,22 @@ pub(crate) fn normalise(y: &mut [f64]) -> bool {
     true
 }
 
+/// What is left of a column after projecting out the kept ones, relative to its length
+/// before, below which it lies in their span up to rounding and is dropped: its remainder is
+/// rounding noise, which Gram–Schmidt cannot make orthogonal (normalising it would re-admit
+/// a kept direction and double its term).
+const SPAN_TOLERANCE: f64 = 1e-10;
+
 /// Orthonormalises `columns` in order by Gram–Schmidt against the columns kept so far, twice
-/// ("twice is enough"); a column that vanishes (the block has become rank-deficient: the
-/// residual is exhausted) is dropped.
+/// ("twice is enough"); a column that vanishes or lies in the span of the kept ones (the
+/// block has become rank-deficient: the residual is exhausted) is dropped.
 pub(super) fn orthonormalise(columns: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
     let mut kept: Vec<Vec<f64>> = Vec::with_capacity(columns.len());
     for mut x in columns {
+        let before = dot(&x, &x).sqrt();
         project_out(&kept, &mut x);
         project_out(&kept, &mut x);
-        if normalise(&mut x) {
+        if dot(&x, &x).sqrt() > SPAN_TOLERANCE * before && normalise(&mut x) {
             kept.push(x);
         }
     }
