@@ -1,5 +1,6 @@
 // Rank-k eigenvectors of one symmetric Gram matrix (dim × dim) by power iteration with
-// projection deflation, in one workgroup: term t starts from a hashed vector, orthogonalised
+// projection deflation, in one workgroup: term t starts from a hashed vector (or, warm, from
+// the host's previous Rayleigh–Ritz basis), orthogonalised
 // against terms < t; each step y = C x, then y is made orthogonal to terms < t by modified
 // Gram–Schmidt, twice ("twice is enough" in f32: the iteration on (I − BBᵀ)C(I − BBᵀ)),
 // λ = x·y, x = y/‖y‖; it stops when λ changes by ≤ tolerance·|λ| or after max_iterations.
@@ -18,6 +19,9 @@ layout(push_constant) uniform Push {
     uint active_terms;
     uint max_iterations;
     float tolerance;
+    // 1: start every term from the vectors already in `e` (the host's Rayleigh–Ritz basis of
+    // the previous round) instead of hashed vectors.
+    uint warm;
 } pc;
 
 #include "reduce.glsl"
@@ -74,8 +78,10 @@ void main() {
     bool exhausted = false;
     for (uint t = 0u; t < k; ++t) {
         if (t < pc.active_terms && !exhausted) {
-            for (uint i = tid; i < pc.dim; i += CPCA_REDUCE_SIZE) {
-                e[i * k + t] = float(hash_u32(i * 0x9e3779b9u + t * 0x85ebca6bu + 1u)) * (1.0 / 4294967296.0) - 0.5;
+            if (pc.warm == 0u) {
+                for (uint i = tid; i < pc.dim; i += CPCA_REDUCE_SIZE) {
+                    e[i * k + t] = float(hash_u32(i * 0x9e3779b9u + t * 0x85ebca6bu + 1u)) * (1.0 / 4294967296.0) - 0.5;
+                }
             }
             sync_workgroup();
             orthogonalise(t, false);

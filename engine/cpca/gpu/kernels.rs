@@ -71,8 +71,10 @@ pub struct PowerPush {
     pub active_terms: u32,
     pub max_iterations: u32,
     pub tolerance: f32,
+    /// 1: start from the vectors in the buffer (a later round), 0: from hashed vectors.
+    pub warm: u32,
 }
-const _: () = assert!(size_of::<PowerPush>() == 20);
+const _: () = assert!(size_of::<PowerPush>() == 24);
 
 /// `project.comp`: mode 0 is U = A E, mode 1 is V = Aᵀ E.
 #[repr(C)]

@@ -133,33 +133,72 @@ impl ClusterJob<'_> {
                 )?;
             }
             marks.stage(&mut rec, "gather + gram")?;
-            let push = PowerPush {
-                dim: dim as u32,
-                terms: k as u32,
-                active_terms: k.min(m_i).min(n) as u32,
-                max_iterations: ctx.params.max_power_iterations as u32,
-                tolerance: ctx.params.power_tolerance.max(F32_POWER_TOLERANCE) as f32,
-            };
-            rec.dispatch(
-                &ctx.kernels.power,
-                &[
-                    Binding::storage_read(&buffers.gram),
-                    Binding::storage_read_write(&buffers.vectors),
-                    Binding::storage_read_write(&buffers.scratch),
-                ],
-                bytemuck::bytes_of(&push),
-                [1, 1, 1],
-            )?;
-            marks.stage(&mut rec, "power iteration")?;
-            let gram_back = rec.readback_buffer(&buffers.gram)?;
-            let basis_back = rec.readback_buffer(&buffers.vectors)?;
-            marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
-            let basis = rotated_basis(
-                &bytemuck::pod_collect_to_vec(&gram_back.bytes()?),
-                &bytemuck::pod_collect_to_vec(&basis_back.bytes()?),
-                dim,
-                k,
-            );
+            // Rounds of power iteration, each followed by the host's Rayleigh–Ritz step, until
+            // the captured energy converges as on the CPU (module docs of `cpca::cpu::pca`):
+            // single-vector iteration alone stops on each term's Rayleigh quotient, which on a
+            // flat spectrum stalls far from the best subspace.
+            let mut gram: Vec<f32> = Vec::new();
+            let mut basis: Vec<f32> = Vec::new();
+            let mut previous: Option<f64> = None;
+            let mut first = Some(rec);
+            for round in 0..MAX_POWER_ROUNDS {
+                let mut rec = match first.take() {
+                    Some(rec) => rec,
+                    None => {
+                        let mut rec = Recorder::new(
+                            &ctx.device,
+                            &format!("{name} channel {channel} round {round}"),
+                        )?;
+                        marks.begin(&mut rec)?;
+                        rec.upload_buffer(&buffers.vectors, bytemuck::cast_slice(&basis))?;
+                        rec
+                    }
+                };
+                let push = PowerPush {
+                    dim: dim as u32,
+                    terms: k as u32,
+                    active_terms: k.min(m_i).min(n) as u32,
+                    max_iterations: ctx.params.max_power_iterations as u32,
+                    tolerance: ctx.params.power_tolerance.max(F32_POWER_TOLERANCE) as f32,
+                    warm: u32::from(round > 0),
+                };
+                rec.dispatch(
+                    &ctx.kernels.power,
+                    &[
+                        Binding::storage_read(&buffers.gram),
+                        Binding::storage_read_write(&buffers.vectors),
+                        Binding::storage_read_write(&buffers.scratch),
+                    ],
+                    bytemuck::bytes_of(&push),
+                    [1, 1, 1],
+                )?;
+                marks.stage(&mut rec, "power iteration")?;
+                let gram_back = if round == 0 {
+                    Some(rec.readback_buffer(&buffers.gram)?)
+                } else {
+                    None
+                };
+                let basis_back = rec.readback_buffer(&buffers.vectors)?;
+                marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
+                if let Some(back) = gram_back {
+                    gram = bytemuck::pod_collect_to_vec(&back.bytes()?);
+                }
+                basis = rotated_basis(
+                    &gram,
+                    &bytemuck::pod_collect_to_vec(&basis_back.bytes()?),
+                    dim,
+                    k,
+                );
+                let (energy, trace) = captured_energy(&gram, &basis, dim, k);
+                let noise = (dim as f64).sqrt() * f64::from(f32::EPSILON) * trace;
+                let converged = previous.is_some_and(|e| {
+                    energy - e <= ctx.params.power_tolerance * (trace - energy).max(0.0) + noise
+                });
+                if converged {
+                    break;
+                }
+                previous = Some(energy);
+            }
 
             let marks = Marks::new(&ctx.device, "cpca pca")?;
             let mut rec = Recorder::new(&ctx.device, &format!("{name} channel {channel} U/V"))?;
@@ -278,6 +317,29 @@ impl ClusterJob<'_> {
 struct Factors {
     u: Vec<f32>,
     v: Vec<f32>,
+}
+
+/// Rounds of GPU power iteration + host Rayleigh–Ritz per cluster and channel at most.
+const MAX_POWER_ROUNDS: usize = 64;
+
+/// The energy Σ_t b_tᵀ A b_t the basis (dim × k, zero columns after the terms found)
+/// captures of the Gram matrix A, and A's trace, in f64: trace − energy is the cluster's and
+/// channel's Eq. 2.4 error.
+fn captured_energy(gram: &[f32], basis: &[f32], dim: usize, k: usize) -> (f64, f64) {
+    let trace: f64 = (0..dim).map(|i| f64::from(gram[i * dim + i])).sum();
+    let energy = (0..k)
+        .map(|t| {
+            (0..dim)
+                .map(|i| {
+                    let row: f64 = (0..dim)
+                        .map(|j| f64::from(gram[i * dim + j]) * f64::from(basis[j * k + t]))
+                        .sum();
+                    f64::from(basis[i * k + t]) * row
+                })
+                .sum::<f64>()
+        })
+        .sum();
+    (energy, trace)
 }
 
 /// The power iteration's basis (`vectors`, dim × k, zero columns after the terms found)

@@ -3,7 +3,7 @@
 
 use crate::gpu::{Device, Recorder, TimestampQueries};
 use anyhow::{bail, Result};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -28,7 +28,7 @@ fn add(list: &mut Vec<(&'static str, f64)>, name: &'static str, value: f64) {
 pub struct Marks {
     queries: Option<TimestampQueries>,
     names: RefCell<Vec<&'static str>>,
-    started: Instant,
+    started: Cell<Instant>,
 }
 
 impl Marks {
@@ -41,12 +41,15 @@ impl Marks {
         Ok(Self {
             queries,
             names: RefCell::new(Vec::new()),
-            started: Instant::now(),
+            started: Cell::new(Instant::now()),
         })
     }
 
-    /// Starts `rec`'s timeline (call first).
+    /// Starts `rec`'s timeline (call first; a pool is reused by one recorder after another,
+    /// each submitted before the next begins).
     pub fn begin<'a>(&'a self, rec: &mut Recorder<'a>) -> Result<()> {
+        self.names.borrow_mut().clear();
+        self.started.set(Instant::now());
         if let Some(q) = &self.queries {
             rec.reset_timestamps(q)?;
             rec.timestamp(q, 0)?;
@@ -92,7 +95,7 @@ impl Marks {
         add(
             &mut times.wall_seconds,
             wall,
-            self.started.elapsed().as_secs_f64(),
+            self.started.get().elapsed().as_secs_f64(),
         );
         if let Some(q) = &self.queries {
             let ns = q.read_ns()?;
