@@ -5,7 +5,11 @@
 //! reconstructed per pixel by a Vulkan raster renderer. See `DESIGN.md` in the shared folder
 //! for the pipeline; this crate is its library, `tools/slfvk.rs` the command line.
 //!
+//! A host program with its own Vulkan device draws light fields through [`embed`], the
+//! crate's front door for embedding.
+//!
 //! Modules (rooms):
+//! - [`embed`]: slfvk as a renderer backend in a host's own Vulkan program.
 //! - [`app`]: the subcommands of `slfvk`, one function each.
 //! - [`math`]: lat-long directions, frames, deterministic hashing, error statistics.
 //! - [`scene`]: the scene model, glTF import/export, the built-in scene, the BVH.
@@ -29,6 +33,7 @@ pub mod bake;
 pub mod bench;
 pub mod cpca;
 pub mod diagnose;
+pub mod embed;
 pub mod files;
 #[allow(unsafe_code)]
 pub mod gpu;

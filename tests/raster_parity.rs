@@ -292,8 +292,11 @@ fn gpu_reconstruct(
     rec.dispatch(
         &kernel.pipeline,
         &[
-            Binding::sampled(textures.surface.as_ref().unwrap_or(volume), &kernel.nearest),
-            Binding::sampled(textures.atlas.as_ref().unwrap_or(volume), &kernel.linear),
+            Binding::sampled(
+                textures.surface.as_deref().unwrap_or(volume),
+                &kernel.nearest,
+            ),
+            Binding::sampled(textures.atlas.as_deref().unwrap_or(volume), &kernel.linear),
             Binding::sampled(&textures.mean, &kernel.nearest),
             Binding::sampled(&textures.cluster_ids, &kernel.nearest),
             Binding::sampled(&textures.tile_corners, &kernel.nearest),

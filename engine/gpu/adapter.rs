@@ -78,7 +78,7 @@ impl Instance {
         choose(self.adapters()?, filter.as_deref())
     }
 
-    fn describe(&self, pd: vk::PhysicalDevice) -> AdapterInfo {
+    pub(crate) fn describe(&self, pd: vk::PhysicalDevice) -> AdapterInfo {
         let mut driver = vk::PhysicalDeviceDriverProperties::default();
         let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver);
         // SAFETY: pd comes from this instance; driver properties are core in 1.2, and older

@@ -6,6 +6,7 @@
 //! its own command pool and descriptor pools, retired behind its submission.
 
 use super::buffer::Buffer;
+use super::descriptors::DescriptorSet;
 use super::device::{Device, Retired};
 use super::error::vk_error;
 use super::image::{Format, Image, Sampler};
@@ -144,9 +145,140 @@ pub struct RenderingDesc<'r, 'a> {
 }
 
 /// The formats of the open rendering scope, checked against each draw's pipeline.
-struct OpenRendering {
-    color_formats: Vec<Format>,
-    depth_format: Option<Format>,
+pub(crate) struct OpenRendering {
+    pub color_formats: Vec<Format>,
+    pub depth_format: Option<Format>,
+    pub samples: u32,
+}
+
+/// Where draws with a persistent [`DescriptorSet`] are recorded: inside a [`Recorder`]'s
+/// rendering scope, or inside a host's (`HostPass`). Code that draws through this trait
+/// records the same commands into either.
+pub trait DrawTarget<'a> {
+    /// Draws `vertex_count` vertices of `pipeline` with `set` bound and push constants
+    /// `push` (exactly the pipeline's size). The set's images must be in the graphics read
+    /// state already ([`Recorder::prepare_reads`]) and the vertex buffer in the vertex-input
+    /// state: no barrier can be recorded inside a rendering scope.
+    fn draw_set(
+        &mut self,
+        pipeline: &'a GraphicsPipeline,
+        set: &'a DescriptorSet,
+        push: &[u8],
+        vertex_buffer: Option<&'a Buffer>,
+        vertex_count: u32,
+    ) -> Result<()>;
+}
+
+/// Checks and records one draw with a persistent set into `cmd`, inside the scope `open`.
+///
+/// # Safety
+/// `cmd` is a command buffer of `device` in the recording state inside a rendering scope
+/// whose attachments have the formats and samples of `open`, with viewport and scissor set.
+pub(crate) unsafe fn record_set_draw(
+    device: &Device,
+    cmd: vk::CommandBuffer,
+    context: &str,
+    open: &OpenRendering,
+    draw: SetDraw<'_>,
+) -> Result<()> {
+    let SetDraw {
+        pipeline,
+        set,
+        push,
+        vertex_buffer,
+        vertex_count,
+    } = draw;
+    let name = &pipeline.core.name;
+    if open.color_formats != pipeline.color_formats
+        || open.depth_format != pipeline.depth_format
+        || open.samples != pipeline.samples
+    {
+        bail!(
+            "{context:?}: pipeline {name:?} renders to {:?}/{:?} at {} sample(s), the scope has \
+             {:?}/{:?} at {}",
+            pipeline.color_formats,
+            pipeline.depth_format,
+            pipeline.samples,
+            open.color_formats,
+            open.depth_format,
+            open.samples
+        );
+    }
+    if pipeline.has_vertex_buffer != vertex_buffer.is_some() {
+        bail!("{context:?}: pipeline {name:?} vertex buffer mismatch");
+    }
+    if set.kinds != pipeline.core.bindings {
+        bail!(
+            "{context:?}: pipeline {name:?} declares bindings {:?}, set {:?} has {:?}",
+            pipeline.core.bindings,
+            set.name(),
+            set.kinds
+        );
+    }
+    if push.len() != pipeline.core.push_constant_bytes as usize {
+        bail!(
+            "{context:?}: pipeline {name:?} takes {} push-constant bytes, got {}",
+            pipeline.core.push_constant_bytes,
+            push.len()
+        );
+    }
+    for image in set.images() {
+        let state = *lock(&image.last_access)?;
+        if state != Access::GraphicsShaderRead {
+            bail!(
+                "{context:?}: image {:?} of set {:?} is in state {state:?}, not prepared for \
+                 draws (Recorder::prepare_reads)",
+                image.name(),
+                set.name()
+            );
+        }
+    }
+    if let Some(vb) = vertex_buffer {
+        if *lock(&vb.last_access)? != Access::VertexBuffer {
+            bail!(
+                "{context:?}: vertex buffer {:?} not prepared for draws (Recorder::prepare_reads)",
+                vb.name()
+            );
+        }
+    }
+    let raw = &device.raw;
+    // SAFETY: forwarded from the caller (recording inside a matching scope); the set, its
+    // resources, the pipeline and the vertex buffer are borrowed for the recording's
+    // lifetime and in the states checked above; the push size matches the layout.
+    unsafe {
+        raw.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, pipeline.core.raw);
+        raw.cmd_bind_descriptor_sets(
+            cmd,
+            vk::PipelineBindPoint::GRAPHICS,
+            pipeline.core.layout,
+            0,
+            &[set.raw],
+            &[],
+        );
+        if !push.is_empty() {
+            raw.cmd_push_constants(
+                cmd,
+                pipeline.core.layout,
+                pipeline.core.push_stages,
+                0,
+                push,
+            );
+        }
+        if let Some(vb) = vertex_buffer {
+            raw.cmd_bind_vertex_buffers(cmd, 0, &[vb.raw], &[0]);
+        }
+        raw.cmd_draw(cmd, vertex_count, 1, 0, 0);
+    }
+    Ok(())
+}
+
+/// The arguments of one [`DrawTarget::draw_set`].
+pub(crate) struct SetDraw<'r> {
+    pub pipeline: &'r GraphicsPipeline,
+    pub set: &'r DescriptorSet,
+    pub push: &'r [u8],
+    pub vertex_buffer: Option<&'r Buffer>,
+    pub vertex_count: u32,
 }
 
 /// What a finished recorder hands to the queue.
@@ -376,6 +508,7 @@ impl<'a> Recorder<'a> {
         self.rendering = Some(OpenRendering {
             color_formats: desc.color.iter().map(|c| c.image.desc().format).collect(),
             depth_format: desc.depth.map(|d| d.0.desc().format),
+            samples: 1,
         });
         Ok(())
     }
@@ -465,6 +598,27 @@ impl<'a> Recorder<'a> {
             raw.cmd_draw(self.cmd, vertex_count, 1, 0, 0);
         }
         Ok(())
+    }
+
+    /// Moves the images of `sets` to the graphics read state (SHADER_READ_ONLY_OPTIMAL) and
+    /// `vertex_buffers` to the vertex-input state, outside any rendering scope, so that draws
+    /// with those sets need no barrier later — also draws into a host's rendering scope.
+    pub fn prepare_reads(
+        &mut self,
+        sets: &[&'a DescriptorSet],
+        vertex_buffers: &[&'a Buffer],
+    ) -> Result<()> {
+        self.outside_rendering("prepare_reads")?;
+        let images: Vec<(&Image, Access)> = sets
+            .iter()
+            .flat_map(|set| set.images())
+            .map(|image| (image, Access::GraphicsShaderRead))
+            .collect();
+        let buffers: Vec<(&Buffer, Access)> = vertex_buffers
+            .iter()
+            .map(|b| (*b, Access::VertexBuffer))
+            .collect();
+        self.transition(&[], &images, &buffers)
     }
 
     /// Closes the rendering scope.
@@ -791,6 +945,36 @@ impl Drop for Recorder<'_> {
             let pools = std::mem::take(&mut self.descriptor_pools);
             self.device.retire(Retired::Commands(self.pool, pools));
         }
+    }
+}
+
+impl<'a> DrawTarget<'a> for Recorder<'a> {
+    fn draw_set(
+        &mut self,
+        pipeline: &'a GraphicsPipeline,
+        set: &'a DescriptorSet,
+        push: &[u8],
+        vertex_buffer: Option<&'a Buffer>,
+        vertex_count: u32,
+    ) -> Result<()> {
+        let Some(open) = &self.rendering else {
+            bail!(
+                "{:?}: draw of {:?} outside a rendering scope",
+                self.name,
+                pipeline.core.name
+            );
+        };
+        let draw = SetDraw {
+            pipeline,
+            set,
+            push,
+            vertex_buffer,
+            vertex_count,
+        };
+        // SAFETY: this recorder's command buffer is recording inside the scope `open`
+        // describes (begin_rendering set viewport and scissor); everything drawn is borrowed
+        // for 'a, until the recorder is submitted.
+        unsafe { record_set_draw(&self.device, self.cmd, &self.name, open, draw) }
     }
 }
 

@@ -35,6 +35,8 @@ pub(crate) enum Retired {
     Pipeline(vk::Pipeline, vk::PipelineLayout, vk::DescriptorSetLayout),
     QueryPool(vk::QueryPool),
     Commands(vk::CommandPool, Vec<vk::DescriptorPool>),
+    /// A persistent descriptor set's pool (which frees the set) and its layout.
+    DescriptorSet(vk::DescriptorPool, vk::DescriptorSetLayout),
 }
 
 /// The functions of synchronization2 and dynamic rendering: core on 1.3, KHR on 1.2.
@@ -46,13 +48,41 @@ enum Promoted {
     ),
 }
 
+/// The handles a host hands to [`Device::from_host`]. slfvk borrows every one of them.
+pub struct HostDeviceDesc {
+    /// The physical device the host's device was created on.
+    pub physical_device: vk::PhysicalDevice,
+    /// The host's logical device (a clone of its `ash::Device`: the function table, not a new
+    /// VkDevice).
+    pub device: ash::Device,
+    /// The queue slfvk submits its uploads and readbacks to: the host's graphics queue, or
+    /// another queue of a graphics+compute family the host names for slfvk's transfers.
+    pub queue: vk::Queue,
+    /// That queue's family.
+    pub queue_family: u32,
+    /// The `apiVersion` the host's instance was created with (`vk::API_VERSION_1_3` …):
+    /// below 1.3 slfvk calls the KHR entry points of synchronization2 and dynamic rendering.
+    pub api_version: u32,
+    /// The host's allocator, shared; `None` makes slfvk create one of its own on the host's
+    /// device (dropped before the `Device` wrapper is).
+    pub allocator: Option<Arc<Mutex<Allocator>>>,
+}
+
 /// A logical device with one graphics+compute queue. Shared as `Arc<Device>`.
 pub struct Device {
     pub(crate) raw: ash::Device,
     pub(crate) adapter: AdapterInfo,
     pub(crate) instance: Arc<Instance>,
     queue: Mutex<vk::Queue>,
-    allocator: ManuallyDrop<Mutex<Allocator>>,
+    allocator: ManuallyDrop<Arc<Mutex<Allocator>>>,
+    /// Whether the allocator is a host's ([`HostDeviceDesc::allocator`]): its report then
+    /// lists the host's allocations too, so leaks are counted by `live_allocations` instead.
+    shared_allocator: bool,
+    /// Allocations slfvk made and has not freed yet.
+    live_allocations: AtomicU64,
+    /// Whether slfvk created the VkDevice (and so destroys it); `false` for
+    /// [`Device::from_host`].
+    owns_device: bool,
     debug_utils: Option<ext::debug_utils::Device>,
     /// `VK_KHR_swapchain`, enabled when the instance was made for a window and the device
     /// has it.
@@ -111,6 +141,52 @@ impl Device {
             .with_context(|| format!("vkCreateDevice on {:?}", adapter.name))?;
         // SAFETY: the family and index were requested above.
         let queue = unsafe { raw.get_device_queue(adapter.queue_family, 0) };
+        Self::assemble(instance, adapter.clone(), raw, queue, None, true)
+    }
+
+    /// Wraps a device a host created (see [`HostDeviceDesc`]) without taking ownership:
+    /// dropping the result destroys only what slfvk created on it (its timeline semaphore,
+    /// its resources, its allocator when it made one), never the VkDevice, the queue, the
+    /// host's allocator or the instance. slfvk submits its own work (uploads, readbacks) to
+    /// `desc.queue` and waits on its own timeline semaphore, never on the host's fences.
+    ///
+    /// # Safety
+    /// - `desc.device` was created from `instance`'s `desc.physical_device` with API 1.3
+    ///   (or 1.2 plus `VK_KHR_synchronization2` and `VK_KHR_dynamic_rendering`) and the
+    ///   features `timelineSemaphore`, `synchronization2` and `dynamicRendering` enabled;
+    /// - `desc.queue` is queue `desc.queue_family`'s, of a family with graphics and compute,
+    ///   and the host does not use it from another thread while a slfvk call submits to it
+    ///   (uploads, [`Device::wait_idle`], drops of slfvk objects);
+    /// - the device (and `instance`) stay valid until the returned `Device` is dropped, which
+    ///   happens only after every slfvk object made on it is dropped.
+    pub unsafe fn from_host(instance: Arc<Instance>, desc: HostDeviceDesc) -> Result<Arc<Self>> {
+        let mut adapter = instance.describe(desc.physical_device);
+        if let Some(reason) = &adapter.unsuitable {
+            bail!("host device {:?} cannot run slfvk: {reason}", adapter.name);
+        }
+        adapter.queue_family = desc.queue_family;
+        adapter.api = adapter.api.min(desc.api_version);
+        Self::assemble(
+            instance,
+            adapter,
+            desc.device,
+            desc.queue,
+            desc.allocator,
+            false,
+        )
+    }
+
+    /// The parts every device has, around a VkDevice made by slfvk (`owns_device`) or a host.
+    fn assemble(
+        instance: Arc<Instance>,
+        adapter: AdapterInfo,
+        raw: ash::Device,
+        queue: vk::Queue,
+        host_allocator: Option<Arc<Mutex<Allocator>>>,
+        owns_device: bool,
+    ) -> Result<Arc<Self>> {
+        let presents =
+            owns_device && instance.surface.is_some() && instance.has_swapchain(&adapter);
         let promoted = if adapter.is_vulkan_1_3() {
             Promoted::Core
         } else {
@@ -119,15 +195,21 @@ impl Device {
                 khr::dynamic_rendering::Device::new(&instance.raw, &raw),
             )
         };
-        let allocator = Allocator::new(&AllocatorCreateDesc {
-            instance: instance.raw.clone(),
-            device: raw.clone(),
-            physical_device: adapter.raw,
-            debug_settings: Default::default(),
-            buffer_device_address: false,
-            allocation_sizes: Default::default(),
-        })
-        .context("creating the GPU memory allocator")?;
+        let shared_allocator = host_allocator.is_some();
+        let allocator = match host_allocator {
+            Some(allocator) => allocator,
+            None => Arc::new(Mutex::new(
+                Allocator::new(&AllocatorCreateDesc {
+                    instance: instance.raw.clone(),
+                    device: raw.clone(),
+                    physical_device: adapter.raw,
+                    debug_settings: Default::default(),
+                    buffer_device_address: false,
+                    allocation_sizes: Default::default(),
+                })
+                .context("creating the GPU memory allocator")?,
+            )),
+        };
         let mut timeline_info = vk::SemaphoreTypeCreateInfo::default()
             .semaphore_type(vk::SemaphoreType::TIMELINE)
             .initial_value(0);
@@ -149,10 +231,13 @@ impl Device {
 
         let device = Arc::new(Self {
             raw,
-            adapter: adapter.clone(),
+            adapter,
             instance,
             queue: Mutex::new(queue),
-            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            allocator: ManuallyDrop::new(allocator),
+            shared_allocator,
+            live_allocations: AtomicU64::new(0),
+            owns_device,
             debug_utils,
             swapchain,
             promoted,
@@ -315,7 +400,7 @@ impl Device {
         linear: bool,
     ) -> Result<Allocation> {
         let mut allocator = self.allocator()?;
-        allocator
+        let allocation = allocator
             .allocate(&AllocationCreateDesc {
                 name,
                 requirements,
@@ -328,7 +413,9 @@ impl Device {
                     "allocating {} bytes of {location:?} memory for {name:?} on {:?}",
                     requirements.size, self.adapter.name
                 )
-            })
+            })?;
+        self.live_allocations.fetch_add(1, Ordering::SeqCst);
+        Ok(allocation)
     }
 
     /// Hands an object over for freeing once all work submitted so far has completed.
@@ -370,6 +457,7 @@ impl Device {
                 if let Err(e) = allocator.free(allocation) {
                     log::error!("freeing GPU memory: {e}");
                 }
+                self.live_allocations.fetch_sub(1, Ordering::SeqCst);
             }
             Err(e) => log::error!("{e:#}"),
         };
@@ -394,6 +482,10 @@ impl Device {
                     self.raw.destroy_descriptor_set_layout(set_layout, None);
                 }
                 Retired::QueryPool(pool) => self.raw.destroy_query_pool(pool, None),
+                Retired::DescriptorSet(pool, layout) => {
+                    self.raw.destroy_descriptor_pool(pool, None);
+                    self.raw.destroy_descriptor_set_layout(layout, None);
+                }
                 Retired::Commands(pool, descriptor_pools) => {
                     for descriptor_pool in descriptor_pools {
                         self.raw.destroy_descriptor_pool(descriptor_pool, None);
@@ -490,7 +582,8 @@ impl Device {
 impl Drop for Device {
     fn drop(&mut self) {
         // SAFETY: no Arc<Device> is left, so no resource of this device exists any more except
-        // what is retired; after wait-idle nothing is in flight. Order: retired objects →
+        // what is retired; after wait-idle nothing is in flight (on a host's device the host
+        // promised to drop slfvk objects only after its submissions using them completed). Order: retired objects →
         // leak check → allocator → semaphore → device (the instance Arc goes after).
         unsafe {
             if let Err(e) = self.raw.device_wait_idle() {
@@ -504,7 +597,16 @@ impl Drop for Device {
             for (_, item) in retired {
                 self.free(item);
             }
-            if let Ok(allocator) = self.allocator.lock() {
+            let live = self.live_allocations.load(Ordering::SeqCst);
+            if self.shared_allocator {
+                if live > 0 {
+                    self.instance.diagnostics().record_leak(format!(
+                        "GPU memory leak on {:?}: {live} allocation(s) of slfvk still live in \
+                         the host's allocator at teardown",
+                        self.adapter.name
+                    ));
+                }
+            } else if let Ok(allocator) = self.allocator.lock() {
                 for leak in allocator.generate_report().allocations {
                     self.instance.diagnostics().record_leak(format!(
                         "GPU memory leak on {:?}: {:?} ({} bytes) still allocated at teardown",
@@ -512,9 +614,13 @@ impl Drop for Device {
                     ));
                 }
             }
+            // A host's allocator lives on with the host's Arc; slfvk's own is freed here,
+            // before the device it allocates from.
             ManuallyDrop::drop(&mut self.allocator);
             self.raw.destroy_semaphore(self.timeline, None);
-            self.raw.destroy_device(None);
+            if self.owns_device {
+                self.raw.destroy_device(None);
+            }
         }
     }
 }

@@ -43,6 +43,23 @@ impl Format {
         }
     }
 
+    /// The format of a host's `vk::Format`, `None` for one slfvk does not know (its error
+    /// should name the host's format).
+    pub fn from_vk(format: vk::Format) -> Option<Format> {
+        const ALL: [Format; 9] = [
+            Format::Rgba8Unorm,
+            Format::Rgba8Srgb,
+            Format::Bgra8Unorm,
+            Format::Bgra8Srgb,
+            Format::Rgba16Float,
+            Format::Rgba32Float,
+            Format::R32Float,
+            Format::R32Uint,
+            Format::Depth32Float,
+        ];
+        ALL.into_iter().find(|f| f.raw() == format)
+    }
+
     /// Bytes per texel.
     pub fn texel_bytes(self) -> u64 {
         match self {
@@ -144,7 +161,7 @@ impl ImageDesc {
 }
 
 /// An image, its memory and a view of the whole image. Dropping it retires all three; an
-/// image it does not own (a swapchain image, see [`Image::borrowed`]) retires only the view.
+/// image it does not own (a swapchain image, see `Image::borrowed`) retires only the view.
 pub struct Image {
     pub(crate) raw: vk::Image,
     pub(crate) view: vk::ImageView,

@@ -142,6 +142,9 @@ pub struct Instance {
     messenger: vk::DebugUtilsMessengerEXT,
     validation_enabled: bool,
     diagnostics: Arc<Diagnostics>,
+    /// Whether slfvk created the VkInstance (and so destroys it); `false` for a host's
+    /// instance wrapped by [`Instance::from_host`], of which only the messenger is slfvk's.
+    owns_instance: bool,
 }
 
 impl Instance {
@@ -196,18 +199,7 @@ impl Instance {
         }
 
         let diagnostics = Arc::new(Diagnostics::default());
-        let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
-            .message_severity(
-                vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
-                    | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
-            )
-            .message_type(
-                vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
-                    | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
-                    | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
-            )
-            .pfn_user_callback(Some(debug_callback))
-            .user_data(Arc::as_ptr(&diagnostics) as *mut c_void);
+        let mut messenger_info = messenger_info(&diagnostics);
 
         let app_info = vk::ApplicationInfo::default()
             .application_name(c"slfvk")
@@ -291,6 +283,46 @@ impl Instance {
             messenger,
             validation_enabled,
             diagnostics,
+            owns_instance: true,
+        }))
+    }
+
+    /// Wraps a host's instance without taking ownership: dropping the result never destroys
+    /// `raw`. When the host enabled `VK_EXT_debug_utils` (`debug_utils`), slfvk adds a
+    /// messenger of its own (destroyed with the result) that counts validation messages in
+    /// [`Diagnostics`]; `validation_enabled` only reports whether the host loaded the layer.
+    ///
+    /// # Safety
+    /// `raw` was created from `entry`, with `VK_EXT_debug_utils` enabled if `debug_utils`, and
+    /// stays valid until the returned instance and every device made from it are dropped.
+    pub unsafe fn from_host(
+        entry: ash::Entry,
+        raw: ash::Instance,
+        debug_utils: bool,
+        validation_enabled: bool,
+    ) -> Result<Arc<Self>> {
+        let diagnostics = Arc::new(Diagnostics::default());
+        let (debug_utils, messenger) = if debug_utils {
+            let loader = ext::debug_utils::Instance::new(&entry, &raw);
+            let info = messenger_info(&diagnostics);
+            // SAFETY: the caller enabled debug utils on this valid instance; the user data is
+            // the Diagnostics this Instance keeps alive until the messenger is destroyed.
+            let messenger = unsafe { loader.create_debug_utils_messenger(&info, None) }
+                .map_err(vk_error)
+                .context("vkCreateDebugUtilsMessengerEXT on the host's instance")?;
+            (Some(loader), messenger)
+        } else {
+            (None, vk::DebugUtilsMessengerEXT::null())
+        };
+        Ok(Arc::new(Self {
+            entry,
+            raw,
+            surface: None,
+            debug_utils,
+            messenger,
+            validation_enabled,
+            diagnostics,
+            owns_instance: false,
         }))
     }
 
@@ -313,9 +345,27 @@ impl Drop for Instance {
             if let Some(loader) = &self.debug_utils {
                 loader.destroy_debug_utils_messenger(self.messenger, None);
             }
-            self.raw.destroy_instance(None);
+            if self.owns_instance {
+                self.raw.destroy_instance(None);
+            }
         }
     }
+}
+
+/// The messenger slfvk installs: warnings and errors of every type, counted into `diagnostics`.
+fn messenger_info(diagnostics: &Arc<Diagnostics>) -> vk::DebugUtilsMessengerCreateInfoEXT<'static> {
+    vk::DebugUtilsMessengerCreateInfoEXT::default()
+        .message_severity(
+            vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+                | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+        )
+        .message_type(
+            vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+        )
+        .pfn_user_callback(Some(debug_callback))
+        .user_data(Arc::as_ptr(diagnostics) as *mut c_void)
 }
 
 /// `major.minor.patch` of a packed Vulkan version.

@@ -21,6 +21,11 @@
 //!   `InstanceDesc::display`, and `VK_KHR_swapchain` only on devices of such an instance, so
 //!   the headless paths (compression, offscreen rendering, tests) need no display. Swapchain
 //!   images are [`Image`]s that do not own their VkImage (see `swapchain.rs`).
+//! - **Host handles are borrowed.** [`Instance::from_host`] and [`Device::from_host`] wrap
+//!   a host program's instance and device (and optionally its allocator): their `Drop`
+//!   destroys only what slfvk created. [`HostPass`] records draws into a host's command
+//!   buffer inside the host's rendering scope; only persistent [`DescriptorSet`]s and push
+//!   constants are used there, so no per-frame resource can be overwritten by a later frame.
 //! - **Written for discrete GPUs.** lavapipe's single host-visible device-local memory type
 //!   would forgive a missing staging copy; uploads and readbacks always go through staging.
 #![warn(clippy::undocumented_unsafe_blocks)]
@@ -28,8 +33,10 @@
 mod adapter;
 mod buffer;
 mod commands;
+mod descriptors;
 mod device;
 mod error;
+mod host;
 mod image;
 mod instance;
 mod pipeline;
@@ -40,9 +47,11 @@ mod transfer;
 
 pub use adapter::{AdapterInfo, DeviceType};
 pub use buffer::{Buffer, BufferDesc, BufferUsage, Memory};
-pub use commands::{Binding, ColorAttachment, Recorder, RenderingDesc};
-pub use device::{Device, SubmissionId};
+pub use commands::{Binding, ColorAttachment, DrawTarget, Recorder, RenderingDesc};
+pub use descriptors::{DescriptorSet, SetEntry};
+pub use device::{Device, HostDeviceDesc, SubmissionId};
 pub use error::{is_device_lost, is_no_device, DeviceLost, NoDevice};
+pub use host::{HostPass, HostScope};
 pub use image::{
     Filter, Format, Image, ImageDesc, ImageDimension, ImageUsage, Sampler, SamplerDesc,
 };

@@ -137,6 +137,8 @@ pub struct GraphicsPipeline {
     pub(crate) core: PipelineCore,
     pub(crate) color_formats: Vec<Format>,
     pub(crate) depth_format: Option<Format>,
+    /// Samples per pixel of the attachments it draws into.
+    pub(crate) samples: u32,
     pub(crate) has_vertex_buffer: bool,
 }
 
@@ -174,6 +176,29 @@ impl ComputePipeline {
 
 impl GraphicsPipeline {
     pub fn new(device: &Arc<Device>, desc: &GraphicsPipelineDesc<'_>, name: &str) -> Result<Self> {
+        Self::multisampled(device, desc, 1, name)
+    }
+
+    /// [`Self::new`] for attachments of `samples` samples per pixel (1, 2, 4, 8 …: a host's
+    /// MSAA targets); the draws run per pixel (no sample shading).
+    pub fn multisampled(
+        device: &Arc<Device>,
+        desc: &GraphicsPipelineDesc<'_>,
+        samples: u32,
+        name: &str,
+    ) -> Result<Self> {
+        let sample_count = match samples {
+            1 => vk::SampleCountFlags::TYPE_1,
+            2 => vk::SampleCountFlags::TYPE_2,
+            4 => vk::SampleCountFlags::TYPE_4,
+            8 => vk::SampleCountFlags::TYPE_8,
+            16 => vk::SampleCountFlags::TYPE_16,
+            32 => vk::SampleCountFlags::TYPE_32,
+            64 => vk::SampleCountFlags::TYPE_64,
+            other => {
+                bail!("pipeline {name:?}: {other} samples per pixel is not a power of two ≤ 64")
+            }
+        };
         expect_stage(desc.vertex, ShaderStage::Vertex)?;
         expect_stage(desc.fragment, ShaderStage::Fragment)?;
         let mut core = PipelineCore::layouts(
@@ -209,8 +234,8 @@ impl GraphicsPipeline {
             .cull_mode(vk::CullModeFlags::NONE)
             .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
             .line_width(1.0);
-        let multisample = vk::PipelineMultisampleStateCreateInfo::default()
-            .rasterization_samples(vk::SampleCountFlags::TYPE_1);
+        let multisample =
+            vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(sample_count);
         let has_depth = desc.depth_format.is_some();
         let depth = vk::PipelineDepthStencilStateCreateInfo::default()
             .depth_test_enable(has_depth)
@@ -264,6 +289,7 @@ impl GraphicsPipeline {
             core,
             color_formats: desc.color_formats.to_vec(),
             depth_format: desc.depth_format,
+            samples,
             has_vertex_buffer: desc.vertex_layout.is_some(),
         })
     }

@@ -4,7 +4,7 @@
 //!   fragment shader, an HDR target tone-mapped into any output image (offscreen or swapchain).
 //! - [`offline`]: the CPU ray caster with the same reconstruction (`slf::lookup`), shapes not in
 //!   the light field path-traced.
-//! - [`reference`]: the path-traced ground truth every render is measured against.
+//! - [`reference`](mod@reference): the path-traced ground truth every render is measured against.
 //! - [`image_file`]: linear HDR images and their EXR/PNG files (ACES tone curve).
 //! - [`viewer`]: `slfvk run`, the window (or headless frames) over the raster renderer.
 #![forbid(unsafe_code)]

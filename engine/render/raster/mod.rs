@@ -1,8 +1,9 @@
 //! The GPU raster renderer (DESIGN §3, seed §2.3): a `.slf` uploaded as 3D textures
-//! ([`textures`]), a scene's triangles ([`GpuScene`]), and a [`Renderer`] that draws them
-//! with the seamless reconstruction of Eq. 2.7 into an HDR target, then tone-maps into any
-//! output image — offscreen ([`render_offscreen`]) or a swapchain image wrapped as a
-//! `gpu::Image`.
+//! ([`textures`]), a scene's triangles ([`GpuScene`]), the [`SlfRenderer`] that draws them
+//! with the seamless reconstruction of Eq. 2.7 into any rendering scope (an embedding host's
+//! too, see `crate::embed`), and a [`Renderer`] built on it that draws into an HDR target,
+//! then tone-maps into any output image — offscreen ([`render_offscreen`]) or a swapchain
+//! image wrapped as a `gpu::Image`.
 //!
 //! The reconstruction lives in one GLSL file, `shaders_glsl/raster/reconstruct.glsl`, which the
 //! fragment shader and the parity kernel (`parity.comp`, `tests/raster_parity.rs`) include; it
@@ -17,11 +18,13 @@
 mod offscreen;
 mod renderer;
 mod scene;
+mod slf_renderer;
 pub mod textures;
 
 pub use offscreen::{render_offscreen, render_offscreen_frame, OffscreenFrame};
-pub use renderer::{Mode, PassTimes, Renderer, View, HDR_FORMAT};
+pub use renderer::{reversed_z_perspective, Mode, PassTimes, Renderer, View, HDR_FORMAT};
 pub use scene::GpuScene;
+pub use slf_renderer::{DrawParams, SlfRenderer, SlfRendererDesc};
 
 use glam::Vec3;
 

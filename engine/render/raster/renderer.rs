@@ -1,13 +1,14 @@
-//! The raster renderer: a geometry pass (one draw per shape, depth-tested) into an RGBA16F HDR
-//! target, then a fullscreen tone-mapping pass into the output image; GPU timestamps around
-//! both passes.
+//! The raster renderer: a geometry pass (the public [`SlfRenderer`], one draw per shape,
+//! depth-tested) into an RGBA16F HDR target, then a fullscreen tone-mapping pass into the
+//! output image; GPU timestamps around both passes. The viewer, `slfvk render --gpu` and the
+//! benchmarks draw through it, so they record the same geometry commands an embedding host does.
 #![forbid(unsafe_code)]
 
-use super::scene::{GpuScene, GpuShape, ShapeLook, VERTEX_FLOATS};
+use super::scene::GpuScene;
+use super::slf_renderer::{DrawParams, SlfRenderer, SlfRendererDesc};
 use crate::gpu::{
     Binding, BindingKind, ColorAttachment, DepthCompare, Device, Format, GraphicsPipeline,
     GraphicsPipelineDesc, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc, TimestampQueries,
-    VertexAttribute, VertexFormat, VertexLayout,
 };
 use crate::scene::Camera;
 use crate::shaders::raster as shaders;
@@ -33,7 +34,7 @@ pub enum Mode {
 }
 
 impl Mode {
-    fn code(self) -> u32 {
+    pub(crate) fn code(self) -> u32 {
         match self {
             Mode::Radiance => 0,
             Mode::Clusters => 1,
@@ -93,18 +94,19 @@ impl View {
     }
 }
 
-/// The geometry pass's push constants (`shaders_glsl/raster/surface.glsl`).
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct SurfacePush {
-    view_proj: [f32; 16],
-    eye: [f32; 4],
-    spatial_grid: [u32; 4],
-    /// terms, mode, kind (0 SLF, 1 plain), has raw data.
-    params: [u32; 4],
-    color: [f32; 4],
+/// slfvk's projection for a host that wants it: camera space looking down −Z with +Y up →
+/// Vulkan clip space (y down), reversed depth with the far plane at infinity (1 at `znear`,
+/// → 0 far away; draw with [`DepthCompare::Greater`] and clear depth to 0). `yfov` in radians,
+/// `aspect` = width / height.
+pub fn reversed_z_perspective(yfov: f32, aspect: f32, znear: f32) -> Mat4 {
+    let f = 1.0 / (0.5 * yfov).tan();
+    Mat4::from_cols(
+        Vec4::new(f / aspect, 0.0, 0.0, 0.0),
+        Vec4::new(0.0, -f, 0.0, 0.0),
+        Vec4::new(0.0, 0.0, 0.0, -1.0),
+        Vec4::new(0.0, 0.0, znear.max(1e-6), 0.0),
+    )
 }
-const _: () = assert!(std::mem::size_of::<SurfacePush>() == 128);
 
 /// The tone-mapping pass's push constants (`shaders_glsl/raster/tonemap.frag`).
 #[repr(C)]
@@ -135,15 +137,12 @@ struct Targets {
 pub struct Renderer {
     device: Arc<Device>,
     output_format: Format,
-    surface: GraphicsPipeline,
+    geometry: SlfRenderer,
     tonemap: GraphicsPipeline,
     targets: Option<Targets>,
     /// Start, after the geometry pass, after the tone-mapping pass.
     timestamps: Option<TimestampQueries>,
 }
-
-/// Bindings of the geometry pass: the five SLF maps, then the raw bake.
-const SURFACE_BINDINGS: [BindingKind; 6] = [BindingKind::SampledImage; 6];
 
 impl Renderer {
     /// Pipelines for drawing into images of `output_format` (the HDR target is RGBA16F).
@@ -153,39 +152,9 @@ impl Renderer {
         if matches!(output_format, Format::Depth32Float | Format::R32Uint) {
             bail!("the raster renderer draws colour; {output_format:?} is not an output format");
         }
-        let attributes = [
-            VertexAttribute {
-                location: 0,
-                format: VertexFormat::Float3,
-                offset: 0,
-            },
-            VertexAttribute {
-                location: 1,
-                format: VertexFormat::Float3,
-                offset: 12,
-            },
-            VertexAttribute {
-                location: 2,
-                format: VertexFormat::Float2,
-                offset: 24,
-            },
-        ];
-        let surface = GraphicsPipeline::new(
+        let geometry = SlfRenderer::new(
             device,
-            &GraphicsPipelineDesc {
-                vertex: &shaders::SURFACE_VERT,
-                fragment: &shaders::SURFACE_FRAG,
-                bindings: &SURFACE_BINDINGS,
-                push_constant_bytes: std::mem::size_of::<SurfacePush>() as u32,
-                vertex_layout: Some(VertexLayout {
-                    stride: (VERTEX_FLOATS * 4) as u32,
-                    attributes: &attributes,
-                }),
-                color_formats: &[HDR_FORMAT],
-                depth_format: Some(DEPTH_FORMAT),
-                depth_compare: DepthCompare::Greater,
-            },
-            "raster geometry",
+            &SlfRendererDesc::new(HDR_FORMAT, Some(DEPTH_FORMAT)),
         )?;
         let tonemap = GraphicsPipeline::new(
             device,
@@ -206,7 +175,7 @@ impl Renderer {
         Ok(Renderer {
             device: device.clone(),
             output_format,
-            surface,
+            geometry,
             tonemap,
             targets: None,
             timestamps,
@@ -347,38 +316,18 @@ impl Renderer {
         targets: &'a Targets,
         view: &View,
     ) -> Result<()> {
-        let draws: Vec<([Binding<'a>; 6], SurfacePush, &'a GpuShape)> = scene
-            .shapes
-            .iter()
-            .map(|shape| {
-                (
-                    shape_bindings(scene, shape),
-                    surface_push(shape, view),
-                    shape,
-                )
-            })
-            .collect();
-        let reads: Vec<Binding<'a>> = draws.iter().flat_map(|d| d.0).collect();
-        let vertex_buffers: Vec<_> = scene.shapes.iter().map(|s| &s.vertices).collect();
+        // The scene's textures and vertex buffers were prepared for draws at upload.
         rec.begin_rendering(&RenderingDesc {
             color: &[ColorAttachment {
                 image: &targets.hdr,
                 clear: Some([0.0, 0.0, 0.0, 1.0]),
             }],
             depth: Some((&targets.depth, 0.0)),
-            reads: &reads,
-            vertex_buffers: &vertex_buffers,
+            reads: &[],
+            vertex_buffers: &[],
         })?;
-        for (bindings, push, shape) in &draws {
-            rec.draw(
-                &self.surface,
-                bindings,
-                bytemuck::bytes_of(push),
-                Some(&shape.vertices),
-                shape.vertex_count,
-            )
-            .with_context(|| format!("drawing shape {:?}", shape.name))?;
-        }
+        self.geometry
+            .draw(rec, scene, &DrawParams::from_view(view))?;
         rec.end_rendering()
     }
 }
@@ -392,57 +341,4 @@ fn shader_encodes_srgb(format: Format) -> bool {
         Format::Rgba8Srgb | Format::Bgra8Srgb | Format::Rgba16Float | Format::Rgba32Float => false,
         Format::R32Float | Format::R32Uint | Format::Depth32Float => false,
     }
-}
-
-/// The six images one shape's draw reads, placeholders where it has none.
-fn shape_bindings<'a>(scene: &'a GpuScene, shape: &'a GpuShape) -> [Binding<'a>; 6] {
-    let linear = &scene.linear;
-    let nearest = &scene.nearest;
-    let volume = &scene.placeholder_float;
-    let raw = Binding::sampled(shape.raw.as_ref().unwrap_or(volume), nearest);
-    match &shape.look {
-        ShapeLook::Slf(t) => [
-            Binding::sampled(t.surface.as_ref().unwrap_or(volume), nearest),
-            Binding::sampled(t.atlas.as_ref().unwrap_or(volume), linear),
-            Binding::sampled(&t.mean, nearest),
-            Binding::sampled(&t.cluster_ids, nearest),
-            Binding::sampled(&t.tile_corners, nearest),
-            raw,
-        ],
-        ShapeLook::Plain { .. } => [
-            Binding::sampled(volume, nearest),
-            Binding::sampled(volume, linear),
-            Binding::sampled(&scene.placeholder_2d, nearest),
-            Binding::sampled(&scene.placeholder_uint, nearest),
-            Binding::sampled(&scene.placeholder_uint, nearest),
-            raw,
-        ],
-    }
-}
-
-fn surface_push(shape: &GpuShape, view: &View) -> SurfacePush {
-    let eye = Vec4::from((view.eye, 1.0)).to_array();
-    let mut push = SurfacePush {
-        view_proj: view.view_proj.to_cols_array(),
-        eye,
-        spatial_grid: [1; 4],
-        params: [0, view.mode.code(), 0, u32::from(shape.raw.is_some())],
-        color: [0.0; 4],
-    };
-    match &shape.look {
-        ShapeLook::Slf(t) => {
-            let info = t.layout_info;
-            push.spatial_grid = [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]];
-            push.params[0] = if info.mean_only {
-                0
-            } else {
-                view.terms.min(info.terms)
-            };
-        }
-        ShapeLook::Plain { color, emitted } => {
-            push.params[2] = 1;
-            push.color = Vec4::from((*color, if *emitted { 1.0 } else { 0.0 })).to_array();
-        }
-    }
-    push
 }

@@ -6,7 +6,8 @@
 
 use super::textures::{map_format, texel_bytes, ShapeLayout, ShapeTextures};
 use crate::gpu::{
-    Buffer, BufferDesc, Device, Filter, Format, Image, ImageDesc, Sampler, SamplerDesc,
+    Buffer, BufferDesc, DescriptorSet, Device, Filter, Format, Image, ImageDesc, Recorder, Sampler,
+    SamplerDesc, SetEntry,
 };
 use crate::scene::{Scene, Shape};
 use crate::slf::compressed::SlfReader;
@@ -33,7 +34,10 @@ pub(crate) struct GpuShape {
     pub vertex_count: u32,
     pub look: ShapeLook,
     /// The raw bake as X×Y×(Z·W) RGBA32F, when attached.
-    pub raw: Option<Image>,
+    pub raw: Option<Arc<Image>>,
+    /// The six images its draw reads (`SURFACE_BINDINGS`), written once; placeholders where
+    /// the shape has none. Rebuilt when raw data is attached.
+    pub set: DescriptorSet,
 }
 
 /// The scene's shapes on the GPU, with the samplers and placeholders their draws bind.
@@ -41,15 +45,24 @@ pub struct GpuScene {
     pub(crate) device: Arc<Device>,
     pub(crate) shapes: Vec<GpuShape>,
     /// Bilinear, clamped: the view atlas (the gutters make clamping and wrapping exact).
-    pub(crate) linear: Sampler,
+    pub(crate) linear: Arc<Sampler>,
     /// For texelFetch-only images.
-    pub(crate) nearest: Sampler,
+    pub(crate) nearest: Arc<Sampler>,
     /// 1×1×1 zero volumes bound where a shape has no surface map / atlas / raw data.
-    pub(crate) placeholder_float: Image,
+    pub(crate) placeholder_float: Arc<Image>,
     /// 1×1 zero R32UI, bound as cluster ids / cluster map of plain shapes.
-    pub(crate) placeholder_uint: Image,
+    pub(crate) placeholder_uint: Arc<Image>,
     /// 1×1 zero RGBA, bound as the mean map of plain shapes.
-    pub(crate) placeholder_2d: Image,
+    pub(crate) placeholder_2d: Arc<Image>,
+}
+
+/// The samplers and placeholders every shape's descriptor set draws from.
+struct Common {
+    linear: Arc<Sampler>,
+    nearest: Arc<Sampler>,
+    placeholder_float: Arc<Image>,
+    placeholder_uint: Arc<Image>,
+    placeholder_2d: Arc<Image>,
 }
 
 impl GpuScene {
@@ -57,6 +70,7 @@ impl GpuScene {
     /// file stores f16, RGBA32F for f32). Errors name the shape and the limit or file.
     pub fn upload(device: &Arc<Device>, scene: &Scene, slf: &SlfReader) -> Result<GpuScene> {
         let format = map_format(slf.header().precision);
+        let common = Common::new(device)?;
         let mut shapes = Vec::with_capacity(scene.shapes.len());
         for shape in &scene.shapes {
             let look = match slf.find(&shape.name) {
@@ -91,36 +105,33 @@ impl GpuScene {
                     }
                 }
             };
-            if let Some(gpu_shape) = upload_shape(device, shape, look)? {
+            if let Some(gpu_shape) = upload_shape(device, shape, look, &common)? {
                 shapes.push(gpu_shape);
             }
         }
-        let placeholder = |desc: ImageDesc, name: &str, bytes: &[u8]| -> Result<Image> {
-            let image = Image::new(device, desc, name)?;
-            device.write_image(&image, bytes)?;
-            Ok(image)
-        };
-        Ok(GpuScene {
+        let gpu_scene = GpuScene {
             device: device.clone(),
             shapes,
-            linear: Sampler::new(device, SamplerDesc::clamped(Filter::Linear), "slf linear")?,
-            nearest: Sampler::new(device, SamplerDesc::clamped(Filter::Nearest), "slf nearest")?,
-            placeholder_float: placeholder(
-                ImageDesc::new_3d(Format::Rgba32Float, [1, 1, 1]),
-                "placeholder volume",
-                &[0; 16],
-            )?,
-            placeholder_uint: placeholder(
-                ImageDesc::new_2d(Format::R32Uint, [1, 1]),
-                "placeholder ids",
-                &[0; 4],
-            )?,
-            placeholder_2d: placeholder(
-                ImageDesc::new_2d(Format::Rgba32Float, [1, 1]),
-                "placeholder mean",
-                &[0; 16],
-            )?,
-        })
+            linear: common.linear,
+            nearest: common.nearest,
+            placeholder_float: common.placeholder_float,
+            placeholder_uint: common.placeholder_uint,
+            placeholder_2d: common.placeholder_2d,
+        };
+        gpu_scene.prepare_reads()?;
+        Ok(gpu_scene)
+    }
+
+    /// Moves every image the draws read to SHADER_READ_ONLY_OPTIMAL and every vertex buffer
+    /// to the vertex-input state, and waits: afterwards draws need no barrier, so they can be
+    /// recorded inside any rendering scope (a host's too) and on any later command buffer.
+    fn prepare_reads(&self) -> Result<()> {
+        let sets: Vec<&DescriptorSet> = self.shapes.iter().map(|s| &s.set).collect();
+        let vertices: Vec<&Buffer> = self.shapes.iter().map(|s| &s.vertices).collect();
+        let mut rec = Recorder::new(&self.device, "slf scene: prepare reads")?;
+        rec.prepare_reads(&sets, &vertices)?;
+        let id = self.device.submit(rec)?;
+        self.device.wait(id)
     }
 
     /// Uploads the raw bake of every shape both `raw` and this scene hold with the same grid,
@@ -179,8 +190,27 @@ impl GpuScene {
                 .with_context(|| format!("the raw bake of shape {:?}", shape.name))?;
             self.device
                 .write_image(&image, &texel_bytes(&ordered, Format::Rgba32Float)?)?;
-            shape.raw = Some(image);
+            shape.raw = Some(Arc::new(image));
             attached += 1;
+        }
+        if attached > 0 {
+            let common = Common {
+                linear: self.linear.clone(),
+                nearest: self.nearest.clone(),
+                placeholder_float: self.placeholder_float.clone(),
+                placeholder_uint: self.placeholder_uint.clone(),
+                placeholder_2d: self.placeholder_2d.clone(),
+            };
+            for shape in &mut self.shapes {
+                shape.set = shape_set(
+                    &self.device,
+                    &shape.name,
+                    &shape.look,
+                    shape.raw.as_ref(),
+                    &common,
+                )?;
+            }
+            self.prepare_reads()?;
         }
         Ok(attached)
     }
@@ -204,8 +234,87 @@ impl GpuScene {
     }
 }
 
+impl Common {
+    fn new(device: &Arc<Device>) -> Result<Common> {
+        let placeholder = |desc: ImageDesc, name: &str, bytes: &[u8]| -> Result<Arc<Image>> {
+            let image = Image::new(device, desc, name)?;
+            device.write_image(&image, bytes)?;
+            Ok(Arc::new(image))
+        };
+        Ok(Common {
+            linear: Arc::new(Sampler::new(
+                device,
+                SamplerDesc::clamped(Filter::Linear),
+                "slf linear",
+            )?),
+            nearest: Arc::new(Sampler::new(
+                device,
+                SamplerDesc::clamped(Filter::Nearest),
+                "slf nearest",
+            )?),
+            placeholder_float: placeholder(
+                ImageDesc::new_3d(Format::Rgba32Float, [1, 1, 1]),
+                "placeholder volume",
+                &[0; 16],
+            )?,
+            placeholder_uint: placeholder(
+                ImageDesc::new_2d(Format::R32Uint, [1, 1]),
+                "placeholder ids",
+                &[0; 4],
+            )?,
+            placeholder_2d: placeholder(
+                ImageDesc::new_2d(Format::Rgba32Float, [1, 1]),
+                "placeholder mean",
+                &[0; 16],
+            )?,
+        })
+    }
+}
+
+/// The descriptor set of one shape's draw: the five SLF maps (placeholders for a plain shape),
+/// then the raw bake (a placeholder without one).
+fn shape_set(
+    device: &Arc<Device>,
+    name: &str,
+    look: &ShapeLook,
+    raw: Option<&Arc<Image>>,
+    common: &Common,
+) -> Result<DescriptorSet> {
+    let linear = &common.linear;
+    let nearest = &common.nearest;
+    let volume = &common.placeholder_float;
+    let sampled = |image: &Arc<Image>, sampler: &Arc<Sampler>| {
+        SetEntry::Sampled(image.clone(), sampler.clone())
+    };
+    let raw = sampled(raw.unwrap_or(volume), nearest);
+    let entries = match look {
+        ShapeLook::Slf(t) => vec![
+            sampled(t.surface.as_ref().unwrap_or(volume), nearest),
+            sampled(t.atlas.as_ref().unwrap_or(volume), linear),
+            sampled(&t.mean, nearest),
+            sampled(&t.cluster_ids, nearest),
+            sampled(&t.tile_corners, nearest),
+            raw,
+        ],
+        ShapeLook::Plain { .. } => vec![
+            sampled(volume, nearest),
+            sampled(volume, linear),
+            sampled(&common.placeholder_2d, nearest),
+            sampled(&common.placeholder_uint, nearest),
+            sampled(&common.placeholder_uint, nearest),
+            raw,
+        ],
+    };
+    DescriptorSet::graphics(device, entries, &format!("{name} draw set"))
+}
+
 /// The vertex buffer of `shape`; `None` for a shape without triangles.
-fn upload_shape(device: &Arc<Device>, shape: &Shape, look: ShapeLook) -> Result<Option<GpuShape>> {
+fn upload_shape(
+    device: &Arc<Device>,
+    shape: &Shape,
+    look: ShapeLook,
+    common: &Common,
+) -> Result<Option<GpuShape>> {
     let uvs = shape.lightmap_uvs();
     let mut vertices = Vec::with_capacity(shape.triangles.len() * 3 * VERTEX_FLOATS);
     for (t, triangle) in shape.triangles.iter().enumerate() {
@@ -235,11 +344,13 @@ fn upload_shape(device: &Arc<Device>, shape: &Shape, look: ShapeLook) -> Result<
         &format!("{} vertices", shape.name),
     )?;
     device.write_buffer(&buffer, bytes)?;
+    let set = shape_set(device, &shape.name, &look, None, common)?;
     Ok(Some(GpuShape {
         name: shape.name.clone(),
         vertex_count: (vertices.len() / VERTEX_FLOATS) as u32,
         vertices: buffer,
         look,
         raw: None,
+        set,
     }))
 }

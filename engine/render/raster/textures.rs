@@ -242,11 +242,12 @@ pub fn texel_bytes(texels: &[[f32; 4]], format: Format) -> Result<Vec<u8>> {
 /// (the scene binds shared 1×1×1 placeholders).
 pub struct ShapeTextures {
     pub layout_info: LayoutInfo,
-    pub surface: Option<Image>,
-    pub atlas: Option<Image>,
-    pub mean: Image,
-    pub cluster_ids: Image,
-    pub tile_corners: Image,
+    /// Shared (`Arc`) with the shape's descriptor set, which keeps its images alive.
+    pub surface: Option<Arc<Image>>,
+    pub atlas: Option<Arc<Image>>,
+    pub mean: Arc<Image>,
+    pub cluster_ids: Arc<Image>,
+    pub tile_corners: Arc<Image>,
 }
 
 /// What the shaders need to know besides the images.
@@ -268,7 +269,7 @@ impl ShapeTextures {
         layout: &ShapeLayout,
         format: Format,
     ) -> Result<Self> {
-        let upload = |desc: ImageDesc, map: &str, bytes: &[u8]| -> Result<Image> {
+        let upload = |desc: ImageDesc, map: &str, bytes: &[u8]| -> Result<Arc<Image>> {
             let context = || {
                 format!(
                     "the {map} of shape {name:?} ({:?} {:?}, {} bytes)",
@@ -282,7 +283,7 @@ impl ShapeTextures {
             device
                 .write_image(&image, bytes)
                 .with_context(|| format!("uploading {}", context()))?;
-            Ok(image)
+            Ok(Arc::new(image))
         };
         let [x, y] = layout.spatial;
         let t = layout.tiles_per_side;
