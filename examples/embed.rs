@@ -103,6 +103,11 @@ pub fn run(options: &HostOptions) -> Result<(image_file::Image, Arc<Diagnostics>
         // The host's frames have completed (render waited for its fences): slfvk's objects
         // go first, then the Device wrapper; Host::drop then destroys the host's device.
         drop((renderer, gpu_scene));
+        if Arc::strong_count(&device) != 1 {
+            bail!(
+                "a slfvk object still holds the device after the scene and renderer were dropped"
+            );
+        }
         drop(device);
         image
     };

@@ -2,7 +2,7 @@
 //! here as a module, so the suite runs exactly the example's code) with validation on its own
 //! instance, compared with `render_offscreen` of the same camera; the renderer created and
 //! destroyed repeatedly on one host device; two frames in flight under synchronization
-//! validation.
+//! validation; and the per-object transform (an object moved with its camera looks the same).
 
 mod common;
 #[allow(dead_code)]
@@ -99,4 +99,98 @@ fn two_frames_in_flight_render_without_synchronization_messages() {
     }
     let image = run_clean(&options(5, 0, true));
     assert!(image.pixels.iter().any(|p| p.max_element() > 0.0));
+}
+
+/// Renders `params` of `gpu_scene` through the public renderer inside a `Recorder` scope
+/// (RGBA16F colour, reversed-Z depth) and returns the linear RGB channels.
+fn draw_public(
+    device: &std::sync::Arc<slfvk::gpu::Device>,
+    gpu_scene: &GpuScene,
+    params: &slfvk::embed::DrawParams,
+) -> Vec<f32> {
+    use slfvk::embed::{Format, SlfRenderer, SlfRendererDesc};
+    use slfvk::gpu::{ColorAttachment, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc};
+    let desc = SlfRendererDesc::new(Format::Rgba16Float, Some(Format::Depth32Float));
+    let renderer = SlfRenderer::new(device, &desc).unwrap();
+    let color = Image::new(
+        device,
+        ImageDesc::new_2d(Format::Rgba16Float, [WIDTH, HEIGHT]).usage(ImageUsage::COLOR_ATTACHMENT),
+        "transform test colour",
+    )
+    .unwrap();
+    let depth = Image::new(
+        device,
+        ImageDesc::new_2d(Format::Depth32Float, [WIDTH, HEIGHT])
+            .usage(ImageUsage::DEPTH_ATTACHMENT),
+        "transform test depth",
+    )
+    .unwrap();
+    let mut rec = Recorder::new(device, "transform test").unwrap();
+    rec.begin_rendering(&RenderingDesc {
+        color: &[ColorAttachment {
+            image: &color,
+            clear: Some([0.0, 0.0, 0.0, 1.0]),
+        }],
+        depth: Some((&depth, 0.0)),
+        reads: &[],
+        vertex_buffers: &[],
+    })
+    .unwrap();
+    renderer.draw(&mut rec, gpu_scene, params).unwrap();
+    rec.end_rendering().unwrap();
+    let readback = rec.readback_image(&color).unwrap();
+    device.submit(rec).unwrap();
+    readback
+        .bytes()
+        .unwrap()
+        .chunks_exact(8)
+        .flat_map(|t| {
+            (0..3).map(move |i| half::f16::from_le_bytes([t[2 * i], t[2 * i + 1]]).to_f32())
+        })
+        .collect()
+}
+
+#[test]
+fn an_object_moved_together_with_its_camera_renders_the_same_image() {
+    use glam::{Mat4, Vec3};
+    use slfvk::embed::DrawParams;
+    let Some(gpu) = common::gpu("an_object_moved_together_with_its_camera_renders_the_same_image")
+    else {
+        return;
+    };
+    let scene = builtin_scene();
+    let reader = SlfReader::open(&slf()).unwrap();
+    let gpu_scene = GpuScene::upload(&gpu.device, &scene, &reader).unwrap();
+    let camera = scene.camera_or_default(None).unwrap();
+    let aspect = WIDTH as f32 / HEIGHT as f32;
+    let still = draw_public(
+        &gpu.device,
+        &gpu_scene,
+        &DrawParams::from_view(&View::from_camera(&camera, aspect, 8, 0.0)),
+    );
+    let model = Mat4::from_translation(Vec3::new(1.5, -2.0, 3.0)) * Mat4::from_rotation_y(0.7);
+    let mut moved_camera = camera.clone();
+    moved_camera.world_from_camera = model * camera.world_from_camera;
+    let moved = draw_public(
+        &gpu.device,
+        &gpu_scene,
+        &DrawParams::from_view(&View::from_camera(&moved_camera, aspect, 8, 0.0)).with_model(model),
+    );
+    // The camera alone moved gives another image: the comparison can fail.
+    let camera_only = draw_public(
+        &gpu.device,
+        &gpu_scene,
+        &DrawParams::from_view(&View::from_camera(&moved_camera, aspect, 8, 0.0)),
+    );
+    drop(gpu_scene);
+    gpu.finish();
+    let peak = f64::from(still.iter().fold(0f32, |m, &v| m.max(v)));
+    let same = psnr(&moved, &still, peak);
+    let different = psnr(&camera_only, &still, peak);
+    eprintln!("moved object + camera: {same:.1} dB; camera alone: {different:.1} dB");
+    assert!(same >= 40.0, "PSNR {same:.1} dB < 40 dB");
+    assert!(
+        different < 30.0,
+        "moving the camera alone changed little ({different:.1} dB)"
+    );
 }
