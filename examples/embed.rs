@@ -38,6 +38,8 @@ pub struct HostOptions {
     pub frames_in_flight: usize,
     /// How many times the scene and renderer are created and dropped before the frames.
     pub recreate: usize,
+    /// Hand the host's allocator to slfvk (else slfvk creates its own on the host's device).
+    pub share_allocator: bool,
     /// Load the validation layer / add synchronization validation on the host's instance.
     pub validation: bool,
     pub sync_validation: bool,
@@ -80,7 +82,7 @@ pub fn run(options: &HostOptions) -> Result<(image_file::Image, Arc<Diagnostics>
                     queue: host.queue,
                     queue_family: host.queue_family,
                     api_version: vk::API_VERSION_1_3,
-                    allocator: Some(Arc::clone(&host.allocator)),
+                    allocator: options.share_allocator.then(|| Arc::clone(&host.allocator)),
                 },
             )?
         };
@@ -137,6 +139,7 @@ fn main() -> Result<()> {
         frames: frames.max(1),
         frames_in_flight: 2,
         recreate: 0,
+        share_allocator: true,
         validation: policy.validation != slfvk::gpu::Validation::Off,
         sync_validation: policy.sync_validation,
     };

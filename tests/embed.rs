@@ -34,6 +34,15 @@ fn slf() -> PathBuf {
 }
 
 fn options(frames: usize, recreate: usize, sync_validation: bool) -> HostOptions {
+    options_with(frames, recreate, sync_validation, true)
+}
+
+fn options_with(
+    frames: usize,
+    recreate: usize,
+    sync_validation: bool,
+    share_allocator: bool,
+) -> HostOptions {
     HostOptions {
         slf: slf(),
         width: WIDTH,
@@ -41,6 +50,7 @@ fn options(frames: usize, recreate: usize, sync_validation: bool) -> HostOptions
         frames,
         frames_in_flight: 2,
         recreate,
+        share_allocator,
         validation: true,
         sync_validation: sync_validation
             || std::env::var("SLFVK_VALIDATION").as_deref() == Ok("sync"),
@@ -89,7 +99,9 @@ fn renderer_created_and_destroyed_repeatedly_on_one_host_device_leaks_nothing() 
     if common::gpu("renderer_created_and_destroyed_repeatedly").is_none() {
         return;
     }
+    // Once with the host's allocator shared, once with slfvk's own on the host's device.
     run_clean(&options(1, 4, false));
+    run_clean(&options_with(1, 4, false, false));
 }
 
 #[test]

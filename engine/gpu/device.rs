@@ -164,6 +164,28 @@ impl Device {
         if let Some(reason) = &adapter.unsuitable {
             bail!("host device {:?} cannot run slfvk: {reason}", adapter.name);
         }
+        // SAFETY: the physical device belongs to `instance` (the caller's promise).
+        let families = unsafe {
+            instance
+                .raw
+                .get_physical_device_queue_family_properties(desc.physical_device)
+        };
+        let wanted = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
+        match families.get(desc.queue_family as usize) {
+            Some(family) if family.queue_flags.contains(wanted) => {}
+            Some(family) => bail!(
+                "host queue family {} of {:?} has {:?}; slfvk needs graphics and compute",
+                desc.queue_family,
+                adapter.name,
+                family.queue_flags
+            ),
+            None => bail!(
+                "host queue family {} does not exist on {:?} ({} families)",
+                desc.queue_family,
+                adapter.name,
+                families.len()
+            ),
+        }
         adapter.queue_family = desc.queue_family;
         adapter.api = adapter.api.min(desc.api_version);
         Self::assemble(
