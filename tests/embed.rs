@@ -206,3 +206,61 @@ fn an_object_moved_together_with_its_camera_renders_the_same_image() {
         "moving the camera alone changed little ({different:.1} dB)"
     );
 }
+
+#[test]
+fn a_renderer_for_other_attachments_than_the_scope_is_an_error_not_a_validation_message() {
+    use slfvk::embed::{DrawParams, Format, SlfRenderer, SlfRendererDesc};
+    use slfvk::gpu::{ColorAttachment, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc};
+    let Some(gpu) = common::gpu("a_renderer_for_other_attachments_than_the_scope_is_an_error")
+    else {
+        return;
+    };
+    let device = &gpu.device;
+    let scene = builtin_scene();
+    let reader = SlfReader::open(&slf()).unwrap();
+    let gpu_scene = GpuScene::upload(device, &scene, &reader).unwrap();
+    let base = SlfRendererDesc::new(Format::Rgba16Float, Some(Format::Depth32Float));
+    let msaa = SlfRenderer::new(device, &base.samples(4)).expect("a 4× MSAA pipeline");
+    let no_depth = SlfRenderer::new(device, &SlfRendererDesc::new(Format::Rgba16Float, None))
+        .expect("a pipeline without depth");
+    let error = SlfRenderer::new(device, &SlfRendererDesc::new(Format::R32Uint, None))
+        .err()
+        .expect("R32Uint is no colour output");
+    assert!(format!("{error:#}").contains("R32Uint"), "{error:#}");
+    let color = Image::new(
+        device,
+        ImageDesc::new_2d(Format::Rgba16Float, [8, 8]).usage(ImageUsage::COLOR_ATTACHMENT),
+        "scope colour",
+    )
+    .unwrap();
+    let depth = Image::new(
+        device,
+        ImageDesc::new_2d(Format::Depth32Float, [8, 8]).usage(ImageUsage::DEPTH_ATTACHMENT),
+        "scope depth",
+    )
+    .unwrap();
+    let camera = scene.camera_or_default(None).unwrap();
+    let params = DrawParams::from_view(&View::from_camera(&camera, 1.0, 8, 0.0));
+    let mut rec = Recorder::new(device, "mismatched scope").unwrap();
+    rec.begin_rendering(&RenderingDesc {
+        color: &[ColorAttachment {
+            image: &color,
+            clear: Some([0.0; 4]),
+        }],
+        depth: Some((&depth, 0.0)),
+        reads: &[],
+        vertex_buffers: &[],
+    })
+    .unwrap();
+    for (renderer, what) in [(&msaa, "4 sample"), (&no_depth, "None")] {
+        let error = renderer
+            .draw(&mut rec, &gpu_scene, &params)
+            .err()
+            .unwrap_or_else(|| panic!("a {what} renderer drew into a 1-sample depth scope"));
+        assert!(format!("{error:#}").contains("the scope has"), "{error:#}");
+    }
+    rec.end_rendering().unwrap();
+    drop(rec);
+    drop((msaa, no_depth, color, depth, gpu_scene));
+    gpu.finish();
+}
