@@ -264,3 +264,21 @@ fn a_renderer_for_other_attachments_than_the_scope_is_an_error_not_a_validation_
     drop((msaa, no_depth, color, depth, gpu_scene));
     gpu.finish();
 }
+
+#[test]
+fn reversed_z_perspective_is_the_projection_of_view_from_camera() {
+    let mut camera = builtin_scene().camera_or_default(None).unwrap();
+    camera.zfar = None;
+    let aspect = 4.0 / 3.0;
+    let view = View::from_camera(&camera, aspect, 1, 0.0);
+    let projection = slfvk::embed::reversed_z_perspective(camera.yfov, aspect, camera.znear);
+    let expected = projection * camera.world_from_camera.inverse();
+    assert!(
+        view.view_proj.abs_diff_eq(expected, 1e-5),
+        "{:?} vs {expected:?}",
+        view.view_proj
+    );
+    let params = slfvk::embed::DrawParams::new(camera.world_from_camera.inverse(), projection, 1);
+    assert!(params.eye.abs_diff_eq(view.eye, 1e-4));
+    assert!(params.view_proj.abs_diff_eq(view.view_proj, 1e-5));
+}
