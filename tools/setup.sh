@@ -3,7 +3,8 @@
 # Idempotent: installs only what is missing, rebuilds the shaderc archive only when absent.
 #
 # 1. System packages: lavapipe (mesa-vulkan-drivers), the Vulkan loader, the Khronos
-#    validation layer, shaderc's static libraries, Xvfb for window tests.
+#    validation layer, shaderc's static libraries, Xvfb for window tests, a font (DejaVu)
+#    for the text of the benchmark plots.
 # 2. A combined static shaderc archive in .shaderc/ (see .cargo/config.toml): Debian's
 #    libshaderc leaves glslang/SPIRV-Tools symbols undefined, so shaderc-sys cannot link it as
 #    shipped; merging Debian's static archives into one is quick and avoids building shaderc
@@ -11,7 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(mesa-vulkan-drivers libvulkan1 vulkan-validationlayers libshaderc-dev xvfb)
+packages=(mesa-vulkan-drivers libvulkan1 vulkan-validationlayers libshaderc-dev xvfb fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
