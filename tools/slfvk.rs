@@ -64,6 +64,10 @@ enum BenchCommand {
     /// Raster renderer FPS offscreen on a camera orbit, per term count (default 1920×1080,
     /// terms 1,2,4,8): frame-time mean/median/p1/p99 and GPU time per pass.
     Fps(slfvk::bench::fps::FpsArgs),
+    /// Accuracy versus time: sweeps bake samples, s, X×Y, Z×W, k, η, f16/f32 and the lookup
+    /// around a base setting, measures each point against a path-traced ground truth and
+    /// writes results.csv, plots, image grids and report.md into --out (--budget-minutes).
+    Accuracy(slfvk::bench::accuracy::AccuracyArgs),
 }
 
 fn main() -> ExitCode {
@@ -91,6 +95,9 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Paths(args)) => app::bench_paths_command(args),
         Command::Bench(BenchCommand::Cpca(args)) => app::bench_cpca_command(args),
         Command::Bench(BenchCommand::Fps(args)) => slfvk::bench::fps::fps_command(args),
+        Command::Bench(BenchCommand::Accuracy(args)) => {
+            slfvk::bench::accuracy::accuracy_command(args, &cancel).map(|r| r.to_string())
+        }
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

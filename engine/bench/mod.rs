@@ -4,6 +4,7 @@
 //! measure the same work.
 #![forbid(unsafe_code)]
 
+pub mod accuracy;
 pub mod cpca;
 pub mod fps;
 pub mod paths;

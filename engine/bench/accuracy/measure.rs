@@ -1,0 +1,465 @@
+//! One point of the sweep, measured: its bake (reused across points of the same bake
+//! settings), its compression into a `.slf`, one frame, its memory and its errors against the
+//! ground truth.
+//!
+//! The image and the probes are answered by a lookup in the maps read back from the `.slf`
+//! (so f16 storage is seen as stored), with the point's [`Lookup`]; the frame is timed in a
+//! real renderer: the raster renderer when a Vulkan device is open (which always
+//! interpolates), else the CPU offline renderer (light field plus path-traced fallbacks).
+#![forbid(unsafe_code)]
+
+use super::sweep::{Lookup, Setting};
+use super::truth::{FieldQuery, Truth};
+use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use crate::bake::run::{bake, raw_header, BakeOptions};
+use crate::bench::fps::{fps_benchmark, FpsParams};
+use crate::cpca::{self, CpcaParams, ShapeMatrix};
+use crate::gpu::Device;
+use crate::math::{psnr, relative_rmse, DirectionGrid};
+use crate::render::image_file::tone_map;
+use crate::render::offline::{render_offline, FieldFormat, LightField, OfflineParams};
+use crate::render::raster::GpuScene;
+use crate::scene::Scene;
+use crate::slf::compressed::{
+    write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
+};
+use crate::slf::lookup::{interpolate, CompressedTable, RadianceTable};
+use crate::slf::raw::RawReader;
+use crate::slf::Compressed;
+use anyhow::{bail, Context, Result};
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Where compression runs.
+#[derive(Clone)]
+pub enum CompressBackend {
+    Cpu,
+    Gpu(Arc<Device>),
+}
+
+/// Where the timed frame is rendered.
+#[derive(Clone)]
+pub enum FrameBackend {
+    /// The CPU offline renderer.
+    Cpu,
+    /// The raster renderer on this device.
+    Gpu(Arc<Device>),
+}
+
+impl FrameBackend {
+    pub fn name(&self) -> String {
+        match self {
+            FrameBackend::Cpu => "cpu offline".into(),
+            FrameBackend::Gpu(d) => format!("gpu raster ({})", d.adapter().name),
+        }
+    }
+}
+
+/// What every point shares.
+pub struct PointContext<'a> {
+    pub scene: &'a Scene,
+    pub truth: &'a Truth,
+    /// The output folder (bakes go to `bakes/`, compressed files to `slf/`).
+    pub dir: &'a Path,
+    pub seed: u64,
+    pub compress: CompressBackend,
+    pub frame: FrameBackend,
+    /// Size of the timed frame.
+    pub frame_size: [u32; 2],
+    pub cancel: &'a AtomicBool,
+}
+
+/// The figures of one point (the CSV row; see the module docs of `accuracy`).
+#[derive(Clone, Debug)]
+pub struct PointResult {
+    pub sweep: &'static str,
+    pub setting: Setting,
+    /// Paths the bake traces, and its seconds (measured when it ran, also when reused).
+    pub bake_paths: u64,
+    pub bake_seconds: f64,
+    pub bake_reused: bool,
+    pub compress_seconds: f64,
+    pub frame_ms: f64,
+    pub frame_backend: String,
+    /// Seed Eq. 2.5 memory of every shape at the point's precision.
+    pub memory_bytes: u64,
+    /// Reconstruction error of the glossy shapes' matrices against their bake.
+    pub matrix_rel_rmse: f64,
+    pub image_rel_rmse: f64,
+    pub image_psnr_db: f64,
+    pub probe_rel_rmse: f64,
+    pub probe_psnr_db: f64,
+    /// The light-field image (field pixels looked up, the rest copied from the truth).
+    pub image: Vec<Vec3>,
+}
+
+impl PointResult {
+    /// Bake plus compression plus one frame, in seconds: the time the point costs.
+    pub fn total_seconds(&self) -> f64 {
+        self.bake_seconds + self.compress_seconds + self.frame_ms * 1e-3
+    }
+}
+
+/// The bake plan of `setting`: the draft plan with X×Y on every shape and the other knobs on
+/// the view-dependent ones.
+pub fn plan_for(scene: &Scene, setting: &Setting, seed: u64) -> Result<BakePlan> {
+    let overrides = PlanOverrides {
+        x: Some(setting.xy),
+        y: Some(setting.xy),
+        ..PlanOverrides::default()
+    };
+    let mut plan = plan(scene, Quality::Draft, &overrides, seed)?;
+    for p in plan.shapes.iter_mut().filter(|p| p.view_dependent) {
+        p.z = setting.z;
+        p.w = setting.w;
+        p.s = setting.s;
+        p.spp = setting.spp;
+        p.k = setting.k;
+        p.clusters = setting.clusters;
+    }
+    Ok(plan)
+}
+
+/// Paths a bake of `plan` traces (below-surface directions counted too: an upper bound).
+pub fn plan_paths(plan: &BakePlan) -> u64 {
+    plan.shapes
+        .iter()
+        .map(|p| u64::from(p.x * p.y) * u64::from(p.z * p.w) * u64::from(p.s * p.s * p.spp))
+        .sum()
+}
+
+/// The size of the compression work of `plan`: Σ m·n·(k + η), the unit of its cost model.
+pub fn compress_units(plan: &BakePlan) -> f64 {
+    plan.shapes
+        .iter()
+        .map(|p| f64::from(p.x * p.y) * f64::from(p.z * p.w) * f64::from(p.k + p.clusters))
+        .sum()
+}
+
+/// The raw bake of `plan`, baked now or found complete in `dir/bakes`, and its bake seconds.
+fn bake_once(ctx: &PointContext, plan: &BakePlan) -> Result<Option<(PathBuf, f64, bool)>> {
+    let key = raw_header(ctx.scene, plan).settings_hash;
+    let bakes = ctx.dir.join("bakes");
+    std::fs::create_dir_all(&bakes).with_context(|| format!("creating {}", bakes.display()))?;
+    let raw = bakes.join(format!("bake-{key:016x}.slfraw"));
+    let seconds_file = raw.with_extension("seconds");
+    let recorded = std::fs::read_to_string(&seconds_file)
+        .ok()
+        .and_then(|t| t.trim().parse::<f64>().ok());
+    if let (Some(seconds), Ok(reader)) = (recorded, RawReader::open(&raw)) {
+        if reader.header().settings_hash == key {
+            return Ok(Some((raw, seconds, true)));
+        }
+    }
+    let options = BakeOptions {
+        output: raw.clone(),
+        fresh: recorded.is_none(),
+        progress: false,
+    };
+    let report = bake(ctx.scene, plan, &options, ctx.cancel)?;
+    if report.cancelled {
+        return Ok(None);
+    }
+    let seconds = report.elapsed.as_secs_f64();
+    crate::files::write_bytes_atomically(&seconds_file, format!("{seconds}\n").as_bytes())?;
+    Ok(Some((raw, seconds, false)))
+}
+
+/// Compresses every shape of `raw` (glossy shapes with the setting's k and η) into `slf`;
+/// returns the compression seconds (the backend's stage times summed).
+fn compress_into(
+    ctx: &PointContext,
+    plan: &BakePlan,
+    setting: &Setting,
+    raw: &Path,
+    slf: &Path,
+) -> Result<f64> {
+    let reader = RawReader::open(raw)?;
+    let header = reader.header().clone();
+    let mut shapes = Vec::new();
+    let mut seconds = 0.0;
+    for (index, (info, shape_plan)) in header.shapes.iter().zip(&plan.shapes).enumerate() {
+        let data = reader.read_shape(index)?;
+        let matrix = ShapeMatrix {
+            name: &info.name,
+            rows: info.rows(),
+            columns: info.columns(),
+            data: &data,
+        };
+        let params = CpcaParams {
+            seed: ctx.seed,
+            ..CpcaParams::new(shape_plan.k as usize, shape_plan.clusters as usize)
+        };
+        let context = || format!("compressing shape {:?} for {setting}", info.name);
+        let (compressed, stages) = match &ctx.compress {
+            CompressBackend::Cpu => cpca::cpu::compress(&matrix, &params)
+                .map(|(c, r)| (c, r.stage_seconds))
+                .with_context(context)?,
+            CompressBackend::Gpu(device) => cpca::gpu::compress(device, &matrix, &params)
+                .map(|(c, r)| (c, r.stage_seconds))
+                .with_context(context)?,
+        };
+        seconds += stages.iter().map(|(_, t)| t).sum::<f64>();
+        let precision = precision(setting);
+        let memory_bytes = compressed.memory_bytes(precision.bytes_per_value()) as u64;
+        let raw_bytes = (data.len() * 4) as u64;
+        shapes.push(SlfShape {
+            info: CompressedShapeInfo {
+                name: info.name.clone(),
+                x: info.x,
+                y: info.y,
+                z: info.z,
+                w: info.w,
+                s: info.s,
+                spp: info.spp,
+                terms: compressed.terms as u32,
+                clusters: compressed.clusters as u32,
+            },
+            figures: ShapeFigures {
+                memory_bytes,
+                raw_bytes,
+                compression_ratio: raw_bytes as f64 / memory_bytes.max(1) as f64,
+                eq24_error: f64::NAN,
+                relative_rmse: f64::NAN,
+                psnr_db: f64::NAN,
+                f16_relative_rmse: None,
+                backend: "bench accuracy".into(),
+                stage_seconds: stages.iter().map(|(s, t)| (s.to_string(), *t)).collect(),
+            },
+            data: compressed,
+        });
+    }
+    write_slf(
+        slf,
+        header.scene_hash,
+        header.settings_hash,
+        precision(setting),
+        &shapes,
+    )?;
+    Ok(seconds)
+}
+
+fn precision(setting: &Setting) -> Precision {
+    if setting.f16 {
+        Precision::F16
+    } else {
+        Precision::F32
+    }
+}
+
+/// The maps of every scene shape the file holds (by name), as stored.
+fn load_maps(scene: &Scene, slf: &Path) -> Result<Vec<Option<(CompressedShapeInfo, Compressed)>>> {
+    let reader = SlfReader::open(slf)?;
+    scene
+        .shapes
+        .iter()
+        .map(|shape| match reader.find(&shape.name) {
+            Some(i) => {
+                let s = reader.read_shape(i)?;
+                Ok(Some((s.info, s.data)))
+            }
+            None => Ok(None),
+        })
+        .collect()
+}
+
+/// The light field's answer to `query` with `lookup`.
+fn answer(
+    maps: &[Option<(CompressedShapeInfo, Compressed)>],
+    q: &FieldQuery,
+    lookup: Lookup,
+) -> Vec3 {
+    let Some((info, data)) = &maps[q.shape] else {
+        return Vec3::ZERO;
+    };
+    let table = CompressedTable {
+        x: info.x,
+        y: info.y,
+        grid: DirectionGrid {
+            z: info.z,
+            w: info.w,
+            s: info.s,
+        },
+        data,
+        terms: data.terms,
+    };
+    match lookup {
+        Lookup::Interpolated => interpolate(&table, q.uv, q.wo),
+        Lookup::Nearest => nearest(&table, q.uv, q.wo),
+    }
+}
+
+/// The value of the texel nearest to `uv` in the direction cell nearest to `dir`.
+pub fn nearest<T: RadianceTable + ?Sized>(table: &T, uv: Vec2, dir: Vec3) -> Vec3 {
+    let (x, y) = table.spatial();
+    let uv = uv.clamp(Vec2::ZERO, Vec2::ONE);
+    let px = ((uv.x * x as f32) as u32).min(x - 1);
+    let py = ((uv.y * y as f32) as u32).min(y - 1);
+    let grid = table.grid();
+    let column = if grid.len() == 1 {
+        0
+    } else {
+        let (cu, cv) = grid.cell_coords(dir);
+        let u = (cu.floor() as i64).rem_euclid(i64::from(grid.z)) as u32;
+        let v = (cv.floor() as i64).clamp(0, i64::from(grid.w) - 1) as u32;
+        grid.column(u, v)
+    };
+    table.value((py * x + px) as usize, column)
+}
+
+/// Measures one point (`None`: cancelled during its bake).
+pub fn measure_point(
+    ctx: &PointContext,
+    sweep: &'static str,
+    setting: &Setting,
+    index: usize,
+) -> Result<Option<PointResult>> {
+    let plan = plan_for(ctx.scene, setting, ctx.seed)?;
+    let Some((raw, bake_seconds, bake_reused)) = bake_once(ctx, &plan)? else {
+        return Ok(None);
+    };
+    let slf_dir = ctx.dir.join("slf");
+    std::fs::create_dir_all(&slf_dir).with_context(|| format!("creating {}", slf_dir.display()))?;
+    let slf = slf_dir.join(format!("point-{index:03}.slf"));
+    let compress_seconds = compress_into(ctx, &plan, setting, &raw, &slf)?;
+    let maps = load_maps(ctx.scene, &slf)?;
+    let truth = ctx.truth;
+    let image: Vec<Vec3> = truth
+        .pixels
+        .par_iter()
+        .zip(&truth.image)
+        .map(|(q, t)| q.as_ref().map_or(*t, |q| answer(&maps, q, setting.lookup)))
+        .collect();
+    let probes: Vec<Vec3> = truth
+        .probes
+        .par_iter()
+        .map(|q| answer(&maps, q, setting.lookup))
+        .collect();
+    let memory_bytes = maps
+        .iter()
+        .flatten()
+        .map(|(_, d)| d.memory_bytes(setting.bytes_per_value()) as u64)
+        .sum();
+    let (image_rel_rmse, image_psnr_db) = errors(&image, &truth.image);
+    let (probe_rel_rmse, probe_psnr_db) = errors(&probes, &truth.probe_radiance);
+    Ok(Some(PointResult {
+        sweep,
+        setting: *setting,
+        bake_paths: plan_paths(&plan),
+        bake_seconds,
+        bake_reused,
+        compress_seconds,
+        frame_ms: frame_ms(ctx, &slf, setting)?,
+        frame_backend: ctx.frame.name(),
+        memory_bytes,
+        matrix_rel_rmse: matrix_error(&plan, &raw, &maps, ctx.scene)?,
+        image_rel_rmse,
+        image_psnr_db,
+        probe_rel_rmse,
+        probe_psnr_db,
+        image,
+    }))
+}
+
+/// Relative RMSE of the linear radiance, and PSNR (dB) of the tone-mapped sRGB values in
+/// [0, 1] (exposure 0): what a person sees.
+pub fn errors(result: &[Vec3], truth: &[Vec3]) -> (f64, f64) {
+    let flat = |v: &[Vec3]| -> Vec<f32> { v.iter().flat_map(|c| c.to_array()).collect() };
+    let shown = |v: &[Vec3]| -> Vec<f32> {
+        v.iter()
+            .flat_map(|c| tone_map(*c, 0.0).map(|b| f32::from(b) / 255.0))
+            .collect()
+    };
+    (
+        relative_rmse(&flat(result), &flat(truth)),
+        psnr(&shown(result), &shown(truth), 1.0),
+    )
+}
+
+/// √(Σ(F − F̃)² / ΣF²) over the view-dependent shapes (every shape when none is).
+fn matrix_error(
+    plan: &BakePlan,
+    raw: &Path,
+    maps: &[Option<(CompressedShapeInfo, Compressed)>],
+    scene: &Scene,
+) -> Result<f64> {
+    let reader = RawReader::open(raw)?;
+    let any_glossy = plan.shapes.iter().any(|p| p.view_dependent);
+    let (mut error, mut energy) = (0.0f64, 0.0f64);
+    for (index, p) in plan.shapes.iter().enumerate() {
+        if any_glossy && !p.view_dependent {
+            continue;
+        }
+        let Some((_, data)) = &maps[p.shape] else {
+            bail!(
+                "shape {:?} is missing from its compressed file",
+                scene.shapes[p.shape].name
+            );
+        };
+        let f = reader.read_shape(index)?;
+        let (e, n) = (0..data.rows)
+            .into_par_iter()
+            .map(|r| {
+                let (mut e, mut n) = (0.0f64, 0.0f64);
+                for c in 0..data.columns {
+                    let rec = data.reconstruct(r, c, data.terms);
+                    for ch in 0..3 {
+                        let v = f64::from(f[(r * data.columns + c) * 3 + ch]);
+                        e += (v - f64::from(rec[ch])).powi(2);
+                        n += v * v;
+                    }
+                }
+                (e, n)
+            })
+            .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        error += e;
+        energy += n;
+    }
+    Ok(if energy > 0.0 {
+        (error / energy).sqrt()
+    } else {
+        0.0
+    })
+}
+
+/// Milliseconds of one frame of the point's `.slf` (the mean of 3 after a warm-up frame on
+/// the GPU, one frame on the CPU).
+fn frame_ms(ctx: &PointContext, slf: &Path, setting: &Setting) -> Result<f64> {
+    let [width, height] = ctx.frame_size;
+    match &ctx.frame {
+        FrameBackend::Gpu(device) => {
+            let reader = SlfReader::open(slf)?;
+            let gpu_scene = GpuScene::upload(device, ctx.scene, &reader)?;
+            let camera = ctx.scene.camera_or_default(None)?;
+            let params = FpsParams {
+                width,
+                height,
+                frames: 3,
+                warmup: 1,
+                terms: vec![setting.k],
+            };
+            let report = fps_benchmark(device, ctx.scene, &gpu_scene, &camera, &params)?;
+            Ok(report.rows.first().map_or(f64::NAN, |r| r.mean_ms))
+        }
+        FrameBackend::Cpu => {
+            let field = LightField::open(slf, FieldFormat::Compressed, ctx.scene, false)?;
+            let params = OfflineParams {
+                width,
+                height,
+                spp: 1,
+                camera: None,
+                seed: ctx.seed,
+                terms: None,
+                max_bounces: 16,
+                jitter: false,
+            };
+            let started = Instant::now();
+            render_offline(ctx.scene, &field, &params)?;
+            Ok(started.elapsed().as_secs_f64() * 1e3)
+        }
+    }
+}
