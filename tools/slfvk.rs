@@ -68,6 +68,9 @@ enum BenchCommand {
     /// around a base setting, measures each point against a path-traced ground truth and
     /// writes results.csv, plots, image grids and report.md into --out (--budget-minutes).
     Accuracy(slfvk::bench::accuracy::AccuracyArgs),
+    /// The seed's Table 3.2 for this build: per shape bake and compression time (CPU and
+    /// GPU backends); per frame CPU offline render time, GPU FPS, reference render time.
+    Stages(slfvk::bench::stages::StagesArgs),
 }
 
 fn main() -> ExitCode {
@@ -97,6 +100,9 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Fps(args)) => slfvk::bench::fps::fps_command(args),
         Command::Bench(BenchCommand::Accuracy(args)) => {
             slfvk::bench::accuracy::accuracy_command(args, &cancel).map(|r| r.to_string())
+        }
+        Command::Bench(BenchCommand::Stages(args)) => {
+            slfvk::bench::stages::stages_command(args, &cancel).map(|r| r.to_string())
         }
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),

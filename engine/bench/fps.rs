@@ -5,6 +5,11 @@
 //! queue round trip, what an interactive loop without frames in flight sees), plus the GPU
 //! timestamps of the geometry and the tone-mapping pass.
 //!
+//! `--window` also runs the viewer's window loop (the swapchain path of `slfvk run`) without
+//! vsync for the same number of frames and reports the frame rate it saw; with no display it
+//! says so loudly and keeps the offscreen figures. `--json FILE` writes the figures
+//! atomically, with the device and its driver.
+//!
 //! On lavapipe the "GPU" is the CPU: say so when reporting.
 #![forbid(unsafe_code)]
 
@@ -44,6 +49,12 @@ pub struct FpsArgs {
     /// glTF camera index (default: the first camera, else one framing the scene).
     #[arg(long)]
     pub camera: Option<usize>,
+    /// Also render the frames in a window (the viewer's swapchain, no vsync).
+    #[arg(long)]
+    pub window: bool,
+    /// Write the figures as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
 }
 
 /// What the benchmark renders.
@@ -74,6 +85,10 @@ pub struct FpsRow {
 #[derive(Clone, Debug)]
 pub struct FpsReport {
     pub device: String,
+    /// Driver name and version text.
+    pub driver: String,
+    /// The window run's report, or why it was skipped (`None`: not asked for).
+    pub window: Option<String>,
     pub width: u32,
     pub height: u32,
     pub frames: u32,
@@ -84,8 +99,9 @@ impl fmt::Display for FpsReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "raster FPS on {} at {}×{}, {} frames per row (wall time per frame, waited)",
-            self.device, self.width, self.height, self.frames
+            "raster FPS on {} (driver {}) at {}×{}, {} frames per row (wall time per frame, \
+             waited, offscreen)",
+            self.device, self.driver, self.width, self.height, self.frames
         )?;
         writeln!(
             f,
@@ -106,7 +122,41 @@ impl fmt::Display for FpsReport {
                 ms(r.tonemap_ms)
             )?;
         }
+        if let Some(window) = &self.window {
+            writeln!(f, "window: {}", window.trim_end())?;
+        }
         Ok(())
+    }
+}
+
+impl FpsReport {
+    /// The figures as JSON.
+    pub fn to_json(&self) -> serde_json::Value {
+        let rows: Vec<serde_json::Value> = self
+            .rows
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "terms": r.terms,
+                    "mean_ms": r.mean_ms,
+                    "median_ms": r.median_ms,
+                    "p1_ms": r.p1_ms,
+                    "p99_ms": r.p99_ms,
+                    "fps": 1e3 / r.mean_ms,
+                    "geometry_ms": r.geometry_ms,
+                    "tonemap_ms": r.tonemap_ms,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "device": self.device,
+            "driver": self.driver,
+            "width": self.width,
+            "height": self.height,
+            "frames": self.frames,
+            "rows": rows,
+            "window": self.window,
+        })
     }
 }
 
@@ -124,7 +174,41 @@ pub fn fps_command(args: &FpsArgs) -> Result<String> {
         warmup: args.warmup,
         terms: args.terms.clone(),
     };
-    Ok(fps_benchmark(&device, &scene, &gpu_scene, &camera, &params)?.to_string())
+    let mut report = fps_benchmark(&device, &scene, &gpu_scene, &camera, &params)?;
+    if args.window {
+        report.window = Some(window_run(args, &scene, &slf)?);
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report.to_json())?;
+        crate::files::write_bytes_atomically(path, text.as_bytes())?;
+    }
+    Ok(report.to_string())
+}
+
+/// The viewer's window loop for `warmup + frames` frames without vsync, at the largest term
+/// count; its report (frames, FPS), or why no window could be opened.
+fn window_run(args: &FpsArgs, scene: &Scene, slf: &SlfReader) -> Result<String> {
+    if let Some(reason) = crate::render::viewer::display_missing() {
+        eprintln!("SKIP bench fps --window: {reason}; the offscreen figures stand alone");
+        return Ok(format!("skipped: {reason}"));
+    }
+    let max_terms = slf.shapes().iter().map(|(i, _)| i.terms).max().unwrap_or(1);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let input = crate::render::viewer::ViewerInput {
+        scene,
+        slf: slf.path(),
+        raw: None,
+        max_terms,
+        stop: &stop,
+    };
+    let desc = crate::render::viewer::ViewerDesc {
+        width: args.width,
+        height: args.height,
+        frames: Some((args.warmup + args.frames) as usize),
+        vsync: false,
+        ..Default::default()
+    };
+    crate::render::viewer::run(&input, &desc)
 }
 
 /// Renders `params.frames` frames per term count and measures them.
@@ -187,6 +271,14 @@ pub fn fps_benchmark(
             device.adapter().name,
             device.adapter().device_type
         ),
+        driver: format!(
+            "{} {}",
+            device.adapter().driver_name,
+            device.adapter().driver_info
+        )
+        .trim()
+        .to_string(),
+        window: None,
         width,
         height,
         frames: params.frames,

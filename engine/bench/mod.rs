@@ -9,3 +9,4 @@ pub mod cpca;
 pub mod fps;
 pub mod paths;
 pub mod rays;
+pub mod stages;
