@@ -344,53 +344,69 @@ pub struct ReportContext<'a> {
     pub budget_seconds: Option<f64>,
 }
 
-/// One knob's best step from the base: PSNR gained per second of extra time.
+/// One knob's best step from the base: error reduction per second of extra time.
 struct Step<'a> {
     knob: &'static str,
     from: &'a PointResult,
     to: &'a PointResult,
+    /// 20·log10(base relative RMSE / this relative RMSE): dB of error removed.
+    gain_db: f64,
     db_per_second: f64,
 }
 
-/// For each knob, the point of its sweep with the best PSNR gain per added second over the
-/// base (only points that gain accuracy), best first; and the free wins (more accurate and
-/// not slower).
+/// Error reductions below this (dB of relative RMSE) are treated as noise.
+const MIN_GAIN_DB: f64 = 0.1;
+/// Extra time below this fraction of the base point's time counts as no extra time (the
+/// compression and frame times of a few milliseconds vary by more between runs).
+const FREE_FRACTION: f64 = 0.05;
+
+/// dB of image error removed going from `from` to `to`.
+fn gain_db(from: &PointResult, to: &PointResult) -> f64 {
+    20.0 * (from.image_rel_rmse / to.image_rel_rmse).log10()
+}
+
+/// For each knob, the point of its sweep with the most error removed per added second over
+/// the base (best first); and the free wins (less error, no more than [`FREE_FRACTION`] more
+/// time), the largest gain of each knob.
 fn steps<'a>(results: &'a [PointResult], base: &'a Setting) -> (Vec<Step<'a>>, Vec<Step<'a>>) {
     let Some(base_result) = results.iter().find(|r| r.setting == *base) else {
         return (Vec::new(), Vec::new());
     };
     let knobs = ["spp", "s", "xy", "zw", "k", "eta", "precision", "lookup"];
     let (mut paid, mut free) = (Vec::new(), Vec::new());
+    let slack = FREE_FRACTION * base_result.total_seconds();
     for knob in knobs {
-        let mut best: Option<Step> = None;
+        let (mut best_paid, mut best_free): (Option<Step>, Option<Step>) = (None, None);
         for r in sweep_of(results, base, knob).filter(|r| r.setting != *base) {
-            let gain = r.image_psnr_db - base_result.image_psnr_db;
+            let gain = gain_db(base_result, r);
             let extra = r.total_seconds() - base_result.total_seconds();
-            if gain <= 0.0 {
+            if gain.is_nan() || gain <= MIN_GAIN_DB {
                 continue;
             }
-            if extra <= 0.0 {
-                free.push(Step {
-                    knob,
-                    from: base_result,
-                    to: r,
-                    db_per_second: f64::INFINITY,
-                });
-                continue;
-            }
-            let rate = gain / extra;
-            if best.as_ref().is_none_or(|b| rate > b.db_per_second) {
-                best = Some(Step {
-                    knob,
-                    from: base_result,
-                    to: r,
-                    db_per_second: rate,
-                });
+            let is_free = extra <= slack;
+            let step = Step {
+                knob,
+                from: base_result,
+                to: r,
+                gain_db: gain,
+                db_per_second: if is_free { f64::INFINITY } else { gain / extra },
+            };
+            if is_free {
+                if best_free.as_ref().is_none_or(|b| gain > b.gain_db) {
+                    best_free = Some(step);
+                }
+            } else if best_paid
+                .as_ref()
+                .is_none_or(|b| step.db_per_second > b.db_per_second)
+            {
+                best_paid = Some(step);
             }
         }
-        paid.extend(best);
+        paid.extend(best_paid);
+        free.extend(best_free);
     }
     paid.sort_by(|a, b| b.db_per_second.total_cmp(&a.db_per_second));
+    free.sort_by(|a, b| b.gain_db.total_cmp(&a.gain_db));
     (paid, free)
 }
 
@@ -400,7 +416,8 @@ pub fn report_markdown(results: &[PointResult], ctx: &ReportContext) -> Result<S
     writeln!(md, "# Accuracy versus time: {}\n", ctx.scene)?;
     writeln!(
         md,
-        "{} points measured in {:.0} s{}{}.",
+        "{} points measured in {:.0} s{}{}. Bake, compression and frame times are wall \
+         clock on this machine; a reused bake reports the time it took when it ran.",
         results.len(),
         ctx.elapsed_seconds,
         ctx.budget_seconds
@@ -425,51 +442,94 @@ pub fn report_markdown(results: &[PointResult], ctx: &ReportContext) -> Result<S
     }
     let (paid, free) = steps(results, ctx.base);
     writeln!(md, "## Which settings buy the most accuracy per second\n")?;
+    writeln!(
+        md,
+        "Gains are dB of image error removed, 20·log10(relative RMSE before / after), over the \
+         base point; changes under {MIN_GAIN_DB} dB count as noise, extra time under {:.0}% of \
+         the base point's as none.\n",
+        FREE_FRACTION * 100.0
+    )?;
     if paid.is_empty() && free.is_empty() {
         writeln!(
             md,
             "No measured change of a setting improved on the base.\n"
         )?;
     }
+    for s in &free {
+        writeln!(
+            md,
+            "- **Free**: {} ({}) removes {:.2} dB of error (relative RMSE {:.4} → {:.4}, PSNR \
+             {:.2} → {:.2} dB{}) at no more time ({:.2} s vs {:.2} s), for {:.0} KiB instead \
+             of {:.0} KiB.",
+            knob_words(s.knob),
+            describe(s.knob, &s.to.setting),
+            s.gain_db,
+            s.from.image_rel_rmse,
+            s.to.image_rel_rmse,
+            s.from.image_psnr_db,
+            s.to.image_psnr_db,
+            if s.to.image_psnr_db < s.from.image_psnr_db {
+                ": the tone-mapped PSNR disagrees"
+            } else {
+                ""
+            },
+            s.to.total_seconds(),
+            s.from.total_seconds(),
+            s.to.memory_bytes as f64 / 1024.0,
+            s.from.memory_bytes as f64 / 1024.0
+        )?;
+    }
     for (rank, s) in paid.iter().enumerate() {
         writeln!(
             md,
-            "{}. **{}**: from the base to {} gains {:.2} dB ({:.2} → {:.2} dB) for {:.3} s more, \
-             {:.3} dB per second.",
+            "{}. **{}** ({}): removes {:.2} dB of error (relative RMSE {:.4} → {:.4}) for \
+             {:.2} s more, {:.3} dB per second.",
             rank + 1,
             knob_words(s.knob),
             describe(s.knob, &s.to.setting),
-            s.to.image_psnr_db - s.from.image_psnr_db,
-            s.from.image_psnr_db,
-            s.to.image_psnr_db,
+            s.gain_db,
+            s.from.image_rel_rmse,
+            s.to.image_rel_rmse,
             s.to.total_seconds() - s.from.total_seconds(),
             s.db_per_second
         )?;
     }
-    for s in &free {
+    let free_words: Vec<String> = free
+        .iter()
+        .map(|s| {
+            format!(
+                "{} ({})",
+                knob_words(s.knob),
+                describe(s.knob, &s.to.setting)
+            )
+        })
+        .collect();
+    if !free_words.is_empty() {
         writeln!(
             md,
-            "- Free: {} ({}) gains {:.2} dB and is not slower ({:.2} s vs {:.2} s).",
-            knob_words(s.knob),
-            describe(s.knob, &s.to.setting),
-            s.to.image_psnr_db - s.from.image_psnr_db,
-            s.to.total_seconds(),
-            s.from.total_seconds()
+            "\nIn plain words: take {} first: they add no time (only memory, or none).",
+            free_words.join(" and ")
         )?;
     }
     if let Some(best) = paid.first() {
         writeln!(
             md,
-            "\nIn plain words: the best buy is {} ({}); {}",
+            "{}Of the settings that cost time, {} ({}) buys the most accuracy per second{}",
+            if free_words.is_empty() {
+                "\nIn plain words: "
+            } else {
+                ""
+            },
             knob_words(best.knob),
             describe(best.knob, &best.to.setting),
             match paid.last() {
                 Some(worst) if paid.len() > 1 => format!(
-                    "the worst is {} ({:.3} dB per second).",
+                    "; {} buys the least ({:.3} dB per second, {:.0}× less).",
                     knob_words(worst.knob),
-                    worst.db_per_second
+                    worst.db_per_second,
+                    best.db_per_second / worst.db_per_second
                 ),
-                _ => "no other knob gained accuracy.".to_string(),
+                _ => ".".to_string(),
             }
         )?;
     }
@@ -497,12 +557,13 @@ pub fn report_markdown(results: &[PointResult], ctx: &ReportContext) -> Result<S
     }
     if let Some(most) = results
         .iter()
-        .max_by(|a, b| a.image_psnr_db.total_cmp(&b.image_psnr_db))
+        .min_by(|a, b| a.image_rel_rmse.total_cmp(&b.image_rel_rmse))
     {
         writeln!(
             md,
-            "\nMost accurate point: {} at {:.2} dB ({:.2} s).",
+            "\nMost accurate point: {} (relative RMSE {:.4}, PSNR {:.2} dB, {:.2} s).",
             most.setting,
+            most.image_rel_rmse,
             most.image_psnr_db,
             most.total_seconds()
         )?;
@@ -527,12 +588,12 @@ pub fn report_markdown(results: &[PointResult], ctx: &ReportContext) -> Result<S
 
 fn knob_words(knob: &str) -> &'static str {
     match knob {
-        "spp" => "more bake samples per direction",
-        "s" => "more super-sampling s",
-        "xy" => "a finer spatial grid X×Y",
-        "zw" => "a finer direction grid Z×W",
-        "k" => "more PCA terms k",
-        "eta" => "more clusters η",
+        "spp" => "the bake samples per direction",
+        "s" => "the super-sampling s",
+        "xy" => "the spatial grid X×Y",
+        "zw" => "the direction grid Z×W",
+        "k" => "the PCA terms k",
+        "eta" => "the clusters η",
         "precision" => "f16 maps",
         _ => "nearest-texel lookup",
     }
