@@ -4,7 +4,9 @@
 //! measure the same work.
 #![forbid(unsafe_code)]
 
+pub mod accuracy;
 pub mod cpca;
 pub mod fps;
 pub mod paths;
 pub mod rays;
+pub mod stages;
