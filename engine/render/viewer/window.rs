@@ -20,7 +20,7 @@ use anyhow::{Context, Result};
 use raw_window_handle::HasDisplayHandle;
 use std::collections::HashSet;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -378,10 +378,7 @@ impl App<'_, '_> {
             }
             let dir = self.desc.out.clone().unwrap_or_else(|| PathBuf::from("."));
             std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            let path = dir.join(format!(
-                "slfvk-screenshot-{:04}.png",
-                self.screenshots.len()
-            ));
+            let path = free_screenshot_path(&dir)?;
             write_png(&path, desc.extent[0], desc.extent[1], &pixels)?;
             eprintln!("screenshot {}", path.display());
             self.screenshots.push(path);
@@ -436,5 +433,32 @@ impl App<'_, '_> {
                 v.exposure
             ));
         }
+    }
+}
+
+/// `dir/slfvk-screenshot-NNNN.png` with the smallest number not yet taken, so a later run
+/// never overwrites an earlier run's screenshots.
+fn free_screenshot_path(dir: &Path) -> Result<PathBuf> {
+    (0..100_000)
+        .map(|i| dir.join(format!("slfvk-screenshot-{i:04}.png")))
+        .find(|path| !path.exists())
+        .with_context(|| format!("{} holds 100 000 screenshots already", dir.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn screenshots_never_overwrite_an_earlier_run() {
+        let dir = std::env::temp_dir().join(format!("slfvk-shots-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let first = free_screenshot_path(&dir).unwrap();
+        assert!(first.ends_with("slfvk-screenshot-0000.png"));
+        std::fs::write(&first, b"earlier run").unwrap();
+        let next = free_screenshot_path(&dir).unwrap();
+        assert!(next.ends_with("slfvk-screenshot-0001.png"));
+        assert_eq!(std::fs::read(&first).unwrap(), b"earlier run");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }
