@@ -178,17 +178,7 @@ fn compress_shape(
     let raw_bytes = (matrix.data.len() * 4) as u64;
     let memory_bytes = data.memory_bytes(4) as u64;
     Ok(SlfShape {
-        info: CompressedShapeInfo {
-            name: info.name.clone(),
-            x: info.x,
-            y: info.y,
-            z: info.z,
-            w: info.w,
-            s: info.s,
-            spp: info.spp,
-            terms: data.terms as u32,
-            clusters: data.clusters as u32,
-        },
+        info: CompressedShapeInfo::of(info, &data),
         figures: ShapeFigures {
             memory_bytes,
             raw_bytes,

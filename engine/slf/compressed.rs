@@ -80,6 +80,7 @@ use super::codec::{
     le_u32, put_string, put_u32, put_u64, Cursor, MAX_COLUMNS, MAX_GRID, MAX_NAME_BYTES, MAX_PARAM,
     MAX_SHAPES, PREAMBLE_BYTES,
 };
+use super::raw::RawShapeInfo;
 use super::Compressed;
 use crate::files::write_atomically;
 
@@ -186,6 +187,21 @@ pub struct CompressedShapeInfo {
 }
 
 impl CompressedShapeInfo {
+    /// The grid of the raw shape `raw` with the terms and clusters `data` actually has.
+    pub fn of(raw: &RawShapeInfo, data: &Compressed) -> Self {
+        Self {
+            name: raw.name.clone(),
+            x: raw.x,
+            y: raw.y,
+            z: raw.z,
+            w: raw.w,
+            s: raw.s,
+            spp: raw.spp,
+            terms: data.terms as u32,
+            clusters: data.clusters as u32,
+        }
+    }
+
     /// m = X·Y, the number of points.
     pub fn rows(&self) -> u64 {
         u64::from(self.x) * u64::from(self.y)

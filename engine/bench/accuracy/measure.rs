@@ -208,17 +208,7 @@ fn compress_into(
         let memory_bytes = compressed.memory_bytes(precision.bytes_per_value()) as u64;
         let raw_bytes = (data.len() * 4) as u64;
         shapes.push(SlfShape {
-            info: CompressedShapeInfo {
-                name: info.name.clone(),
-                x: info.x,
-                y: info.y,
-                z: info.z,
-                w: info.w,
-                s: info.s,
-                spp: info.spp,
-                terms: compressed.terms as u32,
-                clusters: compressed.clusters as u32,
-            },
+            info: CompressedShapeInfo::of(info, &compressed),
             figures: ShapeFigures {
                 memory_bytes,
                 raw_bytes,
