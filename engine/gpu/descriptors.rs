@@ -12,7 +12,7 @@
 use super::device::{Device, Retired};
 use super::error::vk_error;
 use super::image::{Image, Sampler};
-use super::pipeline::BindingKind;
+use super::pipeline::{create_set_layout, BindingKind};
 use anyhow::{Context, Result};
 use ash::vk;
 use std::sync::Arc;
@@ -48,22 +48,7 @@ impl DescriptorSet {
             })
             .collect();
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
-        let bindings: Vec<_> = kinds
-            .iter()
-            .enumerate()
-            .map(|(i, kind)| {
-                vk::DescriptorSetLayoutBinding::default()
-                    .binding(i as u32)
-                    .descriptor_type(kind.raw())
-                    .descriptor_count(1)
-                    .stage_flags(stages)
-            })
-            .collect();
-        let layout_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
-        // SAFETY: valid device and create info.
-        let layout = unsafe { device.raw.create_descriptor_set_layout(&layout_info, None) }
-            .map_err(vk_error)
-            .with_context(|| format!("descriptor set layout of {name:?}"))?;
+        let layout = create_set_layout(device, &kinds, stages, name)?;
         let sizes = [vk::DescriptorPoolSize {
             ty: vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
             descriptor_count: (entries.len() as u32).max(1),

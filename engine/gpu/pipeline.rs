@@ -312,22 +312,7 @@ impl PipelineCore {
                 device.adapter.name
             );
         }
-        let set_bindings: Vec<_> = bindings
-            .iter()
-            .enumerate()
-            .map(|(i, kind)| {
-                vk::DescriptorSetLayoutBinding::default()
-                    .binding(i as u32)
-                    .descriptor_type(kind.raw())
-                    .descriptor_count(1)
-                    .stage_flags(stages)
-            })
-            .collect();
-        let set_info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&set_bindings);
-        // SAFETY: valid device and create info.
-        let set_layout = unsafe { device.raw.create_descriptor_set_layout(&set_info, None) }
-            .map_err(vk_error)
-            .with_context(|| format!("descriptor set layout of {name:?}"))?;
+        let set_layout = create_set_layout(device, bindings, stages, name)?;
         let mut core = Self {
             raw: vk::Pipeline::null(),
             layout: vk::PipelineLayout::null(),
@@ -425,4 +410,30 @@ impl Drop for ShaderModule<'_> {
         // SAFETY: modules are only needed during pipeline creation, which has returned.
         unsafe { self.device.raw.destroy_shader_module(self.raw, None) };
     }
+}
+
+/// A descriptor set layout of one binding per `kinds` entry (binding i = kinds[i]), visible to
+/// `stages`; `name` goes into the error.
+pub(crate) fn create_set_layout(
+    device: &Device,
+    kinds: &[BindingKind],
+    stages: vk::ShaderStageFlags,
+    name: &str,
+) -> Result<vk::DescriptorSetLayout> {
+    let bindings: Vec<_> = kinds
+        .iter()
+        .enumerate()
+        .map(|(i, kind)| {
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(i as u32)
+                .descriptor_type(kind.raw())
+                .descriptor_count(1)
+                .stage_flags(stages)
+        })
+        .collect();
+    let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
+    // SAFETY: valid device and create info.
+    unsafe { device.raw.create_descriptor_set_layout(&info, None) }
+        .map_err(vk_error)
+        .with_context(|| format!("descriptor set layout of {name:?}"))
 }
