@@ -81,6 +81,7 @@ fn bake_with(scene: &Scene, overrides: &PlanOverrides, threads: usize, output: &
         output: output.to_path_buf(),
         fresh: true,
         progress: false,
+        shard: None,
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -186,6 +187,7 @@ fn a_stopped_bake_resumes_to_the_same_file_as_an_uninterrupted_one() {
         output: resumed.clone(),
         fresh: true,
         progress: false,
+        shard: None,
     };
     let cancel = AtomicBool::new(false);
     let partial = slfvk::slf::raw::partial_path(&resumed);

@@ -32,6 +32,7 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
         output: raw.clone(),
         fresh: true,
         progress: false,
+        shard: None,
     };
     bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
     compress_command(&CompressArgs {

@@ -62,6 +62,7 @@ fn bake_plan(scene: &Scene, plan: &BakePlan, name: &str) -> PathBuf {
         output: path.clone(),
         fresh: true,
         progress: false,
+        shard: None,
     };
     let report = bake(scene, plan, &options, &AtomicBool::new(false)).unwrap();
     assert!(!report.cancelled);

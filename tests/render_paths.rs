@@ -92,6 +92,7 @@ fn raster_and_offline_renders_of_one_slf_agree_within_40_db() {
         output: raw.clone(),
         fresh: true,
         progress: false,
+        shard: None,
     };
     bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
     let camera = scene.camera_or_default(None).unwrap();

@@ -22,6 +22,9 @@ enum Command {
     Plan(app::PlanArgs),
     /// Bake the surface light field into a .slfraw file (resumes an interrupted bake).
     Bake(app::BakeArgs),
+    /// Join the shard files of a bake cut over machines (`bake --shard I/N`) into one .slfraw,
+    /// byte-identical to a bake on one machine; refuses shards of different scenes or settings.
+    Merge(app::MergeArgs),
     /// Compress a bake with clustered PCA (Vulkan compute or the CPU reference) into a .slf.
     Compress(app::CompressArgs),
     /// Print the contents of a .slfraw or .slf file.
@@ -88,6 +91,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Plan(args) => app::plan_command(args),
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
+        Command::Merge(args) => app::merge_command(args, &cancel),
         Command::Compress(args) => app::compress_command(args),
         Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),

@@ -4,8 +4,10 @@ use crate::bake::integrator::{Integrator, PathParams};
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use crate::bake::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
 use crate::bake::run::{bake, BakeOptions};
+use crate::bake::shard::Shard;
 use crate::bake::tracer::Tracer;
 use crate::scene::{self, Scene};
+use crate::slf::merge::merge;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -101,17 +103,23 @@ pub struct BakeArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Bake only shard I of N (I counts from 0) into a shard file; join the N shard files
+    /// with `slfvk merge`. Every shard must get the same scene and flags.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
 }
 
 /// `slfvk bake`: plans, then bakes with progress; Ctrl-C stops after the current tile and
 /// keeps what is done for the next run to resume.
 pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> {
+    let shard = args.shard.as_deref().map(str::parse::<Shard>).transpose()?;
     let scene = load_scene(args.plan.scene.as_deref())?;
     let plan = args.plan.plan(&scene)?;
     let options = BakeOptions {
         output: args.output.clone(),
         fresh: args.fresh,
         progress: true,
+        shard,
     };
     let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
     let mut out = String::new();
@@ -133,8 +141,38 @@ pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> 
     if report.cancelled || cancel.load(Ordering::SeqCst) {
         bail!("{out}interrupted: the finished rows are kept; run the same command to resume");
     }
-    out.push_str(&format!("wrote {}\n", args.output.display()));
+    match shard {
+        Some(shard) => out.push_str(&format!(
+            "wrote shard {shard} to {} (join all {} with `slfvk merge`)\n",
+            args.output.display(),
+            shard.count
+        )),
+        None => out.push_str(&format!("wrote {}\n", args.output.display())),
+    }
     Ok(out)
+}
+
+/// `slfvk merge` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct MergeArgs {
+    /// The shard files (`slfvk bake --shard I/N -o …`), all N of them, in any order.
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+    /// The whole `.slfraw` bake to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// `slfvk merge`: joins shard files into the bake one machine would have written.
+pub fn merge_command(args: &MergeArgs, cancel: &AtomicBool) -> Result<String> {
+    let report = merge(&args.parts, &args.output, cancel)?;
+    Ok(format!(
+        "merged {} shards: {} rows, {:.1} MiB into {}\n",
+        report.shards,
+        report.rows,
+        report.bytes as f64 / f64::from(1 << 20),
+        args.output.display()
+    ))
 }
 
 /// `slfvk probe` arguments.

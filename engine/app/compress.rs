@@ -7,7 +7,7 @@ use crate::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
 use crate::slf::lookup::{interpolate, CompressedTable, RadianceTable, RawTable};
-use crate::slf::raw::{RawReader, RawShapeInfo};
+use crate::slf::raw::{RawReader, RawShapeInfo, MAGIC, PART_MAGIC};
 use crate::slf::Compressed;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -244,22 +244,35 @@ pub fn info_command(args: &InfoArgs) -> Result<String> {
     )
     .with_context(|| format!("{}: too short for a slfvk file", args.file.display()))?;
     let mut out = String::new();
-    if &magic == b"SLFRAW\0\0" {
-        let reader = RawReader::open(&args.file)?;
+    if magic == MAGIC || magic == PART_MAGIC {
+        let reader = if magic == MAGIC {
+            RawReader::open(&args.file)?
+        } else {
+            RawReader::open_shard(&args.file)?
+        };
         let h = reader.header();
+        let kind = match reader.part() {
+            Some(part) => format!("{part} of a raw bake"),
+            None => "raw bake".to_string(),
+        };
         writeln!(
             out,
-            "{}: raw bake, quality {}, scene {:016x}, settings {:016x}, seed {}",
+            "{}: {kind}, quality {}, scene {:016x}, settings {:016x}, seed {}",
             args.file.display(),
             h.quality,
             h.scene_hash,
             h.settings_hash,
             h.seed
         )?;
-        for s in &h.shapes {
+        for (index, s) in h.shapes.iter().enumerate() {
+            let rows = reader.stored_rows(index);
+            let held = match reader.part() {
+                Some(_) => format!(", {rows} of its {} rows here", s.rows()),
+                None => String::new(),
+            };
             writeln!(
                 out,
-                "  {:<32} {}×{} points, {}×{} directions, s={}, spp={}, plan k={} η={}, {:.1} MiB",
+                "  {:<32} {}×{} points, {}×{} directions, s={}, spp={}, plan k={} η={}, {:.1} MiB{held}",
                 s.name,
                 s.x,
                 s.y,
@@ -269,7 +282,7 @@ pub fn info_command(args: &InfoArgs) -> Result<String> {
                 s.spp,
                 s.k,
                 s.clusters,
-                (s.rows() * s.row_floats() * 4) as f64 / (1 << 20) as f64
+                (rows * s.row_floats() * 4) as f64 / (1 << 20) as f64
             )?;
         }
     } else {

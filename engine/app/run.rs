@@ -183,6 +183,7 @@ pub fn find_or_build_slf(
         output: raw.clone(),
         fresh: false,
         progress: true,
+        shard: None,
     };
     let report = bake(scene, plan, &options, cancel)?;
     if report.cancelled || cancel.load(Ordering::SeqCst) {

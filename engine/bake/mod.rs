@@ -11,4 +11,5 @@ pub mod probe;
 pub mod run;
 pub mod sampler;
 pub mod shading;
+pub mod shard;
 pub mod tracer;

@@ -6,6 +6,11 @@
 //! and tiles are written in order, so the file is bit-identical for any thread count, and a
 //! bake interrupted (Ctrl-C, a kill) resumes from the rows already on disk.
 //!
+//! A shard (`BakeOptions::shard`) bakes only the rows `shard::assign` gives it, into a shard
+//! file (`slf::raw`'s `SLFPART`) that `slf::merge` joins with the others; the rows it computes
+//! are bit-identical to the same rows of a whole bake, since nothing depends on which rows are
+//! computed together.
+//!
 //! Direction (u, v) of a point averages `spp` paths in each of its s×s sub-directions (a box
 //! filter, seed §2.1). Directions below the geometric surface of an opaque shape carry zero
 //! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
@@ -14,6 +19,7 @@ use super::integrator::{Integrator, PathParams};
 use super::plan::{BakePlan, ShapePlan};
 use super::position_map::{rasterize, PositionMap, PositionMapParams};
 use super::sampler::Sampler;
+use super::shard::{assign, Shard, TILE_ROWS};
 use super::tracer::{SurfaceHit, Tracer};
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
@@ -22,12 +28,10 @@ use anyhow::{Context, Result};
 use glam::Vec3;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use rayon::prelude::*;
+use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-
-/// Rows computed (and written) together.
-const TILE_ROWS: usize = 16;
 
 /// How to run a bake.
 #[derive(Clone, Debug)]
@@ -37,6 +41,8 @@ pub struct BakeOptions {
     pub fresh: bool,
     /// Draw progress bars on stderr.
     pub progress: bool,
+    /// Bake only this shard's rows, into a shard file (`None`: the whole bake).
+    pub shard: Option<Shard>,
 }
 
 /// What a bake did.
@@ -97,7 +103,21 @@ pub fn bake(
 ) -> Result<BakeReport> {
     let started = Instant::now();
     let header = raw_header(scene, plan);
-    let mut writer = RawWriter::open(&options.output, &header, options.fresh)?;
+    let part = match options.shard {
+        Some(shard) => Some(assign(scene, plan, shard)?),
+        None => None,
+    };
+    let held = |index: usize| -> Vec<Range<u32>> {
+        match &part {
+            Some(part) => part.ranges[index].clone(),
+            // Row counts fit in u32 (checked by the raw header).
+            None => vec![0..header.shapes[index].rows() as u32],
+        }
+    };
+    let mut writer = match &part {
+        Some(part) => RawWriter::open_part(&options.output, &header, part.clone(), options.fresh)?,
+        None => RawWriter::open(&options.output, &header, options.fresh)?,
+    };
     let integrator = Integrator::new(
         Tracer::new(scene),
         PathParams {
@@ -105,7 +125,8 @@ pub fn bake(
             ..PathParams::default()
         },
     );
-    let total_rows: usize = header.shapes.iter().map(|s| s.rows()).sum();
+    let stored = |index: usize| -> usize { held(index).iter().map(|r| r.len()).sum() };
+    let total_rows: usize = (0..header.shapes.len()).map(stored).sum();
     let done_rows: usize = (0..header.shapes.len()).map(|i| writer.rows_done(i)).sum();
     let bars = Progress::new(options.progress, total_rows, done_rows);
     let mut report = BakeReport {
@@ -114,7 +135,8 @@ pub fn bake(
     };
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
         let shape_started = Instant::now();
-        let rows = header.shapes[index].rows();
+        let ranges = held(index);
+        let rows = stored(index);
         let mut next = writer.rows_done(index);
         if next >= rows {
             continue;
@@ -143,8 +165,9 @@ pub fn bake(
                 report.cancelled = true;
                 break;
             }
-            let end = (next + TILE_ROWS).min(rows);
-            let tile: Vec<f32> = (next..end)
+            let texels = tile_texels(&ranges, next, TILE_ROWS);
+            let end = next + texels.len();
+            let tile: Vec<f32> = texels
                 .into_par_iter()
                 .map(|row| job.row(row))
                 .collect::<Vec<_>>()
@@ -170,6 +193,21 @@ pub fn bake(
     }
     report.elapsed = started.elapsed();
     Ok(report)
+}
+
+/// The texels (shape rows) of stored rows `next..` of a file holding `ranges`, at most `max`
+/// of them and never past the end of the range `next` falls in.
+fn tile_texels(ranges: &[Range<u32>], next: usize, max: usize) -> Range<usize> {
+    let mut skipped = 0;
+    for range in ranges {
+        let len = range.len();
+        if next < skipped + len {
+            let start = range.start as usize + (next - skipped);
+            return start..(start + max).min(range.end as usize);
+        }
+        skipped += len;
+    }
+    next..next
 }
 
 /// One shape's bake: the plan, its points, the integrator.

@@ -185,6 +185,7 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         output: raw.clone(),
         fresh: true,
         progress: true,
+        shard: None,
     };
     let baked = bake(&scene, &plan, &options, cancel)?;
     if baked.cancelled {

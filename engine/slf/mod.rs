@@ -5,6 +5,7 @@
 mod codec;
 pub mod compressed;
 pub mod lookup;
+pub mod merge;
 mod model;
 pub mod raw;
 

@@ -61,12 +61,30 @@
 //! is allocated from a number in the file. Payload CRCs are checked by every read. Every failure
 //! is an error naming the file (and the shape and chunk where one is involved), never a panic.
 //!
+//! # Shards
+//!
+//! A bake cut over several machines (`slfvk bake --shard I/N`) writes one *shard file* per
+//! machine: the same layout with magic `b"SLFPART\0"` and, at the end of the header body,
+//!
+//! ```text
+//!   shard_index u32, shard_count u32,
+//!   per shape: range_count u32, then range_count × (first_row u32, end_row u32)
+//! ```
+//!
+//! the ascending, disjoint row ranges of each shape the shard holds ([`RawPart`]). Its chunks
+//! tile those rows concatenated (the shard's *stored* rows, which `rows_done`, `write_rows` and
+//! `read_rows` count), so a shard resumes, checksums and finishes exactly like a whole bake.
+//! [`RawReader::open`] refuses a shard (it is not a bake anything else can use) and
+//! [`RawReader::open_shard`] refuses a whole bake; `slf::merge` joins shards into the whole file.
+//! A different magic rather than a version or a flag, so whole bakes keep their exact bytes.
+//!
 //! Not handled: two writers on the same partial file at once (no file lock).
 
 use std::borrow::Cow;
 use std::ffi::OsString;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, PoisonError};
 
@@ -78,8 +96,12 @@ use anyhow::{bail, ensure, Context, Result};
 
 /// The first 8 bytes of every raw bake.
 pub const MAGIC: [u8; 8] = *b"SLFRAW\0\0";
+/// The first 8 bytes of a shard of a bake (see the module docs).
+pub const PART_MAGIC: [u8; 8] = *b"SLFPART\0";
 /// The format version this build writes and the newest it reads.
 pub const FORMAT_VERSION: u32 = 1;
+/// Most shards one bake may be cut into.
+pub const MAX_SHARDS: u32 = 1 << 16;
 /// Target payload size of one chunk: big enough that the per-chunk fsync costs little, small
 /// enough that a kill loses little work.
 pub const CHUNK_TARGET_BYTES: u64 = 4 << 20;
@@ -149,6 +171,35 @@ pub struct RawHeader {
     pub shapes: Vec<RawShapeInfo>,
 }
 
+/// Which rows of each shape a shard file holds (see the module docs).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RawPart {
+    /// This shard's index, `0..count`.
+    pub index: u32,
+    /// How many shards the bake is cut into.
+    pub count: u32,
+    /// Per shape of the header: the row ranges held, ascending and disjoint (maybe none).
+    pub ranges: Vec<Vec<Range<u32>>>,
+}
+
+impl RawPart {
+    /// Rows of shape `shape` this shard holds (its stored rows).
+    pub fn rows(&self, shape: usize) -> u64 {
+        self.ranges.get(shape).map_or(0, |ranges| {
+            ranges
+                .iter()
+                .map(|r| u64::from(r.end.saturating_sub(r.start)))
+                .sum()
+        })
+    }
+}
+
+impl std::fmt::Display for RawPart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "shard {}/{}", self.index, self.count)
+    }
+}
+
 /// The file name the bake grows under until [`RawWriter::finish`]: `path` + `.partial`.
 pub fn partial_path(path: &Path) -> PathBuf {
     let mut name = OsString::from(path.as_os_str());
@@ -168,14 +219,15 @@ struct ShapeLayout {
 }
 
 impl ShapeLayout {
-    fn new(info: &RawShapeInfo, chunk_rows: u32, start: u64) -> Result<ShapeLayout> {
-        let rows = info.rows() as u64;
+    /// The layout of `rows` stored rows of `info` (all its rows, or a shard's).
+    fn new(info: &RawShapeInfo, rows: u64, chunk_rows: u32, start: u64) -> Result<ShapeLayout> {
         let row_bytes = info.columns() as u64 * TRIPLE_BYTES;
         let chunk_rows = u64::from(chunk_rows);
         ensure!(
-            (1..=rows).contains(&chunk_rows),
-            "shape '{}': chunk_rows {chunk_rows} is outside 1..={rows}",
-            info.name
+            (1..=rows.max(1)).contains(&chunk_rows),
+            "shape '{}': chunk_rows {chunk_rows} is outside 1..={}",
+            info.name,
+            rows.max(1)
         );
         let layout = ShapeLayout {
             rows,
@@ -187,10 +239,11 @@ impl ShapeLayout {
         Ok(layout)
     }
 
-    /// The canonical chunk height for a shape: about [`CHUNK_TARGET_BYTES`], at least one row.
-    fn canonical_chunk_rows(info: &RawShapeInfo) -> u32 {
+    /// The canonical chunk height for `rows` stored rows of a shape: about
+    /// [`CHUNK_TARGET_BYTES`], at least one row.
+    fn canonical_chunk_rows(info: &RawShapeInfo, rows: u64) -> u32 {
         let row_bytes = info.columns() as u64 * TRIPLE_BYTES;
-        let rows = (CHUNK_TARGET_BYTES / row_bytes).clamp(1, info.rows() as u64);
+        let rows = (CHUNK_TARGET_BYTES / row_bytes).clamp(1, rows.max(1));
         // `rows` ≤ m ≤ u32::MAX, checked by `validate_shape`.
         u32::try_from(rows).unwrap_or(u32::MAX)
     }
@@ -220,29 +273,48 @@ impl ShapeLayout {
 /// The header as it is stored, with the layout it implies.
 struct StoredHeader {
     header: RawHeader,
+    /// Set for a shard file.
+    part: Option<RawPart>,
     layouts: Vec<ShapeLayout>,
     /// The file length the header implies.
     total_len: u64,
 }
 
 impl StoredHeader {
-    /// Validates `header` and fixes its chunk heights: the layout a new bake gets.
-    fn canonical(header: &RawHeader) -> Result<StoredHeader> {
+    /// Validates `header` (and `part`) and fixes the chunk heights: the layout a new bake or
+    /// shard gets.
+    fn canonical(header: &RawHeader, part: Option<RawPart>) -> Result<StoredHeader> {
         validate_header(header)?;
+        if let Some(part) = &part {
+            validate_part(part, header)?;
+        }
         let chunk_rows: Vec<u32> = header
             .shapes
             .iter()
-            .map(ShapeLayout::canonical_chunk_rows)
+            .enumerate()
+            .map(|(shape, info)| {
+                ShapeLayout::canonical_chunk_rows(info, stored_rows(info, part.as_ref(), shape))
+            })
             .collect();
-        let body_len = encode_body(header, &chunk_rows).len() as u64;
-        StoredHeader::with_layout(header.clone(), &chunk_rows, body_len)
+        let body_len = encode_body(header, part.as_ref(), &chunk_rows).len() as u64;
+        ensure!(
+            body_len <= MAX_HEADER_BYTES,
+            "the header would be {body_len} bytes (limit {MAX_HEADER_BYTES})"
+        );
+        StoredHeader::with_layout(header.clone(), part, &chunk_rows, body_len)
     }
 
-    fn with_layout(header: RawHeader, chunk_rows: &[u32], body_len: u64) -> Result<StoredHeader> {
+    fn with_layout(
+        header: RawHeader,
+        part: Option<RawPart>,
+        chunk_rows: &[u32],
+        body_len: u64,
+    ) -> Result<StoredHeader> {
         let mut offset = PREAMBLE_BYTES + body_len + HEADER_CRC_BYTES;
         let mut layouts = Vec::with_capacity(header.shapes.len());
-        for (info, &rows) in header.shapes.iter().zip(chunk_rows) {
-            let layout = ShapeLayout::new(info, rows, offset)?;
+        for (shape, (info, &chunk)) in header.shapes.iter().zip(chunk_rows).enumerate() {
+            let rows = stored_rows(info, part.as_ref(), shape);
+            let layout = ShapeLayout::new(info, rows, chunk, offset)?;
             // Each shape is below 2^49 bytes, but 2^16 of them could overflow a u64.
             let shape_bytes = layout.rows * layout.row_bytes + layout.chunks * CHUNK_HEADER_BYTES;
             offset = offset
@@ -252,6 +324,7 @@ impl StoredHeader {
         }
         Ok(StoredHeader {
             header,
+            part,
             layouts,
             total_len: offset,
         })
@@ -266,9 +339,13 @@ impl StoredHeader {
 
     /// Preamble, body and header CRC: the first bytes of the file.
     fn encode(&self) -> Vec<u8> {
-        let body = encode_body(&self.header, &self.chunk_rows());
+        let body = encode_body(&self.header, self.part.as_ref(), &self.chunk_rows());
         let mut bytes = Vec::with_capacity(body.len() + 20);
-        bytes.extend_from_slice(&MAGIC);
+        bytes.extend_from_slice(if self.part.is_some() {
+            &PART_MAGIC
+        } else {
+            &MAGIC
+        });
         bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
         // Bounded by MAX_HEADER_BYTES in `validate_header`.
         bytes.extend_from_slice(&(body.len() as u32).to_le_bytes());
@@ -286,9 +363,10 @@ impl StoredHeader {
         );
         let mut preamble = [0u8; PREAMBLE_BYTES as usize];
         read_at(file, 0, &mut preamble)?;
+        let is_part = preamble[..8] == PART_MAGIC;
         ensure!(
-            preamble[..8] == MAGIC,
-            "not a slfvk raw bake (magic {:02x?}, expected \"SLFRAW\\0\\0\")",
+            is_part || preamble[..8] == MAGIC,
+            "not a slfvk raw bake (magic {:02x?}, expected \"SLFRAW\\0\\0\" or \"SLFPART\\0\")",
             &preamble[..8]
         );
         let version = le_u32(&preamble[8..12]);
@@ -316,10 +394,13 @@ impl StoredHeader {
             computed == stored,
             "corrupt header: CRC-32 {stored:08x} stored, {computed:08x} computed"
         );
-        let (header, chunk_rows) =
-            decode_body(&covered[PREAMBLE_BYTES as usize..]).context("corrupt header")?;
+        let (header, part, chunk_rows) =
+            decode_body(&covered[PREAMBLE_BYTES as usize..], is_part).context("corrupt header")?;
         validate_header(&header).context("corrupt header")?;
-        StoredHeader::with_layout(header, &chunk_rows, body_len).context("corrupt header")
+        if let Some(part) = &part {
+            validate_part(part, &header).context("corrupt header")?;
+        }
+        StoredHeader::with_layout(header, part, &chunk_rows, body_len).context("corrupt header")
     }
 }
 
@@ -337,7 +418,7 @@ fn validate_header(header: &RawHeader) -> Result<()> {
     for (index, info) in header.shapes.iter().enumerate() {
         validate_shape(info).with_context(|| format!("shape {index} '{}'", info.name))?;
     }
-    let body_len = encode_body(header, &vec![0; header.shapes.len()]).len() as u64;
+    let body_len = encode_body(header, None, &vec![0; header.shapes.len()]).len() as u64;
     ensure!(
         body_len <= MAX_HEADER_BYTES,
         "the header would be {body_len} bytes (limit {MAX_HEADER_BYTES})"
@@ -387,7 +468,51 @@ fn validate_shape(info: &RawShapeInfo) -> Result<()> {
     Ok(())
 }
 
-fn encode_body(header: &RawHeader, chunk_rows: &[u32]) -> Vec<u8> {
+/// Rows of shape `shape` a file stores: all of them, or a shard's.
+fn stored_rows(info: &RawShapeInfo, part: Option<&RawPart>, shape: usize) -> u64 {
+    part.map_or(info.rows() as u64, |part| part.rows(shape))
+}
+
+/// A shard's ranges: one list per shape, each range non-empty, inside the shape, ascending
+/// and disjoint.
+fn validate_part(part: &RawPart, header: &RawHeader) -> Result<()> {
+    ensure!(
+        (1..=MAX_SHARDS).contains(&part.count),
+        "shard count {} is outside 1..={MAX_SHARDS}",
+        part.count
+    );
+    ensure!(
+        part.index < part.count,
+        "shard index {} is not below the shard count {}",
+        part.index,
+        part.count
+    );
+    ensure!(
+        part.ranges.len() == header.shapes.len(),
+        "the shard lists rows of {} shapes, the header has {}",
+        part.ranges.len(),
+        header.shapes.len()
+    );
+    for (shape, (ranges, info)) in part.ranges.iter().zip(&header.shapes).enumerate() {
+        let mut end = 0u64;
+        for range in ranges {
+            ensure!(
+                u64::from(range.start) >= end
+                    && range.start < range.end
+                    && u64::from(range.end) <= info.rows() as u64,
+                "shape {shape} '{}': shard rows {}..{} are empty, out of order or beyond its {} rows",
+                info.name,
+                range.start,
+                range.end,
+                info.rows()
+            );
+            end = u64::from(range.end);
+        }
+    }
+    Ok(())
+}
+
+fn encode_body(header: &RawHeader, part: Option<&RawPart>, chunk_rows: &[u32]) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend_from_slice(&header.scene_hash.to_le_bytes());
     out.extend_from_slice(&header.settings_hash.to_le_bytes());
@@ -411,10 +536,24 @@ fn encode_body(header: &RawHeader, chunk_rows: &[u32]) -> Vec<u8> {
             put_u32(&mut out, value);
         }
     }
+    if let Some(part) = part {
+        put_u32(&mut out, part.index);
+        put_u32(&mut out, part.count);
+        for ranges in &part.ranges {
+            // Bounded by the header size limit, checked by the caller.
+            put_u32(&mut out, ranges.len() as u32);
+            for range in ranges {
+                put_u32(&mut out, range.start);
+                put_u32(&mut out, range.end);
+            }
+        }
+    }
     out
 }
 
-fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
+type DecodedBody = (RawHeader, Option<RawPart>, Vec<u32>);
+
+fn decode_body(body: &[u8], is_part: bool) -> Result<DecodedBody> {
     let mut cursor = Cursor::new(body, "header body");
     let scene_hash = cursor.u64("scene_hash")?;
     let settings_hash = cursor.u64("settings_hash")?;
@@ -449,6 +588,11 @@ fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
         });
         chunk_rows.push(rows);
     }
+    let part = if is_part {
+        Some(decode_part(&mut cursor, count)?)
+    } else {
+        None
+    };
     ensure!(
         cursor.remaining() == 0,
         "{} unexpected bytes after the last shape",
@@ -461,7 +605,33 @@ fn decode_body(body: &[u8]) -> Result<(RawHeader, Vec<u32>)> {
         quality,
         shapes,
     };
-    Ok((header, chunk_rows))
+    Ok((header, part, chunk_rows))
+}
+
+/// The shard section at the end of a shard's header body.
+fn decode_part(cursor: &mut Cursor, shapes: usize) -> Result<RawPart> {
+    let index = cursor.u32("shard index")?;
+    let count = cursor.u32("shard count")?;
+    let mut ranges = Vec::with_capacity(shapes);
+    for shape in 0..shapes {
+        let n = cursor.u32(&format!("shape {shape} shard range count"))? as usize;
+        ensure!(
+            n <= cursor.remaining() / 8,
+            "shape {shape}: {n} shard ranges do not fit the header"
+        );
+        let mut list = Vec::with_capacity(n);
+        for _ in 0..n {
+            let start = cursor.u32(&format!("shape {shape} shard range"))?;
+            let end = cursor.u32(&format!("shape {shape} shard range"))?;
+            list.push(start..end);
+        }
+        ranges.push(list);
+    }
+    Ok(RawPart {
+        index,
+        count,
+        ranges,
+    })
 }
 
 fn read_at(file: &mut File, offset: u64, buf: &mut [u8]) -> std::io::Result<()> {
@@ -556,8 +726,28 @@ impl RawWriter {
     /// the start) is restarted silently, since it holds no rows. A file already at `path` is
     /// replaced only by [`RawWriter::finish`].
     pub fn open(path: &Path, header: &RawHeader, fresh: bool) -> Result<RawWriter> {
+        Self::open_stored(path, header, None, fresh)
+    }
+
+    /// Like [`RawWriter::open`], for a shard holding `part`'s rows of each shape; rows are
+    /// counted in the shard's stored order (its ranges concatenated).
+    pub fn open_part(
+        path: &Path,
+        header: &RawHeader,
+        part: RawPart,
+        fresh: bool,
+    ) -> Result<RawWriter> {
+        Self::open_stored(path, header, Some(part), fresh)
+    }
+
+    fn open_stored(
+        path: &Path,
+        header: &RawHeader,
+        part: Option<RawPart>,
+        fresh: bool,
+    ) -> Result<RawWriter> {
         let partial = partial_path(path);
-        let stored = StoredHeader::canonical(header)
+        let stored = StoredHeader::canonical(header, part)
             .with_context(|| format!("invalid raw bake header for {}", path.display()))?;
         let header_bytes = stored.encode();
         let existing = if fresh {
@@ -833,8 +1023,8 @@ fn check_resumable(
     }
     bail!(
         "{} is a partial bake of the same scene and settings (scene hash {:016x}, settings hash \
-         {:016x}) but a different seed, quality, shape plan or chunk layout; pass fresh to \
-         discard it",
+         {:016x}) but a different seed, quality, shape plan, shard or chunk layout; pass fresh \
+         to discard it",
         partial.display(),
         o.scene_hash,
         o.settings_hash
@@ -889,9 +1079,33 @@ pub struct RawReader {
 }
 
 impl RawReader {
-    /// Opens `path`, validating the header, the file length it implies and every chunk header.
-    /// Nothing is allocated from a number in the file before it is bounded by the file length.
+    /// Opens the whole bake `path`, validating the header, the file length it implies and every
+    /// chunk header. Nothing is allocated from a number in the file before it is bounded by the
+    /// file length. A shard file is refused with a hint to merge it.
     pub fn open(path: &Path) -> Result<RawReader> {
+        let reader = Self::open_any(path)?;
+        if let Some(part) = &reader.stored.part {
+            bail!(
+                "{} is {part} of a bake, not a whole bake: join the shards with `slfvk merge`",
+                path.display()
+            );
+        }
+        Ok(reader)
+    }
+
+    /// Opens the shard file `path` (checked as [`RawReader::open`] checks a bake); a whole
+    /// bake is refused.
+    pub fn open_shard(path: &Path) -> Result<RawReader> {
+        let reader = Self::open_any(path)?;
+        ensure!(
+            reader.stored.part.is_some(),
+            "{} is a whole bake, not a shard of one (made by `slfvk bake --shard I/N`)",
+            path.display()
+        );
+        Ok(reader)
+    }
+
+    fn open_any(path: &Path) -> Result<RawReader> {
         let context = || format!("reading raw bake {}", path.display());
         let mut file = File::open(path).with_context(context)?;
         let len = file.metadata().with_context(context)?.len();
@@ -934,12 +1148,26 @@ impl RawReader {
         &self.stored.header
     }
 
+    /// The rows a shard holds (`None` for a whole bake).
+    pub fn part(&self) -> Option<&RawPart> {
+        self.stored.part.as_ref()
+    }
+
+    /// Stored rows of shape `shape`: all of its rows, or for a shard the rows it holds.
+    pub fn stored_rows(&self, shape: usize) -> usize {
+        self.stored
+            .layouts
+            .get(shape)
+            .map_or(0, |l| l.rows as usize)
+    }
+
     /// The file this reader reads.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    /// Shape `shape`'s whole matrix: m·n·3 floats, row-major, checksums verified.
+    /// Shape `shape`'s whole matrix (a shard's: its stored rows): m·n·3 floats, row-major,
+    /// checksums verified.
     pub fn read_shape(&self, shape: usize) -> Result<Vec<f32>> {
         let rows = self.shape_layout(shape)?.rows as usize;
         self.read_rows(shape, 0, rows)
@@ -1045,14 +1273,17 @@ mod tests {
     fn canonical_chunks_hold_about_four_mib_and_at_least_one_row() {
         // 64×32 directions: 24 KiB rows, ⌊4 MiB / 24 KiB⌋ = 170 rows.
         assert_eq!(
-            ShapeLayout::canonical_chunk_rows(&shape(20, 20, 64, 32)),
+            ShapeLayout::canonical_chunk_rows(&shape(20, 20, 64, 32), 400),
             170
         );
         // 1×1 directions: the whole (small) shape is one chunk.
-        assert_eq!(ShapeLayout::canonical_chunk_rows(&shape(37, 23, 1, 1)), 851);
+        assert_eq!(
+            ShapeLayout::canonical_chunk_rows(&shape(37, 23, 1, 1), 851),
+            851
+        );
         // A 6 MiB row still gets a chunk of its own.
         assert_eq!(
-            ShapeLayout::canonical_chunk_rows(&shape(2, 1, 1024, 512)),
+            ShapeLayout::canonical_chunk_rows(&shape(2, 1, 1024, 512), 2),
             1
         );
     }
@@ -1060,7 +1291,7 @@ mod tests {
     #[test]
     fn chunk_slots_tile_the_shape_without_gaps() {
         let info = shape(20, 20, 64, 32);
-        let layout = ShapeLayout::new(&info, 170, 100).expect("layout");
+        let layout = ShapeLayout::new(&info, 400, 170, 100).expect("layout");
         assert_eq!(layout.chunks, 3);
         assert_eq!(layout.chunk_row_count(2), 60);
         let slot = CHUNK_HEADER_BYTES + 170 * layout.row_bytes;

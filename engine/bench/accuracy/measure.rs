@@ -159,6 +159,7 @@ fn bake_once(ctx: &PointContext, plan: &BakePlan) -> Result<Option<(PathBuf, f64
         output: raw.clone(),
         fresh: recorded.is_none(),
         progress: false,
+        shard: None,
     };
     let report = bake(ctx.scene, plan, &options, ctx.cancel)?;
     if report.cancelled {

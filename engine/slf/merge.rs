@@ -1,0 +1,398 @@
+//! Joining the shard files of a bake cut over machines (`slfvk bake --shard I/N`) into the
+//! whole bake (`slfvk merge`).
+//!
+//! Why it looks the way it does:
+//! - Everything is checked before anything is written: the shards must share one header
+//!   (scene and settings hashes, seed, quality, shapes), one shard count, hold every index
+//!   once, and their row ranges must cover every row of every shape exactly once. A mismatch
+//!   names both files and what differs, so a shard of yesterday's scene is never joined in.
+//! - The output is written by the same [`RawWriter`] a whole bake uses, each shape's rows in
+//!   order, so it is byte-identical to a bake on one machine (the rows themselves are, see
+//!   `bake::run`) and appears under its final name only when complete.
+//! - Rows are copied about one chunk ([`CHUNK_TARGET_BYTES`]) at a time: memory stays small
+//!   for a bake of any size. The payload CRCs are checked as the rows are read.
+
+use super::raw::{partial_path, RawHeader, RawReader, RawWriter, CHUNK_TARGET_BYTES};
+use anyhow::{bail, ensure, Result};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// What a merge did.
+#[derive(Clone, Debug)]
+pub struct MergeReport {
+    pub shards: usize,
+    pub rows: u64,
+    pub bytes: u64,
+}
+
+/// Joins the shards `parts` into the whole bake `output`. Stops (with an error, writing
+/// nothing under `output`) when `cancel` becomes true.
+pub fn merge(parts: &[PathBuf], output: &Path, cancel: &AtomicBool) -> Result<MergeReport> {
+    ensure!(!parts.is_empty(), "no shard files given");
+    let readers = parts
+        .iter()
+        .map(|path| open_shard(path))
+        .collect::<Result<Vec<_>>>()?;
+    refuse_output_among_inputs(output, parts)?;
+    let header = check_same_bake(&readers)?;
+    check_indices(&readers)?;
+    let pieces = (0..header.shapes.len())
+        .map(|shape| pieces_of(&readers, &header, shape))
+        .collect::<Result<Vec<_>>>()?;
+
+    let mut writer = RawWriter::open(output, &header, true)?;
+    let mut report = MergeReport {
+        shards: readers.len(),
+        rows: 0,
+        bytes: 0,
+    };
+    for (shape, shape_pieces) in pieces.iter().enumerate() {
+        let info = &header.shapes[shape];
+        let row_bytes = info.row_floats() as u64 * 4;
+        let batch = (CHUNK_TARGET_BYTES / row_bytes).max(1) as usize;
+        for piece in shape_pieces {
+            let reader = &readers[piece.reader];
+            let mut done = 0;
+            while done < piece.rows {
+                if cancel.load(Ordering::SeqCst) {
+                    bail!(
+                        "interrupted: nothing was written to {}; run merge again",
+                        output.display()
+                    );
+                }
+                let count = batch.min(piece.rows - done);
+                let rows = reader.read_rows(shape, piece.stored_first + done, count)?;
+                writer.write_rows(shape, piece.first + done, &rows)?;
+                done += count;
+                report.rows += count as u64;
+                report.bytes += count as u64 * row_bytes;
+            }
+        }
+    }
+    writer.finish()?;
+    Ok(report)
+}
+
+/// Opens one shard, explaining an unfinished one.
+fn open_shard(path: &Path) -> Result<RawReader> {
+    if !path.exists() && partial_path(path).exists() {
+        bail!(
+            "{} does not exist but {} does: that shard is unfinished; run its bake command \
+             again to finish it",
+            path.display(),
+            partial_path(path).display()
+        );
+    }
+    RawReader::open_shard(path)
+}
+
+/// Merging into one of the inputs would replace a shard before the merge is known good.
+fn refuse_output_among_inputs(output: &Path, parts: &[PathBuf]) -> Result<()> {
+    let Ok(output) = output.canonicalize() else {
+        return Ok(());
+    };
+    for part in parts {
+        ensure!(
+            part.canonicalize().ok().as_deref() != Some(output.as_path()),
+            "the output {} is one of the shards; write the merged bake elsewhere",
+            part.display()
+        );
+    }
+    Ok(())
+}
+
+/// The header every shard shares, or an error naming the first two files that differ.
+fn check_same_bake(readers: &[RawReader]) -> Result<RawHeader> {
+    let first = &readers[0];
+    let (a, h) = (first.path().display(), first.header());
+    for other in &readers[1..] {
+        let (b, o) = (other.path().display(), other.header());
+        if o.scene_hash != h.scene_hash {
+            bail!(
+                "{a} and {b} are shards of different scenes (scene hash {:016x} vs {:016x})",
+                h.scene_hash,
+                o.scene_hash
+            );
+        }
+        if o.settings_hash != h.settings_hash {
+            bail!(
+                "{a} and {b} are shards of bakes with different settings (settings hash \
+                 {:016x} vs {:016x})",
+                h.settings_hash,
+                o.settings_hash
+            );
+        }
+        ensure!(
+            o == h,
+            "{a} and {b} are shards of bakes with a different seed, quality or shape plan \
+             (seed {} vs {}, quality {} vs {})",
+            h.seed,
+            o.seed,
+            h.quality,
+            o.quality
+        );
+    }
+    Ok(h.clone())
+}
+
+/// One shard count, every index once.
+fn check_indices(readers: &[RawReader]) -> Result<()> {
+    let part = |r: &RawReader| r.part().cloned().expect("opened as a shard");
+    let count = part(&readers[0]).count;
+    let mut owner: Vec<Option<&Path>> = vec![None; count as usize];
+    for reader in readers {
+        let p = part(reader);
+        ensure!(
+            p.count == count,
+            "{} is {p}, but {} is shard {}/{count}: they come from bakes cut differently",
+            reader.path().display(),
+            readers[0].path().display(),
+            part(&readers[0]).index
+        );
+        if let Some(earlier) = owner[p.index as usize] {
+            bail!(
+                "{} and {} are both {p}",
+                earlier.display(),
+                reader.path().display()
+            );
+        }
+        owner[p.index as usize] = Some(reader.path());
+    }
+    let missing: Vec<String> = (0..count)
+        .filter(|&i| owner[i as usize].is_none())
+        .map(|i| format!("{i}/{count}"))
+        .collect();
+    ensure!(
+        missing.is_empty(),
+        "shard{} {} {} missing (given {} of {count})",
+        if missing.len() == 1 { "" } else { "s" },
+        missing.join(", "),
+        if missing.len() == 1 { "is" } else { "are" },
+        readers.len()
+    );
+    Ok(())
+}
+
+/// A run of rows of one shape held by one shard: shape rows `first..first + rows`, stored in
+/// that shard from row `stored_first`.
+struct Piece {
+    reader: usize,
+    first: usize,
+    stored_first: usize,
+    rows: usize,
+}
+
+/// The pieces of shape `shape` in row order; they must tile its rows exactly.
+fn pieces_of(readers: &[RawReader], header: &RawHeader, shape: usize) -> Result<Vec<Piece>> {
+    let mut pieces = Vec::new();
+    for (index, reader) in readers.iter().enumerate() {
+        let part = reader.part().expect("opened as a shard");
+        let mut stored = 0;
+        for range in &part.ranges[shape] {
+            let rows = range.len();
+            pieces.push(Piece {
+                reader: index,
+                first: range.start as usize,
+                stored_first: stored,
+                rows,
+            });
+            stored += rows;
+        }
+    }
+    pieces.sort_by_key(|p| p.first);
+    let info = &header.shapes[shape];
+    let name = |p: &Piece| readers[p.reader].path().display().to_string();
+    let mut next = 0;
+    let mut last: Option<&Piece> = None;
+    for piece in &pieces {
+        if piece.first < next {
+            bail!(
+                "shape '{}': rows {}..{} are in both {} and {}",
+                info.name,
+                piece.first,
+                next.min(piece.first + piece.rows),
+                last.map(name).unwrap_or_default(),
+                name(piece)
+            );
+        }
+        ensure!(
+            piece.first == next,
+            "shape '{}': rows {next}..{} are in no shard",
+            info.name,
+            piece.first
+        );
+        next = piece.first + piece.rows;
+        last = Some(piece);
+    }
+    ensure!(
+        next == info.rows(),
+        "shape '{}': rows {next}..{} are in no shard",
+        info.name,
+        info.rows()
+    );
+    Ok(pieces)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::slf::raw::{RawPart, RawShapeInfo};
+    use std::ops::Range;
+
+    struct TempDir(PathBuf);
+
+    impl TempDir {
+        fn new(label: &str) -> TempDir {
+            let dir =
+                std::env::temp_dir().join(format!("slfvk-merge-{label}-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::create_dir_all(&dir).expect("temp dir");
+            TempDir(dir)
+        }
+    }
+
+    impl Drop for TempDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn header(scene_hash: u64) -> RawHeader {
+        let shape = |name: &str, x, z| RawShapeInfo {
+            name: name.to_string(),
+            x,
+            y: 3,
+            z,
+            w: 2,
+            s: 1,
+            k: 1,
+            clusters: 1,
+            spp: 1,
+        };
+        RawHeader {
+            scene_hash,
+            settings_hash: 7,
+            seed: 1,
+            quality: "draft".to_string(),
+            shapes: vec![shape("a", 5, 4), shape("b", 2, 1)],
+        }
+    }
+
+    /// Row `row` of shape `shape`: values that differ everywhere.
+    fn row(header: &RawHeader, shape: usize, row: u32) -> Vec<f32> {
+        let n = header.shapes[shape].row_floats();
+        (0..n)
+            .map(|i| (shape * 1000 + row as usize * 10 + i) as f32)
+            .collect()
+    }
+
+    fn write_shard(path: &Path, header: &RawHeader, index: u32, ranges: Vec<Vec<Range<u32>>>) {
+        let count = 3;
+        let part = RawPart {
+            index,
+            count,
+            ranges: ranges.clone(),
+        };
+        let mut writer = RawWriter::open_part(path, header, part, true).expect("open part");
+        for (shape, list) in ranges.iter().enumerate() {
+            let mut stored = 0;
+            for range in list {
+                let rows: Vec<f32> = range.clone().flat_map(|r| row(header, shape, r)).collect();
+                writer.write_rows(shape, stored, &rows).expect("write");
+                stored += range.len();
+            }
+        }
+        writer.finish().expect("finish");
+    }
+
+    /// Three shards of `header` (shape a: 15 rows, shape b: 6 rows).
+    fn shards(dir: &Path, header: &RawHeader) -> Vec<PathBuf> {
+        let plan = [
+            vec![vec![0..4, 10..15], vec![]],
+            vec![vec![4..10], vec![0..2]],
+            vec![vec![], vec![2..6]],
+        ];
+        plan.into_iter()
+            .enumerate()
+            .map(|(i, ranges)| {
+                let path = dir.join(format!("part{i}.slfraw"));
+                write_shard(&path, header, i as u32, ranges);
+                path
+            })
+            .collect()
+    }
+
+    fn merge_error(parts: &[PathBuf], output: &Path) -> String {
+        let cancel = AtomicBool::new(false);
+        format!("{:#}", merge(parts, output, &cancel).unwrap_err())
+    }
+
+    #[test]
+    fn merged_shards_equal_the_whole_bake_byte_for_byte() {
+        let dir = TempDir::new("equal");
+        let header = header(1);
+        let whole = dir.0.join("whole.slfraw");
+        let mut writer = RawWriter::open(&whole, &header, true).unwrap();
+        for (shape, info) in header.shapes.iter().enumerate() {
+            let rows: Vec<f32> = (0..info.rows() as u32)
+                .flat_map(|r| row(&header, shape, r))
+                .collect();
+            writer.write_rows(shape, 0, &rows).unwrap();
+        }
+        writer.finish().unwrap();
+        let mut parts = shards(&dir.0, &header);
+        parts.reverse();
+        let merged = dir.0.join("merged.slfraw");
+        let report = merge(&parts, &merged, &AtomicBool::new(false)).unwrap();
+        assert_eq!(report.rows, 21);
+        assert_eq!(
+            std::fs::read(&merged).unwrap(),
+            std::fs::read(&whole).unwrap()
+        );
+        // A shard is not a bake, a bake is not a shard.
+        let error = format!("{:#}", RawReader::open(&parts[0]).err().unwrap());
+        assert!(
+            error.contains("join the shards with `slfvk merge`"),
+            "{error}"
+        );
+        assert!(merge_error(&[whole.clone()], &merged).contains("is a whole bake"));
+    }
+
+    #[test]
+    fn mismatched_missing_and_overlapping_shards_are_refused_by_name() {
+        let dir = TempDir::new("refuse");
+        let header = header(1);
+        let parts = shards(&dir.0, &header);
+        let out = dir.0.join("out.slfraw");
+
+        let error = merge_error(&parts[..2], &out);
+        assert!(error.contains("shard 2/3 is missing"), "{error}");
+        let twice = [parts[0].clone(), parts[1].clone(), parts[1].clone()];
+        assert!(merge_error(&twice, &out).contains("are both shard 1/3"));
+
+        let other = dir.0.join("other");
+        std::fs::create_dir_all(&other).unwrap();
+        let foreign = shards(&other, &self::header(2));
+        let mixed = [parts[0].clone(), parts[1].clone(), foreign[2].clone()];
+        let error = merge_error(&mixed, &out);
+        assert!(
+            error.contains("different scenes") && error.contains("other"),
+            "{error}"
+        );
+
+        let overlap = dir.0.join("overlap.slfraw");
+        write_shard(&overlap, &header, 2, vec![vec![8..9], vec![2..6]]);
+        let error = merge_error(&[parts[0].clone(), parts[1].clone(), overlap], &out);
+        assert!(error.contains("rows 8..9 are in both"), "{error}");
+
+        let gap = dir.0.join("gap.slfraw");
+        write_shard(&gap, &header, 2, vec![vec![], vec![3..6]]);
+        let error = merge_error(&[parts[0].clone(), parts[1].clone(), gap], &out);
+        assert!(error.contains("rows 2..3 are in no shard"), "{error}");
+
+        assert!(merge_error(&parts, &parts[0]).contains("is one of the shards"));
+        std::fs::rename(&parts[2], partial_path(&parts[2])).unwrap();
+        assert!(merge_error(&parts, &out).contains("that shard is unfinished"));
+        assert!(!out.exists() && !partial_path(&out).exists());
+    }
+}
