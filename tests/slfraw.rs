@@ -3,7 +3,7 @@
 //!
 //! Every random choice comes from a seeded SplitMix64, so a failure reproduces exactly.
 
-use slfvk::slf::raw::{partial_path, RawHeader, RawReader, RawShapeInfo, RawWriter};
+use slfvk::slf::raw::{partial_path, RawHeader, RawPart, RawReader, RawShapeInfo, RawWriter};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
 
@@ -689,4 +689,135 @@ fn reader_survives_random_header_bodies() {
             assert!(shapes.iter().all(|s| s.len() < 1 << 20), "round {round}");
         }
     }
+}
+
+/// Shard 1 of 2 of `small_header`: part of shape a, all of shape b.
+fn small_part() -> RawPart {
+    RawPart {
+        index: 1,
+        count: 2,
+        ranges: vec![vec![1..2, 4..6], vec![0..4]],
+    }
+}
+
+/// Writes the shard's stored rows (values of the rows they stand for) and finishes.
+fn write_part(path: &Path, header: &RawHeader, part: &RawPart) {
+    let mut writer = RawWriter::open_part(path, header, part.clone(), false).expect("open part");
+    for (shape, ranges) in part.ranges.iter().enumerate() {
+        for range in ranges {
+            let done = writer.rows_done(shape);
+            let (first, count) = (range.start as usize, range.len());
+            writer
+                .write_rows(shape, done, &rows_data(header, shape, first, count))
+                .expect("write");
+        }
+    }
+    writer.finish().expect("finish");
+}
+
+#[test]
+fn shard_files_round_trip_resume_and_refuse_corruption() {
+    let dir = TempDir::new("shard");
+    let path = dir.file("part1.slfraw");
+    let (header, part) = (small_header(), small_part());
+    write_part(&path, &header, &part);
+    let reference = std::fs::read(&path).expect("read");
+    assert_eq!(&reference[..8], b"SLFPART\0");
+
+    let reader = RawReader::open_shard(&path).expect("open shard");
+    assert_eq!(reader.part(), Some(&part));
+    assert_eq!(reader.stored_rows(0), 3);
+    let expected: Vec<f32> = [rows_data(&header, 0, 1, 1), rows_data(&header, 0, 4, 2)].concat();
+    assert_eq!(reader.read_shape(0).expect("read"), expected);
+    let error = format!("{:#}", RawReader::open(&path).err().expect("refused"));
+    assert!(
+        error.contains("shard 1/2") && error.contains("slfvk merge"),
+        "{error}"
+    );
+
+    // Killed anywhere, it resumes to the same bytes.
+    std::fs::remove_file(&path).expect("remove");
+    for cut in (0..reference.len()).step_by(7) {
+        std::fs::write(partial_path(&path), &reference[..cut]).expect("partial");
+        let mut writer = RawWriter::open_part(&path, &header, part.clone(), false).expect("resume");
+        for (shape, ranges) in part.ranges.iter().enumerate() {
+            // Stored row `done` stands for the shape row found by walking the ranges.
+            let mut stored = 0;
+            for range in ranges {
+                for row in range.clone() {
+                    if stored >= writer.rows_done(shape) {
+                        let data = rows_data(&header, shape, row as usize, 1);
+                        writer.write_rows(shape, stored, &data).expect("write");
+                    }
+                    stored += 1;
+                }
+            }
+        }
+        writer.finish().expect("finish");
+        assert!(
+            std::fs::read(&path).expect("read") == reference,
+            "cut {cut}"
+        );
+        std::fs::remove_file(&path).expect("remove");
+    }
+    // A resumed shard of another cut is refused.
+    write_part(&path, &header, &part);
+    std::fs::rename(&path, partial_path(&path)).expect("rename");
+    let other = RawPart {
+        ranges: vec![vec![0..2], vec![0..4]],
+        ..small_part()
+    };
+    let error = RawWriter::open_part(&path, &header, other, false)
+        .err()
+        .expect("refused");
+    assert!(format!("{error:#}").contains("shard"), "{error:#}");
+
+    // Every bit flip is caught.
+    let flipped = dir.file("flipped.slfraw");
+    for at in 0..reference.len() {
+        let mut copy = reference.clone();
+        copy[at] ^= 1 << (at % 8);
+        std::fs::write(&flipped, &copy).expect("write");
+        let read = RawReader::open_shard(&flipped).and_then(|r| {
+            (0..2)
+                .map(|s| r.read_shape(s))
+                .collect::<anyhow::Result<Vec<_>>>()
+        });
+        assert!(read.is_err(), "flip in byte {at} accepted");
+    }
+}
+
+#[test]
+fn invalid_shard_ranges_are_refused_naming_the_shape() {
+    let dir = TempDir::new("shard-ranges");
+    let path = dir.file("bad.slfraw");
+    let header = small_header();
+    for (ranges, needle) in [
+        (vec![vec![0..2, 1..3], vec![]], "out of order"),
+        (vec![vec![2..2], vec![]], "empty"),
+        (vec![vec![0..7], vec![]], "beyond its 6 rows"),
+        (vec![vec![]], "rows of 1 shapes"),
+    ] {
+        let part = RawPart {
+            index: 0,
+            count: 1,
+            ranges,
+        };
+        let error = RawWriter::open_part(&path, &header, part, true)
+            .err()
+            .expect("refused");
+        assert!(format!("{error:#}").contains(needle), "{error:#}");
+    }
+    let part = RawPart {
+        index: 2,
+        count: 2,
+        ranges: vec![vec![], vec![]],
+    };
+    let error = RawWriter::open_part(&path, &header, part, true)
+        .err()
+        .expect("refused");
+    assert!(
+        format!("{error:#}").contains("not below the shard count"),
+        "{error:#}"
+    );
 }
