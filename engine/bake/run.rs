@@ -111,7 +111,7 @@ pub fn bake(
         match &part {
             Some(part) => part.ranges[index].clone(),
             // Row counts fit in u32 (checked by the raw header).
-            None => vec![0..header.shapes[index].rows() as u32],
+            None => std::iter::once(0..header.shapes[index].rows() as u32).collect(),
         }
     };
     let mut writer = match &part {

@@ -355,7 +355,7 @@ mod tests {
             error.contains("join the shards with `slfvk merge`"),
             "{error}"
         );
-        assert!(merge_error(&[whole.clone()], &merged).contains("is a whole bake"));
+        assert!(merge_error(std::slice::from_ref(&whole), &merged).contains("is a whole bake"));
     }
 
     #[test]
