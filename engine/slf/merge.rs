@@ -11,11 +11,19 @@
 //!   `bake::run`) and appears under its final name only when complete.
 //! - Rows are copied about one chunk ([`CHUNK_TARGET_BYTES`]) at a time: memory stays small
 //!   for a bake of any size. The payload CRCs are checked as the rows are read.
+//! - At most [`MAX_OPEN_SHARDS`] shard files are open at once (a 4096-task array job would
+//!   otherwise exceed the usual limit of 1024 open files); a shard reopened later must still
+//!   have the header and rows it had when checked.
 
+use super::raw::RawPart;
 use super::raw::{partial_path, RawHeader, RawReader, RawWriter, CHUNK_TARGET_BYTES};
 use anyhow::{bail, ensure, Result};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Shard files kept open at once.
+const MAX_OPEN_SHARDS: usize = 64;
 
 /// What a merge did.
 #[derive(Clone, Debug)]
@@ -29,20 +37,21 @@ pub struct MergeReport {
 /// nothing under `output`) when `cancel` becomes true.
 pub fn merge(parts: &[PathBuf], output: &Path, cancel: &AtomicBool) -> Result<MergeReport> {
     ensure!(!parts.is_empty(), "no shard files given");
-    let readers = parts
+    let shards = parts
         .iter()
-        .map(|path| open_shard(path))
+        .map(|path| ShardFile::check(path))
         .collect::<Result<Vec<_>>>()?;
     refuse_output_among_inputs(output, parts)?;
-    let header = check_same_bake(&readers)?;
-    check_indices(&readers)?;
+    let header = check_same_bake(&shards)?;
+    check_indices(&shards)?;
     let pieces = (0..header.shapes.len())
-        .map(|shape| pieces_of(&readers, &header, shape))
+        .map(|shape| pieces_of(&shards, &header, shape))
         .collect::<Result<Vec<_>>>()?;
+    let mut readers = OpenShards::new(&shards);
 
     let mut writer = RawWriter::open(output, &header, true)?;
     let mut report = MergeReport {
-        shards: readers.len(),
+        shards: shards.len(),
         rows: 0,
         bytes: 0,
     };
@@ -51,7 +60,7 @@ pub fn merge(parts: &[PathBuf], output: &Path, cancel: &AtomicBool) -> Result<Me
         let row_bytes = info.row_floats() as u64 * 4;
         let batch = (CHUNK_TARGET_BYTES / row_bytes).max(1) as usize;
         for piece in shape_pieces {
-            let reader = &readers[piece.reader];
+            let reader = readers.get(piece.reader)?;
             let mut done = 0;
             while done < piece.rows {
                 if cancel.load(Ordering::SeqCst) {
@@ -73,17 +82,70 @@ pub fn merge(parts: &[PathBuf], output: &Path, cancel: &AtomicBool) -> Result<Me
     Ok(report)
 }
 
-/// Opens one shard, explaining an unfinished one.
-fn open_shard(path: &Path) -> Result<RawReader> {
-    if !path.exists() && partial_path(path).exists() {
-        bail!(
-            "{} does not exist but {} does: that shard is unfinished; run its bake command \
-             again to finish it",
-            path.display(),
-            partial_path(path).display()
-        );
+/// What merge knows of one shard file once it has been checked.
+struct ShardFile {
+    path: PathBuf,
+    header: RawHeader,
+    part: RawPart,
+}
+
+impl ShardFile {
+    /// Opens and checks one shard (explaining an unfinished one), then closes it.
+    fn check(path: &Path) -> Result<ShardFile> {
+        if !path.exists() && partial_path(path).exists() {
+            bail!(
+                "{} does not exist but {} does: that shard is unfinished; run its bake command \
+                 again to finish it",
+                path.display(),
+                partial_path(path).display()
+            );
+        }
+        let reader = RawReader::open_shard(path)?;
+        Ok(ShardFile {
+            path: path.to_path_buf(),
+            header: reader.header().clone(),
+            part: reader.part().cloned().expect("opened as a shard"),
+        })
     }
-    RawReader::open_shard(path)
+}
+
+/// Readers of the checked shards, at most [`MAX_OPEN_SHARDS`] open, least recently used
+/// closed first.
+struct OpenShards<'a> {
+    shards: &'a [ShardFile],
+    open: VecDeque<(usize, RawReader)>,
+}
+
+impl<'a> OpenShards<'a> {
+    fn new(shards: &'a [ShardFile]) -> Self {
+        Self {
+            shards,
+            open: VecDeque::new(),
+        }
+    }
+
+    fn get(&mut self, index: usize) -> Result<&RawReader> {
+        match self.open.iter().position(|(i, _)| *i == index) {
+            Some(at) => {
+                let entry = self.open.remove(at).expect("position is in range");
+                self.open.push_front(entry);
+            }
+            None => {
+                let shard = &self.shards[index];
+                let reader = RawReader::open_shard(&shard.path)?;
+                ensure!(
+                    *reader.header() == shard.header && reader.part() == Some(&shard.part),
+                    "{} changed while it was being merged",
+                    shard.path.display()
+                );
+                if self.open.len() == MAX_OPEN_SHARDS {
+                    self.open.pop_back();
+                }
+                self.open.push_front((index, reader));
+            }
+        }
+        Ok(&self.open[0].1)
+    }
 }
 
 /// Merging into one of the inputs would replace a shard before the merge is known good.
@@ -102,11 +164,11 @@ fn refuse_output_among_inputs(output: &Path, parts: &[PathBuf]) -> Result<()> {
 }
 
 /// The header every shard shares, or an error naming the first two files that differ.
-fn check_same_bake(readers: &[RawReader]) -> Result<RawHeader> {
-    let first = &readers[0];
-    let (a, h) = (first.path().display(), first.header());
-    for other in &readers[1..] {
-        let (b, o) = (other.path().display(), other.header());
+fn check_same_bake(shards: &[ShardFile]) -> Result<RawHeader> {
+    let first = &shards[0];
+    let (a, h) = (first.path.display(), &first.header);
+    for other in &shards[1..] {
+        let (b, o) = (other.path.display(), &other.header);
         if o.scene_hash != h.scene_hash {
             bail!(
                 "{a} and {b} are shards of different scenes (scene hash {:016x} vs {:016x})",
@@ -136,27 +198,26 @@ fn check_same_bake(readers: &[RawReader]) -> Result<RawHeader> {
 }
 
 /// One shard count, every index once.
-fn check_indices(readers: &[RawReader]) -> Result<()> {
-    let part = |r: &RawReader| r.part().cloned().expect("opened as a shard");
-    let count = part(&readers[0]).count;
+fn check_indices(shards: &[ShardFile]) -> Result<()> {
+    let count = shards[0].part.count;
     let mut owner: Vec<Option<&Path>> = vec![None; count as usize];
-    for reader in readers {
-        let p = part(reader);
+    for shard in shards {
+        let p = &shard.part;
         ensure!(
             p.count == count,
-            "{} is {p}, but {} is shard {}/{count}: they come from bakes cut differently",
-            reader.path().display(),
-            readers[0].path().display(),
-            part(&readers[0]).index
+            "{} is {p}, but {} is {}: they come from bakes cut differently",
+            shard.path.display(),
+            shards[0].path.display(),
+            shards[0].part
         );
         if let Some(earlier) = owner[p.index as usize] {
             bail!(
                 "{} and {} are both {p}",
                 earlier.display(),
-                reader.path().display()
+                shard.path.display()
             );
         }
-        owner[p.index as usize] = Some(reader.path());
+        owner[p.index as usize] = Some(&shard.path);
     }
     let missing: Vec<String> = (0..count)
         .filter(|&i| owner[i as usize].is_none())
@@ -168,7 +229,7 @@ fn check_indices(readers: &[RawReader]) -> Result<()> {
         if missing.len() == 1 { "" } else { "s" },
         missing.join(", "),
         if missing.len() == 1 { "is" } else { "are" },
-        readers.len()
+        shards.len()
     );
     Ok(())
 }
@@ -183,12 +244,11 @@ struct Piece {
 }
 
 /// The pieces of shape `shape` in row order; they must tile its rows exactly.
-fn pieces_of(readers: &[RawReader], header: &RawHeader, shape: usize) -> Result<Vec<Piece>> {
+fn pieces_of(shards: &[ShardFile], header: &RawHeader, shape: usize) -> Result<Vec<Piece>> {
     let mut pieces = Vec::new();
-    for (index, reader) in readers.iter().enumerate() {
-        let part = reader.part().expect("opened as a shard");
+    for (index, shard) in shards.iter().enumerate() {
         let mut stored = 0;
-        for range in &part.ranges[shape] {
+        for range in &shard.part.ranges[shape] {
             let rows = range.len();
             pieces.push(Piece {
                 reader: index,
@@ -201,7 +261,7 @@ fn pieces_of(readers: &[RawReader], header: &RawHeader, shape: usize) -> Result<
     }
     pieces.sort_by_key(|p| p.first);
     let info = &header.shapes[shape];
-    let name = |p: &Piece| readers[p.reader].path().display().to_string();
+    let name = |p: &Piece| shards[p.reader].path.display().to_string();
     let mut next = 0;
     let mut last: Option<&Piece> = None;
     for piece in &pieces {
@@ -287,7 +347,16 @@ mod tests {
     }
 
     fn write_shard(path: &Path, header: &RawHeader, index: u32, ranges: Vec<Vec<Range<u32>>>) {
-        let count = 3;
+        write_shard_of(path, header, index, 3, ranges);
+    }
+
+    fn write_shard_of(
+        path: &Path,
+        header: &RawHeader,
+        index: u32,
+        count: u32,
+        ranges: Vec<Vec<Range<u32>>>,
+    ) {
         let part = RawPart {
             index,
             count,
@@ -356,6 +425,34 @@ mod tests {
             "{error}"
         );
         assert!(merge_error(std::slice::from_ref(&whole), &merged).contains("is a whole bake"));
+    }
+
+    #[test]
+    fn more_shards_than_may_be_open_at_once_merge_in_order() {
+        let dir = TempDir::new("many");
+        let mut header = header(1);
+        header.shapes.truncate(1);
+        header.shapes[0].x = 100;
+        header.shapes[0].y = 1;
+        let count = MAX_OPEN_SHARDS as u32 + 16;
+        // Shard i holds rows i and count + i: the second pass over the rows reopens shards
+        // evicted during the first.
+        let parts: Vec<PathBuf> = (0..count)
+            .map(|i| {
+                let path = dir.0.join(format!("p{i}.slfraw"));
+                let mut ranges = vec![i..i + 1];
+                if count + i < 100 {
+                    ranges.push(count + i..count + i + 1);
+                }
+                write_shard_of(&path, &header, i, count, vec![ranges]);
+                path
+            })
+            .collect();
+        let merged = dir.0.join("merged.slfraw");
+        merge(&parts, &merged, &AtomicBool::new(false)).expect("merge");
+        let expected: Vec<f32> = (0..100).flat_map(|r| row(&header, 0, r)).collect();
+        let read = RawReader::open(&merged).unwrap().read_shape(0).unwrap();
+        assert_eq!(read, expected);
     }
 
     #[test]
