@@ -440,7 +440,7 @@ mod tests {
         let parts: Vec<PathBuf> = (0..count)
             .map(|i| {
                 let path = dir.0.join(format!("p{i}.slfraw"));
-                let mut ranges = vec![i..i + 1];
+                let mut ranges: Vec<Range<u32>> = std::iter::once(i..i + 1).collect();
                 if count + i < 100 {
                     ranges.push(count + i..count + i + 1);
                 }
