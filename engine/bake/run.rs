@@ -141,17 +141,12 @@ pub fn bake(
         if next >= rows {
             continue;
         }
-        let shape = &scene.shapes[shape_plan.shape];
-        let map = rasterize(
-            shape,
-            shape_plan.x,
-            shape_plan.y,
-            &PositionMapParams::default(),
-        )
-        .with_context(|| format!("position map of shape {:?}", shape.name))?;
-        report
-            .warnings
-            .extend(map.warnings.iter().map(|w| format!("{}: {w}", shape.name)));
+        let map = position_map(scene, shape_plan)?;
+        report.warnings.extend(
+            map.warnings
+                .iter()
+                .map(|w| format!("{}: {w}", shape_plan.name)),
+        );
         let job = ShapeJob {
             integrator: &integrator,
             plan: shape_plan,
@@ -193,6 +188,13 @@ pub fn bake(
     }
     report.elapsed = started.elapsed();
     Ok(report)
+}
+
+/// The position map of a planned shape: its X×Y points (the rows of its matrix).
+pub(crate) fn position_map(scene: &Scene, plan: &ShapePlan) -> Result<PositionMap> {
+    let shape = &scene.shapes[plan.shape];
+    rasterize(shape, plan.x, plan.y, &PositionMapParams::default())
+        .with_context(|| format!("position map of shape {:?}", shape.name))
 }
 
 /// The texels (shape rows) of stored rows `next..` of a file holding `ranges`, at most `max`

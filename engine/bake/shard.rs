@@ -20,7 +20,7 @@
 //!   scene and checks coverage from the files alone.
 
 use super::plan::{BakePlan, ShapePlan};
-use super::position_map::{rasterize, PositionMapParams};
+use super::run::position_map;
 use crate::scene::Scene;
 use crate::slf::raw::{RawPart, MAX_SHARDS};
 use anyhow::{ensure, Context, Result};
@@ -87,14 +87,7 @@ fn row_costs(scene: &Scene, plan: &BakePlan) -> Result<Vec<Vec<u64>>> {
     plan.shapes
         .iter()
         .map(|shape_plan| {
-            let shape = &scene.shapes[shape_plan.shape];
-            let map = rasterize(
-                shape,
-                shape_plan.x,
-                shape_plan.y,
-                &PositionMapParams::default(),
-            )
-            .with_context(|| format!("position map of shape {:?}", shape.name))?;
+            let map = position_map(scene, shape_plan)?;
             let covered = 1 + covered_row_cost(shape_plan);
             Ok(map
                 .samples

@@ -8,11 +8,11 @@
 
 use crate::bake::integrator::{Integrator, PathParams};
 use crate::bake::plan::BakePlan;
-use crate::bake::position_map::{rasterize, PositionMapParams, TexelKind};
-use crate::bake::run::ShapeJob;
+use crate::bake::position_map::TexelKind;
+use crate::bake::run::{position_map, ShapeJob};
 use crate::bake::tracer::Tracer;
 use crate::scene::Scene;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use rayon::prelude::*;
 use std::fmt;
 use std::time::{Duration, Instant};
@@ -59,14 +59,7 @@ pub fn paths_benchmark(
     );
     let mut shapes = Vec::new();
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
-        let shape = &scene.shapes[shape_plan.shape];
-        let map = rasterize(
-            shape,
-            shape_plan.x,
-            shape_plan.y,
-            &PositionMapParams::default(),
-        )
-        .with_context(|| format!("position map of shape {:?}", shape.name))?;
+        let map = position_map(scene, shape_plan)?;
         let covered: Vec<usize> = (0..map.kinds.len())
             .filter(|&i| map.kinds[i] == TexelKind::Covered)
             .collect();
