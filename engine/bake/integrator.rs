@@ -10,6 +10,7 @@ use super::sampler::Sampler;
 use super::shading::shade;
 use super::tracer::{SurfaceHit, Tracer};
 use crate::scene::bvh::Ray;
+use crate::scene::Scene;
 use glam::Vec3;
 
 /// Path-tracer settings.
@@ -54,6 +55,18 @@ impl<'s> Integrator<'s> {
             lights,
             params,
         }
+    }
+
+    /// The integrator of `scene` with the default parameters but `max_bounces` (what a plan
+    /// or a render asks for).
+    pub fn with_max_bounces(scene: &'s Scene, max_bounces: u32) -> Self {
+        Self::new(
+            Tracer::new(scene),
+            PathParams {
+                max_bounces,
+                ..PathParams::default()
+            },
+        )
     }
 
     /// One estimate of the radiance leaving surface point `hit` in direction `wo` (unit,

@@ -15,12 +15,12 @@
 //! filter, seed §2.1). Directions below the geometric surface of an opaque shape carry zero
 //! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
 
-use super::integrator::{Integrator, PathParams};
+use super::integrator::Integrator;
 use super::plan::{BakePlan, ShapePlan};
 use super::position_map::{rasterize, PositionMap, PositionMapParams};
 use super::sampler::Sampler;
 use super::shard::{assign, Shard, TILE_ROWS};
-use super::tracer::{SurfaceHit, Tracer};
+use super::tracer::SurfaceHit;
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
 use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
@@ -118,13 +118,7 @@ pub fn bake(
         Some(part) => RawWriter::open_part(&options.output, &header, part.clone(), options.fresh)?,
         None => RawWriter::open(&options.output, &header, options.fresh)?,
     };
-    let integrator = Integrator::new(
-        Tracer::new(scene),
-        PathParams {
-            max_bounces: plan.max_bounces,
-            ..PathParams::default()
-        },
-    );
+    let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
     let stored = |index: usize| -> usize { held(index).iter().map(|r| r.len()).sum() };
     let total_rows: usize = (0..header.shapes.len()).map(stored).sum();
     let done_rows: usize = (0..header.shapes.len()).map(|i| writer.rows_done(i)).sum();

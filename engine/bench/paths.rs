@@ -6,11 +6,10 @@
 //! Each shape bakes rows spread evenly over its covered texels for a fixed wall-clock budget;
 //! nothing is written.
 
-use crate::bake::integrator::{Integrator, PathParams};
+use crate::bake::integrator::Integrator;
 use crate::bake::plan::BakePlan;
 use crate::bake::position_map::TexelKind;
 use crate::bake::run::{position_map, ShapeJob};
-use crate::bake::tracer::Tracer;
 use crate::scene::Scene;
 use anyhow::Result;
 use rayon::prelude::*;
@@ -50,13 +49,7 @@ pub fn paths_benchmark(
     plan: &BakePlan,
     budget: Duration,
 ) -> Result<PathsBenchReport> {
-    let integrator = Integrator::new(
-        Tracer::new(scene),
-        PathParams {
-            max_bounces: plan.max_bounces,
-            ..PathParams::default()
-        },
-    );
+    let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
     let mut shapes = Vec::new();
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
         let map = position_map(scene, shape_plan)?;

@@ -31,8 +31,7 @@ pub mod outputs;
 pub mod sweep;
 pub mod truth;
 
-use crate::bake::integrator::{Integrator, PathParams};
-use crate::bake::tracer::Tracer;
+use crate::bake::integrator::Integrator;
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
 use anyhow::{bail, Context, Result};
@@ -250,13 +249,7 @@ pub fn run_accuracy(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let base_plan = plan_for(scene, &params.base, params.seed)?;
     let field_shapes: Vec<usize> = base_plan.shapes.iter().map(|p| p.shape).collect();
-    let integrator = Integrator::new(
-        Tracer::new(scene),
-        PathParams {
-            max_bounces: params.truth.max_bounces,
-            ..PathParams::default()
-        },
-    );
+    let integrator = Integrator::with_max_bounces(scene, params.truth.max_bounces);
     if params.progress {
         eprintln!(
             "ground truth: {}×{} image and {} probes at {} paths each",
