@@ -654,8 +654,13 @@ impl RawWriter {
             layout.rows
         );
         let result = self.write_pieces(shape, &layout, rows);
-        if result.is_err() {
+        if let Err(error) = &result {
             self.failed = true;
+            let on_disk = self.file.metadata().map_or(0, |m| m.len());
+            let needed = Some(self.stored.total_len);
+            if let Some(full) = crate::files::disk_full(error, &self.partial, on_disk, needed) {
+                return Err(full);
+            }
         }
         result.with_context(|| {
             format!(
