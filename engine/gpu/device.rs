@@ -21,6 +21,11 @@ use std::time::Duration;
 /// overrides it (lavapipe on a loaded 2-core machine is slow, never this slow).
 const DEFAULT_WAIT_TIMEOUT: Duration = Duration::from_secs(600);
 
+/// Fault injection for the lost-device tests: with `SLFVK_TEST_DEVICE_LOST=1` every
+/// [`Device::wait`] reports `ERROR_DEVICE_LOST` once the work it waited for has really
+/// completed, so the error paths run on any driver and teardown still finds an idle device.
+const INJECT_DEVICE_LOST_VAR: &str = "SLFVK_TEST_DEVICE_LOST";
+
 /// The timeline value a submission signals when it completes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub struct SubmissionId(pub(crate) u64);
@@ -92,6 +97,8 @@ pub struct Device {
     last_submitted: AtomicU64,
     retired: Mutex<Vec<(u64, Retired)>>,
     wait_timeout: Duration,
+    /// [`INJECT_DEVICE_LOST_VAR`] is set.
+    inject_device_lost: bool,
 }
 
 impl Device {
@@ -267,6 +274,7 @@ impl Device {
             last_submitted: AtomicU64::new(0),
             retired: Mutex::new(Vec::new()),
             wait_timeout,
+            inject_device_lost: std::env::var(INJECT_DEVICE_LOST_VAR).as_deref() == Ok("1"),
         });
         device.set_name(timeline, "submission timeline");
         device.set_name(queue, "main queue");
@@ -363,6 +371,10 @@ impl Device {
                 self.wait_timeout.as_secs()
             ),
             Err(e) => return Err(vk_error(e)).context("waiting for GPU work"),
+        }
+        if self.inject_device_lost {
+            return Err(vk_error(vk::Result::ERROR_DEVICE_LOST))
+                .context(format!("waiting for GPU work ({INJECT_DEVICE_LOST_VAR}=1)"));
         }
         self.collect_retired()
     }

@@ -50,7 +50,7 @@ pub use buffer::{Buffer, BufferDesc, BufferUsage, Memory};
 pub use commands::{Binding, ColorAttachment, DrawTarget, Recorder, RenderingDesc};
 pub use descriptors::{DescriptorSet, SetEntry};
 pub use device::{Device, HostDeviceDesc, SubmissionId};
-pub use error::{is_device_lost, is_no_device, DeviceLost, NoDevice};
+pub use error::{explain_device_lost, is_device_lost, is_no_device, DeviceLost, NoDevice};
 pub use host::{HostPass, HostScope};
 pub use image::{
     Filter, Format, Image, ImageDesc, ImageDimension, ImageUsage, Sampler, SamplerDesc,
