@@ -88,10 +88,10 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Plan(args) => app::plan_command(args),
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
-        Command::Compress(args) => app::compress_command(args),
+        Command::Compress(args) => app::compress_command_until(args, &cancel),
         Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),
-        Command::Render(args) => app::render_command(args),
+        Command::Render(args) => app::render_command(args, &cancel),
         Command::Run(args) => app::run_command(args, &cancel),
         Command::ExportScene(args) => app::export_command(args),
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
@@ -99,7 +99,8 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Cpca(args)) => app::bench_cpca_command(args),
         Command::Bench(BenchCommand::Fps(args)) => slfvk::bench::fps::fps_command(args),
         Command::Bench(BenchCommand::Accuracy(args)) => {
-            slfvk::bench::accuracy::accuracy_command(args, &cancel).map(|r| r.to_string())
+            slfvk::bench::accuracy::accuracy_command(args, &cancel)
+                .and_then(|r| app::unless_interrupted(r.to_string(), r.cancelled))
         }
         Command::Bench(BenchCommand::Stages(args)) => {
             slfvk::bench::stages::stages_command(args, &cancel).map(|r| r.to_string())

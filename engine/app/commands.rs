@@ -227,6 +227,15 @@ pub fn export_command(args: &ExportArgs) -> Result<String> {
     ))
 }
 
+/// The report of a command that may stop early on Ctrl-C: as it is when it ran to the end,
+/// else an error that still shows it, so the exit code says "interrupted" (130).
+pub fn unless_interrupted(report: String, interrupted: bool) -> Result<String> {
+    if interrupted {
+        bail!("{report}interrupted (Ctrl-C): the outputs above cover the part that ran");
+    }
+    Ok(report)
+}
+
 /// Runs `f` on a rayon pool of `threads` (all cores when `None`).
 fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T> {
     match threads {

@@ -1,7 +1,11 @@
 //! `slfvk compress`, `slfvk info` and the probe of `.slf`/`.slfraw` files.
+//!
+//! Compression stops between shapes when Ctrl-C sets the cancel flag (one shape's CPCA runs
+//! to its end) and writes nothing then: a `.slf` holds every shape of its bake or none. A
+//! lost GPU device is reported by what was being compressed when it went.
 
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
-use crate::gpu::Device;
+use crate::gpu::{explain_device_lost, Device};
 use crate::math::DirectionGrid;
 use crate::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
@@ -13,6 +17,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// `slfvk compress` arguments.
@@ -90,6 +95,12 @@ impl Backend {
 
 /// `slfvk compress`: every shape of a bake, with its figures.
 pub fn compress_command(args: &CompressArgs) -> Result<String> {
+    compress_command_until(args, &AtomicBool::new(false))
+}
+
+/// [`compress_command`], stopping before the next shape once `cancel` is set (Ctrl-C),
+/// without writing the output.
+pub fn compress_command_until(args: &CompressArgs, cancel: &AtomicBool) -> Result<String> {
     let precision = match args.precision.as_str() {
         "f32" => Precision::F32,
         "f16" => Precision::F16,
@@ -117,6 +128,13 @@ pub fn compress_command(args: &CompressArgs) -> Result<String> {
     let mut out = String::new();
     let mut shapes = Vec::new();
     for (index, info) in header.shapes.iter().enumerate() {
+        if cancel.load(Ordering::SeqCst) {
+            bail!(
+                "interrupted after {index} of {} shapes: {} was not written",
+                header.shapes.len(),
+                args.output.display()
+            );
+        }
         let data = reader.read_shape(index)?;
         let matrix = ShapeMatrix {
             name: &info.name,
@@ -139,15 +157,20 @@ pub fn compress_command(args: &CompressArgs) -> Result<String> {
             seed: args.seed,
             ..CpcaParams::new(terms as usize, clusters as usize)
         };
-        let shape = compress_shape(&backend, &matrix, info, &params).with_context(|| {
-            format!(
-                "compressing shape {:?} of {}",
-                info.name,
-                args.input.display()
-            )
-        })?;
+        let shape = compress_shape(&backend, &matrix, info, &params)
+            .with_context(|| {
+                format!(
+                    "compressing shape {:?} of {}",
+                    info.name,
+                    args.input.display()
+                )
+            })
+            .map_err(explain_device_lost)?;
         describe(&mut out, &shape.info, &shape.figures)?;
         shapes.push(shape);
+    }
+    if cancel.load(Ordering::SeqCst) {
+        bail!("interrupted: {} was not written", args.output.display());
     }
     write_slf(
         &args.output,

@@ -5,20 +5,24 @@
 //! Every input is checked before the render starts (output type, file, scene, terms), so a
 //! mistake costs no render time. The report names the size, the time and the mean colour of
 //! the linear image, a figure two renders of the same view can be compared by at a glance.
+//!
+//! Ctrl-C (the cancel flag) stops a CPU render before its next pixel and a GPU render before
+//! it starts; nothing is written then. A lost GPU device is reported as such.
 
 use super::commands::{load_scene, DEFAULT_SEED};
 use crate::bake::integrator::PathParams;
-use crate::gpu::Device;
+use crate::gpu::{explain_device_lost, Device};
 use crate::render::image_file::Image;
 use crate::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
 use crate::render::raster::{render_offscreen, GpuScene, View};
-use crate::render::reference::{render_reference, ReferenceParams};
+use crate::render::reference::{render_reference_until, ReferenceParams};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Paths per pixel of a reference render unless `--spp` says otherwise.
@@ -73,8 +77,9 @@ pub struct RenderArgs {
     pub seed: u64,
 }
 
-/// `slfvk render`: a path-traced (`--reference`) or light-field (`--slf`, `--slfraw`) image.
-pub fn render_command(args: &RenderArgs) -> Result<String> {
+/// `slfvk render`: a path-traced (`--reference`) or light-field (`--slf`, `--slfraw`) image;
+/// stops without writing it once `cancel` is set.
+pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> {
     let field = match (&args.slf, &args.slfraw, args.reference) {
         (Some(path), _, _) => Some((path, FieldFormat::Compressed)),
         (_, Some(path), _) => Some((path, FieldFormat::Raw)),
@@ -98,7 +103,37 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
     // The clock covers everything a render needs past the scene: the BVH, the light field's
     // reads, the pixels.
     let started = Instant::now();
-    let (image, spp, how) = match field {
+    let rendered = render_image(&scene, field, args, max_bounces, cancel);
+    let (image, spp, how) = match rendered {
+        Err(_) if cancel.load(Ordering::SeqCst) => {
+            bail!("interrupted: {} was not written", args.output.display())
+        }
+        result => result?,
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    image.write(&args.output, args.exposure)?;
+    let mean = mean_colour(&image);
+    Ok(format!(
+        "{}×{} at {spp} spp {how} in {seconds:.2} s, mean colour ({:.4}, {:.4}, {:.4}) → {}\n",
+        image.width,
+        image.height,
+        mean.x,
+        mean.y,
+        mean.z,
+        args.output.display()
+    ))
+}
+
+/// The image of `scene` that `args` ask for (`field`: the light field and its format, `None`
+/// for the path-traced reference), with the samples per pixel used and how it was made.
+fn render_image(
+    scene: &Scene,
+    field: Option<(&PathBuf, FieldFormat)>,
+    args: &RenderArgs,
+    max_bounces: u32,
+    cancel: &AtomicBool,
+) -> Result<(Image, u32, String)> {
+    Ok(match field {
         None => {
             let spp = args.spp.unwrap_or(REFERENCE_SPP);
             let params = ReferenceParams {
@@ -109,14 +144,16 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
                 seed: args.seed,
                 max_bounces,
             };
-            let image = render_reference(&scene, &params)?;
+            let image = render_reference_until(scene, &params, cancel)?;
             (image, spp, "path-traced".to_string())
         }
         Some((path, format)) => {
             check_field_type(path, format)?;
-            let field = LightField::open(path, format, &scene, args.force)?;
+            let field = LightField::open(path, format, scene, args.force)?;
             if args.gpu {
-                let (image, how) = render_gpu(&scene, &field, args)?;
+                let (image, how) = render_gpu(scene, &field, args)
+                    .context("rendering on the GPU")
+                    .map_err(explain_device_lost)?;
                 (image, 1, how)
             } else {
                 let spp = args.spp.unwrap_or(FIELD_SPP);
@@ -130,8 +167,8 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
                     max_bounces,
                     jitter: true,
                 };
-                let renderer = OfflineRenderer::new(&scene, &field, params.terms, max_bounces)?;
-                let render = renderer.render(&params)?;
+                let renderer = OfflineRenderer::new(scene, &field, params.terms, max_bounces)?;
+                let render = renderer.render_until(&params, cancel)?;
                 let total = (render.field_samples + render.traced_samples).max(1);
                 let terms = match format {
                     FieldFormat::Compressed => format!(", {} terms", renderer.terms()),
@@ -148,19 +185,7 @@ pub fn render_command(args: &RenderArgs) -> Result<String> {
                 (render.image, spp, how)
             }
         }
-    };
-    let seconds = started.elapsed().as_secs_f64();
-    image.write(&args.output, args.exposure)?;
-    let mean = mean_colour(&image);
-    Ok(format!(
-        "{}×{} at {spp} spp {how} in {seconds:.2} s, mean colour ({:.4}, {:.4}, {:.4}) → {}\n",
-        image.width,
-        image.height,
-        mean.x,
-        mean.y,
-        mean.z,
-        args.output.display()
-    ))
+    })
 }
 
 /// `--gpu`: the raster renderer's offscreen image of the `.slf` `field` (already checked

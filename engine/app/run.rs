@@ -14,7 +14,7 @@
 //! built-in scene at draft quality); deleting it only costs the error view.
 
 use super::commands::{load_scene, DEFAULT_SEED};
-use super::compress::{compress_command, CompressArgs};
+use super::compress::{compress_command_until, CompressArgs};
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::render::viewer::{self, ViewerDesc, ViewerInput};
@@ -196,7 +196,7 @@ pub fn find_or_build_slf(
         report.rows_computed,
         report.elapsed.as_secs_f64()
     );
-    let figures = compress_any_backend(&raw, &target)?;
+    let figures = compress_any_backend(&raw, &target, cancel)?;
     eprint!("{figures}");
     if !key.matches(&target) {
         bail!(
@@ -218,7 +218,7 @@ pub fn raw_beside(slf: &Path, key: &SlfKey) -> Option<PathBuf> {
 }
 
 /// `slfvk compress` of `raw` into `slf`: on the GPU, on the CPU when no device exists.
-fn compress_any_backend(raw: &Path, slf: &Path) -> Result<String> {
+fn compress_any_backend(raw: &Path, slf: &Path, cancel: &AtomicBool) -> Result<String> {
     let mut args = CompressArgs {
         input: raw.to_path_buf(),
         output: slf.to_path_buf(),
@@ -229,11 +229,11 @@ fn compress_any_backend(raw: &Path, slf: &Path) -> Result<String> {
         precision: "f32".into(),
         seed: crate::cpca::CpcaParams::new(1, 1).seed,
     };
-    match compress_command(&args) {
+    match compress_command_until(&args, cancel) {
         Err(e) if crate::gpu::is_no_device(&e) => {
             eprintln!("no Vulkan device for compression ({e:#}); compressing on the CPU");
             args.backend = "cpu".into();
-            compress_command(&args)
+            compress_command_until(&args, cancel)
         }
         result => result,
     }

@@ -37,6 +37,7 @@ use anyhow::{bail, Result};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
 /// The per-pixel stream of [`super::reference::render_reference`], so both renderers jitter
@@ -370,6 +371,16 @@ impl<'s> OfflineRenderer<'s> {
     /// Renders the image `params` describes (its `terms` and `max_bounces` are this
     /// renderer's).
     pub fn render(&self, params: &OfflineParams) -> Result<OfflineRender> {
+        self.render_until(params, &AtomicBool::new(false))
+    }
+
+    /// [`Self::render`], stopping with an error as soon as `cancel` becomes true (read
+    /// before every pixel).
+    pub fn render_until(
+        &self,
+        params: &OfflineParams,
+        cancel: &AtomicBool,
+    ) -> Result<OfflineRender> {
         check_size(params)?;
         let scene = self.integrator.tracer.scene;
         let camera = scene.camera_or_default(params.camera)?;
@@ -378,6 +389,9 @@ impl<'s> OfflineRenderer<'s> {
         let pixels: Vec<(Vec3, u32)> = (0..w * h)
             .into_par_iter()
             .map(|i| {
+                if cancel.load(Ordering::Relaxed) {
+                    bail!("the light-field render was interrupted");
+                }
                 let (x, y) = (i % w, i / w);
                 let mut sampler =
                     Sampler::new(hash_words(&[params.seed, PIXEL_STREAM, u64::from(i)]));

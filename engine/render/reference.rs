@@ -1,6 +1,8 @@
 //! The path-traced reference image (`slfvk render --reference`): the ground truth that SLF
 //! renders are measured against. Pixels are independent Sobol sequences seeded by (seed,
 //! pixel), jittered within the pixel, so the image is identical for any thread count.
+//! A cancel flag (Ctrl-C) is read before every pixel, so a long render stops within a
+//! pixel's paths per thread.
 
 use super::image_file::Image;
 use crate::bake::integrator::{Integrator, PathParams};
@@ -11,6 +13,7 @@ use crate::scene::Scene;
 use anyhow::{bail, Result};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Settings of a reference render.
 #[derive(Clone, Copy, Debug)]
@@ -27,6 +30,15 @@ pub struct ReferenceParams {
 
 /// Renders `scene` by path tracing every pixel.
 pub fn render_reference(scene: &Scene, params: &ReferenceParams) -> Result<Image> {
+    render_reference_until(scene, params, &AtomicBool::new(false))
+}
+
+/// [`render_reference`], stopping with an error as soon as `cancel` becomes true.
+pub fn render_reference_until(
+    scene: &Scene,
+    params: &ReferenceParams,
+    cancel: &AtomicBool,
+) -> Result<Image> {
     if params.width == 0 || params.height == 0 || params.spp == 0 {
         bail!(
             "render size {}×{} with {} spp: every value must be at least 1",
@@ -55,6 +67,9 @@ pub fn render_reference(scene: &Scene, params: &ReferenceParams) -> Result<Image
     let pixels: Vec<Vec3> = (0..w * h)
         .into_par_iter()
         .map(|i| {
+            if cancel.load(Ordering::Relaxed) {
+                bail!("the reference render was interrupted");
+            }
             let (x, y) = (i % w, i / w);
             let mut sampler = Sampler::new(hash_words(&[params.seed, 0x1ef, u64::from(i)]));
             let mut sum = Vec3::ZERO;
@@ -64,9 +79,9 @@ pub fn render_reference(scene: &Scene, params: &ReferenceParams) -> Result<Image
                 let film = Vec2::new((x as f32 + jx) / w as f32, (y as f32 + jy) / h as f32);
                 sum += integrator.radiance_along(&camera.ray(film, aspect), &mut sampler);
             }
-            sum / params.spp as f32
+            Ok(sum / params.spp as f32)
         })
-        .collect();
+        .collect::<Result<_>>()?;
     Ok(Image {
         width: w,
         height: h,

@@ -22,13 +22,13 @@ mod headless;
 mod paint;
 mod window;
 
-use crate::gpu::Diagnostics;
+use crate::gpu::{explain_device_lost, Diagnostics};
 use crate::render::raster::Mode;
 use crate::scene::Scene;
-use anyhow::Result;
+use anyhow::{bail, Result};
 use camera::FreeCamera;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// The next mode of the M key's cycle: radiance → clusters → error → radiance.
@@ -142,12 +142,18 @@ pub fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<String> {
         display_missing()
     };
     let report = match why_headless {
-        Some(reason) => headless::run(input, desc, &reason)?,
-        None => match window::run(input, desc)? {
-            window::Outcome::Ran(report) => report,
-            window::Outcome::NoWindow(reason) => headless::run(input, desc, &reason)?,
-        },
-    };
+        Some(reason) => headless::run(input, desc, &reason),
+        None => window::run(input, desc).and_then(|outcome| match outcome {
+            window::Outcome::Ran(report) => Ok(report),
+            window::Outcome::NoWindow(reason) => headless::run(input, desc, &reason),
+        }),
+    }
+    .map_err(explain_device_lost)?;
+    // Ctrl-C is an interruption like any other command's (exit code 130), not a success;
+    // the frames and screenshots written so far are complete files and stay.
+    if input.stop.load(Ordering::SeqCst) {
+        bail!("{report}interrupted (Ctrl-C): the viewer stopped");
+    }
     Ok(report)
 }
 
