@@ -52,7 +52,10 @@ fn selfcheck_passes_under_the_validation_layer() {
     if common::gpu("selfcheck_passes_under_the_validation_layer").is_none() {
         return;
     }
-    let out = slfvk(&["selfcheck"], &[("SLFVK_VALIDATION", "required")]);
+    let out = slfvk(
+        &["selfcheck"],
+        &[("SLFVK_VALIDATION", common::child_validation())],
+    );
     let report = text(&out);
     assert!(out.status.success(), "{report}");
     assert!(report.contains("validation layer: on"), "{report}");

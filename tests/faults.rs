@@ -474,9 +474,12 @@ fn a_bake_on_a_full_filesystem_reports_no_space_left() {
     drop(filesystem);
 }
 
-/// The CLI with `SLFVK_TEST_DEVICE_LOST=1`: every GPU wait reports a lost device.
+/// The CLI with `SLFVK_TEST_DEVICE_LOST=1` (every GPU wait reports a lost device), under the
+/// validation layer.
 fn with_device_lost(mut command: Command) -> Command {
-    command.env("SLFVK_TEST_DEVICE_LOST", "1");
+    command
+        .env("SLFVK_TEST_DEVICE_LOST", "1")
+        .env("SLFVK_VALIDATION", common::child_validation());
     command
 }
 
@@ -485,6 +488,11 @@ fn assert_device_lost(status: ExitStatus, text: &str, while_doing: &str) {
     let wanted = format!("the GPU device was lost (driver reset or crash) while {while_doing}");
     assert!(text.contains(&wanted), "no {wanted:?} in\n{text}");
     assert!(!text.contains("panicked"), "{text}");
+    // Khronos messages carry a VUID or a SYNC-HAZARD id; none may appear, even in teardown.
+    assert!(
+        !text.contains("VUID-") && !text.contains("SYNC-HAZARD"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -529,4 +537,71 @@ fn a_lost_device_during_compression_and_rendering_is_a_clear_error() {
     assert_device_lost(status, &text, "rendering on the GPU");
     assert!(!image.exists());
     assert_eq!(leftovers(&dir), Vec::<String>::new());
+}
+
+#[test]
+fn ctrl_c_quits_a_benchmark_that_writes_only_at_its_end() {
+    let _serial = serial();
+    let dir = temp_dir("sigint-bench-cpca");
+    // The default matrix is the seed's sphere (65536 × 2048): minutes of work.
+    let command = slfvk(&["bench", "cpca"]);
+    let (status, text) = interrupt(
+        command,
+        &dir.join("cpca.log"),
+        after(Duration::from_secs(1)),
+    );
+    assert_interrupted(status, &text);
+}
+
+#[test]
+fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
+    let _serial = serial();
+    let Some(gpu) = common::gpu("ctrl_c_stops_the_headless_viewer") else {
+        return;
+    };
+    gpu.finish();
+    // A header-only `.slf` under the built-in scene's cache name: the viewer opens at once.
+    let dir = temp_dir("sigint-viewer");
+    let scene = slfvk::scene::builtin::builtin_scene();
+    let plan = slfvk::bake::plan::plan(
+        &scene,
+        slfvk::bake::plan::Quality::Draft,
+        &Default::default(),
+        slfvk::app::DEFAULT_SEED,
+    )
+    .unwrap();
+    let key = slfvk::app::SlfKey::new(&scene, &plan);
+    let cache = dir.join("slfvk");
+    std::fs::create_dir_all(&cache).unwrap();
+    let slf = cache.join(key.cache_name("builtin"));
+    let precision = slfvk::slf::compressed::Precision::F32;
+    slfvk::slf::compressed::write_slf(&slf, key.scene_hash, key.settings_hash, precision, &[])
+        .unwrap();
+    let frames = dir.join("frames");
+    let mut command = slfvk(&[
+        "run",
+        "--headless",
+        "--frames",
+        "100000",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--out",
+        frames.to_str().unwrap(),
+    ]);
+    command
+        .env("XDG_CACHE_HOME", &dir)
+        .env("SLFVK_VALIDATION", common::child_validation());
+    let first = frames.join("frame-0000.png");
+    let (status, text) = interrupt(command, &dir.join("run.log"), || first.exists());
+    assert_interrupted(status, &text);
+    assert!(text.contains("the viewer stopped"), "{text}");
+    assert!(
+        text.contains("validation: 0 message(s), 0 leaked"),
+        "{text}"
+    );
+    assert_eq!(leftovers(&frames), Vec::<String>::new());
+    let written = std::fs::read_dir(&frames).unwrap().count();
+    assert!((1..100000).contains(&written), "{written} frames");
 }

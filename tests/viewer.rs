@@ -345,7 +345,7 @@ fn run_slfvk(args: &[&str], cache: &Path, display: Option<&str>) -> Output {
     cmd.arg("run")
         .args(args)
         .env("XDG_CACHE_HOME", cache)
-        .env("SLFVK_VALIDATION", "required")
+        .env("SLFVK_VALIDATION", common::child_validation())
         .env_remove("WAYLAND_DISPLAY");
     match display {
         Some(d) => cmd.env("DISPLAY", d),

@@ -79,11 +79,25 @@ fn main() -> ExitCode {
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     // First Ctrl-C: stop after the current piece of work and keep what is done; second: exit.
+    // A command that never reads the flag writes its output only at its end (atomically),
+    // so it quits at the first.
+    let observes_cancel = matches!(
+        cli.command,
+        Command::Bake(_)
+            | Command::Compress(_)
+            | Command::Render(_)
+            | Command::Run(_)
+            | Command::Bench(BenchCommand::Accuracy(_) | BenchCommand::Stages(_))
+    );
     let _ = ctrlc::set_handler(move || {
+        if !observes_cancel {
+            eprintln!("\nerror: interrupted (Ctrl-C): nothing was written");
+            std::process::exit(130);
+        }
         if flag.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\nstopping after the current tile (Ctrl-C again to quit at once)");
+        eprintln!("\nstopping after the current piece of work (Ctrl-C again to quit at once)");
     });
     let result = match &cli.command {
         Command::Plan(args) => app::plan_command(args),

@@ -3,6 +3,11 @@
 # set-up (system packages, shaderc archive), formatting, lints, docs, every test with the GPU
 # tests required on lavapipe under the validation layer, then the GPU tests again under the
 # layer's synchronization validation.
+#
+# The second pass covers every test target that opens a device, found by its use of the GPU
+# harness (`common::gpu(`, which every GPU test calls to open or skip), so a new GPU test is
+# in it without editing this list. CLI tests that spawn `slfvk` pass SLFVK_VALIDATION on to
+# the child through the environment.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/setup.sh
@@ -17,4 +22,8 @@ cargo fmt --check
 cargo clippy --all-targets -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
 SLFVK_REQUIRE_GPU=1 cargo test
-SLFVK_REQUIRE_GPU=1 SLFVK_VALIDATION=sync cargo test --test gpu_core
+gpu_tests=()
+for file in $(grep -l 'common::gpu(' tests/*.rs); do
+  gpu_tests+=(--test "$(basename "$file" .rs)")
+done
+SLFVK_REQUIRE_GPU=1 SLFVK_VALIDATION=sync cargo test "${gpu_tests[@]}"

@@ -56,6 +56,15 @@ pub fn gpu(test: &str) -> Option<GpuTest> {
     }
 }
 
+/// The `SLFVK_VALIDATION` for a spawned `slfvk` that must run under the validation layer:
+/// `sync` in the synchronization-validation pass of `tools/test.sh`, else `required`.
+pub fn child_validation() -> &'static str {
+    match std::env::var("SLFVK_VALIDATION").as_deref() {
+        Ok("sync") => "sync",
+        _ => "required",
+    }
+}
+
 fn open() -> anyhow::Result<Arc<Device>> {
     let mut desc = InstanceDesc::from_env()?;
     desc.validation = Validation::Required;
