@@ -41,8 +41,34 @@ fn serial() -> MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
+/// This process's folder in the system's temporary folder (folders of earlier runs whose
+/// process is gone are removed first, so failed runs do not pile up).
+fn root() -> &'static Path {
+    static ROOT: OnceLock<PathBuf> = OnceLock::new();
+    ROOT.get_or_init(|| {
+        let temporary = std::env::temp_dir();
+        for entry in std::fs::read_dir(&temporary)
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(pid) = name.strip_prefix("slfvk-faults-") else {
+                continue;
+            };
+            if pid.parse::<u32>().is_ok() && !Path::new("/proc").join(pid).exists() {
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
+        }
+        let root = temporary.join(format!("slfvk-faults-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        root
+    })
+}
+
+/// An empty folder for one test (removed by the test when it passes).
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("slfvk-faults-{}-{name}", std::process::id()));
+    let dir = root().join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -169,6 +195,7 @@ fn a_bake_killed_at_random_points_resumes_to_the_same_bytes() {
     );
     assert_eq!(leftovers(&dir), Vec::<String>::new());
     eprintln!("{landed} of 3 kills landed mid-bake (uninterrupted bake: {whole:?}); {text}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Starts `command`, waits until `ready` says it is busy, sends SIGINT and waits for it to
@@ -266,6 +293,24 @@ fn ctrl_c_stops_a_bake_keeping_a_resumable_partial_file() {
         resumed.is_some_and(|rows| rows > 0),
         "nothing resumed:\n{text}"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `slfvk compress` of `raw` on `backend` with many clusters and terms: seconds per shape on
+/// the CPU, so an interrupt lands inside one.
+fn compress_many_clusters(raw: &Path, output: &Path, backend: &str) -> Command {
+    slfvk(&[
+        "compress",
+        raw.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+        "--backend",
+        backend,
+        "--clusters",
+        "512",
+        "--terms",
+        "16",
+    ])
 }
 
 #[test]
@@ -274,19 +319,7 @@ fn ctrl_c_stops_a_cpu_compression_without_writing_the_slf() {
     let (raw, _) = reference_bake();
     let dir = temp_dir("sigint-compress");
     let output = dir.join("scene.slf");
-    // Many clusters and terms: seconds per shape, so the interrupt lands between shapes.
-    let command = slfvk(&[
-        "compress",
-        raw.to_str().unwrap(),
-        "-o",
-        output.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--clusters",
-        "512",
-        "--terms",
-        "16",
-    ]);
+    let command = compress_many_clusters(raw, &output, "cpu");
     let (status, text) = interrupt(
         command,
         &dir.join("compress.log"),
@@ -296,6 +329,36 @@ fn ctrl_c_stops_a_cpu_compression_without_writing_the_slf() {
     assert!(text.contains("was not written"), "{text}");
     assert!(!output.exists());
     assert_eq!(leftovers(&dir), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn ctrl_c_stops_a_gpu_compression_between_submissions() {
+    let _serial = serial();
+    let Some(gpu) = common::gpu("ctrl_c_stops_a_gpu_compression") else {
+        return;
+    };
+    gpu.finish();
+    let (raw, _) = reference_bake();
+    let dir = temp_dir("sigint-compress-gpu");
+    let output = dir.join("scene.slf");
+    // On lavapipe this compression takes minutes; the interrupt lands in the first shape.
+    let mut command = compress_many_clusters(raw, &output, "gpu");
+    command.env("SLFVK_VALIDATION", common::child_validation());
+    let (status, text) = interrupt(
+        command,
+        &dir.join("compress.log"),
+        after(Duration::from_secs(2)),
+    );
+    assert_interrupted(status, &text);
+    assert!(text.contains("was not written"), "{text}");
+    assert!(
+        !text.contains("VUID-") && !text.contains("SYNC-HAZARD"),
+        "{text}"
+    );
+    assert!(!output.exists());
+    assert_eq!(leftovers(&dir), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -324,6 +387,7 @@ fn ctrl_c_stops_a_reference_render_without_writing_the_image() {
     assert!(text.contains("was not written"), "{text}");
     assert!(!output.exists());
     assert_eq!(leftovers(&dir), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -366,6 +430,7 @@ fn ctrl_c_stops_bench_accuracy_with_exit_code_130() {
         .filter(|n| n.ends_with(".tmp"))
         .collect();
     assert_eq!(temporaries, Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// `command` under bash with the file-size limit `kib` KiB and SIGXFSZ ignored, so a write
@@ -405,6 +470,7 @@ fn a_bake_past_the_file_size_limit_reports_a_full_disk_and_resumes_to_the_same_b
     assert!(status.success(), "{text}");
     assert!(std::fs::read(&output).unwrap() == std::fs::read(reference).unwrap());
     assert_eq!(leftovers(&dir), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -429,6 +495,7 @@ fn an_image_past_the_file_size_limit_reports_a_full_disk_and_keeps_the_old_image
     assert_disk_full(status, &text, &output);
     assert_eq!(std::fs::read(&output).unwrap(), b"the previous image");
     assert_eq!(leftovers(&dir), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// A 1 MiB tmpfs mounted for one test, unmounted on drop; `None` (and a loud SKIP) where
@@ -466,12 +533,13 @@ fn a_bake_on_a_full_filesystem_reports_no_space_left() {
     };
     let output = dir.join("scene.slfraw");
     let partial = slfvk::slf::raw::partial_path(&output);
-    let log = std::env::temp_dir().join(format!("slfvk-faults-{}-enospc.log", std::process::id()));
+    let log = root().join("enospc.log");
     let (status, text) = run_logged(bake_command(&output), &log);
     assert_disk_full(status, &text, &partial);
     assert!(text.contains("No space left on device"), "{text}");
     assert!(!output.exists());
     drop(filesystem);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The CLI with `SLFVK_TEST_DEVICE_LOST=1` (every GPU wait reports a lost device), under the
@@ -537,6 +605,7 @@ fn a_lost_device_during_compression_and_rendering_is_a_clear_error() {
     assert_device_lost(status, &text, "rendering on the GPU");
     assert!(!image.exists());
     assert_eq!(leftovers(&dir), Vec::<String>::new());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -551,6 +620,7 @@ fn ctrl_c_quits_a_benchmark_that_writes_only_at_its_end() {
         after(Duration::from_secs(1)),
     );
     assert_interrupted(status, &text);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -604,4 +674,5 @@ fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
     assert_eq!(leftovers(&frames), Vec::<String>::new());
     let written = std::fs::read_dir(&frames).unwrap().count();
     assert!((1..100000).contains(&written), "{written} frames");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

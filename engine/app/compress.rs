@@ -1,8 +1,9 @@
 //! `slfvk compress`, `slfvk info` and the probe of `.slf`/`.slfraw` files.
 //!
-//! Compression stops between shapes when Ctrl-C sets the cancel flag (one shape's CPCA runs
-//! to its end) and writes nothing then: a `.slf` holds every shape of its bake or none. A
-//! lost GPU device is reported by what was being compressed when it went.
+//! Compression stops when Ctrl-C sets the cancel flag (between shapes, and inside one between
+//! Lloyd iterations and between clusters' PCA, on either backend) and writes nothing then: a
+//! `.slf` holds every shape of its bake or none. A lost GPU device is reported by what was
+//! being compressed when it went.
 
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::{explain_device_lost, Device};
@@ -58,10 +59,11 @@ impl Backend {
         &self,
         matrix: &ShapeMatrix,
         params: &CpcaParams,
+        cancel: &AtomicBool,
     ) -> Result<(Compressed, Vec<(String, f64)>)> {
         match self {
             Backend::Cpu => {
-                let (c, report) = cpca::cpu::compress(matrix, params)?;
+                let (c, report) = cpca::cpu::compress_until(matrix, params, cancel)?;
                 Ok((
                     c,
                     report
@@ -72,7 +74,7 @@ impl Backend {
                 ))
             }
             Backend::Gpu(device) => {
-                let (c, report) = cpca::gpu::compress(device, matrix, params)?;
+                let (c, report) = cpca::gpu::compress_until(device, matrix, params, cancel)?;
                 Ok((
                     c,
                     report
@@ -157,7 +159,16 @@ pub fn compress_command_until(args: &CompressArgs, cancel: &AtomicBool) -> Resul
             seed: args.seed,
             ..CpcaParams::new(terms as usize, clusters as usize)
         };
-        let shape = compress_shape(&backend, &matrix, info, &params)
+        let shape = compress_shape(&backend, &matrix, info, &params, cancel);
+        if shape.is_err() && cancel.load(Ordering::SeqCst) {
+            bail!(
+                "interrupted in shape {index} of {} ({:?}): {} was not written",
+                header.shapes.len(),
+                info.name,
+                args.output.display()
+            );
+        }
+        let shape = shape
             .with_context(|| {
                 format!(
                     "compressing shape {:?} of {}",
@@ -194,8 +205,9 @@ fn compress_shape(
     matrix: &ShapeMatrix,
     info: &RawShapeInfo,
     params: &CpcaParams,
+    cancel: &AtomicBool,
 ) -> Result<SlfShape> {
-    let (data, stage_seconds) = backend.run(matrix, params)?;
+    let (data, stage_seconds) = backend.run(matrix, params, cancel)?;
     let stats = cpca::cpu::error_stats(matrix, &data);
     let f16_stats = cpca::cpu::error_stats(matrix, &quantize_f16(&data));
     let raw_bytes = (matrix.data.len() * 4) as u64;

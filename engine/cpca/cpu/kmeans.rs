@@ -51,6 +51,7 @@ use crate::math::{hash_words, unit_f32};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Rows per block of the screening matrix product (block × η f32 distances in memory).
 const BLOCK_ROWS: usize = 4096;
@@ -283,8 +284,14 @@ impl Bounds {
     }
 }
 
-/// Runs k-means on the rows of `residual` (each `width` = 3n values).
-pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) -> Clustering {
+/// Runs k-means on the rows of `residual` (each `width` = 3n values); stops before the next
+/// iteration once `cancel` is set (the caller then drops the result).
+pub(super) fn cluster(
+    residual: &Residual,
+    width: usize,
+    params: &CpcaParams,
+    cancel: &AtomicBool,
+) -> Clustering {
     let values = &residual.values;
     let rows = residual.norms2.len();
     let clock = std::time::Instant::now();
@@ -320,6 +327,9 @@ pub(super) fn cluster(residual: &Residual, width: usize, params: &CpcaParams) ->
     let mut exact_distances = 0usize;
     let mut iterations = 0;
     for _ in 0..params.max_iterations.max(1) {
+        if cancel.load(Ordering::Relaxed) {
+            break;
+        }
         iterations += 1;
         // Assignment. Rows the bounds prove unchanged keep their centre; the exact distance
         // to it is still computed (it is part of J).
@@ -545,7 +555,7 @@ mod tests {
             let width = columns * 3;
             let mut params = CpcaParams::new(1, eta);
             params.max_iterations = 1;
-            let got = cluster(&residual, width, &params);
+            let got = cluster(&residual, width, &params, &AtomicBool::new(false));
             let seeds = initial_centres(&residual.values, width, eta, params.seed);
             let row = |r: usize| &residual.values[r * width..(r + 1) * width];
             let mut objective = 0.0;

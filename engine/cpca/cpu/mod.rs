@@ -34,6 +34,7 @@ pub use error::{error_stats, ErrorStats};
 
 use super::{Compressed, CpcaParams, ShapeMatrix};
 use anyhow::{bail, Result};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// What one CPU compression did and how long it took.
@@ -91,6 +92,16 @@ pub fn initial_centres(matrix: &ShapeMatrix, clusters: usize, seed: u64) -> Vec<
 /// Compresses one shape: validates it (NaN/Inf name the shape and row), then runs the steps of
 /// [`super`]. Errors on `terms == 0` or `clusters == 0`.
 pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed, CpuReport)> {
+    compress_until(matrix, params, &AtomicBool::new(false))
+}
+
+/// [`compress`], giving up with an error once `cancel` is set (Ctrl-C): read before every
+/// Lloyd iteration and every cluster's PCA.
+pub fn compress_until(
+    matrix: &ShapeMatrix,
+    params: &CpcaParams,
+    cancel: &AtomicBool,
+) -> Result<(Compressed, CpuReport)> {
     matrix.validate()?;
     if params.terms == 0 {
         bail!(
@@ -126,12 +137,15 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
     let residual = mean::residual(matrix);
     clock.stage("mean");
 
-    let clustering = kmeans::cluster(&residual, width, params);
+    let clustering = kmeans::cluster(&residual, width, params, cancel);
+    // Before anything reads the assignment: a stopped k-means may have left rows unassigned.
+    interrupted(matrix, cancel, "k-means")?;
     let members = kmeans::members_of(&clustering.cluster_of, clustering.clusters);
     clock.stage("kmeans");
 
-    let factors = pca::factorise(&residual, matrix.columns, &members, params);
+    let factors = pca::factorise(&residual, matrix.columns, &members, params, cancel);
     clock.stage("pca");
+    interrupted(matrix, cancel, "PCA")?;
 
     let (mut surface, mut view) = (factors.surface, factors.view);
     balance::balance(
@@ -168,6 +182,18 @@ pub fn compress(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<(Compressed
         gram_flops: factors.gram_flops,
     };
     Ok((compressed, report))
+}
+
+/// The error of a compression stopped by `cancel` during `stage` (whose result is then
+/// incomplete and dropped).
+fn interrupted(matrix: &ShapeMatrix, cancel: &AtomicBool, stage: &str) -> Result<()> {
+    if cancel.load(Ordering::SeqCst) {
+        bail!(
+            "shape {:?}: compression interrupted during {stage}",
+            matrix.name
+        );
+    }
+    Ok(())
 }
 
 /// Wall and CPU seconds of consecutive stages.

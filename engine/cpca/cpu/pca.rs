@@ -31,6 +31,7 @@ use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, Par};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// U (m × k × 3) and V (η × n × k × 3) before balancing.
 pub(super) struct Factors {
@@ -50,11 +51,14 @@ struct Task {
     iterations: usize,
 }
 
+/// Every cluster's and channel's rank-k factors; a task started after `cancel` is set is
+/// skipped (zero terms; the caller then drops the result).
 pub(super) fn factorise(
     residual: &Residual,
     columns: usize,
     members: &[Vec<usize>],
     params: &CpcaParams,
+    cancel: &AtomicBool,
 ) -> Factors {
     let k = params.terms;
     let rows = residual.norms2.len();
@@ -68,7 +72,16 @@ pub(super) fn factorise(
     };
     let results: Vec<Task> = tasks
         .par_iter()
-        .map(|&(q, c)| factorise_one(residual, columns, &members[q], c, params, inner))
+        .map(|&(q, c)| {
+            if cancel.load(Ordering::Relaxed) {
+                return Task {
+                    u: Mat::zeros(0, 0),
+                    v: Mat::zeros(0, 0),
+                    iterations: 0,
+                };
+            }
+            factorise_one(residual, columns, &members[q], c, params, inner)
+        })
         .collect();
 
     let mut surface = vec![0f32; rows * k * 3];

@@ -76,6 +76,7 @@ pub fn lloyd(ctx: &Job, centres: &[Vec<f32>]) -> Result<Clustering> {
     let iterations = ctx.params.max_iterations.max(1);
     let mut iteration = 0;
     loop {
+        ctx.check_cancel("k-means")?;
         let (mut ids, mut dist) = assign(ctx, &buffers.centres, clusters)?;
         let objective: f64 = dist.iter().map(|&d| f64::from(d)).sum();
         let changed = previous.as_ref() != Some(&ids);

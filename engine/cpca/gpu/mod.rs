@@ -58,6 +58,7 @@ use crate::shader_constants::{CPCA_LOCAL_SIZE_1D, CPCA_TILE};
 use anyhow::{bail, Context, Result};
 use kernels::{Kernels, RowPush};
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 use timing::{Marks, StageTimes};
@@ -103,7 +104,18 @@ pub fn compress(
     matrix: &ShapeMatrix,
     params: &CpcaParams,
 ) -> Result<(Compressed, GpuReport)> {
-    compress_with_limits(device, matrix, params, &GpuLimits::default())
+    compress_until(device, matrix, params, &AtomicBool::new(false))
+}
+
+/// [`compress`], giving up with an error once `cancel` is set (Ctrl-C): read before every
+/// Lloyd iteration and every cluster's PCA, so the GPU work in flight is one submission.
+pub fn compress_until(
+    device: &Arc<Device>,
+    matrix: &ShapeMatrix,
+    params: &CpcaParams,
+    cancel: &AtomicBool,
+) -> Result<(Compressed, GpuReport)> {
+    compress_job(device, matrix, params, &GpuLimits::default(), cancel)
 }
 
 /// One piece of rows and its buffers.
@@ -127,6 +139,8 @@ pub(crate) struct Job<'m> {
     /// Rows per gathered cluster chunk (a multiple of `CPCA_TILE`).
     pub chunk_rows: usize,
     pub times: RefCell<StageTimes>,
+    /// Set by Ctrl-C: the stages stop at their next iteration or cluster.
+    pub cancel: &'m AtomicBool,
 }
 
 impl Job<'_> {
@@ -151,6 +165,17 @@ impl Job<'_> {
     pub fn piece_of(&self, row: usize) -> usize {
         row / self.rows_per_piece
     }
+
+    /// An error once [`Self::cancel`] is set, naming the shape and the `stage` it stopped in.
+    pub fn check_cancel(&self, stage: &str) -> Result<()> {
+        if self.cancel.load(Ordering::SeqCst) {
+            bail!(
+                "shape {:?}: compression interrupted during {stage}",
+                self.matrix.name
+            );
+        }
+        Ok(())
+    }
 }
 
 /// [`compress`] with explicit [`GpuLimits`].
@@ -159,6 +184,18 @@ pub fn compress_with_limits(
     matrix: &ShapeMatrix,
     params: &CpcaParams,
     limits: &GpuLimits,
+) -> Result<(Compressed, GpuReport)> {
+    compress_job(device, matrix, params, limits, &AtomicBool::new(false))
+}
+
+/// The one implementation behind [`compress`], [`compress_until`] and
+/// [`compress_with_limits`].
+fn compress_job(
+    device: &Arc<Device>,
+    matrix: &ShapeMatrix,
+    params: &CpcaParams,
+    limits: &GpuLimits,
+    cancel: &AtomicBool,
 ) -> Result<(Compressed, GpuReport)> {
     matrix.validate()?;
     if params.terms == 0 {
@@ -203,6 +240,7 @@ pub fn compress_with_limits(
         rows_per_piece,
         chunk_rows,
         times: RefCell::new(StageTimes::default()),
+        cancel,
     };
     let mean = mean_and_residual(&mut ctx).context("CPCA mean and residual")?;
     let started = Instant::now();

@@ -34,6 +34,7 @@ pub fn all_clusters(
         view: vec![0.0; clusters * n * k * 3],
     };
     for cluster in 0..clusters {
+        ctx.check_cancel("PCA")?;
         if !lists.rows_of(cluster).is_empty() {
             let job = ClusterJob {
                 cluster,
