@@ -7,7 +7,9 @@
 # The second pass covers every test target that opens a device, found by its use of the GPU
 # harness (`common::gpu(`, which every GPU test calls to open or skip), so a new GPU test is
 # in it without editing this list. CLI tests that spawn `slfvk` pass SLFVK_VALIDATION on to
-# the child through the environment.
+# the child through the environment. The library's unit tests run too: among them the canary
+# (engine/gpu/validation_canary.rs) that records a hazard on purpose and fails unless the layer
+# reports it, so "zero messages" cannot mean "synchronization validation was off".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/setup.sh
@@ -26,4 +28,4 @@ gpu_tests=()
 for file in $(grep -l 'common::gpu(' tests/*.rs); do
   gpu_tests+=(--test "$(basename "$file" .rs)")
 done
-SLFVK_REQUIRE_GPU=1 SLFVK_VALIDATION=sync cargo test "${gpu_tests[@]}"
+SLFVK_REQUIRE_GPU=1 SLFVK_VALIDATION=sync cargo test --lib "${gpu_tests[@]}"

@@ -44,6 +44,8 @@ mod query;
 mod swapchain;
 mod sync;
 mod transfer;
+#[cfg(test)]
+mod validation_canary;
 
 pub use adapter::{AdapterInfo, DeviceType};
 pub use buffer::{Buffer, BufferDesc, BufferUsage, Memory};
