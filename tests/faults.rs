@@ -623,15 +623,9 @@ fn ctrl_c_quits_a_benchmark_that_writes_only_at_its_end() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
-    let _serial = serial();
-    let Some(gpu) = common::gpu("ctrl_c_stops_the_headless_viewer") else {
-        return;
-    };
-    gpu.finish();
-    // A header-only `.slf` under the built-in scene's cache name: the viewer opens at once.
-    let dir = temp_dir("sigint-viewer");
+/// A cache in `dir` with a header-only `.slf` under the built-in scene's draft cache name, so
+/// `slfvk run` opens at once; returns the environment that points the viewer at it.
+fn viewer_cache(dir: &Path) -> [(&'static str, String); 2] {
     let scene = slfvk::scene::builtin::builtin_scene();
     let plan = slfvk::bake::plan::plan(
         &scene,
@@ -647,6 +641,21 @@ fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
     let precision = slfvk::slf::compressed::Precision::F32;
     slfvk::slf::compressed::write_slf(&slf, key.scene_hash, key.settings_hash, precision, &[])
         .unwrap();
+    [
+        ("XDG_CACHE_HOME", dir.to_str().unwrap().to_string()),
+        ("SLFVK_VALIDATION", common::child_validation().to_string()),
+    ]
+}
+
+#[test]
+fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
+    let _serial = serial();
+    let Some(gpu) = common::gpu("ctrl_c_stops_the_headless_viewer") else {
+        return;
+    };
+    gpu.finish();
+    let dir = temp_dir("sigint-viewer");
+    let cache = viewer_cache(&dir);
     let frames = dir.join("frames");
     let mut command = slfvk(&[
         "run",
@@ -660,9 +669,7 @@ fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
         "--out",
         frames.to_str().unwrap(),
     ]);
-    command
-        .env("XDG_CACHE_HOME", &dir)
-        .env("SLFVK_VALIDATION", common::child_validation());
+    command.envs(cache);
     let first = frames.join("frame-0000.png");
     let (status, text) = interrupt(command, &dir.join("run.log"), || first.exists());
     assert_interrupted(status, &text);
@@ -674,5 +681,58 @@ fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
     assert_eq!(leftovers(&frames), Vec::<String>::new());
     let written = std::fs::read_dir(&frames).unwrap().count();
     assert!((1..100000).contains(&written), "{written} frames");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn ctrl_c_closes_the_viewer_window() {
+    let _serial = serial();
+    let Some(gpu) = common::gpu("ctrl_c_closes_the_viewer_window") else {
+        return;
+    };
+    gpu.finish();
+    let Some(xvfb) = common::Xvfb::start() else {
+        if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
+            panic!("SLFVK_REQUIRE_GPU=1 but Xvfb cannot be started (tools/setup.sh installs xvfb)");
+        }
+        eprintln!("SKIP ctrl_c_closes_the_viewer_window: Xvfb is not installed");
+        return;
+    };
+    let dir = temp_dir("sigint-window");
+    let cache = viewer_cache(&dir);
+    let shots = dir.join("shots");
+    std::fs::create_dir_all(&shots).unwrap();
+    let mut command = slfvk(&[
+        "run",
+        "--frames",
+        "100000",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--screenshot-at",
+        "2",
+        "--out",
+        shots.to_str().unwrap(),
+    ]);
+    command
+        .envs(cache)
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY");
+    // The screenshot of frame 2 says the window is up and presenting.
+    let (status, text) = interrupt(command, &dir.join("run.log"), || {
+        std::fs::read_dir(&shots).is_ok_and(|mut d| d.next().is_some())
+    });
+    drop(xvfb);
+    assert_interrupted(status, &text);
+    assert!(text.contains("the viewer stopped"), "{text}");
+    assert!(
+        !text.contains("headless"),
+        "ran headless instead of in the window:\n{text}"
+    );
+    assert!(
+        text.contains("validation: 0 message(s), 0 leaked"),
+        "{text}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

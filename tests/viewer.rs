@@ -17,9 +17,8 @@ use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::{write_slf, Precision, SlfReader};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
 use winit::keyboard::KeyCode;
 
 // ---- camera controller ----
@@ -443,78 +442,6 @@ fn headless_when_the_display_cannot_be_opened() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// An Xvfb server on a free display number, stopped on drop.
-struct Xvfb {
-    child: Child,
-    display: String,
-}
-
-impl Xvfb {
-    /// Starts one, or says why not (`None` + message) when Xvfb is not installed.
-    fn start() -> Option<Self> {
-        for n in 90..190 {
-            if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists()
-                || Path::new(&format!("/tmp/.X{n}-lock")).exists()
-            {
-                continue;
-            }
-            let child = match Command::new("Xvfb")
-                .args([
-                    &format!(":{n}"),
-                    "-screen",
-                    "0",
-                    "1280x720x24",
-                    "-nolisten",
-                    "tcp",
-                ])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-            {
-                Ok(child) => child,
-                Err(_) => return None,
-            };
-            let mut xvfb = Xvfb {
-                child,
-                display: format!(":{n}"),
-            };
-            let deadline = Instant::now() + Duration::from_secs(10);
-            while Instant::now() < deadline {
-                if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() {
-                    return Some(xvfb);
-                }
-                if let Ok(Some(_)) = xvfb.child.try_wait() {
-                    break; // lost a race for this number; try the next
-                }
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            let _ = xvfb.child.kill();
-            let _ = xvfb.child.wait();
-        }
-        None
-    }
-}
-
-impl Drop for Xvfb {
-    /// SIGTERM first, so the server removes its socket and lock file (SIGKILL would leave
-    /// them behind and use up display numbers); SIGKILL only if it does not stop.
-    fn drop(&mut self) {
-        let terminated = Command::new("kill")
-            .arg(self.child.id().to_string())
-            .status()
-            .is_ok_and(|s| s.success());
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while terminated && Instant::now() < deadline {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
 /// Channel differences between two RGBA8 images of one size: (largest, fraction above 2).
 fn rgb_difference(a: &[u8], b: &[u8]) -> (u8, f64) {
     assert_eq!(a.len(), b.len());
@@ -537,7 +464,7 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
     let Some(gpu) = common::gpu("window_under_xvfb") else {
         return;
     };
-    let Some(xvfb) = Xvfb::start() else {
+    let Some(xvfb) = common::Xvfb::start() else {
         if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
             panic!("SLFVK_REQUIRE_GPU=1 but Xvfb cannot be started (tools/setup.sh installs xvfb)");
         }

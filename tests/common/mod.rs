@@ -1,11 +1,15 @@
 //! The GPU-test harness: a device with the validation layer required, a visible SKIP line
 //! when no Vulkan device exists (a failure under `SLFVK_REQUIRE_GPU=1`), and a teardown that
-//! fails the test on any validation message or leaked allocation.
+//! fails the test on any validation message or leaked allocation; an Xvfb server for the
+//! window tests.
 #![allow(dead_code)] // each test target uses a different part of the harness
 
 use slfvk::gpu::{is_no_device, Device, Diagnostics, Instance, InstanceDesc, Validation};
 use std::io::Write as _;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// A device for one test; call [`GpuTest::finish`] at the end.
 pub struct GpuTest {
@@ -71,4 +75,76 @@ fn open() -> anyhow::Result<Arc<Device>> {
     let instance = Instance::new(&desc)?;
     let adapter = instance.choose_adapter()?;
     Device::new(instance, &adapter)
+}
+
+/// An Xvfb server on a free display number, stopped on drop.
+pub struct Xvfb {
+    child: Child,
+    pub display: String,
+}
+
+impl Xvfb {
+    /// Starts one, or says why not (`None` + message) when Xvfb is not installed.
+    pub fn start() -> Option<Self> {
+        for n in 90..190 {
+            if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists()
+                || Path::new(&format!("/tmp/.X{n}-lock")).exists()
+            {
+                continue;
+            }
+            let child = match Command::new("Xvfb")
+                .args([
+                    &format!(":{n}"),
+                    "-screen",
+                    "0",
+                    "1280x720x24",
+                    "-nolisten",
+                    "tcp",
+                ])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+            {
+                Ok(child) => child,
+                Err(_) => return None,
+            };
+            let mut xvfb = Xvfb {
+                child,
+                display: format!(":{n}"),
+            };
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < deadline {
+                if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() {
+                    return Some(xvfb);
+                }
+                if let Ok(Some(_)) = xvfb.child.try_wait() {
+                    break; // lost a race for this number; try the next
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = xvfb.child.kill();
+            let _ = xvfb.child.wait();
+        }
+        None
+    }
+}
+
+impl Drop for Xvfb {
+    /// SIGTERM first, so the server removes its socket and lock file (SIGKILL would leave
+    /// them behind and use up display numbers); SIGKILL only if it does not stop.
+    fn drop(&mut self) {
+        let terminated = Command::new("kill")
+            .arg(self.child.id().to_string())
+            .status()
+            .is_ok_and(|s| s.success());
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while terminated && Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
