@@ -7,7 +7,7 @@
 //! folder under the system temp dir named by the scene and plan hashes).
 #![forbid(unsafe_code)]
 
-use crate::app::{compress_command, load_scene, CompressArgs, SlfKey, DEFAULT_SEED};
+use crate::app::{compress_command_until, load_scene, CompressArgs, SlfKey, DEFAULT_SEED};
 use crate::bake::plan::{plan, PlanOverrides, Quality};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bench::fps::{fps_benchmark, FpsParams};
@@ -15,7 +15,7 @@ use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
 use crate::render::offline::{render_offline, FieldFormat, LightField, OfflineParams};
 use crate::render::raster::GpuScene;
-use crate::render::reference::{render_reference, ReferenceParams};
+use crate::render::reference::{render_reference_until, ReferenceParams};
 use crate::slf::compressed::SlfReader;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -191,16 +191,19 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         bail!("interrupted during the bake");
     }
     let compress = |backend: &str, output: &Path| {
-        compress_command(&CompressArgs {
-            input: raw.clone(),
-            output: output.to_path_buf(),
-            backend: backend.into(),
-            terms: None,
-            clusters: None,
-            shape: None,
-            precision: "f32".into(),
-            seed: crate::cpca::CpcaParams::new(1, 1).seed,
-        })
+        compress_command_until(
+            &CompressArgs {
+                input: raw.clone(),
+                output: output.to_path_buf(),
+                backend: backend.into(),
+                terms: None,
+                clusters: None,
+                shape: None,
+                precision: "f32".into(),
+                seed: crate::cpca::CpcaParams::new(1, 1).seed,
+            },
+            cancel,
+        )
     };
     let cpu_slf = dir.join("stages-cpu.slf");
     compress("cpu", &cpu_slf)?;
@@ -273,7 +276,7 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         None => None,
     };
     let started = Instant::now();
-    render_reference(
+    render_reference_until(
         &scene,
         &ReferenceParams {
             width,
@@ -283,6 +286,7 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
             seed: DEFAULT_SEED,
             max_bounces: plan.max_bounces,
         },
+        cancel,
     )?;
     let report = StagesReport {
         scene: scene.name.clone(),

@@ -615,6 +615,27 @@ impl Device {
 
 impl Drop for Device {
     fn drop(&mut self) {
+        // A hung GPU must not hang the process on its way out (after the error that reported
+        // the hang): wait for slfvk's own work with the timeout first; if it never finishes,
+        // leak the device's objects rather than block in vkDeviceWaitIdle or free what the GPU
+        // may still use. A lost device answers at once (nothing completes any more), and
+        // everything may then be destroyed.
+        let semaphores = [self.timeline];
+        let values = [self.last_submitted.load(Ordering::SeqCst)];
+        let info = vk::SemaphoreWaitInfo::default()
+            .semaphores(&semaphores)
+            .values(&values);
+        let timeout = u64::try_from(self.wait_timeout.as_nanos()).unwrap_or(u64::MAX);
+        // SAFETY: valid timeline semaphore owned by this device.
+        if let Err(vk::Result::TIMEOUT) = unsafe { self.raw.wait_semaphores(&info, timeout) } {
+            log::error!(
+                "GPU work on {:?} still running {} s into teardown (a hang?): leaking the \
+                 device's objects instead of waiting for it",
+                self.adapter.name,
+                self.wait_timeout.as_secs()
+            );
+            return;
+        }
         // SAFETY: no Arc<Device> is left, so no resource of this device exists any more except
         // what is retired; after wait-idle nothing is in flight (on a host's device the host
         // promised to drop slfvk objects only after its submissions using them completed). Order: retired objects →
