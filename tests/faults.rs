@@ -214,11 +214,10 @@ fn interrupt(mut command: Command, log: &Path, ready: impl Fn() -> bool) -> (Exi
                 logs(log)
             );
         }
-        assert!(
-            started.elapsed() < STOP_LIMIT,
-            "never got busy:\n{}",
-            logs(log)
-        );
+        if started.elapsed() > STOP_LIMIT {
+            let _ = child.kill();
+            panic!("never got busy:\n{}", logs(log));
+        }
         std::thread::sleep(Duration::from_millis(10));
     }
     let sent = Command::new("kill")
