@@ -6,8 +6,9 @@
 //! mistake costs no render time. The report names the size, the time and the mean colour of
 //! the linear image, a figure two renders of the same view can be compared by at a glance.
 //!
-//! Ctrl-C (the cancel flag) stops a CPU render before its next pixel and a GPU render before
-//! it starts; nothing is written then. A lost GPU device is reported as such.
+//! Ctrl-C (the cancel flag) stops a CPU render before its next pixel (a GPU render is one
+//! short offscreen frame and finishes it); either way nothing is written and the exit code
+//! says "interrupted". A lost GPU device is reported as such.
 
 use super::commands::{load_scene, DEFAULT_SEED};
 use crate::bake::integrator::PathParams;
@@ -104,12 +105,10 @@ pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> 
     // reads, the pixels.
     let started = Instant::now();
     let rendered = render_image(&scene, field, args, max_bounces, cancel);
-    let (image, spp, how) = match rendered {
-        Err(_) if cancel.load(Ordering::SeqCst) => {
-            bail!("interrupted: {} was not written", args.output.display())
-        }
-        result => result?,
-    };
+    if cancel.load(Ordering::SeqCst) {
+        bail!("interrupted: {} was not written", args.output.display());
+    }
+    let (image, spp, how) = rendered?;
     let seconds = started.elapsed().as_secs_f64();
     image.write(&args.output, args.exposure)?;
     let mean = mean_colour(&image);
