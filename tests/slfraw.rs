@@ -415,7 +415,8 @@ fn partial_of_another_bake_is_refused_unless_fresh() {
     );
 }
 
-/// A full disk (the partial file is a link to `/dev/full`) is an error naming the file.
+/// A full disk (the partial file is a link to `/dev/full`) is the disk-full error naming the file
+/// and the size the bake needs.
 #[cfg(target_os = "linux")]
 #[test]
 fn write_errors_name_the_file() {
@@ -429,11 +430,10 @@ fn write_errors_name_the_file() {
         format!("{error:#}").contains("full.slfraw.partial"),
         "{error:#}"
     );
-    let io = error.root_cause().downcast_ref::<std::io::Error>();
-    assert_eq!(
-        io.map(|e| e.kind()),
-        Some(std::io::ErrorKind::StorageFull),
-        "{error:#}"
+    let message = format!("{error:#}");
+    assert!(
+        message.contains("disk full while writing") && message.contains("bytes written of"),
+        "{message}"
     );
     assert!(!path.exists());
 }

@@ -82,20 +82,35 @@ fn main() -> ExitCode {
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     // First Ctrl-C: stop after the current piece of work and keep what is done; second: exit.
+    // A command that never reads the flag writes its output only at its end (atomically),
+    // so it quits at the first.
+    let observes_cancel = matches!(
+        cli.command,
+        Command::Bake(_)
+            | Command::Merge(_)
+            | Command::Compress(_)
+            | Command::Render(_)
+            | Command::Run(_)
+            | Command::Bench(BenchCommand::Accuracy(_) | BenchCommand::Stages(_))
+    );
     let _ = ctrlc::set_handler(move || {
+        if !observes_cancel {
+            eprintln!("\nerror: interrupted (Ctrl-C): nothing was written");
+            std::process::exit(130);
+        }
         if flag.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\nstopping after the current tile (Ctrl-C again to quit at once)");
+        eprintln!("\nstopping after the current piece of work (Ctrl-C again to quit at once)");
     });
     let result = match &cli.command {
         Command::Plan(args) => app::plan_command(args),
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
         Command::Merge(args) => app::merge_command(args, &cancel),
-        Command::Compress(args) => app::compress_command(args),
+        Command::Compress(args) => app::compress_command_until(args, &cancel),
         Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),
-        Command::Render(args) => app::render_command(args),
+        Command::Render(args) => app::render_command(args, &cancel),
         Command::Run(args) => app::run_command(args, &cancel),
         Command::ExportScene(args) => app::export_command(args),
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
@@ -103,7 +118,8 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Cpca(args)) => app::bench_cpca_command(args),
         Command::Bench(BenchCommand::Fps(args)) => slfvk::bench::fps::fps_command(args),
         Command::Bench(BenchCommand::Accuracy(args)) => {
-            slfvk::bench::accuracy::accuracy_command(args, &cancel).map(|r| r.to_string())
+            slfvk::bench::accuracy::accuracy_command(args, &cancel)
+                .and_then(|r| app::unless_interrupted(r.to_string(), r.cancelled))
         }
         Command::Bench(BenchCommand::Stages(args)) => {
             slfvk::bench::stages::stages_command(args, &cancel).map(|r| r.to_string())

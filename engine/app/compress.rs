@@ -1,7 +1,12 @@
 //! `slfvk compress`, `slfvk info` and the probe of `.slf`/`.slfraw` files.
+//!
+//! Compression stops when Ctrl-C sets the cancel flag (between shapes, and inside one between
+//! Lloyd iterations and between clusters' PCA, on either backend) and writes nothing then: a
+//! `.slf` holds every shape of its bake or none. A lost GPU device is reported by what was
+//! being compressed when it went.
 
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
-use crate::gpu::Device;
+use crate::gpu::{explain_device_lost, Device};
 use crate::math::DirectionGrid;
 use crate::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
@@ -13,6 +18,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// `slfvk compress` arguments.
@@ -53,10 +59,11 @@ impl Backend {
         &self,
         matrix: &ShapeMatrix,
         params: &CpcaParams,
+        cancel: &AtomicBool,
     ) -> Result<(Compressed, Vec<(String, f64)>)> {
         match self {
             Backend::Cpu => {
-                let (c, report) = cpca::cpu::compress(matrix, params)?;
+                let (c, report) = cpca::cpu::compress_until(matrix, params, cancel)?;
                 Ok((
                     c,
                     report
@@ -67,7 +74,7 @@ impl Backend {
                 ))
             }
             Backend::Gpu(device) => {
-                let (c, report) = cpca::gpu::compress(device, matrix, params)?;
+                let (c, report) = cpca::gpu::compress_until(device, matrix, params, cancel)?;
                 Ok((
                     c,
                     report
@@ -90,6 +97,12 @@ impl Backend {
 
 /// `slfvk compress`: every shape of a bake, with its figures.
 pub fn compress_command(args: &CompressArgs) -> Result<String> {
+    compress_command_until(args, &AtomicBool::new(false))
+}
+
+/// [`compress_command`], stopping before the next shape once `cancel` is set (Ctrl-C),
+/// without writing the output.
+pub fn compress_command_until(args: &CompressArgs, cancel: &AtomicBool) -> Result<String> {
     let precision = match args.precision.as_str() {
         "f32" => Precision::F32,
         "f16" => Precision::F16,
@@ -117,6 +130,13 @@ pub fn compress_command(args: &CompressArgs) -> Result<String> {
     let mut out = String::new();
     let mut shapes = Vec::new();
     for (index, info) in header.shapes.iter().enumerate() {
+        if cancel.load(Ordering::SeqCst) {
+            bail!(
+                "interrupted after {index} of {} shapes: {} was not written",
+                header.shapes.len(),
+                args.output.display()
+            );
+        }
         let data = reader.read_shape(index)?;
         let matrix = ShapeMatrix {
             name: &info.name,
@@ -139,15 +159,29 @@ pub fn compress_command(args: &CompressArgs) -> Result<String> {
             seed: args.seed,
             ..CpcaParams::new(terms as usize, clusters as usize)
         };
-        let shape = compress_shape(&backend, &matrix, info, &params).with_context(|| {
-            format!(
-                "compressing shape {:?} of {}",
+        let shape = compress_shape(&backend, &matrix, info, &params, cancel);
+        if shape.is_err() && cancel.load(Ordering::SeqCst) {
+            bail!(
+                "interrupted in shape {index} of {} ({:?}): {} was not written",
+                header.shapes.len(),
                 info.name,
-                args.input.display()
-            )
-        })?;
+                args.output.display()
+            );
+        }
+        let shape = shape
+            .with_context(|| {
+                format!(
+                    "compressing shape {:?} of {}",
+                    info.name,
+                    args.input.display()
+                )
+            })
+            .map_err(explain_device_lost)?;
         describe(&mut out, &shape.info, &shape.figures)?;
         shapes.push(shape);
+    }
+    if cancel.load(Ordering::SeqCst) {
+        bail!("interrupted: {} was not written", args.output.display());
     }
     write_slf(
         &args.output,
@@ -171,8 +205,9 @@ fn compress_shape(
     matrix: &ShapeMatrix,
     info: &RawShapeInfo,
     params: &CpcaParams,
+    cancel: &AtomicBool,
 ) -> Result<SlfShape> {
-    let (data, stage_seconds) = backend.run(matrix, params)?;
+    let (data, stage_seconds) = backend.run(matrix, params, cancel)?;
     let stats = cpca::cpu::error_stats(matrix, &data);
     let f16_stats = cpca::cpu::error_stats(matrix, &quantize_f16(&data));
     let raw_bytes = (matrix.data.len() * 4) as u64;

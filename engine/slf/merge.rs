@@ -17,7 +17,7 @@
 
 use super::raw::RawPart;
 use super::raw::{partial_path, RawHeader, RawReader, RawWriter, CHUNK_TARGET_BYTES};
-use anyhow::{bail, ensure, Result};
+use anyhow::{bail, ensure, Context, Result};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -49,37 +49,52 @@ pub fn merge(parts: &[PathBuf], output: &Path, cancel: &AtomicBool) -> Result<Me
         .collect::<Result<Vec<_>>>()?;
     let mut readers = OpenShards::new(&shards);
 
-    let mut writer = RawWriter::open(output, &header, true)?;
-    let mut report = MergeReport {
+    let writer = RawWriter::open(output, &header, true)?;
+    let result = copy_rows(writer, &header, &pieces, &mut readers, cancel);
+    if result.is_err() {
+        // A merge is cheap to redo: leave no partial file behind.
+        let _ = std::fs::remove_file(partial_path(output));
+    }
+    let (rows, bytes) = result.with_context(|| format!("merging into {}", output.display()))?;
+    Ok(MergeReport {
         shards: shards.len(),
-        rows: 0,
-        bytes: 0,
-    };
+        rows,
+        bytes,
+    })
+}
+
+/// Copies every piece, shape by shape in row order, then finishes the file; returns the rows
+/// and bytes copied.
+fn copy_rows(
+    mut writer: RawWriter,
+    header: &RawHeader,
+    pieces: &[Vec<Piece>],
+    readers: &mut OpenShards,
+    cancel: &AtomicBool,
+) -> Result<(u64, u64)> {
+    let (mut rows_copied, mut bytes) = (0, 0);
     for (shape, shape_pieces) in pieces.iter().enumerate() {
-        let info = &header.shapes[shape];
-        let row_bytes = info.row_floats() as u64 * 4;
+        let row_bytes = header.shapes[shape].row_floats() as u64 * 4;
         let batch = (CHUNK_TARGET_BYTES / row_bytes).max(1) as usize;
         for piece in shape_pieces {
             let reader = readers.get(piece.reader)?;
             let mut done = 0;
             while done < piece.rows {
-                if cancel.load(Ordering::SeqCst) {
-                    bail!(
-                        "interrupted: nothing was written to {}; run merge again",
-                        output.display()
-                    );
-                }
+                ensure!(
+                    !cancel.load(Ordering::SeqCst),
+                    "interrupted: nothing was written; run merge again"
+                );
                 let count = batch.min(piece.rows - done);
                 let rows = reader.read_rows(shape, piece.stored_first + done, count)?;
                 writer.write_rows(shape, piece.first + done, &rows)?;
                 done += count;
-                report.rows += count as u64;
-                report.bytes += count as u64 * row_bytes;
+                rows_copied += count as u64;
+                bytes += count as u64 * row_bytes;
             }
         }
     }
     writer.finish()?;
-    Ok(report)
+    Ok((rows_copied, bytes))
 }
 
 /// What merge knows of one shard file once it has been checked.
@@ -488,6 +503,12 @@ mod tests {
         assert!(error.contains("rows 2..3 are in no shard"), "{error}");
 
         assert!(merge_error(&parts, &parts[0]).contains("is one of the shards"));
+        let cancelled = merge(&parts, &out, &AtomicBool::new(true)).unwrap_err();
+        assert!(
+            format!("{cancelled:#}").contains("interrupted"),
+            "{cancelled:#}"
+        );
+        assert!(!out.exists() && !partial_path(&out).exists());
         std::fs::rename(&parts[2], partial_path(&parts[2])).unwrap();
         assert!(merge_error(&parts, &out).contains("that shard is unfinished"));
         assert!(!out.exists() && !partial_path(&out).exists());

@@ -843,18 +843,18 @@ impl RawWriter {
             expected + count,
             layout.rows
         );
-        let result = self.write_pieces(shape, &layout, rows);
-        if result.is_err() {
+        if let Err(error) = self.write_pieces(shape, &layout, rows) {
             self.failed = true;
+            return Err(self.explain_full(error)).with_context(|| {
+                format!(
+                    "writing rows {first}..{} of shape {shape} '{}' to {}",
+                    expected + count,
+                    info.name,
+                    self.partial.display()
+                )
+            });
         }
-        result.with_context(|| {
-            format!(
-                "writing rows {first}..{} of shape {shape} '{}' to {}",
-                expected + count,
-                info.name,
-                self.partial.display()
-            )
-        })
+        Ok(())
     }
 
     /// After every row of every shape is written: fsync and rename `.partial` → `path`
@@ -877,9 +877,11 @@ impl RawWriter {
                 layout.rows
             );
         }
-        self.file
-            .sync_all()
-            .with_context(|| format!("flushing {}", self.partial.display()))?;
+        if let Err(error) = self.file.sync_all() {
+            let error = anyhow::Error::from(error);
+            return Err(self.explain_full(error))
+                .with_context(|| format!("flushing {}", self.partial.display()));
+        }
         drop(self.file);
         std::fs::rename(&self.partial, &self.path).with_context(|| {
             format!(
@@ -897,7 +899,17 @@ impl RawWriter {
         let result = write_at(file, 0, header_bytes)
             .and_then(|()| file.set_len(header_bytes.len() as u64))
             .and_then(|()| file.sync_all());
-        result.with_context(|| format!("writing the header of {}", self.partial.display()))
+        result
+            .map_err(|error| self.explain_full(error.into()))
+            .with_context(|| format!("writing the header of {}", self.partial.display()))
+    }
+
+    /// A disk-full error becomes the message naming the partial file, what is on disk and
+    /// what the whole bake needs; any other error is returned as it is.
+    fn explain_full(&self, error: anyhow::Error) -> anyhow::Error {
+        let on_disk = self.file.metadata().map_or(0, |m| m.len());
+        let needed = Some(self.stored.total_len);
+        crate::files::disk_full(&error, &self.partial, on_disk, needed).unwrap_or(error)
     }
 
     /// Sets each shape's progress to its leading run of valid chunks (header and payload CRC).
