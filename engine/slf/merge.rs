@@ -11,7 +11,7 @@
 //!   `bake::run`) and appears under its final name only when complete.
 //! - Rows are copied about one chunk ([`CHUNK_TARGET_BYTES`]) at a time: memory stays small
 //!   for a bake of any size. The payload CRCs are checked as the rows are read.
-//! - At most [`MAX_OPEN_SHARDS`] shard files are open at once (a 4096-task array job would
+//! - At most `MAX_OPEN_SHARDS` (64) shard files are open at once (a 4096-task array job would
 //!   otherwise exceed the usual limit of 1024 open files); a shard reopened later must still
 //!   have the header and rows it had when checked.
 
