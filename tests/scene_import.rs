@@ -514,7 +514,10 @@ fn required_unsupported_extension_is_named() {
 }
 
 #[test]
-fn nan_position_names_the_shape() {
+fn nan_position_drops_its_triangle_and_a_shape_left_empty() {
+    // The importer's decision (its "Hostile input" docs): a NaN vertex drops the triangles
+    // that use it, with a warning naming the shape; a shape left without triangles is
+    // skipped. tests/hostile_input.rs checks the warnings and the bake.
     let dir = scratch("nan");
     let path = write_triangle(
         &dir,
@@ -522,11 +525,7 @@ fn nan_position_names_the_shape() {
         [[0.0; 3], [f32::NAN, 0.0, 0.0], [0.0, 1.0, 0.0]],
         json!({}),
     );
-    let message = format!("{:#}", load(&path).unwrap_err());
-    assert!(
-        message.contains("tri/m#0") && message.contains("non-finite"),
-        "{message}"
-    );
+    assert!(load(&path).unwrap().shapes.is_empty());
 }
 
 #[test]

@@ -19,6 +19,30 @@
 //!   emissive, specular colour: sRGB-decoded) and as data (linear) becomes two textures.
 //! - Extensions: those in [`SUPPORTED_EXTENSIONS`] are read; any other required extension is an
 //!   error naming it, any other used one a warning.
+//!
+//! # Hostile input
+//!
+//! A file is refused (an error naming it and what is wrong) when nothing sane can be made of
+//! the part that is broken: JSON or GLB that does not parse (broken JSON, an empty file, GLB
+//! chunk lengths that lie), an index out of range (accessor, node, material, texture, a vertex
+//! index beyond the vertex count), an accessor or view whose bytes lie outside its buffer (a
+//! `byteOffset` past the end, a count of 2^31), a buffer or image that is missing or does not
+//! decode *when a shape uses it*, a node that is its own ancestor or has two parents (the walk
+//! is iterative and marks visited nodes, so a cycle ends the load instead of recursing), more
+//! than [`MAX_SHAPES`] shapes or [`MAX_SCENE_VERTICES`] vertices in all (10^6 instances of one
+//! mesh), an image beyond [`MAX_IMAGE_TEXELS`] texels (checked from its header before any
+//! pixel is decoded), and an accessor without a buffer view beyond
+//! [`MAX_ZERO_ACCESSOR_COMPONENTS`] (its zeros would be allocated from a number in the JSON).
+//! An external URI must name a regular file (not a device or pipe, which could stream forever).
+//!
+//! A shape is loaded with a warning naming it and the count when only some of its geometry is
+//! unusable: triangles with a vertex that is NaN, infinite or beyond [`MAX_COORDINATE`] (after
+//! the node transform), and triangles of zero area (repeated or collinear corners) are dropped,
+//! and vertices only they used are removed, so no NaN reaches the bounds, the BVH or the bake.
+//! A shape left without triangles is skipped with a warning (it has no surface to bake).
+//! UV problems are the planner's and the position map's to report, because they depend on
+//! which set is the lightmap: a missing set, NaN or out-of-[0, 1]² lightmap UVs exclude the
+//! shape from the plan with the reason; overlapping charts are measured when rasterised.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -47,9 +71,20 @@ pub const SUPPORTED_EXTENSIONS: &[&str] = &[
     "KHR_texture_transform",
 ];
 
-/// The most accessor components (elements × components) one accessor may declare; guards
-/// against huge allocations from accessors without a buffer view.
+/// The most accessor components (elements × components) one accessor may declare.
 const MAX_ACCESSOR_COMPONENTS: usize = 1 << 28;
+/// The most components of an accessor without a buffer view: its zeros are allocated from a
+/// count in the JSON alone, so the bound is tighter than for data the file actually holds.
+pub const MAX_ZERO_ACCESSOR_COMPONENTS: usize = 1 << 24;
+/// The largest vertex coordinate magnitude kept: differences and cross products of
+/// coordinates up to this stay finite in f32 (2·10^15 squared is ~4·10^30 < 3.4·10^38).
+pub const MAX_COORDINATE: f32 = 1e15;
+/// The most shapes (mesh primitive instances) a scene may have; each gets its own light field.
+pub const MAX_SHAPES: usize = 1 << 16;
+/// The most vertices of all shapes together (about 56 bytes each in memory).
+pub const MAX_SCENE_VERTICES: usize = 1 << 26;
+/// The most texels one image may declare (8192² ; 1 GiB as RGBA f32).
+pub const MAX_IMAGE_TEXELS: u64 = 1 << 26;
 
 /// Loads a glTF 2.0 file (`.gltf` or `.glb`) as a world-space scene: the default scene (else
 /// the first; else every root node when the file has no scenes).
@@ -60,7 +95,11 @@ pub fn load(path: &Path) -> Result<Scene> {
     load_bytes(&bytes, base, &file).with_context(|| format!("loading glTF file {file}"))
 }
 
-fn load_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<Scene> {
+/// Loads a glTF 2.0 document already in memory (JSON or GLB bytes) named `file` in messages
+/// and in [`Scene::name`]; relative URIs resolve against `base`. [`load`] reads a file and
+/// calls this; hosts that hold a scene in memory, and the fuzz targets in `fuzz/`, call it
+/// directly.
+pub fn load_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<Scene> {
     let (document, blob) = parse_document(bytes)?;
     let buffers = load_buffers(&document, base, blob);
     let mut importer = Importer {
@@ -75,6 +114,7 @@ fn load_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<Scene> {
         textures: HashMap::new(),
         images: HashMap::new(),
         shape_names: HashMap::new(),
+        vertices: 0,
     };
     importer.import_nodes()?;
     Ok(importer.scene)
@@ -221,6 +261,13 @@ fn read_uri(base: &Path, uri: &str) -> Result<Vec<u8>> {
     );
     let relative = percent_decode(uri).with_context(|| format!("decoding URI {uri}"))?;
     let path = base.join(relative);
+    let metadata = std::fs::metadata(&path)
+        .with_context(|| format!("reading {} (URI {uri})", path.display()))?;
+    ensure!(
+        metadata.is_file(),
+        "{} (URI {uri}) is not a regular file",
+        path.display()
+    );
     std::fs::read(&path).with_context(|| format!("reading {} (URI {uri})", path.display()))
 }
 
@@ -280,6 +327,8 @@ struct Importer<'a> {
     images: HashMap<usize, Rc<DecodedImage>>,
     /// How often each shape name was used, for numbering repeats.
     shape_names: HashMap<String, usize>,
+    /// Vertices of the shapes imported so far (bounded by [`MAX_SCENE_VERTICES`]).
+    vertices: usize,
 }
 
 /// One node instance: its world transform and names.
@@ -366,9 +415,23 @@ impl<'a> Importer<'a> {
                 );
                 continue;
             }
-            let shape = self
+            ensure!(
+                self.scene.shapes.len() < MAX_SHAPES,
+                "the scene has more than {MAX_SHAPES} shapes (mesh primitive instances); \
+                 each would get its own light field"
+            );
+            let Some(shape) = self
                 .import_primitive(instance, mesh, &primitive, name.clone())
-                .with_context(|| format!("importing shape {name}"))?;
+                .with_context(|| format!("importing shape {name}"))?
+            else {
+                continue;
+            };
+            self.vertices += shape.positions.len();
+            ensure!(
+                self.vertices <= MAX_SCENE_VERTICES,
+                "the scene's shapes have more than {MAX_SCENE_VERTICES} vertices in all \
+                 (reached at shape {name})"
+            );
             self.scene.shapes.push(shape);
         }
         Ok(())
@@ -390,7 +453,7 @@ impl<'a> Importer<'a> {
         mesh: &gltf::Mesh,
         primitive: &gltf::Primitive,
         name: String,
-    ) -> Result<Shape> {
+    ) -> Result<Option<Shape>> {
         let slf = merge_slf(
             parse_slf(mesh.extras(), "the mesh")?,
             parse_slf(instance.node.extras(), "the node")?,
@@ -399,7 +462,19 @@ impl<'a> Importer<'a> {
             log::warn!("shape {name}: morph targets are ignored (the base mesh is baked)");
         }
         let material = self.material(primitive.material())?;
-        let local = self.read_local_mesh(primitive)?;
+        let mut local = self.read_local_mesh(primitive)?;
+        let total = local.triangles.len();
+        let dropped = local.retain_usable_triangles(instance.world);
+        if let Some(why) = dropped.describe() {
+            log::warn!(
+                "shape {name}: dropped {} of {total} triangles: {why}",
+                dropped.total()
+            );
+        }
+        if local.triangles.is_empty() {
+            log::warn!("shape {name}: no triangle with area is left; skipping the shape");
+            return Ok(None);
+        }
         let mut shape = Shape {
             name,
             material,
@@ -414,7 +489,7 @@ impl<'a> Importer<'a> {
                 None => compute_tangents(&shape, normal_ref.texcoord),
             };
         }
-        Ok(shape)
+        Ok(Some(shape))
     }
 
     /// Reads and checks a primitive's attributes and triangles in its local space.
@@ -427,9 +502,6 @@ impl<'a> Importer<'a> {
             .into_iter()
             .map(Vec3::from)
             .collect();
-        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-            bail!("vertex {i} has a non-finite position {}", positions[i]);
-        }
         let count = positions.len();
         let attribute = |semantic: Semantic, what: &str| -> Result<Option<Accessor>> {
             match primitive.get(&semantic) {
@@ -614,7 +686,7 @@ impl<'a> Importer<'a> {
             gltf::image::Source::View { view, .. } => view_bytes(&view, self.buffers)?.to_vec(),
             gltf::image::Source::Uri { uri, .. } => read_uri(self.base, uri)?,
         };
-        let decoded = image::load_from_memory(&bytes)
+        let decoded = decode_image(&bytes)
             .with_context(|| format!("decoding image {}", image.index()))?
             .to_rgba32f();
         let decoded = Rc::new(DecodedImage {
@@ -625,6 +697,31 @@ impl<'a> Importer<'a> {
         self.images.insert(image.index(), Rc::clone(&decoded));
         Ok(decoded)
     }
+}
+
+/// Decodes PNG or JPEG bytes, refusing an image whose header declares more than
+/// [`MAX_IMAGE_TEXELS`] before any pixel buffer is allocated.
+fn decode_image(bytes: &[u8]) -> Result<image::DynamicImage> {
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .context("reading the image header")
+    };
+    let (width, height) = reader()?
+        .into_dimensions()
+        .context("reading the image size")?;
+    let texels = u64::from(width) * u64::from(height);
+    ensure!(
+        texels <= MAX_IMAGE_TEXELS,
+        "the image declares {width}×{height} texels, more than the {MAX_IMAGE_TEXELS} slfvk \
+         decodes"
+    );
+    let mut limits = image::Limits::default();
+    // Backstop for decoders whose header and pixel sizes disagree: 16-bit RGBA at the cap.
+    limits.max_alloc = Some(MAX_IMAGE_TEXELS * 8);
+    let mut reader = reader()?;
+    reader.limits(limits);
+    Ok(reader.decode()?)
 }
 
 /// The nodes that are nobody's child, for files without scenes.
@@ -739,6 +836,101 @@ struct LocalMesh {
     uv0: Vec<Vec2>,
     uv1: Vec<Vec2>,
     triangles: Vec<[u32; 3]>,
+}
+
+/// Triangles [`LocalMesh::retain_usable_triangles`] dropped, by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Dropped {
+    /// With a vertex whose world position is not finite or beyond [`MAX_COORDINATE`].
+    unusable_vertex: usize,
+    /// With zero (or non-finite) world area.
+    zero_area: usize,
+}
+
+impl Dropped {
+    fn total(&self) -> usize {
+        self.unusable_vertex + self.zero_area
+    }
+
+    /// The reasons with their counts, `None` when nothing was dropped.
+    fn describe(&self) -> Option<String> {
+        let reasons: Vec<String> = [
+            (
+                self.unusable_vertex,
+                format!("with a NaN, infinite or huge (> {MAX_COORDINATE:e}) vertex"),
+            ),
+            (self.zero_area, "with zero area".to_string()),
+        ]
+        .into_iter()
+        .filter(|(count, _)| *count > 0)
+        .map(|(count, why)| format!("{count} {why}"))
+        .collect();
+        (!reasons.is_empty()).then(|| reasons.join(", "))
+    }
+}
+
+impl LocalMesh {
+    /// Keeps the triangles whose world-space corners (under `world`) are finite, within
+    /// [`MAX_COORDINATE`], and span a positive area; when an unusable vertex exists, every
+    /// vertex no kept triangle uses is removed too, so no stage sees its position.
+    fn retain_usable_triangles(&mut self, world: Mat4) -> Dropped {
+        let usable: Vec<bool> = self
+            .positions
+            .iter()
+            .map(|&p| {
+                let p = world.transform_point3(p);
+                p.is_finite() && p.abs().max_element() <= MAX_COORDINATE
+            })
+            .collect();
+        let mut dropped = Dropped::default();
+        let positions = &self.positions;
+        self.triangles.retain(|t| {
+            if !t.iter().all(|&i| usable[i as usize]) {
+                dropped.unusable_vertex += 1;
+                return false;
+            }
+            let [a, b, c] = t.map(|i| world.transform_point3(positions[i as usize]));
+            let area = (b - a).cross(c - a).length_squared();
+            if !(area.is_finite() && area > 0.0) {
+                dropped.zero_area += 1;
+                return false;
+            }
+            true
+        });
+        if usable.iter().any(|&u| !u) {
+            self.remove_unused_vertices();
+        }
+        dropped
+    }
+
+    /// Renumbers the vertices the triangles use, in order, and drops the rest from every
+    /// attribute.
+    fn remove_unused_vertices(&mut self) {
+        let mut new_index = vec![u32::MAX; self.positions.len()];
+        let mut kept = Vec::new();
+        for t in &mut self.triangles {
+            for i in t.iter_mut() {
+                let slot = &mut new_index[*i as usize];
+                if *slot == u32::MAX {
+                    *slot = kept.len() as u32;
+                    kept.push(*i as usize);
+                }
+                *i = *slot;
+            }
+        }
+        fn pick<T: Copy>(values: &[T], kept: &[usize]) -> Vec<T> {
+            if values.is_empty() {
+                Vec::new()
+            } else {
+                kept.iter().map(|&i| values[i]).collect()
+            }
+        }
+        self.positions = pick(&self.positions, &kept);
+        self.normals = self.normals.as_deref().map(|n| pick(n, &kept));
+        self.tangents = self.tangents.as_deref().map(|t| pick(t, &kept));
+        self.uv0 = pick(&self.uv0, &kept);
+        self.uv1 = pick(&self.uv1, &kept);
+    }
 }
 
 /// Triangle lists from TRIANGLES, TRIANGLE_STRIP or TRIANGLE_FAN indices (spec §3.7.2.1);
@@ -1089,7 +1281,15 @@ fn read_components(accessor: &Accessor, buffers: &[BufferData]) -> Result<Vec<f6
             read_strided(view_bytes(&view, buffers)?, &layout)
                 .with_context(|| format!("accessor {}", accessor.index()))?
         }
-        None => vec![0.0; total],
+        None => {
+            ensure!(
+                total <= MAX_ZERO_ACCESSOR_COMPONENTS,
+                "accessor {} has no buffer view but declares {count} elements (more than \
+                 {MAX_ZERO_ACCESSOR_COMPONENTS} components of zeros)",
+                accessor.index()
+            );
+            vec![0.0; total]
+        }
     };
     if let Some(sparse) = accessor.sparse() {
         apply_sparse(&mut values, &sparse, dims, ty, buffers)
@@ -1278,6 +1478,64 @@ mod tests {
         assert_eq!(percent_decode("a%20b.bin").unwrap(), "a b.bin");
         assert!(percent_decode("a%2").is_err());
         assert!(percent_decode("%ff").is_err());
+    }
+
+    fn local_quad() -> LocalMesh {
+        LocalMesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            normals: Some(vec![Vec3::Z; 4]),
+            tangents: None,
+            uv0: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
+            uv1: Vec::new(),
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+        }
+    }
+
+    #[test]
+    fn triangles_with_unusable_vertices_go_with_the_vertices() {
+        let mut mesh = local_quad();
+        mesh.positions[1] = Vec3::new(f32::NAN, 0.0, 0.0);
+        let dropped = mesh.retain_usable_triangles(Mat4::IDENTITY);
+        assert_eq!(
+            dropped,
+            Dropped {
+                unusable_vertex: 1,
+                zero_area: 0
+            }
+        );
+        assert_eq!(mesh.triangles, vec![[0, 1, 2]]);
+        assert_eq!(
+            mesh.positions,
+            vec![Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y]
+        );
+        assert_eq!(mesh.uv0, vec![Vec2::ZERO, Vec2::ONE, Vec2::Y]);
+        assert_eq!(mesh.normals.as_ref().map(Vec::len), Some(3));
+        // A transform can make finite positions unusable too.
+        let mut mesh = local_quad();
+        let dropped = mesh.retain_usable_triangles(Mat4::from_scale(Vec3::splat(1e30)));
+        assert_eq!(dropped.unusable_vertex, 2);
+        assert!(mesh.triangles.is_empty() && mesh.positions.is_empty());
+    }
+
+    #[test]
+    fn zero_area_triangles_are_dropped_and_the_vertices_kept() {
+        let mut mesh = local_quad();
+        mesh.triangles.extend([[0, 0, 1], [0, 1, 1]]);
+        mesh.positions[3] = Vec3::new(2.0, 2.0, 0.0); // collinear with 0 and 2
+        let dropped = mesh.retain_usable_triangles(Mat4::IDENTITY);
+        assert_eq!(
+            dropped,
+            Dropped {
+                unusable_vertex: 0,
+                zero_area: 3
+            }
+        );
+        assert_eq!(mesh.triangles, vec![[0, 1, 2]]);
+        assert_eq!(
+            mesh.positions.len(),
+            4,
+            "no unusable vertex: no renumbering"
+        );
     }
 
     #[test]
