@@ -17,11 +17,37 @@
 //! - X = Y from the preset, raised for a textured material up to the texture's resolution
 //!   (capped at 4× the preset) so the texture is not blurred by the spatial sampling.
 //! - Shapes without lightmap UVs cannot be baked: they are excluded with a warning (later
-//!   stages path-trace them).
+//!   stages path-trace them). So are shapes whose lightmap UVs are NaN or lie outside
+//!   [0, 1]² (the position map's check, [`check_lightmap_uvs`]), with its reason.
+//!
+//! # Limits
+//!
+//! Every value, from the preset, `extras.slf` or the command line, is checked once, here,
+//! before anything is allocated, and an error names the shape, the value and the limit:
+//! each of X, Y, Z, W, s, k, η and spp at least 1; X and Y at most the position map's
+//! [`MAX_AXIS`] and X·Y at most [`MAX_TEXELS`]; Z·W at most [`MAX_DIRECTIONS`]; s at most
+//! [`MAX_S`]; s²·spp at most [`MAX_SUB_SAMPLES`] (the sample index of one direction is a u32);
+//! the radiance matrix X·Y × Z·W × RGB f32, which compression holds in memory, at most
+//! [`MAX_MATRIX_BYTES`] (the error gives the size it would need). k above the rank bound
+//! min(X·Y, Z·W) and η above the points X·Y are clamped with the reason in the plan: terms
+//! beyond the rank and clusters beyond the points add nothing ([`fit_compression`], which
+//! `slfvk compress` applies to `--terms`/`--clusters` too).
 
-use crate::scene::{Material, Scene};
+use super::position_map::{check_lightmap_uvs, MAX_AXIS, MAX_TEXELS};
+use crate::scene::{Material, Scene, Shape};
 use anyhow::{bail, Result};
 use std::fmt;
+
+/// The most directions Z·W of one shape.
+pub const MAX_DIRECTIONS: u64 = 1 << 20;
+/// The largest super-sampling factor s (s×s sub-directions per direction).
+pub const MAX_S: u32 = 64;
+/// The most paths per direction cell, s²·spp: sample indices of one cell's Sobol sequence
+/// are `u32` (`sub-direction · spp + sample`), kept far from overflow.
+pub const MAX_SUB_SAMPLES: u64 = 1 << 24;
+/// The largest radiance matrix of one shape, X·Y·Z·W·3 f32 (32 GiB): compression holds a
+/// shape's matrix in memory.
+pub const MAX_MATRIX_BYTES: u64 = 1 << 35;
 
 /// Roughness from which a non-metallic, non-transmissive material is baked view-independent.
 pub const DIFFUSE_ROUGHNESS: f32 = 0.6;
@@ -227,18 +253,15 @@ pub fn plan(
     let mut shapes = Vec::new();
     let mut excluded = Vec::new();
     for (i, shape) in scene.shapes.iter().enumerate() {
-        if shape.lightmap_uvs().is_empty() {
-            excluded.push((
-                shape.name.clone(),
-                "no lightmap UVs (TEXCOORD_0/1)".to_string(),
-            ));
+        if let Some(reason) = unbakeable(shape) {
+            excluded.push((shape.name.clone(), reason));
             continue;
         }
         let material = &scene.materials[shape.material];
         let mut p = shape_plan(scene, i, material, preset);
         apply_overrides(&mut p, &shape.slf.into(), "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
-        validate(&p)?;
+        validate(&mut p).map_err(|e| e.context(format!("planning scene {:?}", scene.name)))?;
         shapes.push(p);
     }
     Ok(BakePlan {
@@ -253,6 +276,15 @@ pub fn plan(
         },
         seed,
     })
+}
+
+/// Why `shape` cannot be baked, if it cannot: no lightmap UVs, or lightmap UVs the position
+/// map would refuse (NaN, outside [0, 1]²).
+fn unbakeable(shape: &Shape) -> Option<String> {
+    if shape.lightmap_uvs().is_empty() {
+        return Some("no lightmap UVs (TEXCOORD_0/1)".to_string());
+    }
+    check_lightmap_uvs(shape).err().map(|e| format!("{e:#}"))
 }
 
 fn shape_plan(scene: &Scene, index: usize, m: &Material, preset: Preset) -> ShapePlan {
@@ -359,8 +391,9 @@ fn apply_overrides(p: &mut ShapePlan, o: &PlanOverrides, source: &str) {
     }
 }
 
-/// Rejects values no bake can use, naming the shape and the value.
-fn validate(p: &ShapePlan) -> Result<()> {
+/// Rejects values no bake can use, naming the shape, the value and the limit; clamps k and η
+/// to what the matrix can use, with the reason (module docs, "Limits").
+fn validate(p: &mut ShapePlan) -> Result<()> {
     for (name, v) in [
         ("x", p.x),
         ("y", p.y),
@@ -378,27 +411,125 @@ fn validate(p: &ShapePlan) -> Result<()> {
             );
         }
     }
-    let texels = u64::from(p.x) * u64::from(p.y);
-    if texels > 1 << 26 {
+    for (name, v) in [("x", p.x), ("y", p.y)] {
+        if v > MAX_AXIS {
+            bail!(
+                "shape {:?}: {name} = {v} exceeds {MAX_AXIS} texels per axis",
+                p.name
+            );
+        }
+    }
+    let points = u64::from(p.x) * u64::from(p.y);
+    if points > MAX_TEXELS {
         bail!(
-            "shape {:?}: X×Y = {}×{} exceeds 2^26 points",
+            "shape {:?}: X×Y = {}×{} exceeds {MAX_TEXELS} points",
             p.name,
             p.x,
             p.y
         );
     }
-    if u64::from(p.z) * u64::from(p.w) > 1 << 20 {
+    let directions = u64::from(p.z) * u64::from(p.w);
+    if directions > MAX_DIRECTIONS {
         bail!(
-            "shape {:?}: Z×W = {}×{} exceeds 2^20 directions",
+            "shape {:?}: Z×W = {}×{} exceeds {MAX_DIRECTIONS} directions",
             p.name,
             p.z,
             p.w
         );
     }
-    if p.s > 64 {
-        bail!("shape {:?}: s = {} exceeds 64", p.name, p.s);
+    if p.s > MAX_S {
+        bail!("shape {:?}: s = {} exceeds {MAX_S}", p.name, p.s);
     }
+    let sub_samples = u64::from(p.s) * u64::from(p.s) * u64::from(p.spp);
+    if sub_samples > MAX_SUB_SAMPLES {
+        bail!(
+            "shape {:?}: s²·spp = {}²·{} = {sub_samples} paths per direction exceeds \
+             {MAX_SUB_SAMPLES}",
+            p.name,
+            p.s,
+            p.spp
+        );
+    }
+    let bytes = points * directions * 12;
+    if bytes > MAX_MATRIX_BYTES {
+        bail!(
+            "shape {:?}: the radiance matrix of X×Y×Z×W = {}×{}×{}×{} RGB f32 would need {}, \
+             more than the {} a shape may hold in memory to compress",
+            p.name,
+            p.x,
+            p.y,
+            p.z,
+            p.w,
+            gib(bytes),
+            gib(MAX_MATRIX_BYTES)
+        );
+    }
+    let fit = fit_compression(&p.name, points, directions, p.k, p.clusters)?;
+    p.k = fit.terms;
+    p.clusters = fit.clusters;
+    p.reasons.extend(fit.notes);
     Ok(())
+}
+
+/// A byte count in GiB, for messages.
+fn gib(bytes: u64) -> String {
+    format!("{:.1} GiB", bytes as f64 / f64::from(1u32 << 30))
+}
+
+/// Compression settings that fit a matrix, and why they differ from those asked for.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CompressionFit {
+    pub terms: u32,
+    pub clusters: u32,
+    /// One note per clamped value, naming the value asked for and the bound.
+    pub notes: Vec<String>,
+}
+
+/// Clamps `terms` to the rank bound min(points, directions) and `clusters` to the points of
+/// shape `shape`'s `points × directions` matrix: terms beyond the rank reconstruct nothing
+/// (they would be zero maps) and a cluster needs a point, so the clamp loses nothing. Then
+/// refuses settings whose view maps (η · directions · k RGB f32, seed Eq. 2.5) would exceed
+/// [`MAX_MATRIX_BYTES`], naming k, η and the size. Zero is left to the caller's own check.
+pub fn fit_compression(
+    shape: &str,
+    points: u64,
+    directions: u64,
+    terms: u32,
+    clusters: u32,
+) -> Result<CompressionFit> {
+    let rank = points.min(directions);
+    let mut notes = Vec::new();
+    let terms = if u64::from(terms) > rank {
+        notes.push(format!(
+            "k {terms} clamped to {rank}: the rank bound min(X·Y = {points}, Z·W = {directions})"
+        ));
+        rank as u32
+    } else {
+        terms
+    };
+    let clusters = if u64::from(clusters) > points {
+        notes.push(format!(
+            "η {clusters} clamped to {points}: a cluster needs a point (X·Y = {points})"
+        ));
+        points as u32
+    } else {
+        clusters
+    };
+    let view_bytes = u128::from(clusters) * u128::from(directions) * u128::from(terms) * 12;
+    let view_bytes = u64::try_from(view_bytes).unwrap_or(u64::MAX);
+    if view_bytes > MAX_MATRIX_BYTES {
+        bail!(
+            "shape {shape:?}: η = {clusters} view maps of {directions} directions × k = {terms} \
+             terms would need {}, more than {}",
+            gib(view_bytes),
+            gib(MAX_MATRIX_BYTES)
+        );
+    }
+    Ok(CompressionFit {
+        terms,
+        clusters,
+        notes,
+    })
 }
 
 fn scene_effects(scene: &Scene) -> Effects {
@@ -567,8 +698,82 @@ mod tests {
             x: Some(0),
             ..Default::default()
         };
-        let err = plan(&s, Quality::Draft, &bad, 1).unwrap_err().to_string();
+        let err = format!("{:#}", plan(&s, Quality::Draft, &bad, 1).unwrap_err());
         assert!(err.contains("quad0") && err.contains("x = 0"), "{err}");
+        assert!(err.contains("planning scene \"test\""), "{err}");
+    }
+
+    fn refusal(overrides: PlanOverrides) -> String {
+        let s = scene(vec![material(0.0, 1.0, 1.0)]);
+        format!("{:#}", plan(&s, Quality::Draft, &overrides, 1).unwrap_err())
+    }
+
+    #[test]
+    fn absurd_sizes_are_refused_with_the_value_and_the_limit() {
+        let err = refusal(PlanOverrides {
+            y: Some(MAX_AXIS + 1),
+            ..Default::default()
+        });
+        assert!(err.contains("y = 65537 exceeds 65536"), "{err}");
+        let err = refusal(PlanOverrides {
+            s: Some(8),
+            spp: Some(1 << 20),
+            ..Default::default()
+        });
+        assert!(err.contains("s²·spp = 8²·1048576 = 67108864"), "{err}");
+        let err = refusal(PlanOverrides {
+            x: Some(4096),
+            y: Some(4096),
+            z: Some(1024),
+            w: Some(1024),
+            ..Default::default()
+        });
+        assert!(
+            err.contains("4096×4096×1024×1024") && err.contains("196608.0 GiB"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn terms_beyond_the_rank_and_clusters_beyond_the_points_are_clamped_with_the_reason() {
+        let s = scene(vec![material(1.0, 0.3, 1.0)]);
+        let o = PlanOverrides {
+            x: Some(2),
+            y: Some(3),
+            z: Some(4),
+            w: Some(2),
+            k: Some(100),
+            clusters: Some(100),
+            ..Default::default()
+        };
+        let p = &plan(&s, Quality::Draft, &o, 1).unwrap().shapes[0];
+        assert_eq!((p.k, p.clusters), (6, 6));
+        assert!(p.reasons.iter().any(|r| r.contains("k 100 clamped to 6")));
+        assert!(p.reasons.iter().any(|r| r.contains("η 100 clamped to 6")));
+        let fit = fit_compression("s", 10, 5, 3, 2).unwrap();
+        assert_eq!((fit.terms, fit.clusters, fit.notes.len()), (3, 2, 0));
+        let err = fit_compression("s", 1 << 26, 1 << 20, 1 << 20, 1 << 26).unwrap_err();
+        assert!(err.to_string().contains("view maps"), "{err}");
+    }
+
+    #[test]
+    fn shapes_with_nan_or_outside_lightmap_uvs_are_excluded_with_the_reason() {
+        let mut s = scene(vec![
+            material(0.0, 1.0, 1.0),
+            material(0.0, 1.0, 0.0),
+            material(0.0, 1.0, 0.0),
+        ]);
+        s.shapes[1].uv0[2] = Vec2::new(f32::NAN, 0.5);
+        s.shapes[2].uv0[2] = Vec2::new(2.0, 0.5);
+        let p = plan(&s, Quality::Draft, &PlanOverrides::default(), 1).unwrap();
+        assert_eq!(p.shapes.len(), 1);
+        assert_eq!(p.excluded.len(), 2);
+        assert!(p.excluded[0].1.contains("not finite"), "{:?}", p.excluded);
+        assert!(
+            p.excluded[1].1.contains("outside [0, 1]²"),
+            "{:?}",
+            p.excluded
+        );
     }
 
     #[test]

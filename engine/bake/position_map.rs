@@ -279,6 +279,13 @@ fn check_params(shape: &Shape, params: &PositionMapParams) -> Result<()> {
 
 /// The shape's lightmap UVs, after checking that they exist, that every attribute and index
 /// is consistent, and that every UV a triangle uses is finite and inside [0, 1]².
+/// Checks `shape`'s lightmap UVs as [`rasterize`] does (present, one per vertex, finite,
+/// inside [0, 1]² up to [`UV_EPSILON`]), without rasterising: the planner excludes a shape
+/// that fails with this reason instead of letting the bake fail on it.
+pub fn check_lightmap_uvs(shape: &Shape) -> Result<()> {
+    validated_lightmap_uvs(shape).map(|_| ())
+}
+
 fn validated_lightmap_uvs(shape: &Shape) -> Result<&[Vec2]> {
     let name = &shape.name;
     let set = if shape.uv1.is_empty() {
