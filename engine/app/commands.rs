@@ -115,6 +115,9 @@ pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> 
     };
     let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
     let mut out = String::new();
+    for (name, why) in &plan.excluded {
+        out.push_str(&format!("warning: shape {name} is not baked: {why}\n"));
+    }
     for w in &report.warnings {
         out.push_str(&format!("warning: {w}\n"));
     }
@@ -254,8 +257,19 @@ pub struct RaysArgs {
     pub threads: Option<usize>,
 }
 
+/// The most triangles or rays `bench rays` builds (each costs tens of bytes up front).
+const MAX_BENCH_RAYS_ITEMS: usize = 1 << 26;
+
 /// `slfvk bench rays`: BVH build time and Mrays/s for incoherent rays.
 pub fn bench_rays_command(args: &RaysArgs) -> Result<String> {
+    for (flag, value) in [("--triangles", args.triangles), ("--rays", args.rays)] {
+        if !(1..=MAX_BENCH_RAYS_ITEMS).contains(&value) {
+            bail!("{flag} {value}: must be between 1 and {MAX_BENCH_RAYS_ITEMS}");
+        }
+    }
+    if args.threads == Some(0) {
+        bail!("--threads 0: at least one thread");
+    }
     let params = crate::bench::rays::RaysBenchParams {
         triangles_target: args.triangles,
         rays: args.rays,
@@ -316,8 +330,45 @@ pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
     params.columns = args.columns.unwrap_or(params.columns);
     params.cpca.terms = args.terms.unwrap_or(params.cpca.terms);
     params.cpca.clusters = args.clusters.unwrap_or(params.cpca.clusters);
+    let flags = [
+        ("--rows", params.rows),
+        ("--columns", params.columns),
+        ("--terms", params.cpca.terms),
+        ("--clusters", params.cpca.clusters),
+    ];
+    for (flag, value) in flags {
+        if value == 0 || value > u32::MAX as usize {
+            bail!("{flag} {value}: must be between 1 and {}", u32::MAX);
+        }
+    }
+    let bytes = (params.rows as u64)
+        .saturating_mul(params.columns as u64)
+        .saturating_mul(12);
+    if bytes > crate::bake::plan::MAX_MATRIX_BYTES {
+        bail!(
+            "--rows {} × --columns {}: the RGB f32 matrix would need {bytes} bytes, more than \
+             {} (bake::plan::MAX_MATRIX_BYTES)",
+            params.rows,
+            params.columns,
+            crate::bake::plan::MAX_MATRIX_BYTES
+        );
+    }
+    let fit = crate::bake::plan::fit_compression(
+        "bench",
+        params.rows as u64,
+        params.columns as u64,
+        params.cpca.terms as u32,
+        params.cpca.clusters as u32,
+    )?;
+    params.cpca.terms = fit.terms as usize;
+    params.cpca.clusters = fit.clusters as usize;
+    let warnings: String = fit
+        .notes
+        .iter()
+        .map(|n| format!("warning: {n}\n"))
+        .collect();
     Ok(format!(
-        "{}\n",
+        "{warnings}{}\n",
         crate::bench::cpca::cpca_benchmark(&params)?
     ))
 }

@@ -1,5 +1,6 @@
 //! `slfvk compress`, `slfvk info` and the probe of `.slf`/`.slfraw` files.
 
+use crate::bake::plan::fit_compression;
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::Device;
 use crate::math::DirectionGrid;
@@ -88,8 +89,15 @@ impl Backend {
     }
 }
 
-/// `slfvk compress`: every shape of a bake, with its figures.
+/// `slfvk compress`: every shape of a bake, with its figures. Every shape's k and η are
+/// fitted to its matrix ([`fit_compression`]: clamped with a warning, refused when the maps
+/// would not fit in memory) before the first shape is read.
 pub fn compress_command(args: &CompressArgs) -> Result<String> {
+    for (flag, value) in [("--terms", args.terms), ("--clusters", args.clusters)] {
+        if value == Some(0) {
+            bail!("{flag} 0: compression needs at least one");
+        }
+    }
     let precision = match args.precision.as_str() {
         "f32" => Precision::F32,
         "f16" => Precision::F16,
@@ -115,8 +123,32 @@ pub fn compress_command(args: &CompressArgs) -> Result<String> {
         }
     }
     let mut out = String::new();
+    let mut fits = Vec::new();
+    for info in &header.shapes {
+        let applies = args.shape.as_ref().is_none_or(|n| n == &info.name);
+        let (terms, clusters) = if applies {
+            (
+                args.terms.unwrap_or(info.k),
+                args.clusters.unwrap_or(info.clusters),
+            )
+        } else {
+            (info.k, info.clusters)
+        };
+        let fit = fit_compression(
+            &info.name,
+            info.rows() as u64,
+            info.columns() as u64,
+            terms,
+            clusters,
+        )
+        .with_context(|| format!("{}", args.input.display()))?;
+        for note in &fit.notes {
+            writeln!(out, "warning: shape {:?}: {note}", info.name)?;
+        }
+        fits.push(fit);
+    }
     let mut shapes = Vec::new();
-    for (index, info) in header.shapes.iter().enumerate() {
+    for ((index, info), fit) in header.shapes.iter().enumerate().zip(&fits) {
         let data = reader.read_shape(index)?;
         let matrix = ShapeMatrix {
             name: &info.name,
@@ -124,20 +156,9 @@ pub fn compress_command(args: &CompressArgs) -> Result<String> {
             columns: info.columns(),
             data: &data,
         };
-        let applies = args.shape.as_ref().is_none_or(|n| n == &info.name);
-        let terms = if applies {
-            args.terms.unwrap_or(info.k)
-        } else {
-            info.k
-        };
-        let clusters = if applies {
-            args.clusters.unwrap_or(info.clusters)
-        } else {
-            info.clusters
-        };
         let params = CpcaParams {
             seed: args.seed,
-            ..CpcaParams::new(terms as usize, clusters as usize)
+            ..CpcaParams::new(fit.terms as usize, fit.clusters as usize)
         };
         let shape = compress_shape(&backend, &matrix, info, &params).with_context(|| {
             format!(

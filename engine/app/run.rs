@@ -239,8 +239,26 @@ fn compress_any_backend(raw: &Path, slf: &Path) -> Result<String> {
     }
 }
 
+/// The largest window or frame side `slfvk run` accepts before it bakes anything; the device's
+/// own `maxImageDimension2D` is checked again when the targets are created.
+pub const MAX_VIEW_SIDE: u32 = 16384;
+
+/// Refuses view sizes and frame counts no viewer can use, before a bake is started for them.
+fn check_view_args(args: &RunArgs) -> Result<()> {
+    for (flag, value) in [("--width", args.width), ("--height", args.height)] {
+        if !(1..=MAX_VIEW_SIDE).contains(&value) {
+            bail!("{flag} {value}: must be between 1 and {MAX_VIEW_SIDE}");
+        }
+    }
+    if args.frames == Some(0) {
+        bail!("--frames 0: at least one frame");
+    }
+    Ok(())
+}
+
 /// `slfvk run`: the `.slf` (found or built), then the viewer.
 pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
+    check_view_args(args)?;
     let scene = load_scene(args.scene.as_deref())?;
     let quality = Quality::parse(&args.quality)?;
     let plan = plan(&scene, quality, &PlanOverrides::default(), args.seed)?;

@@ -67,6 +67,24 @@ pub struct FpsParams {
     pub terms: Vec<u32>,
 }
 
+impl FpsParams {
+    /// Refuses what no measurement can use: no frames, no term counts, a zero-sized frame
+    /// (the device's image limits are checked when the targets are created).
+    pub fn check(&self) -> Result<()> {
+        if self.frames == 0 || self.terms.is_empty() {
+            bail!("bench fps needs at least one frame and one term count");
+        }
+        if self.width == 0 || self.height == 0 {
+            bail!(
+                "bench fps frame --width {} × --height {}: both sides must be at least 1",
+                self.width,
+                self.height
+            );
+        }
+        Ok(())
+    }
+}
+
 /// Figures of one term count.
 #[derive(Clone, Debug)]
 pub struct FpsRow {
@@ -162,11 +180,6 @@ impl FpsReport {
 
 /// `slfvk bench fps`.
 pub fn fps_command(args: &FpsArgs) -> Result<String> {
-    let scene = crate::app::load_scene(args.scene.as_deref())?;
-    let camera = scene.camera_or_default(args.camera)?;
-    let slf = SlfReader::open(&args.slf)?;
-    let device = Device::open_default().context("bench fps needs a Vulkan device")?;
-    let gpu_scene = GpuScene::upload(&device, &scene, &slf)?;
     let params = FpsParams {
         width: args.width,
         height: args.height,
@@ -174,6 +187,12 @@ pub fn fps_command(args: &FpsArgs) -> Result<String> {
         warmup: args.warmup,
         terms: args.terms.clone(),
     };
+    params.check()?;
+    let scene = crate::app::load_scene(args.scene.as_deref())?;
+    let camera = scene.camera_or_default(args.camera)?;
+    let slf = SlfReader::open(&args.slf)?;
+    let device = Device::open_default().context("bench fps needs a Vulkan device")?;
+    let gpu_scene = GpuScene::upload(&device, &scene, &slf)?;
     let mut report = fps_benchmark(&device, &scene, &gpu_scene, &camera, &params)?;
     if args.window {
         report.window = Some(window_run(args, &scene, &slf)?);
@@ -219,9 +238,7 @@ pub fn fps_benchmark(
     camera: &Camera,
     params: &FpsParams,
 ) -> Result<FpsReport> {
-    if params.frames == 0 || params.terms.is_empty() {
-        bail!("bench fps needs at least one frame and one term count");
-    }
+    params.check()?;
     let (width, height) = (params.width, params.height);
     let mut renderer = Renderer::new(device, Format::Rgba8Unorm)?;
     renderer.prepare([width, height])?;

@@ -430,9 +430,10 @@ fn check_size(params: &OfflineParams) -> Result<()> {
     }
     if u64::from(params.width) * u64::from(params.height) > 1 << 28 {
         bail!(
-            "render size {}×{} is too large",
+            "render size --width {} × --height {} exceeds 2^28 = {} pixels",
             params.width,
-            params.height
+            params.height,
+            1u64 << 28
         );
     }
     Ok(())

@@ -37,9 +37,10 @@ pub fn render_reference(scene: &Scene, params: &ReferenceParams) -> Result<Image
     }
     if u64::from(params.width) * u64::from(params.height) > 1 << 28 {
         bail!(
-            "render size {}×{} is too large",
+            "render size --width {} × --height {} exceeds 2^28 = {} pixels",
             params.width,
-            params.height
+            params.height,
+            1u64 << 28
         );
     }
     let camera = scene.camera_or_default(params.camera)?;
