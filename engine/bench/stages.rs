@@ -169,6 +169,17 @@ fn compress_seconds(path: &Path) -> Result<Vec<f64>> {
 
 /// `slfvk bench stages`.
 pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesReport> {
+    // Checked before the bake, which would otherwise run first and take minutes.
+    for (flag, value) in [
+        ("--width", args.width),
+        ("--height", args.height),
+        ("--spp", args.spp),
+        ("--frames", args.frames),
+    ] {
+        if value == 0 {
+            bail!("{flag} 0: must be at least 1");
+        }
+    }
     let scene = load_scene(args.scene.as_deref())?;
     let quality = Quality::parse(&args.quality)?;
     let plan = plan(&scene, quality, &PlanOverrides::default(), DEFAULT_SEED)?;

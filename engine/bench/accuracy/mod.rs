@@ -150,6 +150,23 @@ fn base_setting(args: &AccuracyArgs) -> Result<Setting> {
 
 /// `slfvk bench accuracy`.
 pub fn accuracy_command(args: &AccuracyArgs, cancel: &AtomicBool) -> Result<AccuracyReport> {
+    if let Some(minutes) = args.budget_minutes {
+        if !(minutes > 0.0 && minutes.is_finite()) {
+            bail!("--budget-minutes {minutes}: must be a positive number");
+        }
+    }
+    for (flag, value) in [
+        ("--width", args.width),
+        ("--height", args.height),
+        ("--spp", args.spp),
+        ("--probes", args.probes),
+        ("--frame-width", args.frame_width),
+        ("--frame-height", args.frame_height),
+    ] {
+        if value == 0 {
+            bail!("{flag} 0: must be at least 1");
+        }
+    }
     if let Some(sweeps) = &args.sweeps {
         if let Some(bad) = sweeps.iter().find(|s| !SWEEPS.contains(&s.as_str())) {
             bail!("--sweeps: {bad:?} is not one of {}", SWEEPS.join(", "));
