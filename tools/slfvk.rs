@@ -75,7 +75,15 @@ enum BenchCommand {
 
 fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
-    let cli = Cli::parse();
+    // A value clap cannot parse (`--x 99999999999`, `--x -1`) is an error the user can fix:
+    // exit code 1 like every other one (DESIGN §5), not clap's 2; help and version exit 0.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 1 } else { 0 });
+        }
+    };
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     // First Ctrl-C: stop after the current piece of work and keep what is done; second: exit.
