@@ -789,6 +789,7 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
     let (slfraw_out, slf_out, png, csv) =
         (out("o.slfraw"), out("o.slf"), out("o.png"), out("p.csv"));
     let rays = out("rays.csv");
+    let acc = out("accuracy");
     std::fs::write(&rays, "x,y,z,dx,dy,dz\n0,0,0,0,1,0\n").unwrap();
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         (vec!["plan", "--x", "0"], vec!["x = 0"]),
@@ -820,6 +821,11 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
             vec!["8192×8192×64×32", "1536.0 GiB", "32.0 GiB"],
         ),
         (vec!["plan", "--quality", "insane"], vec!["\"insane\""]),
+        (
+            vec!["plan", "--x", "99999999999"],
+            vec!["'99999999999'", "--x"],
+        ),
+        (vec!["plan", "--spp=-1"], vec!["'-1'", "--spp"]),
         (vec!["bake", "-o", &slfraw_out, "--x", "0"], vec!["x = 0"]),
         (
             vec!["bake", "-o", &slfraw_out, "--spp", "0"],
@@ -956,6 +962,36 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
             vec!["bench", "fps", "--slf", slf, "--frames", "0"],
             vec!["at least one frame"],
         ),
+        (
+            vec!["bench", "fps", "--slf", slf, "--width", "0"],
+            vec!["--width 0"],
+        ),
+        (vec!["bench", "stages", "--frames", "0"], vec!["--frames 0"]),
+        (vec!["bench", "stages", "--width", "0"], vec!["--width 0"]),
+        (vec!["bench", "stages", "--spp", "0"], vec!["--spp 0"]),
+        (
+            vec!["bench", "accuracy", "--out", &acc, "--budget-minutes", "0"],
+            vec!["--budget-minutes 0"],
+        ),
+        (
+            vec![
+                "bench",
+                "accuracy",
+                "--out",
+                &acc,
+                "--budget-minutes",
+                "NaN",
+            ],
+            vec!["--budget-minutes NaN"],
+        ),
+        (
+            vec!["bench", "accuracy", "--out", &acc, "--probes", "0"],
+            vec!["--probes 0"],
+        ),
+        (
+            vec!["bench", "accuracy", "--out", &acc, "--frame-height", "0"],
+            vec!["--frame-height 0"],
+        ),
     ];
     let mut slowest = Duration::ZERO;
     for (args, needles) in &cases {
@@ -968,6 +1004,43 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
         cases.len(),
         slowest.as_secs_f64()
     );
+}
+
+#[test]
+fn gpu_sizes_beyond_the_device_limit_are_refused_naming_the_limit() {
+    let dir = scratch("gpu_limits");
+    if slfvk(&["devices"], &dir).code != Some(0) {
+        assert!(
+            std::env::var("SLFVK_REQUIRE_GPU").as_deref() != Ok("1"),
+            "SLFVK_REQUIRE_GPU=1 but `slfvk devices` finds no Vulkan device"
+        );
+        eprintln!("SKIP gpu_sizes_beyond_the_device_limit: no Vulkan device");
+        return;
+    }
+    let (_, slf) = tiny_files();
+    let png = dir.join("o.png");
+    let wide = ["--width", "100000", "--height", "8"];
+    let mut render = vec![
+        "render",
+        "--slf",
+        slf.to_str().unwrap(),
+        "--gpu",
+        "-o",
+        png.to_str().unwrap(),
+    ];
+    render.extend(wide);
+    let mut fps = vec![
+        "bench",
+        "fps",
+        "--slf",
+        slf.to_str().unwrap(),
+        "--frames",
+        "1",
+    ];
+    fps.extend(wide);
+    for args in [render, fps] {
+        assert_refused(&slfvk(&args, &dir), &["[100000, 8]", "maxImageDimension2D"]);
+    }
 }
 
 #[test]
@@ -1142,7 +1215,7 @@ fn mutated_gltf_and_glb_never_panic_and_finish_in_bounded_time() {
     assert!(load_bytes(&text, &dir, "base.gltf").is_ok());
     assert!(load_bytes(&binary, &dir, "base.glb").is_ok());
 
-    let mutants = 400;
+    let mutants = 1000;
     let mut rng = Rng(0x4057_11E5);
     let (mut loaded, mut refused, mut panicked) = (0, 0, Vec::new());
     let started = Instant::now();
