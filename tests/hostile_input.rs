@@ -609,6 +609,21 @@ fn adversarial_cases() -> Vec<Case> {
     });
 
     let mut json = scene_json(&quad());
+    json["extensions"]["KHR_lights_punctual"]["lights"][0]["intensity"] = json!(1e39);
+    cases.push(case(
+        "infinite_light.gltf",
+        &json,
+        Refused(&["light lamp", "not finite"]),
+    ));
+    let mut json = scene_json(&quad());
+    json["materials"] = json!([{"name": "sun", "emissiveFactor": [1e39, 1.0, 1.0]}]);
+    json["meshes"][0]["primitives"][0]["material"] = json!(0);
+    cases.push(case(
+        "infinite_emission.gltf",
+        &json,
+        Refused(&["material sun", "emissiveFactor"]),
+    ));
+    let mut json = scene_json(&quad());
     json["nodes"][0]["children"] = json!([0]);
     cases.push(case(
         "own_ancestor.gltf",

@@ -35,6 +35,10 @@
 //! [`MAX_ZERO_ACCESSOR_COMPONENTS`] (its zeros would be allocated from a number in the JSON).
 //! An external URI must name a regular file (not a device or pipe, which could stream forever).
 //!
+//! Material factors, light intensities and colours must be finite (a JSON number like `1e39`
+//! parses as an f32 infinity); a camera whose field of view is not in (0, π) is skipped with a
+//! warning.
+//!
 //! A shape is loaded with a warning naming it and the count when only some of its geometry is
 //! unusable: triangles with a vertex that is NaN, infinite or beyond [`MAX_COORDINATE`] (after
 //! the node transform), and triangles of zero area (repeated or collinear corners) are dropped,
@@ -380,7 +384,7 @@ impl<'a> Importer<'a> {
             self.import_mesh(&instance, &mesh)?;
         }
         if let Some(light) = instance.node.light() {
-            self.scene.lights.push(import_light(&instance, &light));
+            self.scene.lights.push(import_light(&instance, &light)?);
         }
         if let Some(camera) = instance.node.camera() {
             if let Some(camera) = import_camera(&instance, &camera) {
@@ -605,6 +609,7 @@ impl<'a> Importer<'a> {
             material.transmission_texture =
                 self.info_ref(transmission.transmission_texture(), ColorSpace::Linear)?;
         }
+        check_factors(&material)?;
         Ok(material)
     }
 
@@ -1076,7 +1081,36 @@ fn compute_tangents(shape: &Shape, texcoord: u32) -> Vec<Vec4> {
         .collect()
 }
 
-fn import_light(instance: &Instance, light: &gltf::khr_lights_punctual::Light) -> Light {
+/// Every factor of `m` is finite: JSON has no NaN, but a number like `1e39` parses as an f32
+/// infinity, and an infinite emission or roughness would bake as zeros or NaN.
+fn check_factors(m: &Material) -> Result<()> {
+    let factors = [
+        ("baseColorFactor", m.base_color.to_array().to_vec()),
+        ("metallicFactor", vec![m.metallic]),
+        ("roughnessFactor", vec![m.roughness]),
+        ("normalTexture.scale", vec![m.normal_scale]),
+        (
+            "emissiveFactor × emissiveStrength",
+            m.emissive.to_array().to_vec(),
+        ),
+        ("ior", vec![m.ior]),
+        ("specularFactor", vec![m.specular]),
+        ("specularColorFactor", m.specular_color.to_array().to_vec()),
+        ("transmissionFactor", vec![m.transmission]),
+    ];
+    for (name, values) in factors {
+        ensure!(
+            values.iter().all(|v| v.is_finite()),
+            "material {}: {name} {values:?} is not finite",
+            m.name
+        );
+    }
+    Ok(())
+}
+
+/// A light, or an error naming it when its intensity or colour is not finite (a light of
+/// infinite power has no sane bake).
+fn import_light(instance: &Instance, light: &gltf::khr_lights_punctual::Light) -> Result<Light> {
     use gltf::khr_lights_punctual::Kind;
     let kind = match light.kind() {
         Kind::Point => LightKind::Point,
@@ -1089,10 +1123,16 @@ fn import_light(instance: &Instance, light: &gltf::khr_lights_punctual::Light) -
             outer_cone: outer_cone_angle,
         },
     };
-    Light {
-        name: light
-            .name()
-            .map_or_else(|| instance.name.clone(), str::to_string),
+    let name = light
+        .name()
+        .map_or_else(|| instance.name.clone(), str::to_string);
+    let intensity = Vec3::from(light.color()) * light.intensity();
+    ensure!(
+        intensity.is_finite(),
+        "light {name}: color × intensity {intensity} is not finite"
+    );
+    Ok(Light {
+        name,
         kind,
         position: instance.world.transform_point3(Vec3::ZERO),
         direction: instance
@@ -1100,9 +1140,9 @@ fn import_light(instance: &Instance, light: &gltf::khr_lights_punctual::Light) -
             .transform_vector3(Vec3::NEG_Z)
             .try_normalize()
             .unwrap_or(Vec3::NEG_Z),
-        intensity: Vec3::from(light.color()) * light.intensity(),
+        intensity,
         range: light.range(),
-    }
+    })
 }
 
 /// A perspective camera with the node's scale removed; orthographic cameras are skipped with
@@ -1122,6 +1162,11 @@ fn import_camera(instance: &Instance, camera: &gltf::Camera) -> Option<Camera> {
                 Mat4::from_rotation_translation(rotation.normalize(), translation);
             if !world_from_camera.is_finite() {
                 log::warn!("camera {name} has a singular transform; skipping it");
+                return None;
+            }
+            let yfov = p.yfov();
+            if !(yfov > 0.0 && yfov < std::f32::consts::PI) {
+                log::warn!("camera {name} has a field of view of {yfov} rad; skipping it");
                 return None;
             }
             Some(Camera {
