@@ -945,6 +945,15 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
             ],
             vec!["--spp 0"],
         ),
+        (
+            vec!["probe", "--rays", "/dev/zero", "--reference", "-o", &csv],
+            vec!["/dev/zero", "not a regular file"],
+        ),
+        (
+            vec!["plan", "/dev/zero"],
+            vec!["/dev/zero", "not a regular file"],
+        ),
+        (vec!["info", "/dev/zero"], vec!["/dev/zero", "truncated"]),
         (vec!["bench", "cpca", "--rows", "0"], vec!["--rows 0"]),
         (vec!["bench", "cpca", "--terms", "0"], vec!["--terms 0"]),
         (

@@ -26,6 +26,12 @@ pub struct ProbeRay {
 
 /// Reads a probe CSV, naming the file and line of anything malformed.
 pub fn read_probe_csv(path: &Path) -> Result<Vec<ProbeRay>> {
+    // A device or pipe (`--rays /dev/zero`) would be read until memory runs out.
+    let metadata =
+        std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
+    if !metadata.is_file() {
+        bail!("{}: not a regular file", path.display());
+    }
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text

@@ -94,7 +94,7 @@ pub const MAX_IMAGE_TEXELS: u64 = 1 << 26;
 /// the first; else every root node when the file has no scenes).
 pub fn load(path: &Path) -> Result<Scene> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).with_context(|| format!("reading glTF file {file}"))?;
+    let bytes = read_regular_file(path).with_context(|| format!("reading glTF file {file}"))?;
     let base = path.parent().unwrap_or_else(|| Path::new("."));
     load_bytes(&bytes, base, &file).with_context(|| format!("loading glTF file {file}"))
 }
@@ -265,14 +265,19 @@ fn read_uri(base: &Path, uri: &str) -> Result<Vec<u8>> {
     );
     let relative = percent_decode(uri).with_context(|| format!("decoding URI {uri}"))?;
     let path = base.join(relative);
-    let metadata = std::fs::metadata(&path)
-        .with_context(|| format!("reading {} (URI {uri})", path.display()))?;
+    read_regular_file(&path).with_context(|| format!("reading {} (URI {uri})", path.display()))
+}
+
+/// The bytes of a regular file; a device, pipe or directory is refused before reading
+/// (`/dev/zero` would be read until memory runs out, a pipe could block forever).
+fn read_regular_file(path: &Path) -> Result<Vec<u8>> {
+    let metadata = std::fs::metadata(path)?;
     ensure!(
         metadata.is_file(),
-        "{} (URI {uri}) is not a regular file",
+        "{} is not a regular file",
         path.display()
     );
-    std::fs::read(&path).with_context(|| format!("reading {} (URI {uri})", path.display()))
+    Ok(std::fs::read(path)?)
 }
 
 /// The first characters of a possibly huge data URI, for messages.
