@@ -608,6 +608,30 @@ fn adversarial_cases() -> Vec<Case> {
         expect: plans(&[]),
     });
 
+    // Found by the gltf_import fuzz target: the gltf crate's `Image::source` and
+    // `Camera::projection` unwrap what its validation lets through.
+    let mut json = with_texture(scene_json(&quad()), "unused.png");
+    json["images"] = json!([{"bufferView": 0}]);
+    cases.push(case(
+        "image_view_without_mime_type.gltf",
+        &json,
+        Refused(&["decoding image 0"]),
+    ));
+    let mut json = with_texture(scene_json(&quad()), "unused.png");
+    json["images"] = json!([{"name": "nothing"}]);
+    cases.push(case(
+        "image_without_source.gltf",
+        &json,
+        Refused(&["neither a uri nor a bufferView"]),
+    ));
+    let mut json = scene_json(&quad());
+    json["cameras"] = json!([{"type": "orthographic", "perspective": {"yfov": 1.0, "znear": 0.1}}]);
+    json["nodes"][1]["camera"] = json!(0);
+    cases.push(case(
+        "camera_type_mismatch.gltf",
+        &json,
+        plans(&["lacks the projection object"]),
+    ));
     let mut json = scene_json(&quad());
     json["extensions"]["KHR_lights_punctual"]["lights"][0]["intensity"] = json!(1e39);
     cases.push(case(

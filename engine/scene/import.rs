@@ -392,7 +392,12 @@ impl<'a> Importer<'a> {
             self.scene.lights.push(import_light(&instance, &light)?);
         }
         if let Some(camera) = instance.node.camera() {
-            if let Some(camera) = import_camera(&instance, &camera) {
+            if !has_its_projection(self.document, &camera) {
+                log::warn!(
+                    "camera {} lacks the projection object its type names; skipping it",
+                    camera.index()
+                );
+            } else if let Some(camera) = import_camera(&instance, &camera) {
                 self.scene.cameras.push(camera);
             }
         }
@@ -692,9 +697,18 @@ impl<'a> Importer<'a> {
         if let Some(decoded) = self.images.get(&image.index()) {
             return Ok(Rc::clone(decoded));
         }
-        let bytes = match image.source() {
-            gltf::image::Source::View { view, .. } => view_bytes(&view, self.buffers)?.to_vec(),
-            gltf::image::Source::Uri { uri, .. } => read_uri(self.base, uri)?,
+        // Not `Image::source`: it unwraps a missing `mimeType` (with a buffer view) and a
+        // missing `uri` (without one), neither of which the validation reports.
+        let json = &self.document.as_json().images[image.index()];
+        let bytes = match (&json.buffer_view, &json.uri) {
+            (Some(view), _) => {
+                let view = self.document.views().nth(view.value()).ok_or_else(|| {
+                    anyhow!("image {} refers to a missing buffer view", image.index())
+                })?;
+                view_bytes(&view, self.buffers)?.to_vec()
+            }
+            (None, Some(uri)) => read_uri(self.base, uri)?,
+            (None, None) => bail!("image {} has neither a uri nor a bufferView", image.index()),
         };
         let decoded = decode_image(&bytes)
             .with_context(|| format!("decoding image {}", image.index()))?
@@ -1148,6 +1162,19 @@ fn import_light(instance: &Instance, light: &gltf::khr_lights_punctual::Light) -
         intensity,
         range: light.range(),
     })
+}
+
+/// Whether the camera's JSON has the `perspective` or `orthographic` object its `type` names
+/// (`Camera::projection` unwraps it; the validation only asks for one of the two).
+fn has_its_projection(document: &Document, camera: &gltf::Camera) -> bool {
+    use gltf::json::camera::Type;
+    use gltf::json::validation::Checked;
+    let json = &document.as_json().cameras[camera.index()];
+    match json.type_ {
+        Checked::Valid(Type::Perspective) => json.perspective.is_some(),
+        Checked::Valid(Type::Orthographic) => json.orthographic.is_some(),
+        Checked::Invalid => false,
+    }
 }
 
 /// A perspective camera with the node's scale removed; orthographic cameras are skipped with
