@@ -29,7 +29,7 @@
 //! `byteOffset` past the end, a count of 2^31), a buffer or image that is missing or does not
 //! decode *when a shape uses it*, a node that is its own ancestor or has two parents (the walk
 //! is iterative and marks visited nodes, so a cycle ends the load instead of recursing), more
-//! than [`MAX_SHAPES`] shapes or [`MAX_SCENE_VERTICES`] vertices in all (10^6 instances of one
+//! than [`MAX_SHAPES`] shapes or [`MAX_SCENE_VERTICES`] vertices in all (10^5 instances of one
 //! mesh), an image beyond [`MAX_IMAGE_TEXELS`] texels (checked from its header before any
 //! pixel is decoded), and an accessor without a buffer view beyond
 //! [`MAX_ZERO_ACCESSOR_COMPONENTS`] (its zeros would be allocated from a number in the JSON).
@@ -87,7 +87,7 @@ pub const MAX_COORDINATE: f32 = 1e15;
 pub const MAX_SHAPES: usize = 1 << 16;
 /// The most vertices of all shapes together (about 56 bytes each in memory).
 pub const MAX_SCENE_VERTICES: usize = 1 << 26;
-/// The most texels one image may declare (8192² ; 1 GiB as RGBA f32).
+/// The most texels one image may declare (8192²: 1 GiB as RGBA f32).
 pub const MAX_IMAGE_TEXELS: u64 = 1 << 26;
 
 /// Loads a glTF 2.0 file (`.gltf` or `.glb`) as a world-space scene: the default scene (else
