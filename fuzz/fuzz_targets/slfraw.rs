@@ -1,0 +1,17 @@
+//! The `.slfraw` reader: the input is written to a file (the reader works on files, as a bake
+//! streams to one), opened, and every shape read. Errors are fine; panics, hangs and
+//! allocations sized by an unchecked header are not.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use slfvk::slf::raw::RawReader;
+
+fuzz_target!(|data: &[u8]| {
+    let path = std::env::temp_dir().join(format!("slfvk-fuzz-{}.slfraw", std::process::id()));
+    std::fs::write(&path, data).expect("writing the fuzz input");
+    if let Ok(reader) = RawReader::open(&path) {
+        for shape in 0..reader.header().shapes.len() {
+            let _ = reader.read_shape(shape);
+        }
+    }
+});

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Fills fuzz/corpus/<target>/ with seeds: the small glTF/GLB files of ../shared/models (the
+# validator corpus included) and a tiny bake of the built-in scene with its compression.
+set -euo pipefail
+cd "$(dirname "$0")"
+mkdir -p corpus/gltf_import corpus/slfraw corpus/slf
+find ../../shared/models \( -name '*.gltf' -o -name '*.glb' \) -size -64k -print0 |
+  while IFS= read -r -d '' file; do
+    cp "$file" "corpus/gltf_import/$(sha1sum <"$file" | cut -c1-16)"
+  done
+cargo run --quiet --manifest-path ../Cargo.toml -- bake -o corpus/slfraw/tiny.slfraw --fresh \
+  --quality draft --x 2 --y 2 --z 2 --w 2 --s 1 --spp 1 >/dev/null
+cargo run --quiet --manifest-path ../Cargo.toml -- compress corpus/slfraw/tiny.slfraw \
+  -o corpus/slf/tiny.slf --backend cpu >/dev/null
+echo "seeds: $(ls corpus/gltf_import | wc -l) glTF, $(ls corpus/slfraw | wc -l) slfraw, $(ls corpus/slf | wc -l) slf"
