@@ -12,12 +12,12 @@
 //! data, and twice when it uses them both ways (as the importer splits them); 8 bits per
 //! channel when that is lossless (values on the 8-bit grid), else 16. Lights and cameras are nodes with their transform.
 //!
-//! The file is written atomically: a temporary file in the same directory, then a rename, so
-//! an error never leaves a half-written file in place of an existing one.
+//! The file is written atomically (`files::write_bytes_atomically`: a temporary file beside it,
+//! then a rename), so an error never leaves a half-written file in place of an existing one,
+//! and a full disk gets the same message as every other output.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use glam::{Affine2, Mat2, Quat, Vec2, Vec3, Vec4};
@@ -47,7 +47,7 @@ pub fn export(scene: &Scene, path: &Path) -> Result<()> {
         embed_buffer(&mut document, &writer.bin);
         serde_json::to_vec_pretty(&document).context("serialising glTF JSON")?
     };
-    write_atomically(path, &bytes).with_context(|| format!("writing {file}"))
+    crate::files::write_bytes_atomically(path, &bytes)
 }
 
 /// Collects the binary buffer, buffer views and accessors while the JSON is built.
@@ -686,33 +686,6 @@ fn glb_bytes(document: &Value, bin: &[u8]) -> Result<Vec<u8>> {
         out.extend_from_slice(&bin);
     }
     Ok(out)
-}
-
-/// Writes to a temporary file beside `path`, syncs it, then renames it over `path`.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let temporary = temporary_path(path)?;
-    let written = (|| -> Result<()> {
-        let mut file = std::fs::File::create(&temporary)
-            .with_context(|| format!("creating {}", temporary.display()))?;
-        file.write_all(bytes).context("writing")?;
-        file.sync_all().context("syncing")?;
-        std::fs::rename(&temporary, path).context("renaming into place")
-    })();
-    if written.is_err() {
-        // Best effort: the temporary file may not exist; the original error is what matters.
-        let _ = std::fs::remove_file(&temporary);
-    }
-    written
-}
-
-fn temporary_path(path: &Path) -> Result<PathBuf> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| anyhow!("{} has no file name", path.display()))?;
-    let mut temporary = std::ffi::OsString::from(".");
-    temporary.push(name);
-    temporary.push(format!(".{}.tmp", std::process::id()));
-    Ok(path.with_file_name(temporary))
 }
 
 #[cfg(test)]
