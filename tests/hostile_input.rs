@@ -452,6 +452,11 @@ fn adversarial_cases() -> Vec<Case> {
         warnings,
         bake: Bake::Finite,
     };
+    // The scene's only shape is gone: planning works, baking has nothing to do.
+    let nothing_to_bake = |warnings| Plans {
+        warnings,
+        bake: Bake::Refused(&["nothing to bake", "no shape can be baked"]),
+    };
 
     let mut m = quad();
     m.positions.push([nan, 0.0, 0.0]);
@@ -467,7 +472,7 @@ fn adversarial_cases() -> Vec<Case> {
     cases.push(case(
         "nan_all.gltf",
         &scene_json(&m),
-        plans(&["no triangle with area is left"]),
+        nothing_to_bake(&["no triangle with area is left"]),
     ));
     let mut m = quad();
     m.positions[3] = [0.0, f32::INFINITY, 0.0];
@@ -503,11 +508,11 @@ fn adversarial_cases() -> Vec<Case> {
     cases.push(case(
         "degenerate_all.gltf",
         &scene_json(&m),
-        plans(&["no triangle with area is left"]),
+        nothing_to_bake(&["no triangle with area is left"]),
     ));
     let mut m = quad();
     m.uvs = None;
-    cases.push(case("no_uvs.gltf", &scene_json(&m), plans(&[])));
+    cases.push(case("no_uvs.gltf", &scene_json(&m), nothing_to_bake(&[])));
     let mut m = quad();
     m.uvs = Some(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 0.0]]); // both triangles on one half
     cases.push(case(
@@ -520,10 +525,14 @@ fn adversarial_cases() -> Vec<Case> {
     ));
     let mut m = quad();
     m.uvs.as_mut().unwrap()[2] = [3.0, 1.0];
-    cases.push(case("uvs_outside.gltf", &scene_json(&m), plans(&[])));
+    cases.push(case(
+        "uvs_outside.gltf",
+        &scene_json(&m),
+        nothing_to_bake(&[]),
+    ));
     let mut m = quad();
     m.uvs.as_mut().unwrap()[2] = [nan, 1.0];
-    cases.push(case("uvs_nan.gltf", &scene_json(&m), plans(&[])));
+    cases.push(case("uvs_nan.gltf", &scene_json(&m), nothing_to_bake(&[])));
 
     let mut m = quad();
     m.indices = Some(vec![0, 1, 7]);

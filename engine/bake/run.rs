@@ -24,7 +24,7 @@ use super::tracer::SurfaceHit;
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
 use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -102,6 +102,22 @@ pub fn bake(
     cancel: &AtomicBool,
 ) -> Result<BakeReport> {
     let started = Instant::now();
+    if plan.shapes.is_empty() {
+        let why = plan
+            .excluded
+            .iter()
+            .map(|(name, why)| format!("{name}: {why}"))
+            .collect::<Vec<_>>();
+        bail!(
+            "nothing to bake in scene {:?}: no shape can be baked{}",
+            scene.name,
+            if why.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", why.join("; "))
+            }
+        );
+    }
     let header = raw_header(scene, plan);
     let part = match options.shard {
         Some(shard) => Some(assign(scene, plan, shard)?),
