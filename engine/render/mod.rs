@@ -14,3 +14,20 @@ pub mod offline;
 pub mod raster;
 pub mod reference;
 pub mod viewer;
+
+use anyhow::{bail, Result};
+
+/// The one check of a CPU render's size (offline and reference): every value at least 1, and
+/// at most 2^28 pixels so the image buffer stays far below memory.
+pub(crate) fn check_render_size(width: u32, height: u32, spp: u32) -> Result<()> {
+    if width == 0 || height == 0 || spp == 0 {
+        bail!("render size {width}×{height} with {spp} spp: every value must be at least 1");
+    }
+    if u64::from(width) * u64::from(height) > 1 << 28 {
+        bail!(
+            "render size --width {width} × --height {height} exceeds 2^28 = {} pixels",
+            1u64 << 28
+        );
+    }
+    Ok(())
+}

@@ -23,9 +23,8 @@
 #![forbid(unsafe_code)]
 
 use super::image_file::Image;
-use crate::bake::integrator::{Integrator, PathParams};
+use crate::bake::integrator::Integrator;
 use crate::bake::sampler::Sampler;
-use crate::bake::tracer::Tracer;
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::bvh::Ray;
 use crate::scene::Scene;
@@ -324,13 +323,7 @@ impl<'s> OfflineRenderer<'s> {
             .map(|s| scene.materials[s.material].transmission > 0.0)
             .collect();
         Ok(Self {
-            integrator: Integrator::new(
-                Tracer::new(scene),
-                PathParams {
-                    max_bounces,
-                    ..PathParams::default()
-                },
-            ),
+            integrator: Integrator::with_max_bounces(scene, max_bounces),
             field,
             terms,
             transmissive,
@@ -381,7 +374,7 @@ impl<'s> OfflineRenderer<'s> {
         params: &OfflineParams,
         cancel: &AtomicBool,
     ) -> Result<OfflineRender> {
-        check_size(params)?;
+        super::check_render_size(params.width, params.height, params.spp)?;
         let scene = self.integrator.tracer.scene;
         let camera = scene.camera_or_default(params.camera)?;
         let (w, h) = (params.width, params.height);
@@ -429,26 +422,6 @@ pub fn render_offline(
     field: &LightField,
     params: &OfflineParams,
 ) -> Result<OfflineRender> {
-    check_size(params)?;
+    super::check_render_size(params.width, params.height, params.spp)?;
     OfflineRenderer::new(scene, field, params.terms, params.max_bounces)?.render(params)
-}
-
-fn check_size(params: &OfflineParams) -> Result<()> {
-    if params.width == 0 || params.height == 0 || params.spp == 0 {
-        bail!(
-            "render size {}×{} with {} spp: every value must be at least 1",
-            params.width,
-            params.height,
-            params.spp
-        );
-    }
-    if u64::from(params.width) * u64::from(params.height) > 1 << 28 {
-        bail!(
-            "render size --width {} × --height {} exceeds 2^28 = {} pixels",
-            params.width,
-            params.height,
-            1u64 << 28
-        );
-    }
-    Ok(())
 }

@@ -5,9 +5,8 @@
 //! pixel's paths per thread.
 
 use super::image_file::Image;
-use crate::bake::integrator::{Integrator, PathParams};
+use crate::bake::integrator::Integrator;
 use crate::bake::sampler::Sampler;
-use crate::bake::tracer::Tracer;
 use crate::math::hash_words;
 use crate::scene::Scene;
 use anyhow::{bail, Result};
@@ -39,31 +38,10 @@ pub fn render_reference_until(
     params: &ReferenceParams,
     cancel: &AtomicBool,
 ) -> Result<Image> {
-    if params.width == 0 || params.height == 0 || params.spp == 0 {
-        bail!(
-            "render size {}×{} with {} spp: every value must be at least 1",
-            params.width,
-            params.height,
-            params.spp
-        );
-    }
-    if u64::from(params.width) * u64::from(params.height) > 1 << 28 {
-        bail!(
-            "render size --width {} × --height {} exceeds 2^28 = {} pixels",
-            params.width,
-            params.height,
-            1u64 << 28
-        );
-    }
+    super::check_render_size(params.width, params.height, params.spp)?;
     let camera = scene.camera_or_default(params.camera)?;
     let aspect = params.width as f32 / params.height as f32;
-    let integrator = Integrator::new(
-        Tracer::new(scene),
-        PathParams {
-            max_bounces: params.max_bounces,
-            ..PathParams::default()
-        },
-    );
+    let integrator = Integrator::with_max_bounces(scene, params.max_bounces);
     let (w, h) = (params.width, params.height);
     let pixels: Vec<Vec3> = (0..w * h)
         .into_par_iter()
