@@ -252,6 +252,16 @@ fn assert_interrupted(status: ExitStatus, text: &str) {
     assert!(!text.contains("panicked"), "{text}");
 }
 
+/// A command stopped by Ctrl-C: exit 130 with the message, `output` not written, nothing left
+/// in `dir` (which is then removed).
+fn assert_stopped_writing_nothing(status: ExitStatus, text: &str, output: &Path, dir: &Path) {
+    assert_interrupted(status, text);
+    assert!(text.contains("was not written"), "{text}");
+    assert!(!output.exists());
+    assert_eq!(leftovers(dir), Vec::<String>::new());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn ctrl_c_stops_a_bake_keeping_a_resumable_partial_file() {
     let _serial = serial();
@@ -324,11 +334,7 @@ fn ctrl_c_stops_a_cpu_compression_without_writing_the_slf() {
         &dir.join("compress.log"),
         after(Duration::from_secs(1)),
     );
-    assert_interrupted(status, &text);
-    assert!(text.contains("was not written"), "{text}");
-    assert!(!output.exists());
-    assert_eq!(leftovers(&dir), Vec::<String>::new());
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_stopped_writing_nothing(status, &text, &output, &dir);
 }
 
 #[test]
@@ -349,15 +355,11 @@ fn ctrl_c_stops_a_gpu_compression_between_submissions() {
         &dir.join("compress.log"),
         after(Duration::from_secs(2)),
     );
-    assert_interrupted(status, &text);
-    assert!(text.contains("was not written"), "{text}");
     assert!(
         !text.contains("VUID-") && !text.contains("SYNC-HAZARD"),
         "{text}"
     );
-    assert!(!output.exists());
-    assert_eq!(leftovers(&dir), Vec::<String>::new());
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_stopped_writing_nothing(status, &text, &output, &dir);
 }
 
 #[test]
@@ -382,11 +384,7 @@ fn ctrl_c_stops_a_reference_render_without_writing_the_image() {
         &dir.join("render.log"),
         after(Duration::from_secs(1)),
     );
-    assert_interrupted(status, &text);
-    assert!(text.contains("was not written"), "{text}");
-    assert!(!output.exists());
-    assert_eq!(leftovers(&dir), Vec::<String>::new());
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_stopped_writing_nothing(status, &text, &output, &dir);
 }
 
 #[test]
