@@ -1,6 +1,9 @@
 //! The bake-side commands of `slfvk` end to end: plan, bake, probe, render, export-scene,
 //! with the built-in scene by default, and clear errors (exit code 1) on bad input.
 
+mod common;
+
+use common::models;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -19,10 +22,6 @@ fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("slfvk-cli-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn models() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
 }
 
 #[test]

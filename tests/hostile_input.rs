@@ -5,6 +5,9 @@
 //! 101, never a signal) within a bounded time, and a refusal must name the file or flag and
 //! what is wrong.
 
+mod common;
+
+use common::validator_corpus;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
@@ -16,10 +19,6 @@ use slfvk::slf::raw::RawReader;
 
 /// The longest any single hostile command may run.
 const COMMAND_LIMIT: Duration = Duration::from_secs(60);
-
-fn models() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
-}
 
 /// A fresh empty directory under the target directory for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -119,25 +118,9 @@ fn assert_success(run: &Run) {
     assert_eq!(run.code, Some(0), "expected success:\n{}", run.text());
 }
 
-fn gltf_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            gltf_files(&path, out);
-        } else if matches!(
-            path.extension().and_then(|e| e.to_str()),
-            Some("gltf" | "glb")
-        ) {
-            out.push(path);
-        }
-    }
-}
-
 #[test]
 fn validator_corpus_through_the_plan_command_never_panics_or_hangs() {
-    let mut files = Vec::new();
-    gltf_files(&models().join("gltf-validator-tests/test"), &mut files);
-    files.sort();
+    let files = validator_corpus();
     assert!(files.len() > 300, "found {} files", files.len());
     let cache = scratch("corpus");
     let (mut planned, mut refused, mut slowest) = (0, 0, (Duration::ZERO, PathBuf::new()));

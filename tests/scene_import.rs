@@ -1,6 +1,9 @@
 //! glTF import, export and the built-in scene, on real files nobody here wrote
 //! (`shared/models`), the Khronos validator corpus, and small hand-written files.
 
+mod common;
+
+use common::{models, validator_corpus};
 use std::f32::consts::{FRAC_1_SQRT_2, FRAC_PI_2};
 use std::path::{Path, PathBuf};
 
@@ -10,10 +13,6 @@ use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::export::export;
 use slfvk::scene::import::load;
 use slfvk::scene::{LightKind, Scene, TextureRef};
-
-fn models() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
-}
 
 /// A fresh empty directory under the target directory for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -142,25 +141,9 @@ fn draco_is_refused_by_name() {
     assert!(message.contains("suzanne.glb"), "{message}");
 }
 
-fn gltf_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            gltf_files(&path, out);
-        } else if matches!(
-            path.extension().and_then(|e| e.to_str()),
-            Some("gltf" | "glb")
-        ) {
-            out.push(path);
-        }
-    }
-}
-
 #[test]
 fn validator_corpus_never_panics() {
-    let mut files = Vec::new();
-    gltf_files(&models().join("gltf-validator-tests/test"), &mut files);
-    files.sort();
+    let files = validator_corpus();
     assert!(files.len() > 300, "found {} files", files.len());
     let (mut loaded, mut refused, mut panicked) = (0, 0, Vec::new());
     let (mut valid, mut valid_loaded) = (0, 0);

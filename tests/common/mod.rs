@@ -1,12 +1,12 @@
 //! The GPU-test harness: a device with the validation layer required, a visible SKIP line
 //! when no Vulkan device exists (a failure under `SLFVK_REQUIRE_GPU=1`), and a teardown that
 //! fails the test on any validation message or leaked allocation; an Xvfb server for the
-//! window tests.
+//! window tests; where the shared glTF models are.
 #![allow(dead_code)] // each test target uses a different part of the harness
 
 use slfvk::gpu::{is_no_device, Device, Diagnostics, Instance, InstanceDesc, Validation};
 use std::io::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -147,4 +147,30 @@ impl Drop for Xvfb {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// `../shared/models`: the real glTF 2.0 models (with provenance) the tests load.
+pub fn models() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
+}
+
+/// Every `.gltf`/`.glb` file of the Khronos validator corpus, sorted.
+pub fn validator_corpus() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).expect("reading the validator corpus") {
+            let path = entry.expect("reading the validator corpus").path();
+            if path.is_dir() {
+                walk(&path, out);
+            } else if matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("gltf" | "glb")
+            ) {
+                out.push(path);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(&models().join("gltf-validator-tests/test"), &mut files);
+    files.sort();
+    files
 }
