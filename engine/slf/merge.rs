@@ -116,10 +116,14 @@ impl ShardFile {
             );
         }
         let reader = RawReader::open_shard(path)?;
+        let part = reader
+            .part()
+            .cloned()
+            .with_context(|| format!("{} is not a shard", path.display()))?;
         Ok(ShardFile {
             path: path.to_path_buf(),
             header: reader.header().clone(),
-            part: reader.part().cloned().expect("opened as a shard"),
+            part,
         })
     }
 }
@@ -140,11 +144,9 @@ impl<'a> OpenShards<'a> {
     }
 
     fn get(&mut self, index: usize) -> Result<&RawReader> {
-        match self.open.iter().position(|(i, _)| *i == index) {
-            Some(at) => {
-                let entry = self.open.remove(at).expect("position is in range");
-                self.open.push_front(entry);
-            }
+        let cached = self.open.iter().position(|(i, _)| *i == index);
+        match cached.and_then(|at| self.open.remove(at)) {
+            Some(entry) => self.open.push_front(entry),
             None => {
                 let shard = &self.shards[index];
                 let reader = RawReader::open_shard(&shard.path)?;
