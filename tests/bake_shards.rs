@@ -2,6 +2,9 @@
 //! processes running at once, `slfvk merge` of their files, and the result byte-identical to
 //! one `slfvk bake`; a shard of other settings or a missing shard is refused by name.
 
+mod common;
+
+use common::TempDir;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -31,27 +34,6 @@ fn fail(mut command: Command) -> String {
     let text = text(&out);
     assert_eq!(out.status.code(), Some(1), "{command:?}:\n{text}");
     text
-}
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(label: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("slfvk-{label}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        TempDir(dir)
-    }
-
-    fn file(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
 }
 
 fn path(p: &Path) -> &str {

@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::validator_corpus;
+use common::{validator_corpus, Rng};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
@@ -1138,24 +1138,6 @@ fn terms_and_clusters_beyond_the_matrix_are_clamped_with_a_warning() {
 
 // ---------------------------------------------------------------------------------------
 // Bounded mutation tests.
-
-/// A small seeded generator (splitmix64), as the format tests use.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..bound` (`bound` > 0).
-    fn below(&mut self, bound: usize) -> usize {
-        (self.next_u64() % bound as u64) as usize
-    }
-}
 
 /// Numbers that stress indices, counts and offsets when written over a JSON number.
 const HOSTILE_NUMBERS: &[&str] = &[
