@@ -119,24 +119,31 @@ pub fn bake(
         );
     }
     let header = raw_header(scene, plan);
-    let part = match options.shard {
-        Some(shard) => Some(assign(scene, plan, shard)?),
-        None => None,
-    };
-    let held = |index: usize| -> Vec<Range<u32>> {
-        match &part {
-            Some(part) => part.ranges[index].clone(),
-            // Row counts fit in u32 (checked by the raw header).
-            None => std::iter::once(0..header.shapes[index].rows() as u32).collect(),
+    // Per shape, the rows this run holds: a shard's ranges, else all of them (row counts fit in
+    // u32, checked by the raw header).
+    let (mut writer, held): (RawWriter, Vec<Vec<Range<u32>>>) = match options.shard {
+        Some(shard) => {
+            let part = assign(scene, plan, shard)?;
+            let held = part.ranges.clone();
+            let writer = RawWriter::open_part(&options.output, &header, part, options.fresh)?;
+            (writer, held)
+        }
+        None => {
+            let writer = RawWriter::open(&options.output, &header, options.fresh)?;
+            let held = header
+                .shapes
+                .iter()
+                .map(|info| std::iter::once(0..info.rows() as u32).collect())
+                .collect();
+            (writer, held)
         }
     };
-    let mut writer = match &part {
-        Some(part) => RawWriter::open_part(&options.output, &header, part.clone(), options.fresh)?,
-        None => RawWriter::open(&options.output, &header, options.fresh)?,
-    };
+    let stored: Vec<usize> = held
+        .iter()
+        .map(|ranges| ranges.iter().map(|r| r.len()).sum())
+        .collect();
     let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
-    let stored = |index: usize| -> usize { held(index).iter().map(|r| r.len()).sum() };
-    let total_rows: usize = (0..header.shapes.len()).map(stored).sum();
+    let total_rows: usize = stored.iter().sum();
     let done_rows: usize = (0..header.shapes.len()).map(|i| writer.rows_done(i)).sum();
     let bars = Progress::new(options.progress, total_rows, done_rows);
     let mut report = BakeReport {
@@ -145,8 +152,7 @@ pub fn bake(
     };
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
         let shape_started = Instant::now();
-        let ranges = held(index);
-        let rows = stored(index);
+        let (ranges, rows) = (&held[index], stored[index]);
         let mut next = writer.rows_done(index);
         if next >= rows {
             continue;
@@ -170,7 +176,7 @@ pub fn bake(
                 report.cancelled = true;
                 break;
             }
-            let texels = tile_texels(&ranges, next, TILE_ROWS);
+            let texels = tile_texels(ranges, next, TILE_ROWS);
             let end = next + texels.len();
             let tile: Vec<f32> = texels
                 .into_par_iter()
