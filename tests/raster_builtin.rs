@@ -35,16 +35,19 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
         shard: None,
     };
     bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
-    compress_command(&CompressArgs {
-        input: raw.clone(),
-        output: slf.clone(),
-        backend: "cpu".into(),
-        terms: None,
-        clusters: None,
-        shape: None,
-        precision: "f16".into(),
-        seed: 1,
-    })
+    compress_command(
+        &CompressArgs {
+            input: raw.clone(),
+            output: slf.clone(),
+            backend: "cpu".into(),
+            terms: None,
+            clusters: None,
+            shape: None,
+            precision: "f16".into(),
+            seed: 1,
+        },
+        &AtomicBool::new(false),
+    )
     .unwrap();
 
     let reader = SlfReader::open(&slf).unwrap();

@@ -82,7 +82,7 @@ fn compress_into(raw: &Path, name: &str, terms: Option<u32>, clusters: Option<u3
         precision: "f32".into(),
         seed: slfvk::cpca::CpcaParams::new(1, 1).seed,
     };
-    let report = compress_command(&args).unwrap();
+    let report = compress_command(&args, &AtomicBool::new(false)).unwrap();
     println!("{report}");
     path
 }

@@ -37,16 +37,19 @@ fn displayed(image: &Image) -> Vec<f32> {
 }
 
 fn compress(raw: &Path, slf: &Path, precision: &str) {
-    compress_command(&CompressArgs {
-        input: raw.to_path_buf(),
-        output: slf.to_path_buf(),
-        backend: "cpu".into(),
-        terms: None,
-        clusters: None,
-        shape: None,
-        precision: precision.into(),
-        seed: 1,
-    })
+    compress_command(
+        &CompressArgs {
+            input: raw.to_path_buf(),
+            output: slf.to_path_buf(),
+            backend: "cpu".into(),
+            terms: None,
+            clusters: None,
+            shape: None,
+            precision: precision.into(),
+            seed: 1,
+        },
+        &AtomicBool::new(false),
+    )
     .unwrap();
 }
 

@@ -115,7 +115,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => app::plan_command(args),
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
         Command::Merge(args) => app::merge_command(args, &cancel),
-        Command::Compress(args) => app::compress_command_until(args, &cancel),
+        Command::Compress(args) => app::compress_command(args, &cancel),
         Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),
         Command::Render(args) => app::render_command(args, &cancel),

@@ -98,14 +98,9 @@ impl Backend {
 
 /// `slfvk compress`: every shape of a bake, with its figures. Every shape's k and η are
 /// fitted to its matrix ([`fit_compression`]: clamped with a warning, refused when the maps
-/// would not fit in memory) before the first shape is read.
-pub fn compress_command(args: &CompressArgs) -> Result<String> {
-    compress_command_until(args, &AtomicBool::new(false))
-}
-
-/// [`compress_command`], stopping before the next shape once `cancel` is set (Ctrl-C),
-/// without writing the output.
-pub fn compress_command_until(args: &CompressArgs, cancel: &AtomicBool) -> Result<String> {
+/// would not fit in memory) before the first shape is read. Stops before the next shape once
+/// `cancel` is set (Ctrl-C), without writing the output.
+pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<String> {
     for (flag, value) in [("--terms", args.terms), ("--clusters", args.clusters)] {
         if value == Some(0) {
             bail!("{flag} 0: compression needs at least one");

@@ -10,9 +10,7 @@ mod render;
 mod run;
 
 pub use commands::*;
-pub use compress::{
-    compress_command, compress_command_until, info_command, CompressArgs, InfoArgs,
-};
+pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
 pub use render::{render_command, RenderArgs};
 pub use run::{
     cache_dir, find_or_build_slf, raw_beside, run_command, slf_candidates, RunArgs, SlfKey,

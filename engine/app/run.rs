@@ -14,7 +14,7 @@
 //! built-in scene at draft quality); deleting it only costs the error view.
 
 use super::commands::{load_scene, DEFAULT_SEED};
-use super::compress::{compress_command_until, CompressArgs};
+use super::compress::{compress_command, CompressArgs};
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::render::viewer::{self, ViewerDesc, ViewerInput};
@@ -230,11 +230,11 @@ fn compress_any_backend(raw: &Path, slf: &Path, cancel: &AtomicBool) -> Result<S
         precision: "f32".into(),
         seed: crate::cpca::CpcaParams::new(1, 1).seed,
     };
-    match compress_command_until(&args, cancel) {
+    match compress_command(&args, cancel) {
         Err(e) if crate::gpu::is_no_device(&e) => {
             eprintln!("no Vulkan device for compression ({e:#}); compressing on the CPU");
             args.backend = "cpu".into();
-            compress_command_until(&args, cancel)
+            compress_command(&args, cancel)
         }
         result => result,
     }

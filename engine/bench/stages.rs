@@ -7,7 +7,7 @@
 //! folder under the system temp dir named by the scene and plan hashes).
 #![forbid(unsafe_code)]
 
-use crate::app::{compress_command_until, load_scene, CompressArgs, SlfKey, DEFAULT_SEED};
+use crate::app::{compress_command, load_scene, CompressArgs, SlfKey, DEFAULT_SEED};
 use crate::bake::plan::{plan, PlanOverrides, Quality};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bench::fps::{fps_benchmark, FpsParams};
@@ -203,7 +203,7 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         bail!("interrupted during the bake");
     }
     let compress = |backend: &str, output: &Path| {
-        compress_command_until(
+        compress_command(
             &CompressArgs {
                 input: raw.clone(),
                 output: output.to_path_buf(),
