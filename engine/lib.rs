@@ -13,7 +13,8 @@
 //! - [`app`]: the subcommands of `slfvk`, one function each.
 //! - [`math`]: lat-long directions, frames, deterministic hashing, error statistics.
 //! - [`scene`]: the scene model, glTF import/export, the built-in scene, the BVH.
-//! - [`bake`]: position maps, BRDF, the CPU path tracer, the planner.
+//! - [`trace`]: the CPU path tracer (BRDF, lights, sampler, integrator) and point probes.
+//! - [`bake`]: the planner, position maps, the bake into `.slfraw`, shards.
 //! - [`bench`](mod@bench): benchmark scenarios and their reports (`slfvk bench …`).
 //! - [`cpca`]: clustered PCA compression (CPU specification and Vulkan compute).
 //! - [`slf`]: the compressed-shape model, the `.slfraw` and `.slf` files, the radiance lookup.
@@ -44,3 +45,4 @@ pub mod scene;
 pub mod shader_constants;
 pub mod shaders;
 pub mod slf;
+pub mod trace;

@@ -3,11 +3,11 @@
 //! centre of a Lambertian sphere (L = a·I / (π R² (1 − a))). Seeded, deterministic.
 
 use glam::{Vec2, Vec3, Vec4};
-use slfvk::bake::integrator::{Integrator, PathParams};
-use slfvk::bake::sampler::Sampler;
-use slfvk::bake::tracer::Tracer;
 use slfvk::math::hash_words;
 use slfvk::scene::{Light, LightKind, Material, Scene, Shape};
+use slfvk::trace::integrator::{Integrator, PathParams};
+use slfvk::trace::sampler::Sampler;
+use slfvk::trace::tracer::Tracer;
 
 /// A UV sphere of `radius` with `seg × rings` quads, wound and normalled to face inwards.
 fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {

@@ -1,4 +1,4 @@
-//! Statistical and property tests of the glTF BSDF (`slfvk::bake::brdf`): pdf normalisation,
+//! Statistical and property tests of the glTF BSDF (`slfvk::trace::brdf`): pdf normalisation,
 //! chi-square goodness of fit of `sample` against `pdf` (as pbrt-v4 and Mitsuba 3 test their
 //! BSDFs), sample/eval/pdf consistency, reciprocity, white-furnace energy bounds and robustness
 //! at extreme parameters. Every random number is a hash of (test, case, index, dimension).
@@ -6,8 +6,8 @@
 use std::f32::consts::PI;
 
 use glam::Vec3;
-use slfvk::bake::brdf::{Bsdf, BsdfParams};
 use slfvk::math::{hash_words, unit_f32};
+use slfvk::trace::brdf::{Bsdf, BsdfParams};
 
 /// `u ∈ [0, 1)³` for sample `i` of case `case` of test `test`.
 fn uniform3(test: u64, case: u64, i: u64) -> [f32; 3] {

@@ -12,8 +12,6 @@ use slfvk::app::{compress_command, CompressArgs, DEFAULT_SEED};
 use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use slfvk::bake::position_map::{rasterize, PositionMapParams, TexelKind};
 use slfvk::bake::run::{bake, BakeOptions};
-use slfvk::bake::sampler::Sampler;
-use slfvk::bake::tracer::Tracer;
 use slfvk::math::{psnr, DirectionGrid};
 use slfvk::render::image_file::{tone_map, Image};
 use slfvk::render::offline::{
@@ -27,6 +25,8 @@ use slfvk::slf::compressed::{write_slf, SlfReader};
 use slfvk::slf::lookup::{interpolate, CompressedTable, RadianceTable, RawTable};
 use slfvk::slf::raw::RawReader;
 use slfvk::slf::Compressed;
+use slfvk::trace::sampler::Sampler;
+use slfvk::trace::tracer::Tracer;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::AtomicBool;

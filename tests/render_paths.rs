@@ -11,10 +11,8 @@ mod common;
 
 use glam::Vec2;
 use slfvk::app::{compress_command, CompressArgs};
-use slfvk::bake::integrator::PathParams;
 use slfvk::bake::plan::{plan, PlanOverrides, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
-use slfvk::bake::tracer::Tracer;
 use slfvk::math::psnr;
 use slfvk::render::image_file::{tone_map, Image};
 use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
@@ -22,6 +20,8 @@ use slfvk::render::raster::{render_offscreen, GpuScene, View};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::SlfReader;
+use slfvk::trace::integrator::PathParams;
+use slfvk::trace::tracer::Tracer;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 

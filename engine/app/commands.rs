@@ -1,13 +1,13 @@
 //! One function per subcommand.
 
-use crate::bake::integrator::{Integrator, PathParams};
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
-use crate::bake::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bake::shard::Shard;
-use crate::bake::tracer::Tracer;
 use crate::scene::{self, Scene};
 use crate::slf::merge::merge;
+use crate::trace::integrator::{Integrator, PathParams};
+use crate::trace::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
+use crate::trace::tracer::Tracer;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};

@@ -446,8 +446,8 @@ pub(crate) fn probe_file(
     scene: &crate::scene::Scene,
     path: &Path,
     compressed: bool,
-    rays: &[crate::bake::probe::ProbeRay],
-    hits: &[crate::bake::tracer::SurfaceHit],
+    rays: &[crate::trace::probe::ProbeRay],
+    hits: &[crate::trace::tracer::SurfaceHit],
 ) -> Result<Vec<glam::Vec3>> {
     let tables = load_tables(path, compressed)?;
     rays.iter()

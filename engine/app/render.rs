@@ -11,7 +11,6 @@
 //! says "interrupted". A lost GPU device is reported as such.
 
 use super::commands::{load_scene, DEFAULT_SEED};
-use crate::bake::integrator::PathParams;
 use crate::gpu::{explain_device_lost, Device};
 use crate::render::image_file::Image;
 use crate::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
@@ -19,6 +18,7 @@ use crate::render::raster::{render_offscreen, GpuScene, View};
 use crate::render::reference::{render_reference_until, ReferenceParams};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
+use crate::trace::integrator::PathParams;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use glam::Vec3;

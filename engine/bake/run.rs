@@ -15,15 +15,15 @@
 //! filter, seed §2.1). Directions below the geometric surface of an opaque shape carry zero
 //! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
 
-use super::integrator::Integrator;
 use super::plan::{BakePlan, ShapePlan};
 use super::position_map::{rasterize, PositionMap, PositionMapParams};
-use super::sampler::Sampler;
 use super::shard::{assign, Shard, TILE_ROWS};
-use super::tracer::SurfaceHit;
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
 use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
+use crate::trace::integrator::Integrator;
+use crate::trace::sampler::Sampler;
+use crate::trace::tracer::SurfaceHit;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};

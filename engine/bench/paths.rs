@@ -6,11 +6,11 @@
 //! Each shape bakes rows spread evenly over its covered texels for a fixed wall-clock budget;
 //! nothing is written.
 
-use crate::bake::integrator::Integrator;
 use crate::bake::plan::BakePlan;
 use crate::bake::position_map::TexelKind;
 use crate::bake::run::{position_map, ShapeJob};
 use crate::scene::Scene;
+use crate::trace::integrator::Integrator;
 use anyhow::Result;
 use rayon::prelude::*;
 use std::fmt;

@@ -12,7 +12,7 @@
 //!   outgoing direction of [`Integrator::radiance_from`]); a compressed shape uses
 //!   `min(terms, k)` of its terms;
 //! - a hit on the back of an opaque light-field shape (the bake stores no radiance below an
-//!   opaque surface, yet both sides of a surface scatter, see `bake::shading`), on a shape not
+//!   opaque surface, yet both sides of a surface scatter, see `trace::shading`), on a shape not
 //!   in the light field, or a miss → the path tracer's answer for that ray, so lights and
 //!   unbaked shapes still look right (a miss is black, as in the reference).
 //!
@@ -23,8 +23,6 @@
 #![forbid(unsafe_code)]
 
 use super::image_file::Image;
-use crate::bake::integrator::Integrator;
-use crate::bake::sampler::Sampler;
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::bvh::Ray;
 use crate::scene::Scene;
@@ -32,6 +30,8 @@ use crate::slf::compressed::{CompressedShapeInfo, SlfReader};
 use crate::slf::lookup::{interpolate, CompressedTable, RawTable};
 use crate::slf::raw::{RawReader, RawShapeInfo};
 use crate::slf::Compressed;
+use crate::trace::integrator::Integrator;
+use crate::trace::sampler::Sampler;
 use anyhow::{bail, Result};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;

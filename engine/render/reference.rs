@@ -5,10 +5,10 @@
 //! pixel's paths per thread.
 
 use super::image_file::Image;
-use crate::bake::integrator::Integrator;
-use crate::bake::sampler::Sampler;
 use crate::math::hash_words;
 use crate::scene::Scene;
+use crate::trace::integrator::Integrator;
+use crate::trace::sampler::Sampler;
 use anyhow::{bail, Result};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;

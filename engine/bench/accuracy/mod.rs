@@ -31,9 +31,9 @@ pub mod outputs;
 pub mod sweep;
 pub mod truth;
 
-use crate::bake::integrator::Integrator;
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
+use crate::trace::integrator::Integrator;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};

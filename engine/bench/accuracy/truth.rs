@@ -17,13 +17,13 @@
 //! only when the key matches.
 #![forbid(unsafe_code)]
 
-use crate::bake::integrator::Integrator;
-use crate::bake::sampler::Sampler;
-use crate::bake::tracer::{SurfaceHit, Tracer};
 use crate::files::write_bytes_atomically;
 use crate::math::{hash_words, unit_f32};
 use crate::scene::bvh::Ray;
 use crate::scene::Scene;
+use crate::trace::integrator::Integrator;
+use crate::trace::sampler::Sampler;
+use crate::trace::tracer::{SurfaceHit, Tracer};
 use anyhow::{bail, Context, Result};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
