@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Fills fuzz/corpus/<target>/ with seeds: the small glTF/GLB files of ../shared/models (the
-# validator corpus included), a tiny bake of the built-in scene with its compression, and one
+# Fills fuzz/corpus/<target>/ with seeds: the small glTF/GLB files of tests/data (the models
+# and the validator corpus, provenance in tests/data/README.md), a tiny bake of the built-in scene with its compression, and one
 # shard of that bake.
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p corpus/gltf_import corpus/slfraw corpus/slf
-find ../../shared/models \( -name '*.gltf' -o -name '*.glb' \) -size -64k -print0 |
+find ../tests/data \( -name '*.gltf' -o -name '*.glb' \) -size -64k -print0 |
   while IFS= read -r -d '' file; do
     cp "$file" "corpus/gltf_import/$(sha1sum <"$file" | cut -c1-16)"
   done

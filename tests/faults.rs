@@ -495,19 +495,22 @@ fn an_image_past_the_file_size_limit_reports_a_full_disk_and_keeps_the_old_image
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// A 1 MiB tmpfs mounted for one test, unmounted on drop; `None` (and a loud SKIP) where
-/// mounting is not permitted.
+/// A 1 MiB tmpfs mounted for one test, unmounted on drop.
 struct TinyFilesystem(PathBuf);
 
 impl TinyFilesystem {
-    fn mount(dir: &Path) -> Option<Self> {
-        let mounted = Command::new("mount")
+    /// Mounts it on `dir`, or says why `mount` refused.
+    fn mount(dir: &Path) -> Result<Self, String> {
+        let output = Command::new("mount")
             .args(["-t", "tmpfs", "-o", "size=1m", "slfvk-faults"])
             .arg(dir)
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        mounted.then(|| Self(dir.to_path_buf()))
+            .output()
+            .map_err(|e| format!("cannot run mount: {e}"))?;
+        if !output.status.success() {
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            return Err(format!("mount: {} ({})", stderr.trim(), output.status));
+        }
+        Ok(Self(dir.to_path_buf()))
     }
 }
 
@@ -521,12 +524,18 @@ impl Drop for TinyFilesystem {
 fn a_bake_on_a_full_filesystem_reports_no_space_left() {
     let _serial = serial();
     let dir = temp_dir("enospc");
-    let Some(filesystem) = TinyFilesystem::mount(&dir) else {
-        eprintln!(
-            "SKIP a_bake_on_a_full_filesystem: cannot mount a tmpfs here (needs root and \
-             CAP_SYS_ADMIN); the file-size-limit tests cover EFBIG"
-        );
-        return;
+    let filesystem = match TinyFilesystem::mount(&dir) {
+        Ok(filesystem) => filesystem,
+        Err(refusal) => {
+            // Mounting needs CAP_SYS_ADMIN; where the process has it, a refusal is a failure
+            // under SLFVK_STRICT=1. Without it, the file-size-limit tests still cover EFBIG.
+            common::skip(
+                "a_bake_on_a_full_filesystem_reports_no_space_left",
+                &format!("cannot mount a 1 MiB tmpfs: {refusal}"),
+                common::can_mount(),
+            );
+            return;
+        }
     };
     let output = dir.join("scene.slfraw");
     let partial = slfvk::slf::raw::partial_path(&output);
@@ -689,10 +698,7 @@ fn ctrl_c_closes_the_viewer_window() {
     };
     gpu.finish();
     let Some(xvfb) = common::Xvfb::start() else {
-        if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
-            panic!("SLFVK_REQUIRE_GPU=1 but Xvfb cannot be started (tools/setup.sh installs xvfb)");
-        }
-        eprintln!("SKIP ctrl_c_closes_the_viewer_window: Xvfb is not installed");
+        common::skip("ctrl_c_closes_the_viewer_window", common::NO_XVFB, true);
         return;
     };
     let dir = temp_dir("sigint-window");

@@ -159,7 +159,24 @@ fn validator_corpus_through_the_plan_command_never_panics_or_hangs() {
     for (reason, count) in &reasons {
         eprintln!("  {count:>4} refused: {reason}");
     }
-    assert_eq!(planned + refused, files.len());
+    // Measured on tests/data/validator: how the importer and the planner treat the corpus. A
+    // changed count is a changed behaviour, to be explained (and this table updated) or fixed.
+    // The three "other" are two node graphs with a node reached twice and a primitive whose
+    // POSITION accessor does not exist; the three planned files have a punctual light.
+    let expected = [
+        ("no light", 239),
+        ("fails validation", 67),
+        ("does not parse", 51),
+        ("bad GLB header", 7),
+        ("other", 3),
+        ("extension", 2),
+    ];
+    let expected: std::collections::BTreeMap<String, usize> = expected
+        .iter()
+        .map(|&(reason, count)| (reason.to_string(), count))
+        .collect();
+    assert_eq!(reasons, expected, "refusals per reason");
+    assert_eq!(planned, 3, "corpus files planned");
     planner_and_position_maps_on_the_corpus_geometry(&files);
 }
 
@@ -1049,12 +1066,10 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
 #[test]
 fn gpu_sizes_beyond_the_device_limit_are_refused_naming_the_limit() {
     let dir = scratch("gpu_limits");
-    if slfvk(&["devices"], &dir).code != Some(0) {
-        assert!(
-            std::env::var("SLFVK_REQUIRE_GPU").as_deref() != Ok("1"),
-            "SLFVK_REQUIRE_GPU=1 but `slfvk devices` finds no Vulkan device"
-        );
-        eprintln!("SKIP gpu_sizes_beyond_the_device_limit: no Vulkan device");
+    let devices = slfvk(&["devices"], &dir);
+    if devices.code != Some(0) {
+        let why = format!("`slfvk devices` finds none: {}", devices.stderr.trim());
+        common::skip_without_gpu("gpu_sizes_beyond_the_device_limit", &why);
         return;
     }
     let (_, slf) = tiny_files();

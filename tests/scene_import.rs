@@ -1,5 +1,6 @@
 //! glTF import, export and the built-in scene, on real files nobody here wrote
-//! (`shared/models`), the Khronos validator corpus, and small hand-written files.
+//! (`tests/data/models`), the Khronos validator corpus (`tests/data/validator`), and small
+//! hand-written files.
 
 mod common;
 
@@ -78,7 +79,7 @@ fn triangle_count(scene: &Scene) -> usize {
 
 #[test]
 fn real_models_load_with_their_declared_triangles() {
-    // The counts in shared/models/README.md (checked there with the Khronos validator).
+    // The counts in tests/data/README.md (checked with the Khronos validator).
     let cases = [
         ("Box-Embedded/Box.gltf", 12),
         ("BoxTextured-Embedded/BoxTextured.gltf", 12),

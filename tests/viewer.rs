@@ -465,10 +465,7 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
         return;
     };
     let Some(xvfb) = common::Xvfb::start() else {
-        if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
-            panic!("SLFVK_REQUIRE_GPU=1 but Xvfb cannot be started (tools/setup.sh installs xvfb)");
-        }
-        eprintln!("SKIP window_under_xvfb: Xvfb is not installed (tools/setup.sh installs xvfb)");
+        common::skip("window_under_xvfb", common::NO_XVFB, true);
         gpu.finish();
         return;
     };

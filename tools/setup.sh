@@ -8,7 +8,7 @@
 # 2. A combined static shaderc archive in .shaderc/ (see .cargo/config.toml): Debian's
 #    libshaderc leaves glslang/SPIRV-Tools symbols undefined, so shaderc-sys cannot link it as
 #    shipped; merging Debian's static archives into one is quick and avoids building shaderc
-#    from source (~11 minutes with cmake). Details: shared/NOTES-vulkan.md.
+#    from source (~11 minutes with cmake). README.md, "Set-up", says more.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -10,6 +10,11 @@
 # the child through the environment. The library's unit tests run too: among them the canary
 # (engine/gpu/validation_canary.rs) that records a hazard on purpose and fails unless the layer
 # reports it, so "zero messages" cannot mean "synchronization validation was off".
+#
+# Nothing is skipped quietly: SLFVK_REQUIRE_GPU=1 fails a GPU test that finds no Vulkan device,
+# and SLFVK_STRICT=1 fails every other skip where the machine has what the test needs (Xvfb,
+# which set-up installs; a tmpfs mount where the process has CAP_SYS_ADMIN, as root on CI).
+# The suite reads only files inside the repository (tests/data), so a plain clone runs it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/setup.sh
@@ -23,9 +28,10 @@ set -x
 cargo fmt --check
 cargo clippy --all-targets -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
-SLFVK_REQUIRE_GPU=1 cargo test
+export SLFVK_REQUIRE_GPU=1 SLFVK_STRICT=1
+cargo test
 gpu_tests=()
 for file in $(grep -l 'common::gpu(' tests/*.rs); do
   gpu_tests+=(--test "$(basename "$file" .rs)")
 done
-SLFVK_REQUIRE_GPU=1 SLFVK_VALIDATION=sync cargo test --lib "${gpu_tests[@]}"
+SLFVK_VALIDATION=sync cargo test --lib "${gpu_tests[@]}"

@@ -1,8 +1,10 @@
 //! The GPU-test harness: a device with the validation layer required, a visible SKIP line
 //! when no Vulkan device exists (a failure under `SLFVK_REQUIRE_GPU=1`), and a teardown that
 //! fails the test on any validation message or leaked allocation; an Xvfb server for the
-//! window tests; where the shared glTF models are; a self-removing temporary directory and the
-//! seeded random numbers the file tests draw from.
+//! window tests; a loud skip for a capability other than the GPU that this machine lacks (a
+//! failure under `SLFVK_STRICT=1` where the capability exists); where the glTF models and the
+//! validator corpus of `tests/data` are; a self-removing temporary directory and the seeded
+//! random numbers the file tests draw from.
 #![allow(dead_code)] // each test target uses a different part of the harness
 
 use slfvk::gpu::{is_no_device, Device, Diagnostics, Instance, InstanceDesc, Validation};
@@ -48,18 +50,59 @@ pub fn gpu(test: &str) -> Option<GpuTest> {
             })
         }
         Err(e) if is_no_device(&e) => {
-            if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
-                panic!("SLFVK_REQUIRE_GPU=1 but no Vulkan device: {e:#}");
-            }
-            // Written to the real stderr, not the captured test output, so it shows.
-            let _ = writeln!(
-                std::io::stderr(),
-                "SKIP {test}: no Vulkan device ({e:#}); SLFVK_REQUIRE_GPU=1 makes this a failure"
-            );
+            skip_without_gpu(test, &format!("{e:#}"));
             None
         }
         Err(e) => panic!("{test}: cannot open the GPU: {e:#}"),
     }
+}
+
+/// The skip of a GPU test that found no Vulkan device (`why`): a SKIP line, or a failure
+/// under `SLFVK_REQUIRE_GPU=1`. For tests that look for the device another way than
+/// [`gpu`] (through a spawned `slfvk`, say).
+pub fn skip_without_gpu(test: &str, why: &str) {
+    if std::env::var("SLFVK_REQUIRE_GPU").as_deref() == Ok("1") {
+        panic!("SLFVK_REQUIRE_GPU=1 but no Vulkan device: {why}");
+    }
+    say(&format!(
+        "SKIP {test}: no Vulkan device ({why}); SLFVK_REQUIRE_GPU=1 makes this a failure"
+    ));
+}
+
+/// Skips a test for want of a capability other than the GPU (`reason` says which), loudly: a
+/// SKIP line, or a failure under `SLFVK_STRICT=1` (which `tools/test.sh` sets) when
+/// `machine_has_it` says this machine could have run it (`false` where it demonstrably
+/// cannot, such as a tmpfs mount without `CAP_SYS_ADMIN`).
+pub fn skip(test: &str, reason: &str, machine_has_it: bool) {
+    let strict = std::env::var("SLFVK_STRICT").as_deref() == Ok("1");
+    if strict && machine_has_it {
+        panic!("SLFVK_STRICT=1 but {test} would skip: {reason}");
+    }
+    let consequence = if machine_has_it {
+        "SLFVK_STRICT=1 makes this a failure"
+    } else {
+        "this machine lacks the capability, so even SLFVK_STRICT=1 allows it"
+    };
+    say(&format!("SKIP {test}: {reason}; {consequence}"));
+}
+
+/// A line on the process's real stderr: the test harness captures `eprintln!` (and shows it
+/// only for a failing test), but not a direct write, so CI's log shows every skip.
+fn say(line: &str) {
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
+/// Whether this process may mount filesystems: `CAP_SYS_ADMIN` (bit 21) in the effective set
+/// of `/proc/self/status` (root on a CI machine has it; root in a default container does not).
+pub fn can_mount() -> bool {
+    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+        return false;
+    };
+    status
+        .lines()
+        .find_map(|line| line.strip_prefix("CapEff:"))
+        .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())
+        .is_some_and(|effective| effective & (1 << 21) != 0)
 }
 
 /// The `SLFVK_VALIDATION` for a spawned `slfvk` that must run under the validation layer:
@@ -79,6 +122,9 @@ fn open() -> anyhow::Result<Arc<Device>> {
     Device::new(instance, &adapter)
 }
 
+/// Why a window test skips when [`Xvfb::start`] finds no server.
+pub const NO_XVFB: &str = "Xvfb cannot be started (tools/setup.sh installs xvfb)";
+
 /// An Xvfb server on a free display number, stopped on drop.
 pub struct Xvfb {
     child: Child,
@@ -86,7 +132,7 @@ pub struct Xvfb {
 }
 
 impl Xvfb {
-    /// Starts one, or says why not (`None` + message) when Xvfb is not installed.
+    /// Starts one, or `None` when Xvfb is not installed or no display number works.
     pub fn start() -> Option<Self> {
         for n in 90..190 {
             if Path::new(&format!("/tmp/.X11-unix/X{n}")).exists()
@@ -151,12 +197,14 @@ impl Drop for Xvfb {
     }
 }
 
-/// `../shared/models`: the real glTF 2.0 models (with provenance) the tests load.
+/// `tests/data/models`: the real glTF 2.0 models the tests load (provenance and licences in
+/// `tests/data/README.md`).
 pub fn models() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/models"))
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/models"))
 }
 
-/// Every `.gltf`/`.glb` file of the Khronos validator corpus, sorted.
+/// Every `.gltf`/`.glb` file of the Khronos validator corpus (`tests/data/validator/test`),
+/// sorted.
 pub fn validator_corpus() -> Vec<PathBuf> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
         for entry in std::fs::read_dir(dir).expect("reading the validator corpus") {
@@ -172,7 +220,8 @@ pub fn validator_corpus() -> Vec<PathBuf> {
         }
     }
     let mut files = Vec::new();
-    walk(&models().join("gltf-validator-tests/test"), &mut files);
+    let corpus = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/validator/test");
+    walk(Path::new(corpus), &mut files);
     files.sort();
     files
 }
