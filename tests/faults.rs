@@ -508,7 +508,7 @@ impl TinyFilesystem {
             .map_err(|e| format!("cannot run mount: {e}"))?;
         if !output.status.success() {
             let stderr = String::from_utf8_lossy(&output.stderr);
-            return Err(format!("mount: {} ({})", stderr.trim(), output.status));
+            return Err(format!("{} ({})", stderr.trim(), output.status));
         }
         Ok(Self(dir.to_path_buf()))
     }
