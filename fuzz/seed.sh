@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fills fuzz/corpus/<target>/ with seeds: the small glTF/GLB files of tests/data (the models
-# and the validator corpus, provenance in tests/data/README.md), a tiny bake of the built-in scene with its compression, and one
-# shard of that bake.
+# and the validator corpus, provenance in tests/data/README.md), a tiny bake of the built-in
+# scene with its compression, and one shard of that bake.
 set -euo pipefail
 cd "$(dirname "$0")"
 mkdir -p corpus/gltf_import corpus/slfraw corpus/slf
