@@ -1,6 +1,7 @@
 //! Atomic file output: every file slfvk writes goes to a temporary file beside its final
-//! name, is synced, then renamed over it, so an error or a crash never leaves a half-written
-//! file under the final name and never destroys what was there before.
+//! name, is synced, then renamed over it and the directory synced ([`commit`]), so an error
+//! or a crash never leaves a half-written file under the final name and never destroys what
+//! was there before.
 //!
 //! A full disk is the write error a user meets most and can fix, so it is not left as an OS
 //! error somewhere down a context chain: the temporary file counts the bytes that reached it
@@ -165,14 +166,9 @@ fn write_atomically_sized(
         (written, full) = (output.written, output.full.take());
         wrote?;
         let output = writer.into_inner().map_err(|e| e.into_error())?;
-        // Space may be allocated only now (delayed allocation, network file systems): the
-        // chain check below finds a disk-full error here too.
-        output
-            .file
-            .sync_all()
-            .with_context(|| format!("syncing {}", temporary.display()))?;
-        std::fs::rename(&temporary, path)
-            .with_context(|| format!("renaming {} to {}", temporary.display(), path.display()))
+        // Space may be allocated only at the sync (delayed allocation, network file systems):
+        // the chain check below finds a disk-full error there too.
+        commit(output.file, &temporary, path)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&temporary);
@@ -187,6 +183,33 @@ fn write_atomically_sized(
         None => disk_full(&error, path, written, needed)
             .unwrap_or_else(|| error.context(format!("writing {}", path.display()))),
     })
+}
+
+/// Makes `temporary`, whose contents `file` has written, the file `path`, durably: fsyncs the
+/// file, renames it over `path`, then fsyncs the directory so that the rename itself survives
+/// a crash or a power loss. Every file slfvk writes ends here: [`write_atomically`]'s and the
+/// raw bake's `.partial`.
+pub fn commit(file: File, temporary: &Path, path: &Path) -> Result<()> {
+    file.sync_all()
+        .with_context(|| format!("syncing {}", temporary.display()))?;
+    drop(file);
+    std::fs::rename(temporary, path)
+        .with_context(|| format!("renaming {} to {}", temporary.display(), path.display()))?;
+    sync_parent_dir(path)
+}
+
+/// Makes a rename durable: on Unix the directory entry is fsynced too.
+fn sync_parent_dir(path: &Path) -> Result<()> {
+    if cfg!(unix) {
+        let parent = match path.parent() {
+            Some(parent) if !parent.as_os_str().is_empty() => parent,
+            _ => Path::new("."),
+        };
+        File::open(parent)
+            .and_then(|dir| dir.sync_all())
+            .with_context(|| format!("flushing directory {}", parent.display()))?;
+    }
+    Ok(())
 }
 
 /// An `io::Error` with the same kind and message (`io::Error` is not `Clone`).

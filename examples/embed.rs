@@ -48,12 +48,13 @@ pub struct HostOptions {
 /// The up-to-date draft `.slf` of the built-in scene in `cache`, baked and compressed there
 /// through the library when missing.
 pub fn draft_slf(cache: &Path) -> Result<PathBuf> {
-    use slfvk::bake::plan::{plan, PlanOverrides, Quality};
+    use slfvk::bake::plan::{plan, Quality};
+    use slfvk::slf::settings::SettingsOverrides;
     let scene = slfvk::scene::builtin::builtin_scene();
     let plan = plan(
         &scene,
         Quality::Draft,
-        &PlanOverrides::default(),
+        &SettingsOverrides::default(),
         slfvk::app::DEFAULT_SEED,
     )?;
     let source =

@@ -2,10 +2,11 @@
 //! shape's radiance equal in every direction above it, and resuming after a stop.
 
 use glam::{Vec2, Vec3, Vec4};
-use slfvk::bake::plan::{plan, PlanOverrides, Quality};
+use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::scene::{Material, Scene, Shape};
 use slfvk::slf::raw::RawReader;
+use slfvk::slf::settings::SettingsOverrides;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
@@ -75,7 +76,7 @@ fn temp(name: &str) -> PathBuf {
     dir.join("out.slfraw")
 }
 
-fn bake_with(scene: &Scene, overrides: &PlanOverrides, threads: usize, output: &Path) {
+fn bake_with(scene: &Scene, overrides: &SettingsOverrides, threads: usize, output: &Path) {
     let p = plan(scene, Quality::Draft, overrides, 7).unwrap();
     let options = BakeOptions {
         output: output.to_path_buf(),
@@ -96,7 +97,7 @@ fn bake_with(scene: &Scene, overrides: &PlanOverrides, threads: usize, output: &
 #[test]
 fn the_bake_is_bit_identical_with_one_or_two_threads() {
     let scene = small_scene();
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(8),
         y: Some(8),
         spp: Some(2),
@@ -118,14 +119,14 @@ fn a_lambertian_shape_has_the_same_radiance_in_every_direction_above_it() {
     scene.shapes.remove(1);
     scene.shapes[1].material = 2;
     let (single, many) = (temp("single"), temp("many"));
-    let base = PlanOverrides {
+    let base = SettingsOverrides {
         x: Some(4),
         y: Some(4),
         ..Default::default()
     };
     bake_with(
         &scene,
-        &PlanOverrides {
+        &SettingsOverrides {
             spp: Some(4096),
             ..base
         },
@@ -134,7 +135,7 @@ fn a_lambertian_shape_has_the_same_radiance_in_every_direction_above_it() {
     );
     bake_with(
         &scene,
-        &PlanOverrides {
+        &SettingsOverrides {
             z: Some(8),
             w: Some(4),
             s: Some(1),
@@ -171,7 +172,7 @@ fn a_lambertian_shape_has_the_same_radiance_in_every_direction_above_it() {
 #[test]
 fn a_stopped_bake_resumes_to_the_same_file_as_an_uninterrupted_one() {
     let scene = small_scene();
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(32),
         y: Some(32),
         spp: Some(2),

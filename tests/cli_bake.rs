@@ -87,7 +87,11 @@ fn export_then_bake_the_exported_scene() {
     assert!(text(&out).contains("rows baked"), "{}", text(&out));
     let reader = slfvk::slf::raw::RawReader::open(&raw).unwrap();
     assert_eq!(reader.header().shapes.len(), 9);
-    assert!(reader.header().shapes.iter().all(|s| s.x == 4 && s.y == 4));
+    assert!(reader
+        .header()
+        .shapes
+        .iter()
+        .all(|s| s.settings.grid.x == 4 && s.settings.grid.y == 4));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -167,8 +167,9 @@ fn validator_corpus_through_the_plan_command_never_panics_or_hangs() {
 /// and run the planner and an 8×8 position map of each planned shape in-process, where a
 /// panic is caught and named.
 fn planner_and_position_maps_on_the_corpus_geometry(files: &[PathBuf]) {
-    use slfvk::bake::plan::{plan, PlanOverrides, Quality};
+    use slfvk::bake::plan::{plan, Quality};
     use slfvk::bake::position_map::{rasterize, PositionMapParams};
+    use slfvk::slf::settings::SettingsOverrides;
     let (mut planned, mut maps, mut refused_maps, mut panicked) = (0, 0, 0, Vec::new());
     let mut excluded = 0;
     for file in files {
@@ -184,7 +185,7 @@ fn planner_and_position_maps_on_the_corpus_geometry(files: &[PathBuf]) {
             range: None,
         });
         let result = std::panic::catch_unwind(|| {
-            let overrides = PlanOverrides {
+            let overrides = SettingsOverrides {
                 x: Some(8),
                 y: Some(8),
                 ..Default::default()
@@ -196,8 +197,8 @@ fn planner_and_position_maps_on_the_corpus_geometry(files: &[PathBuf]) {
             for p in &plan.shapes {
                 match rasterize(
                     &scene.shapes[p.shape],
-                    p.x,
-                    p.y,
+                    p.settings.grid.x,
+                    p.settings.grid.y,
                     &PositionMapParams::default(),
                 ) {
                     Ok(_) => ok += 1,

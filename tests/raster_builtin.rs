@@ -5,11 +5,12 @@
 mod common;
 
 use slfvk::app::{compress_command, CompressArgs};
-use slfvk::bake::plan::{plan, PlanOverrides, Quality};
+use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::render::raster::{render_offscreen, GpuScene, Mode, View};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::slf::compressed::SlfReader;
+use slfvk::slf::settings::SettingsOverrides;
 use std::sync::atomic::AtomicBool;
 
 #[test]
@@ -21,7 +22,7 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
     std::fs::create_dir_all(&dir).unwrap();
     let (raw, slf) = (dir.join("scene.slfraw"), dir.join("scene.slf"));
     let scene = builtin_scene();
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(8),
         y: Some(8),
         spp: Some(1),

@@ -27,6 +27,7 @@ use slfvk::math::{latlong_direction, DirectionGrid};
 use slfvk::render::raster::textures::{map_format, ShapeLayout, ShapeTextures};
 use slfvk::slf::compressed::{quantize_f16, CompressedShapeInfo, Precision};
 use slfvk::slf::lookup::{interpolate, CompressedTable};
+use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use slfvk::slf::Compressed;
 use std::sync::Arc;
 
@@ -104,14 +105,19 @@ fn compressed(case: &Case, seed: u64) -> (CompressedShapeInfo, Compressed) {
     }
     let info = CompressedShapeInfo {
         name: case.name.into(),
-        x: case.spatial[0],
-        y: case.spatial[1],
-        z: case.grid[0],
-        w: case.grid[1],
-        s: 1,
-        spp: 1,
-        terms: k as u32,
-        clusters: clusters as u32,
+        settings: ShapeSettings {
+            grid: Grid {
+                x: case.spatial[0],
+                y: case.spatial[1],
+                z: case.grid[0],
+                w: case.grid[1],
+            },
+            sampling: Sampling { s: 1, spp: 1 },
+            compression: Compression {
+                k: k as u32,
+                clusters: clusters as u32,
+            },
+        },
     };
     (info, data)
 }
@@ -171,11 +177,7 @@ fn filtering_bound(
     terms: usize,
     weight_error: f32,
 ) -> f32 {
-    let grid = DirectionGrid {
-        z: info.z,
-        w: info.w,
-        s: 1,
-    };
+    let grid = info.settings.directions();
     if grid.len() == 1 {
         return 0.0;
     }
@@ -183,13 +185,14 @@ fn filtering_bound(
     let (cu, cv) = grid.cell_coords(dir);
     let us = neighbours(cu, grid.z, true);
     let vs = neighbours(cv, grid.w, false);
-    let xs = neighbours(uv.x * info.x as f32, info.x, false);
-    let ys = neighbours(uv.y * info.y as f32, info.y, false);
+    let (width, height) = (info.settings.grid.x, info.settings.grid.y);
+    let xs = neighbours(uv.x * width as f32, width, false);
+    let ys = neighbours(uv.y * height as f32, height, false);
     let k = data.terms;
     let mut bound: f32 = 0.0;
     for &y in &ys {
         for &x in &xs {
-            let row = (y * info.x + x) as usize;
+            let row = (y * width + x) as usize;
             let cluster = data.cluster_of[row] as usize;
             let mut texel = 0.0;
             for t in 0..terms.min(k) {
@@ -325,18 +328,12 @@ fn check(device: &Arc<Device>, kernel: &Kernel, case: &Case, seed: u64) {
     );
     let textures =
         ShapeTextures::upload(device, case.name, &layout, map_format(case.precision)).unwrap();
-    let grid = DirectionGrid {
-        z: info.z,
-        w: info.w,
-        s: 1,
-    };
+    let grid = info.settings.directions();
     let mut rng = Rng(seed ^ 0x5eed);
     let points = points(grid, &mut rng);
     let gpu = gpu_reconstruct(device, kernel, &textures, case.terms, &points);
     let table = CompressedTable {
-        x: info.x,
-        y: info.y,
-        grid,
+        settings: info.settings,
         data: &data,
         terms: case.terms as usize,
     };

@@ -10,7 +10,6 @@ mod common;
 
 use glam::{Mat4, Vec2, Vec3, Vec4};
 use slfvk::gpu::{Format, Image, ImageDesc, ImageUsage, Recorder};
-use slfvk::math::DirectionGrid;
 use slfvk::render::image_file::tone_map;
 use slfvk::render::raster::{
     cluster_color, render_offscreen, render_offscreen_frame, GpuScene, Mode, Renderer, View,
@@ -20,6 +19,7 @@ use slfvk::slf::compressed::{
     write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
 use slfvk::slf::lookup::{interpolate, CompressedTable};
+use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use slfvk::slf::Compressed;
 use std::path::{Path, PathBuf};
 
@@ -104,14 +104,19 @@ fn figures() -> ShapeFigures {
 fn info(name: &str, spatial: [u32; 2], grid: [u32; 2], c: &Compressed) -> CompressedShapeInfo {
     CompressedShapeInfo {
         name: name.into(),
-        x: spatial[0],
-        y: spatial[1],
-        z: grid[0],
-        w: grid[1],
-        s: 1,
-        spp: 1,
-        terms: c.terms as u32,
-        clusters: c.clusters as u32,
+        settings: ShapeSettings {
+            grid: Grid {
+                x: spatial[0],
+                y: spatial[1],
+                z: grid[0],
+                w: grid[1],
+            },
+            sampling: Sampling { s: 1, spp: 1 },
+            compression: Compression {
+                k: c.terms as u32,
+                clusters: c.clusters as u32,
+            },
+        },
     }
 }
 
@@ -213,13 +218,7 @@ fn check_against_lookup(gpu: &common::GpuTest, path: &Path, terms: u32) -> usize
     let again = render_offscreen(&gpu.device, &gpu_scene, SIZE[0], SIZE[1], &view).unwrap();
     assert_eq!(image.pixels, again.pixels);
     let table = CompressedTable {
-        x: stored.info.x,
-        y: stored.info.y,
-        grid: DirectionGrid {
-            z: stored.info.z,
-            w: stored.info.w,
-            s: 1,
-        },
+        settings: stored.info.settings,
         data: &stored.data,
         terms: terms as usize,
     };

@@ -9,7 +9,7 @@
 
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::app::{compress_command, CompressArgs, DEFAULT_SEED};
-use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::bake::position_map::{rasterize, PositionMapParams, TexelKind};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::{psnr, DirectionGrid};
@@ -24,6 +24,7 @@ use slfvk::scene::{Light, LightKind, Material, Scene, Shape};
 use slfvk::slf::compressed::{write_slf, SlfReader};
 use slfvk::slf::lookup::{interpolate, CompressedTable, RadianceTable, RawTable};
 use slfvk::slf::raw::RawReader;
+use slfvk::slf::settings::SettingsOverrides;
 use slfvk::slf::Compressed;
 use slfvk::trace::sampler::Sampler;
 use slfvk::trace::tracer::Tracer;
@@ -47,7 +48,12 @@ fn scratch() -> &'static Path {
 }
 
 /// Bakes `scene` with `quality` and `overrides` into `scratch()/name.slfraw`.
-fn bake_into(scene: &Scene, quality: Quality, overrides: &PlanOverrides, name: &str) -> PathBuf {
+fn bake_into(
+    scene: &Scene,
+    quality: Quality,
+    overrides: &SettingsOverrides,
+    name: &str,
+) -> PathBuf {
     bake_plan(
         scene,
         &plan(scene, quality, overrides, DEFAULT_SEED).unwrap(),
@@ -99,7 +105,12 @@ fn chain() -> &'static Chain {
     CHAIN.get_or_init(|| {
         let scene = builtin_scene();
         let started = std::time::Instant::now();
-        let raw = bake_into(&scene, Quality::Draft, &PlanOverrides::default(), "draft");
+        let raw = bake_into(
+            &scene,
+            Quality::Draft,
+            &SettingsOverrides::default(),
+            "draft",
+        );
         let baked = started.elapsed().as_secs_f64();
         let slf = compress_into(&raw, "draft", None, None);
         println!(
@@ -207,7 +218,7 @@ fn full_rank_reconstruction_and_raw_mode_match_probe_slfraw_at_probe_points() {
     // exact); the glossy spheres get 8×4 directions with k = n = 32 and one cluster: full rank
     // (their 64 × 32 residuals have full column rank).
     let scene = builtin_scene();
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(8),
         y: Some(8),
         spp: Some(1),
@@ -215,7 +226,10 @@ fn full_rank_reconstruction_and_raw_mode_match_probe_slfraw_at_probe_points() {
     };
     let mut plan = plan(&scene, Quality::Draft, &overrides, DEFAULT_SEED).unwrap();
     for shape in plan.shapes.iter_mut().filter(|s| s.view_dependent) {
-        (shape.z, shape.w, shape.s, shape.k, shape.clusters) = (8, 4, 1, 32, 1);
+        let settings = &mut shape.settings;
+        (settings.grid.z, settings.grid.w) = (8, 4);
+        settings.sampling.s = 1;
+        (settings.compression.k, settings.compression.clusters) = (32, 1);
     }
     let raw = bake_plan(&scene, &plan, "full-rank");
     let slf = compress_into(&raw, "full-rank", None, None);
@@ -339,7 +353,7 @@ fn chart_seam(radiance_at: &dyn Fn(f32, f32) -> Vec3, texel: f32) -> (f32, f32) 
 fn no_seam_where_two_charts_meet_and_the_measure_sees_an_empty_gutter() {
     let scene = two_chart_scene();
     let xy = 32;
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(xy),
         y: Some(xy),
         spp: Some(4),
@@ -381,10 +395,12 @@ fn no_seam_where_two_charts_meet_and_the_measure_sees_an_empty_gutter() {
             data[texel * 3..texel * 3 + 3].fill(0.0);
         }
     }
+    assert_eq!(
+        info.settings.directions(),
+        DirectionGrid { z: 1, w: 1, s: 1 }
+    );
     let table = RawTable {
-        x: info.x,
-        y: info.y,
-        grid: DirectionGrid { z: 1, w: 1, s: 1 },
+        settings: info.settings,
         data: &data,
     };
     let tracer = Tracer::new(&scene);
@@ -444,26 +460,14 @@ fn no_seam_across_clusters_and_the_measure_sees_one_cluster_per_lookup() {
         .unwrap();
     let (info, data) = (&shape.info, &shape.data);
     assert!(data.clusters > 1 && data.terms > 1, "{info:?}");
-    let grid = DirectionGrid {
-        z: info.z,
-        w: info.w,
-        s: info.s,
-    };
+    let grid = info.settings.directions();
     let table = CompressedTable {
-        x: info.x,
-        y: info.y,
-        grid,
+        settings: info.settings,
         data,
         terms: data.terms,
     };
-    let map = rasterize(
-        &scene.shapes[index],
-        info.x,
-        info.y,
-        &PositionMapParams::default(),
-    )
-    .unwrap();
-    let (x, y) = (info.x, info.y);
+    let (x, y) = (info.settings.grid.x, info.settings.grid.y);
+    let map = rasterize(&scene.shapes[index], x, y, &PositionMapParams::default()).unwrap();
     let size = Vec2::new(x as f32, y as f32);
     let nearest_cluster = |uv: Vec2| {
         let t = (uv * size).floor().clamp(Vec2::ZERO, size - 1.0);

@@ -11,7 +11,7 @@ mod common;
 
 use glam::Vec2;
 use slfvk::app::{compress_command, CompressArgs};
-use slfvk::bake::plan::{plan, PlanOverrides, Quality};
+use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::psnr;
 use slfvk::render::image_file::{tone_map, Image};
@@ -20,6 +20,7 @@ use slfvk::render::raster::{render_offscreen, GpuScene, View};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::SlfReader;
+use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::integrator::PathParams;
 use slfvk::trace::tracer::Tracer;
 use std::path::Path;
@@ -84,7 +85,7 @@ fn raster_and_offline_renders_of_one_slf_agree_within_40_db() {
     std::fs::create_dir_all(&dir).unwrap();
     let raw = dir.join("scene.slfraw");
     let scene = builtin_scene();
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(8),
         y: Some(8),
         spp: Some(1),

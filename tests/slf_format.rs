@@ -11,6 +11,7 @@ use slfvk::cpca::Compressed;
 use slfvk::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
+use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use std::path::Path;
 
 /// A shape with random maps of consistent dimensions.
@@ -38,14 +39,14 @@ fn shape(name: &str, grid: [u32; 4], terms: u32, clusters: u32, seed: u64) -> Sl
     SlfShape {
         info: CompressedShapeInfo {
             name: name.to_string(),
-            x,
-            y,
-            z,
-            w,
-            s: if n == 1 { 1 } else { 3 },
-            spp: 64,
-            terms,
-            clusters,
+            settings: ShapeSettings {
+                grid: Grid { x, y, z, w },
+                sampling: Sampling {
+                    s: if n == 1 { 1 } else { 3 },
+                    spp: 64,
+                },
+                compression: Compression { k: terms, clusters },
+            },
         },
         figures: ShapeFigures {
             memory_bytes,
@@ -393,7 +394,7 @@ fn a_crafted_cluster_id_beyond_the_clusters_is_refused() {
     let ids_at = start + shape0 + shapes[1].data.mean.len() * 4;
     let ids_len = shapes[1].data.cluster_of.len() * 4;
     let old_crc = crc32fast::hash(&bytes[ids_at..ids_at + ids_len]);
-    let clusters = shapes[1].info.clusters;
+    let clusters = shapes[1].info.settings.compression.clusters;
     bytes[ids_at + 8..ids_at + 12].copy_from_slice(&clusters.to_le_bytes());
     let new_crc = crc32fast::hash(&bytes[ids_at..ids_at + ids_len]);
     // The block's CRC sits in the table; patch the one occurrence of the old value.
@@ -465,7 +466,7 @@ fn the_writer_refuses_maps_it_cannot_describe() {
     short[1].data.view.pop();
     refused(&short, "view map holds");
     let mut wrong_grid = shapes();
-    wrong_grid[1].info.z = 9;
+    wrong_grid[1].info.settings.grid.z = 9;
     refused(&wrong_grid, "teapot/teapot#0");
     let mut twins = shapes();
     twins[2].info.name = "floor/floor#0".to_string();
@@ -535,7 +536,7 @@ fn a_mean_only_shape_stores_the_mean_alone() {
     }
     // Terms 0 with more than one cluster is not a mean-only shape.
     let mut bad = shape("wall", [9, 7, 1, 1], 0, 1, 4);
-    bad.info.clusters = 2;
+    bad.info.settings.compression.clusters = 2;
     bad.data.clusters = 2;
     let message = format!(
         "{:#}",

@@ -7,19 +7,17 @@ mod common;
 
 use common::{Rng, TempDir};
 use slfvk::slf::raw::{partial_path, RawHeader, RawPart, RawReader, RawShapeInfo, RawWriter};
+use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use std::path::Path;
 
 fn shape(name: &str, x: u32, y: u32, z: u32, w: u32) -> RawShapeInfo {
     RawShapeInfo {
         name: name.to_string(),
-        x,
-        y,
-        z,
-        w,
-        s: 3,
-        k: 4,
-        clusters: 8,
-        spp: 16,
+        settings: ShapeSettings {
+            grid: Grid { x, y, z, w },
+            sampling: Sampling { s: 3, spp: 16 },
+            compression: Compression { k: 4, clusters: 8 },
+        },
     }
 }
 
@@ -402,9 +400,10 @@ fn writer_refuses_absurd_headers() {
         shape("zero", 0, 4, 1, 1),
         shape("rows", 65536, 65536, 1, 1),
         shape("columns", 1, 1, 65536, 65536),
-        RawShapeInfo {
-            s: 0,
-            ..shape("s", 1, 1, 1, 1)
+        {
+            let mut info = shape("s", 1, 1, 1, 1);
+            info.settings.sampling.s = 0;
+            info
         },
         shape(&"n".repeat(2000), 1, 1, 1, 1),
     ] {
@@ -542,8 +541,12 @@ fn encode_body(header: &RawHeader, chunk_rows: &[u32]) -> Vec<u8> {
     out.extend_from_slice(&(header.shapes.len() as u32).to_le_bytes());
     for (info, &rows) in header.shapes.iter().zip(chunk_rows) {
         put_string(&mut out, &info.name);
-        let s = info;
-        for value in [s.x, s.y, s.z, s.w, s.s, s.k, s.clusters, s.spp, rows] {
+        let (g, s, c) = (
+            info.settings.grid,
+            info.settings.sampling,
+            info.settings.compression,
+        );
+        for value in [g.x, g.y, g.z, g.w, s.s, c.k, c.clusters, s.spp, rows] {
             out.extend_from_slice(&value.to_le_bytes());
         }
     }
@@ -578,9 +581,10 @@ fn reader_rejects_absurd_header_numbers_without_allocating() {
         (shape("zero chunk rows", 2, 2, 1, 1), 0),
         (shape("chunk rows over m", 2, 2, 1, 1), 5),
         (
-            RawShapeInfo {
-                spp: u32::MAX,
-                ..shape("spp", 2, 2, 1, 1)
+            {
+                let mut info = shape("spp", 2, 2, 1, 1);
+                info.settings.sampling.spp = u32::MAX;
+                info
             },
             4,
         ),

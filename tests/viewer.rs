@@ -6,7 +6,7 @@ mod common;
 
 use glam::{Mat4, Vec3};
 use slfvk::app::{find_or_build_slf, raw_beside, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED};
-use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::render::raster::Mode;
 use slfvk::render::raster::{render_offscreen_frame, GpuScene, View};
 use slfvk::render::viewer::camera::{FreeCamera, MoveInput, MAX_PITCH, SPEED_STEP};
@@ -15,6 +15,7 @@ use slfvk::render::viewer::next_mode;
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::{write_slf, Precision, SlfReader};
+use slfvk::slf::settings::SettingsOverrides;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -215,7 +216,7 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn draft_plan(scene: &Scene, seed: u64) -> BakePlan {
-    plan(scene, Quality::Draft, &PlanOverrides::default(), seed).unwrap()
+    plan(scene, Quality::Draft, &SettingsOverrides::default(), seed).unwrap()
 }
 
 /// A header-only `.slf` carrying `key` (enough for the cache check and an empty view).
@@ -238,7 +239,7 @@ fn cache_key_changes_with_the_scene_and_the_settings() {
     let preview = plan(
         &scene,
         Quality::Preview,
-        &PlanOverrides::default(),
+        &SettingsOverrides::default(),
         DEFAULT_SEED,
     )
     .unwrap();
@@ -298,7 +299,7 @@ fn cache_an_up_to_date_slf_is_reused_a_stale_or_damaged_one_is_not() {
 fn cache_a_missing_slf_is_baked_and_compressed_then_reused() {
     let dir = temp_dir("build");
     let scene = builtin_scene();
-    let tiny = PlanOverrides {
+    let tiny = SettingsOverrides {
         x: Some(4),
         y: Some(4),
         z: Some(2),
@@ -549,7 +550,7 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
     let terms = slf
         .shapes()
         .iter()
-        .map(|(info, _)| info.terms)
+        .map(|(info, _)| info.settings.compression.k)
         .max()
         .unwrap();
     let gpu_scene = GpuScene::upload(&gpu.device, &scene, &slf).unwrap();

@@ -1,10 +1,11 @@
 //! One function per subcommand.
 
-use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use crate::bake::plan::{plan, BakePlan, Quality};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bake::shard::Shard;
 use crate::scene::{self, Scene};
 use crate::slf::merge::merge;
+use crate::slf::settings::SettingsOverrides;
 use crate::trace::integrator::{Integrator, PathParams};
 use crate::trace::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
 use crate::trace::tracer::Tracer;
@@ -33,30 +34,10 @@ pub struct PlanArgs {
     /// Quality preset: draft | preview | final | paper (paper = the seed's Table 3.1).
     #[arg(long, default_value = "preview")]
     pub quality: String,
-    /// Path samples per sub-direction (per point for view-independent shapes).
-    #[arg(long)]
-    pub spp: Option<u32>,
-    /// Override X (spatial samples along U) for every shape.
-    #[arg(long)]
-    pub x: Option<u32>,
-    /// Override Y (spatial samples along V).
-    #[arg(long)]
-    pub y: Option<u32>,
-    /// Override Z (direction samples in azimuth).
-    #[arg(long)]
-    pub z: Option<u32>,
-    /// Override W (direction samples in polar angle).
-    #[arg(long)]
-    pub w: Option<u32>,
-    /// Override s (s×s super-sampling per direction).
-    #[arg(long)]
-    pub s: Option<u32>,
-    /// Override k (PCA terms, used by compression).
-    #[arg(long)]
-    pub k: Option<u32>,
-    /// Override η (clusters, used by compression).
-    #[arg(long)]
-    pub clusters: Option<u32>,
+    /// `--spp`, `--x` … `--clusters`: settings for every shape, over the planner's and
+    /// `extras.slf`'s.
+    #[command(flatten)]
+    pub overrides: SettingsOverrides,
     /// Seed of every random number.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
@@ -64,17 +45,12 @@ pub struct PlanArgs {
 
 impl PlanArgs {
     fn plan(&self, scene: &Scene) -> Result<BakePlan> {
-        let overrides = PlanOverrides {
-            x: self.x,
-            y: self.y,
-            z: self.z,
-            w: self.w,
-            s: self.s,
-            k: self.k,
-            clusters: self.clusters,
-            spp: self.spp,
-        };
-        plan(scene, Quality::parse(&self.quality)?, &overrides, self.seed)
+        plan(
+            scene,
+            Quality::parse(&self.quality)?,
+            &self.overrides,
+            self.seed,
+        )
     }
 }
 

@@ -8,12 +8,12 @@
 use crate::bake::plan::fit_compression;
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::{explain_device_lost, Device};
-use crate::math::DirectionGrid;
 use crate::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
 use crate::slf::lookup::{interpolate, CompressedTable, RadianceTable, RawTable};
 use crate::slf::raw::{RawReader, RawShapeInfo, MAGIC, PART_MAGIC};
+use crate::slf::settings::ShapeSettings;
 use crate::slf::Compressed;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -134,13 +134,14 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
     let mut fits = Vec::new();
     for info in &header.shapes {
         let applies = args.shape.as_ref().is_none_or(|n| n == &info.name);
+        let planned = info.settings.compression;
         let (terms, clusters) = if applies {
             (
-                args.terms.unwrap_or(info.k),
-                args.clusters.unwrap_or(info.clusters),
+                args.terms.unwrap_or(planned.k),
+                args.clusters.unwrap_or(planned.clusters),
             )
         } else {
-            (info.k, info.clusters)
+            (planned.k, planned.clusters)
         };
         let fit = fit_compression(
             &info.name,
@@ -246,17 +247,18 @@ fn compress_shape(
 }
 
 fn describe(out: &mut String, i: &CompressedShapeInfo, f: &ShapeFigures) -> Result<()> {
+    let (g, c) = (i.settings.grid, i.settings.compression);
     writeln!(
         out,
         "{} ({}×{} points, {}×{} directions, k={}{}, η={}, {})",
         i.name,
-        i.x,
-        i.y,
-        i.z,
-        i.w,
-        i.terms,
-        if i.terms == 0 { " (mean only)" } else { "" },
-        i.clusters,
+        g.x,
+        g.y,
+        g.z,
+        g.w,
+        c.k,
+        if c.k == 0 { " (mean only)" } else { "" },
+        c.clusters,
         f.backend
     )?;
     writeln!(
@@ -321,18 +323,23 @@ pub fn info_command(args: &InfoArgs) -> Result<String> {
                 Some(_) => format!(", {rows} of its {} rows here", s.rows()),
                 None => String::new(),
             };
+            let ShapeSettings {
+                grid: g,
+                sampling,
+                compression: c,
+            } = s.settings;
             writeln!(
                 out,
                 "  {:<32} {}×{} points, {}×{} directions, s={}, spp={}, plan k={} η={}, {:.1} MiB{held}",
                 s.name,
-                s.x,
-                s.y,
-                s.z,
-                s.w,
-                s.s,
-                s.spp,
-                s.k,
-                s.clusters,
+                g.x,
+                g.y,
+                g.z,
+                g.w,
+                sampling.s,
+                sampling.spp,
+                c.k,
+                c.clusters,
                 (rows * s.row_floats() * 4) as f64 / (1 << 20) as f64
             )?;
         }
@@ -369,33 +376,17 @@ pub(crate) enum ShapeTable {
 impl ShapeTable {
     pub(crate) fn lookup(&self, uv: glam::Vec2, dir: glam::Vec3) -> glam::Vec3 {
         match self {
-            ShapeTable::Raw { info, data } => {
-                let grid = DirectionGrid {
-                    z: info.z,
-                    w: info.w,
-                    s: info.s,
-                };
-                interpolate(
-                    &RawTable {
-                        x: info.x,
-                        y: info.y,
-                        grid,
-                        data,
-                    },
-                    uv,
-                    dir,
-                )
-            }
+            ShapeTable::Raw { info, data } => interpolate(
+                &RawTable {
+                    settings: info.settings,
+                    data,
+                },
+                uv,
+                dir,
+            ),
             ShapeTable::Compressed { info, data } => {
-                let grid = DirectionGrid {
-                    z: info.z,
-                    w: info.w,
-                    s: info.s,
-                };
                 let table = CompressedTable {
-                    x: info.x,
-                    y: info.y,
-                    grid,
+                    settings: info.settings,
                     data,
                     terms: data.terms,
                 };

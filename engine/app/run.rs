@@ -15,12 +15,13 @@
 
 use super::commands::{load_scene, DEFAULT_SEED};
 use super::compress::{compress_command, CompressArgs};
-use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use crate::bake::plan::{plan, BakePlan, Quality};
 use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::render::viewer::{self, ViewerDesc, ViewerInput};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
 use crate::slf::raw::RawReader;
+use crate::slf::settings::SettingsOverrides;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -262,14 +263,14 @@ pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
     check_view_args(args)?;
     let scene = load_scene(args.scene.as_deref())?;
     let quality = Quality::parse(&args.quality)?;
-    let plan = plan(&scene, quality, &PlanOverrides::default(), args.seed)?;
+    let plan = plan(&scene, quality, &SettingsOverrides::default(), args.seed)?;
     let cache = cache_dir()?;
     let source = find_or_build_slf(&scene, args.scene.as_deref(), &plan, &cache, cancel)?;
     let reader = SlfReader::open(source.path())?;
     let max_terms = reader
         .shapes()
         .iter()
-        .map(|(info, _)| info.terms)
+        .map(|(info, _)| info.settings.compression.k)
         .max()
         .unwrap_or(1);
     let desc = ViewerDesc {

@@ -16,7 +16,7 @@
 //! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
 
 use super::plan::{BakePlan, ShapePlan};
-use super::position_map::{rasterize, PositionMap, PositionMapParams};
+use super::position_map::PositionMap;
 use super::shard::{assign, Shard, TILE_ROWS};
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
@@ -24,7 +24,7 @@ use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
 use crate::trace::integrator::Integrator;
 use crate::trace::sampler::Sampler;
 use crate::trace::tracer::SurfaceHit;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use glam::Vec3;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -69,19 +69,16 @@ pub fn raw_header(scene: &Scene, plan: &BakePlan) -> RawHeader {
         .iter()
         .map(|p| RawShapeInfo {
             name: p.name.clone(),
-            x: p.x,
-            y: p.y,
-            z: p.z,
-            w: p.w,
-            s: p.s,
-            k: p.k,
-            clusters: p.clusters,
-            spp: p.spp,
+            settings: p.settings,
         })
         .collect();
+    // What the radiance depends on: each shape's grid and sampling, the seed, the bounces.
     let settings: Vec<u64> = shapes
         .iter()
-        .flat_map(|s| [s.x, s.y, s.z, s.w, s.s, s.spp].map(u64::from))
+        .flat_map(|info| {
+            let (g, s) = (info.settings.grid, info.settings.sampling);
+            [g.x, g.y, g.z, g.w, s.s, s.spp].map(u64::from)
+        })
         .chain([plan.seed, u64::from(plan.max_bounces)])
         .collect();
     RawHeader {
@@ -102,63 +99,29 @@ pub fn bake(
     cancel: &AtomicBool,
 ) -> Result<BakeReport> {
     let started = Instant::now();
-    if plan.shapes.is_empty() {
-        let why = plan
-            .excluded
-            .iter()
-            .map(|(name, why)| format!("{name}: {why}"))
-            .collect::<Vec<_>>();
-        bail!(
-            "nothing to bake in scene {:?}: no shape can be baked{}",
-            scene.name,
-            if why.is_empty() {
-                String::new()
-            } else {
-                format!(" ({})", why.join("; "))
-            }
-        );
-    }
+    check_bakeable(scene, plan)?;
     let header = raw_header(scene, plan);
-    // Per shape, the rows this run holds: a shard's ranges, else all of them (row counts fit in
-    // u32, checked by the raw header).
-    let (mut writer, held): (RawWriter, Vec<Vec<Range<u32>>>) = match options.shard {
-        Some(shard) => {
-            let part = assign(scene, plan, shard)?;
-            let held = part.ranges.clone();
-            let writer = RawWriter::open_part(&options.output, &header, part, options.fresh)?;
-            (writer, held)
-        }
-        None => {
-            let writer = RawWriter::open(&options.output, &header, options.fresh)?;
-            let held = header
-                .shapes
-                .iter()
-                .map(|info| std::iter::once(0..info.rows() as u32).collect())
-                .collect();
-            (writer, held)
-        }
-    };
-    let stored: Vec<usize> = held
-        .iter()
-        .map(|ranges| ranges.iter().map(|r| r.len()).sum())
-        .collect();
+    let (writer, held) = open_output(scene, plan, &header, options)?;
     let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
-    let total_rows: usize = stored.iter().sum();
+    let total_rows: usize = held.iter().map(|ranges| stored_rows(ranges)).sum();
     let done_rows: usize = (0..header.shapes.len()).map(|i| writer.rows_done(i)).sum();
-    let bars = Progress::new(options.progress, total_rows, done_rows);
-    let mut report = BakeReport {
-        rows_resumed: done_rows,
-        ..Default::default()
+    let mut run = Run {
+        writer,
+        bars: Progress::new(options.progress, total_rows, done_rows),
+        report: BakeReport {
+            rows_resumed: done_rows,
+            ..Default::default()
+        },
+        cancel,
     };
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
         let shape_started = Instant::now();
-        let (ranges, rows) = (&held[index], stored[index]);
-        let mut next = writer.rows_done(index);
-        if next >= rows {
+        let ranges = &held[index];
+        if run.writer.rows_done(index) >= stored_rows(ranges) {
             continue;
         }
-        let map = position_map(scene, shape_plan)?;
-        report.warnings.extend(
+        let map = shape_plan.position_map(scene)?;
+        run.report.warnings.extend(
             map.warnings
                 .iter()
                 .map(|w| format!("{}: {w}", shape_plan.name)),
@@ -170,10 +133,89 @@ pub fn bake(
             shape_index: index as u64,
             seed: plan.seed,
         };
-        let bar = bars.shape(&shape_plan.name, rows, next);
+        run.bake_shape(&job, index, ranges)?;
+        run.report.shape_seconds.push((
+            shape_plan.name.clone(),
+            shape_started.elapsed().as_secs_f64(),
+        ));
+        if run.report.cancelled {
+            break;
+        }
+    }
+    run.finish(started)
+}
+
+/// Refuses a plan with no shape to bake, naming why each shape was left out.
+fn check_bakeable(scene: &Scene, plan: &BakePlan) -> Result<()> {
+    if !plan.shapes.is_empty() {
+        return Ok(());
+    }
+    let why = plan
+        .excluded
+        .iter()
+        .map(|(name, why)| format!("{name}: {why}"))
+        .collect::<Vec<_>>();
+    bail!(
+        "nothing to bake in scene {:?}: no shape can be baked{}",
+        scene.name,
+        if why.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", why.join("; "))
+        }
+    );
+}
+
+/// The writer of the bake (or of its shard), and per shape the rows this run holds: a
+/// shard's ranges, else all of them (row counts fit in u32, checked by the raw header).
+fn open_output(
+    scene: &Scene,
+    plan: &BakePlan,
+    header: &RawHeader,
+    options: &BakeOptions,
+) -> Result<(RawWriter, Vec<Vec<Range<u32>>>)> {
+    match options.shard {
+        Some(shard) => {
+            let part = assign(scene, plan, shard)?;
+            let held = part.ranges.clone();
+            let writer = RawWriter::open_part(&options.output, header, part, options.fresh)?;
+            Ok((writer, held))
+        }
+        None => {
+            let writer = RawWriter::open(&options.output, header, options.fresh)?;
+            let held = header
+                .shapes
+                .iter()
+                .map(|info| std::iter::once(0..info.rows() as u32).collect())
+                .collect();
+            Ok((writer, held))
+        }
+    }
+}
+
+/// Rows a file holding `ranges` of a shape stores.
+fn stored_rows(ranges: &[Range<u32>]) -> usize {
+    ranges.iter().map(|r| r.len()).sum()
+}
+
+/// A bake under way: where rows go, the progress shown and what the report will say.
+struct Run<'a> {
+    writer: RawWriter,
+    bars: Progress,
+    report: BakeReport,
+    cancel: &'a AtomicBool,
+}
+
+impl Run<'_> {
+    /// Computes the rows of shape `index` (held in `ranges`) not yet on disk, tile by tile,
+    /// each tile's rows in parallel; stops between tiles when cancelled.
+    fn bake_shape(&mut self, job: &ShapeJob, index: usize, ranges: &[Range<u32>]) -> Result<()> {
+        let rows = stored_rows(ranges);
+        let mut next = self.writer.rows_done(index);
+        let bar = self.bars.shape(&job.plan.name, rows, next);
         while next < rows {
-            if cancel.load(Ordering::SeqCst) {
-                report.cancelled = true;
+            if self.cancel.load(Ordering::SeqCst) {
+                self.report.cancelled = true;
                 break;
             }
             let texels = tile_texels(ranges, next, TILE_ROWS);
@@ -183,34 +225,27 @@ pub fn bake(
                 .map(|row| job.row(row))
                 .collect::<Vec<_>>()
                 .concat();
-            writer.write_rows(index, next, &tile)?;
-            report.rows_computed += end - next;
-            report.paths += (end - next) as u64 * job.paths_per_row();
-            bars.advance(&bar, (end - next) as u64);
+            self.writer.write_rows(index, next, &tile)?;
+            self.report.rows_computed += end - next;
+            self.report.paths += (end - next) as u64 * job.paths_per_row();
+            self.bars.advance(&bar, (end - next) as u64);
             next = end;
         }
         bar.finish_and_clear();
-        report.shape_seconds.push((
-            shape_plan.name.clone(),
-            shape_started.elapsed().as_secs_f64(),
-        ));
-        if report.cancelled {
-            break;
-        }
+        Ok(())
     }
-    bars.finish();
-    if !report.cancelled {
-        writer.finish()?;
-    }
-    report.elapsed = started.elapsed();
-    Ok(report)
-}
 
-/// The position map of a planned shape: its X×Y points (the rows of its matrix).
-pub(crate) fn position_map(scene: &Scene, plan: &ShapePlan) -> Result<PositionMap> {
-    let shape = &scene.shapes[plan.shape];
-    rasterize(shape, plan.x, plan.y, &PositionMapParams::default())
-        .with_context(|| format!("position map of shape {:?}", shape.name))
+    /// Clears the progress and, unless cancelled, commits the file.
+    fn finish(self, started: Instant) -> Result<BakeReport> {
+        self.bars.finish();
+        if !self.report.cancelled {
+            self.writer.finish()?;
+        }
+        Ok(BakeReport {
+            elapsed: started.elapsed(),
+            ..self.report
+        })
+    }
 }
 
 /// The texels (shape rows) of stored rows `next..` of a file holding `ranges`, at most `max`
@@ -240,17 +275,13 @@ pub(crate) struct ShapeJob<'a, 's> {
 
 impl ShapeJob<'_, '_> {
     fn grid(&self) -> DirectionGrid {
-        DirectionGrid {
-            z: self.plan.z,
-            w: self.plan.w,
-            s: self.plan.s,
-        }
+        self.plan.settings.directions()
     }
 
     /// Paths one row costs (cells × sub-directions × spp; below-surface ones are skipped).
     pub fn paths_per_row(&self) -> u64 {
         let grid = self.grid();
-        grid.len() as u64 * u64::from(grid.s * grid.s * self.plan.spp)
+        grid.len() as u64 * u64::from(grid.s * grid.s * self.plan.settings.sampling.spp)
     }
 
     /// Row `row` of F: the point of texel `row` (x = row mod X, y = row div X), Z·W
@@ -295,7 +326,7 @@ impl ShapeJob<'_, '_> {
     /// each, from one Sobol sequence; below-surface directions of opaque shapes count zero.
     fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
         let mut sampler = Sampler::new(seed);
-        let spp = self.plan.spp;
+        let spp = self.plan.settings.sampling.spp;
         let mut sum = Vec3::ZERO;
         for (d, &dir) in directions.iter().enumerate() {
             if !self.plan.transmissive && dir.dot(hit.geometric_normal) <= 0.0 {

@@ -20,7 +20,6 @@
 //!   scene and checks coverage from the files alone.
 
 use super::plan::{BakePlan, ShapePlan};
-use super::run::position_map;
 use crate::scene::Scene;
 use crate::slf::raw::{RawPart, MAX_SHARDS};
 use anyhow::{ensure, Context, Result};
@@ -69,12 +68,13 @@ impl std::fmt::Display for Shard {
 
 /// What one row of `plan` costs when its texel is covered, in paths.
 fn covered_row_cost(plan: &ShapePlan) -> u64 {
-    let spp = u64::from(plan.spp);
-    let cells = u64::from(plan.z) * u64::from(plan.w);
+    let sampling = plan.settings.sampling;
+    let spp = u64::from(sampling.spp);
+    let cells = plan.settings.grid.columns();
     if cells == 1 {
         return spp;
     }
-    let paths = cells * u64::from(plan.s) * u64::from(plan.s) * spp;
+    let paths = cells * u64::from(sampling.s) * u64::from(sampling.s) * spp;
     if plan.transmissive {
         paths
     } else {
@@ -87,7 +87,7 @@ fn row_costs(scene: &Scene, plan: &BakePlan) -> Result<Vec<Vec<u64>>> {
     plan.shapes
         .iter()
         .map(|shape_plan| {
-            let map = position_map(scene, shape_plan)?;
+            let map = shape_plan.position_map(scene)?;
             let covered = 1 + covered_row_cost(shape_plan);
             Ok(map
                 .samples

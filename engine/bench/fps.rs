@@ -211,7 +211,12 @@ fn window_run(args: &FpsArgs, scene: &Scene, slf: &SlfReader) -> Result<String> 
         eprintln!("SKIP bench fps --window: {reason}; the offscreen figures stand alone");
         return Ok(format!("skipped: {reason}"));
     }
-    let max_terms = slf.shapes().iter().map(|(i, _)| i.terms).max().unwrap_or(1);
+    let max_terms = slf
+        .shapes()
+        .iter()
+        .map(|(i, _)| i.settings.compression.k)
+        .max()
+        .unwrap_or(1);
     let stop = std::sync::atomic::AtomicBool::new(false);
     let input = crate::render::viewer::ViewerInput {
         scene,

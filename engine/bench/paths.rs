@@ -8,7 +8,7 @@
 
 use crate::bake::plan::BakePlan;
 use crate::bake::position_map::TexelKind;
-use crate::bake::run::{position_map, ShapeJob};
+use crate::bake::run::ShapeJob;
 use crate::scene::Scene;
 use crate::trace::integrator::Integrator;
 use anyhow::Result;
@@ -52,7 +52,7 @@ pub fn paths_benchmark(
     let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
     let mut shapes = Vec::new();
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
-        let map = position_map(scene, shape_plan)?;
+        let map = shape_plan.position_map(scene)?;
         let covered: Vec<usize> = (0..map.kinds.len())
             .filter(|&i| map.kinds[i] == TexelKind::Covered)
             .collect();

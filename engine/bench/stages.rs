@@ -8,7 +8,7 @@
 #![forbid(unsafe_code)]
 
 use crate::app::{compress_command, load_scene, CompressArgs, SlfKey, DEFAULT_SEED};
-use crate::bake::plan::{plan, PlanOverrides, Quality};
+use crate::bake::plan::{plan, Quality};
 use crate::bake::run::{bake, BakeOptions};
 use crate::bench::fps::{fps_benchmark, FpsParams};
 use crate::files::write_bytes_atomically;
@@ -17,6 +17,7 @@ use crate::render::offline::{render_offline, FieldFormat, LightField, OfflinePar
 use crate::render::raster::GpuScene;
 use crate::render::reference::{render_reference_until, ReferenceParams};
 use crate::slf::compressed::SlfReader;
+use crate::slf::settings::SettingsOverrides;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
@@ -182,7 +183,7 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
     }
     let scene = load_scene(args.scene.as_deref())?;
     let quality = Quality::parse(&args.quality)?;
-    let plan = plan(&scene, quality, &PlanOverrides::default(), DEFAULT_SEED)?;
+    let plan = plan(&scene, quality, &SettingsOverrides::default(), DEFAULT_SEED)?;
     let key = SlfKey::new(&scene, &plan);
     let dir = args.dir.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!(
@@ -241,7 +242,11 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         .enumerate()
         .map(|(i, p)| ShapeStages {
             name: p.name.clone(),
-            grid: format!("{}² {}×{} {} {} {}", p.x, p.z, p.w, p.s, p.k, p.clusters),
+            grid: {
+                let (g, c) = (p.settings.grid, p.settings.compression);
+                let s = p.settings.sampling.s;
+                format!("{}² {}×{} {s} {} {}", g.x, g.z, g.w, c.k, c.clusters)
+            },
             bake_s: baked.shape_seconds.get(i).map_or(f64::NAN, |s| s.1),
             compress_cpu_s: cpu_seconds.get(i).copied().unwrap_or(f64::NAN),
             compress_gpu_s: gpu_seconds.as_ref().and_then(|g| g.get(i).copied()),
@@ -269,7 +274,12 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         Some(device) => {
             let gpu_scene = GpuScene::upload(device, &scene, &SlfReader::open(&cpu_slf)?)?;
             let camera = scene.camera_or_default(None)?;
-            let max_k = plan.shapes.iter().map(|p| p.k).max().unwrap_or(1);
+            let max_k = plan
+                .shapes
+                .iter()
+                .map(|p| p.settings.compression.k)
+                .max()
+                .unwrap_or(1);
             let report = fps_benchmark(
                 device,
                 &scene,

@@ -23,7 +23,7 @@
 #![forbid(unsafe_code)]
 
 use super::image_file::Image;
-use crate::math::{hash_words, DirectionGrid};
+use crate::math::hash_words;
 use crate::scene::bvh::Ray;
 use crate::scene::Scene;
 use crate::slf::compressed::{CompressedShapeInfo, SlfReader};
@@ -85,9 +85,7 @@ impl ShapeField {
         match self {
             ShapeField::Compressed { info, data } => {
                 let table = CompressedTable {
-                    x: info.x,
-                    y: info.y,
-                    grid: grid(info.z, info.w, info.s),
+                    settings: info.settings,
                     data,
                     terms: terms.min(data.terms),
                 };
@@ -95,19 +93,13 @@ impl ShapeField {
             }
             ShapeField::Raw { info, data } => {
                 let table = RawTable {
-                    x: info.x,
-                    y: info.y,
-                    grid: grid(info.z, info.w, info.s),
+                    settings: info.settings,
                     data,
                 };
                 interpolate(&table, uv, wo)
             }
         }
     }
-}
-
-fn grid(z: u32, w: u32, s: u32) -> DirectionGrid {
-    DirectionGrid { z, w, s }
 }
 
 /// A `.slf` or `.slfraw` file opened for one scene: which scene shapes it covers, and each
@@ -139,7 +131,7 @@ impl LightField {
                 let max_terms = reader
                     .shapes()
                     .iter()
-                    .map(|(i, _)| i.terms as usize)
+                    .map(|(i, _)| i.settings.compression.k as usize)
                     .max()
                     .unwrap_or(0);
                 let hash = reader.header().scene_hash;

@@ -24,9 +24,8 @@ use glam::{Affine2, Mat2, Quat, Vec2, Vec3, Vec4};
 use serde_json::{json, Map, Value};
 
 use super::texture::linear_to_srgb;
-use super::{
-    Camera, Light, LightKind, Material, Scene, Shape, SlfOverrides, Texture, TextureRef, Wrap,
-};
+use super::{Camera, Light, LightKind, Material, Scene, Shape, Texture, TextureRef, Wrap};
+use crate::slf::settings::{SettingsOverrides, EXTRAS_KEYS};
 
 /// Writes `scene` as glTF 2.0: binary when `path` ends in `.glb`, JSON with an embedded
 /// buffer when it ends in `.gltf`.
@@ -457,18 +456,13 @@ fn component_bounds(components: &[f32], dims: usize) -> (Vec<f32>, Vec<f32>) {
     (min, max)
 }
 
-fn slf_json(slf: &SlfOverrides) -> Option<Value> {
-    let keys = [
-        ("x", slf.x),
-        ("y", slf.y),
-        ("z", slf.z),
-        ("w", slf.w),
-        ("s", slf.s),
-        ("k", slf.k),
-        ("clusters", slf.clusters),
-    ];
-    let object: Map<String, Value> = keys
+/// The `extras.slf` object of `slf`: the keys the importer reads ([`EXTRAS_KEYS`]) that are
+/// set; `None` when none is.
+fn slf_json(slf: &SettingsOverrides) -> Option<Value> {
+    let object: Map<String, Value> = slf
+        .fields()
         .into_iter()
+        .filter(|(key, _)| EXTRAS_KEYS.contains(key))
         .filter_map(|(key, value)| value.map(|v| (key.to_string(), json!(v))))
         .collect();
     (!object.is_empty()).then_some(Value::Object(object))

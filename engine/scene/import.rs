@@ -60,9 +60,8 @@ use gltf::texture::{MagFilter, WrappingMode};
 use gltf::{Accessor, Document};
 
 use super::texture::srgb_to_linear;
-use super::{
-    Camera, Light, LightKind, Material, Scene, Shape, SlfOverrides, Texture, TextureRef, Wrap,
-};
+use super::{Camera, Light, LightKind, Material, Scene, Shape, Texture, TextureRef, Wrap};
+use crate::slf::settings::{SettingsOverrides, EXTRAS_KEYS};
 
 /// glTF extensions this importer reads (and the exporter may write).
 pub const SUPPORTED_EXTENSIONS: &[&str] = &[
@@ -1214,22 +1213,14 @@ fn import_camera(instance: &Instance, camera: &gltf::Camera) -> Option<Camera> {
 }
 
 /// Node keys override mesh keys.
-fn merge_slf(mesh: SlfOverrides, node: SlfOverrides) -> SlfOverrides {
-    SlfOverrides {
-        x: node.x.or(mesh.x),
-        y: node.y.or(mesh.y),
-        z: node.z.or(mesh.z),
-        w: node.w.or(mesh.w),
-        s: node.s.or(mesh.s),
-        k: node.k.or(mesh.k),
-        clusters: node.clusters.or(mesh.clusters),
-    }
+fn merge_slf(mesh: SettingsOverrides, node: SettingsOverrides) -> SettingsOverrides {
+    node.or(mesh)
 }
 
-/// Reads `extras.slf` (DESIGN §1): every key one of x, y, z, w, s, k, clusters with a positive
-/// integer value; `owner` names the node or mesh in errors.
-fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SlfOverrides> {
-    let mut slf = SlfOverrides::default();
+/// Reads `extras.slf` (DESIGN §1): every key one of [`EXTRAS_KEYS`] (x, y, z, w, s, k,
+/// clusters) with a positive integer value; `owner` names the node or mesh in errors.
+fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SettingsOverrides> {
+    let mut slf = SettingsOverrides::default();
     let Some(raw) = extras else {
         return Ok(slf);
     };
@@ -1247,15 +1238,11 @@ fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SlfOverrides> {
             .filter(|&n| n > 0)
             .and_then(|n| u32::try_from(n).ok())
             .ok_or_else(|| anyhow!("{owner}: extras.slf.{key} = {v} is not a positive integer"))?;
-        let field = match key.as_str() {
-            "x" => &mut slf.x,
-            "y" => &mut slf.y,
-            "z" => &mut slf.z,
-            "w" => &mut slf.w,
-            "s" => &mut slf.s,
-            "k" => &mut slf.k,
-            "clusters" => &mut slf.clusters,
-            _ => bail!("{owner}: unknown key extras.slf.{key} (x, y, z, w, s, k, clusters)"),
+        let field = Some(key.as_str())
+            .filter(|key| EXTRAS_KEYS.contains(key))
+            .and_then(|key| slf.field_mut(key));
+        let Some(field) = field else {
+            bail!("{owner}: unknown key extras.slf.{key} (x, y, z, w, s, k, clusters)");
         };
         *field = Some(n);
     }

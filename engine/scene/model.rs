@@ -6,6 +6,7 @@
 //! (`emissiveFactor × KHR_materials_emissive_strength`, times the emissive texture); point and
 //! spot intensity is radiant intensity [W/sr], directional intensity is irradiance [W/m²].
 
+use crate::slf::settings::SettingsOverrides;
 use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 
 /// A whole scene.
@@ -37,8 +38,10 @@ pub struct Shape {
     pub uv0: Vec<Vec2>,
     pub uv1: Vec<Vec2>,
     pub triangles: Vec<[u32; 3]>,
-    /// Per-shape SLF settings from glTF `extras.slf` (DESIGN §1).
-    pub slf: SlfOverrides,
+    /// Per-shape SLF settings from glTF `extras.slf` (DESIGN §1: `{"slf": {"x":256, "y":256,
+    /// "z":64, "w":32, "s":5, "k":8, "clusters":256}}`); `None` leaves the choice to the
+    /// planner.
+    pub slf: SettingsOverrides,
 }
 
 impl Shape {
@@ -56,19 +59,6 @@ impl Shape {
     pub fn triangle(&self, i: usize) -> [Vec3; 3] {
         self.triangles[i].map(|v| self.positions[v as usize])
     }
-}
-
-/// SLF settings a shape's `extras` may fix (`{"slf": {"x":256,"y":256,"z":64,"w":32,"s":5,
-/// "k":8,"clusters":256}}`); `None` leaves the choice to the planner.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SlfOverrides {
-    pub x: Option<u32>,
-    pub y: Option<u32>,
-    pub z: Option<u32>,
-    pub w: Option<u32>,
-    pub s: Option<u32>,
-    pub k: Option<u32>,
-    pub clusters: Option<u32>,
 }
 
 /// A glTF metallic-roughness material with the supported extensions, factors already

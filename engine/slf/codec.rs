@@ -4,8 +4,8 @@
 
 use anyhow::{ensure, Context, Result};
 
-/// magic (8) + version (4) + header/table length (4), the start of both formats.
-pub(super) const PREAMBLE_BYTES: u64 = 16;
+use super::settings::Grid;
+
 /// Limits both formats enforce before allocating by a number read from a file.
 pub(super) const MAX_SHAPES: usize = 1 << 16;
 pub(super) const MAX_NAME_BYTES: usize = 1024;
@@ -15,6 +15,17 @@ pub(super) const MAX_GRID: u32 = 1 << 16;
 pub(super) const MAX_COLUMNS: u64 = 1 << 24;
 /// Largest s, spp, k or clusters: far beyond any plan, small enough to catch garbage.
 pub(super) const MAX_PARAM: u32 = 1 << 20;
+
+/// Each of X, Y, Z, W in 1..=[`MAX_GRID`], the check both formats make first.
+pub(super) fn check_grid_axes(grid: &Grid) -> Result<()> {
+    for (field, value) in [("x", grid.x), ("y", grid.y), ("z", grid.z), ("w", grid.w)] {
+        ensure!(
+            (1..=MAX_GRID).contains(&value),
+            "{field} = {value} is outside 1..={MAX_GRID}"
+        );
+    }
+    Ok(())
+}
 
 pub(super) fn put_u32(out: &mut Vec<u8>, value: u32) {
     out.extend_from_slice(&value.to_le_bytes());

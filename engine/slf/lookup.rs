@@ -7,6 +7,7 @@
 //! Texel (x, y) has its centre at UV ((x + ½)/X, (y + ½)/Y); UVs clamp to the texel centres
 //! at the borders (the bake's gutter makes those values plausible).
 
+use super::settings::ShapeSettings;
 use super::Compressed;
 use crate::math::DirectionGrid;
 use glam::{Vec2, Vec3};
@@ -23,40 +24,38 @@ pub trait RadianceTable {
 
 /// A raw matrix F of one shape (m × n × RGB, the `.slfraw` layout).
 pub struct RawTable<'a> {
-    pub x: u32,
-    pub y: u32,
-    pub grid: DirectionGrid,
+    /// The shape's settings: its X×Y points and Z×W directions.
+    pub settings: ShapeSettings,
     pub data: &'a [f32],
 }
 
 impl RadianceTable for RawTable<'_> {
     fn spatial(&self) -> (u32, u32) {
-        (self.x, self.y)
+        (self.settings.grid.x, self.settings.grid.y)
     }
     fn grid(&self) -> DirectionGrid {
-        self.grid
+        self.settings.directions()
     }
     fn value(&self, row: usize, column: usize) -> Vec3 {
-        let i = (row * self.grid.len() + column) * 3;
+        let i = (row * self.settings.grid.columns() as usize + column) * 3;
         Vec3::new(self.data[i], self.data[i + 1], self.data[i + 2])
     }
 }
 
 /// A compressed shape reconstructed with its first `terms` terms.
 pub struct CompressedTable<'a> {
-    pub x: u32,
-    pub y: u32,
-    pub grid: DirectionGrid,
+    /// The shape's settings: its X×Y points and Z×W directions.
+    pub settings: ShapeSettings,
     pub data: &'a Compressed,
     pub terms: usize,
 }
 
 impl RadianceTable for CompressedTable<'_> {
     fn spatial(&self) -> (u32, u32) {
-        (self.x, self.y)
+        (self.settings.grid.x, self.settings.grid.y)
     }
     fn grid(&self) -> DirectionGrid {
-        self.grid
+        self.settings.directions()
     }
     fn value(&self, row: usize, column: usize) -> Vec3 {
         Vec3::from_array(self.data.reconstruct(row, column, self.terms))

@@ -314,6 +314,7 @@ fn pieces_of(shards: &[ShardFile], header: &RawHeader, shape: usize) -> Result<V
 mod tests {
     use super::*;
     use crate::slf::raw::{RawPart, RawShapeInfo};
+    use crate::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
     use std::ops::Range;
 
     struct TempDir(PathBuf);
@@ -337,14 +338,11 @@ mod tests {
     fn header(scene_hash: u64) -> RawHeader {
         let shape = |name: &str, x, z| RawShapeInfo {
             name: name.to_string(),
-            x,
-            y: 3,
-            z,
-            w: 2,
-            s: 1,
-            k: 1,
-            clusters: 1,
-            spp: 1,
+            settings: ShapeSettings {
+                grid: Grid { x, y: 3, z, w: 2 },
+                sampling: Sampling { s: 1, spp: 1 },
+                compression: Compression { k: 1, clusters: 1 },
+            },
         };
         RawHeader {
             scene_hash,
@@ -449,8 +447,8 @@ mod tests {
         let dir = TempDir::new("many");
         let mut header = header(1);
         header.shapes.truncate(1);
-        header.shapes[0].x = 100;
-        header.shapes[0].y = 1;
+        header.shapes[0].settings.grid.x = 100;
+        header.shapes[0].settings.grid.y = 1;
         let count = MAX_OPEN_SHARDS as u32 + 16;
         // Shard i holds rows i and count + i: the second pass over the rows reopens shards
         // evicted during the first.

@@ -10,12 +10,12 @@
 
 use super::sweep::{Lookup, Setting};
 use super::truth::{FieldQuery, Truth};
-use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use crate::bake::plan::{plan, BakePlan, Quality};
 use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::bench::fps::{fps_benchmark, FpsParams};
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::Device;
-use crate::math::{psnr, relative_rmse, DirectionGrid};
+use crate::math::{psnr, relative_rmse};
 use crate::render::image_file::tone_map;
 use crate::render::offline::{render_offline, FieldFormat, LightField, OfflineParams};
 use crate::render::raster::GpuScene;
@@ -25,6 +25,7 @@ use crate::slf::compressed::{
 };
 use crate::slf::lookup::{interpolate, CompressedTable, RadianceTable};
 use crate::slf::raw::RawReader;
+use crate::slf::settings::SettingsOverrides;
 use crate::slf::Compressed;
 use anyhow::{bail, Context, Result};
 use glam::{Vec2, Vec3};
@@ -107,19 +108,19 @@ impl PointResult {
 /// The bake plan of `setting`: the draft plan with X×Y on every shape and the other knobs on
 /// the view-dependent ones.
 pub fn plan_for(scene: &Scene, setting: &Setting, seed: u64) -> Result<BakePlan> {
-    let overrides = PlanOverrides {
+    let overrides = SettingsOverrides {
         x: Some(setting.xy),
         y: Some(setting.xy),
-        ..PlanOverrides::default()
+        ..SettingsOverrides::default()
     };
     let mut plan = plan(scene, Quality::Draft, &overrides, seed)?;
     for p in plan.shapes.iter_mut().filter(|p| p.view_dependent) {
-        p.z = setting.z;
-        p.w = setting.w;
-        p.s = setting.s;
-        p.spp = setting.spp;
-        p.k = setting.k;
-        p.clusters = setting.clusters;
+        p.settings.grid.z = setting.z;
+        p.settings.grid.w = setting.w;
+        p.settings.sampling.s = setting.s;
+        p.settings.sampling.spp = setting.spp;
+        p.settings.compression.k = setting.k;
+        p.settings.compression.clusters = setting.clusters;
     }
     Ok(plan)
 }
@@ -128,7 +129,10 @@ pub fn plan_for(scene: &Scene, setting: &Setting, seed: u64) -> Result<BakePlan>
 pub fn plan_paths(plan: &BakePlan) -> u64 {
     plan.shapes
         .iter()
-        .map(|p| u64::from(p.x * p.y) * u64::from(p.z * p.w) * u64::from(p.s * p.s * p.spp))
+        .map(|p| {
+            let (g, s) = (p.settings.grid, p.settings.sampling);
+            u64::from(g.x * g.y) * u64::from(g.z * g.w) * u64::from(s.s * s.s * s.spp)
+        })
         .sum()
 }
 
@@ -136,7 +140,10 @@ pub fn plan_paths(plan: &BakePlan) -> u64 {
 pub fn compress_units(plan: &BakePlan) -> f64 {
     plan.shapes
         .iter()
-        .map(|p| f64::from(p.x * p.y) * f64::from(p.z * p.w) * f64::from(p.k + p.clusters))
+        .map(|p| {
+            let (g, c) = (p.settings.grid, p.settings.compression);
+            f64::from(g.x * g.y) * f64::from(g.z * g.w) * f64::from(c.k + c.clusters)
+        })
         .sum()
 }
 
@@ -193,7 +200,10 @@ fn compress_into(
         };
         let params = CpcaParams {
             seed: ctx.seed,
-            ..CpcaParams::new(shape_plan.k as usize, shape_plan.clusters as usize)
+            ..CpcaParams::new(
+                shape_plan.settings.compression.k as usize,
+                shape_plan.settings.compression.clusters as usize,
+            )
         };
         let context = || format!("compressing shape {:?} for {setting}", info.name);
         let (compressed, stages) = match &ctx.compress {
@@ -268,13 +278,7 @@ fn answer(
         return Vec3::ZERO;
     };
     let table = CompressedTable {
-        x: info.x,
-        y: info.y,
-        grid: DirectionGrid {
-            z: info.z,
-            w: info.w,
-            s: info.s,
-        },
+        settings: info.settings,
         data,
         terms: data.terms,
     };

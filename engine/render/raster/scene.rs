@@ -153,17 +153,18 @@ impl GpuScene {
                 continue;
             };
             let raw_info = &raw.header().shapes[index];
-            if [raw_info.x, raw_info.y, raw_info.z, raw_info.w]
+            let raw_grid = raw_info.settings.grid;
+            if [raw_grid.x, raw_grid.y, raw_grid.z, raw_grid.w]
                 != [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]]
             {
                 bail!(
                     "{}: shape {:?} is {}×{} × {}×{} in the raw bake but {:?} × {:?} in the .slf",
                     raw.path().display(),
                     shape.name,
-                    raw_info.x,
-                    raw_info.y,
-                    raw_info.z,
-                    raw_info.w,
+                    raw_grid.x,
+                    raw_grid.y,
+                    raw_grid.z,
+                    raw_grid.w,
                     info.spatial,
                     info.grid
                 );

@@ -21,6 +21,7 @@
 
 use crate::gpu::{Device, Format, Image, ImageDesc};
 use crate::slf::compressed::{CompressedShapeInfo, Precision};
+use crate::slf::settings::Grid;
 use crate::slf::Compressed;
 use anyhow::{bail, Context, Result};
 use half::f16;
@@ -68,7 +69,7 @@ impl ShapeLayout {
     /// The layouts of `data`, a shape of grid `info`; errors name the shape.
     pub fn new(info: &CompressedShapeInfo, data: &Compressed) -> Result<Self> {
         let name = &info.name;
-        let (x, y, z, w) = (info.x, info.y, info.z, info.w);
+        let Grid { x, y, z, w } = info.settings.grid;
         let (rows, columns, k) = (data.rows, data.columns, data.terms);
         if rows as u64 != info.rows() || columns as u64 != info.columns() || rows == 0 {
             bail!(
@@ -336,6 +337,7 @@ impl ShapeTextures {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::slf::settings::{Compression, Sampling, ShapeSettings};
 
     #[test]
     fn tiles_per_side_is_the_ceiling_of_the_square_root() {
@@ -377,14 +379,14 @@ mod tests {
         };
         let info = CompressedShapeInfo {
             name: "tagged".into(),
-            x: 2,
-            y: 1,
-            z,
-            w,
-            s: 1,
-            spp: 1,
-            terms: k as u32,
-            clusters: clusters as u32,
+            settings: ShapeSettings {
+                grid: Grid { x: 2, y: 1, z, w },
+                sampling: Sampling { s: 1, spp: 1 },
+                compression: Compression {
+                    k: k as u32,
+                    clusters: clusters as u32,
+                },
+            },
         };
         (info, data)
     }
@@ -419,7 +421,7 @@ mod tests {
     #[test]
     fn maps_that_disagree_with_their_grid_are_errors_naming_the_shape() {
         let (mut info, data) = tagged(4, 3, 2);
-        info.z = 5;
+        info.settings.grid.z = 5;
         let error = ShapeLayout::new(&info, &data).unwrap_err().to_string();
         assert!(error.contains("\"tagged\""), "{error}");
         let (info, mut data) = tagged(4, 3, 2);

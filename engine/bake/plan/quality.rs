@@ -1,0 +1,99 @@
+//! The quality presets (`--quality draft|preview|final|paper`) and what each sets before the
+//! planner's per-shape rules and the overrides apply.
+#![forbid(unsafe_code)]
+
+use anyhow::{bail, Result};
+
+/// Quality presets. `Paper` is the seed's Table 3.1 (X×Y 256², glossy Z×W 64×32, k 8, η 256,
+/// s 5), except that view-independent shapes bake one direction, where the seed used 32×16.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    Draft,
+    Preview,
+    Final,
+    Paper,
+}
+
+impl Quality {
+    /// The preset's name, as `--quality` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Quality::Draft => "draft",
+            Quality::Preview => "preview",
+            Quality::Final => "final",
+            Quality::Paper => "paper",
+        }
+    }
+
+    /// Parses `draft|preview|final|paper`.
+    pub fn parse(name: &str) -> Result<Self> {
+        Ok(match name {
+            "draft" => Quality::Draft,
+            "preview" => Quality::Preview,
+            "final" => Quality::Final,
+            "paper" => Quality::Paper,
+            other => bail!("quality {other:?} is not one of draft, preview, final, paper"),
+        })
+    }
+
+    /// What the preset sets.
+    pub(super) fn settings(self) -> Preset {
+        match self {
+            Quality::Draft => Preset {
+                xy: 32,
+                max_w: 8,
+                s: 1,
+                k: 4,
+                clusters: 16,
+                spp: 4,
+                diffuse_spp: 16,
+            },
+            Quality::Preview => Preset {
+                xy: 64,
+                max_w: 16,
+                s: 3,
+                k: 6,
+                clusters: 64,
+                spp: 4,
+                diffuse_spp: 64,
+            },
+            Quality::Final => Preset {
+                xy: 128,
+                max_w: 32,
+                s: 5,
+                k: 8,
+                clusters: 128,
+                spp: 8,
+                diffuse_spp: 256,
+            },
+            Quality::Paper => Preset {
+                xy: 256,
+                max_w: 32,
+                s: 5,
+                k: 8,
+                clusters: 256,
+                spp: 4,
+                diffuse_spp: 256,
+            },
+        }
+    }
+}
+
+/// What a preset sets.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Preset {
+    /// Spatial resolution X = Y.
+    pub xy: u32,
+    /// Largest W for glossy shapes (Z = 2W).
+    pub max_w: u32,
+    /// Super-sampling of glossy shapes.
+    pub s: u32,
+    /// PCA terms of glossy shapes.
+    pub k: u32,
+    /// Clusters of glossy shapes.
+    pub clusters: u32,
+    /// Samples per sub-direction of a glossy shape.
+    pub spp: u32,
+    /// Samples per point of a view-independent shape.
+    pub diffuse_spp: u32,
+}
