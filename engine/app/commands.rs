@@ -383,8 +383,8 @@ pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
         params.cpca.terms as u32,
         params.cpca.clusters as u32,
     )?;
-    params.cpca.terms = fit.terms as usize;
-    params.cpca.clusters = fit.clusters as usize;
+    params.cpca.terms = fit.compression.k as usize;
+    params.cpca.clusters = fit.compression.clusters as usize;
     let warnings: String = fit
         .notes
         .iter()

@@ -174,7 +174,10 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
         };
         let params = CpcaParams {
             seed: args.seed,
-            ..CpcaParams::new(fit.terms as usize, fit.clusters as usize)
+            ..CpcaParams::new(
+                fit.compression.k as usize,
+                fit.compression.clusters as usize,
+            )
         };
         let shape = compress_shape(&backend, &matrix, info, &params, cancel);
         if shape.is_err() && cancel.load(Ordering::SeqCst) {

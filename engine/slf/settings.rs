@@ -75,8 +75,11 @@ pub struct Compression {
 /// Every setting of one shape.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShapeSettings {
+    /// X×Y points, Z×W directions.
     pub grid: Grid,
+    /// s and spp.
     pub sampling: Sampling,
+    /// k and η: planned (a plan, a raw bake) or used (a compressed file).
     pub compression: Compression,
 }
 
@@ -133,7 +136,7 @@ pub const EXTRAS_KEYS: [&str; 7] = ["x", "y", "z", "w", "s", "k", "clusters"];
 
 /// Settings fixed by the scene (`extras.slf`) or the command line; `None` leaves the choice to
 /// the planner. The `help` texts are the command line's, where every value applies to every
-/// shape.
+/// shape; the fields are declared in the order `--help` lists the flags (`--spp` first).
 #[derive(clap::Args, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SettingsOverrides {
     /// spp: path samples per sub-direction.

@@ -45,10 +45,7 @@ pub(super) fn validate(name: &str, settings: &mut ShapeSettings) -> Result<Vec<S
     }
     let Compression { k, clusters } = settings.compression;
     let fit = fit_compression(name, points, directions, k, clusters)?;
-    settings.compression = Compression {
-        k: fit.terms,
-        clusters: fit.clusters,
-    };
+    settings.compression = fit.compression;
     Ok(fit.notes)
 }
 
@@ -100,10 +97,8 @@ fn gib(bytes: u64) -> String {
 /// Compression settings that fit a matrix, and why they differ from those asked for.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CompressionFit {
-    /// PCA terms k that fit.
-    pub terms: u32,
-    /// Clusters η that fit.
-    pub clusters: u32,
+    /// The terms k and clusters η that fit.
+    pub compression: Compression,
     /// One note per clamped value, naming the value asked for and the bound.
     pub notes: Vec<String>,
 }
@@ -149,8 +144,7 @@ pub fn fit_compression(
         );
     }
     Ok(CompressionFit {
-        terms,
-        clusters,
+        compression: Compression { k: terms, clusters },
         notes,
     })
 }

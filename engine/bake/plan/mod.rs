@@ -531,7 +531,10 @@ mod tests {
         assert!(p.reasons.iter().any(|r| r.contains("k 100 clamped to 6")));
         assert!(p.reasons.iter().any(|r| r.contains("η 100 clamped to 6")));
         let fit = fit_compression("s", 10, 5, 3, 2).unwrap();
-        assert_eq!((fit.terms, fit.clusters, fit.notes.len()), (3, 2, 0));
+        assert_eq!(
+            (fit.compression.k, fit.compression.clusters, fit.notes.len()),
+            (3, 2, 0)
+        );
         let err = fit_compression("s", 1 << 26, 1 << 20, 1 << 20, 1 << 26).unwrap_err();
         assert!(err.to_string().contains("view maps"), "{err}");
     }
