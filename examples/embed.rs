@@ -54,10 +54,10 @@ pub fn draft_slf(cache: &Path) -> Result<PathBuf> {
         &scene,
         Quality::Draft,
         &PlanOverrides::default(),
-        slfvk::app::DEFAULT_SEED,
+        slfvk::embed::DEFAULT_SEED,
     )?;
     let source =
-        slfvk::app::find_or_build_slf(&scene, None, &plan, cache, &AtomicBool::new(false))?;
+        slfvk::embed::find_or_build_slf(&scene, None, &plan, cache, &AtomicBool::new(false))?;
     Ok(source.path().to_path_buf())
 }
 
@@ -133,7 +133,7 @@ fn main() -> Result<()> {
     }
     let policy = slfvk::gpu::InstanceDesc::from_env()?;
     let options = HostOptions {
-        slf: draft_slf(&slfvk::app::cache_dir()?)?,
+        slf: draft_slf(&slfvk::embed::cache_dir()?)?,
         width,
         height,
         frames: frames.max(1),

@@ -3,11 +3,11 @@
 //! PNGs, a `report.md` that names a setting, a reused ground truth, and a budget that shrinks
 //! the plan. CPU only (compression and frames on the CPU); timings are never asserted.
 
-use slfvk::bench::accuracy::measure::{CompressBackend, FrameBackend};
 use slfvk::bench::accuracy::outputs::CSV_COLUMNS;
 use slfvk::bench::accuracy::sweep::{fit_budget, sweep_points, Setting};
 use slfvk::bench::accuracy::truth::TruthDesc;
 use slfvk::bench::accuracy::{estimate_costs, run_accuracy, AccuracyParams};
+use slfvk::pipeline::Backend;
 use slfvk::scene::builtin::builtin_scene;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -44,8 +44,9 @@ fn tiny_params(sweeps: &[&str], budget_seconds: Option<f64>) -> AccuracyParams {
         },
         budget_seconds,
         sweeps: Some(sweeps.iter().map(|s| s.to_string()).collect()),
-        compress: CompressBackend::Cpu,
-        frame: FrameBackend::Cpu,
+        compress: Backend::Cpu,
+        frame: Backend::Cpu,
+        device: None,
         frame_size: [32, 24],
         seed: 7,
         progress: false,

@@ -628,10 +628,10 @@ fn viewer_cache(dir: &Path) -> [(&'static str, String); 2] {
         &scene,
         slfvk::bake::plan::Quality::Draft,
         &Default::default(),
-        slfvk::app::DEFAULT_SEED,
+        slfvk::pipeline::DEFAULT_SEED,
     )
     .unwrap();
-    let key = slfvk::app::SlfKey::new(&scene, &plan);
+    let key = slfvk::pipeline::SlfKey::new(&scene, &plan);
     let cache = dir.join("slfvk");
     std::fs::create_dir_all(&cache).unwrap();
     let slf = cache.join(key.cache_name("builtin"));

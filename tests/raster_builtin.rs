@@ -4,12 +4,12 @@
 
 mod common;
 
-use slfvk::app::{compress_command, CompressArgs};
 use slfvk::bake::plan::{plan, PlanOverrides, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
+use slfvk::pipeline::{compress_file, Backend, CompressOptions};
 use slfvk::render::raster::{render_offscreen, GpuScene, Mode, View};
 use slfvk::scene::builtin::builtin_scene;
-use slfvk::slf::compressed::SlfReader;
+use slfvk::slf::compressed::{Precision, SlfReader};
 use std::sync::atomic::AtomicBool;
 
 #[test]
@@ -35,20 +35,12 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
         shard: None,
     };
     bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
-    compress_command(
-        &CompressArgs {
-            input: raw.clone(),
-            output: slf.clone(),
-            backend: "cpu".into(),
-            terms: None,
-            clusters: None,
-            shape: None,
-            precision: "f16".into(),
-            seed: 1,
-        },
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let options = CompressOptions {
+        precision: Precision::F16,
+        seed: 1,
+        ..CompressOptions::new(Backend::Cpu)
+    };
+    compress_file(&raw, &slf, &options, &AtomicBool::new(false)).unwrap();
 
     let reader = SlfReader::open(&slf).unwrap();
     let mut gpu_scene = GpuScene::upload(&gpu.device, &scene, &reader).unwrap();

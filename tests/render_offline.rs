@@ -8,11 +8,11 @@
 //! every test of this file (a few seconds on 2 cores); the other bakes are tiny.
 
 use glam::{Vec2, Vec3, Vec4};
-use slfvk::app::{compress_command, CompressArgs, DEFAULT_SEED};
 use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use slfvk::bake::position_map::{rasterize, PositionMapParams, TexelKind};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::{psnr, DirectionGrid};
+use slfvk::pipeline::{compress_file, Backend, CompressOptions, TermsOverride, DEFAULT_SEED};
 use slfvk::render::image_file::{tone_map, Image};
 use slfvk::render::offline::{
     render_offline, Answer, FieldFormat, LightField, OfflineParams, OfflineRenderer,
@@ -72,17 +72,15 @@ fn bake_plan(scene: &Scene, plan: &BakePlan, name: &str) -> PathBuf {
 /// Compresses `raw` on the CPU (the plan's k and η unless given) into `name.slf`.
 fn compress_into(raw: &Path, name: &str, terms: Option<u32>, clusters: Option<u32>) -> PathBuf {
     let path = scratch().join(format!("{name}.slf"));
-    let args = CompressArgs {
-        input: raw.to_path_buf(),
-        output: path.clone(),
-        backend: "cpu".into(),
-        terms,
-        clusters,
-        shape: None,
-        precision: "f32".into(),
-        seed: slfvk::cpca::CpcaParams::new(1, 1).seed,
+    let options = CompressOptions {
+        overrides: vec![TermsOverride {
+            shape: None,
+            terms,
+            clusters,
+        }],
+        ..CompressOptions::new(Backend::Cpu)
     };
-    let report = compress_command(&args, &AtomicBool::new(false)).unwrap();
+    let report = compress_file(raw, &path, &options, &AtomicBool::new(false)).unwrap();
     println!("{report}");
     path
 }

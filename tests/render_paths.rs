@@ -10,16 +10,16 @@
 mod common;
 
 use glam::Vec2;
-use slfvk::app::{compress_command, CompressArgs};
 use slfvk::bake::plan::{plan, PlanOverrides, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::psnr;
+use slfvk::pipeline::{compress_file, Backend, CompressOptions};
 use slfvk::render::image_file::{tone_map, Image};
 use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
 use slfvk::render::raster::{render_offscreen, GpuScene, View};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
-use slfvk::slf::compressed::SlfReader;
+use slfvk::slf::compressed::{Precision, SlfReader};
 use slfvk::trace::integrator::PathParams;
 use slfvk::trace::tracer::Tracer;
 use std::path::Path;
@@ -36,21 +36,13 @@ fn displayed(image: &Image) -> Vec<f32> {
         .collect()
 }
 
-fn compress(raw: &Path, slf: &Path, precision: &str) {
-    compress_command(
-        &CompressArgs {
-            input: raw.to_path_buf(),
-            output: slf.to_path_buf(),
-            backend: "cpu".into(),
-            terms: None,
-            clusters: None,
-            shape: None,
-            precision: precision.into(),
-            seed: 1,
-        },
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+fn compress(raw: &Path, slf: &Path, precision: Precision) {
+    let options = CompressOptions {
+        precision,
+        seed: 1,
+        ..CompressOptions::new(Backend::Cpu)
+    };
+    compress_file(raw, slf, &options, &AtomicBool::new(false)).unwrap();
 }
 
 /// Pixels whose centre lies within 1/1000 pixel of a border between two shapes (or of a
@@ -105,7 +97,7 @@ fn raster_and_offline_renders_of_one_slf_agree_within_40_db() {
         ties.iter().filter(|&&t| t).count() < ties.len() / 100,
         "ties are rare"
     );
-    for precision in ["f32", "f16"] {
+    for precision in [Precision::F32, Precision::F16] {
         let slf = dir.join(format!("scene-{precision}.slf"));
         compress(&raw, &slf, precision);
         let field = LightField::open(&slf, FieldFormat::Compressed, &scene, false).unwrap();

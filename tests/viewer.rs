@@ -5,16 +5,18 @@
 mod common;
 
 use glam::{Mat4, Vec3};
-use slfvk::app::{find_or_build_slf, raw_beside, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED};
 use slfvk::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use slfvk::pipeline::{
+    find_or_build_slf, raw_beside, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED,
+};
 use slfvk::render::raster::Mode;
 use slfvk::render::raster::{render_offscreen_frame, GpuScene, View};
-use slfvk::render::viewer::camera::{FreeCamera, MoveInput, MAX_PITCH, SPEED_STEP};
-use slfvk::render::viewer::controls::{key_action, movement, KeyAction, EXPOSURE_STEP};
-use slfvk::render::viewer::next_mode;
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::{write_slf, Precision, SlfReader};
+use slfvk::viewer::camera::{FreeCamera, MoveInput, MAX_PITCH, SPEED_STEP};
+use slfvk::viewer::controls::{key_action, movement, KeyAction, EXPOSURE_STEP};
+use slfvk::viewer::next_mode;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

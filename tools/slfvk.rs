@@ -66,14 +66,14 @@ enum BenchCommand {
     Cpca(app::CpcaBenchArgs),
     /// Raster renderer FPS offscreen on a camera orbit, per term count (default 1920×1080,
     /// terms 1,2,4,8): frame-time mean/median/p1/p99 and GPU time per pass.
-    Fps(slfvk::bench::fps::FpsArgs),
+    Fps(app::FpsArgs),
     /// Accuracy versus time: sweeps bake samples, s, X×Y, Z×W, k, η, f16/f32 and the lookup
     /// around a base setting, measures each point against a path-traced ground truth and
     /// writes results.csv, plots, image grids and report.md into --out (--budget-minutes).
-    Accuracy(slfvk::bench::accuracy::AccuracyArgs),
+    Accuracy(app::AccuracyArgs),
     /// The seed's Table 3.2 for this build: per shape bake and compression time (CPU and
     /// GPU backends); per frame CPU offline render time, GPU FPS, reference render time.
-    Stages(slfvk::bench::stages::StagesArgs),
+    Stages(app::StagesArgs),
 }
 
 fn main() -> ExitCode {
@@ -124,14 +124,9 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Rays(args)) => app::bench_rays_command(args),
         Command::Bench(BenchCommand::Paths(args)) => app::bench_paths_command(args),
         Command::Bench(BenchCommand::Cpca(args)) => app::bench_cpca_command(args),
-        Command::Bench(BenchCommand::Fps(args)) => slfvk::bench::fps::fps_command(args),
-        Command::Bench(BenchCommand::Accuracy(args)) => {
-            slfvk::bench::accuracy::accuracy_command(args, &cancel)
-                .and_then(|r| app::unless_interrupted(r.to_string(), r.cancelled))
-        }
-        Command::Bench(BenchCommand::Stages(args)) => {
-            slfvk::bench::stages::stages_command(args, &cancel).map(|r| r.to_string())
-        }
+        Command::Bench(BenchCommand::Fps(args)) => app::bench_fps_command(args),
+        Command::Bench(BenchCommand::Accuracy(args)) => app::bench_accuracy_command(args, &cancel),
+        Command::Bench(BenchCommand::Stages(args)) => app::bench_stages_command(args, &cancel),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

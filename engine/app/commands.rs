@@ -1,38 +1,29 @@
-//! One function per subcommand.
+//! `slfvk plan`, `bake`, `merge`, `probe` and `export-scene`, and the options every planned
+//! command shares.
 
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
-use crate::bake::run::{bake, BakeOptions};
+use crate::bake::run::{bake, BakeOptions, BakeReport};
 use crate::bake::shard::Shard;
+use crate::pipeline::probe::{probe, ProbeSource};
+use crate::pipeline::{load_scene, DEFAULT_SEED};
 use crate::scene::{self, Scene};
 use crate::slf::merge::merge;
-use crate::trace::integrator::{Integrator, PathParams};
-use crate::trace::probe::{locate, probe_reference, read_probe_csv, write_probe_csv};
-use crate::trace::tracer::Tracer;
+use crate::trace::probe::{read_probe_csv, write_probe_csv};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::fmt::Write as _;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-
-/// The seed of every random number unless `--seed` says otherwise.
-pub const DEFAULT_SEED: u64 = 0x5EED_51F0;
-
-/// Loads `path`, or the built-in scene when `None`.
-pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
-    match path {
-        Some(p) => scene::import::load(p),
-        None => Ok(scene::builtin::builtin_scene()),
-    }
-}
 
 /// Options every planned command shares.
 #[derive(Args, Clone, Debug)]
 pub struct PlanArgs {
     /// glTF 2.0 scene (.gltf or .glb); the built-in scene when absent.
     pub scene: Option<PathBuf>,
-    /// Quality preset: draft | preview | final | paper (paper = the seed's Table 3.1).
-    #[arg(long, default_value = "preview")]
-    pub quality: String,
+    /// Quality preset.
+    #[arg(long, value_enum, default_value = "preview")]
+    pub quality: Quality,
     /// Path samples per sub-direction (per point for view-independent shapes).
     #[arg(long)]
     pub spp: Option<u32>,
@@ -63,7 +54,8 @@ pub struct PlanArgs {
 }
 
 impl PlanArgs {
-    fn plan(&self, scene: &Scene) -> Result<BakePlan> {
+    /// The plan of `scene` with these options.
+    pub(super) fn plan(&self, scene: &Scene) -> Result<BakePlan> {
         let overrides = PlanOverrides {
             x: self.x,
             y: self.y,
@@ -74,7 +66,7 @@ impl PlanArgs {
             clusters: self.clusters,
             spp: self.spp,
         };
-        plan(scene, Quality::parse(&self.quality)?, &overrides, self.seed)
+        plan(scene, self.quality, &overrides, self.seed)
     }
 }
 
@@ -122,6 +114,23 @@ pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> 
         shard,
     };
     let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
+    let mut out = bake_lines(&plan, &report);
+    if report.cancelled || cancel.load(Ordering::SeqCst) {
+        bail!("{out}interrupted: the finished rows are kept; run the same command to resume");
+    }
+    match shard {
+        Some(shard) => out.push_str(&format!(
+            "wrote shard {shard} to {} (join all {} with `slfvk merge`)\n",
+            args.output.display(),
+            shard.count
+        )),
+        None => out.push_str(&format!("wrote {}\n", args.output.display())),
+    }
+    Ok(out)
+}
+
+/// A bake's warnings, its seconds per shape and its throughput, one line each.
+fn bake_lines(plan: &BakePlan, report: &BakeReport) -> String {
     let mut out = String::new();
     for (name, why) in &plan.excluded {
         out.push_str(&format!("warning: shape {name} is not baked: {why}\n"));
@@ -141,18 +150,7 @@ pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> 
         report.elapsed.as_secs_f64(),
         rate * 1e-6
     ));
-    if report.cancelled || cancel.load(Ordering::SeqCst) {
-        bail!("{out}interrupted: the finished rows are kept; run the same command to resume");
-    }
-    match shard {
-        Some(shard) => out.push_str(&format!(
-            "wrote shard {shard} to {} (join all {} with `slfvk merge`)\n",
-            args.output.display(),
-            shard.count
-        )),
-        None => out.push_str(&format!("wrote {}\n", args.output.display())),
-    }
-    Ok(out)
+    out
 }
 
 /// `slfvk merge` arguments.
@@ -213,38 +211,31 @@ pub fn probe_command(args: &ProbeArgs) -> Result<String> {
     }
     let scene = load_scene(args.scene.as_deref())?;
     let rays = read_probe_csv(&args.rays)?;
-    let tracer = Tracer::new(&scene);
-    let hits = locate(&tracer, &rays)?;
-    let (radiance, how) = match (&args.slf, &args.slfraw, args.reference) {
-        (Some(path), _, _) => (
-            super::compress::probe_file(&scene, path, true, &rays, &hits)?,
-            format!("from {}", path.display()),
-        ),
-        (_, Some(path), _) => (
-            super::compress::probe_file(&scene, path, false, &rays, &hits)?,
-            format!("from {}", path.display()),
-        ),
-        (None, None, true) => {
-            let integrator = Integrator::new(tracer, PathParams::default());
-            if integrator.lights.is_empty() {
-                bail!(
-                    "scene {:?} has no light: every probe would be black",
-                    scene.name
-                );
-            }
-            (
-                probe_reference(&integrator, &rays, &hits, args.spp, args.seed),
-                format!("{} paths each", args.spp),
-            )
-        }
+    let source = match (&args.slf, &args.slfraw, args.reference) {
+        (Some(path), _, _) => ProbeSource::Compressed(path),
+        (_, Some(path), _) => ProbeSource::Raw(path),
+        (None, None, true) => ProbeSource::Reference {
+            spp: args.spp,
+            seed: args.seed,
+        },
         (None, None, false) => bail!("probe needs one of --reference, --slf FILE, --slfraw FILE"),
     };
+    let radiance = probe(&scene, &rays, source)?;
     write_probe_csv(&args.output, &rays, &radiance)?;
-    Ok(format!(
-        "{} probes, {how} → {}\n",
+    let how = match source {
+        ProbeSource::Compressed(path) | ProbeSource::Raw(path) => {
+            format!("from {}", path.display())
+        }
+        ProbeSource::Reference { spp, .. } => format!("{spp} paths each"),
+    };
+    let mut out = String::new();
+    writeln!(
+        out,
+        "{} probes, {how} → {}",
         rays.len(),
         args.output.display()
-    ))
+    )?;
+    Ok(out)
 }
 
 /// `slfvk export-scene` arguments.
@@ -288,134 +279,4 @@ fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -
             .context("creating the worker threads")?
             .install(f)),
     }
-}
-
-/// `slfvk bench rays` arguments.
-#[derive(Args, Clone, Debug)]
-pub struct RaysArgs {
-    /// Triangles of the procedural scene.
-    #[arg(long, default_value_t = crate::bench::rays::RaysBenchParams::default().triangles_target)]
-    pub triangles: usize,
-    /// Incoherent rays per measurement.
-    #[arg(long, default_value_t = crate::bench::rays::RaysBenchParams::default().rays)]
-    pub rays: usize,
-    /// Threads of the multi-threaded measurement (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-}
-
-/// The most triangles or rays `bench rays` builds (each costs tens of bytes up front).
-const MAX_BENCH_RAYS_ITEMS: usize = 1 << 26;
-
-/// `slfvk bench rays`: BVH build time and Mrays/s for incoherent rays.
-pub fn bench_rays_command(args: &RaysArgs) -> Result<String> {
-    for (flag, value) in [("--triangles", args.triangles), ("--rays", args.rays)] {
-        if !(1..=MAX_BENCH_RAYS_ITEMS).contains(&value) {
-            bail!("{flag} {value}: must be between 1 and {MAX_BENCH_RAYS_ITEMS}");
-        }
-    }
-    if args.threads == Some(0) {
-        bail!("--threads 0: at least one thread");
-    }
-    let params = crate::bench::rays::RaysBenchParams {
-        triangles_target: args.triangles,
-        rays: args.rays,
-        threads: args.threads,
-    };
-    Ok(format!(
-        "{}\n",
-        crate::bench::rays::rays_benchmark(&params)?
-    ))
-}
-
-/// `slfvk bench paths` arguments.
-#[derive(Args, Clone, Debug)]
-pub struct PathsArgs {
-    #[command(flatten)]
-    pub plan: PlanArgs,
-    /// Wall-clock seconds of baking per shape.
-    #[arg(long, default_value_t = 2.0)]
-    pub seconds: f64,
-}
-
-/// `slfvk bench paths`: paths per second per shape at the plan's settings, and the bake time
-/// they imply.
-pub fn bench_paths_command(args: &PathsArgs) -> Result<String> {
-    if !(args.seconds > 0.0 && args.seconds.is_finite()) {
-        bail!("--seconds {}: must be a positive number", args.seconds);
-    }
-    let scene = load_scene(args.plan.scene.as_deref())?;
-    let plan = args.plan.plan(&scene)?;
-    let budget = std::time::Duration::from_secs_f64(args.seconds);
-    Ok(format!(
-        "{}",
-        crate::bench::paths::paths_benchmark(&scene, &plan, budget)?
-    ))
-}
-
-/// `slfvk bench cpca` arguments.
-#[derive(Args, Clone, Debug)]
-pub struct CpcaBenchArgs {
-    /// Points m of the synthetic glossy matrix (default: the seed's sphere, 65536).
-    #[arg(long)]
-    pub rows: Option<usize>,
-    /// Directions n (default 2048).
-    #[arg(long)]
-    pub columns: Option<usize>,
-    /// PCA terms k (default 8).
-    #[arg(long)]
-    pub terms: Option<usize>,
-    /// Clusters η (default 256).
-    #[arg(long)]
-    pub clusters: Option<usize>,
-}
-
-/// `slfvk bench cpca`: the CPU compression stages on a synthetic glossy SLF matrix.
-pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
-    let mut params = crate::bench::cpca::CpcaBenchParams::default();
-    params.rows = args.rows.unwrap_or(params.rows);
-    params.columns = args.columns.unwrap_or(params.columns);
-    params.cpca.terms = args.terms.unwrap_or(params.cpca.terms);
-    params.cpca.clusters = args.clusters.unwrap_or(params.cpca.clusters);
-    let flags = [
-        ("--rows", params.rows),
-        ("--columns", params.columns),
-        ("--terms", params.cpca.terms),
-        ("--clusters", params.cpca.clusters),
-    ];
-    for (flag, value) in flags {
-        if value == 0 || value > u32::MAX as usize {
-            bail!("{flag} {value}: must be between 1 and {}", u32::MAX);
-        }
-    }
-    let bytes = (params.rows as u64)
-        .saturating_mul(params.columns as u64)
-        .saturating_mul(12);
-    if bytes > crate::bake::plan::MAX_MATRIX_BYTES {
-        bail!(
-            "--rows {} × --columns {}: the RGB f32 matrix would need {bytes} bytes, more than \
-             {} (bake::plan::MAX_MATRIX_BYTES)",
-            params.rows,
-            params.columns,
-            crate::bake::plan::MAX_MATRIX_BYTES
-        );
-    }
-    let fit = crate::bake::plan::fit_compression(
-        "bench",
-        params.rows as u64,
-        params.columns as u64,
-        params.cpca.terms as u32,
-        params.cpca.clusters as u32,
-    )?;
-    params.cpca.terms = fit.terms as usize;
-    params.cpca.clusters = fit.clusters as usize;
-    let warnings: String = fit
-        .notes
-        .iter()
-        .map(|n| format!("warning: {n}\n"))
-        .collect();
-    Ok(format!(
-        "{warnings}{}\n",
-        crate::bench::cpca::cpca_benchmark(&params)?
-    ))
 }

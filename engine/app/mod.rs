@@ -1,18 +1,24 @@
-//! The subcommands of `slfvk`: their arguments (clap) and one function each, so the binary
-//! only parses and dispatches. Shared conventions (DESIGN §5): the scene is the first
-//! positional argument (the built-in scene when absent), `-o/--output` the output,
-//! `--width/--height`, `--spp`, `--camera`, `--quality`; errors exit with code 1.
+//! The command line of `slfvk`: each subcommand's arguments (clap derive, the choices as
+//! [`clap::ValueEnum`]s, see `values`), one call into the library per command, and the words
+//! of its report, so the binary only parses and dispatches. The work itself is the library's:
+//! [`crate::pipeline`] (scene, cache, compression, inspection, probes, images), the viewer and
+//! the benchmarks; `app` is the only module that knows about flags, and nothing imports it.
+//!
+//! Shared conventions (DESIGN §5): the scene is the first positional argument (the built-in
+//! scene when absent), `-o/--output` the output, `--width/--height`, `--spp`, `--camera`,
+//! `--quality`; errors exit with code 1.
 #![forbid(unsafe_code)]
 
+mod bench;
 mod commands;
 mod compress;
 mod render;
 mod run;
+mod values;
 
+pub use bench::*;
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
 pub use render::{render_command, RenderArgs};
-pub use run::{
-    cache_dir, find_or_build_slf, raw_beside, run_command, slf_candidates, RunArgs, SlfKey,
-    SlfSource,
-};
+pub use run::{run_command, RunArgs};
+pub use values::FrameTiming;

@@ -10,27 +10,16 @@
 //! short offscreen frame and finishes it); either way nothing is written and the exit code
 //! says "interrupted". A lost GPU device is reported as such.
 
-use super::commands::{load_scene, DEFAULT_SEED};
-use crate::gpu::{explain_device_lost, Device};
+use crate::pipeline::image::{render_image, ImageRequest, Made};
+use crate::pipeline::{load_scene, DEFAULT_SEED};
 use crate::render::image_file::Image;
-use crate::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
-use crate::render::raster::{render_offscreen, GpuScene, View};
-use crate::render::reference::{render_reference_until, ReferenceParams};
-use crate::scene::Scene;
-use crate::slf::compressed::SlfReader;
-use crate::trace::integrator::PathParams;
-use anyhow::{bail, Context, Result};
+use crate::render::offline::FieldFormat;
+use anyhow::{bail, Result};
 use clap::Args;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-
-/// Paths per pixel of a reference render unless `--spp` says otherwise.
-const REFERENCE_SPP: u32 = 64;
-/// Primary rays per pixel from a light field unless `--spp` says otherwise: they only
-/// antialias, the light field already holds the converged radiance.
-const FIELD_SPP: u32 = 8;
 
 /// `slfvk render` arguments.
 #[derive(Args, Clone, Debug)]
@@ -82,8 +71,8 @@ pub struct RenderArgs {
 /// stops without writing it once `cancel` is set.
 pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> {
     let field = match (&args.slf, &args.slfraw, args.reference) {
-        (Some(path), _, _) => Some((path, FieldFormat::Compressed)),
-        (_, Some(path), _) => Some((path, FieldFormat::Raw)),
+        (Some(path), _, _) => Some((path.as_path(), FieldFormat::Compressed)),
+        (_, Some(path), _) => Some((path.as_path(), FieldFormat::Raw)),
         (None, None, true) => None,
         (None, None, false) => {
             bail!("render needs one of --reference, --slf FILE.slf, --slfraw FILE.slfraw")
@@ -100,22 +89,26 @@ pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> 
         bail!("--exposure {}: must be a finite number", args.exposure);
     }
     let scene = load_scene(args.scene.as_deref())?;
-    let max_bounces = PathParams::default().max_bounces;
     // The clock covers everything a render needs past the scene: the BVH, the light field's
     // reads, the pixels.
     let started = Instant::now();
-    let rendered = render_image(&scene, field, args, max_bounces, cancel);
+    let rendered = field
+        .map_or(Ok(()), |(path, format)| check_field_type(path, format))
+        .and_then(|()| render_image(&scene, &request(args, field), cancel));
     if cancel.load(Ordering::SeqCst) {
         bail!("interrupted: {} was not written", args.output.display());
     }
-    let (image, spp, how) = rendered?;
+    let rendered = rendered?;
     let seconds = started.elapsed().as_secs_f64();
+    let image = &rendered.image;
     image.write(&args.output, args.exposure)?;
-    let mean = mean_colour(&image);
+    let mean = mean_colour(image);
     Ok(format!(
-        "{}×{} at {spp} spp {how} in {seconds:.2} s, mean colour ({:.4}, {:.4}, {:.4}) → {}\n",
+        "{}×{} at {} spp {} in {seconds:.2} s, mean colour ({:.4}, {:.4}, {:.4}) → {}\n",
         image.width,
         image.height,
+        rendered.spp,
+        how(&rendered.made, scene.shapes.len()),
         mean.x,
         mean.y,
         mean.z,
@@ -123,97 +116,49 @@ pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> 
     ))
 }
 
-/// The image of `scene` that `args` ask for (`field`: the light field and its format, `None`
-/// for the path-traced reference), with the samples per pixel used and how it was made.
-fn render_image(
-    scene: &Scene,
-    field: Option<(&PathBuf, FieldFormat)>,
-    args: &RenderArgs,
-    max_bounces: u32,
-    cancel: &AtomicBool,
-) -> Result<(Image, u32, String)> {
-    Ok(match field {
-        None => {
-            let spp = args.spp.unwrap_or(REFERENCE_SPP);
-            let params = ReferenceParams {
-                width: args.width,
-                height: args.height,
-                spp,
-                camera: args.camera,
-                seed: args.seed,
-                max_bounces,
-            };
-            let image = render_reference_until(scene, &params, cancel)?;
-            (image, spp, "path-traced".to_string())
-        }
-        Some((path, format)) => {
-            check_field_type(path, format)?;
-            let field = LightField::open(path, format, scene, args.force)?;
-            if args.gpu {
-                let (image, how) = render_gpu(scene, &field, args)
-                    .context("rendering on the GPU")
-                    .map_err(explain_device_lost)?;
-                (image, 1, how)
-            } else {
-                let spp = args.spp.unwrap_or(FIELD_SPP);
-                let params = OfflineParams {
-                    width: args.width,
-                    height: args.height,
-                    spp,
-                    camera: args.camera,
-                    seed: args.seed,
-                    terms: args.terms.map(|t| t as usize),
-                    max_bounces,
-                    jitter: true,
-                };
-                let renderer = OfflineRenderer::new(scene, &field, params.terms, max_bounces)?;
-                let render = renderer.render_until(&params, cancel)?;
-                let total = (render.field_samples + render.traced_samples).max(1);
-                let terms = match format {
-                    FieldFormat::Compressed => format!(", {} terms", renderer.terms()),
-                    FieldFormat::Raw => String::new(),
-                };
-                let how = format!(
-                    "from {} ({} of {} shapes{terms}; {:.1}% of the samples from the light field, \
-                 the rest path-traced)",
-                    path.display(),
-                    field.covered_shapes(),
-                    scene.shapes.len(),
-                    100.0 * render.field_samples as f64 / total as f64
-                );
-                (render.image, spp, how)
-            }
-        }
-    })
+/// The request `args` make, with the light field `field` (`None`: the path-traced reference).
+fn request<'a>(args: &'a RenderArgs, field: Option<(&'a Path, FieldFormat)>) -> ImageRequest<'a> {
+    ImageRequest {
+        field,
+        force: args.force,
+        gpu: args.gpu,
+        width: args.width,
+        height: args.height,
+        spp: args.spp,
+        camera: args.camera,
+        terms: args.terms,
+        exposure: args.exposure,
+        seed: args.seed,
+    }
 }
 
-/// `--gpu`: the raster renderer's offscreen image of the `.slf` `field` (already checked
-/// against the scene and the terms), and how it was made.
-fn render_gpu(scene: &Scene, field: &LightField, args: &RenderArgs) -> Result<(Image, String)> {
-    let terms = match args.terms {
-        Some(t) if t as usize > field.max_terms() => bail!(
-            "terms {t} exceeds k = {}, the most terms a shape of {} stores",
-            field.max_terms(),
-            field.path().display()
+/// How the image was made, in words, for a scene of `shapes` shapes.
+fn how(made: &Made, shapes: usize) -> String {
+    match made {
+        Made::PathTraced => "path-traced".to_string(),
+        Made::CpuField {
+            path,
+            covered,
+            terms,
+            field_fraction,
+        } => format!(
+            "from {} ({covered} of {shapes} shapes{}; {:.1}% of the samples from the light \
+             field, the rest path-traced)",
+            path.display(),
+            terms.map_or(String::new(), |t| format!(", {t} terms")),
+            100.0 * field_fraction
         ),
-        Some(t) => t,
-        None => field.max_terms() as u32,
-    };
-    let device = Device::open_default()?;
-    let slf = SlfReader::open(field.path())?;
-    let gpu_scene = GpuScene::upload(&device, scene, &slf)?;
-    let camera = scene.camera_or_default(args.camera)?;
-    let aspect = args.width as f32 / args.height as f32;
-    let view = View::from_camera(&camera, aspect, terms, args.exposure);
-    let image = render_offscreen(&device, &gpu_scene, args.width, args.height, &view)?;
-    let how = format!(
-        "from {} on {} ({} of {} shapes, {terms} terms; the rest drawn flat: emission or lit base colour)",
-        field.path().display(),
-        device.adapter().name,
-        field.covered_shapes(),
-        scene.shapes.len(),
-    );
-    Ok((image, how))
+        Made::GpuField {
+            path,
+            device,
+            covered,
+            terms,
+        } => format!(
+            "from {} on {device} ({covered} of {shapes} shapes, {terms} terms; the rest drawn \
+             flat: emission or lit base colour)",
+            path.display()
+        ),
+    }
 }
 
 /// The average linear RGB of an image's pixels.

@@ -6,9 +6,10 @@
 //! timestamps of the geometry and the tone-mapping pass.
 //!
 //! `--window` also runs the viewer's window loop (the swapchain path of `slfvk run`) without
-//! vsync for the same number of frames and reports the frame rate it saw; with no display it
+//! vsync for the same number of frames and reports the frame rate it saw ([`FpsReport::window`];
+//! the command line runs it, since the viewer sits above the benchmarks); with no display it
 //! says so loudly and keeps the offscreen figures. `--json FILE` writes the figures
-//! atomically, with the device and its driver.
+//! ([`FpsReport::to_json`]) atomically, with the device and its driver.
 //!
 //! On lavapipe the "GPU" is the CPU: say so when reporting.
 #![forbid(unsafe_code)]
@@ -18,44 +19,11 @@ use crate::render::raster::{GpuScene, Renderer, View};
 use crate::scene::{Camera, Scene};
 use crate::slf::compressed::SlfReader;
 use anyhow::{bail, Context, Result};
-use clap::Args;
 use glam::{Mat4, Vec3};
 use std::fmt;
-use std::path::PathBuf;
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
-
-/// `slfvk bench fps` arguments.
-#[derive(Args, Clone, Debug)]
-pub struct FpsArgs {
-    /// glTF 2.0 scene; the built-in scene when absent.
-    pub scene: Option<PathBuf>,
-    /// The compressed light field of the scene.
-    #[arg(long)]
-    pub slf: PathBuf,
-    #[arg(long, default_value_t = 1920)]
-    pub width: u32,
-    #[arg(long, default_value_t = 1080)]
-    pub height: u32,
-    /// Measured frames per term count.
-    #[arg(long, default_value_t = 60)]
-    pub frames: u32,
-    /// Unmeasured frames before them.
-    #[arg(long, default_value_t = 5)]
-    pub warmup: u32,
-    /// Term counts, comma-separated.
-    #[arg(long, default_value = "1,2,4,8", value_delimiter = ',')]
-    pub terms: Vec<u32>,
-    /// glTF camera index (default: the first camera, else one framing the scene).
-    #[arg(long)]
-    pub camera: Option<usize>,
-    /// Also render the frames in a window (the viewer's swapchain, no vsync).
-    #[arg(long)]
-    pub window: bool,
-    /// Write the figures as JSON to this file.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-}
 
 /// What the benchmark renders.
 #[derive(Clone, Debug)]
@@ -178,56 +146,19 @@ impl FpsReport {
     }
 }
 
-/// `slfvk bench fps`.
-pub fn fps_command(args: &FpsArgs) -> Result<String> {
-    let params = FpsParams {
-        width: args.width,
-        height: args.height,
-        frames: args.frames,
-        warmup: args.warmup,
-        terms: args.terms.clone(),
-    };
-    params.check()?;
-    let scene = crate::app::load_scene(args.scene.as_deref())?;
-    let camera = scene.camera_or_default(args.camera)?;
-    let slf = SlfReader::open(&args.slf)?;
+/// The figures of the `.slf` at `slf` for `scene`, seen from glTF camera `camera` (`None`:
+/// the first, else one framing the scene), on the default Vulkan device.
+pub fn fps_of_slf(
+    scene: &Scene,
+    slf: &Path,
+    camera: Option<usize>,
+    params: &FpsParams,
+) -> Result<FpsReport> {
+    let camera = scene.camera_or_default(camera)?;
+    let slf = SlfReader::open(slf)?;
     let device = Device::open_default().context("bench fps needs a Vulkan device")?;
-    let gpu_scene = GpuScene::upload(&device, &scene, &slf)?;
-    let mut report = fps_benchmark(&device, &scene, &gpu_scene, &camera, &params)?;
-    if args.window {
-        report.window = Some(window_run(args, &scene, &slf)?);
-    }
-    if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&report.to_json())?;
-        crate::files::write_bytes_atomically(path, text.as_bytes())?;
-    }
-    Ok(report.to_string())
-}
-
-/// The viewer's window loop for `warmup + frames` frames without vsync, at the largest term
-/// count; its report (frames, FPS), or why no window could be opened.
-fn window_run(args: &FpsArgs, scene: &Scene, slf: &SlfReader) -> Result<String> {
-    if let Some(reason) = crate::render::viewer::display_missing() {
-        eprintln!("SKIP bench fps --window: {reason}; the offscreen figures stand alone");
-        return Ok(format!("skipped: {reason}"));
-    }
-    let max_terms = slf.shapes().iter().map(|(i, _)| i.terms).max().unwrap_or(1);
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let input = crate::render::viewer::ViewerInput {
-        scene,
-        slf: slf.path(),
-        raw: None,
-        max_terms,
-        stop: &stop,
-    };
-    let desc = crate::render::viewer::ViewerDesc {
-        width: args.width,
-        height: args.height,
-        frames: Some((args.warmup + args.frames) as usize),
-        vsync: false,
-        ..Default::default()
-    };
-    crate::render::viewer::run(&input, &desc)
+    let gpu_scene = GpuScene::upload(&device, scene, &slf)?;
+    fps_benchmark(&device, scene, &gpu_scene, &camera, params)
 }
 
 /// Renders `params.frames` frames per term count and measures them.
@@ -247,24 +178,73 @@ pub fn fps_benchmark(
         ImageDesc::new_2d(Format::Rgba8Unorm, [width, height]).usage(ImageUsage::COLOR_ATTACHMENT),
         "bench fps output",
     )?;
-    let centre = scene_centre(scene);
-    let aspect = width as f32 / height as f32;
-    let mut rows = Vec::new();
-    for &terms in &params.terms {
+    let orbit = Orbit {
+        camera,
+        centre: scene_centre(scene),
+        aspect: width as f32 / height as f32,
+    };
+    let rows = params
+        .terms
+        .iter()
+        .map(|&terms| {
+            let frames = FrameLoop {
+                device,
+                renderer: &mut renderer,
+                gpu_scene,
+                output: &output,
+            };
+            frames.measure(&orbit, terms, params)
+        })
+        .collect::<Result<Vec<FpsRow>>>()?;
+    let adapter = device.adapter();
+    Ok(FpsReport {
+        device: format!("{} ({:?})", adapter.name, adapter.device_type),
+        driver: format!("{} {}", adapter.driver_name, adapter.driver_info)
+            .trim()
+            .to_string(),
+        window: None,
+        width,
+        height,
+        frames: params.frames,
+        rows,
+    })
+}
+
+/// The camera path: `camera` swaying about the scene's `centre`, frames of aspect `aspect`.
+struct Orbit<'a> {
+    camera: &'a Camera,
+    centre: Vec3,
+    aspect: f32,
+}
+
+/// What draws the measured frames.
+struct FrameLoop<'a> {
+    device: &'a Arc<Device>,
+    renderer: &'a mut Renderer,
+    gpu_scene: &'a GpuScene,
+    output: &'a Image,
+}
+
+impl FrameLoop<'_> {
+    /// `warmup` then `frames` frames at `terms` along `path`, each submitted and waited for;
+    /// the measured ones' wall times and pass times summarised.
+    fn measure(self, path: &Orbit, terms: u32, params: &FpsParams) -> Result<FpsRow> {
         let mut frame_ms = Vec::new();
         let (mut geometry, mut tonemap) = (Vec::new(), Vec::new());
         for i in 0..params.warmup + params.frames {
             let phase = i as f32 / params.frames as f32 * std::f32::consts::TAU;
-            let view = View::from_camera(&orbit(camera, centre, phase), aspect, terms, 0.0);
+            let camera = orbit(path.camera, path.centre, phase);
+            let view = View::from_camera(&camera, path.aspect, terms, 0.0);
             let start = Instant::now();
-            let mut rec = Recorder::new(device, "bench fps frame")?;
-            renderer.record(&mut rec, gpu_scene, &output, &view)?;
-            let id = device.submit(rec)?;
-            device.wait(id)?;
+            let mut rec = Recorder::new(self.device, "bench fps frame")?;
+            self.renderer
+                .record(&mut rec, self.gpu_scene, self.output, &view)?;
+            let id = self.device.submit(rec)?;
+            self.device.wait(id)?;
             let elapsed = start.elapsed().as_secs_f64() * 1e3;
             if i >= params.warmup {
                 frame_ms.push(elapsed);
-                if let Some(times) = renderer.pass_times()? {
+                if let Some(times) = self.renderer.pass_times()? {
                     geometry.push(times.geometry_ms);
                     tonemap.push(times.tonemap_ms);
                 }
@@ -272,7 +252,7 @@ pub fn fps_benchmark(
         }
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
         frame_ms.sort_by(f64::total_cmp);
-        rows.push(FpsRow {
+        Ok(FpsRow {
             terms,
             mean_ms: mean(&frame_ms).unwrap_or(0.0),
             median_ms: percentile(&frame_ms, 50.0),
@@ -280,27 +260,8 @@ pub fn fps_benchmark(
             p99_ms: percentile(&frame_ms, 99.0),
             geometry_ms: mean(&geometry),
             tonemap_ms: mean(&tonemap),
-        });
+        })
     }
-    Ok(FpsReport {
-        device: format!(
-            "{} ({:?})",
-            device.adapter().name,
-            device.adapter().device_type
-        ),
-        driver: format!(
-            "{} {}",
-            device.adapter().driver_name,
-            device.adapter().driver_info
-        )
-        .trim()
-        .to_string(),
-        window: None,
-        width,
-        height,
-        frames: params.frames,
-        rows,
-    })
 }
 
 /// The `p`-th percentile of sorted values (nearest rank).

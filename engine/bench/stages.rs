@@ -7,48 +7,41 @@
 //! folder under the system temp dir named by the scene and plan hashes).
 #![forbid(unsafe_code)]
 
-use crate::app::{compress_command, load_scene, CompressArgs, SlfKey, DEFAULT_SEED};
-use crate::bake::plan::{plan, PlanOverrides, Quality};
-use crate::bake::run::{bake, BakeOptions};
+use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
+use crate::bake::run::{bake, BakeOptions, BakeReport};
 use crate::bench::fps::{fps_benchmark, FpsParams};
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
+use crate::pipeline::{compress_file, Backend, CompressOptions, SlfKey, DEFAULT_SEED};
 use crate::render::offline::{render_offline, FieldFormat, LightField, OfflineParams};
 use crate::render::raster::GpuScene;
 use crate::render::reference::{render_reference_until, ReferenceParams};
+use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
 use anyhow::{bail, Context, Result};
-use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
-/// `slfvk bench stages` arguments.
-#[derive(Args, Clone, Debug)]
-pub struct StagesArgs {
-    /// glTF 2.0 scene; the built-in scene when absent.
-    pub scene: Option<PathBuf>,
-    /// Plan quality: draft | preview | final | paper.
-    #[arg(long, default_value = "draft")]
-    pub quality: String,
-    /// Frame size of the three renders.
-    #[arg(long, default_value_t = 320)]
+/// What `slfvk bench stages` measures.
+#[derive(Clone, Debug)]
+pub struct StagesParams {
+    /// The plan's quality preset.
+    pub quality: Quality,
+    /// Frame size of the three renders, pixels.
     pub width: u32,
-    #[arg(long, default_value_t = 240)]
     pub height: u32,
     /// Paths per pixel of the reference render.
-    #[arg(long, default_value_t = 16)]
     pub spp: u32,
-    /// Measured raster frames.
-    #[arg(long, default_value_t = 10)]
+    /// Measured raster frames (after 2 unmeasured ones).
     pub frames: u32,
-    /// Working folder of the bake and the compressed files.
-    #[arg(long)]
+    /// Working folder of the bake and the compressed files; `None`: a folder under the system
+    /// temp dir named by the scene and plan hashes.
     pub dir: Option<PathBuf>,
-    #[arg(long)]
+    /// Also write the figures as CSV (one row per shape) and as JSON to these files.
     pub csv: Option<PathBuf>,
-    #[arg(long)]
     pub json: Option<PathBuf>,
 }
 
@@ -157,69 +150,24 @@ impl StagesReport {
     }
 }
 
-/// Per-shape compression seconds (stage times summed) of the `.slf` at `path`.
-fn compress_seconds(path: &Path) -> Result<Vec<f64>> {
-    let reader = SlfReader::open(path)?;
-    Ok(reader
-        .shapes()
-        .iter()
-        .map(|(_, f)| f.stage_seconds.iter().map(|(_, t)| t).sum())
-        .collect())
-}
-
-/// `slfvk bench stages`.
-pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesReport> {
-    // Checked before the bake, which would otherwise run first and take minutes.
-    for (flag, value) in [
-        ("--width", args.width),
-        ("--height", args.height),
-        ("--spp", args.spp),
-        ("--frames", args.frames),
-    ] {
-        if value == 0 {
-            bail!("{flag} 0: must be at least 1");
-        }
-    }
-    let scene = load_scene(args.scene.as_deref())?;
-    let quality = Quality::parse(&args.quality)?;
-    let plan = plan(&scene, quality, &PlanOverrides::default(), DEFAULT_SEED)?;
-    let key = SlfKey::new(&scene, &plan);
-    let dir = args.dir.clone().unwrap_or_else(|| {
-        std::env::temp_dir().join(format!(
-            "slfvk-stages-{:016x}-{:016x}",
-            key.scene_hash, key.settings_hash
-        ))
-    });
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+/// The table of `scene` at `params` (module docs). Everything is baked and compressed afresh
+/// into the working folder; the bake stops on `cancel` (an error then).
+pub fn stages_benchmark(
+    scene: &Scene,
+    params: &StagesParams,
+    cancel: &AtomicBool,
+) -> Result<StagesReport> {
+    let plan = plan(
+        scene,
+        params.quality,
+        &PlanOverrides::default(),
+        DEFAULT_SEED,
+    )?;
+    let dir = work_dir(scene, &plan, params)?;
     let raw = dir.join("stages.slfraw");
-    let options = BakeOptions {
-        output: raw.clone(),
-        fresh: true,
-        progress: true,
-        shard: None,
-    };
-    let baked = bake(&scene, &plan, &options, cancel)?;
-    if baked.cancelled {
-        bail!("interrupted during the bake");
-    }
-    let compress = |backend: &str, output: &Path| {
-        compress_command(
-            &CompressArgs {
-                input: raw.clone(),
-                output: output.to_path_buf(),
-                backend: backend.into(),
-                terms: None,
-                clusters: None,
-                shape: None,
-                precision: "f32".into(),
-                seed: crate::cpca::CpcaParams::new(1, 1).seed,
-            },
-            cancel,
-        )
-    };
+    let baked = bake_fresh(scene, &plan, &raw, cancel)?;
     let cpu_slf = dir.join("stages-cpu.slf");
-    compress("cpu", &cpu_slf)?;
-    let cpu_seconds = compress_seconds(&cpu_slf)?;
+    let cpu_seconds = compress_seconds(&raw, &cpu_slf, Backend::Cpu, None, cancel)?;
     let device = match Device::open_default() {
         Ok(d) => Some(d),
         Err(e) => {
@@ -228,15 +176,89 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
         }
     };
     let gpu_seconds = match &device {
-        Some(_) => {
+        Some(device) => {
             let gpu_slf = dir.join("stages-gpu.slf");
-            compress("gpu", &gpu_slf)?;
-            Some(compress_seconds(&gpu_slf)?)
+            let seconds = compress_seconds(&raw, &gpu_slf, Backend::Gpu, Some(device), cancel)?;
+            Some(seconds)
         }
         None => None,
     };
-    let shapes = plan
-        .shapes
+    let shapes = shape_rows(&plan, &baked, &cpu_seconds, gpu_seconds.as_deref());
+    let cpu_render_ms = cpu_frame_ms(scene, &plan, &cpu_slf, params)?;
+    let gpu_fps = match &device {
+        Some(device) => gpu_fps(device, scene, &plan, &cpu_slf, params)?,
+        None => None,
+    };
+    let report = StagesReport {
+        scene: scene.name.clone(),
+        device: device.as_ref().map(|d| d.adapter().name.clone()),
+        shapes,
+        cpu_render_ms,
+        gpu_fps,
+        reference_s: reference_seconds(scene, &plan, params, cancel)?,
+        size: [params.width, params.height],
+        reference_spp: params.spp,
+    };
+    write_files(&report, params)?;
+    Ok(report)
+}
+
+/// The working folder (created): the one asked for, else one named by the plan's key.
+fn work_dir(scene: &Scene, plan: &BakePlan, params: &StagesParams) -> Result<PathBuf> {
+    let key = SlfKey::new(scene, plan);
+    let dir = params.dir.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!(
+            "slfvk-stages-{:016x}-{:016x}",
+            key.scene_hash, key.settings_hash
+        ))
+    });
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// A fresh bake of `plan` into `raw`, with progress bars; an error when cancelled.
+fn bake_fresh(
+    scene: &Scene,
+    plan: &BakePlan,
+    raw: &Path,
+    cancel: &AtomicBool,
+) -> Result<BakeReport> {
+    let options = BakeOptions {
+        output: raw.to_path_buf(),
+        fresh: true,
+        progress: true,
+        shard: None,
+    };
+    let baked = bake(scene, plan, &options, cancel)?;
+    if baked.cancelled {
+        bail!("interrupted during the bake");
+    }
+    Ok(baked)
+}
+
+/// Compresses `raw` into `slf` on `backend` (with the plan's settings); per-shape seconds.
+fn compress_seconds(
+    raw: &Path,
+    slf: &Path,
+    backend: Backend,
+    device: Option<&Arc<Device>>,
+    cancel: &AtomicBool,
+) -> Result<Vec<f64>> {
+    let options = CompressOptions {
+        device: device.cloned(),
+        ..CompressOptions::new(backend)
+    };
+    Ok(compress_file(raw, slf, &options, cancel)?.shape_seconds())
+}
+
+/// One row per planned shape: its grid, bake seconds and compression seconds per backend.
+fn shape_rows(
+    plan: &BakePlan,
+    baked: &BakeReport,
+    cpu_seconds: &[f64],
+    gpu_seconds: Option<&[f64]>,
+) -> Vec<ShapeStages> {
+    plan.shapes
         .iter()
         .enumerate()
         .map(|(i, p)| ShapeStages {
@@ -244,18 +266,21 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
             grid: format!("{}² {}×{} {} {} {}", p.x, p.z, p.w, p.s, p.k, p.clusters),
             bake_s: baked.shape_seconds.get(i).map_or(f64::NAN, |s| s.1),
             compress_cpu_s: cpu_seconds.get(i).copied().unwrap_or(f64::NAN),
-            compress_gpu_s: gpu_seconds.as_ref().and_then(|g| g.get(i).copied()),
+            compress_gpu_s: gpu_seconds.and_then(|g| g.get(i).copied()),
         })
-        .collect();
-    let (width, height) = (args.width, args.height);
-    let field = LightField::open(&cpu_slf, FieldFormat::Compressed, &scene, false)?;
+        .collect()
+}
+
+/// Milliseconds of one CPU offline frame (one primary ray per pixel) from the `.slf`.
+fn cpu_frame_ms(scene: &Scene, plan: &BakePlan, slf: &Path, params: &StagesParams) -> Result<f64> {
+    let field = LightField::open(slf, FieldFormat::Compressed, scene, false)?;
     let started = Instant::now();
     render_offline(
-        &scene,
+        scene,
         &field,
         &OfflineParams {
-            width,
-            height,
+            width: params.width,
+            height: params.height,
             spp: 1,
             camera: None,
             seed: DEFAULT_SEED,
@@ -264,58 +289,62 @@ pub fn stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<StagesRe
             jitter: false,
         },
     )?;
-    let cpu_render_ms = started.elapsed().as_secs_f64() * 1e3;
-    let gpu_fps = match &device {
-        Some(device) => {
-            let gpu_scene = GpuScene::upload(device, &scene, &SlfReader::open(&cpu_slf)?)?;
-            let camera = scene.camera_or_default(None)?;
-            let max_k = plan.shapes.iter().map(|p| p.k).max().unwrap_or(1);
-            let report = fps_benchmark(
-                device,
-                &scene,
-                &gpu_scene,
-                &camera,
-                &FpsParams {
-                    width,
-                    height,
-                    frames: args.frames.max(1),
-                    warmup: 2,
-                    terms: vec![max_k],
-                },
-            )?;
-            report.rows.first().map(|r| 1e3 / r.mean_ms)
-        }
-        None => None,
+    Ok(started.elapsed().as_secs_f64() * 1e3)
+}
+
+/// The raster renderer's frames per second on `device` at the plan's largest k.
+fn gpu_fps(
+    device: &Arc<Device>,
+    scene: &Scene,
+    plan: &BakePlan,
+    slf: &Path,
+    params: &StagesParams,
+) -> Result<Option<f64>> {
+    let gpu_scene = GpuScene::upload(device, scene, &SlfReader::open(slf)?)?;
+    let camera = scene.camera_or_default(None)?;
+    let max_k = plan.shapes.iter().map(|p| p.k).max().unwrap_or(1);
+    let fps = FpsParams {
+        width: params.width,
+        height: params.height,
+        frames: params.frames.max(1),
+        warmup: 2,
+        terms: vec![max_k],
     };
+    let report = fps_benchmark(device, scene, &gpu_scene, &camera, &fps)?;
+    Ok(report.rows.first().map(|r| 1e3 / r.mean_ms))
+}
+
+/// Seconds of the path-traced reference render.
+fn reference_seconds(
+    scene: &Scene,
+    plan: &BakePlan,
+    params: &StagesParams,
+    cancel: &AtomicBool,
+) -> Result<f64> {
     let started = Instant::now();
     render_reference_until(
-        &scene,
+        scene,
         &ReferenceParams {
-            width,
-            height,
-            spp: args.spp,
+            width: params.width,
+            height: params.height,
+            spp: params.spp,
             camera: None,
             seed: DEFAULT_SEED,
             max_bounces: plan.max_bounces,
         },
         cancel,
     )?;
-    let report = StagesReport {
-        scene: scene.name.clone(),
-        device: device.as_ref().map(|d| d.adapter().name.clone()),
-        shapes,
-        cpu_render_ms,
-        gpu_fps,
-        reference_s: started.elapsed().as_secs_f64(),
-        size: [width, height],
-        reference_spp: args.spp,
-    };
-    if let Some(path) = &args.csv {
+    Ok(started.elapsed().as_secs_f64())
+}
+
+/// The `--csv` and `--json` files, when asked for.
+fn write_files(report: &StagesReport, params: &StagesParams) -> Result<()> {
+    if let Some(path) = &params.csv {
         write_bytes_atomically(path, report.to_csv().as_bytes())?;
     }
-    if let Some(path) = &args.json {
+    if let Some(path) = &params.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;
         write_bytes_atomically(path, text.as_bytes())?;
     }
-    Ok(report)
+    Ok(())
 }

@@ -7,8 +7,11 @@
 //!    taking ownership (dropping the wrappers destroys only what slfvk created: its debug
 //!    messenger, its timeline semaphore, its resources, its allocator if the host passed none
 //!    in [`HostDeviceDesc::allocator`]).
-//! 2. [`load_scene`] reads a `.slf` and uploads its maps with the scene's triangles, staging
-//!    through the queue named in [`HostDeviceDesc::queue`] and waiting for it there.
+//! 2. [`find_or_build_slf`] gives the up-to-date `.slf` of a scene and its plan (from beside the
+//!    scene or the [`cache_dir`], else baked and compressed there first: the pipeline of
+//!    [`crate::pipeline`], the same as `slfvk run`'s); [`load_scene`] reads it and uploads its
+//!    maps with the scene's triangles, staging through the queue named in
+//!    [`HostDeviceDesc::queue`] and waiting for it there.
 //! 3. [`SlfRenderer::new`] makes the pipeline for the host's colour and depth formats and
 //!    sample count (dynamic rendering; no render pass of slfvk's).
 //! 4. Each frame the host opens its rendering scope, wraps its command buffer in a
@@ -92,6 +95,7 @@ pub use crate::gpu::{
     DepthCompare, Device, Diagnostics, DrawTarget, Format, HostDeviceDesc, HostPass, HostScope,
     Instance,
 };
+pub use crate::pipeline::{cache_dir, find_or_build_slf, SlfSource, DEFAULT_SEED};
 pub use crate::render::raster::{
     reversed_z_perspective, DrawParams, GpuScene, Mode, SlfRenderer, SlfRendererDesc, View,
 };

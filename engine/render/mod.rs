@@ -6,14 +6,15 @@
 //!   the light field path-traced.
 //! - [`mod@reference`]: the path-traced ground truth every render is measured against.
 //! - [`image_file`]: linear HDR images and their EXR/PNG files (ACES tone curve).
-//! - [`viewer`]: `slfvk run`, the window (or headless frames) over the raster renderer.
+//!
+//! The viewer (`crate::viewer`) and the pipeline (`crate::pipeline`) sit above this module and
+//! use it; it imports neither.
 #![forbid(unsafe_code)]
 
 pub mod image_file;
 pub mod offline;
 pub mod raster;
 pub mod reference;
-pub mod viewer;
 
 use anyhow::{bail, Result};
 

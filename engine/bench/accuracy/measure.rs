@@ -13,16 +13,14 @@ use super::truth::{FieldQuery, Truth};
 use crate::bake::plan::{plan, BakePlan, PlanOverrides, Quality};
 use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::bench::fps::{fps_benchmark, FpsParams};
-use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::Device;
 use crate::math::{psnr, relative_rmse, DirectionGrid};
+use crate::pipeline::{compress_file, device_or_default, Backend, CompressOptions, TermsOverride};
 use crate::render::image_file::tone_map;
 use crate::render::offline::{render_offline, FieldFormat, LightField, OfflineParams};
 use crate::render::raster::GpuScene;
 use crate::scene::Scene;
-use crate::slf::compressed::{
-    write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
-};
+use crate::slf::compressed::{CompressedShapeInfo, Precision, SlfReader};
 use crate::slf::lookup::{interpolate, CompressedTable, RadianceTable};
 use crate::slf::raw::RawReader;
 use crate::slf::Compressed;
@@ -30,32 +28,17 @@ use anyhow::{bail, Context, Result};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Where compression runs.
-#[derive(Clone)]
-pub enum CompressBackend {
-    Cpu,
-    Gpu(Arc<Device>),
-}
-
-/// Where the timed frame is rendered.
-#[derive(Clone)]
-pub enum FrameBackend {
-    /// The CPU offline renderer.
-    Cpu,
-    /// The raster renderer on this device.
-    Gpu(Arc<Device>),
-}
-
-impl FrameBackend {
-    pub fn name(&self) -> String {
-        match self {
-            FrameBackend::Cpu => "cpu offline".into(),
-            FrameBackend::Gpu(d) => format!("gpu raster ({})", d.adapter().name),
-        }
+/// The words for where a frame is timed: the CPU offline renderer, or the raster renderer on
+/// `device` (the `frame_backend` column).
+pub fn frame_backend_name(frame: Backend, device: Option<&Arc<Device>>) -> String {
+    match (frame, device) {
+        (Backend::Gpu, Some(d)) => format!("gpu raster ({})", d.adapter().name),
+        (Backend::Gpu, None) => "gpu raster".into(),
+        (Backend::Cpu, _) => "cpu offline".into(),
     }
 }
 
@@ -66,8 +49,12 @@ pub struct PointContext<'a> {
     /// The output folder (bakes go to `bakes/`, compressed files to `slf/`).
     pub dir: &'a Path,
     pub seed: u64,
-    pub compress: CompressBackend,
-    pub frame: FrameBackend,
+    /// Where compression runs.
+    pub compress: Backend,
+    /// Where the timed frame is rendered: the CPU offline renderer or the raster renderer.
+    pub frame: Backend,
+    /// The device of the GPU backends (`Some` whenever either is [`Backend::Gpu`]).
+    pub device: Option<Arc<Device>>,
     /// Size of the timed frame.
     pub frame_size: [u32; 2],
     pub cancel: &'a AtomicBool,
@@ -170,68 +157,40 @@ fn bake_once(ctx: &PointContext, plan: &BakePlan) -> Result<Option<(PathBuf, f64
     Ok(Some((raw, seconds, false)))
 }
 
-/// Compresses every shape of `raw` (glossy shapes with the setting's k and η) into `slf`;
-/// returns the compression seconds (the backend's stage times summed).
+/// Compresses every shape of `raw` into `slf` with the k and η of `plan` (the setting's on
+/// the glossy shapes) at the setting's precision; returns the compression seconds (the
+/// backend's stage times summed), `None` when cancelled. The errors are measured by the
+/// point itself, against the ground truth, so the file's own error figures are left out.
 fn compress_into(
     ctx: &PointContext,
     plan: &BakePlan,
     setting: &Setting,
     raw: &Path,
     slf: &Path,
-) -> Result<f64> {
-    let reader = RawReader::open(raw)?;
-    let header = reader.header().clone();
-    let mut shapes = Vec::new();
-    let mut seconds = 0.0;
-    for (index, (info, shape_plan)) in header.shapes.iter().zip(&plan.shapes).enumerate() {
-        let data = reader.read_shape(index)?;
-        let matrix = ShapeMatrix {
-            name: &info.name,
-            rows: info.rows(),
-            columns: info.columns(),
-            data: &data,
-        };
-        let params = CpcaParams {
-            seed: ctx.seed,
-            ..CpcaParams::new(shape_plan.k as usize, shape_plan.clusters as usize)
-        };
-        let context = || format!("compressing shape {:?} for {setting}", info.name);
-        let (compressed, stages) = match &ctx.compress {
-            CompressBackend::Cpu => cpca::cpu::compress(&matrix, &params)
-                .map(|(c, r)| (c, r.stage_seconds))
-                .with_context(context)?,
-            CompressBackend::Gpu(device) => cpca::gpu::compress(device, &matrix, &params)
-                .map(|(c, r)| (c, r.stage_seconds))
-                .with_context(context)?,
-        };
-        seconds += stages.iter().map(|(_, t)| t).sum::<f64>();
-        let precision = precision(setting);
-        let memory_bytes = compressed.memory_bytes(precision.bytes_per_value()) as u64;
-        let raw_bytes = (data.len() * 4) as u64;
-        shapes.push(SlfShape {
-            info: CompressedShapeInfo::of(info, &compressed),
-            figures: ShapeFigures {
-                memory_bytes,
-                raw_bytes,
-                compression_ratio: raw_bytes as f64 / memory_bytes.max(1) as f64,
-                eq24_error: f64::NAN,
-                relative_rmse: f64::NAN,
-                psnr_db: f64::NAN,
-                f16_relative_rmse: None,
-                backend: "bench accuracy".into(),
-                stage_seconds: stages.iter().map(|(s, t)| (s.to_string(), *t)).collect(),
-            },
-            data: compressed,
-        });
+) -> Result<Option<f64>> {
+    let overrides = plan
+        .shapes
+        .iter()
+        .map(|p| TermsOverride {
+            shape: Some(p.name.clone()),
+            terms: Some(p.k),
+            clusters: Some(p.clusters),
+        })
+        .collect();
+    let options = CompressOptions {
+        device: ctx.device.clone(),
+        precision: precision(setting),
+        seed: ctx.seed,
+        overrides,
+        error_figures: false,
+        ..CompressOptions::new(ctx.compress)
+    };
+    let report = compress_file(raw, slf, &options, ctx.cancel);
+    if report.is_err() && ctx.cancel.load(Ordering::SeqCst) {
+        return Ok(None);
     }
-    write_slf(
-        slf,
-        header.scene_hash,
-        header.settings_hash,
-        precision(setting),
-        &shapes,
-    )?;
-    Ok(seconds)
+    let report = report.with_context(|| format!("compressing for {setting}"))?;
+    Ok(Some(report.shape_seconds().iter().sum()))
 }
 
 fn precision(setting: &Setting) -> Precision {
@@ -302,7 +261,7 @@ pub fn nearest<T: RadianceTable + ?Sized>(table: &T, uv: Vec2, dir: Vec3) -> Vec
     table.value((py * x + px) as usize, column)
 }
 
-/// Measures one point (`None`: cancelled during its bake).
+/// Measures one point (`None`: cancelled during its bake or its compression).
 pub fn measure_point(
     ctx: &PointContext,
     sweep: &'static str,
@@ -316,7 +275,9 @@ pub fn measure_point(
     let slf_dir = ctx.dir.join("slf");
     std::fs::create_dir_all(&slf_dir).with_context(|| format!("creating {}", slf_dir.display()))?;
     let slf = slf_dir.join(format!("point-{index:03}.slf"));
-    let compress_seconds = compress_into(ctx, &plan, setting, &raw, &slf)?;
+    let Some(compress_seconds) = compress_into(ctx, &plan, setting, &raw, &slf)? else {
+        return Ok(None);
+    };
     let maps = load_maps(ctx.scene, &slf)?;
     let truth = ctx.truth;
     let image: Vec<Vec3> = truth
@@ -345,7 +306,7 @@ pub fn measure_point(
         bake_reused,
         compress_seconds,
         frame_ms: frame_ms(ctx, &slf, setting)?,
-        frame_backend: ctx.frame.name(),
+        frame_backend: frame_backend_name(ctx.frame, ctx.device.as_ref()),
         memory_bytes,
         matrix_rel_rmse: matrix_error(&plan, &raw, &maps, ctx.scene)?,
         image_rel_rmse,
@@ -421,10 +382,11 @@ fn matrix_error(
 /// the GPU, one frame on the CPU).
 fn frame_ms(ctx: &PointContext, slf: &Path, setting: &Setting) -> Result<f64> {
     let [width, height] = ctx.frame_size;
-    match &ctx.frame {
-        FrameBackend::Gpu(device) => {
+    match ctx.frame {
+        Backend::Gpu => {
+            let device = device_or_default(ctx.device.as_ref())?;
             let reader = SlfReader::open(slf)?;
-            let gpu_scene = GpuScene::upload(device, ctx.scene, &reader)?;
+            let gpu_scene = GpuScene::upload(&device, ctx.scene, &reader)?;
             let camera = ctx.scene.camera_or_default(None)?;
             let params = FpsParams {
                 width,
@@ -433,10 +395,10 @@ fn frame_ms(ctx: &PointContext, slf: &Path, setting: &Setting) -> Result<f64> {
                 warmup: 1,
                 terms: vec![setting.k],
             };
-            let report = fps_benchmark(device, ctx.scene, &gpu_scene, &camera, &params)?;
+            let report = fps_benchmark(&device, ctx.scene, &gpu_scene, &camera, &params)?;
             Ok(report.rows.first().map_or(f64::NAN, |r| r.mean_ms))
         }
-        FrameBackend::Cpu => {
+        Backend::Cpu => {
             let field = LightField::open(slf, FieldFormat::Compressed, ctx.scene, false)?;
             let params = OfflineParams {
                 width,

@@ -1,10 +1,16 @@
 //! `slfvk run`: the interactive viewer, and its headless twin.
 //!
+//! The viewer sits above [`crate::pipeline`]: [`view_scene`] finds or builds the scene's
+//! `.slf` there before it opens a window; [`run`] views a `.slf` already at hand (the FPS
+//! benchmark's window run). It draws with the raster renderer of [`crate::render`], which
+//! knows nothing of it.
+//!
 //! - [`camera`]: the free camera (WASD + mouse look), pure math.
 //! - [`controls`]: the keyboard map, pure functions of key codes.
 //! - `window`: the winit event loop, the swapchain, the controls and the title bar.
 //! - `headless`: when no display exists (no `DISPLAY`/`WAYLAND_DISPLAY`, or the event loop or
 //!   the surface cannot be made), a camera path rendered offscreen into PNG frames.
+//! - `session`: `slfvk run` as one call, the `.slf` found or built, then the viewer.
 //! - `paint`: what a frame draws (the raster renderer), shared by both, so a screenshot, a
 //!   headless frame and the window show the same image.
 //!
@@ -20,7 +26,10 @@ pub mod camera;
 pub mod controls;
 mod headless;
 mod paint;
+mod session;
 mod window;
+
+pub use session::{view_scene, SceneRequest};
 
 use crate::gpu::{explain_device_lost, Diagnostics};
 use crate::render::raster::Mode;

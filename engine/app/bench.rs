@@ -1,0 +1,443 @@
+//! `slfvk bench …`: the arguments of every benchmark scenario and its command.
+//!
+//! All of them live here, beside the other commands' arguments, and none in `bench`: `app` is
+//! the only module that parses a command line (clap), so `bench` stays a library whose
+//! scenarios take a `*Params` value (usable from tests and hosts without clap), and
+//! `bench paths` can share the planned commands' [`PlanArgs`]. Each command checks what only a
+//! flag can get wrong (naming the flag), before any scene is loaded or anything baked, builds
+//! the scenario's parameters and words its report. `bench fps --window` runs the viewer here,
+//! since the viewer sits above the benchmarks.
+
+use super::commands::{unless_interrupted, PlanArgs};
+use super::values::FrameTiming;
+use crate::bake::plan::{fit_compression, Quality, MAX_MATRIX_BYTES};
+use crate::bench::accuracy::sweep::{Setting, SWEEPS};
+use crate::bench::accuracy::truth::TruthDesc;
+use crate::bench::accuracy::{run_accuracy, AccuracyParams};
+use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
+use crate::bench::fps::{fps_of_slf, FpsParams};
+use crate::bench::paths::paths_benchmark;
+use crate::bench::rays::{rays_benchmark, RaysBenchParams};
+use crate::bench::stages::{stages_benchmark, StagesParams};
+use crate::files::write_bytes_atomically;
+use crate::gpu::Device;
+use crate::pipeline::{load_scene, Backend, DEFAULT_SEED};
+use crate::scene::Scene;
+use crate::slf::compressed::SlfReader;
+use crate::viewer::{self, ViewerDesc, ViewerInput};
+use anyhow::{bail, Context, Result};
+use clap::builder::PossibleValuesParser;
+use clap::Args;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+/// `slfvk bench rays` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct RaysArgs {
+    /// Triangles of the procedural scene.
+    #[arg(long, default_value_t = RaysBenchParams::default().triangles_target)]
+    pub triangles: usize,
+    /// Incoherent rays per measurement.
+    #[arg(long, default_value_t = RaysBenchParams::default().rays)]
+    pub rays: usize,
+    /// Threads of the multi-threaded measurement (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// The most triangles or rays `bench rays` builds (each costs tens of bytes up front).
+const MAX_BENCH_RAYS_ITEMS: usize = 1 << 26;
+
+/// `slfvk bench rays`: BVH build time and Mrays/s for incoherent rays.
+pub fn bench_rays_command(args: &RaysArgs) -> Result<String> {
+    for (flag, value) in [("--triangles", args.triangles), ("--rays", args.rays)] {
+        if !(1..=MAX_BENCH_RAYS_ITEMS).contains(&value) {
+            bail!("{flag} {value}: must be between 1 and {MAX_BENCH_RAYS_ITEMS}");
+        }
+    }
+    if args.threads == Some(0) {
+        bail!("--threads 0: at least one thread");
+    }
+    let params = RaysBenchParams {
+        triangles_target: args.triangles,
+        rays: args.rays,
+        threads: args.threads,
+    };
+    Ok(format!("{}\n", rays_benchmark(&params)?))
+}
+
+/// `slfvk bench paths` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct PathsArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    /// Wall-clock seconds of baking per shape.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+}
+
+/// `slfvk bench paths`: paths per second per shape at the plan's settings, and the bake time
+/// they imply.
+pub fn bench_paths_command(args: &PathsArgs) -> Result<String> {
+    if !(args.seconds > 0.0 && args.seconds.is_finite()) {
+        bail!("--seconds {}: must be a positive number", args.seconds);
+    }
+    let scene = load_scene(args.plan.scene.as_deref())?;
+    let plan = args.plan.plan(&scene)?;
+    let budget = std::time::Duration::from_secs_f64(args.seconds);
+    Ok(format!("{}", paths_benchmark(&scene, &plan, budget)?))
+}
+
+/// `slfvk bench cpca` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct CpcaBenchArgs {
+    /// Points m of the synthetic glossy matrix (default: the seed's sphere, 65536).
+    #[arg(long)]
+    pub rows: Option<usize>,
+    /// Directions n (default 2048).
+    #[arg(long)]
+    pub columns: Option<usize>,
+    /// PCA terms k (default 8).
+    #[arg(long)]
+    pub terms: Option<usize>,
+    /// Clusters η (default 256).
+    #[arg(long)]
+    pub clusters: Option<usize>,
+}
+
+/// `slfvk bench cpca`: the CPU compression stages on a synthetic glossy SLF matrix.
+pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
+    let mut params = CpcaBenchParams::default();
+    params.rows = args.rows.unwrap_or(params.rows);
+    params.columns = args.columns.unwrap_or(params.columns);
+    params.cpca.terms = args.terms.unwrap_or(params.cpca.terms);
+    params.cpca.clusters = args.clusters.unwrap_or(params.cpca.clusters);
+    check_cpca_size(&params)?;
+    let fit = fit_compression(
+        "bench",
+        params.rows as u64,
+        params.columns as u64,
+        params.cpca.terms as u32,
+        params.cpca.clusters as u32,
+    )?;
+    params.cpca.terms = fit.terms as usize;
+    params.cpca.clusters = fit.clusters as usize;
+    let warnings: String = fit
+        .notes
+        .iter()
+        .map(|n| format!("warning: {n}\n"))
+        .collect();
+    Ok(format!("{warnings}{}\n", cpca_benchmark(&params)?))
+}
+
+/// Refuses sizes no matrix can have, or one too large for memory, naming the flags.
+fn check_cpca_size(params: &CpcaBenchParams) -> Result<()> {
+    let flags = [
+        ("--rows", params.rows),
+        ("--columns", params.columns),
+        ("--terms", params.cpca.terms),
+        ("--clusters", params.cpca.clusters),
+    ];
+    for (flag, value) in flags {
+        if value == 0 || value > u32::MAX as usize {
+            bail!("{flag} {value}: must be between 1 and {}", u32::MAX);
+        }
+    }
+    let bytes = (params.rows as u64)
+        .saturating_mul(params.columns as u64)
+        .saturating_mul(12);
+    if bytes > MAX_MATRIX_BYTES {
+        bail!(
+            "--rows {} × --columns {}: the RGB f32 matrix would need {bytes} bytes, more than \
+             {MAX_MATRIX_BYTES} (bake::plan::MAX_MATRIX_BYTES)",
+            params.rows,
+            params.columns,
+        );
+    }
+    Ok(())
+}
+
+/// `slfvk bench fps` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct FpsArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// The compressed light field of the scene.
+    #[arg(long)]
+    pub slf: PathBuf,
+    #[arg(long, default_value_t = 1920)]
+    pub width: u32,
+    #[arg(long, default_value_t = 1080)]
+    pub height: u32,
+    /// Measured frames per term count.
+    #[arg(long, default_value_t = 60)]
+    pub frames: u32,
+    /// Unmeasured frames before them.
+    #[arg(long, default_value_t = 5)]
+    pub warmup: u32,
+    /// Term counts, comma-separated.
+    #[arg(long, default_value = "1,2,4,8", value_delimiter = ',')]
+    pub terms: Vec<u32>,
+    /// glTF camera index (default: the first camera, else one framing the scene).
+    #[arg(long)]
+    pub camera: Option<usize>,
+    /// Also render the frames in a window (the viewer's swapchain, no vsync).
+    #[arg(long)]
+    pub window: bool,
+    /// Write the figures as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// `slfvk bench fps`: the raster renderer's frame times offscreen (and in a window).
+pub fn bench_fps_command(args: &FpsArgs) -> Result<String> {
+    let params = FpsParams {
+        width: args.width,
+        height: args.height,
+        frames: args.frames,
+        warmup: args.warmup,
+        terms: args.terms.clone(),
+    };
+    params.check()?;
+    let scene = load_scene(args.scene.as_deref())?;
+    let mut report = fps_of_slf(&scene, &args.slf, args.camera, &params)?;
+    if args.window {
+        report.window = Some(window_run(args, &scene)?);
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report.to_json())?;
+        write_bytes_atomically(path, text.as_bytes())?;
+    }
+    Ok(report.to_string())
+}
+
+/// The viewer's window loop for `warmup + frames` frames without vsync, at the largest term
+/// count; its report (frames, FPS), or why no window could be opened.
+fn window_run(args: &FpsArgs, scene: &Scene) -> Result<String> {
+    if let Some(reason) = viewer::display_missing() {
+        eprintln!("SKIP bench fps --window: {reason}; the offscreen figures stand alone");
+        return Ok(format!("skipped: {reason}"));
+    }
+    let slf = SlfReader::open(&args.slf)?;
+    let max_terms = slf.shapes().iter().map(|(i, _)| i.terms).max().unwrap_or(1);
+    let stop = AtomicBool::new(false);
+    let input = ViewerInput {
+        scene,
+        slf: slf.path(),
+        raw: None,
+        max_terms,
+        stop: &stop,
+    };
+    let desc = ViewerDesc {
+        width: args.width,
+        height: args.height,
+        frames: Some((args.warmup + args.frames) as usize),
+        vsync: false,
+        ..Default::default()
+    };
+    viewer::run(&input, &desc)
+}
+
+/// `slfvk bench accuracy` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct AccuracyArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// Output folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Plan the sweep to fit this many minutes (estimated; the base point always runs).
+    #[arg(long)]
+    pub budget_minutes: Option<f64>,
+    /// Reference image size (also the size of the grids' tiles).
+    #[arg(long, default_value_t = 160)]
+    pub width: u32,
+    #[arg(long, default_value_t = 120)]
+    pub height: u32,
+    /// Paths per pixel and per probe of the ground truth.
+    #[arg(long, default_value_t = 256)]
+    pub spp: u32,
+    /// Probes of the ground truth.
+    #[arg(long, default_value_t = 1024)]
+    pub probes: u32,
+    /// Sweeps to run (comma-separated); all when absent.
+    #[arg(long, value_delimiter = ',', value_parser = PossibleValuesParser::new(SWEEPS))]
+    pub sweeps: Option<Vec<String>>,
+    /// Compression backend.
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub compress: Backend,
+    /// Frame timing.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub frame: FrameTiming,
+    /// Size of the timed frame.
+    #[arg(long, default_value_t = 320)]
+    pub frame_width: u32,
+    #[arg(long, default_value_t = 240)]
+    pub frame_height: u32,
+    /// Base setting overrides (the rest is the draft plan).
+    #[arg(long)]
+    pub base_xy: Option<u32>,
+    #[arg(long)]
+    pub base_zw: Option<String>,
+    #[arg(long)]
+    pub base_spp: Option<u32>,
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    /// Draw no progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `slfvk bench accuracy`: the sweep into `--out`, and its report; Ctrl-C keeps the points
+/// done and exits as interrupted.
+pub fn bench_accuracy_command(args: &AccuracyArgs, cancel: &AtomicBool) -> Result<String> {
+    check_accuracy_args(args)?;
+    let scene = load_scene(args.scene.as_deref())?;
+    let params = accuracy_params(args)?;
+    let report = run_accuracy(&scene, &params, &args.out, cancel)?;
+    unless_interrupted(report.to_string(), report.cancelled)
+}
+
+/// Refuses a budget or a size no sweep can use.
+fn check_accuracy_args(args: &AccuracyArgs) -> Result<()> {
+    if let Some(minutes) = args.budget_minutes {
+        if !(minutes > 0.0 && minutes.is_finite()) {
+            bail!("--budget-minutes {minutes}: must be a positive number");
+        }
+    }
+    for (flag, value) in [
+        ("--width", args.width),
+        ("--height", args.height),
+        ("--spp", args.spp),
+        ("--probes", args.probes),
+        ("--frame-width", args.frame_width),
+        ("--frame-height", args.frame_height),
+    ] {
+        if value == 0 {
+            bail!("{flag} 0: must be at least 1");
+        }
+    }
+    Ok(())
+}
+
+/// The sweep's parameters: the base setting, the truth, the backends (the GPU's device opened
+/// once for both, the frame timing falling back to the CPU under `auto`).
+fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
+    let compress_device = match args.compress {
+        Backend::Cpu => None,
+        Backend::Gpu => {
+            Some(Device::open_default().context("--compress gpu needs a Vulkan device")?)
+        }
+    };
+    let (frame, device) = match (args.frame, compress_device) {
+        (FrameTiming::Cpu, device) => (Backend::Cpu, device),
+        (_, Some(device)) => (Backend::Gpu, Some(device)),
+        (FrameTiming::Gpu, None) => {
+            let device = Device::open_default().context("--frame gpu needs a Vulkan device")?;
+            (Backend::Gpu, Some(device))
+        }
+        (FrameTiming::Auto, None) => match Device::open_default() {
+            Ok(device) => (Backend::Gpu, Some(device)),
+            Err(e) => {
+                eprintln!("no Vulkan device ({e:#}): frames are timed on the CPU offline renderer");
+                (Backend::Cpu, None)
+            }
+        },
+    };
+    Ok(AccuracyParams {
+        base: base_setting(args)?,
+        truth: TruthDesc {
+            width: args.width,
+            height: args.height,
+            spp: args.spp,
+            probes: args.probes,
+            seed: args.seed,
+            max_bounces: 16,
+        },
+        budget_seconds: args.budget_minutes.map(|m| m * 60.0),
+        sweeps: args.sweeps.clone(),
+        compress: args.compress,
+        frame,
+        device,
+        frame_size: [args.frame_width, args.frame_height],
+        seed: args.seed,
+        progress: !args.quiet,
+    })
+}
+
+/// The base setting of `args`: the draft plan's, with the `--base-*` overrides.
+fn base_setting(args: &AccuracyArgs) -> Result<Setting> {
+    let mut base = Setting::draft();
+    if let Some(xy) = args.base_xy {
+        base.xy = xy;
+    }
+    if let Some(spp) = args.base_spp {
+        base.spp = spp;
+    }
+    if let Some(zw) = &args.base_zw {
+        let parsed = zw
+            .split_once('x')
+            .and_then(|(z, w)| Some((z.parse().ok()?, w.parse().ok()?)));
+        let Some((z, w)) = parsed else {
+            bail!("--base-zw {zw:?} is not ZxW (e.g. 16x8)");
+        };
+        base.z = z;
+        base.w = w;
+    }
+    Ok(base)
+}
+
+/// `slfvk bench stages` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct StagesArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    /// Plan quality.
+    #[arg(long, value_enum, default_value = "draft")]
+    pub quality: Quality,
+    /// Frame size of the three renders.
+    #[arg(long, default_value_t = 320)]
+    pub width: u32,
+    #[arg(long, default_value_t = 240)]
+    pub height: u32,
+    /// Paths per pixel of the reference render.
+    #[arg(long, default_value_t = 16)]
+    pub spp: u32,
+    /// Measured raster frames.
+    #[arg(long, default_value_t = 10)]
+    pub frames: u32,
+    /// Working folder of the bake and the compressed files.
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// `slfvk bench stages`: the seed's Table 3.2 for this build.
+pub fn bench_stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<String> {
+    // Checked before the bake, which would otherwise run first and take minutes.
+    for (flag, value) in [
+        ("--width", args.width),
+        ("--height", args.height),
+        ("--spp", args.spp),
+        ("--frames", args.frames),
+    ] {
+        if value == 0 {
+            bail!("{flag} 0: must be at least 1");
+        }
+    }
+    let scene = load_scene(args.scene.as_deref())?;
+    let params = StagesParams {
+        quality: args.quality,
+        width: args.width,
+        height: args.height,
+        spp: args.spp,
+        frames: args.frames,
+        dir: args.dir.clone(),
+        csv: args.csv.clone(),
+        json: args.json.clone(),
+    };
+    Ok(stages_benchmark(&scene, &params, cancel)?.to_string())
+}

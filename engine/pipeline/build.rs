@@ -1,0 +1,108 @@
+//! Find or build: the up-to-date `.slf` of a scene and plan ([`super::cache`] says which and
+//! where), planned, baked and compressed into the cache when none exists.
+//!
+//! A build says what it does on stderr as it goes (why it bakes, the bake's progress bars, the
+//! compression figures), since it runs before a viewer or a host shows anything and can take
+//! minutes. It compresses on the GPU, or on the CPU when no Vulkan device exists. Ctrl-C (the
+//! cancel flag) stops the bake after its current tile and keeps the rows for the next run.
+#![forbid(unsafe_code)]
+
+use super::cache::{slf_candidates, SlfKey};
+use super::compress::{compress_file, Backend, CompressOptions, CompressReport};
+use crate::bake::plan::BakePlan;
+use crate::bake::run::{bake, BakeOptions};
+use crate::scene::Scene;
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Where the `.slf` came from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SlfSource {
+    /// An up-to-date file was found.
+    Found(PathBuf),
+    /// None was; this one was baked and compressed.
+    Built(PathBuf),
+}
+
+impl SlfSource {
+    /// The `.slf`, found or built.
+    pub fn path(&self) -> &Path {
+        match self {
+            SlfSource::Found(p) | SlfSource::Built(p) => p,
+        }
+    }
+}
+
+/// The up-to-date `.slf` of `scene` and `plan`, building it into `cache` when none exists
+/// (bake with progress, then compress on the GPU, or the CPU when no Vulkan device exists).
+pub fn find_or_build_slf(
+    scene: &Scene,
+    scene_path: Option<&Path>,
+    plan: &BakePlan,
+    cache: &Path,
+    cancel: &AtomicBool,
+) -> Result<SlfSource> {
+    let key = SlfKey::new(scene, plan);
+    let candidates = slf_candidates(scene_path, &key, cache);
+    if let Some(found) = candidates.iter().find(|p| key.matches(p)) {
+        return Ok(SlfSource::Found(found.clone()));
+    }
+    let target = candidates.last().context("no cache candidate")?.clone();
+    let looked: Vec<String> = candidates.iter().map(|p| p.display().to_string()).collect();
+    eprintln!(
+        "no up-to-date .slf for scene {:?} (looked at {}): baking at quality {} first",
+        scene.name,
+        looked.join(", "),
+        plan.quality.name()
+    );
+    std::fs::create_dir_all(cache).with_context(|| format!("creating {}", cache.display()))?;
+    let raw = target.with_extension("slfraw");
+    bake_for_cache(scene, plan, &raw, cancel)?;
+    let report = compress_any_backend(&raw, &target, cancel)?;
+    eprint!("{report}");
+    if !key.matches(&target) {
+        bail!(
+            "{} was just written but does not match scene {:?}'s key {key:?}",
+            target.display(),
+            scene.name
+        );
+    }
+    Ok(SlfSource::Built(target))
+}
+
+/// Bakes `plan` into `raw` with progress bars, resuming what an interrupted build left there.
+fn bake_for_cache(scene: &Scene, plan: &BakePlan, raw: &Path, cancel: &AtomicBool) -> Result<()> {
+    let options = BakeOptions {
+        output: raw.to_path_buf(),
+        fresh: false,
+        progress: true,
+        shard: None,
+    };
+    let report = bake(scene, plan, &options, cancel)?;
+    if report.cancelled || cancel.load(Ordering::SeqCst) {
+        bail!(
+            "interrupted: the finished rows are kept in {}; run again to resume",
+            raw.display()
+        );
+    }
+    eprintln!(
+        "baked {} rows in {:.1} s; compressing",
+        report.rows_computed,
+        report.elapsed.as_secs_f64()
+    );
+    Ok(())
+}
+
+/// [`compress_file`] of `raw` into `slf` with the plan's settings: on the GPU, on the CPU when
+/// no device exists.
+fn compress_any_backend(raw: &Path, slf: &Path, cancel: &AtomicBool) -> Result<CompressReport> {
+    let gpu = CompressOptions::new(Backend::Gpu);
+    match compress_file(raw, slf, &gpu, cancel) {
+        Err(e) if crate::gpu::is_no_device(&e) => {
+            eprintln!("no Vulkan device for compression ({e:#}); compressing on the CPU");
+            compress_file(raw, slf, &CompressOptions::new(Backend::Cpu), cancel)
+        }
+        result => result,
+    }
+}

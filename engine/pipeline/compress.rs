@@ -1,0 +1,388 @@
+//! [`compress_file`]: every shape of a raw bake (`.slfraw`) compressed with clustered PCA into a
+//! `.slf`, the crate's one compression loop (`slfvk compress`, find-or-build, the benchmarks).
+//!
+//! Every shape's k and η are the plan the bake carries, or an override
+//! ([`CompressOptions::overrides`]), fitted to its matrix ([`fit_compression`]: clamped with a
+//! note, refused when the maps would not fit in memory) before the first shape is read.
+//! Compression stops when the cancel flag is set (Ctrl-C: between shapes, and inside one
+//! between Lloyd iterations and between clusters' PCA, on either backend) and writes nothing
+//! then: a `.slf` holds every shape of its bake or none. A lost GPU device is reported by what
+//! was being compressed when it went.
+#![forbid(unsafe_code)]
+
+use crate::bake::plan::{fit_compression, CompressionFit};
+use crate::cpca::{self, CpcaParams, ShapeMatrix};
+use crate::gpu::{explain_device_lost, Device};
+use crate::slf::compressed::{
+    quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfShape,
+};
+use crate::slf::raw::{RawHeader, RawReader, RawShapeInfo};
+use crate::slf::Compressed;
+use anyhow::{bail, Context, Result};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Where compression (and any other work with both implementations) runs: the CPU reference
+/// or Vulkan compute. The crate's one backend choice; `app` parses it from `cpu` / `gpu`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The CPU implementation (the specification).
+    Cpu,
+    /// A Vulkan device.
+    Gpu,
+}
+
+impl Backend {
+    /// `cpu` or `gpu`, as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+        }
+    }
+}
+
+/// k and η for some shapes instead of the plan the bake carries.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct TermsOverride {
+    /// The shape it applies to (it must exist in the bake); `None`: every shape.
+    pub shape: Option<String>,
+    /// PCA terms k; `None`: keep the plan's.
+    pub terms: Option<u32>,
+    /// Clusters η; `None`: keep the plan's.
+    pub clusters: Option<u32>,
+}
+
+/// How [`compress_file`] compresses.
+#[derive(Clone)]
+pub struct CompressOptions {
+    /// CPU reference or Vulkan compute.
+    pub backend: Backend,
+    /// The device of [`Backend::Gpu`]; `None`: the default device, opened by the call.
+    pub device: Option<Arc<Device>>,
+    /// Map storage in the file. Default f32.
+    pub precision: Precision,
+    /// Seed of the k-means++ initialisation. Default `CpcaParams`'s.
+    pub seed: u64,
+    /// Overrides of k and η, applied in order (a later one wins for the fields it sets).
+    /// Default none: the plan's.
+    pub overrides: Vec<TermsOverride>,
+    /// Measure each shape's error against its bake (Eq. 2.4, relative RMSE, PSNR, and the f16
+    /// relative RMSE): two more passes over every matrix. Default `true`; `false` stores NaN.
+    pub error_figures: bool,
+}
+
+impl CompressOptions {
+    /// The defaults on `backend`: the plan's k and η, f32 maps, the default seed, errors measured.
+    pub fn new(backend: Backend) -> Self {
+        Self {
+            backend,
+            device: None,
+            precision: Precision::F32,
+            seed: CpcaParams::new(1, 1).seed,
+            overrides: Vec::new(),
+            error_figures: true,
+        }
+    }
+}
+
+/// What [`compress_file`] wrote; its `Display` is what `slfvk compress` prints.
+#[derive(Clone, Debug)]
+pub struct CompressReport {
+    /// The `.slf` written.
+    pub output: PathBuf,
+    pub precision: Precision,
+    /// Notes of fitting k and η to each matrix (a clamp), as (shape name, note).
+    pub notes: Vec<(String, String)>,
+    /// Every shape's grid and figures, in the bake's order.
+    pub shapes: Vec<(CompressedShapeInfo, ShapeFigures)>,
+}
+
+impl CompressReport {
+    /// Per shape, the compression seconds (the backend's stage times summed).
+    pub fn shape_seconds(&self) -> Vec<f64> {
+        self.shapes
+            .iter()
+            .map(|(_, f)| f.stage_seconds.iter().map(|(_, t)| t).sum())
+            .collect()
+    }
+}
+
+impl fmt::Display for CompressReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (shape, note) in &self.notes {
+            writeln!(f, "warning: shape {shape:?}: {note}")?;
+        }
+        for (info, figures) in &self.shapes {
+            write!(f, "{}", ShapeSummary { info, figures })?;
+        }
+        writeln!(
+            f,
+            "wrote {} ({} shapes, {:?})",
+            self.output.display(),
+            self.shapes.len(),
+            self.precision
+        )
+    }
+}
+
+/// One compressed shape in words (three lines): grid and terms, memory and errors, stage
+/// times. What `slfvk compress` and `slfvk info` print per shape.
+pub struct ShapeSummary<'a> {
+    pub info: &'a CompressedShapeInfo,
+    pub figures: &'a ShapeFigures,
+}
+
+impl fmt::Display for ShapeSummary<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (i, g) = (self.info, self.figures);
+        writeln!(
+            f,
+            "{} ({}×{} points, {}×{} directions, k={}{}, η={}, {})",
+            i.name,
+            i.x,
+            i.y,
+            i.z,
+            i.w,
+            i.terms,
+            if i.terms == 0 { " (mean only)" } else { "" },
+            i.clusters,
+            g.backend
+        )?;
+        writeln!(
+            f,
+            "    memory {:.2} MiB (Eq. 2.5, f32), ratio {:.1}:1, Eq. 2.4 error {:.4e}, relative RMSE {:.3e}, PSNR {:.1} dB, f16 relative RMSE {:.3e}",
+            g.memory_bytes as f64 / (1 << 20) as f64,
+            g.compression_ratio,
+            g.eq24_error,
+            g.relative_rmse,
+            g.psnr_db,
+            g.f16_relative_rmse.unwrap_or(f64::NAN)
+        )?;
+        let stages: Vec<String> = g
+            .stage_seconds
+            .iter()
+            .map(|(s, t)| format!("{s} {t:.3} s"))
+            .collect();
+        writeln!(f, "    {}", stages.join(", "))
+    }
+}
+
+/// Compresses every shape of the raw bake `raw` into the `.slf` `output` (see the module
+/// docs); stops before the next shape once `cancel` is set, without writing the output.
+pub fn compress_file(
+    raw: &Path,
+    output: &Path,
+    options: &CompressOptions,
+    cancel: &AtomicBool,
+) -> Result<CompressReport> {
+    let device = match options.backend {
+        Backend::Cpu => None,
+        Backend::Gpu => Some(super::device_or_default(options.device.as_ref())?),
+    };
+    let reader = RawReader::open(raw)?;
+    let header = reader.header().clone();
+    check_override_shapes(raw, &header, &options.overrides)?;
+    let fits = fit_shapes(raw, &header, &options.overrides)?;
+    let job = Job {
+        reader: &reader,
+        device: device.as_ref(),
+        options,
+        output,
+        cancel,
+    };
+    let shapes = job.compress_all(&fits)?;
+    if cancel.load(Ordering::SeqCst) {
+        bail!("interrupted: {} was not written", output.display());
+    }
+    let precision = options.precision;
+    write_slf(
+        output,
+        header.scene_hash,
+        header.settings_hash,
+        precision,
+        &shapes,
+    )?;
+    let notes = header
+        .shapes
+        .iter()
+        .zip(&fits)
+        .flat_map(|(info, fit)| fit.notes.iter().map(|n| (info.name.clone(), n.clone())))
+        .collect();
+    Ok(CompressReport {
+        output: output.to_path_buf(),
+        precision,
+        notes,
+        shapes: shapes.into_iter().map(|s| (s.info, s.figures)).collect(),
+    })
+}
+
+/// Refuses an override naming a shape the bake does not hold, listing the ones it does.
+fn check_override_shapes(
+    raw: &Path,
+    header: &RawHeader,
+    overrides: &[TermsOverride],
+) -> Result<()> {
+    for name in overrides.iter().filter_map(|o| o.shape.as_ref()) {
+        if !header.shapes.iter().any(|s| &s.name == name) {
+            let names: Vec<&str> = header.shapes.iter().map(|s| s.name.as_str()).collect();
+            bail!(
+                "{}: no shape {name:?}; the shapes are {names:?}",
+                raw.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Every shape's k and η (the plan's, then the overrides that apply), fitted to its matrix.
+fn fit_shapes(
+    raw: &Path,
+    header: &RawHeader,
+    overrides: &[TermsOverride],
+) -> Result<Vec<CompressionFit>> {
+    header
+        .shapes
+        .iter()
+        .map(|info| {
+            let (mut terms, mut clusters) = (info.k, info.clusters);
+            for o in overrides {
+                if o.shape.as_ref().is_none_or(|n| n == &info.name) {
+                    terms = o.terms.unwrap_or(terms);
+                    clusters = o.clusters.unwrap_or(clusters);
+                }
+            }
+            let (rows, columns) = (info.rows() as u64, info.columns() as u64);
+            fit_compression(&info.name, rows, columns, terms, clusters)
+                .with_context(|| format!("{}", raw.display()))
+        })
+        .collect()
+}
+
+/// What compressing the shapes of one file shares.
+struct Job<'a> {
+    reader: &'a RawReader,
+    /// The device when the backend is the GPU.
+    device: Option<&'a Arc<Device>>,
+    options: &'a CompressOptions,
+    output: &'a Path,
+    cancel: &'a AtomicBool,
+}
+
+impl Job<'_> {
+    /// Every shape with its fitted k and η, in order; an error once `cancel` is set.
+    fn compress_all(&self, fits: &[CompressionFit]) -> Result<Vec<SlfShape>> {
+        let header = self.reader.header();
+        let count = header.shapes.len();
+        let mut shapes = Vec::with_capacity(count);
+        for ((index, info), fit) in header.shapes.iter().enumerate().zip(fits) {
+            if self.cancel.load(Ordering::SeqCst) {
+                bail!(
+                    "interrupted after {index} of {count} shapes: {} was not written",
+                    self.output.display()
+                );
+            }
+            let shape = self.compress_one(index, info, fit);
+            if shape.is_err() && self.cancel.load(Ordering::SeqCst) {
+                bail!(
+                    "interrupted in shape {index} of {count} ({:?}): {} was not written",
+                    info.name,
+                    self.output.display()
+                );
+            }
+            let shape = shape
+                .with_context(|| {
+                    format!(
+                        "compressing shape {:?} of {}",
+                        info.name,
+                        self.reader.path().display()
+                    )
+                })
+                .map_err(explain_device_lost)?;
+            shapes.push(shape);
+        }
+        Ok(shapes)
+    }
+
+    /// Shape `index` of the bake, compressed with `fit`, and its figures.
+    fn compress_one(
+        &self,
+        index: usize,
+        info: &RawShapeInfo,
+        fit: &CompressionFit,
+    ) -> Result<SlfShape> {
+        let data = self.reader.read_shape(index)?;
+        let matrix = ShapeMatrix {
+            name: &info.name,
+            rows: info.rows(),
+            columns: info.columns(),
+            data: &data,
+        };
+        let params = CpcaParams {
+            seed: self.options.seed,
+            ..CpcaParams::new(fit.terms as usize, fit.clusters as usize)
+        };
+        let (compressed, stage_seconds) = self.run_backend(&matrix, &params)?;
+        Ok(SlfShape {
+            info: CompressedShapeInfo::of(info, &compressed),
+            figures: self.figures(&matrix, &compressed, stage_seconds),
+            data: compressed,
+        })
+    }
+
+    /// The CPCA of `matrix` on the chosen backend, with its stage times.
+    fn run_backend(
+        &self,
+        matrix: &ShapeMatrix,
+        params: &CpcaParams,
+    ) -> Result<(Compressed, Vec<(String, f64)>)> {
+        let named =
+            |stages: &[(&str, f64)]| stages.iter().map(|(s, t)| (s.to_string(), *t)).collect();
+        match self.device {
+            None => {
+                let (c, report) = cpca::cpu::compress_until(matrix, params, self.cancel)?;
+                Ok((c, named(&report.stage_seconds)))
+            }
+            Some(device) => {
+                let (c, report) = cpca::gpu::compress_until(device, matrix, params, self.cancel)?;
+                Ok((c, named(&report.stage_seconds)))
+            }
+        }
+    }
+
+    /// The figures stored beside a shape's maps (errors only when the options ask for them).
+    fn figures(
+        &self,
+        matrix: &ShapeMatrix,
+        data: &Compressed,
+        stage_seconds: Vec<(String, f64)>,
+    ) -> ShapeFigures {
+        let raw_bytes = (matrix.data.len() * 4) as u64;
+        let memory_bytes = data.memory_bytes(4) as u64;
+        let (eq24_error, relative_rmse, psnr_db, f16_relative_rmse) = if self.options.error_figures
+        {
+            let stats = cpca::cpu::error_stats(matrix, data);
+            let f16_stats = cpca::cpu::error_stats(matrix, &quantize_f16(data));
+            let f16 = Some(f16_stats.relative_rmse);
+            (stats.eq24_error, stats.relative_rmse, stats.psnr_db, f16)
+        } else {
+            (f64::NAN, f64::NAN, f64::NAN, None)
+        };
+        ShapeFigures {
+            memory_bytes,
+            raw_bytes,
+            compression_ratio: raw_bytes as f64 / memory_bytes.max(1) as f64,
+            eq24_error,
+            relative_rmse,
+            psnr_db,
+            f16_relative_rmse,
+            backend: match self.device {
+                None => Backend::Cpu.name().to_string(),
+                Some(device) => format!("gpu ({})", device.adapter().name),
+            },
+            stage_seconds,
+        }
+    }
+}

@@ -1,0 +1,62 @@
+//! The pipeline as a library: scene → plan → bake → compress → an up-to-date `.slf` in the
+//! cache. What the command line (`app`), the viewer, the benchmarks and host programs
+//! (`embed`) call, so each of them states *what* it wants and none re-implements a step.
+//!
+//! - [`load_scene`] and [`DEFAULT_SEED`]: the scene a command names (or the built-in one) and
+//!   the seed of every random number unless the caller picks another.
+//! - [`cache`]: the key that says whether a `.slf` is up to date ([`SlfKey`]), where one is
+//!   looked for ([`slf_candidates`], [`cache_dir`]) and the raw bake beside it.
+//! - [`build`]: [`find_or_build_slf`], the up-to-date `.slf` of a scene and plan, baked and
+//!   compressed into the cache when none exists.
+//! - [`compress`]: [`compress_file`], every shape of a `.slfraw` into a `.slf`, on the one
+//!   [`Backend`] enum; the one compression loop of the crate.
+//! - [`inspect`]: what a `.slfraw` or `.slf` holds (`slfvk info`).
+//! - [`probe`]: radiance looked up in a file at surface points (`slfvk probe`).
+//! - [`image`]: the image `slfvk render` makes (path-traced, or from a light field on the CPU
+//!   or the GPU).
+//!
+//! Results are data (reports with fields), never pre-formatted text. Where a report is also
+//! printed by a layer below the command line (find-or-build prints what it compressed on
+//! stderr, as `slfvk compress` prints it on stdout), its `Display` lives here beside it, so both
+//! print the same words. Command-line flags, parsing and everything else about text are
+//! `app`'s; this layer never imports `app`, the viewer or the benchmarks.
+#![forbid(unsafe_code)]
+
+pub mod build;
+pub mod cache;
+pub mod compress;
+pub mod image;
+pub mod inspect;
+pub mod probe;
+
+pub use build::{find_or_build_slf, SlfSource};
+pub use cache::{cache_dir, raw_beside, slf_candidates, SlfKey};
+pub use compress::{
+    compress_file, Backend, CompressOptions, CompressReport, ShapeSummary, TermsOverride,
+};
+
+use crate::gpu::Device;
+use crate::scene::{self, Scene};
+use anyhow::{Context, Result};
+use std::path::Path;
+use std::sync::Arc;
+
+/// The seed of every random number unless `--seed` says otherwise.
+pub const DEFAULT_SEED: u64 = 0x5EED_51F0;
+
+/// Loads `path`, or the built-in scene when `None`.
+pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
+    match path {
+        Some(p) => scene::import::load(p),
+        None => Ok(scene::builtin::builtin_scene()),
+    }
+}
+
+/// The device GPU work runs on: `device` when the caller opened one (and shares it), else the
+/// default device, opened now.
+pub fn device_or_default(device: Option<&Arc<Device>>) -> Result<Arc<Device>> {
+    match device {
+        Some(device) => Ok(device.clone()),
+        None => Device::open_default().context("the GPU backend needs a Vulkan device"),
+    }
+}

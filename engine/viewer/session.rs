@@ -1,0 +1,58 @@
+//! `slfvk run` as one call: the scene, its plan, the up-to-date `.slf` (found, or baked and
+//! compressed into the cache by [`crate::pipeline::find_or_build_slf`]), the raw bake beside it
+//! for the error view when there is one, then the viewer.
+
+use super::{run, ViewerDesc, ViewerInput};
+use crate::bake::plan::{plan, PlanOverrides, Quality};
+use crate::pipeline::{cache_dir, find_or_build_slf, load_scene, raw_beside, SlfKey, SlfSource};
+use crate::slf::compressed::SlfReader;
+use anyhow::Result;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// Which scene to view and how to bake it when no up-to-date `.slf` exists.
+#[derive(Clone, Copy, Debug)]
+pub struct SceneRequest<'a> {
+    /// A glTF 2.0 file; `None`: the built-in scene.
+    pub scene: Option<&'a Path>,
+    /// The plan's quality preset (the planner's defaults otherwise).
+    pub quality: Quality,
+    /// Seed of the bake's random numbers.
+    pub seed: u64,
+}
+
+/// Views the scene of `request` as `desc` says, finding or building its `.slf` first; the
+/// report names the `.slf` used (or built) above the viewer's own. `stop` (Ctrl-C) stops a
+/// build after its current piece of work and the viewer after its current frame.
+pub fn view_scene(request: &SceneRequest, desc: &ViewerDesc, stop: &AtomicBool) -> Result<String> {
+    let scene = load_scene(request.scene)?;
+    let plan = plan(
+        &scene,
+        request.quality,
+        &PlanOverrides::default(),
+        request.seed,
+    )?;
+    let cache = cache_dir()?;
+    let source = find_or_build_slf(&scene, request.scene, &plan, &cache, stop)?;
+    let reader = SlfReader::open(source.path())?;
+    let max_terms = reader
+        .shapes()
+        .iter()
+        .map(|(info, _)| info.terms)
+        .max()
+        .unwrap_or(1);
+    let raw = raw_beside(source.path(), &SlfKey::new(&scene, &plan));
+    let input = ViewerInput {
+        scene: &scene,
+        slf: source.path(),
+        raw: raw.as_deref(),
+        max_terms,
+        stop,
+    };
+    let how = match &source {
+        SlfSource::Found(p) => format!("using {}", p.display()),
+        SlfSource::Built(p) => format!("built {}", p.display()),
+    };
+    let report = run(&input, desc)?;
+    Ok(format!("{how}\n{report}"))
+}
