@@ -90,61 +90,88 @@ pub fn synthetic_slf(
     noise: f32,
     seed: u64,
 ) -> Vec<f32> {
-    let u = |words: &[u64]| unit_f32(hash_words(words));
-    let groups = groups.max(1);
-    let grid = (columns as f64).sqrt().ceil().max(1.0) as usize * 2;
-    let grid = grid.min(columns).max(1);
-    let angle = |j: usize| {
-        let (x, y) = (j % grid, j / grid);
-        (
-            std::f32::consts::TAU * x as f32 / grid as f32,
-            std::f32::consts::PI * (y as f32 + 0.5) / columns.div_ceil(grid) as f32,
-        )
-    };
-    // basis[g][l][j][c] and highlight[g][j][c].
-    let basis: Vec<f32> = (0..groups * rank * columns * 3)
-        .into_par_iter()
-        .map(|i| {
-            let (c, j, l, g) = (
-                i % 3,
-                (i / 3) % columns,
-                (i / (3 * columns)) % rank,
-                i / (3 * columns * rank),
-            );
-            let (phi, theta) = angle(j);
-            let w = [g as u64, l as u64];
-            let fx = 1.0 + (u(&[seed, 1, w[0], w[1]]) * 3.0).floor();
-            let fy = 1.0 + (u(&[seed, 2, w[0], w[1]]) * 3.0).floor();
-            let phase = std::f32::consts::TAU * u(&[seed, 3, w[0], w[1]]);
-            let tint = 0.5 + u(&[seed, 4, w[0], w[1], c as u64]);
-            0.3 * tint * (fx * phi + phase).cos() * (fy * theta).cos()
-        })
-        .collect();
-    let highlight: Vec<f32> = (0..groups * columns * 3)
-        .into_par_iter()
-        .map(|i| {
-            let (c, j, g) = (i % 3, (i / 3) % columns, i / (3 * columns));
-            let centre = (u(&[seed, 5, g as u64]) * columns as f32) as usize % columns;
-            let (p0, t0) = angle(centre);
-            let (p, t) = angle(j);
-            let d2 = (p - p0).powi(2) + (t - t0).powi(2);
-            let tint = 0.7 + 0.3 * u(&[seed, 6, g as u64, c as u64]);
-            40.0 * tint * (-d2 / 0.02).exp()
-        })
-        .collect();
+    let materials = Materials::new(columns, groups.max(1), rank, seed);
     let width = columns * 3;
     let mut data = vec![0f32; rows * width];
-    data.par_chunks_mut(width).enumerate().for_each(|(r, row)| {
-        let r64 = r as u64;
-        let g = (hash_words(&[seed, 7, r64]) % groups as u64) as usize;
-        let albedo: [f32; 3] = std::array::from_fn(|c| 0.1 + 0.8 * u(&[seed, 8, r64, c as u64]));
-        let a: Vec<f32> = (0..rank)
-            .map(|l| 0.5 + u(&[seed, 9, r64, l as u64]))
+    data.par_chunks_mut(width)
+        .enumerate()
+        .for_each(|(r, row)| materials.fill_row(r as u64, row, noise));
+    data
+}
+
+/// Uniform in [0, 1) from hashed words.
+fn unit(words: &[u64]) -> f32 {
+    unit_f32(hash_words(words))
+}
+
+/// The synthetic matrix's materials: each one's directional basis and highlight over the
+/// direction grid.
+struct Materials {
+    columns: usize,
+    groups: usize,
+    rank: usize,
+    seed: u64,
+    /// `basis[g][l][j][c]`: material g's l-th directional function at direction j, channel c.
+    basis: Vec<f32>,
+    /// `highlight[g][j][c]`: material g's HDR lobe.
+    highlight: Vec<f32>,
+}
+
+impl Materials {
+    fn new(columns: usize, groups: usize, rank: usize, seed: u64) -> Self {
+        let grid = Grid::new(columns);
+        let basis = (0..groups * rank * columns * 3)
+            .into_par_iter()
+            .map(|i| {
+                let (c, j, l, g) = (
+                    i % 3,
+                    (i / 3) % columns,
+                    (i / (3 * columns)) % rank,
+                    i / (3 * columns * rank),
+                );
+                let (phi, theta) = grid.angle(j);
+                let w = [g as u64, l as u64];
+                let fx = 1.0 + (unit(&[seed, 1, w[0], w[1]]) * 3.0).floor();
+                let fy = 1.0 + (unit(&[seed, 2, w[0], w[1]]) * 3.0).floor();
+                let phase = std::f32::consts::TAU * unit(&[seed, 3, w[0], w[1]]);
+                let tint = 0.5 + unit(&[seed, 4, w[0], w[1], c as u64]);
+                0.3 * tint * (fx * phi + phase).cos() * (fy * theta).cos()
+            })
             .collect();
-        let gloss = u(&[seed, 10, r64]);
-        let mut state = hash_words(&[seed, 11, r64]) | 1;
-        let b = &basis[g * rank * width..(g + 1) * rank * width];
-        let h = &highlight[g * width..(g + 1) * width];
+        let highlight = (0..groups * columns * 3)
+            .into_par_iter()
+            .map(|i| {
+                let (c, j, g) = (i % 3, (i / 3) % columns, i / (3 * columns));
+                let centre = (unit(&[seed, 5, g as u64]) * columns as f32) as usize % columns;
+                let (p0, t0) = grid.angle(centre);
+                let (p, t) = grid.angle(j);
+                let d2 = (p - p0).powi(2) + (t - t0).powi(2);
+                let tint = 0.7 + 0.3 * unit(&[seed, 6, g as u64, c as u64]);
+                40.0 * tint * (-d2 / 0.02).exp()
+            })
+            .collect();
+        Self {
+            columns,
+            groups,
+            rank,
+            seed,
+            basis,
+            highlight,
+        }
+    }
+
+    /// Row `r`: its material's albedo, smooth part and highlight, scaled per point, plus noise.
+    fn fill_row(&self, r: u64, row: &mut [f32], noise: f32) {
+        let (seed, rank, width) = (self.seed, self.rank, self.columns * 3);
+        let g = (hash_words(&[seed, 7, r]) % self.groups as u64) as usize;
+        let albedo: [f32; 3] = std::array::from_fn(|c| 0.1 + 0.8 * unit(&[seed, 8, r, c as u64]));
+        let a: Vec<f32> = (0..rank)
+            .map(|l| 0.5 + unit(&[seed, 9, r, l as u64]))
+            .collect();
+        let gloss = unit(&[seed, 10, r]);
+        let mut state = hash_words(&[seed, 11, r]) | 1;
+        let b = &self.basis[g * rank * width..(g + 1) * rank * width];
+        let h = &self.highlight[g * width..(g + 1) * width];
         for (i, v) in row.iter_mut().enumerate() {
             state ^= state << 13;
             state ^= state >> 7;
@@ -153,8 +180,33 @@ pub fn synthetic_slf(
             let smooth: f32 = (0..rank).map(|l| a[l] * b[l * width + i]).sum();
             *v = albedo[i % 3] * (1.0 + smooth) + gloss * h[i] + noise * n;
         }
-    });
-    data
+    }
+}
+
+/// The lat-long direction grid of the synthetic matrix: `width` azimuths per row.
+#[derive(Clone, Copy)]
+struct Grid {
+    columns: usize,
+    width: usize,
+}
+
+impl Grid {
+    fn new(columns: usize) -> Self {
+        let width = (columns as f64).sqrt().ceil().max(1.0) as usize * 2;
+        Self {
+            columns,
+            width: width.min(columns).max(1),
+        }
+    }
+
+    /// (azimuth, polar angle) of direction `j`.
+    fn angle(self, j: usize) -> (f32, f32) {
+        let (x, y) = (j % self.width, j / self.width);
+        (
+            std::f32::consts::TAU * x as f32 / self.width as f32,
+            std::f32::consts::PI * (y as f32 + 0.5) / self.columns.div_ceil(self.width) as f32,
+        )
+    }
 }
 
 /// Generates the matrix, compresses it and measures the error.
@@ -198,7 +250,6 @@ pub fn cpca_benchmark(params: &CpcaBenchParams) -> Result<CpcaBenchReport> {
 impl fmt::Display for CpcaBenchReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let p = &self.params;
-        let cpu = &self.cpu;
         writeln!(
             f,
             "bench cpca: CPU CPCA, {} × {} × RGB, k = {}, η = {} ({} threads)",
@@ -209,22 +260,40 @@ impl fmt::Display for CpcaBenchReport {
             "  matrix         synthetic glossy SLF: {} materials of rank {}, HDR highlight, noise {} ({:.2} s to generate)",
             p.groups, p.rank, p.noise, self.generate_seconds
         )?;
-        let kmeans = cpu.seconds("kmeans");
-        let lloyd = (kmeans - cpu.kmeans_init_seconds).max(0.0);
         let anchors = Anchors::new(p);
+        let cpu = &self.cpu;
         for ((name, seconds), cpu_s) in cpu.stage_seconds.iter().zip(&cpu.stage_cpu_seconds) {
             write!(
                 f,
                 "  {name:<14} {seconds:>8.3} s  {:>7} CPU-s",
                 cpu_figure(*cpu_s)
             )?;
-            match *name {
-                "mean" => write!(
-                    f,
-                    "  (anchor: reading F once {:.3} s at 27 GB/s)",
-                    anchors.read_once
-                )?,
-                "kmeans" => write!(
+            self.write_anchor(f, name, *seconds, &anchors)?;
+            writeln!(f)?;
+        }
+        self.write_summary(f)
+    }
+}
+
+impl CpcaBenchReport {
+    /// The figures beside stage `name` (which took `seconds`): its anchor and its rates.
+    fn write_anchor(
+        &self,
+        f: &mut fmt::Formatter<'_>,
+        name: &str,
+        seconds: f64,
+        anchors: &Anchors,
+    ) -> fmt::Result {
+        let (p, cpu) = (&self.params, &self.cpu);
+        match name {
+            "mean" => write!(
+                f,
+                "  (anchor: reading F once {:.3} s at 27 GB/s)",
+                anchors.read_once
+            ),
+            "kmeans" => {
+                let lloyd = (cpu.seconds("kmeans") - cpu.kmeans_init_seconds).max(0.0);
+                write!(
                     f,
                     "  (k-means++ {:.3} s {} CPU-s, anchor a few s; {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
                      screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
@@ -235,19 +304,23 @@ impl fmt::Display for CpcaBenchReport {
                     anchors.lloyd_step,
                     cpu.distance_flops / lloyd.max(1e-12) / 1e9,
                     cpu.exact_distances as f64 / (p.rows * cpu.iterations.max(1)) as f64
-                )?,
-                "pca" => write!(
-                    f,
-                    "  (anchor {:.3} s; f64 Gram {:.1} GFLOP/s over the stage; {} block power iterations, {:.1} per cluster and channel)",
-                    anchors.pca,
-                    cpu.gram_flops / seconds.max(1e-12) / 1e9,
-                    cpu.power_iterations,
-                    cpu.power_iterations as f64 / (3 * cpu.clusters).max(1) as f64
-                )?,
-                _ => {}
+                )
             }
-            writeln!(f)?;
+            "pca" => write!(
+                f,
+                "  (anchor {:.3} s; f64 Gram {:.1} GFLOP/s over the stage; {} block power iterations, {:.1} per cluster and channel)",
+                anchors.pca,
+                cpu.gram_flops / seconds.max(1e-12) / 1e9,
+                cpu.power_iterations,
+                cpu.power_iterations as f64 / (3 * cpu.clusters).max(1) as f64
+            ),
+            _ => Ok(()),
         }
+    }
+
+    /// The total time and load, the clusters, the objective, the error and the ratio.
+    fn write_summary(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let cpu = &self.cpu;
         let total = cpu.stage_seconds.iter().map(|(_, s)| s).sum::<f64>();
         let total_cpu: Option<f64> = cpu.stage_cpu_seconds.iter().copied().sum();
         writeln!(

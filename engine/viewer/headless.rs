@@ -5,8 +5,9 @@ use super::{start_view, validation_line, write_png, ViewerDesc, ViewerInput};
 use crate::gpu::{Device, Format, Image, ImageDesc, ImageUsage, Recorder};
 use anyhow::{bail, Context, Result};
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Frames rendered when `--frames` is not given.
@@ -32,54 +33,89 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
     let device = Device::open_default().context("headless rendering needs a Vulkan device")?;
     let diagnostics = device.diagnostics();
     let validation = device.instance_validation_enabled();
-    let start = start_view(input)?;
-    let mut render_time = Duration::ZERO;
-    let mut written = 0usize;
     let started = Instant::now();
-    {
-        // The same format as an sRGB swapchain, so headless frames equal screenshots.
-        let mut painter = Painter::new(&device, input, Format::Rgba8Srgb)?;
-        painter.prepare([width, height])?;
-        let target = Image::new(
-            &device,
-            ImageDesc::new_2d(painter.format(), [width, height])
-                .usage(ImageUsage::COLOR_ATTACHMENT),
-            "headless frame",
-        )?;
-        for index in 0..frames {
-            if input.stop.load(Ordering::SeqCst) {
-                eprintln!("stopped after {index} frames");
-                break;
-            }
-            let mut view = start.clone();
-            view.camera = start.camera.path_frame(index, frames);
-            let frame_started = Instant::now();
-            let mut recorder = Recorder::new(&device, "headless frame")?;
-            painter.record(&mut recorder, &target, &view)?;
-            let readback = recorder.readback_image(&target)?;
-            device.submit(recorder)?;
-            let rgba = readback.bytes()?;
-            render_time += frame_started.elapsed();
-            let path = out.join(format!("frame-{index:04}.png"));
-            write_png(&path, width, height, &rgba)?;
-            written += 1;
-        }
+    let run = FramePath {
+        input,
+        device: &device,
+        size: [width, height],
+        frames,
+        out: &out,
     }
+    .render()?;
     let total = started.elapsed();
     drop(device);
-    let rate = |d: Duration| written as f64 / d.as_secs_f64().max(1e-9);
+    let rate = |d: Duration| run.written as f64 / d.as_secs_f64().max(1e-9);
     let mut report = String::new();
     writeln!(
         report,
-        "headless: {written} frames of {width}×{height} → {}",
+        "headless: {} frames of {width}×{height} → {}",
+        run.written,
         out.display()
     )?;
     writeln!(
         report,
         "{:.1} FPS rendering + readback, {:.1} FPS with PNG writing",
-        rate(render_time),
+        rate(run.render_time),
         rate(total)
     )?;
     report.push_str(&validation_line(validation, &diagnostics));
     Ok(report)
+}
+
+/// The camera path to render: `frames` frames of `size` into PNGs in `out`.
+struct FramePath<'a> {
+    input: &'a ViewerInput<'a>,
+    device: &'a Arc<Device>,
+    size: [u32; 2],
+    frames: usize,
+    out: &'a Path,
+}
+
+/// What rendering the path did.
+struct Rendered {
+    /// Frames written.
+    written: usize,
+    /// Time spent rendering and reading back (PNG writing excluded).
+    render_time: Duration,
+}
+
+impl FramePath<'_> {
+    /// Renders the frames in order, each read back and written as `frame-NNNN.png`; stops
+    /// early when the input's stop flag is set.
+    fn render(&self) -> Result<Rendered> {
+        let device = self.device;
+        let [width, height] = self.size;
+        let start = start_view(self.input)?;
+        let mut done = Rendered {
+            written: 0,
+            render_time: Duration::ZERO,
+        };
+        // The same format as an sRGB swapchain, so headless frames equal screenshots.
+        let mut painter = Painter::new(device, self.input, Format::Rgba8Srgb)?;
+        painter.prepare(self.size)?;
+        let target = Image::new(
+            device,
+            ImageDesc::new_2d(painter.format(), self.size).usage(ImageUsage::COLOR_ATTACHMENT),
+            "headless frame",
+        )?;
+        for index in 0..self.frames {
+            if self.input.stop.load(Ordering::SeqCst) {
+                eprintln!("stopped after {index} frames");
+                break;
+            }
+            let mut view = start.clone();
+            view.camera = start.camera.path_frame(index, self.frames);
+            let frame_started = Instant::now();
+            let mut recorder = Recorder::new(device, "headless frame")?;
+            painter.record(&mut recorder, &target, &view)?;
+            let readback = recorder.readback_image(&target)?;
+            device.submit(recorder)?;
+            let rgba = readback.bytes()?;
+            done.render_time += frame_started.elapsed();
+            let path = self.out.join(format!("frame-{index:04}.png"));
+            write_png(&path, width, height, &rgba)?;
+            done.written += 1;
+        }
+        Ok(done)
+    }
 }

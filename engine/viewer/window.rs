@@ -13,7 +13,8 @@ use super::{
     ViewerInput,
 };
 use crate::gpu::{
-    is_no_device, Device, Format, Instance, InstanceDesc, Recorder, Swapchain, SwapchainDesc,
+    is_no_device, Device, Diagnostics, Format, ImageDesc, Instance, InstanceDesc, Readback,
+    Recorder, Swapchain, SwapchainDesc,
 };
 use crate::render::raster::Mode;
 use anyhow::{Context, Result};
@@ -48,12 +49,31 @@ pub(super) enum Outcome {
 
 /// Runs the viewer in a window until it is closed, Esc, or `desc.frames` frames.
 pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome> {
+    let (event_loop, device) = match connect()? {
+        Ok(connected) => connected,
+        Err(reason) => return Ok(Outcome::NoWindow(reason)),
+    };
+    let diagnostics = device.diagnostics();
+    let validation = device.instance_validation_enabled();
+    let mut app = App::new(input, desc, device)?;
+    event_loop
+        .run_app(&mut app)
+        .context("the window event loop")?;
+    app.finish(validation, &diagnostics)
+}
+
+/// The event loop and a device whose instance can present to its display.
+type Connection = (EventLoop<()>, Arc<Device>);
+
+/// Connects to the window system and opens a device that can present to it; `Err(reason)`
+/// when the window system cannot be reached or presented to (the caller runs headless).
+/// Without any Vulkan device it fails (headless would too).
+fn connect() -> Result<std::result::Result<Connection, String>> {
     let event_loop = match EventLoop::new() {
         Ok(event_loop) => event_loop,
         Err(e) => {
-            return Ok(Outcome::NoWindow(format!(
-                "cannot connect to the window system ({e})"
-            )))
+            let reason = format!("cannot connect to the window system ({e})");
+            return Ok(Err(reason));
         }
     };
     let display = event_loop
@@ -67,77 +87,21 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc) -> Result<Outcome>
         // Without any device headless fails too: say that, not "no window".
         Err(e) if is_no_device(&e) => return Err(e),
         Err(e) => {
-            return Ok(Outcome::NoWindow(format!(
-                "cannot present to this display ({e:#})"
-            )))
+            let reason = format!("cannot present to this display ({e:#})");
+            return Ok(Err(reason));
         }
     };
     let adapter = instance.choose_adapter()?;
     let device = Device::new(instance, &adapter)?;
-    let diagnostics = device.diagnostics();
-    let validation = device.instance_validation_enabled();
+    Ok(Ok((event_loop, device)))
+}
 
-    let mut app = App {
-        input,
-        desc,
-        device,
-        view: start_view(input)?,
-        open: None,
-        held: HashSet::new(),
-        shift: false,
-        looking: false,
-        fullscreen: false,
-        screenshot_requested: false,
-        frames: 0,
-        elapsed: Duration::ZERO,
-        swapchain_summary: String::new(),
-        started: Instant::now(),
-        last_step: Instant::now(),
-        title_frames: (Instant::now(), 0),
-        fps: 0.0,
-        extents: Vec::new(),
-        screenshots: Vec::new(),
-        error: None,
-        no_window: None,
-    };
-    event_loop
-        .run_app(&mut app)
-        .context("the window event loop")?;
-    let App {
-        open,
-        frames,
-        elapsed,
-        swapchain_summary,
-        extents,
-        screenshots,
-        error,
-        no_window,
-        device,
-        ..
-    } = app;
-    // `exiting` closed the window already; this covers a loop that ended without it.
-    drop(open);
-    drop(device);
-    if let Some(e) = error {
-        return Err(e);
-    }
-    if let Some(reason) = no_window {
-        return Ok(Outcome::NoWindow(reason));
-    }
-    let mut report = String::new();
-    writeln!(
-        report,
-        "window: {frames} frames presented in {:.2} s ({:.1} FPS), {swapchain_summary}",
-        elapsed.as_secs_f64(),
-        frames as f64 / elapsed.as_secs_f64().max(1e-9),
-    )?;
-    let extents: Vec<String> = extents.iter().map(|[w, h]| format!("{w}×{h}")).collect();
-    writeln!(report, "swapchain extents: {}", extents.join(", "))?;
-    for path in &screenshots {
-        writeln!(report, "screenshot {}", path.display())?;
-    }
-    report.push_str(&validation_line(validation, &diagnostics));
-    Ok(Outcome::Ran(report))
+/// What a redraw did.
+enum Drawn {
+    /// Nothing: no window, minimised, or no swapchain image to acquire.
+    Skipped,
+    /// A frame was presented, with the readback of it when a screenshot was asked for.
+    Presented(Option<(Readback, ImageDesc)>),
 }
 
 /// The window and what draws into it.
@@ -239,6 +203,75 @@ impl ApplicationHandler for App<'_, '_> {
     }
 }
 
+impl<'v, 'i> App<'v, 'i> {
+    /// The state before the window opens: the scene's start view, nothing held or drawn.
+    fn new(input: &'v ViewerInput<'i>, desc: &'v ViewerDesc, device: Arc<Device>) -> Result<Self> {
+        Ok(App {
+            input,
+            desc,
+            device,
+            view: start_view(input)?,
+            open: None,
+            held: HashSet::new(),
+            shift: false,
+            looking: false,
+            fullscreen: false,
+            screenshot_requested: false,
+            frames: 0,
+            elapsed: Duration::ZERO,
+            swapchain_summary: String::new(),
+            started: Instant::now(),
+            last_step: Instant::now(),
+            title_frames: (Instant::now(), 0),
+            fps: 0.0,
+            extents: Vec::new(),
+            screenshots: Vec::new(),
+            error: None,
+            no_window: None,
+        })
+    }
+
+    /// Ends the run once the loop has: the window and the device gone, then the error that
+    /// ended it, or no window, or the report (frames, FPS, extents, screenshots, validation).
+    fn finish(self, validation: bool, diagnostics: &Arc<Diagnostics>) -> Result<Outcome> {
+        let App {
+            open,
+            frames,
+            elapsed,
+            swapchain_summary,
+            extents,
+            screenshots,
+            error,
+            no_window,
+            device,
+            ..
+        } = self;
+        // `exiting` closed the window already; this covers a loop that ended without it.
+        drop(open);
+        drop(device);
+        if let Some(e) = error {
+            return Err(e);
+        }
+        if let Some(reason) = no_window {
+            return Ok(Outcome::NoWindow(reason));
+        }
+        let mut report = String::new();
+        writeln!(
+            report,
+            "window: {frames} frames presented in {:.2} s ({:.1} FPS), {swapchain_summary}",
+            elapsed.as_secs_f64(),
+            frames as f64 / elapsed.as_secs_f64().max(1e-9),
+        )?;
+        let extents: Vec<String> = extents.iter().map(|[w, h]| format!("{w}×{h}")).collect();
+        writeln!(report, "swapchain extents: {}", extents.join(", "))?;
+        for path in &screenshots {
+            writeln!(report, "screenshot {}", path.display())?;
+        }
+        report.push_str(&validation_line(validation, diagnostics));
+        Ok(Outcome::Ran(report))
+    }
+}
+
 impl App<'_, '_> {
     fn open_window(&self, event_loop: &ActiveEventLoop) -> Result<Open> {
         let attributes = Window::default_attributes()
@@ -327,6 +360,8 @@ impl App<'_, '_> {
         }
     }
 
+    /// Draws and presents one frame (and the screenshot asked for), after moving the camera
+    /// by the time since the last one; nothing while minimised.
     fn redraw(&mut self, event_loop: &ActiveEventLoop) -> Result<()> {
         let now = Instant::now();
         let step = now
@@ -339,8 +374,26 @@ impl App<'_, '_> {
         self.resize_hook()?;
         // Read now, cleared only once a frame was drawn (a skipped frame keeps the request).
         let screenshot = self.screenshot_requested || self.desc.screenshot_at == Some(self.frames);
-        let Some(open) = &mut self.open else {
+        let Drawn::Presented(shot) = self.present(screenshot)? else {
             return Ok(());
+        };
+        self.frames += 1;
+        self.screenshot_requested = false;
+        if let Some((readback, desc)) = shot {
+            self.save_screenshot(readback.bytes()?, &desc)?;
+        }
+        self.update_title(now);
+        if self.desc.frames.is_some_and(|n| self.frames >= n) {
+            event_loop.exit();
+        }
+        Ok(())
+    }
+
+    /// Records and presents a frame of the current view, with a readback of it when
+    /// `screenshot`.
+    fn present(&mut self, screenshot: bool) -> Result<Drawn> {
+        let Some(open) = &mut self.open else {
+            return Ok(Drawn::Skipped);
         };
         if open.swapchain.is_stale() {
             let size = open.window.inner_size();
@@ -349,12 +402,12 @@ impl App<'_, '_> {
         }
         let extent = open.swapchain.extent();
         if extent == [0, 0] {
-            return Ok(()); // minimised
+            return Ok(Drawn::Skipped); // minimised
         }
         open.painter.prepare(extent)?;
         let mut recorder = Recorder::new(&self.device, "viewer frame")?;
         let Some(frame) = open.swapchain.acquire(&mut recorder)? else {
-            return Ok(());
+            return Ok(Drawn::Skipped);
         };
         open.painter
             .record(&mut recorder, frame.image(), &self.view)?;
@@ -367,26 +420,22 @@ impl App<'_, '_> {
             None
         };
         open.swapchain.present(recorder, frame)?;
-        self.frames += 1;
-        self.screenshot_requested = false;
-        if let Some((readback, desc)) = shot {
-            let mut pixels = readback.bytes()?;
-            if matches!(desc.format, Format::Bgra8Srgb | Format::Bgra8Unorm) {
-                for texel in pixels.chunks_exact_mut(4) {
-                    texel.swap(0, 2);
-                }
+        Ok(Drawn::Presented(shot))
+    }
+
+    /// Writes a presented frame's pixels (of image `desc`) as the next free screenshot PNG.
+    fn save_screenshot(&mut self, mut pixels: Vec<u8>, desc: &ImageDesc) -> Result<()> {
+        if matches!(desc.format, Format::Bgra8Srgb | Format::Bgra8Unorm) {
+            for texel in pixels.chunks_exact_mut(4) {
+                texel.swap(0, 2);
             }
-            let dir = self.desc.out.clone().unwrap_or_else(|| PathBuf::from("."));
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            let path = free_screenshot_path(&dir)?;
-            write_png(&path, desc.extent[0], desc.extent[1], &pixels)?;
-            eprintln!("screenshot {}", path.display());
-            self.screenshots.push(path);
         }
-        self.update_title(now);
-        if self.desc.frames.is_some_and(|n| self.frames >= n) {
-            event_loop.exit();
-        }
+        let dir = self.desc.out.clone().unwrap_or_else(|| PathBuf::from("."));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = free_screenshot_path(&dir)?;
+        write_png(&path, desc.extent[0], desc.extent[1], &pixels)?;
+        eprintln!("screenshot {}", path.display());
+        self.screenshots.push(path);
         Ok(())
     }
 

@@ -162,58 +162,36 @@ pub fn sweep_points(base: Setting, only: Option<&[String]>) -> Vec<SweepPoint> {
         setting: base,
         sweep: "base",
     }];
-    let mut add = |sweep: &'static str, settings: Vec<Setting>| {
+    for (sweep, settings) in sweeps_around(base) {
         if !wanted(sweep) {
-            return;
+            continue;
         }
         for setting in settings {
             if !points.iter().any(|p| p.setting == setting) {
                 points.push(SweepPoint { setting, sweep });
             }
         }
-    };
+    }
+    points
+}
+
+/// Every sweep around `base` in priority order (the cheap compression sweeps first, then the
+/// bake sweeps, the k × η grid last), each with its settings.
+fn sweeps_around(base: Setting) -> Vec<(&'static str, Vec<Setting>)> {
     let with = |f: &dyn Fn(&mut Setting)| {
         let mut s = base;
         f(&mut s);
         s
     };
-    add("k", TERMS.iter().map(|&k| with(&|s| s.k = k)).collect());
-    add(
-        "eta",
-        [1, 4, 16, 64]
-            .iter()
-            .map(|&c| with(&|s| s.clusters = c))
-            .collect(),
-    );
-    add("precision", vec![with(&|s| s.f16 = true)]);
-    add("lookup", vec![with(&|s| s.lookup = Lookup::Nearest)]);
-    add(
-        "spp",
-        [1, 2, 4, 8, 16]
-            .iter()
-            .map(|&n| with(&|s| s.spp = n))
-            .collect(),
-    );
-    add(
-        "s",
-        [1, 2, 3, 5].iter().map(|&n| with(&|s| s.s = n)).collect(),
-    );
-    add(
-        "xy",
-        [16, 32, 64].iter().map(|&n| with(&|s| s.xy = n)).collect(),
-    );
-    add(
-        "zw",
-        [(8, 4), (16, 8), (32, 16)]
-            .iter()
-            .map(|&(z, w)| {
-                with(&|s| {
-                    s.z = z;
-                    s.w = w;
-                })
-            })
-            .collect(),
-    );
+    let each = |values: &[u32], f: &dyn Fn(&mut Setting, u32)| -> Vec<Setting> {
+        values.iter().map(|&v| with(&|s| f(s, v))).collect()
+    };
+    let zw = [(8, 4), (16, 8), (32, 16)].map(|(z, w)| {
+        with(&|s| {
+            s.z = z;
+            s.w = w;
+        })
+    });
     let mut grid = Vec::new();
     for k in [1, 3, 9] {
         for clusters in [1, 4, 64] {
@@ -223,8 +201,17 @@ pub fn sweep_points(base: Setting, only: Option<&[String]>) -> Vec<SweepPoint> {
             }));
         }
     }
-    add("k×eta", grid);
-    points
+    vec![
+        ("k", each(&TERMS, &|s, k| s.k = k)),
+        ("eta", each(&[1, 4, 16, 64], &|s, c| s.clusters = c)),
+        ("precision", vec![with(&|s| s.f16 = true)]),
+        ("lookup", vec![with(&|s| s.lookup = Lookup::Nearest)]),
+        ("spp", each(&[1, 2, 4, 8, 16], &|s, n| s.spp = n)),
+        ("s", each(&[1, 2, 3, 5], &|s, n| s.s = n)),
+        ("xy", each(&[16, 32, 64], &|s, n| s.xy = n)),
+        ("zw", zw.to_vec()),
+        ("k×eta", grid),
+    ]
 }
 
 /// The estimated cost of one point: its bake (paid once per bake key) and the rest.

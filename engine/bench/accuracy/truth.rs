@@ -119,18 +119,35 @@ pub fn ground_truth(
     let key = cache_key(scene, desc);
     let path = cache_path(dir, key);
     let count = pixel_hits.len() + probe_hits.len();
-    if let Some((values, paths, seconds)) = read_cache(&path, key, count) {
-        let (image, probe_radiance) = values.split_at(pixel_hits.len());
-        return Ok(Truth {
-            pixels: pixel_hits.iter().map(field_query).collect(),
-            image: image.to_vec(),
-            probes: probe_hits.iter().map(|(q, _)| *q).collect(),
-            probe_radiance: probe_radiance.to_vec(),
-            paths,
-            seconds,
-            cached: true,
-        });
-    }
+    let (values, paths, seconds, cached) = match read_cache(&path, key, count) {
+        Some((values, paths, seconds)) => (values, paths, seconds, true),
+        None => {
+            let (values, paths) = trace_truth(integrator, desc, &pixel_hits, &probe_hits);
+            let seconds = started.elapsed().as_secs_f64();
+            write_cache(&path, key, &values, paths, seconds)?;
+            (values, paths, seconds, false)
+        }
+    };
+    let (image, probe_radiance) = values.split_at(pixel_hits.len());
+    Ok(Truth {
+        pixels: pixel_hits.iter().map(field_query).collect(),
+        image: image.to_vec(),
+        probes: probe_hits.iter().map(|(q, _)| *q).collect(),
+        probe_radiance: probe_radiance.to_vec(),
+        paths,
+        seconds,
+        cached,
+    })
+}
+
+/// `desc.spp` paths of L(x→ω) at every camera hit (pixels first, then the probes; a miss is
+/// black), and the paths traced. Sample sequences are seeded by the value's index.
+fn trace_truth(
+    integrator: &Integrator<'_>,
+    desc: &TruthDesc,
+    pixel_hits: &[Option<(FieldQuery, SurfaceHit)>],
+    probe_hits: &[(FieldQuery, SurfaceHit)],
+) -> (Vec<Vec3>, u64) {
     let estimate = |index: usize, hit: &SurfaceHit, wo: Vec3| {
         let mut sampler = Sampler::new(hash_words(&[desc.seed, TRUTH_STREAM, index as u64]));
         let mut sum = Vec3::ZERO;
@@ -151,19 +168,7 @@ pub fn ground_truth(
         .map(|(i, h)| h.map_or(Vec3::ZERO, |(q, hit)| estimate(i, &hit, q.wo)))
         .collect();
     let traced = all.iter().filter(|h| h.is_some()).count() as u64;
-    let paths = traced * u64::from(desc.spp);
-    let seconds = started.elapsed().as_secs_f64();
-    write_cache(&path, key, &values, paths, seconds)?;
-    let (image, probe_radiance) = values.split_at(pixel_hits.len());
-    Ok(Truth {
-        pixels: pixel_hits.iter().map(field_query).collect(),
-        image: image.to_vec(),
-        probes: probe_hits.iter().map(|(q, _)| *q).collect(),
-        probe_radiance: probe_radiance.to_vec(),
-        paths,
-        seconds,
-        cached: false,
-    })
+    (values, traced * u64::from(desc.spp))
 }
 
 /// Per pixel centre, the primary ray's hit (`None`: a miss) with its query; a hit that is not
