@@ -1,9 +1,15 @@
-//! `slfvk bench accuracy` end to end on the built-in scene with a tiny plan (X×Y 8², Z×W 8×4,
-//! one sample): the CSV's columns, errors that fall as k grows, plots and grids that decode as
-//! PNGs, a `report.md` that names a setting, a reused ground truth, and a budget that shrinks
-//! the plan. CPU only (compression and frames on the CPU); timings are never asserted.
+//! `slfvk bench accuracy`: the two judgements behind `report.md` (the Pareto front and the
+//! ranking of knobs) on synthetic points with hand-computed answers, then end to end on the
+//! built-in scene with a tiny plan (X×Y 8², Z×W 8×4, one sample): the CSV's columns, errors
+//! that fall as k grows, plots and grids that decode as PNGs, a `report.md` whose front and
+//! ranking are the ones those functions compute from the rows, a reused ground truth, and a
+//! budget that shrinks the plan. CPU only (compression and frames on the CPU); timings are
+//! never asserted.
 
-use slfvk::bench::accuracy::outputs::CSV_COLUMNS;
+use slfvk::bench::accuracy::outputs::{tradeoffs, CSV_COLUMNS};
+use slfvk::bench::accuracy::ranking::{pareto_front, rank_steps, Candidate, Step, Tradeoff};
+use slfvk::bench::accuracy::report::ranked_steps;
+use slfvk::bench::accuracy::measure::PointResult;
 use slfvk::bench::accuracy::sweep::{fit_budget, sweep_points, Setting};
 use slfvk::bench::accuracy::truth::TruthDesc;
 use slfvk::bench::accuracy::{estimate_costs, run_accuracy, AccuracyParams};
@@ -62,6 +68,120 @@ fn png_size(path: &Path) -> (u32, u32) {
     let mut buffer = vec![0; reader.output_buffer_size().unwrap()];
     let info = reader.next_frame(&mut buffer).unwrap();
     (info.width, info.height)
+}
+
+fn at(seconds: f64, error: f64) -> Tradeoff {
+    Tradeoff { seconds, error }
+}
+
+#[test]
+fn the_pareto_front_is_the_hand_computed_one() {
+    assert_eq!(pareto_front(&[]), Vec::<usize>::new());
+    assert_eq!(pareto_front(&[at(3.0, 0.2)]), [0]);
+    // 2 is beaten by 1 (slower and less accurate), 4 by 0 (as fast, less accurate) and 5 by
+    // 0 (slower, as accurate); 6 equals 1, and equal points do not beat each other.
+    let points = [
+        at(1.0, 0.5),
+        at(2.0, 0.3),
+        at(3.0, 0.4),
+        at(4.0, 0.1),
+        at(1.0, 0.7),
+        at(1.5, 0.5),
+        at(2.0, 0.3),
+    ];
+    assert_eq!(pareto_front(&points), [0, 1, 6, 3]);
+    // Listed by time whatever the input order.
+    assert_eq!(pareto_front(&[at(4.0, 0.1), at(1.0, 0.5)]), [1, 0]);
+}
+
+#[test]
+fn the_ranking_takes_each_knobs_best_move_and_orders_them() {
+    let step = |knob, point, gain_db: f64, db_per_second: f64| Step {
+        knob,
+        point,
+        gain_db,
+        db_per_second,
+    };
+    assert_eq!(rank_steps(at(10.0, 0.1), &[]), (vec![], vec![]));
+    let moves = [
+        ("k", 1, at(10.2, 0.05)),  // free, 6.02 dB
+        ("k", 2, at(10.4, 0.025)), // free, 12.04 dB: k's best free move
+        ("spp", 3, at(12.0, 0.05)), // 6.02 dB in 2 s: spp's best paid move
+        ("spp", 4, at(20.0, 0.01)), // 20 dB in 10 s
+        ("s", 5, at(11.0, 0.0999)), // 0.009 dB: noise, never ranked
+        ("s", 6, at(10.0, 0.2)),   // worse: never ranked
+        ("xy", 7, at(14.0, 0.01)), // 20 dB in 4 s: the best paid move
+        ("zw", 8, at(12.0, 0.05)), // ties with spp; spp came first
+        ("eta", 9, at(10.1, 0.08)), // free, 1.94 dB
+        ("eta", 10, at(15.0, 0.02)), // 13.98 dB in 5 s
+        ("lookup", 11, at(10.5, 0.09)), // extra time exactly 5% of the base's: free
+    ];
+    let candidates: Vec<Candidate> = moves
+        .iter()
+        .map(|&(knob, point, tradeoff)| Candidate {
+            knob,
+            point,
+            tradeoff,
+        })
+        .collect();
+    let (paid, free) = rank_steps(at(10.0, 0.1), &candidates);
+    let db = |ratio: f64| 20.0 * ratio.log10();
+    let close = |a: &[Step], b: &[Step]| {
+        a.len() == b.len()
+            && a.iter().zip(b).all(|(a, b)| {
+                a.knob == b.knob
+                    && a.point == b.point
+                    && (a.gain_db - b.gain_db).abs() < 1e-9
+                    && (a.db_per_second == b.db_per_second
+                        || (a.db_per_second - b.db_per_second).abs() < 1e-9)
+            })
+    };
+    let expected_paid = [
+        step("xy", 7, db(10.0), db(10.0) / 4.0),
+        step("spp", 3, db(2.0), db(2.0) / 2.0),
+        step("zw", 8, db(2.0), db(2.0) / 2.0),
+        step("eta", 10, db(5.0), db(5.0) / 5.0),
+    ];
+    assert!(close(&paid, &expected_paid), "{paid:#?}");
+    let expected_free = [
+        step("k", 2, db(4.0), f64::INFINITY),
+        step("eta", 9, db(1.25), f64::INFINITY),
+        step("lookup", 11, db(0.1 / 0.09), f64::INFINITY),
+    ];
+    assert!(close(&free, &expected_free), "{free:#?}");
+}
+
+/// `report.md` lists exactly the front and the ranking computed from the rows, and names the
+/// most accurate point.
+fn assert_report_follows_the_rows(md: &str, results: &[PointResult], base: &Setting) {
+    let front = pareto_front(&tradeoffs(results));
+    assert!(!front.is_empty());
+    let table: Vec<&str> = md
+        .lines()
+        .skip_while(|l| !l.starts_with("## Pareto front"))
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| time"))
+        .collect();
+    assert_eq!(table.len(), front.len(), "{md}");
+    for (row, &i) in table.iter().zip(&front) {
+        let setting = results[i].setting.to_string();
+        assert!(row.ends_with(&format!("| {setting} |")), "{row} is not {setting}");
+    }
+    let (_, paid, free) = ranked_steps(results, base).expect("the base point was measured");
+    let numbered = md.lines().filter(|l| {
+        l.split_once(". **")
+            .is_some_and(|(rank, _)| rank.parse::<usize>().is_ok())
+    });
+    assert_eq!(numbered.count(), paid.len(), "{md}");
+    let free_lines = md.lines().filter(|l| l.starts_with("- **Free**"));
+    assert_eq!(free_lines.count(), free.len(), "{md}");
+    let most = results
+        .iter()
+        .min_by(|a, b| a.image_rel_rmse.total_cmp(&b.image_rel_rmse))
+        .unwrap();
+    assert!(
+        md.contains(&format!("Most accurate point: {} (", most.setting)),
+        "{md}"
+    );
 }
 
 #[test]
@@ -130,11 +250,7 @@ fn the_k_sweep_writes_columns_plots_grids_and_a_report_whose_errors_fall_with_k(
         assert!(w >= min_width && h >= 24, "{file} is {w}×{h}");
     }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(md.contains("accuracy per second"), "{md}");
-    assert!(
-        md.contains("k = ") || md.contains("s = "),
-        "report.md names no setting:\n{md}"
-    );
+    assert_report_follows_the_rows(&md, &report.results, &params.base);
 
     // A second run reuses the ground truth and the bakes.
     let again = run_accuracy(&scene, &tiny_params(&["k"], None), &out, &cancel).unwrap();

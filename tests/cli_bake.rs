@@ -51,7 +51,9 @@ fn a_scene_without_light_and_a_bad_quality_are_errors_with_exit_code_1() {
     assert!(text(&out).contains("has no light"), "{}", text(&out));
     let out = slfvk(&["plan", "--quality", "ultra"]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out).contains("\"ultra\""), "{}", text(&out));
+    for needle in ["'ultra'", "possible values: draft, preview, final, paper"] {
+        assert!(text(&out).contains(needle), "{}", text(&out));
+    }
     let out = slfvk(&["plan", "/nonexistent/scene.gltf"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(

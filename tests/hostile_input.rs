@@ -851,7 +851,19 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
             ],
             vec!["8192×8192×64×32", "1536.0 GiB", "32.0 GiB"],
         ),
-        (vec!["plan", "--quality", "insane"], vec!["\"insane\""]),
+        (vec!["plan", "--quality", "insane"], vec!["'insane'", "--quality"]),
+        (
+            vec!["compress", raw, "-o", &slf_out, "--backend", "tpu"],
+            vec!["'tpu'", "--backend"],
+        ),
+        (
+            vec!["compress", raw, "-o", &slf_out, "--precision", "f64"],
+            vec!["'f64'", "--precision"],
+        ),
+        (
+            vec!["bench", "accuracy", "--out", &acc, "--sweeps", "k,q"],
+            vec!["'q'", "--sweeps"],
+        ),
         (
             vec!["plan", "--x", "99999999999"],
             vec!["'99999999999'", "--x"],
