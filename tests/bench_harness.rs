@@ -6,10 +6,10 @@
 //! budget that shrinks the plan. CPU only (compression and frames on the CPU); timings are
 //! never asserted.
 
+use slfvk::bench::accuracy::measure::PointResult;
 use slfvk::bench::accuracy::outputs::{tradeoffs, CSV_COLUMNS};
 use slfvk::bench::accuracy::ranking::{pareto_front, rank_steps, Candidate, Step, Tradeoff};
 use slfvk::bench::accuracy::report::ranked_steps;
-use slfvk::bench::accuracy::measure::PointResult;
 use slfvk::bench::accuracy::sweep::{fit_budget, sweep_points, Setting};
 use slfvk::bench::accuracy::truth::TruthDesc;
 use slfvk::bench::accuracy::{estimate_costs, run_accuracy, AccuracyParams};
@@ -104,16 +104,16 @@ fn the_ranking_takes_each_knobs_best_move_and_orders_them() {
     };
     assert_eq!(rank_steps(at(10.0, 0.1), &[]), (vec![], vec![]));
     let moves = [
-        ("k", 1, at(10.2, 0.05)),  // free, 6.02 dB
-        ("k", 2, at(10.4, 0.025)), // free, 12.04 dB: k's best free move
-        ("spp", 3, at(12.0, 0.05)), // 6.02 dB in 2 s: spp's best paid move
-        ("spp", 4, at(20.0, 0.01)), // 20 dB in 10 s
-        ("s", 5, at(11.0, 0.0999)), // 0.009 dB: noise, never ranked
-        ("s", 6, at(10.0, 0.2)),   // worse: never ranked
-        ("xy", 7, at(14.0, 0.01)), // 20 dB in 4 s: the best paid move
-        ("zw", 8, at(12.0, 0.05)), // ties with spp; spp came first
-        ("eta", 9, at(10.1, 0.08)), // free, 1.94 dB
-        ("eta", 10, at(15.0, 0.02)), // 13.98 dB in 5 s
+        ("k", 1, at(10.2, 0.05)),       // free, 6.02 dB
+        ("k", 2, at(10.4, 0.025)),      // free, 12.04 dB: k's best free move
+        ("spp", 3, at(12.0, 0.05)),     // 6.02 dB in 2 s: spp's best paid move
+        ("spp", 4, at(20.0, 0.01)),     // 20 dB in 10 s
+        ("s", 5, at(11.0, 0.0999)),     // 0.009 dB: noise, never ranked
+        ("s", 6, at(10.0, 0.2)),        // worse: never ranked
+        ("xy", 7, at(14.0, 0.01)),      // 20 dB in 4 s: the best paid move
+        ("zw", 8, at(12.0, 0.05)),      // ties with spp; spp came first
+        ("eta", 9, at(10.1, 0.08)),     // free, 1.94 dB
+        ("eta", 10, at(15.0, 0.02)),    // 13.98 dB in 5 s
         ("lookup", 11, at(10.5, 0.09)), // extra time exactly 5% of the base's: free
     ];
     let candidates: Vec<Candidate> = moves
@@ -164,7 +164,10 @@ fn assert_report_follows_the_rows(md: &str, results: &[PointResult], base: &Sett
     assert_eq!(table.len(), front.len(), "{md}");
     for (row, &i) in table.iter().zip(&front) {
         let setting = results[i].setting.to_string();
-        assert!(row.ends_with(&format!("| {setting} |")), "{row} is not {setting}");
+        assert!(
+            row.ends_with(&format!("| {setting} |")),
+            "{row} is not {setting}"
+        );
     }
     let (_, paid, free) = ranked_steps(results, base).expect("the base point was measured");
     let numbered = md.lines().filter(|l| {

@@ -851,7 +851,10 @@ fn absurd_flag_values_are_refused_by_flag_and_value() {
             ],
             vec!["8192×8192×64×32", "1536.0 GiB", "32.0 GiB"],
         ),
-        (vec!["plan", "--quality", "insane"], vec!["'insane'", "--quality"]),
+        (
+            vec!["plan", "--quality", "insane"],
+            vec!["'insane'", "--quality"],
+        ),
         (
             vec!["compress", raw, "-o", &slf_out, "--backend", "tpu"],
             vec!["'tpu'", "--backend"],

@@ -1,14 +1,15 @@
 //! `slfvk render`: an image of a scene, path-traced (`--reference`, the ground truth) or
 //! ray-cast from its surface light field (`--slf` compressed, `--slfraw` the uncompressed
-//! bake), to `.exr` (linear) or `.png` (tone-mapped).
+//! bake), to `.exr` (linear) or `.png` (tone-mapped); the image itself is
+//! [`crate::pipeline::image::render_image`]'s.
 //!
-//! Every input is checked before the render starts (output type, file, scene, terms), so a
-//! mistake costs no render time. The report names the size, the time and the mean colour of
+//! Every input is checked before the render starts (flags, output type, file type, scene), so
+//! a mistake costs no render time. The report names the size, the time and the mean colour of
 //! the linear image, a figure two renders of the same view can be compared by at a glance.
 //!
 //! Ctrl-C (the cancel flag) stops a CPU render before its next pixel (a GPU render is one
 //! short offscreen frame and finishes it); either way nothing is written and the exit code
-//! says "interrupted". A lost GPU device is reported as such.
+//! says "interrupted".
 
 use crate::pipeline::image::{render_image, ImageRequest, Made};
 use crate::pipeline::{load_scene, DEFAULT_SEED};
