@@ -11,6 +11,7 @@ use super::accessors::{read_indices, read_vectors};
 use super::document::BufferData;
 use crate::scene::Shape;
 
+/// The largest vertex coordinate magnitude kept: differences and cross products of
 /// coordinates up to this stay finite in f32 (2·10^15 squared is ~4·10^30 < 3.4·10^38).
 pub const MAX_COORDINATE: f32 = 1e15;
 
