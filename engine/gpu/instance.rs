@@ -3,7 +3,7 @@
 use super::error::{vk_error, NoDevice};
 use anyhow::{bail, Context, Result};
 use ash::{ext, khr, vk};
-use std::ffi::{c_void, CStr};
+use std::ffi::{c_char, c_void, CStr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -151,56 +151,11 @@ impl Instance {
     /// Loads the Vulkan loader and creates an instance for API 1.3 (1.2 where the loader is
     /// older; devices below 1.2 are refused later).
     pub fn new(desc: &InstanceDesc) -> Result<Arc<Self>> {
-        // SAFETY: loading libvulkan runs its initialisers; the library is the system loader.
-        let entry = unsafe { ash::Entry::load() }.map_err(|e| {
-            NoDevice(format!(
-                "cannot load the Vulkan loader (libvulkan.so.1: {e}): install libvulkan1 and a \
-                 driver (tools/setup.sh installs lavapipe)"
-            ))
-        })?;
-        // SAFETY: plain queries on a loaded entry.
-        let loader_version =
-            unsafe { entry.try_enumerate_instance_version() }?.unwrap_or(vk::API_VERSION_1_0);
-        if loader_version < vk::API_VERSION_1_2 {
-            bail!(
-                "the Vulkan loader supports API {}, slfvk needs 1.2 or newer",
-                version_string(loader_version)
-            );
-        }
-        // SAFETY: plain queries on a loaded entry.
-        let layers = unsafe { entry.enumerate_instance_layer_properties() }?;
-        // SAFETY: plain queries on a loaded entry.
-        let extensions = unsafe { entry.enumerate_instance_extension_properties(None) }?;
-        let has_layer = layers
-            .iter()
-            .any(|l| l.layer_name_as_c_str() == Ok(VALIDATION_LAYER));
-        let has_debug_utils = extensions
-            .iter()
-            .any(|e| e.extension_name_as_c_str() == Ok(ext::debug_utils::NAME));
-
-        let validation_enabled = match desc.validation {
-            Validation::Off => false,
-            Validation::IfAvailable if !has_layer => {
-                log::warn!(
-                    "validation layer {VALIDATION_LAYER:?} not installed; running without it \
-                     (install vulkan-validationlayers)"
-                );
-                false
-            }
-            Validation::IfAvailable => true,
-            Validation::Required if !has_layer => bail!(
-                "validation layer {VALIDATION_LAYER:?} is required but not installed \
-                 (install vulkan-validationlayers, or set SLFVK_VALIDATION=0)"
-            ),
-            Validation::Required => true,
-        };
-        if validation_enabled && !has_debug_utils {
-            bail!("the validation layer needs VK_EXT_debug_utils, which the loader lacks");
-        }
-
+        let (entry, loader_version) = load_entry()?;
+        let support = LoaderSupport::query(&entry)?;
+        let validation_enabled = support.validation_enabled(desc.validation)?;
         let diagnostics = Arc::new(Diagnostics::default());
         let mut messenger_info = messenger_info(&diagnostics);
-
         let app_info = vk::ApplicationInfo::default()
             .application_name(c"slfvk")
             .engine_name(c"slfvk")
@@ -210,30 +165,7 @@ impl Instance {
         } else {
             vec![]
         };
-        let mut extension_names = if has_debug_utils {
-            vec![ext::debug_utils::NAME.as_ptr()]
-        } else {
-            vec![]
-        };
-        if let Some(display) = desc.display {
-            let surface_extensions = ash_window::enumerate_required_extensions(display)
-                .map_err(vk_error)
-                .context("the Vulkan surface extensions this display needs")?;
-            for wanted in surface_extensions {
-                // SAFETY: ash-window returns pointers to static NUL-terminated names.
-                let name = unsafe { CStr::from_ptr(*wanted) };
-                if !extensions
-                    .iter()
-                    .any(|e| e.extension_name_as_c_str() == Ok(name))
-                {
-                    bail!(
-                        "the Vulkan loader lacks {name:?}, needed to present to this window \
-                         (run headless with --headless)"
-                    );
-                }
-            }
-            extension_names.extend_from_slice(surface_extensions);
-        }
+        let extension_names = support.extension_names(desc.display)?;
         let sync_features = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
         let mut validation_features =
             vk::ValidationFeaturesEXT::default().enabled_validation_features(&sync_features);
@@ -241,7 +173,7 @@ impl Instance {
             .application_info(&app_info)
             .enabled_layer_names(&layer_names)
             .enabled_extension_names(&extension_names);
-        if has_debug_utils {
+        if support.has_debug_utils {
             create_info = create_info.push_next(&mut messenger_info);
         }
         if validation_enabled && desc.sync_validation {
@@ -249,29 +181,16 @@ impl Instance {
         }
         // SAFETY: every pointer in create_info outlives the call; the callback's user data is
         // the Diagnostics, which this Instance keeps alive until the messenger is destroyed.
-        let raw =
-            match unsafe { entry.create_instance(&create_info, None) } {
-                Ok(raw) => raw,
-                Err(vk::Result::ERROR_INCOMPATIBLE_DRIVER) => return Err(NoDevice(
-                    "no Vulkan driver found (install mesa-vulkan-drivers for lavapipe, or a GPU \
-                     driver; VK_ICD_FILENAMES/VK_DRIVER_FILES may point elsewhere)"
-                        .into(),
-                )
-                .into()),
-                Err(e) => return Err(vk_error(e)).context("vkCreateInstance"),
-            };
-
-        let (debug_utils, messenger) = if has_debug_utils {
-            let loader = ext::debug_utils::Instance::new(&entry, &raw);
-            // SAFETY: valid instance; same user-data lifetime argument as above.
-            let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
-                .map_err(vk_error)
-                .context("vkCreateDebugUtilsMessengerEXT")?;
+        let raw = unsafe { entry.create_instance(&create_info, None) }
+            .map_err(instance_creation_error)?;
+        let (debug_utils, messenger) = if support.has_debug_utils {
+            // SAFETY: `raw` comes from `entry`; the messenger's user data is the Diagnostics,
+            // kept alive by this Instance until the messenger is destroyed.
+            let (loader, messenger) = unsafe { create_messenger(&entry, &raw, &messenger_info) }?;
             (Some(loader), messenger)
         } else {
             (None, vk::DebugUtilsMessengerEXT::null())
         };
-
         let surface = desc
             .display
             .map(|_| khr::surface::Instance::new(&entry, &raw));
@@ -353,6 +272,145 @@ impl Drop for Instance {
 }
 
 /// The messenger slfvk installs: warnings and errors of every type, counted into `diagnostics`.
+/// The system's Vulkan loader and the instance version it supports (1.2 or newer).
+fn load_entry() -> Result<(ash::Entry, u32)> {
+    // SAFETY: loading libvulkan runs its initialisers; the library is the system loader.
+    let entry = unsafe { ash::Entry::load() }.map_err(|e| {
+        NoDevice(format!(
+            "cannot load the Vulkan loader (libvulkan.so.1: {e}): install libvulkan1 and a \
+             driver (tools/setup.sh installs lavapipe)"
+        ))
+    })?;
+    // SAFETY: plain queries on a loaded entry.
+    let loader_version =
+        unsafe { entry.try_enumerate_instance_version() }?.unwrap_or(vk::API_VERSION_1_0);
+    if loader_version < vk::API_VERSION_1_2 {
+        bail!(
+            "the Vulkan loader supports API {}, slfvk needs 1.2 or newer",
+            version_string(loader_version)
+        );
+    }
+    Ok((entry, loader_version))
+}
+
+/// What the loader offers: the validation layer, `VK_EXT_debug_utils`, its extensions.
+struct LoaderSupport {
+    has_layer: bool,
+    has_debug_utils: bool,
+    extensions: Vec<vk::ExtensionProperties>,
+}
+
+impl LoaderSupport {
+    fn query(entry: &ash::Entry) -> Result<Self> {
+        // SAFETY: plain queries on a loaded entry.
+        let layers = unsafe { entry.enumerate_instance_layer_properties() }?;
+        // SAFETY: plain queries on a loaded entry.
+        let extensions = unsafe { entry.enumerate_instance_extension_properties(None) }?;
+        let has_layer = layers
+            .iter()
+            .any(|l| l.layer_name_as_c_str() == Ok(VALIDATION_LAYER));
+        let has_debug_utils = extensions
+            .iter()
+            .any(|e| e.extension_name_as_c_str() == Ok(ext::debug_utils::NAME));
+        Ok(Self {
+            has_layer,
+            has_debug_utils,
+            extensions,
+        })
+    }
+
+    /// Whether the layer is loaded under `policy`: an error when it is required and missing,
+    /// or when it is to be loaded without `VK_EXT_debug_utils` to report through.
+    fn validation_enabled(&self, policy: Validation) -> Result<bool> {
+        let enabled = match policy {
+            Validation::Off => false,
+            Validation::IfAvailable if !self.has_layer => {
+                log::warn!(
+                    "validation layer {VALIDATION_LAYER:?} not installed; running without it \
+                     (install vulkan-validationlayers)"
+                );
+                false
+            }
+            Validation::IfAvailable => true,
+            Validation::Required if !self.has_layer => bail!(
+                "validation layer {VALIDATION_LAYER:?} is required but not installed \
+                 (install vulkan-validationlayers, or set SLFVK_VALIDATION=0)"
+            ),
+            Validation::Required => true,
+        };
+        if enabled && !self.has_debug_utils {
+            bail!("the validation layer needs VK_EXT_debug_utils, which the loader lacks");
+        }
+        Ok(enabled)
+    }
+
+    /// The instance extensions to enable: `VK_EXT_debug_utils` where offered, and the surface
+    /// extensions of `display` (an error naming the first the loader lacks).
+    fn extension_names(
+        &self,
+        display: Option<raw_window_handle::RawDisplayHandle>,
+    ) -> Result<Vec<*const c_char>> {
+        let mut names = if self.has_debug_utils {
+            vec![ext::debug_utils::NAME.as_ptr()]
+        } else {
+            vec![]
+        };
+        if let Some(display) = display {
+            let surface_extensions = ash_window::enumerate_required_extensions(display)
+                .map_err(vk_error)
+                .context("the Vulkan surface extensions this display needs")?;
+            for wanted in surface_extensions {
+                // SAFETY: ash-window returns pointers to static NUL-terminated names.
+                let name = unsafe { CStr::from_ptr(*wanted) };
+                if !self
+                    .extensions
+                    .iter()
+                    .any(|e| e.extension_name_as_c_str() == Ok(name))
+                {
+                    bail!(
+                        "the Vulkan loader lacks {name:?}, needed to present to this window \
+                         (run headless with --headless)"
+                    );
+                }
+            }
+            names.extend_from_slice(surface_extensions);
+        }
+        Ok(names)
+    }
+}
+
+/// A `vkCreateInstance` failure; a missing driver is a [`NoDevice`] with what to install.
+fn instance_creation_error(e: vk::Result) -> anyhow::Error {
+    if e == vk::Result::ERROR_INCOMPATIBLE_DRIVER {
+        NoDevice(
+            "no Vulkan driver found (install mesa-vulkan-drivers for lavapipe, or a GPU \
+             driver; VK_ICD_FILENAMES/VK_DRIVER_FILES may point elsewhere)"
+                .into(),
+        )
+        .into()
+    } else {
+        vk_error(e).context("vkCreateInstance")
+    }
+}
+
+/// The debug-utils loader and a messenger made from `info`.
+///
+/// # Safety
+/// `raw` was created from `entry`, and the user data of `info` (the [`Diagnostics`] the
+/// callback counts into) outlives the returned messenger.
+unsafe fn create_messenger(
+    entry: &ash::Entry,
+    raw: &ash::Instance,
+    info: &vk::DebugUtilsMessengerCreateInfoEXT,
+) -> Result<(ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)> {
+    let loader = ext::debug_utils::Instance::new(entry, raw);
+    // SAFETY: valid instance (from the caller); the user data outlives the messenger.
+    let messenger = unsafe { loader.create_debug_utils_messenger(info, None) }
+        .map_err(vk_error)
+        .context("vkCreateDebugUtilsMessengerEXT")?;
+    Ok((loader, messenger))
+}
+
 fn messenger_info(diagnostics: &Arc<Diagnostics>) -> vk::DebugUtilsMessengerCreateInfoEXT<'static> {
     vk::DebugUtilsMessengerCreateInfoEXT::default()
         .message_severity(
