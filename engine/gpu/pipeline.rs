@@ -187,18 +187,7 @@ impl GraphicsPipeline {
         samples: u32,
         name: &str,
     ) -> Result<Self> {
-        let sample_count = match samples {
-            1 => vk::SampleCountFlags::TYPE_1,
-            2 => vk::SampleCountFlags::TYPE_2,
-            4 => vk::SampleCountFlags::TYPE_4,
-            8 => vk::SampleCountFlags::TYPE_8,
-            16 => vk::SampleCountFlags::TYPE_16,
-            32 => vk::SampleCountFlags::TYPE_32,
-            64 => vk::SampleCountFlags::TYPE_64,
-            other => {
-                bail!("pipeline {name:?}: {other} samples per pixel is not a power of two ≤ 64")
-            }
-        };
+        let sample_count = sample_count(samples, name)?;
         expect_stage(desc.vertex, ShaderStage::Vertex)?;
         expect_stage(desc.fragment, ShaderStage::Fragment)?;
         let mut core = PipelineCore::layouts(
@@ -211,47 +200,15 @@ impl GraphicsPipeline {
         let vertex = ShaderModule::new(device, desc.vertex)?;
         let fragment = ShaderModule::new(device, desc.fragment)?;
         let stages = [
-            vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::VERTEX)
-                .module(vertex.raw)
-                .name(c"main"),
-            vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::FRAGMENT)
-                .module(fragment.raw)
-                .name(c"main"),
+            stage_info(vk::ShaderStageFlags::VERTEX, vertex.raw),
+            stage_info(vk::ShaderStageFlags::FRAGMENT, fragment.raw),
         ];
         let (vertex_bindings, vertex_attributes) = vertex_input(desc.vertex_layout.as_ref());
         let vertex_input = vk::PipelineVertexInputStateCreateInfo::default()
             .vertex_binding_descriptions(&vertex_bindings)
             .vertex_attribute_descriptions(&vertex_attributes);
-        let input_assembly = vk::PipelineInputAssemblyStateCreateInfo::default()
-            .topology(vk::PrimitiveTopology::TRIANGLE_LIST);
-        let viewport = vk::PipelineViewportStateCreateInfo::default()
-            .viewport_count(1)
-            .scissor_count(1);
-        let rasterization = vk::PipelineRasterizationStateCreateInfo::default()
-            .polygon_mode(vk::PolygonMode::FILL)
-            .cull_mode(vk::CullModeFlags::NONE)
-            .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
-            .line_width(1.0);
-        let multisample =
-            vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(sample_count);
-        let has_depth = desc.depth_format.is_some();
-        let depth = vk::PipelineDepthStencilStateCreateInfo::default()
-            .depth_test_enable(has_depth)
-            .depth_write_enable(has_depth)
-            .depth_compare_op(match desc.depth_compare {
-                DepthCompare::Less => vk::CompareOp::LESS,
-                DepthCompare::Greater => vk::CompareOp::GREATER,
-            });
-        let blend_attachments: Vec<_> = desc
-            .color_formats
-            .iter()
-            .map(|_| {
-                vk::PipelineColorBlendAttachmentState::default()
-                    .color_write_mask(vk::ColorComponentFlags::RGBA)
-            })
-            .collect();
+        let fixed = FixedStates::new(desc, sample_count);
+        let blend_attachments = vec![opaque_blend(); desc.color_formats.len()];
         let blend =
             vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend_attachments);
         let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
@@ -263,27 +220,16 @@ impl GraphicsPipeline {
         let info = vk::GraphicsPipelineCreateInfo::default()
             .stages(&stages)
             .vertex_input_state(&vertex_input)
-            .input_assembly_state(&input_assembly)
-            .viewport_state(&viewport)
-            .rasterization_state(&rasterization)
-            .multisample_state(&multisample)
-            .depth_stencil_state(&depth)
+            .input_assembly_state(&fixed.input_assembly)
+            .viewport_state(&fixed.viewport)
+            .rasterization_state(&fixed.rasterization)
+            .multisample_state(&fixed.multisample)
+            .depth_stencil_state(&fixed.depth)
             .color_blend_state(&blend)
             .dynamic_state(&dynamic)
             .layout(core.layout)
             .push_next(&mut rendering);
-        // SAFETY: every referenced struct and module lives until the call returns.
-        let pipelines = unsafe {
-            device
-                .raw
-                .create_graphics_pipelines(vk::PipelineCache::null(), &[info], None)
-        };
-        core.raw = pipelines.map_err(|(_, e)| vk_error(e)).with_context(|| {
-            format!(
-                "creating graphics pipeline {name:?} ({} + {})",
-                desc.vertex.path, desc.fragment.path
-            )
-        })?[0];
+        core.raw = create_graphics_pipeline(device, &info, desc, name)?;
         device.set_name(core.raw, name);
         Ok(Self {
             core,
@@ -292,6 +238,101 @@ impl GraphicsPipeline {
             samples,
             has_vertex_buffer: desc.vertex_layout.is_some(),
         })
+    }
+}
+
+/// Creates the pipeline `info` describes (its borrows keep every struct it points to alive).
+fn create_graphics_pipeline(
+    device: &Device,
+    info: &vk::GraphicsPipelineCreateInfo<'_>,
+    desc: &GraphicsPipelineDesc<'_>,
+    name: &str,
+) -> Result<vk::Pipeline> {
+    // SAFETY: valid device; everything `info` points to (states, stages and their modules)
+    // is borrowed by it, so it lives until the call returns.
+    let pipelines = unsafe {
+        device.raw.create_graphics_pipelines(
+            vk::PipelineCache::null(),
+            std::slice::from_ref(info),
+            None,
+        )
+    };
+    let pipeline = pipelines.map_err(|(_, e)| vk_error(e)).with_context(|| {
+        format!(
+            "creating graphics pipeline {name:?} ({} + {})",
+            desc.vertex.path, desc.fragment.path
+        )
+    })?[0];
+    Ok(pipeline)
+}
+
+/// The sample count flag for `samples` per pixel (a power of two up to 64).
+fn sample_count(samples: u32, name: &str) -> Result<vk::SampleCountFlags> {
+    Ok(match samples {
+        1 => vk::SampleCountFlags::TYPE_1,
+        2 => vk::SampleCountFlags::TYPE_2,
+        4 => vk::SampleCountFlags::TYPE_4,
+        8 => vk::SampleCountFlags::TYPE_8,
+        16 => vk::SampleCountFlags::TYPE_16,
+        32 => vk::SampleCountFlags::TYPE_32,
+        64 => vk::SampleCountFlags::TYPE_64,
+        other => {
+            bail!("pipeline {name:?}: {other} samples per pixel is not a power of two ≤ 64")
+        }
+    })
+}
+
+/// The shader stage `stage` running `main` of `module`.
+fn stage_info(
+    stage: vk::ShaderStageFlags,
+    module: vk::ShaderModule,
+) -> vk::PipelineShaderStageCreateInfo<'static> {
+    vk::PipelineShaderStageCreateInfo::default()
+        .stage(stage)
+        .module(module)
+        .name(c"main")
+}
+
+/// A colour attachment written without blending.
+fn opaque_blend() -> vk::PipelineColorBlendAttachmentState {
+    vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)
+}
+
+/// The fixed-function states every graphics pipeline shares: triangle lists, one dynamic
+/// viewport and scissor, filled and never culled, `samples` per pixel without sample shading,
+/// and the depth test of the description.
+struct FixedStates {
+    input_assembly: vk::PipelineInputAssemblyStateCreateInfo<'static>,
+    viewport: vk::PipelineViewportStateCreateInfo<'static>,
+    rasterization: vk::PipelineRasterizationStateCreateInfo<'static>,
+    multisample: vk::PipelineMultisampleStateCreateInfo<'static>,
+    depth: vk::PipelineDepthStencilStateCreateInfo<'static>,
+}
+
+impl FixedStates {
+    fn new(desc: &GraphicsPipelineDesc<'_>, sample_count: vk::SampleCountFlags) -> Self {
+        let has_depth = desc.depth_format.is_some();
+        Self {
+            input_assembly: vk::PipelineInputAssemblyStateCreateInfo::default()
+                .topology(vk::PrimitiveTopology::TRIANGLE_LIST),
+            viewport: vk::PipelineViewportStateCreateInfo::default()
+                .viewport_count(1)
+                .scissor_count(1),
+            rasterization: vk::PipelineRasterizationStateCreateInfo::default()
+                .polygon_mode(vk::PolygonMode::FILL)
+                .cull_mode(vk::CullModeFlags::NONE)
+                .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
+                .line_width(1.0),
+            multisample: vk::PipelineMultisampleStateCreateInfo::default()
+                .rasterization_samples(sample_count),
+            depth: vk::PipelineDepthStencilStateCreateInfo::default()
+                .depth_test_enable(has_depth)
+                .depth_write_enable(has_depth)
+                .depth_compare_op(match desc.depth_compare {
+                    DepthCompare::Less => vk::CompareOp::LESS,
+                    DepthCompare::Greater => vk::CompareOp::GREATER,
+                }),
+        }
     }
 }
 
