@@ -184,31 +184,8 @@ impl Image {
             ImageDimension::D3 => vk::ImageType::TYPE_3D,
         };
         check_support(device, &desc, image_type, usage, name)?;
-        let info = vk::ImageCreateInfo::default()
-            .image_type(image_type)
-            .format(desc.format.raw())
-            .extent(desc.raw_extent())
-            .mip_levels(1)
-            .array_layers(1)
-            .samples(vk::SampleCountFlags::TYPE_1)
-            .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(usage)
-            .sharing_mode(vk::SharingMode::EXCLUSIVE)
-            .initial_layout(vk::ImageLayout::UNDEFINED);
-        // SAFETY: valid device; support checked above.
-        let raw = unsafe { device.raw.create_image(&info, None) }
-            .map_err(vk_error)
-            .with_context(|| format!("creating image {name:?} {:?}", desc.extent))?;
-        // SAFETY: raw was just created on this device.
-        let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
-        let allocation = match device.allocate(name, requirements, MemoryLocation::GpuOnly, false) {
-            Ok(a) => a,
-            Err(e) => {
-                // SAFETY: raw is unused and unbound.
-                unsafe { device.raw.destroy_image(raw, None) };
-                return Err(e);
-            }
-        };
+        let raw = create_raw_image(device, &desc, image_type, usage, name)?;
+        let allocation = allocate_image_memory(device, raw, name)?;
         let mut image = Self {
             raw,
             view: vk::ImageView::null(),
@@ -227,19 +204,11 @@ impl Image {
         }
         .map_err(vk_error)
         .with_context(|| format!("binding memory of image {name:?}"))?;
-        let view_info = vk::ImageViewCreateInfo::default()
-            .image(raw)
-            .view_type(match desc.dimension {
-                ImageDimension::D2 => vk::ImageViewType::TYPE_2D,
-                ImageDimension::D3 => vk::ImageViewType::TYPE_3D,
-            })
-            .format(desc.format.raw())
-            .subresource_range(
-                vk::ImageSubresourceRange::default()
-                    .aspect_mask(desc.format.aspect())
-                    .level_count(1)
-                    .layer_count(1),
-            );
+        let view_type = match desc.dimension {
+            ImageDimension::D2 => vk::ImageViewType::TYPE_2D,
+            ImageDimension::D3 => vk::ImageViewType::TYPE_3D,
+        };
+        let view_info = whole_view_info(raw, view_type, desc.format);
         // SAFETY: the image is bound to memory; the view covers its only subresource.
         image.view = unsafe { device.raw.create_image_view(&view_info, None) }
             .map_err(vk_error)
@@ -261,16 +230,7 @@ impl Image {
         desc: ImageDesc,
         name: &str,
     ) -> Result<Self> {
-        let view_info = vk::ImageViewCreateInfo::default()
-            .image(raw)
-            .view_type(vk::ImageViewType::TYPE_2D)
-            .format(desc.format.raw())
-            .subresource_range(
-                vk::ImageSubresourceRange::default()
-                    .aspect_mask(desc.format.aspect())
-                    .level_count(1)
-                    .layer_count(1),
-            );
+        let view_info = whole_view_info(raw, vk::ImageViewType::TYPE_2D, desc.format);
         // SAFETY: the caller guarantees raw is a live image of this device matching desc.
         let view = unsafe { device.raw.create_image_view(&view_info, None) }
             .map_err(vk_error)
@@ -308,6 +268,63 @@ impl Drop for Image {
     }
 }
 
+/// A single-level, single-layer, optimally tiled image of `desc`, not yet bound to memory.
+fn create_raw_image(
+    device: &Device,
+    desc: &ImageDesc,
+    image_type: vk::ImageType,
+    usage: vk::ImageUsageFlags,
+    name: &str,
+) -> Result<vk::Image> {
+    let info = vk::ImageCreateInfo::default()
+        .image_type(image_type)
+        .format(desc.format.raw())
+        .extent(desc.raw_extent())
+        .mip_levels(1)
+        .array_layers(1)
+        .samples(vk::SampleCountFlags::TYPE_1)
+        .tiling(vk::ImageTiling::OPTIMAL)
+        .usage(usage)
+        .sharing_mode(vk::SharingMode::EXCLUSIVE)
+        .initial_layout(vk::ImageLayout::UNDEFINED);
+    // SAFETY: valid device; support checked by the caller.
+    unsafe { device.raw.create_image(&info, None) }
+        .map_err(vk_error)
+        .with_context(|| format!("creating image {name:?} {:?}", desc.extent))
+}
+
+/// Device-local memory for `raw`; on failure `raw` is destroyed (it was never used).
+fn allocate_image_memory(device: &Device, raw: vk::Image, name: &str) -> Result<Allocation> {
+    // SAFETY: raw was just created on this device.
+    let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
+    match device.allocate(name, requirements, MemoryLocation::GpuOnly, false) {
+        Ok(a) => Ok(a),
+        Err(e) => {
+            // SAFETY: raw is unused and unbound.
+            unsafe { device.raw.destroy_image(raw, None) };
+            Err(e)
+        }
+    }
+}
+
+/// A view of `raw`'s only level and layer, in `format`'s aspect.
+fn whole_view_info(
+    raw: vk::Image,
+    view_type: vk::ImageViewType,
+    format: Format,
+) -> vk::ImageViewCreateInfo<'static> {
+    vk::ImageViewCreateInfo::default()
+        .image(raw)
+        .view_type(view_type)
+        .format(format.raw())
+        .subresource_range(
+            vk::ImageSubresourceRange::default()
+                .aspect_mask(format.aspect())
+                .level_count(1)
+                .layer_count(1),
+        )
+}
+
 /// Fails with a message naming the image, the format and the limit when the device cannot
 /// create `desc`.
 fn check_support(
@@ -317,6 +334,13 @@ fn check_support(
     usage: vk::ImageUsageFlags,
     name: &str,
 ) -> Result<()> {
+    check_extent(device, desc, name)?;
+    let properties = format_properties(device, desc, image_type, usage, name)?;
+    check_format_limits(device, desc, &properties, name)
+}
+
+/// No side is zero, a 2D image has depth 1, and no side exceeds the device's dimension limit.
+fn check_extent(device: &Device, desc: &ImageDesc, name: &str) -> Result<()> {
     if desc.extent.contains(&0) {
         bail!("image {name:?}: extent {:?} has a zero side", desc.extent);
     }
@@ -338,6 +362,18 @@ fn check_support(
             device.adapter.name
         );
     }
+    Ok(())
+}
+
+/// The device's limits for images of `desc`'s format, type and usage; an error naming them
+/// when the combination is not supported at all.
+fn format_properties(
+    device: &Device,
+    desc: &ImageDesc,
+    image_type: vk::ImageType,
+    usage: vk::ImageUsageFlags,
+    name: &str,
+) -> Result<vk::ImageFormatProperties> {
     // SAFETY: plain query on this device's physical device.
     let properties = unsafe {
         device
@@ -352,8 +388,8 @@ fn check_support(
                 vk::ImageCreateFlags::empty(),
             )
     };
-    let properties = match properties {
-        Ok(p) => p,
+    match properties {
+        Ok(p) => Ok(p),
         Err(vk::Result::ERROR_FORMAT_NOT_SUPPORTED) => bail!(
             "image {name:?}: {:?} {:?} images with usage {:?} are not supported by {:?}",
             desc.dimension,
@@ -361,8 +397,17 @@ fn check_support(
             usage,
             device.adapter.name
         ),
-        Err(e) => return Err(vk_error(e)).context("vkGetPhysicalDeviceImageFormatProperties"),
-    };
+        Err(e) => Err(vk_error(e)).context("vkGetPhysicalDeviceImageFormatProperties"),
+    }
+}
+
+/// `desc` fits the format's maximum extent and the maximum resource size.
+fn check_format_limits(
+    device: &Device,
+    desc: &ImageDesc,
+    properties: &vk::ImageFormatProperties,
+    name: &str,
+) -> Result<()> {
     let max = properties.max_extent;
     let max = [max.width, max.height, max.depth];
     if desc.extent.iter().zip(max).any(|(&e, m)| e > m) {
