@@ -227,37 +227,14 @@ impl Device {
         let shared_allocator = host_allocator.is_some();
         let allocator = match host_allocator {
             Some(allocator) => allocator,
-            None => Arc::new(Mutex::new(
-                Allocator::new(&AllocatorCreateDesc {
-                    instance: instance.raw.clone(),
-                    device: raw.clone(),
-                    physical_device: adapter.raw,
-                    debug_settings: Default::default(),
-                    buffer_device_address: false,
-                    allocation_sizes: Default::default(),
-                })
-                .context("creating the GPU memory allocator")?,
-            )),
+            None => create_allocator(&instance, &raw, &adapter)?,
         };
-        let mut timeline_info = vk::SemaphoreTypeCreateInfo::default()
-            .semaphore_type(vk::SemaphoreType::TIMELINE)
-            .initial_value(0);
-        let semaphore_info = vk::SemaphoreCreateInfo::default().push_next(&mut timeline_info);
-        // SAFETY: valid device.
-        let timeline = unsafe { raw.create_semaphore(&semaphore_info, None) }
-            .map_err(vk_error)
-            .context("creating the submission timeline semaphore")?;
+        let timeline = create_timeline(&raw)?;
         let debug_utils = instance
             .debug_utils
             .as_ref()
             .map(|_| ext::debug_utils::Device::new(&instance.raw, &raw));
         let swapchain = presents.then(|| khr::swapchain::Device::new(&instance.raw, &raw));
-        let wait_timeout = std::env::var("SLFVK_GPU_TIMEOUT_S")
-            .ok()
-            .and_then(|s| s.parse::<u64>().ok())
-            .map(Duration::from_secs)
-            .unwrap_or(DEFAULT_WAIT_TIMEOUT);
-
         let device = Arc::new(Self {
             raw,
             adapter,
@@ -273,7 +250,7 @@ impl Device {
             timeline,
             last_submitted: AtomicU64::new(0),
             retired: Mutex::new(Vec::new()),
-            wait_timeout,
+            wait_timeout: wait_timeout_from_env(),
             inject_device_lost: std::env::var(INJECT_DEVICE_LOST_VAR).as_deref() == Ok("1"),
         });
         device.set_name(timeline, "submission timeline");
@@ -620,6 +597,44 @@ impl Drop for Device {
         // leak the device's objects rather than block in vkDeviceWaitIdle or free what the GPU
         // may still use. A lost device answers at once (nothing completes any more), and
         // everything may then be destroyed.
+        if !self.own_work_finished_at_teardown() {
+            return;
+        }
+        // SAFETY: valid device; waiting has no other precondition.
+        if let Err(e) = unsafe { self.raw.device_wait_idle() } {
+            log::error!("vkDeviceWaitIdle at teardown: {e}");
+        }
+        // No Arc<Device> is left, so no resource of this device exists any more except what
+        // is retired; after wait-idle nothing is in flight (on a host's device the host
+        // promised to drop slfvk objects only after its submissions using them completed).
+        // Order: retired objects → leak check → allocator → semaphore → device (the instance
+        // Arc goes after).
+        let retired = self
+            .retired
+            .get_mut()
+            .map(std::mem::take)
+            .unwrap_or_default();
+        for (_, item) in retired {
+            self.free(item);
+        }
+        self.record_leaks_at_teardown();
+        // SAFETY: as above, nothing is in flight and nothing allocated from the allocator is
+        // left, so it can go before the device it allocates from; a host's allocator lives on
+        // with the host's Arc. The semaphore and (when slfvk made it) the device are unused.
+        unsafe {
+            ManuallyDrop::drop(&mut self.allocator);
+            self.raw.destroy_semaphore(self.timeline, None);
+            if self.owns_device {
+                self.raw.destroy_device(None);
+            }
+        }
+    }
+}
+
+impl Device {
+    /// Waits, up to the wait timeout, for every submission slfvk made; `false` (with an error
+    /// logged) when it is still running then.
+    fn own_work_finished_at_teardown(&self) -> bool {
         let semaphores = [self.timeline];
         let values = [self.last_submitted.load(Ordering::SeqCst)];
         let info = vk::SemaphoreWaitInfo::default()
@@ -634,48 +649,69 @@ impl Drop for Device {
                 self.adapter.name,
                 self.wait_timeout.as_secs()
             );
-            return;
+            return false;
         }
-        // SAFETY: no Arc<Device> is left, so no resource of this device exists any more except
-        // what is retired; after wait-idle nothing is in flight (on a host's device the host
-        // promised to drop slfvk objects only after its submissions using them completed). Order: retired objects →
-        // leak check → allocator → semaphore → device (the instance Arc goes after).
-        unsafe {
-            if let Err(e) = self.raw.device_wait_idle() {
-                log::error!("vkDeviceWaitIdle at teardown: {e}");
+        true
+    }
+
+    /// Records in [`Diagnostics`] every allocation of slfvk still live: from the allocator's
+    /// report for its own, from the live count in a host's.
+    fn record_leaks_at_teardown(&self) {
+        let live = self.live_allocations.load(Ordering::SeqCst);
+        if self.shared_allocator {
+            if live > 0 {
+                self.instance.diagnostics().record_leak(format!(
+                    "GPU memory leak on {:?}: {live} allocation(s) of slfvk still live in \
+                     the host's allocator at teardown",
+                    self.adapter.name
+                ));
             }
-            let retired = self
-                .retired
-                .get_mut()
-                .map(std::mem::take)
-                .unwrap_or_default();
-            for (_, item) in retired {
-                self.free(item);
-            }
-            let live = self.live_allocations.load(Ordering::SeqCst);
-            if self.shared_allocator {
-                if live > 0 {
-                    self.instance.diagnostics().record_leak(format!(
-                        "GPU memory leak on {:?}: {live} allocation(s) of slfvk still live in \
-                         the host's allocator at teardown",
-                        self.adapter.name
-                    ));
-                }
-            } else if let Ok(allocator) = self.allocator.lock() {
-                for leak in allocator.generate_report().allocations {
-                    self.instance.diagnostics().record_leak(format!(
-                        "GPU memory leak on {:?}: {:?} ({} bytes) still allocated at teardown",
-                        self.adapter.name, leak.name, leak.size
-                    ));
-                }
-            }
-            // A host's allocator lives on with the host's Arc; slfvk's own is freed here,
-            // before the device it allocates from.
-            ManuallyDrop::drop(&mut self.allocator);
-            self.raw.destroy_semaphore(self.timeline, None);
-            if self.owns_device {
-                self.raw.destroy_device(None);
+        } else if let Ok(allocator) = self.allocator.lock() {
+            for leak in allocator.generate_report().allocations {
+                self.instance.diagnostics().record_leak(format!(
+                    "GPU memory leak on {:?}: {:?} ({} bytes) still allocated at teardown",
+                    self.adapter.name, leak.name, leak.size
+                ));
             }
         }
     }
+}
+
+/// slfvk's own GPU memory allocator on `raw`.
+fn create_allocator(
+    instance: &Instance,
+    raw: &ash::Device,
+    adapter: &AdapterInfo,
+) -> Result<Arc<Mutex<Allocator>>> {
+    let allocator = Allocator::new(&AllocatorCreateDesc {
+        instance: instance.raw.clone(),
+        device: raw.clone(),
+        physical_device: adapter.raw,
+        debug_settings: Default::default(),
+        buffer_device_address: false,
+        allocation_sizes: Default::default(),
+    })
+    .context("creating the GPU memory allocator")?;
+    Ok(Arc::new(Mutex::new(allocator)))
+}
+
+/// The timeline semaphore that counts submissions, at 0.
+fn create_timeline(raw: &ash::Device) -> Result<vk::Semaphore> {
+    let mut timeline_info = vk::SemaphoreTypeCreateInfo::default()
+        .semaphore_type(vk::SemaphoreType::TIMELINE)
+        .initial_value(0);
+    let semaphore_info = vk::SemaphoreCreateInfo::default().push_next(&mut timeline_info);
+    // SAFETY: valid device.
+    unsafe { raw.create_semaphore(&semaphore_info, None) }
+        .map_err(vk_error)
+        .context("creating the submission timeline semaphore")
+}
+
+/// How long a wait for the GPU may take: `SLFVK_GPU_TIMEOUT_S` seconds, else the default.
+fn wait_timeout_from_env() -> Duration {
+    std::env::var("SLFVK_GPU_TIMEOUT_S")
+        .ok()
+        .and_then(|s| s.parse::<u64>().ok())
+        .map(Duration::from_secs)
+        .unwrap_or(DEFAULT_WAIT_TIMEOUT)
 }
