@@ -49,19 +49,11 @@ impl DescriptorSet {
             .collect();
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
         let layout = create_set_layout(device, &kinds, stages, name)?;
-        let sizes = [vk::DescriptorPoolSize {
-            ty: vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
-            descriptor_count: (entries.len() as u32).max(1),
-        }];
-        let pool_info = vk::DescriptorPoolCreateInfo::default()
-            .max_sets(1)
-            .pool_sizes(&sizes);
-        // SAFETY: valid device and create info.
-        let pool = match unsafe { device.raw.create_descriptor_pool(&pool_info, None) } {
+        let pool = match create_pool(device, entries.len() as u32) {
             Ok(pool) => pool,
             Err(e) => {
                 device.retire(Retired::DescriptorSet(vk::DescriptorPool::null(), layout));
-                return Err(vk_error(e)).with_context(|| format!("descriptor pool of {name:?}"));
+                return Err(e).with_context(|| format!("descriptor pool of {name:?}"));
             }
         };
         // From here on Drop retires both.
@@ -82,7 +74,16 @@ impl DescriptorSet {
         set.raw = unsafe { device.raw.allocate_descriptor_sets(&info) }
             .map_err(vk_error)
             .with_context(|| format!("allocating descriptor set {name:?}"))?[0];
-        let image_infos: Vec<[vk::DescriptorImageInfo; 1]> = set
+        set.write();
+        device.set_name(set.raw, name);
+        device.set_name(pool, &format!("{name} pool"));
+        device.set_name(layout, &format!("{name} layout"));
+        Ok(set)
+    }
+
+    /// Writes every entry into the freshly allocated set.
+    fn write(&self) {
+        let image_infos: Vec<[vk::DescriptorImageInfo; 1]> = self
             .entries
             .iter()
             .map(|e| match e {
@@ -93,13 +94,13 @@ impl DescriptorSet {
                 }],
             })
             .collect();
-        let writes: Vec<vk::WriteDescriptorSet> = set
+        let writes: Vec<vk::WriteDescriptorSet> = self
             .kinds
             .iter()
             .enumerate()
             .map(|(i, kind)| {
                 vk::WriteDescriptorSet::default()
-                    .dst_set(set.raw)
+                    .dst_set(self.raw)
                     .dst_binding(i as u32)
                     .descriptor_type(kind.raw())
                     .image_info(&image_infos[i])
@@ -107,11 +108,7 @@ impl DescriptorSet {
             .collect();
         // SAFETY: the set was allocated with a layout these writes match; the views and
         // samplers are kept alive by `entries` for as long as the set.
-        unsafe { device.raw.update_descriptor_sets(&writes, &[]) };
-        device.set_name(set.raw, name);
-        device.set_name(pool, &format!("{name} pool"));
-        device.set_name(layout, &format!("{name} layout"));
-        Ok(set)
+        unsafe { self.device.raw.update_descriptor_sets(&writes, &[]) };
     }
 
     /// The set's name.
@@ -132,4 +129,17 @@ impl Drop for DescriptorSet {
         self.device
             .retire(Retired::DescriptorSet(self.pool, self.layout));
     }
+}
+
+/// A pool for one set of `samplers` combined image samplers (at least one descriptor).
+fn create_pool(device: &Device, samplers: u32) -> Result<vk::DescriptorPool> {
+    let sizes = [vk::DescriptorPoolSize {
+        ty: vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
+        descriptor_count: samplers.max(1),
+    }];
+    let pool_info = vk::DescriptorPoolCreateInfo::default()
+        .max_sets(1)
+        .pool_sizes(&sizes);
+    // SAFETY: valid device and create info.
+    unsafe { device.raw.create_descriptor_pool(&pool_info, None) }.map_err(vk_error)
 }

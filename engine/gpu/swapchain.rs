@@ -144,38 +144,8 @@ impl Swapchain {
         if desc.frames_in_flight == 0 {
             bail!("a swapchain needs at least one frame in flight");
         }
-        let display = window
-            .display_handle()
-            .map_err(|e| anyhow::anyhow!("the window's display handle: {e}"))?
-            .as_raw();
-        let window_handle = window
-            .window_handle()
-            .map_err(|e| anyhow::anyhow!("the window handle: {e}"))?
-            .as_raw();
-        // SAFETY: both handles are valid for as long as `window` lives, and the swapchain
-        // keeps `window` alive until the surface is destroyed in Drop.
-        let surface = unsafe {
-            ash_window::create_surface(&instance.entry, &instance.raw, display, window_handle, None)
-        }
-        .map_err(vk_error)
-        .context("creating the window surface")?;
-        // SAFETY: valid physical device, family and surface.
-        let supported = unsafe {
-            surface_loader.get_physical_device_surface_support(
-                device.adapter.raw,
-                device.adapter.queue_family,
-                surface,
-            )
-        };
-        if supported != Ok(true) {
-            // SAFETY: the surface was created above and is not used by anything.
-            unsafe { surface_loader.destroy_surface(surface, None) };
-            bail!(
-                "device {:?}: its queue family {} cannot present to this window",
-                device.adapter.name,
-                device.adapter.queue_family
-            );
-        }
+        // SAFETY: the swapchain keeps `window` alive until Drop destroys the surface.
+        let surface = unsafe { create_surface(device, surface_loader, window.as_ref()) }?;
         let mut swapchain = Self {
             device: device.clone(),
             surface,
@@ -593,4 +563,53 @@ fn record_image_barrier(
 fn lock<T>(m: &Mutex<T>) -> Result<std::sync::MutexGuard<'_, T>> {
     m.lock()
         .map_err(|_| anyhow::anyhow!("swapchain state lock poisoned"))
+}
+
+/// A surface for `window`, checked to be presentable from the device's queue family (an
+/// unpresentable one is destroyed again).
+///
+/// # Safety
+/// The caller keeps `window` alive until the surface is destroyed.
+unsafe fn create_surface<W>(
+    device: &Device,
+    surface_loader: &khr::surface::Instance,
+    window: &W,
+) -> Result<vk::SurfaceKHR>
+where
+    W: HasWindowHandle + HasDisplayHandle,
+{
+    let instance = &device.instance;
+    let display = window
+        .display_handle()
+        .map_err(|e| anyhow::anyhow!("the window's display handle: {e}"))?
+        .as_raw();
+    let window_handle = window
+        .window_handle()
+        .map_err(|e| anyhow::anyhow!("the window handle: {e}"))?
+        .as_raw();
+    // SAFETY: both handles are valid for as long as `window` lives, and the caller keeps
+    // `window` alive until the surface is destroyed.
+    let surface = unsafe {
+        ash_window::create_surface(&instance.entry, &instance.raw, display, window_handle, None)
+    }
+    .map_err(vk_error)
+    .context("creating the window surface")?;
+    // SAFETY: valid physical device, family and surface.
+    let supported = unsafe {
+        surface_loader.get_physical_device_surface_support(
+            device.adapter.raw,
+            device.adapter.queue_family,
+            surface,
+        )
+    };
+    if supported != Ok(true) {
+        // SAFETY: the surface was created above and is not used by anything.
+        unsafe { surface_loader.destroy_surface(surface, None) };
+        bail!(
+            "device {:?}: its queue family {} cannot present to this window",
+            device.adapter.name,
+            device.adapter.queue_family
+        );
+    }
+    Ok(surface)
 }
