@@ -44,6 +44,16 @@ shader_constants! {
     CPCA_LOCAL_SIZE_1D: u32 = 64;
     /// Workgroup size of the CPCA reduction kernels (power of two).
     CPCA_REDUCE_SIZE: u32 = 256;
+    /// Geometry-pass mode (`SurfacePush::params.y`): the reconstructed radiance.
+    RASTER_MODE_RADIANCE: u32 = 0;
+    /// Geometry-pass mode: a stable colour per cluster id of the nearest texel.
+    RASTER_MODE_CLUSTERS: u32 = 1;
+    /// Geometry-pass mode: the relative error against the attached raw bake, as a heat map.
+    RASTER_MODE_ERROR: u32 = 2;
+    /// Geometry-pass shape kind (`SurfacePush::params.z`): a shape drawn from its SLF maps.
+    RASTER_KIND_SLF: u32 = 0;
+    /// Geometry-pass shape kind: a shape without SLF maps, drawn in one colour.
+    RASTER_KIND_PLAIN: u32 = 1;
 }
 
 #[cfg(test)]

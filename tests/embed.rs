@@ -271,7 +271,7 @@ fn reversed_z_perspective_is_the_projection_of_view_from_camera() {
     camera.zfar = None;
     let aspect = 4.0 / 3.0;
     let view = View::from_camera(&camera, aspect, 1, 0.0);
-    let projection = slfvk::embed::reversed_z_perspective(camera.yfov, aspect, camera.znear);
+    let projection = slfvk::embed::reversed_z_perspective(camera.yfov, aspect, camera.znear, None);
     let expected = projection * camera.world_from_camera.inverse();
     assert!(
         view.view_proj.abs_diff_eq(expected, 1e-5),

@@ -7,7 +7,7 @@
 #include "reconstruct.glsl"
 #include "cluster_color.glsl"
 
-// The raw bake of the shape (MODE_ERROR only): X×Y×(Z·W), RGB of direction column v·Z + u.
+// The raw bake of the shape (RASTER_MODE_ERROR only): X×Y×(Z·W), RGB of direction column v·Z + u.
 layout(set = 0, binding = 5) uniform sampler3D raw_radiance;
 
 layout(location = 0) in vec3 v_position;
@@ -60,21 +60,21 @@ vec3 heat(float e) {
 
 void main() {
     uint mode = push.params.y;
-    if (push.params.z == KIND_PLAIN) {
+    if (push.params.z == RASTER_KIND_PLAIN) {
         // No SLF maps: lights show their emission, anything else its colour under a headlight.
         float facing = abs(dot(normalize(v_normal), normalize(push.eye.xyz - v_position)));
         vec3 shade = push.color.a > 0.5 ? push.color.rgb : push.color.rgb * (0.2 + 0.8 * facing);
-        out_color = vec4(mode == MODE_RADIANCE ? shade : vec3(0.05), 1.0);
+        out_color = vec4(mode == RASTER_MODE_RADIANCE ? shade : vec3(0.05), 1.0);
         return;
     }
     SlfShape s = SlfShape(push.spatial_grid.xy, push.spatial_grid.zw, push.params.x);
-    if (mode == MODE_CLUSTERS) {
+    if (mode == RASTER_MODE_CLUSTERS) {
         out_color = vec4(cluster_color(slf_nearest_cluster(s, v_uv)), 1.0);
         return;
     }
     vec3 dir = normalize(push.eye.xyz - v_position);
     vec3 radiance = slf_reconstruct(s, v_uv, dir);
-    if (mode == MODE_ERROR) {
+    if (mode == RASTER_MODE_ERROR) {
         if (push.params.w == 0u) {
             out_color = vec4(vec3(0.05), 1.0);  // no raw data for this shape
             return;

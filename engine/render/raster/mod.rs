@@ -20,11 +20,13 @@ mod renderer;
 mod scene;
 mod slf_renderer;
 pub mod textures;
+mod view;
 
 pub use offscreen::{render_offscreen, render_offscreen_frame, OffscreenFrame};
-pub use renderer::{reversed_z_perspective, Mode, PassTimes, Renderer, View, HDR_FORMAT};
+pub use renderer::{PassTimes, Renderer, HDR_FORMAT};
 pub use scene::GpuScene;
 pub use slf_renderer::{DrawParams, SlfRenderer, SlfRendererDesc};
+pub use view::{reversed_z_perspective, Mode, View};
 
 use glam::Vec3;
 

@@ -4,8 +4,9 @@
 //! driver (no accumulation, no time dependence, the HDR target cleared every frame).
 #![forbid(unsafe_code)]
 
-use super::renderer::{Renderer, View};
+use super::renderer::Renderer;
 use super::scene::GpuScene;
+use super::view::View;
 use crate::gpu::{Device, Format, Image, ImageDesc, ImageUsage, Recorder};
 use crate::render::image_file;
 use anyhow::{bail, Context, Result};

@@ -6,107 +6,19 @@
 
 use super::scene::GpuScene;
 use super::slf_renderer::{DrawParams, SlfRenderer, SlfRendererDesc};
+use super::view::{Mode, View};
 use crate::gpu::{
     Binding, BindingKind, ColorAttachment, DepthCompare, Device, Format, GraphicsPipeline,
     GraphicsPipelineDesc, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc, TimestampQueries,
 };
-use crate::scene::Camera;
 use crate::shaders::raster as shaders;
 use anyhow::{bail, Context, Result};
 use bytemuck::{Pod, Zeroable};
-use glam::{Mat4, Vec3, Vec4};
 use std::sync::Arc;
 
 /// The HDR target's format.
 pub const HDR_FORMAT: Format = Format::Rgba16Float;
 const DEPTH_FORMAT: Format = Format::Depth32Float;
-
-/// What the geometry pass shows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// The reconstructed radiance (tone-mapped with the view's exposure).
-    Radiance,
-    /// A stable colour per cluster id of the nearest texel (seed Fig. 3.2), not tone-mapped.
-    Clusters,
-    /// |reconstruction − raw| / |raw| as a heat map (black 0, red ≥ 10%) where raw data is
-    /// attached ([`GpuScene::attach_raw`]); dark grey elsewhere.
-    Error,
-}
-
-impl Mode {
-    pub(crate) fn code(self) -> u32 {
-        match self {
-            Mode::Radiance => 0,
-            Mode::Clusters => 1,
-            Mode::Error => 2,
-        }
-    }
-}
-
-/// One frame's view.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct View {
-    /// World → Vulkan clip space (y down, depth 0..1).
-    pub view_proj: Mat4,
-    /// The camera position (the reconstruction looks up the direction towards it).
-    pub eye: Vec3,
-    /// PCA terms used, clamped to each shape's k.
-    pub terms: u32,
-    /// Exposure in stops (×2^exposure before the tone curve).
-    pub exposure: f32,
-    pub mode: Mode,
-}
-
-impl View {
-    /// The view of `camera` for an image of aspect `aspect` (width / height). Pixel centre
-    /// (px + ½, py + ½) of a W×H target sees exactly along `camera.ray` at film
-    /// ((px + ½)/W, (py + ½)/H): the projection is the ray's pinhole with Vulkan's y-down clip
-    /// space. Depth is reversed (a float depth buffer then resolves the corners where walls
-    /// meet as exactly as the ray caster does): 1 at `znear`, 0 at `zfar` (at infinity when
-    /// the camera has none).
-    pub fn from_camera(camera: &Camera, aspect: f32, terms: u32, exposure: f32) -> View {
-        let znear = camera.znear.max(1e-6);
-        // Camera space looks down −Z with +Y up; clip x = f/aspect·x, clip y = −f·y (Vulkan's
-        // y points down, as film y does), clip w = −z, so clip/w is `Camera::ray`'s film.
-        let f = 1.0 / (0.5 * camera.yfov).tan();
-        let (depth_scale, depth_offset) = match camera.zfar {
-            Some(zfar) if zfar > znear => (znear / (zfar - znear), znear * zfar / (zfar - znear)),
-            _ => (0.0, znear),
-        };
-        let projection = Mat4::from_cols(
-            Vec4::new(f / aspect, 0.0, 0.0, 0.0),
-            Vec4::new(0.0, -f, 0.0, 0.0),
-            Vec4::new(0.0, 0.0, depth_scale, -1.0),
-            Vec4::new(0.0, 0.0, depth_offset, 0.0),
-        );
-        View {
-            view_proj: projection * camera.world_from_camera.inverse(),
-            eye: camera.world_from_camera.transform_point3(Vec3::ZERO),
-            terms,
-            exposure,
-            mode: Mode::Radiance,
-        }
-    }
-
-    /// The same view in another mode.
-    pub fn with_mode(self, mode: Mode) -> View {
-        View { mode, ..self }
-    }
-}
-
-/// slfvk's projection for a host that wants it: camera space looking down −Z with +Y up →
-/// Vulkan clip space (y down), reversed depth with the far plane at infinity (1 at `znear`,
-/// → 0 far away; draw with [`DepthCompare::Greater`] and clear depth to 0). `yfov` in radians,
-/// `aspect` = width / height.
-pub fn reversed_z_perspective(yfov: f32, aspect: f32, znear: f32) -> Mat4 {
-    let f = 1.0 / (0.5 * yfov).tan();
-    Mat4::from_cols(
-        Vec4::new(f / aspect, 0.0, 0.0, 0.0),
-        Vec4::new(0.0, -f, 0.0, 0.0),
-        Vec4::new(0.0, 0.0, 0.0, -1.0),
-        Vec4::new(0.0, 0.0, znear.max(1e-6), 0.0),
-    )
-}
 
 /// The tone-mapping pass's push constants (`shaders_glsl/raster/tonemap.frag`).
 #[repr(C)]

@@ -9,12 +9,13 @@
 //! number of frames may therefore be in flight with no per-frame resource and no stall.
 #![forbid(unsafe_code)]
 
-use super::renderer::{Mode, View};
 use super::scene::{GpuScene, GpuShape, ShapeLook, VERTEX_FLOATS};
+use super::view::{Mode, View};
 use crate::gpu::{
     BindingKind, DepthCompare, Device, DrawTarget, Format, GraphicsPipeline, GraphicsPipelineDesc,
     VertexAttribute, VertexFormat, VertexLayout,
 };
+use crate::shader_constants::{RASTER_KIND_PLAIN, RASTER_KIND_SLF};
 use crate::shaders::raster as shaders;
 use anyhow::{bail, Context, Result};
 use bytemuck::{Pod, Zeroable};
@@ -31,7 +32,7 @@ struct SurfacePush {
     view_proj: [f32; 16],
     eye: [f32; 4],
     spatial_grid: [u32; 4],
-    /// terms, mode, kind (0 SLF, 1 plain), has raw data.
+    /// terms, mode (`Mode::code`), kind (`RASTER_KIND_*`), has raw data.
     params: [u32; 4],
     color: [f32; 4],
 }
@@ -239,7 +240,7 @@ impl SlfRenderer {
     /// use slfvk::embed::DrawParams;
     /// // World → camera: the camera at (0, 1, 4) looking down −Z.
     /// let view = Mat4::from_translation(-Vec3::new(0.0, 1.0, 4.0));
-    /// let projection = slfvk::embed::reversed_z_perspective(1.0, 16.0 / 9.0, 0.1);
+    /// let projection = slfvk::embed::reversed_z_perspective(1.0, 16.0 / 9.0, 0.1, None);
     /// let params = DrawParams::new(view, projection, 4);
     /// renderer.draw(pass, scene, &params)?;
     /// renderer.draw(pass, scene, &params.with_model(Mat4::from_translation(Vec3::X * 3.0)))?;
@@ -295,7 +296,12 @@ fn surface_push(shape: &GpuShape, view: &ObjectView) -> SurfacePush {
         view_proj: view.clip_from_object.to_cols_array(),
         eye: Vec4::from((view.eye_in_object, 1.0)).to_array(),
         spatial_grid: [1; 4],
-        params: [0, view.mode.code(), 0, u32::from(shape.raw.is_some())],
+        params: [
+            0,
+            view.mode.code(),
+            RASTER_KIND_SLF,
+            u32::from(shape.raw.is_some()),
+        ],
         color: [0.0; 4],
     };
     match &shape.look {
@@ -309,7 +315,7 @@ fn surface_push(shape: &GpuShape, view: &ObjectView) -> SurfacePush {
             };
         }
         ShapeLook::Plain { color, emitted } => {
-            push.params[2] = 1;
+            push.params[2] = RASTER_KIND_PLAIN;
             push.color = Vec4::from((*color, if *emitted { 1.0 } else { 0.0 })).to_array();
         }
     }

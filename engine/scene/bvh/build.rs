@@ -49,7 +49,7 @@ impl BuildNode {
 }
 
 impl Bvh {
-    /// Builds the BVH; a triangle's `prim` in a [`Hit`] is its position in `triangles`.
+    /// Builds the BVH; a triangle's `prim` in a [`Hit`](super::Hit) is its position in `triangles`.
     /// Degenerate triangles (zero area or a non-finite vertex) are accepted and never hit.
     pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
         let mut prims = valid_prim_refs(triangles);

@@ -7,7 +7,7 @@
 //!   strides, bad percent-encoding). A bake tool must refuse such files with a message, so this
 //!   module loads buffers and images and reads accessors itself, checking every offset, length
 //!   and index before use.
-//! - Every mesh primitive instance becomes one [`Shape`] in world space, named
+//! - Every mesh primitive instance becomes one [`Shape`](super::Shape) in world space, named
 //!   `node/mesh#primitive` (unnamed nodes and meshes are `node<i>` / `mesh<i>`; a repeated name
 //!   gets `~2`, `~3`, ...). A negative-determinant transform flips the winding so front faces
 //!   stay front faces; normals go through the inverse transpose; instances with a singular
