@@ -32,7 +32,20 @@ const LIGHT_RADIANCE: f32 = 17.0;
 
 /// The built-in Cornell-box scene (see the module docs); identical on every call.
 pub fn builtin_scene() -> Scene {
-    let materials = vec![
+    Scene {
+        name: "built-in".into(),
+        shapes: shapes(),
+        materials: materials(),
+        textures: vec![checker_texture()],
+        lights: Vec::new(),
+        cameras: vec![camera()],
+    }
+}
+
+/// The materials, indexed by [`shapes`]: white, red (the checker), green, light, torus, blue,
+/// pink.
+fn materials() -> Vec<Material> {
+    vec![
         diffuse("white", Vec3::splat(0.73)),
         Material {
             base_color_texture: Some(TextureRef {
@@ -60,8 +73,12 @@ pub fn builtin_scene() -> Scene {
             specular: 1.0,
             ..diffuse("pink", Vec3::new(0.95, 0.45, 0.65))
         },
-    ];
-    let shapes = vec![
+    ]
+}
+
+/// The box's five walls, the light quad, the torus and the two spheres.
+fn shapes() -> Vec<Shape> {
+    vec![
         quad(
             "floor",
             0,
@@ -107,21 +124,18 @@ pub fn builtin_scene() -> Scene {
         torus("torus", 4, Vec3::new(0.45, 0.101, 0.4), 0.28, 0.1),
         sphere("blue_sphere", 5, Vec3::new(-0.45, 0.352, -0.3), 0.35, false),
         sphere("pink_sphere", 6, Vec3::new(0.35, 0.38, -0.45), 0.3, true),
-    ];
-    Scene {
-        name: "built-in".into(),
-        shapes,
-        materials,
-        textures: vec![checker_texture()],
-        lights: Vec::new(),
-        cameras: vec![Camera {
-            name: "camera".into(),
-            world_from_camera: Mat4::from_translation(Vec3::new(0.0, 1.0, 3.9)),
-            yfov: 40f32.to_radians(),
-            aspect: Some(1.0),
-            znear: 0.05,
-            zfar: None,
-        }],
+    ]
+}
+
+/// The camera at z = 3.9 looking into the box, 40° vertical field of view.
+fn camera() -> Camera {
+    Camera {
+        name: "camera".into(),
+        world_from_camera: Mat4::from_translation(Vec3::new(0.0, 1.0, 3.9)),
+        yfov: 40f32.to_radians(),
+        aspect: Some(1.0),
+        znear: 0.05,
+        zfar: None,
     }
 }
 

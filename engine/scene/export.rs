@@ -68,30 +68,11 @@ const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 
 impl DocumentWriter {
+    /// The whole glTF JSON of `scene`; the binary data it refers to collects in `self.bin`.
     fn document(&mut self, scene: &Scene) -> Result<Value> {
-        let mut nodes = Vec::new();
-        let mut meshes = Vec::new();
-        for group in group_shapes(&scene.shapes) {
-            let mesh = self.mesh(&group)?;
-            let mut node = json!({ "name": group.node, "mesh": meshes.len() });
-            if let Some(slf) = slf_json(&group.shapes[0].slf) {
-                node["extras"] = json!({ "slf": slf });
-            }
-            meshes.push(mesh);
-            nodes.push(node);
-        }
+        let (nodes, meshes) = self.nodes(scene)?;
         let lights: Vec<Value> = scene.lights.iter().map(light_json).collect();
-        for (i, light) in scene.lights.iter().enumerate() {
-            nodes.push(light_node(light, i));
-        }
         let cameras: Vec<Value> = scene.cameras.iter().map(camera_json).collect();
-        for (i, camera) in scene.cameras.iter().enumerate() {
-            nodes.push(json!({
-                "name": camera.name,
-                "camera": i,
-                "matrix": camera.world_from_camera.to_cols_array(),
-            }));
-        }
         let (textures, samplers, images) = self.textures(scene)?;
         let materials = scene
             .materials
@@ -118,8 +99,42 @@ impl DocumentWriter {
         insert_array(&mut root, "samplers", samplers);
         insert_array(&mut root, "images", images);
         insert_array(&mut root, "cameras", cameras);
-        insert_array(&mut root, "accessors", std::mem::take(&mut self.accessors));
-        insert_array(&mut root, "bufferViews", std::mem::take(&mut self.views));
+        self.insert_buffers_and_extensions(&mut root, lights);
+        Ok(Value::Object(root))
+    }
+
+    /// The nodes (one per shape group, then one per light and one per camera) and the meshes
+    /// of the shape groups.
+    fn nodes(&mut self, scene: &Scene) -> Result<(Vec<Value>, Vec<Value>)> {
+        let mut nodes = Vec::new();
+        let mut meshes = Vec::new();
+        for group in group_shapes(&scene.shapes) {
+            let mesh = self.mesh(&group)?;
+            let mut node = json!({ "name": group.node, "mesh": meshes.len() });
+            if let Some(slf) = slf_json(&group.shapes[0].slf) {
+                node["extras"] = json!({ "slf": slf });
+            }
+            meshes.push(mesh);
+            nodes.push(node);
+        }
+        for (i, light) in scene.lights.iter().enumerate() {
+            nodes.push(light_node(light, i));
+        }
+        for (i, camera) in scene.cameras.iter().enumerate() {
+            nodes.push(json!({
+                "name": camera.name,
+                "camera": i,
+                "matrix": camera.world_from_camera.to_cols_array(),
+            }));
+        }
+        Ok((nodes, meshes))
+    }
+
+    /// The accessors, buffer views and buffer collected so far, the lights extension, and the
+    /// extensions used.
+    fn insert_buffers_and_extensions(&mut self, root: &mut Map<String, Value>, lights: Vec<Value>) {
+        insert_array(root, "accessors", std::mem::take(&mut self.accessors));
+        insert_array(root, "bufferViews", std::mem::take(&mut self.views));
         if !self.bin.is_empty() {
             root.insert("buffers".into(), json!([{ "byteLength": self.bin.len() }]));
         }
@@ -131,11 +146,10 @@ impl DocumentWriter {
         }
         let used: Vec<&str> = self.extensions.iter().copied().collect();
         insert_array(
-            &mut root,
+            root,
             "extensionsUsed",
             used.into_iter().map(Value::from).collect(),
         );
-        Ok(Value::Object(root))
     }
 
     fn mesh(&mut self, group: &ShapeGroup) -> Result<Value> {
