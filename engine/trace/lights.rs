@@ -7,7 +7,7 @@
 //! sphere. The pdf of choosing an emissive triangle by BSDF sampling is known for MIS.
 
 use super::tracer::{SurfaceHit, Tracer};
-use crate::scene::{LightKind, Scene};
+use crate::scene::{Light, LightKind, Scene, Shape};
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 
@@ -45,7 +45,69 @@ pub struct Lights {
     probability: Vec<f32>,
     /// Emitter index of each (shape, triangle), `u32::MAX` when it does not emit.
     triangle_emitter: Vec<Vec<u32>>,
-    punctual: Vec<crate::scene::Light>,
+    punctual: Vec<Light>,
+}
+
+/// Adds the triangles of shape `s` with area as emitters (when its material emits) and
+/// returns each triangle's emitter index (`u32::MAX` for none).
+fn emissive_triangles(
+    scene: &Scene,
+    s: usize,
+    shape: &Shape,
+    emitters: &mut Vec<Emitter>,
+    weights: &mut Vec<f32>,
+) -> Vec<u32> {
+    let material = &scene.materials[shape.material];
+    let mut ids = vec![u32::MAX; shape.triangles.len()];
+    if material.is_emissive() {
+        let sides = if material.double_sided { 2.0 } else { 1.0 };
+        for (t, id) in ids.iter_mut().enumerate() {
+            let [a, b, c] = shape.triangle(t);
+            let area = 0.5 * (b - a).cross(c - a).length();
+            if area > 0.0 && area.is_finite() {
+                *id = emitters.len() as u32;
+                emitters.push(Emitter::Triangle {
+                    shape: s as u32,
+                    triangle: t as u32,
+                    area,
+                });
+                weights.push(luminance(material.emissive) * area * PI * sides);
+            }
+        }
+    }
+    ids
+}
+
+/// A punctual light's power estimate: 4π·luminance(I) for a point, the cone's solid angle for
+/// a spot, E·π·r² over the scene's bounding sphere for a directional light.
+fn punctual_power(light: &Light, scene_radius: f32) -> f32 {
+    luminance(light.intensity)
+        * match light.kind {
+            LightKind::Point => 4.0 * PI,
+            LightKind::Spot { outer_cone, .. } => 2.0 * PI * (1.0 - outer_cone.cos()).max(1e-4),
+            LightKind::Directional => PI * scene_radius * scene_radius,
+        }
+}
+
+/// Each weight's probability and the cumulative distribution (its last entry exactly 1).
+fn distribution(weights: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let total: f32 = weights.iter().sum();
+    let probability: Vec<f32> = weights
+        .iter()
+        .map(|w| if total > 0.0 { w / total } else { 0.0 })
+        .collect();
+    let mut acc = 0.0;
+    let mut cdf: Vec<f32> = probability
+        .iter()
+        .map(|p| {
+            acc += p;
+            acc
+        })
+        .collect();
+    if let Some(last) = cdf.last_mut() {
+        *last = 1.0;
+    }
+    (probability, cdf)
 }
 
 fn luminance(c: Vec3) -> f32 {
@@ -53,60 +115,23 @@ fn luminance(c: Vec3) -> f32 {
 }
 
 impl Lights {
+    /// The emissive triangles and punctual lights of `scene`, with the distribution that
+    /// picks them in proportion to their estimated power (module docs).
     pub fn new(scene: &Scene) -> Self {
         let scene_radius = bounding_radius(scene);
         let mut emitters = Vec::new();
         let mut weights = Vec::new();
-        let mut triangle_emitter = Vec::with_capacity(scene.shapes.len());
-        for (s, shape) in scene.shapes.iter().enumerate() {
-            let material = &scene.materials[shape.material];
-            let mut ids = vec![u32::MAX; shape.triangles.len()];
-            if material.is_emissive() {
-                let sides = if material.double_sided { 2.0 } else { 1.0 };
-                for (t, id) in ids.iter_mut().enumerate() {
-                    let [a, b, c] = shape.triangle(t);
-                    let area = 0.5 * (b - a).cross(c - a).length();
-                    if area > 0.0 && area.is_finite() {
-                        *id = emitters.len() as u32;
-                        emitters.push(Emitter::Triangle {
-                            shape: s as u32,
-                            triangle: t as u32,
-                            area,
-                        });
-                        weights.push(luminance(material.emissive) * area * PI * sides);
-                    }
-                }
-            }
-            triangle_emitter.push(ids);
-        }
+        let triangle_emitter = scene
+            .shapes
+            .iter()
+            .enumerate()
+            .map(|(s, shape)| emissive_triangles(scene, s, shape, &mut emitters, &mut weights))
+            .collect();
         for (i, light) in scene.lights.iter().enumerate() {
-            let power = luminance(light.intensity)
-                * match light.kind {
-                    LightKind::Point => 4.0 * PI,
-                    LightKind::Spot { outer_cone, .. } => {
-                        2.0 * PI * (1.0 - outer_cone.cos()).max(1e-4)
-                    }
-                    LightKind::Directional => PI * scene_radius * scene_radius,
-                };
             emitters.push(Emitter::Punctual(i));
-            weights.push(power);
+            weights.push(punctual_power(light, scene_radius));
         }
-        let total: f32 = weights.iter().sum();
-        let probability: Vec<f32> = weights
-            .iter()
-            .map(|w| if total > 0.0 { w / total } else { 0.0 })
-            .collect();
-        let mut acc = 0.0;
-        let mut cdf: Vec<f32> = probability
-            .iter()
-            .map(|p| {
-                acc += p;
-                acc
-            })
-            .collect();
-        if let Some(last) = cdf.last_mut() {
-            *last = 1.0;
-        }
+        let (probability, cdf) = distribution(&weights);
         Self {
             emitters,
             cdf,

@@ -26,14 +26,7 @@ pub struct ProbeRay {
 
 /// Reads a probe CSV, naming the file and line of anything malformed.
 pub fn read_probe_csv(path: &Path) -> Result<Vec<ProbeRay>> {
-    // A device or pipe (`--rays /dev/zero`) would be read until memory runs out.
-    let metadata =
-        std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
-    if !metadata.is_file() {
-        bail!("{}: not a regular file", path.display());
-    }
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = read_regular_text(path)?;
     let mut lines = text
         .lines()
         .enumerate()
@@ -51,41 +44,44 @@ pub fn read_probe_csv(path: &Path) -> Result<Vec<ProbeRay>> {
             path.display()
         );
     }
-    let mut rays = Vec::new();
-    for (number, line) in lines {
-        let values: Vec<f32> = line
-            .split(',')
-            .map(|v| v.trim().parse::<f32>())
-            .collect::<Result<_, _>>()
-            .with_context(|| {
-                format!(
-                    "{} line {}: not six numbers: {line:?}",
-                    path.display(),
-                    number + 1
-                )
-            })?;
-        let [x, y, z, dx, dy, dz] = values[..] else {
-            bail!(
-                "{} line {}: {} values, expected 6",
-                path.display(),
-                number + 1,
-                values.len()
-            );
-        };
-        let direction = Vec3::new(dx, dy, dz);
-        if !values.iter().all(|v| v.is_finite()) || direction.length_squared() == 0.0 {
-            bail!(
-                "{} line {}: non-finite value or zero direction",
-                path.display(),
-                number + 1
-            );
-        }
-        rays.push(ProbeRay {
-            point: Vec3::new(x, y, z),
-            direction: direction.normalize(),
-        });
+    lines
+        .map(|(number, line)| {
+            let at = || format!("{} line {}", path.display(), number + 1);
+            parse_probe_row(line, at)
+        })
+        .collect()
+}
+
+/// The text of a regular file; a device or pipe (`--rays /dev/zero`) would be read until
+/// memory runs out, so it is refused.
+fn read_regular_text(path: &Path) -> Result<String> {
+    let metadata =
+        std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
+    if !metadata.is_file() {
+        bail!("{}: not a regular file", path.display());
     }
-    Ok(rays)
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+/// One data row: six finite numbers with a non-zero direction (normalised); `at` names the
+/// file and line in errors.
+fn parse_probe_row(line: &str, at: impl Fn() -> String) -> Result<ProbeRay> {
+    let values: Vec<f32> = line
+        .split(',')
+        .map(|v| v.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{}: not six numbers: {line:?}", at()))?;
+    let [x, y, z, dx, dy, dz] = values[..] else {
+        bail!("{}: {} values, expected 6", at(), values.len());
+    };
+    let direction = Vec3::new(dx, dy, dz);
+    if !values.iter().all(|v| v.is_finite()) || direction.length_squared() == 0.0 {
+        bail!("{}: non-finite value or zero direction", at());
+    }
+    Ok(ProbeRay {
+        point: Vec3::new(x, y, z),
+        direction: direction.normalize(),
+    })
 }
 
 /// The surface point of every probe: traced from `x + ε·d` towards `−d` (ε = 1e-4 of the
