@@ -206,15 +206,7 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
         extent[0], extent[1], extent[2]
     );
     let seed = 3;
-    let [w, h, d] = extent;
-    let mut texels = Vec::with_capacity((w * h * d) as usize);
-    for z in 0..d {
-        for y in 0..h {
-            for x in 0..w {
-                texels.push(expected_texel(Format::Rgba32Float, [x, y, z], seed).map(|v| v as f32));
-            }
-        }
-    }
+    let texels = rgba32f_pattern(extent, seed);
     let image = Image::new(
         device,
         ImageDesc::new_3d(Format::Rgba32Float, extent),
@@ -258,8 +250,29 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
     let readback = rec.readback_buffer(&samples)?;
     device.submit(rec)?;
     let got: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&readback.bytes()?);
-
     let mut cmp = Comparison::new(name);
+    compare_midpoint_samples(&mut cmp, extent, seed, &got);
+    Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
+}
+
+/// The RGBA32F fill pattern of `extent`, x fastest.
+fn rgba32f_pattern([w, h, d]: [u32; 3], seed: u32) -> Vec<[f32; 4]> {
+    let mut texels = Vec::with_capacity((w * h * d) as usize);
+    for z in 0..d {
+        for y in 0..h {
+            for x in 0..w {
+                texels.push(expected_texel(Format::Rgba32Float, [x, y, z], seed).map(|v| v as f32));
+            }
+        }
+    }
+    texels
+}
+
+/// Compares each sample halfway between texel `p` and `p + (1, 1, 1)` with the mean of the
+/// pattern at both (the pattern is linear, so trilinear filtering gives exactly that).
+fn compare_midpoint_samples(cmp: &mut Comparison, extent: [u32; 3], seed: u32, got: &[[f32; 4]]) {
+    let [w, h, d] = extent;
+    let grid = extent.map(|e| e - 1);
     // Filtering weights carry ≥ 8 fractional bits (Vulkan's minimum subTexelPrecisionBits is 4,
     // but 0.5 is exact in any); the tolerance covers f32 rounding of the weighted sum.
     let tolerance = 1e-4 * f64::from(w.max(h).max(d));
@@ -281,7 +294,6 @@ pub fn check_sampled_3d(device: &Arc<Device>, extent: [u32; 3]) -> Result<CheckR
             format!("sample {p:?}: expected {want:?}, got {got:?}")
         });
     }
-    Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
 }
 
 #[repr(C)]
@@ -398,10 +410,9 @@ const TINT: [f32; 4] = [0.5, 1.0, 2.0, 1.0];
 /// exactly interpolated colour (inside) or the background (outside).
 pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<CheckReport> {
     let name = format!("raster triangle with depth test {width}x{height}");
-    let background = BACKGROUND;
     let cover = [[-1.0, -1.0], [3.0, -1.0], [-1.0, 3.0]].map(|[x, y]| Vertex {
         position: [x, y, 0.75],
-        color: background,
+        color: BACKGROUND,
     });
     let vertices: Vec<Vertex> = TRIANGLE.iter().chain(&cover).copied().collect();
     let vertex_buffer = Buffer::new(
@@ -420,34 +431,7 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
             .usage(ImageUsage::DEPTH_ATTACHMENT),
         "selfcheck depth target",
     )?;
-    let pipeline = GraphicsPipeline::new(
-        device,
-        &GraphicsPipelineDesc {
-            vertex: &shaders::TRIANGLE_VERT,
-            fragment: &shaders::TRIANGLE_FRAG,
-            bindings: &[],
-            push_constant_bytes: std::mem::size_of::<TrianglePush>() as u32,
-            vertex_layout: Some(VertexLayout {
-                stride: std::mem::size_of::<Vertex>() as u32,
-                attributes: &[
-                    VertexAttribute {
-                        location: 0,
-                        format: VertexFormat::Float3,
-                        offset: 0,
-                    },
-                    VertexAttribute {
-                        location: 1,
-                        format: VertexFormat::Float3,
-                        offset: 12,
-                    },
-                ],
-            }),
-            color_formats: &[Format::Rgba32Float],
-            depth_compare: DepthCompare::Less,
-            depth_format: Some(Format::Depth32Float),
-        },
-        "selfcheck triangle",
-    )?;
+    let pipeline = triangle_pipeline(device)?;
     let queries = TimestampQueries::new(device, 2, "selfcheck triangle")?;
     let mut rec = Recorder::new(device, "selfcheck triangle")?;
     rec.upload_buffer(&vertex_buffer, bytemuck::cast_slice(&vertices))?;
@@ -474,8 +458,47 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
     let readback = rec.readback_image(&color)?;
     device.submit(rec)?;
     let pixels: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&readback.bytes()?);
-
     let mut cmp = Comparison::new(name);
+    compare_raster(&mut cmp, [width, height], &pixels);
+    Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
+}
+
+/// The raster check's pipeline: position and colour per vertex, the tint as push constants,
+/// one RGBA32F target with a `Less` depth test.
+fn triangle_pipeline(device: &Arc<Device>) -> Result<GraphicsPipeline> {
+    GraphicsPipeline::new(
+        device,
+        &GraphicsPipelineDesc {
+            vertex: &shaders::TRIANGLE_VERT,
+            fragment: &shaders::TRIANGLE_FRAG,
+            bindings: &[],
+            push_constant_bytes: std::mem::size_of::<TrianglePush>() as u32,
+            vertex_layout: Some(VertexLayout {
+                stride: std::mem::size_of::<Vertex>() as u32,
+                attributes: &[
+                    VertexAttribute {
+                        location: 0,
+                        format: VertexFormat::Float3,
+                        offset: 0,
+                    },
+                    VertexAttribute {
+                        location: 1,
+                        format: VertexFormat::Float3,
+                        offset: 12,
+                    },
+                ],
+            }),
+            color_formats: &[Format::Rgba32Float],
+            depth_compare: DepthCompare::Less,
+            depth_format: Some(Format::Depth32Float),
+        },
+        "selfcheck triangle",
+    )
+}
+
+/// Compares every pixel whose centre is not within 0.01 px of an edge with the exactly
+/// interpolated, tinted colour inside the triangle or the tinted background outside.
+fn compare_raster(cmp: &mut Comparison, [width, height]: [u32; 2], pixels: &[[f32; 4]]) {
     let corners = TRIANGLE.map(|v| {
         // Vulkan viewport: x right, y down, NDC [-1, 1] → [0, size].
         [
@@ -499,7 +522,7 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
                     .sum::<f64>()
             })
         } else {
-            background.map(f64::from)
+            BACKGROUND.map(f64::from)
         };
         let want: [f64; 4] = [rgb[0], rgb[1], rgb[2], 1.0];
         let want: [f64; 4] = std::array::from_fn(|c| want[c] * f64::from(TINT[c]));
@@ -511,7 +534,6 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
             format!("pixel ({px}, {py}): expected {want:?}, got {got:?}")
         });
     }
-    Ok(cmp.finish(Some(elapsed_ns(&queries)?)))
 }
 
 /// Barycentric coordinates of `p` in triangle `t`, and the signed distance in pixels from `p`
