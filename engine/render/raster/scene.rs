@@ -4,7 +4,7 @@
 //! Optionally the raw bake of each shape, for the reconstruction-error view.
 #![forbid(unsafe_code)]
 
-use super::textures::{map_format, texel_bytes, ShapeLayout, ShapeTextures};
+use super::textures::{map_format, texel_bytes, LayoutInfo, ShapeLayout, ShapeTextures};
 use crate::gpu::{
     Buffer, BufferDesc, DescriptorSet, Device, Filter, Format, Image, ImageDesc, Recorder, Sampler,
     SamplerDesc, SetEntry,
@@ -152,67 +152,37 @@ impl GpuScene {
             else {
                 continue;
             };
-            let raw_info = &raw.header().shapes[index];
-            if [raw_info.x, raw_info.y, raw_info.z, raw_info.w]
-                != [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]]
-            {
-                bail!(
-                    "{}: shape {:?} is {}×{} × {}×{} in the raw bake but {:?} × {:?} in the .slf",
-                    raw.path().display(),
-                    shape.name,
-                    raw_info.x,
-                    raw_info.y,
-                    raw_info.z,
-                    raw_info.w,
-                    info.spatial,
-                    info.grid
-                );
-            }
-            let data = raw.read_shape(index)?;
-            let texels: Vec<[f32; 4]> = data
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2], 0.0])
-                .collect();
-            // F is row-major (point, direction): point fastest in the image, direction = depth.
-            let (rows, columns) = (raw_info.rows(), raw_info.columns());
-            let mut ordered = vec![[0.0; 4]; texels.len()];
-            for row in 0..rows {
-                for column in 0..columns {
-                    ordered[column * rows + row] = texels[row * columns + column];
-                }
-            }
-            let desc = ImageDesc::new_3d(
-                Format::Rgba32Float,
-                [info.spatial[0], info.spatial[1], columns as u32],
-            );
-            let name = format!("{} raw bake", shape.name);
-            let image = Image::new(&self.device, desc, &name)
-                .with_context(|| format!("the raw bake of shape {:?}", shape.name))?;
-            self.device
-                .write_image(&image, &texel_bytes(&ordered, Format::Rgba32Float)?)?;
+            check_raw_grid(raw, index, &shape.name, &info)?;
+            let image = upload_raw(&self.device, raw, index, &shape.name, &info)?;
             shape.raw = Some(Arc::new(image));
             attached += 1;
         }
         if attached > 0 {
-            let common = Common {
-                linear: self.linear.clone(),
-                nearest: self.nearest.clone(),
-                placeholder_float: self.placeholder_float.clone(),
-                placeholder_uint: self.placeholder_uint.clone(),
-                placeholder_2d: self.placeholder_2d.clone(),
-            };
-            for shape in &mut self.shapes {
-                shape.set = shape_set(
-                    &self.device,
-                    &shape.name,
-                    &shape.look,
-                    shape.raw.as_ref(),
-                    &common,
-                )?;
-            }
+            self.rewrite_sets()?;
             self.prepare_reads()?;
         }
         Ok(attached)
+    }
+
+    /// Writes every shape's descriptor set again (after raw bakes were attached).
+    fn rewrite_sets(&mut self) -> Result<()> {
+        let common = Common {
+            linear: self.linear.clone(),
+            nearest: self.nearest.clone(),
+            placeholder_float: self.placeholder_float.clone(),
+            placeholder_uint: self.placeholder_uint.clone(),
+            placeholder_2d: self.placeholder_2d.clone(),
+        };
+        for shape in &mut self.shapes {
+            shape.set = shape_set(
+                &self.device,
+                &shape.name,
+                &shape.look,
+                shape.raw.as_ref(),
+                &common,
+            )?;
+        }
+        Ok(())
     }
 
     /// The names of the shapes drawn from SLF maps.
@@ -232,6 +202,59 @@ impl GpuScene {
             .map(|s| s.name.as_str())
             .collect()
     }
+}
+
+/// The raw bake's shape `index` has the spatial and direction grid of the `.slf` shape `name`.
+fn check_raw_grid(raw: &RawReader, index: usize, name: &str, info: &LayoutInfo) -> Result<()> {
+    let raw_info = &raw.header().shapes[index];
+    if [raw_info.x, raw_info.y, raw_info.z, raw_info.w]
+        != [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]]
+    {
+        bail!(
+            "{}: shape {:?} is {}×{} × {}×{} in the raw bake but {:?} × {:?} in the .slf",
+            raw.path().display(),
+            name,
+            raw_info.x,
+            raw_info.y,
+            raw_info.z,
+            raw_info.w,
+            info.spatial,
+            info.grid
+        );
+    }
+    Ok(())
+}
+
+/// The raw bake of shape `index` as an X×Y×(Z·W) RGBA32F image: F is row-major (point,
+/// direction), so the point runs fastest in the image and the direction is the depth.
+fn upload_raw(
+    device: &Arc<Device>,
+    raw: &RawReader,
+    index: usize,
+    name: &str,
+    info: &LayoutInfo,
+) -> Result<Image> {
+    let raw_info = &raw.header().shapes[index];
+    let data = raw.read_shape(index)?;
+    let texels: Vec<[f32; 4]> = data
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2], 0.0])
+        .collect();
+    let (rows, columns) = (raw_info.rows(), raw_info.columns());
+    let mut ordered = vec![[0.0; 4]; texels.len()];
+    for row in 0..rows {
+        for column in 0..columns {
+            ordered[column * rows + row] = texels[row * columns + column];
+        }
+    }
+    let desc = ImageDesc::new_3d(
+        Format::Rgba32Float,
+        [info.spatial[0], info.spatial[1], columns as u32],
+    );
+    let image = Image::new(device, desc, &format!("{name} raw bake"))
+        .with_context(|| format!("the raw bake of shape {name:?}"))?;
+    device.write_image(&image, &texel_bytes(&ordered, Format::Rgba32Float)?)?;
+    Ok(image)
 }
 
 impl Common {
