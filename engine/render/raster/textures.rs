@@ -69,58 +69,18 @@ impl ShapeLayout {
     pub fn new(info: &CompressedShapeInfo, data: &Compressed) -> Result<Self> {
         let name = &info.name;
         let (x, y, z, w) = (info.x, info.y, info.z, info.w);
-        let (rows, columns, k) = (data.rows, data.columns, data.terms);
-        if rows as u64 != info.rows() || columns as u64 != info.columns() || rows == 0 {
-            bail!(
-                "shape {name:?}: maps of {rows} points × {columns} directions for a {x}×{y} \
-                 surface and a {z}×{w} grid"
-            );
-        }
-        let lengths = [
-            (data.mean.len(), rows * 3),
-            (data.cluster_of.len(), rows),
-            (data.surface.len(), rows * k * 3),
-            (data.view.len(), data.clusters * columns * k * 3),
-        ];
-        if lengths.iter().any(|(got, want)| got != want) {
-            bail!("shape {name:?}: map lengths (got, expected) {lengths:?} disagree");
-        }
-        if let Some(id) = data
-            .cluster_of
-            .iter()
-            .find(|&&id| id as usize >= data.clusters)
-        {
-            bail!(
-                "shape {name:?}: cluster id {id} of {} clusters",
-                data.clusters
-            );
-        }
+        check_maps(info, data)?;
+        let (rows, k) = (data.rows, data.terms);
         let clusters = u32::try_from(data.clusters.max(1))
             .with_context(|| format!("shape {name:?}: {} clusters", data.clusters))?;
         let t = tiles_per_side(clusters);
-        let atlas_side = |cells: u32| u64::from(t) * (u64::from(cells) + 2 * u64::from(GUTTER));
-        if atlas_side(z).max(atlas_side(w)) > u64::from(u16::MAX) {
-            bail!(
-                "shape {name:?}: a view atlas of {}×{} texels ({t}×{t} tiles of {z}×{w} plus \
-                 gutters) exceeds the 65535 texels a tile corner can address",
-                atlas_side(z),
-                atlas_side(w)
-            );
-        }
+        check_atlas_side(name, t, [z, w])?;
         let k32 = u32::try_from(k).with_context(|| format!("shape {name:?}: {k} terms"))?;
-        let mean_only = columns == 1 && products_vanish(data);
+        let mean_only = data.columns == 1 && products_vanish(data);
         let mean = (0..rows)
             .map(|r| {
                 let m = &data.mean[r * 3..r * 3 + 3];
                 [m[0], m[1], m[2], 1.0]
-            })
-            .collect();
-        let tile_stride = [z + 2 * GUTTER, w + 2 * GUTTER];
-        let tile_corners = (0..t * t)
-            .map(|i| {
-                let cx = (i % t) * tile_stride[0];
-                let cy = (i / t) * tile_stride[1];
-                cx | (cy << 16)
             })
             .collect();
         let (surface, atlas) = if mean_only || k == 0 {
@@ -138,7 +98,7 @@ impl ShapeLayout {
             cluster_ids: data.cluster_of.clone(),
             surface,
             atlas,
-            tile_corners,
+            tile_corners: tile_corners(t, [z, w]),
         })
     }
 
@@ -156,6 +116,65 @@ impl ShapeLayout {
     pub fn surface_extent(&self) -> [u32; 3] {
         [self.spatial[0], self.spatial[1], self.terms]
     }
+}
+
+/// The maps of `data` have the sizes `info`'s grid gives, and every cluster id is in range.
+fn check_maps(info: &CompressedShapeInfo, data: &Compressed) -> Result<()> {
+    let name = &info.name;
+    let (x, y, z, w) = (info.x, info.y, info.z, info.w);
+    let (rows, columns, k) = (data.rows, data.columns, data.terms);
+    if rows as u64 != info.rows() || columns as u64 != info.columns() || rows == 0 {
+        bail!(
+            "shape {name:?}: maps of {rows} points × {columns} directions for a {x}×{y} \
+             surface and a {z}×{w} grid"
+        );
+    }
+    let lengths = [
+        (data.mean.len(), rows * 3),
+        (data.cluster_of.len(), rows),
+        (data.surface.len(), rows * k * 3),
+        (data.view.len(), data.clusters * columns * k * 3),
+    ];
+    if lengths.iter().any(|(got, want)| got != want) {
+        bail!("shape {name:?}: map lengths (got, expected) {lengths:?} disagree");
+    }
+    if let Some(id) = data
+        .cluster_of
+        .iter()
+        .find(|&&id| id as usize >= data.clusters)
+    {
+        bail!(
+            "shape {name:?}: cluster id {id} of {} clusters",
+            data.clusters
+        );
+    }
+    Ok(())
+}
+
+/// The atlas of `t`×`t` tiles of Z×W plus gutters fits the 16 bits a tile corner has per axis.
+fn check_atlas_side(name: &str, t: u32, [z, w]: [u32; 2]) -> Result<()> {
+    let atlas_side = |cells: u32| u64::from(t) * (u64::from(cells) + 2 * u64::from(GUTTER));
+    if atlas_side(z).max(atlas_side(w)) > u64::from(u16::MAX) {
+        bail!(
+            "shape {name:?}: a view atlas of {}×{} texels ({t}×{t} tiles of {z}×{w} plus \
+             gutters) exceeds the 65535 texels a tile corner can address",
+            atlas_side(z),
+            atlas_side(w)
+        );
+    }
+    Ok(())
+}
+
+/// The t² packed tile corners `x | y << 16` of the atlas, cluster i at (i mod t, i div t).
+fn tile_corners(t: u32, [z, w]: [u32; 2]) -> Vec<u32> {
+    let tile_stride = [z + 2 * GUTTER, w + 2 * GUTTER];
+    (0..t * t)
+        .map(|i| {
+            let cx = (i % t) * tile_stride[0];
+            let cy = (i / t) * tile_stride[1];
+            cx | (cy << 16)
+        })
+        .collect()
 }
 
 /// Whether U·V is zero for every point, term, direction and channel.
@@ -269,22 +288,7 @@ impl ShapeTextures {
         layout: &ShapeLayout,
         format: Format,
     ) -> Result<Self> {
-        let upload = |desc: ImageDesc, map: &str, bytes: &[u8]| -> Result<Arc<Image>> {
-            let context = || {
-                format!(
-                    "the {map} of shape {name:?} ({:?} {:?}, {} bytes)",
-                    desc.format,
-                    desc.extent,
-                    desc.byte_size()
-                )
-            };
-            let image = Image::new(device, desc, &format!("{name} {map}"))
-                .with_context(|| format!("creating {}", context()))?;
-            device
-                .write_image(&image, bytes)
-                .with_context(|| format!("uploading {}", context()))?;
-            Ok(Arc::new(image))
-        };
+        let upload = |desc, map, bytes: &[u8]| upload_map(device, name, desc, map, bytes);
         let [x, y] = layout.spatial;
         let t = layout.tiles_per_side;
         let mean = upload(
@@ -331,6 +335,31 @@ impl ShapeTextures {
             tile_corners,
         })
     }
+}
+
+/// Creates the image `desc` named after the shape `name` and its `map`, and uploads `bytes`
+/// (waiting for the copy); errors name the map, the shape, the format, extent and size.
+fn upload_map(
+    device: &Arc<Device>,
+    name: &str,
+    desc: ImageDesc,
+    map: &str,
+    bytes: &[u8],
+) -> Result<Arc<Image>> {
+    let context = || {
+        format!(
+            "the {map} of shape {name:?} ({:?} {:?}, {} bytes)",
+            desc.format,
+            desc.extent,
+            desc.byte_size()
+        )
+    };
+    let image = Image::new(device, desc, &format!("{name} {map}"))
+        .with_context(|| format!("creating {}", context()))?;
+    device
+        .write_image(&image, bytes)
+        .with_context(|| format!("uploading {}", context()))?;
+    Ok(Arc::new(image))
 }
 
 #[cfg(test)]
