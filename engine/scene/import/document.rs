@@ -7,6 +7,10 @@ use std::path::Path;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use gltf::Document;
 
+/// The log target of every import warning: the importer's module, so `RUST_LOG` filters and
+/// the messages' prefix do not depend on which of its files warns.
+pub(super) const LOG_TARGET: &str = "slfvk::scene::import";
+
 /// glTF extensions this importer reads (and the exporter may write).
 pub const SUPPORTED_EXTENSIONS: &[&str] = &[
     "KHR_lights_punctual",
@@ -109,7 +113,10 @@ fn check_extensions(required: &[String], used: &[String]) -> Result<()> {
     }
     for name in used {
         if !SUPPORTED_EXTENSIONS.contains(&name.as_str()) {
-            log::warn!("glTF extension {name} is used but not supported; ignoring it");
+            log::warn!(
+                target: LOG_TARGET,
+                "glTF extension {name} is used but not supported; ignoring it"
+            );
         }
     }
     Ok(())

@@ -47,11 +47,10 @@
 //! UV problems are the planner's and the position map's to report, because they depend on
 //! which set is the lightmap: a missing set, NaN or out-of-[0, 1]² lightmap UVs exclude the
 //! shape from the plan with the reason; overlapping charts are measured when rasterised.
-
 //!
 //! # Files
 //!
-//! One job each, used top-down (no file uses one above it): `document` parses and validates
+//! One job each, and no two use each other: `document` parses and validates
 //! the JSON or GLB and loads the buffers; `nodes` walks the node hierarchy into shapes, lights
 //! and cameras; `materials` imports materials, textures and images on first use; `geometry`
 //! turns a primitive's local attributes into world-space triangles, normals and tangents;

@@ -10,7 +10,7 @@ use glam::{Mat3, Mat4, Vec3};
 use gltf::mesh::Mode;
 use gltf::Document;
 
-use super::document::BufferData;
+use super::document::{BufferData, LOG_TARGET};
 use super::extras::{merge_slf, parse_slf};
 use super::geometry::{compute_tangents, to_world, world_tangents, LocalMesh};
 use super::materials::MaterialImporter;
@@ -116,6 +116,7 @@ impl<'a> Importer<'a> {
         if let Some(camera) = instance.node.camera() {
             if !has_its_projection(self.document, &camera) {
                 log::warn!(
+                    target: LOG_TARGET,
                     "camera {} lacks the projection object its type names; skipping it",
                     camera.index()
                 );
@@ -133,6 +134,7 @@ impl<'a> Importer<'a> {
         let normal_matrix = Mat3::from_mat4(instance.world).inverse().transpose();
         if !normal_matrix.is_finite() {
             log::warn!(
+                target: LOG_TARGET,
                 "node {} has a singular transform; skipping its mesh {mesh_name}",
                 instance.name
             );
@@ -146,6 +148,7 @@ impl<'a> Importer<'a> {
             ));
             if !is_triangle_mode(primitive.mode()) {
                 log::warn!(
+                    target: LOG_TARGET,
                     "shape {name}: skipping a {:?} primitive (only triangles can be baked)",
                     primitive.mode()
                 );
@@ -195,7 +198,10 @@ impl<'a> Importer<'a> {
             parse_slf(instance.node.extras(), "the node")?,
         );
         if primitive.morph_targets().len() > 0 {
-            log::warn!("shape {name}: morph targets are ignored (the base mesh is baked)");
+            log::warn!(
+                target: LOG_TARGET,
+                "shape {name}: morph targets are ignored (the base mesh is baked)"
+            );
         }
         let material = self.materials.material(primitive.material())?;
         let mut local = LocalMesh::read(primitive, self.buffers)?;
@@ -203,12 +209,16 @@ impl<'a> Importer<'a> {
         let dropped = local.retain_usable_triangles(instance.world);
         if let Some(why) = dropped.describe() {
             log::warn!(
+                target: LOG_TARGET,
                 "shape {name}: dropped {} of {total} triangles: {why}",
                 dropped.total()
             );
         }
         if local.triangles.is_empty() {
-            log::warn!("shape {name}: no triangle with area is left; skipping the shape");
+            log::warn!(
+                target: LOG_TARGET,
+                "shape {name}: no triangle with area is left; skipping the shape"
+            );
             return Ok(None);
         }
         let mut shape = Shape {
@@ -305,7 +315,10 @@ fn import_camera(instance: &Instance, camera: &gltf::Camera) -> Option<Camera> {
         .map_or_else(|| instance.name.clone(), str::to_string);
     match camera.projection() {
         gltf::camera::Projection::Orthographic(_) => {
-            log::warn!("camera {name} is orthographic; skipping it (perspective only)");
+            log::warn!(
+                target: LOG_TARGET,
+                "camera {name} is orthographic; skipping it (perspective only)"
+            );
             None
         }
         gltf::camera::Projection::Perspective(p) => {
@@ -313,12 +326,18 @@ fn import_camera(instance: &Instance, camera: &gltf::Camera) -> Option<Camera> {
             let world_from_camera =
                 Mat4::from_rotation_translation(rotation.normalize(), translation);
             if !world_from_camera.is_finite() {
-                log::warn!("camera {name} has a singular transform; skipping it");
+                log::warn!(
+                    target: LOG_TARGET,
+                    "camera {name} has a singular transform; skipping it"
+                );
                 return None;
             }
             let yfov = p.yfov();
             if !(yfov > 0.0 && yfov < std::f32::consts::PI) {
-                log::warn!("camera {name} has a field of view of {yfov} rad; skipping it");
+                log::warn!(
+                    target: LOG_TARGET,
+                    "camera {name} has a field of view of {yfov} rad; skipping it"
+                );
                 return None;
             }
             Some(Camera {
