@@ -45,7 +45,7 @@
 
 use super::super::{kmeans_plus_plus_batched, CpcaParams};
 use super::mean::Residual;
-use super::pca::orthonormalise;
+use super::subspace::orthonormalise;
 use super::sums::{distance2_f32, distance2_f64, norm2_f32};
 use crate::math::{hash_words, unit_f32};
 use faer::linalg::matmul::matmul;

@@ -27,7 +27,8 @@ mod balance;
 mod error;
 pub mod kmeans;
 mod mean;
-pub(crate) mod pca;
+mod pca;
+pub(crate) mod subspace;
 mod sums;
 
 pub use error::{error_stats, ErrorStats};
