@@ -292,188 +292,303 @@ pub(super) fn cluster(
     params: &CpcaParams,
     cancel: &AtomicBool,
 ) -> Clustering {
-    let values = &residual.values;
-    let rows = residual.norms2.len();
     let clock = std::time::Instant::now();
     let cpu_clock = super::process_cpu_seconds();
-    let seeds = initial_centres(values, width, params.clusters, params.seed);
+    let seeds = initial_centres(&residual.values, width, params.clusters, params.seed);
     let init_seconds = clock.elapsed().as_secs_f64();
     let init_cpu_seconds = super::process_cpu_seconds()
         .zip(cpu_clock)
         .map(|(now, then)| now - then);
-    let eta = seeds.len();
-    let mut centres: Vec<f64> = seeds
-        .iter()
-        .flat_map(|&r| {
-            values[r * width..(r + 1) * width]
-                .iter()
-                .map(|&v| f64::from(v))
-        })
-        .collect();
-
-    let eps = f64::from(f32::EPSILON) / 2.0;
-    let de = width as f64 * eps;
-    let bound = 1.01 * (de / (1.0 - de) + 2.0 * eps);
-
-    let row = |r: usize| &values[r * width..(r + 1) * width];
-    let mut cluster_of = vec![u32::MAX; rows];
-    let mut nearest = vec![0f64; rows];
-    let mut bounds = Bounds {
-        upper: vec![f64::INFINITY; rows],
-        lower: vec![0.0; rows],
-    };
-    let mut history = Vec::new();
-    let mut distance_flops = 0f64;
-    let mut exact_distances = 0usize;
-    let mut iterations = 0;
+    let mut lloyd = Lloyd::new(residual, width, &seeds);
     for _ in 0..params.max_iterations.max(1) {
         if cancel.load(Ordering::Relaxed) {
             break;
         }
-        iterations += 1;
-        // Assignment. Rows the bounds prove unchanged keep their centre; the exact distance
-        // to it is still computed (it is part of J).
-        let skip: Vec<bool> = (0..rows)
-            .map(|r| cluster_of[r] != u32::MAX && bounds.upper[r] < bounds.lower[r] * (1.0 - 1e-9))
-            .collect();
-        let centre = |q: u32| &centres[q as usize * width..(q as usize + 1) * width];
-        nearest
-            .par_iter_mut()
-            .zip(bounds.upper.par_iter_mut())
-            .enumerate()
-            .filter(|(r, _)| skip[*r])
-            .for_each(|(r, (d, upper))| {
-                *d = distance2_f64(row(r), centre(cluster_of[r]));
-                *upper = d.sqrt() * (1.0 + 1e-9);
-            });
-        let screened: Vec<usize> = (0..rows).filter(|&r| !skip[r]).collect();
-        exact_distances += rows - screened.len();
-        // Cᵀ (η × d) times Xᵀ (d × rows, the row-major rows as columns): column r of the
-        // product holds row r's η dot products contiguously.
-        let centres32 = Mat::<f32>::from_fn(eta, width, |q, i| centres[q * width + i] as f32);
-        let cc: Vec<f64> = centres
-            .par_chunks(width)
-            .map(|c| c.iter().map(|v| v * v).sum())
-            .collect();
-        let mut changed = 0usize;
-        let mut dots = Mat::<f32>::zeros(eta, BLOCK_ROWS.min(rows));
-        let mut gathered: Vec<f32> = Vec::new();
-        for chunk in screened.chunks(BLOCK_ROWS) {
-            let first = chunk[0];
-            let block = if chunk[chunk.len() - 1] - first + 1 == chunk.len() {
-                &values[first * width..(first + chunk.len()) * width]
-            } else {
-                gathered.clear();
-                chunk
-                    .iter()
-                    .for_each(|&r| gathered.extend_from_slice(row(r)));
-                &gathered[..]
-            };
-            matmul(
-                dots.as_mut().subcols_mut(0, chunk.len()),
-                Accum::Replace,
-                centres32.as_ref(),
-                MatRef::from_column_major_slice(block, width, chunk.len()),
-                1.0,
-                Par::rayon(0),
-            );
-            distance_flops += 2.0 * (chunk.len() * eta * width) as f64;
-            let results: Vec<Screened> = chunk
-                .par_iter()
-                .enumerate()
-                .map(|(i, &r)| {
-                    let xx = residual.norms2[r];
-                    let column = &dots.col_as_slice(i)[..eta];
-                    let screen = |q: usize| {
-                        let d = xx + cc[q] - 2.0 * f64::from(column[q]);
-                        (d, bound * (xx + cc[q]))
-                    };
-                    let upper = (0..eta)
-                        .map(|q| {
-                            let (d, e) = screen(q);
-                            d + e
-                        })
-                        .fold(f64::INFINITY, f64::min);
-                    let x = row(r);
-                    let mut best = (u32::MAX, f64::INFINITY);
-                    let mut evaluated = 0;
-                    for q in 0..eta {
-                        let (d, e) = screen(q);
-                        if d - e <= upper {
-                            evaluated += 1;
-                            let exact = distance2_f64(x, centre(q as u32));
-                            if exact < best.1 {
-                                best = (q as u32, exact);
-                            }
-                        }
-                    }
-                    // A lower bound of the distance² to every other centre.
-                    let others = (0..eta)
-                        .filter(|&q| q != best.0 as usize)
-                        .map(|q| {
-                            let (d, e) = screen(q);
-                            d - e
-                        })
-                        .fold(f64::INFINITY, f64::min);
-                    Screened {
-                        cluster: best.0,
-                        distance2: best.1,
-                        others2: others,
-                        evaluated,
-                    }
-                })
-                .collect();
-            for (&r, result) in chunk.iter().zip(results) {
-                if cluster_of[r] != result.cluster {
-                    changed += 1;
-                }
-                cluster_of[r] = result.cluster;
-                nearest[r] = result.distance2;
-                bounds.upper[r] = result.distance2.sqrt() * (1.0 + 1e-9);
-                bounds.lower[r] = result.others2.max(0.0).sqrt() * (1.0 - 1e-9);
-                exact_distances += result.evaluated;
-            }
-        }
-        // Re-seed empty clusters.
-        let mut counts = vec![0usize; eta];
-        for &q in &cluster_of {
-            counts[q as usize] += 1;
-        }
-        for q in 0..eta {
-            if counts[q] > 0 {
-                continue;
-            }
-            let farthest =
-                nearest
-                    .iter()
-                    .enumerate()
-                    .fold(None, |best: Option<(usize, f64)>, (r, &d)| match best {
-                        Some((_, bd)) if bd >= d => best,
-                        _ if d > 0.0 => Some((r, d)),
-                        _ => best,
-                    });
-            if let Some((r, _)) = farthest {
-                counts[cluster_of[r] as usize] -= 1;
-                counts[q] = 1;
-                cluster_of[r] = q as u32;
-                nearest[r] = 0.0;
-                // Its bounds refer to the old centres: screen it again.
-                bounds.upper[r] = f64::INFINITY;
-                bounds.lower[r] = 0.0;
-                changed += 1;
-            }
-        }
-        let objective: f64 = nearest.iter().sum();
-        let previous = history.last().copied();
-        history.push(objective);
+        lloyd.iterations += 1;
+        let changed = lloyd.assign() + lloyd.reseed_empty();
+        let objective: f64 = lloyd.nearest.iter().sum();
+        let previous = lloyd.history.last().copied();
+        lloyd.history.push(objective);
         let stalled = previous.is_some_and(|p: f64| p - objective <= params.tolerance * p);
         if changed == 0 || objective == 0.0 || stalled {
             break;
         }
-        // Update: centres are the f64 means of their rows, summed in row order.
-        let previous_centres = centres.clone();
-        let members = members_of(&cluster_of, eta);
-        centres
+        lloyd.update();
+    }
+    Clustering {
+        cluster_of: lloyd.cluster_of,
+        clusters: lloyd.eta,
+        init_seconds,
+        init_cpu_seconds,
+        iterations: lloyd.iterations,
+        objective_history: lloyd.history,
+        distance_flops: lloyd.distance_flops,
+        exact_distances: lloyd.exact_distances,
+    }
+}
+
+/// The state of the Lloyd iterations (module docs): centres, assignment, bounds and counts.
+struct Lloyd<'r> {
+    residual: &'r Residual,
+    width: usize,
+    /// Clusters η.
+    eta: usize,
+    /// η × width, f64.
+    centres: Vec<f64>,
+    /// Per row its cluster (`u32::MAX` before the first assignment).
+    cluster_of: Vec<u32>,
+    /// Per row its exact f64 distance² to its centre.
+    nearest: Vec<f64>,
+    bounds: Bounds,
+    history: Vec<f64>,
+    iterations: usize,
+    distance_flops: f64,
+    exact_distances: usize,
+}
+
+/// One assignment's screening: the centres rounded to f32 for the product, their squared
+/// norms, and the relative error bound of D̃ (module docs).
+struct Screening {
+    centres32: Mat<f32>,
+    norms2: Vec<f64>,
+    bound: f64,
+}
+
+impl<'r> Lloyd<'r> {
+    /// Centres at the rows `seeds`, no row assigned yet.
+    fn new(residual: &'r Residual, width: usize, seeds: &[usize]) -> Self {
+        let values = &residual.values;
+        let rows = residual.norms2.len();
+        let centres = seeds
+            .iter()
+            .flat_map(|&r| {
+                values[r * width..(r + 1) * width]
+                    .iter()
+                    .map(|&v| f64::from(v))
+            })
+            .collect();
+        Self {
+            residual,
+            width,
+            eta: seeds.len(),
+            centres,
+            cluster_of: vec![u32::MAX; rows],
+            nearest: vec![0f64; rows],
+            bounds: Bounds {
+                upper: vec![f64::INFINITY; rows],
+                lower: vec![0.0; rows],
+            },
+            history: Vec::new(),
+            iterations: 0,
+            distance_flops: 0.0,
+            exact_distances: 0,
+        }
+    }
+
+    fn rows(&self) -> usize {
+        self.cluster_of.len()
+    }
+
+    fn row(&self, r: usize) -> &[f32] {
+        &self.residual.values[r * self.width..(r + 1) * self.width]
+    }
+
+    fn centre(&self, q: u32) -> &[f64] {
+        &self.centres[q as usize * self.width..(q as usize + 1) * self.width]
+    }
+
+    /// Assigns every row to its nearest centre by the exact rule; returns how many changed.
+    /// Rows the bounds prove unchanged keep their centre; the exact distance to it is still
+    /// computed (it is part of J). The others are screened in blocks.
+    fn assign(&mut self) -> usize {
+        let skip = self.keep_unchanged();
+        let screened: Vec<usize> = (0..self.rows()).filter(|&r| !skip[r]).collect();
+        self.exact_distances += self.rows() - screened.len();
+        let screening = self.screening();
+        let mut changed = 0usize;
+        let mut dots = Mat::<f32>::zeros(self.eta, BLOCK_ROWS.min(self.rows()));
+        let mut gathered: Vec<f32> = Vec::new();
+        for chunk in screened.chunks(BLOCK_ROWS) {
+            let results = self.screen_block(chunk, &screening, &mut dots, &mut gathered);
+            for (&r, result) in chunk.iter().zip(results) {
+                if self.cluster_of[r] != result.cluster {
+                    changed += 1;
+                }
+                self.cluster_of[r] = result.cluster;
+                self.nearest[r] = result.distance2;
+                self.bounds.upper[r] = result.distance2.sqrt() * (1.0 + 1e-9);
+                self.bounds.lower[r] = result.others2.max(0.0).sqrt() * (1.0 - 1e-9);
+                self.exact_distances += result.evaluated;
+            }
+        }
+        changed
+    }
+
+    /// The rows whose bounds prove their centre strictly nearest (true), with their exact
+    /// distance to it and its upper bound refreshed.
+    fn keep_unchanged(&mut self) -> Vec<bool> {
+        let skip: Vec<bool> = (0..self.rows())
+            .map(|r| {
+                self.cluster_of[r] != u32::MAX
+                    && self.bounds.upper[r] < self.bounds.lower[r] * (1.0 - 1e-9)
+            })
+            .collect();
+        let this = &*self;
+        let distances: Vec<(usize, f64)> = (0..this.rows())
+            .into_par_iter()
+            .filter(|&r| skip[r])
+            .map(|r| {
+                (
+                    r,
+                    distance2_f64(this.row(r), this.centre(this.cluster_of[r])),
+                )
+            })
+            .collect();
+        for (r, d) in distances {
+            self.nearest[r] = d;
+            self.bounds.upper[r] = d.sqrt() * (1.0 + 1e-9);
+        }
+        skip
+    }
+
+    /// The screening of the current centres.
+    fn screening(&self) -> Screening {
+        let (eta, width) = (self.eta, self.width);
+        let eps = f64::from(f32::EPSILON) / 2.0;
+        let de = width as f64 * eps;
+        Screening {
+            centres32: Mat::<f32>::from_fn(eta, width, |q, i| self.centres[q * width + i] as f32),
+            norms2: self
+                .centres
+                .par_chunks(width)
+                .map(|c| c.iter().map(|v| v * v).sum())
+                .collect(),
+            bound: 1.01 * (de / (1.0 - de) + 2.0 * eps),
+        }
+    }
+
+    /// The assignments of the rows `chunk` (at most [`BLOCK_ROWS`]): their dot products with
+    /// every centre by one f32 product, then the exact rule among the candidates.
+    fn screen_block(
+        &mut self,
+        chunk: &[usize],
+        screening: &Screening,
+        dots: &mut Mat<f32>,
+        gathered: &mut Vec<f32>,
+    ) -> Vec<Screened> {
+        let (values, width) = (&self.residual.values, self.width);
+        let first = chunk[0];
+        let block = if chunk[chunk.len() - 1] - first + 1 == chunk.len() {
+            &values[first * width..(first + chunk.len()) * width]
+        } else {
+            gathered.clear();
+            chunk
+                .iter()
+                .for_each(|&r| gathered.extend_from_slice(self.row(r)));
+            &gathered[..]
+        };
+        // Cᵀ (η × d) times Xᵀ (d × rows, the row-major rows as columns): column r of the
+        // product holds row r's η dot products contiguously.
+        matmul(
+            dots.as_mut().subcols_mut(0, chunk.len()),
+            Accum::Replace,
+            screening.centres32.as_ref(),
+            MatRef::from_column_major_slice(block, width, chunk.len()),
+            1.0,
+            Par::rayon(0),
+        );
+        self.distance_flops += 2.0 * (chunk.len() * self.eta * width) as f64;
+        let this = &*self;
+        chunk
+            .par_iter()
+            .enumerate()
+            .map(|(i, &r)| this.screen_row(r, &dots.col_as_slice(i)[..this.eta], screening))
+            .collect()
+    }
+
+    /// Row `r`'s nearest centre by the exact rule, given its screening dot products `column`
+    /// with every centre: the exact distance to every candidate (module docs).
+    fn screen_row(&self, r: usize, column: &[f32], screening: &Screening) -> Screened {
+        let xx = self.residual.norms2[r];
+        let screen = |q: usize| {
+            let d = xx + screening.norms2[q] - 2.0 * f64::from(column[q]);
+            (d, screening.bound * (xx + screening.norms2[q]))
+        };
+        let upper = (0..self.eta)
+            .map(|q| {
+                let (d, e) = screen(q);
+                d + e
+            })
+            .fold(f64::INFINITY, f64::min);
+        let x = self.row(r);
+        let mut best = (u32::MAX, f64::INFINITY);
+        let mut evaluated = 0;
+        for q in 0..self.eta {
+            let (d, e) = screen(q);
+            if d - e <= upper {
+                evaluated += 1;
+                let exact = distance2_f64(x, self.centre(q as u32));
+                if exact < best.1 {
+                    best = (q as u32, exact);
+                }
+            }
+        }
+        // A lower bound of the distance² to every other centre.
+        let others = (0..self.eta)
+            .filter(|&q| q != best.0 as usize)
+            .map(|q| {
+                let (d, e) = screen(q);
+                d - e
+            })
+            .fold(f64::INFINITY, f64::min);
+        Screened {
+            cluster: best.0,
+            distance2: best.1,
+            others2: others,
+            evaluated,
+        }
+    }
+
+    /// Re-seeds every empty cluster, in index order, with the row farthest from its own
+    /// centre (module docs); returns how many rows moved.
+    fn reseed_empty(&mut self) -> usize {
+        let mut counts = vec![0usize; self.eta];
+        for &q in &self.cluster_of {
+            counts[q as usize] += 1;
+        }
+        let mut moved = 0;
+        for q in 0..self.eta {
+            if counts[q] > 0 {
+                continue;
+            }
+            let farthest = self.nearest.iter().enumerate().fold(
+                None,
+                |best: Option<(usize, f64)>, (r, &d)| match best {
+                    Some((_, bd)) if bd >= d => best,
+                    _ if d > 0.0 => Some((r, d)),
+                    _ => best,
+                },
+            );
+            if let Some((r, _)) = farthest {
+                counts[self.cluster_of[r] as usize] -= 1;
+                counts[q] = 1;
+                self.cluster_of[r] = q as u32;
+                self.nearest[r] = 0.0;
+                // Its bounds refer to the old centres: screen it again.
+                self.bounds.upper[r] = f64::INFINITY;
+                self.bounds.lower[r] = 0.0;
+                moved += 1;
+            }
+        }
+        moved
+    }
+
+    /// Centres become the f64 means of their rows, summed in row order; the bounds follow.
+    fn update(&mut self) {
+        let (values, width) = (&self.residual.values, self.width);
+        let previous_centres = self.centres.clone();
+        let members = members_of(&self.cluster_of, self.eta);
+        self.centres
             .par_chunks_mut(width)
             .zip(members.par_iter())
             .for_each(|(centre, rows_of)| {
@@ -489,17 +604,8 @@ pub(super) fn cluster(
                 let scale = 1.0 / rows_of.len() as f64;
                 centre.iter_mut().for_each(|c| *c *= scale);
             });
-        bounds.moved(&previous_centres, &centres, width, &cluster_of);
-    }
-    Clustering {
-        cluster_of,
-        clusters: eta,
-        init_seconds,
-        init_cpu_seconds,
-        iterations,
-        objective_history: history,
-        distance_flops,
-        exact_distances,
+        self.bounds
+            .moved(&previous_centres, &self.centres, width, &self.cluster_of);
     }
 }
 

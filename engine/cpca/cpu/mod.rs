@@ -103,6 +103,58 @@ pub fn compress_until(
     params: &CpcaParams,
     cancel: &AtomicBool,
 ) -> Result<(Compressed, CpuReport)> {
+    check(matrix, params)?;
+    let mut clock = StageClock::default();
+    if let Some(compressed) = super::mean_only(matrix) {
+        clock.stage("mean");
+        return Ok((compressed, CpuReport::mean_only(clock)));
+    }
+    let residual = mean::residual(matrix);
+    clock.stage("mean");
+
+    let mut clustering = kmeans::cluster(&residual, matrix.columns * 3, params, cancel);
+    // Before anything reads the assignment: a stopped k-means may have left rows unassigned.
+    interrupted(matrix, cancel, "k-means")?;
+    let members = kmeans::members_of(&clustering.cluster_of, clustering.clusters);
+    clock.stage("kmeans");
+
+    let factors = pca::factorise(&residual, matrix.columns, &members, params, cancel);
+    clock.stage("pca");
+    interrupted(matrix, cancel, "PCA")?;
+
+    let (mut surface, mut view) = (factors.surface, factors.view);
+    let cluster_of = std::mem::take(&mut clustering.cluster_of);
+    balance::balance(
+        &mut surface,
+        &mut view,
+        &cluster_of,
+        &members,
+        matrix.columns,
+        params.terms,
+    );
+    clock.stage("balance");
+
+    let compressed = Compressed {
+        rows: matrix.rows,
+        columns: matrix.columns,
+        terms: params.terms,
+        clusters: clustering.clusters,
+        mean: residual.mean,
+        cluster_of,
+        surface,
+        view,
+    };
+    let report = CpuReport::new(
+        clock,
+        clustering,
+        factors.power_iterations,
+        factors.gram_flops,
+    );
+    Ok((compressed, report))
+}
+
+/// Validates `matrix` (NaN/Inf name the shape and row) and the term and cluster counts.
+fn check(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<()> {
     matrix.validate()?;
     if params.terms == 0 {
         bail!(
@@ -116,11 +168,13 @@ pub fn compress_until(
             matrix.name
         );
     }
-    let width = matrix.columns * 3;
-    let mut clock = StageClock::default();
-    if let Some(compressed) = super::mean_only(matrix) {
-        clock.stage("mean");
-        let report = CpuReport {
+    Ok(())
+}
+
+impl CpuReport {
+    /// The report of a mean-only shape: only the "mean" stage, one cluster, no iterations.
+    fn mean_only(clock: StageClock) -> Self {
+        Self {
             stage_seconds: clock.seconds,
             stage_cpu_seconds: clock.cpu_seconds,
             kmeans_init_seconds: 0.0,
@@ -132,57 +186,31 @@ pub fn compress_until(
             distance_flops: 0.0,
             exact_distances: 0,
             gram_flops: 0.0,
-        };
-        return Ok((compressed, report));
+        }
     }
-    let residual = mean::residual(matrix);
-    clock.stage("mean");
 
-    let clustering = kmeans::cluster(&residual, width, params, cancel);
-    // Before anything reads the assignment: a stopped k-means may have left rows unassigned.
-    interrupted(matrix, cancel, "k-means")?;
-    let members = kmeans::members_of(&clustering.cluster_of, clustering.clusters);
-    clock.stage("kmeans");
-
-    let factors = pca::factorise(&residual, matrix.columns, &members, params, cancel);
-    clock.stage("pca");
-    interrupted(matrix, cancel, "PCA")?;
-
-    let (mut surface, mut view) = (factors.surface, factors.view);
-    balance::balance(
-        &mut surface,
-        &mut view,
-        &clustering.cluster_of,
-        &members,
-        matrix.columns,
-        params.terms,
-    );
-    clock.stage("balance");
-
-    let compressed = Compressed {
-        rows: matrix.rows,
-        columns: matrix.columns,
-        terms: params.terms,
-        clusters: clustering.clusters,
-        mean: residual.mean,
-        cluster_of: clustering.cluster_of,
-        surface,
-        view,
-    };
-    let report = CpuReport {
-        stage_seconds: clock.seconds,
-        stage_cpu_seconds: clock.cpu_seconds,
-        kmeans_init_seconds: clustering.init_seconds,
-        kmeans_init_cpu_seconds: clustering.init_cpu_seconds,
-        iterations: clustering.iterations,
-        objective_history: clustering.objective_history,
-        clusters: clustering.clusters,
-        power_iterations: factors.power_iterations,
-        distance_flops: clustering.distance_flops,
-        exact_distances: clustering.exact_distances,
-        gram_flops: factors.gram_flops,
-    };
-    Ok((compressed, report))
+    /// The report of a full compression from its stages' clock, its clustering and the PCA's
+    /// counts.
+    fn new(
+        clock: StageClock,
+        clustering: kmeans::Clustering,
+        power_iterations: usize,
+        gram_flops: f64,
+    ) -> Self {
+        Self {
+            stage_seconds: clock.seconds,
+            stage_cpu_seconds: clock.cpu_seconds,
+            kmeans_init_seconds: clustering.init_seconds,
+            kmeans_init_cpu_seconds: clustering.init_cpu_seconds,
+            iterations: clustering.iterations,
+            objective_history: clustering.objective_history,
+            clusters: clustering.clusters,
+            power_iterations,
+            distance_flops: clustering.distance_flops,
+            exact_distances: clustering.exact_distances,
+            gram_flops,
+        }
+    }
 }
 
 /// The error of a compression stopped by `cancel` during `stage` (whose result is then

@@ -112,69 +112,43 @@ pub struct Kernels {
 }
 
 impl Kernels {
+    /// Creates every pipeline on `device`.
     pub fn new(device: &Arc<Device>) -> Result<Self> {
-        let make = |shader: &ShaderCode, buffers: usize, push: usize, name: &str| {
-            let bindings = vec![BindingKind::StorageBuffer; buffers];
-            ComputePipeline::new(
-                device,
-                &ComputePipelineDesc {
-                    shader,
-                    bindings: &bindings,
-                    push_constant_bytes: push as u32,
-                },
-                name,
-            )
-        };
         Ok(Self {
-            row_mean: make(
-                &shaders::ROW_MEAN_COMP,
-                2,
-                size_of::<RowPush>(),
-                "cpca row mean",
-            )?,
-            residual: make(
-                &shaders::RESIDUAL_COMP,
-                2,
-                size_of::<RowPush>(),
-                "cpca residual",
-            )?,
-            assign: make(
-                &shaders::ASSIGN_COMP,
-                4,
-                size_of::<AssignPush>(),
-                "cpca assign",
-            )?,
-            update_centres: make(
+            row_mean: pipeline::<RowPush>(device, &shaders::ROW_MEAN_COMP, 2, "cpca row mean")?,
+            residual: pipeline::<RowPush>(device, &shaders::RESIDUAL_COMP, 2, "cpca residual")?,
+            assign: pipeline::<AssignPush>(device, &shaders::ASSIGN_COMP, 4, "cpca assign")?,
+            update_centres: pipeline::<UpdatePush>(
+                device,
                 &shaders::UPDATE_CENTRES_COMP,
                 7,
-                size_of::<UpdatePush>(),
                 "cpca update centres",
             )?,
-            gather: make(
-                &shaders::GATHER_COMP,
-                3,
-                size_of::<GatherPush>(),
-                "cpca gather",
-            )?,
-            gram: make(&shaders::GRAM_COMP, 2, size_of::<GramPush>(), "cpca gram")?,
-            power: make(
-                &shaders::POWER_COMP,
-                3,
-                size_of::<PowerPush>(),
-                "cpca power iteration",
-            )?,
-            project: make(
-                &shaders::PROJECT_COMP,
-                3,
-                size_of::<ProjectPush>(),
-                "cpca project",
-            )?,
-            balance: make(
-                &shaders::BALANCE_COMP,
-                2,
-                size_of::<BalancePush>(),
-                "cpca balance",
-            )?,
+            gather: pipeline::<GatherPush>(device, &shaders::GATHER_COMP, 3, "cpca gather")?,
+            gram: pipeline::<GramPush>(device, &shaders::GRAM_COMP, 2, "cpca gram")?,
+            power: pipeline::<PowerPush>(device, &shaders::POWER_COMP, 3, "cpca power iteration")?,
+            project: pipeline::<ProjectPush>(device, &shaders::PROJECT_COMP, 3, "cpca project")?,
+            balance: pipeline::<BalancePush>(device, &shaders::BALANCE_COMP, 2, "cpca balance")?,
         })
     }
+}
+
+/// The compute pipeline of `shader` with `buffers` storage-buffer bindings and the push
+/// constants `Push`.
+fn pipeline<Push>(
+    device: &Arc<Device>,
+    shader: &ShaderCode,
+    buffers: usize,
+    name: &str,
+) -> Result<ComputePipeline> {
+    let bindings = vec![BindingKind::StorageBuffer; buffers];
+    ComputePipeline::new(
+        device,
+        &ComputePipelineDesc {
+            shader,
+            bindings: &bindings,
+            push_constant_bytes: size_of::<Push>() as u32,
+        },
+        name,
+    )
 }

@@ -189,7 +189,8 @@ pub fn compress_with_limits(
 }
 
 /// The one implementation behind [`compress`], [`compress_until`] and
-/// [`compress_with_limits`].
+/// [`compress_with_limits`]: checks, the mean-only shortcut, then the stages of the module
+/// docs on the device.
 fn compress_job(
     device: &Arc<Device>,
     matrix: &ShapeMatrix,
@@ -197,19 +198,7 @@ fn compress_job(
     limits: &GpuLimits,
     cancel: &AtomicBool,
 ) -> Result<(Compressed, GpuReport)> {
-    matrix.validate()?;
-    if params.terms == 0 {
-        bail!(
-            "shape {:?}: CPCA needs at least 1 term (terms = 0)",
-            matrix.name
-        );
-    }
-    if params.clusters == 0 {
-        bail!(
-            "shape {:?}: CPCA needs at least 1 cluster (clusters = 0)",
-            matrix.name
-        );
-    }
+    check(matrix, params)?;
     let started = Instant::now();
     if let Some(compressed) = super::mean_only(matrix) {
         let report = GpuReport {
@@ -218,19 +207,8 @@ fn compress_job(
         };
         return Ok((compressed, report));
     }
-    let row_bytes = (matrix.columns * 3 * 4) as u64;
-    let range = u64::from(device.adapter().max_storage_buffer_range);
-    let fit = (range / row_bytes) as usize;
-    if fit == 0 {
-        bail!(
-            "shape {:?}: one row of {} directions × RGB ({row_bytes} bytes) exceeds maxStorageBufferRange ({range})",
-            matrix.name,
-            matrix.columns
-        );
-    }
-    let rows_per_piece = fit.min(limits.max_rows_per_piece.max(1)).min(MAX_GROUPS);
+    let rows_per_piece = rows_per_piece(device, matrix, limits)?;
     let tile = CPCA_TILE as usize;
-    let chunk_rows = (rows_per_piece / tile).max(1) * tile;
     let mut ctx = Job {
         device: device.clone(),
         kernels: Kernels::new(device)?,
@@ -238,7 +216,7 @@ fn compress_job(
         params: *params,
         pieces: Vec::new(),
         rows_per_piece,
-        chunk_rows,
+        chunk_rows: (rows_per_piece / tile).max(1) * tile,
         times: RefCell::new(StageTimes::default()),
         cancel,
     };
@@ -270,6 +248,40 @@ fn compress_job(
         objective_history: clustering.objective_history,
     };
     Ok((compressed, report))
+}
+
+/// Validates `matrix` (NaN/Inf name the shape and row) and the term and cluster counts.
+fn check(matrix: &ShapeMatrix, params: &CpcaParams) -> Result<()> {
+    matrix.validate()?;
+    if params.terms == 0 {
+        bail!(
+            "shape {:?}: CPCA needs at least 1 term (terms = 0)",
+            matrix.name
+        );
+    }
+    if params.clusters == 0 {
+        bail!(
+            "shape {:?}: CPCA needs at least 1 cluster (clusters = 0)",
+            matrix.name
+        );
+    }
+    Ok(())
+}
+
+/// Rows per piece (module docs): as many as fit `maxStorageBufferRange`, at most `limits`
+/// and [`MAX_GROUPS`]; an error when not even one row fits.
+fn rows_per_piece(device: &Device, matrix: &ShapeMatrix, limits: &GpuLimits) -> Result<usize> {
+    let row_bytes = (matrix.columns * 3 * 4) as u64;
+    let range = u64::from(device.adapter().max_storage_buffer_range);
+    let fit = (range / row_bytes) as usize;
+    if fit == 0 {
+        bail!(
+            "shape {:?}: one row of {} directions × RGB ({row_bytes} bytes) exceeds maxStorageBufferRange ({range})",
+            matrix.name,
+            matrix.columns
+        );
+    }
+    Ok(fit.min(limits.max_rows_per_piece.max(1)).min(MAX_GROUPS))
 }
 
 /// Uploads each piece, computes its mean and residual, reads the means back (m × 3).
