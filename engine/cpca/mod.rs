@@ -22,18 +22,19 @@
 //! 4. **Per cluster i and channel c**, the rank-k approximation of G_i^c (m_i × n) by the seed's
 //!    modified power iteration: on A = G Gᵀ when m_i < n, else on A = Gᵀ G (accumulated in
 //!    f64). [`cpu`] iterates on a block of all k terms at once (subspace iteration, with a
-//!    **Rayleigh–Ritz** step after every product and a stop when the captured energy
-//!    Σθ_t has converged relative to the error, `power_tolerance`, or after
-//!    `max_power_iterations`); [`gpu`] finds one term after the other by power iteration
-//!    with projection deflation (each iterate made orthogonal to the terms found), stopped
-//!    when the Rayleigh quotient changes by less than max(`power_tolerance`,
-//!    [`gpu::F32_POWER_TOLERANCE`]), then the same Rayleigh–Ritz step on the host in f64.
-//!    Either way the k_i × k_i matrix BᵀAB is diagonalised and B rotated by its
-//!    eigenvectors, eigenvalues descending, so nearly equal values still give the best
-//!    subspace found and the terms come out in decreasing energy, and the converged
-//!    subspaces agree. The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so
-//!    UVᵀ is an orthogonal projection of G. k_i = min(k, m_i, n); missing terms are zero.
-//!    ([`cpu`]'s `pca.rs` gives the start vectors and the exact stopping rule.)
+//!    **Rayleigh–Ritz** step after every product); [`gpu`] finds one term after the other
+//!    by power iteration with projection deflation (each iterate made orthogonal to the
+//!    terms found, a round stopped when the Rayleigh quotient changes by less than
+//!    max(`power_tolerance`, [`gpu::F32_POWER_TOLERANCE`])), each round followed by the
+//!    same Rayleigh–Ritz step on the host in f64. Both use one Rayleigh–Ritz step and one
+//!    convergence rule (the CPU's `subspace.rs`): the small matrix BᵀAB is diagonalised
+//!    (faer's self-adjoint eigensolver) and B rotated by its eigenvectors, eigenvalues
+//!    descending, so nearly equal values still give the best subspace found and the terms
+//!    come out in decreasing energy; the iteration stops when the captured energy Σθ_t has
+//!    converged relative to the error (`power_tolerance`), so the converged subspaces
+//!    agree. The other side is one product: V = Gᵀ U (m_i < n) or U = G V, so UVᵀ is an
+//!    orthogonal projection of G. k_i = min(k, m_i, n); missing terms are zero. ([`cpu`]'s
+//!    `pca.rs` gives the start vectors, `subspace.rs` the exact stopping rule.)
 //! 5. **κ balancing** (Appendix A): each term's (u, v) is rescaled by κ, 1/κ so that
 //!    max|u| = max|v| (zero terms stay zero), so U and V quantise alike.
 //!

@@ -1,7 +1,8 @@
 //! The CPU CPCA, the specification of the algorithm in [`super`]'s module docs, one file per
 //! step: `mean` (μ, G = F − μ), [`kmeans`] (k-means++ and Lloyd), `pca` (Gram matrices,
-//! block power iteration with Rayleigh–Ritz), `balance` (κ), and `error` (seed Eq. 2.4, for every
-//! backend).
+//! block power iteration), `subspace` (orthonormalisation, the Rayleigh–Ritz step and the
+//! convergence rule, shared with the GPU backend), `balance` (κ), and `error` (seed Eq. 2.4,
+//! for every backend).
 //!
 //! **Precision.** Input and outputs are f32; every sum that decides a result is f64: the means,
 //! the row norms, the exact distances that decide the k-means assignment (the f32 matrix
@@ -34,7 +35,7 @@ mod sums;
 pub use error::{error_stats, ErrorStats};
 
 use super::{Compressed, CpcaParams, ShapeMatrix};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -118,7 +119,8 @@ pub fn compress_until(
     let members = kmeans::members_of(&clustering.cluster_of, clustering.clusters);
     clock.stage("kmeans");
 
-    let factors = pca::factorise(&residual, matrix.columns, &members, params, cancel);
+    let factors = pca::factorise(&residual, matrix.columns, &members, params, cancel)
+        .with_context(|| format!("shape {:?}: PCA", matrix.name))?;
     clock.stage("pca");
     interrupted(matrix, cancel, "PCA")?;
 

@@ -6,18 +6,15 @@
 //! 2. **Block power (subspace) iteration** for all terms at once: a block X of p = k_i +
 //!    max(k_i, 4) columns (at most s) from the deterministic start X₀[j][t] = u(hash(t, j)) − ½,
 //!    orthonormalised. Each step: Y = A X (one faer product), the **Rayleigh–Ritz** step
-//!    H = Xᵀ Y = Q Θ Qᵀ (cyclic Jacobi, Ritz values θ descending), then X ← orth(Y Q) by
-//!    Gram–Schmidt twice, in the Ritz order (a column that vanishes is dropped: A's range is
-//!    exhausted). The extra columns make the k-th term converge like (λ_{p+1}/λ_k)^{2j}
+//!    H = Xᵀ Y = Q Θ Qᵀ (Ritz values θ descending, [`super::subspace`]), then X ← orth(Y Q)
+//!    by Gram–Schmidt twice, in the Ritz order (a column that vanishes is dropped: A's range
+//!    is exhausted). The extra columns make the k-th term converge like (λ_{p+1}/λ_k)^{2j}
 //!    instead of (λ_{k+1}/λ_k)^{2j}.
-//! 3. **Convergence**: E = Σ_{t<k_i} θ_t is the energy the rank-k_i approximation captures,
-//!    so trace(A) − E is its error (seed Eq. 2.4 for this cluster and channel). Stop when E
-//!    grew by at most `power_tolerance`·(trace(A) − E) + s·ε·trace(A) in one step (the
-//!    error has converged to that relative tolerance, or E changes within the rounding of
-//!    A), or after `max_power_iterations` steps. Nearly equal eigenvalues converge slowly as
-//!    vectors but fast in E, which is what the error depends on; the result is then the
-//!    best rank-k_i subspace of span(X) with the terms in decreasing energy. The basis
-//!    returned is X Q restricted to the top k_i Ritz values that are positive (A = 0: none).
+//! 3. **Convergence** by the rule of [`super::subspace`] on the captured energy
+//!    E = Σ_{t<k_i} θ_t, with the noise floor s·ε·trace(A) of the f64 Gram matrix, or after
+//!    `max_power_iterations` steps; the result is then the best rank-k_i subspace of span(X)
+//!    with the terms in decreasing energy. The basis returned is X Q restricted to the top
+//!    k_i Ritz values that are positive (A = 0: none).
 //! 4. The other side by one product in f64: for A = Gᵀ G, V = B and U = G V; for A = G Gᵀ,
 //!    U = B and V = Gᵀ U. So U Vᵀ = G B Bᵀ (or B Bᵀ G), an orthogonal projection of G: the
 //!    error ‖G − U Vᵀ‖² = ‖G‖² − Σ λ_t is never worse than truncating G's exact SVD to a
@@ -27,6 +24,7 @@ use super::super::CpcaParams;
 use super::mean::Residual;
 use super::subspace::{columns_of, matrix_of, orthonormalise, product, Convergence, Ritz};
 use crate::math::{hash_words, unit_f32};
+use anyhow::{Context, Result};
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
@@ -62,14 +60,15 @@ impl Task {
 }
 
 /// Every cluster's and channel's rank-k factors; a task started after `cancel` is set is
-/// skipped (zero terms; the caller then drops the result).
+/// skipped (zero terms; the caller then drops the result). Errors name the cluster and
+/// channel whose Rayleigh–Ritz step failed.
 pub(super) fn factorise(
     residual: &Residual,
     columns: usize,
     members: &[Vec<usize>],
     params: &CpcaParams,
     cancel: &AtomicBool,
-) -> Factors {
+) -> Result<Factors> {
     let tasks: Vec<(usize, usize)> = (0..members.len())
         .flat_map(|q| (0..3).map(move |c| (q, c)))
         .collect();
@@ -83,19 +82,20 @@ pub(super) fn factorise(
         .par_iter()
         .map(|&(q, c)| {
             if cancel.load(Ordering::Relaxed) {
-                return Task::empty(columns);
+                return Ok(Task::empty(columns));
             }
             factorise_one(residual, columns, &members[q], c, params, inner)
+                .with_context(|| format!("cluster {q}, channel {c}"))
         })
-        .collect();
-    assemble(
+        .collect::<Result<_>>()?;
+    Ok(assemble(
         &tasks,
         &results,
         residual.norms2.len(),
         columns,
         members,
         params.terms,
-    )
+    ))
 }
 
 /// The factors of every (cluster, channel) task written into the layouts of U and V.
@@ -141,14 +141,14 @@ fn factorise_one(
     channel: usize,
     params: &CpcaParams,
     par: Par,
-) -> Task {
+) -> Result<Task> {
     if members.is_empty() {
-        return Task::empty(columns);
+        return Ok(Task::empty(columns));
     }
     let gt = transposed_channel(residual, columns, members, channel);
     let wide = members.len() < columns;
     let gram = gram(gt.as_ref(), wide, par);
-    let (b, iterations) = subspace_iteration(&gram, params.terms.min(gram.nrows()), params, par);
+    let (b, iterations) = subspace_iteration(&gram, params.terms.min(gram.nrows()), params, par)?;
     // The other side: V = Gᵀ U when A = G Gᵀ, else U = G V.
     let (u, v) = if wide {
         let v = product(gt.as_ref(), b.as_ref(), par);
@@ -156,7 +156,7 @@ fn factorise_one(
     } else {
         (product(gt.transpose(), b.as_ref(), par), b)
     };
-    Task { u, v, iterations }
+    Ok(Task { u, v, iterations })
 }
 
 /// Gᵀ (n × m_i, column-major) of one cluster's channel in f64: each column is one member
@@ -228,11 +228,11 @@ fn subspace_iteration(
     terms: usize,
     params: &CpcaParams,
     par: Par,
-) -> (Mat<f64>, usize) {
+) -> Result<(Mat<f64>, usize)> {
     let s = a.nrows();
     let trace: f64 = (0..s).map(|i| a[(i, i)]).sum();
     if terms == 0 || trace <= 0.0 {
-        return (Mat::zeros(s, 0), 0);
+        return Ok((Mat::zeros(s, 0), 0));
     }
     let mut basis = start_block(s, block_columns(terms, s));
     let mut convergence = Convergence::f64_gram(
@@ -244,12 +244,12 @@ fn subspace_iteration(
     loop {
         let x = matrix_of(&basis, s);
         let ax = product(a.as_ref(), x.as_ref(), par);
-        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), par);
+        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), par)?;
         let kept = terms.min(ritz.values.len());
         if convergence.stop(ritz.values[..kept].iter().sum()) {
             let k = ritz.values[..kept].iter().take_while(|&&v| v > 0.0).count();
             let q = ritz.rotation.subcols(0, k);
-            return (product(x.as_ref(), q, par), convergence.steps());
+            return Ok((product(x.as_ref(), q, par), convergence.steps()));
         }
         // The next block: A·X in the Ritz order (A·X·Q), so that Gram–Schmidt keeps the
         // leading Ritz directions first.
@@ -257,7 +257,7 @@ fn subspace_iteration(
             product(ax.as_ref(), ritz.rotation.as_ref(), par).as_ref(),
         ));
         if next.is_empty() {
-            return (Mat::zeros(s, 0), convergence.steps());
+            return Ok((Mat::zeros(s, 0), convergence.steps()));
         }
         basis = next;
     }

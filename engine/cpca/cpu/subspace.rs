@@ -5,17 +5,34 @@
 //!
 //! **Rayleigh–Ritz.** Given X (s × p, orthonormal columns) and A X, the p × p matrix
 //! H = Xᵀ (A X), symmetrised as ½(H + Hᵀ), is diagonalised as H = Q Θ Qᵀ with the Ritz
-//! values θ descending (ties to the lower index); X Q are the Ritz vectors, the best basis of
-//! span(X) for A, with (XQ)ᵀ A (XQ) = Θ.
+//! values θ descending; X Q are the Ritz vectors, the best basis of span(X) for A, with
+//! (XQ)ᵀ A (XQ) = Θ.
 //!
-//! **Convergence.** E = Σ θ_t over the kept terms is the energy the rank-k approximation
-//! captures, so trace(A) − E is its error (seed Eq. 2.4 for one cluster and channel). The
-//! iteration stops when E grew by at most `power_tolerance`·(trace(A) − E) + noise in one
-//! step, where the noise is the rounding of A's trace (s·ε₆₄·trace for the CPU's f64 Gram
-//! matrix, √s·ε₃₂·trace for the GPU's f32 one), or after a step cap. Nearly equal eigenvalues
-//! converge slowly as vectors but fast in E, which is what the error depends on.
+//! **Eigensolver: faer's**, `self_adjoint_evd` (Householder tridiagonalisation, then implicit
+//! QR below faer's divide-and-conquer threshold of 128), run sequentially so that results do
+//! not depend on the thread count. It replaced a hand-written cyclic Jacobi after a
+//! measurement on the matrices this step sees, p = 2…32 (the `measure` test of this module,
+//! which prints the table; its Jacobi is the one that was here):
+//! - *Accuracy*: the same for what the PCA uses. In every class (rotated spectra,
+//!   near-repeated eigenvalues 1e-9 and 1e-13 apart, a 1e+6…1e-6 range rotated or graded
+//!   and nearly diagonal, the block iteration's own matrices after 1 and 20 steps) both
+//!   reach a residual ‖HQ − QΘ‖/‖H‖ ≤ 1e-14 and an eigenvalue error ≤ 1e-14·‖H‖; the
+//!   orthogonality ‖QᵀQ − I‖ is ≤ 1.6e-14 for faer and ≤ 4.1e-14 for Jacobi. Jacobi keeps
+//!   the small eigenvalues of graded or converged (nearly diagonal) matrices to 7e-15
+//!   relative where faer loses up to 5e-12 relative, but the error trace(A) − Σθ depends
+//!   only on the error relative to ‖H‖: on the draft scene both give the same Eq. 2.4 error
+//!   to 16 digits and the same reconstruction to 1.1e-13, on bench matrices to 11 digits.
+//! - *Time*: faer is 3–46× faster on unconverged matrices for p ≥ 8 (70–190 µs against
+//!   1.2–7 ms at p = 32, where Jacobi mostly runs all its 64 sweeps: its stop at ε·‖H‖_F
+//!   lies below the rounding floor); Jacobi is faster only for p ≤ 4 and on nearly
+//!   diagonal matrices up to p = 16. Over whole compressions (bench matrices, p = 16 and
+//!   32) the step took 1.6–3× less time with faer, and the code is faer's, not ours.
 
 use super::sums::dot;
+use anyhow::{anyhow, Result};
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self, ComputeEigenvectors};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
@@ -91,70 +108,43 @@ pub(crate) struct Ritz {
 impl Ritz {
     /// The Rayleigh–Ritz step (module docs) on span(`x`) (s × p, orthonormal columns) given
     /// `ax` = A·X.
-    pub fn new(x: MatRef<'_, f64>, ax: MatRef<'_, f64>, par: Par) -> Ritz {
+    pub fn new(x: MatRef<'_, f64>, ax: MatRef<'_, f64>, par: Par) -> Result<Ritz> {
         let p = x.ncols();
         let h = product(x.transpose(), ax, par);
-        let h: Vec<f64> = (0..p * p)
-            .map(|i| {
-                let (r, c) = (i / p, i % p);
-                0.5 * (h[(r, c)] + h[(c, r)])
-            })
-            .collect();
-        let (values, q) = jacobi_eigen(h, p);
-        let mut order: Vec<usize> = (0..p).collect();
-        order.sort_by(|&a, &b| values[b].total_cmp(&values[a]).then(a.cmp(&b)));
-        Ritz {
-            values: order.iter().map(|&e| values[e]).collect(),
-            rotation: Mat::from_fn(p, p, |r, c| q[r * p + order[c]]),
-        }
+        let h = Mat::from_fn(p, p, |r, c| 0.5 * (h[(r, c)] + h[(c, r)]));
+        let (values, rotation) = symmetric_eigen(h.as_ref())?;
+        Ok(Ritz { values, rotation })
     }
 }
 
-/// Eigenvalues and eigenvectors (columns of the row-major k × k result) of the symmetric
-/// row-major `a` by cyclic Jacobi rotations, until the off-diagonal part is below
-/// ε·‖A‖_F (at most 64 sweeps).
-pub(crate) fn jacobi_eigen(mut a: Vec<f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut v = vec![0f64; k * k];
-    for i in 0..k {
-        v[i * k + i] = 1.0;
-    }
-    let norm: f64 = a.iter().map(|x| x * x).sum::<f64>().sqrt();
-    for _ in 0..64 {
-        let off: f64 = (0..k)
-            .flat_map(|i| (0..k).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i * k + j] * a[i * k + j])
-            .sum::<f64>()
-            .sqrt();
-        if off <= f64::EPSILON * norm {
-            break;
-        }
-        for p in 0..k {
-            for q in p + 1..k {
-                let apq = a[p * k + q];
-                if apq == 0.0 {
-                    continue;
-                }
-                let theta = (a[q * k + q] - a[p * k + p]) / (2.0 * apq);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for i in 0..k {
-                    let (aip, aiq) = (a[i * k + p], a[i * k + q]);
-                    a[i * k + p] = c * aip - s * aiq;
-                    a[i * k + q] = s * aip + c * aiq;
-                    let (vip, viq) = (v[i * k + p], v[i * k + q]);
-                    v[i * k + p] = c * vip - s * viq;
-                    v[i * k + q] = s * vip + c * viq;
-                }
-                for i in 0..k {
-                    let (api, aqi) = (a[p * k + i], a[q * k + i]);
-                    a[p * k + i] = c * api - s * aqi;
-                    a[q * k + i] = s * api + c * aqi;
-                }
-            }
-        }
-    }
-    ((0..k).map(|i| a[i * k + i]).collect(), v)
+/// The eigenvalues of the symmetric `h` (p × p, only its lower triangle is read), descending,
+/// and its eigenvectors as the columns of an orthogonal matrix in the same order: faer's
+/// self-adjoint eigensolver (module docs), sequential, so the result does not depend on the
+/// thread count.
+pub(crate) fn symmetric_eigen(h: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
+    let p = h.nrows();
+    let mut values = Diag::<f64>::zeros(p);
+    let mut vectors = Mat::<f64>::zeros(p, p);
+    let scratch = evd::self_adjoint_evd_scratch::<f64>(
+        p,
+        ComputeEigenvectors::Yes,
+        Par::Seq,
+        Default::default(),
+    );
+    evd::self_adjoint_evd(
+        h,
+        values.as_mut(),
+        Some(vectors.as_mut()),
+        Par::Seq,
+        MemStack::new(&mut MemBuffer::new(scratch)),
+        Default::default(),
+    )
+    .map_err(|e| anyhow!("Rayleigh–Ritz: no eigendecomposition of a {p} × {p} matrix ({e:?})"))?;
+    // faer's order is ascending.
+    Ok((
+        (0..p).rev().map(|i| values[i]).collect(),
+        Mat::from_fn(p, p, |r, c| vectors[(r, p - 1 - c)]),
+    ))
 }
 
 /// The convergence rule of the power iteration (module docs), one per cluster and channel:
@@ -175,7 +165,7 @@ pub(crate) struct Convergence {
 }
 
 impl Convergence {
-    /// The rule for the f64 Gram matrix `a` of dimension s (the CPU's): noise s·ε₆₄·trace.
+    /// The rule for an f64 Gram matrix of dimension s (the CPU's): noise s·ε₆₄·trace.
     pub fn f64_gram(tolerance: f64, trace: f64, s: usize, max_steps: usize) -> Self {
         Self::with_noise(tolerance, trace, s as f64 * f64::EPSILON * trace, max_steps)
     }
@@ -223,27 +213,22 @@ mod tests {
     use crate::math::{hash_words, unit_f32};
 
     #[test]
-    fn jacobi_diagonalises() {
-        for k in [1, 2, 5, 9] {
-            let a0: Vec<f64> = (0..k * k)
-                .map(|i| {
-                    let (r, c) = (i / k, i % k);
-                    let (lo, hi) = (r.min(c) as u64, r.max(c) as u64);
-                    f64::from(unit_f32(hash_words(&[k as u64, lo, hi]))) - 0.5
-                })
-                .collect();
-            let (values, v) = jacobi_eigen(a0.clone(), k);
-            for e in 0..k {
-                for i in 0..k {
-                    let av: f64 = (0..k).map(|j| a0[i * k + j] * v[j * k + e]).sum();
-                    assert!(
-                        (av - values[e] * v[i * k + e]).abs() <= 64.0 * f64::EPSILON * k as f64
-                    );
-                }
-                for f in 0..k {
-                    let d: f64 = (0..k).map(|i| v[i * k + e] * v[i * k + f]).sum();
-                    let expect = if e == f { 1.0 } else { 0.0 };
-                    assert!((d - expect).abs() <= 64.0 * f64::EPSILON * k as f64);
+    fn symmetric_eigen_diagonalises_in_descending_order() {
+        for p in [1, 2, 5, 9, 32] {
+            let h = Mat::<f64>::from_fn(p, p, |r, c| {
+                let (lo, hi) = (r.min(c) as u64, r.max(c) as u64);
+                f64::from(unit_f32(hash_words(&[p as u64, lo, hi]))) - 0.5
+            });
+            let (values, q) = symmetric_eigen(h.as_ref()).expect("eigendecomposition");
+            assert!(values.windows(2).all(|w| w[0] >= w[1]), "{values:?}");
+            let tolerance = 64.0 * f64::EPSILON * p as f64;
+            let hq = product(h.as_ref(), q.as_ref(), Par::Seq);
+            let qq = product(q.transpose(), q.as_ref(), Par::Seq);
+            for e in 0..p {
+                for i in 0..p {
+                    assert!((hq[(i, e)] - values[e] * q[(i, e)]).abs() <= tolerance);
+                    let expect = if i == e { 1.0 } else { 0.0 };
+                    assert!((qq[(i, e)] - expect).abs() <= tolerance);
                 }
             }
         }

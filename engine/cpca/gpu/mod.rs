@@ -38,10 +38,11 @@
 //! iteration stops at a relative Rayleigh-quotient change of max(`power_tolerance`,
 //! [`F32_POWER_TOLERANCE`]), since f32 cannot resolve less; it runs in rounds, each followed
 //! by the host's Rayleigh–Ritz step and restarted warm from its basis, until the captured
-//! energy converges by the CPU's rule (on a flat spectrum one round stalled 9% above the
-//! CPU's error on a preview bake; the rounds bring it within 1%). The method is the CPU's: the
-//! basis is re-orthonormalised in f64 on the host and rotated by the same Rayleigh–Ritz step
-//! (the CPU's `rayleigh_ritz`, on the f32 Gram matrix), so the terms come out in decreasing
+//! energy converges by the CPU's rule, with the noise floor of an f32 Gram matrix (on a flat
+//! spectrum one round stalled 9% above the CPU's error on a preview bake; the rounds bring it
+//! within 1%). The method is the CPU's: the basis is re-orthonormalised in f64 on the host and
+//! rotated by the same Rayleigh–Ritz step (`cpca::cpu::subspace`, on the f32 Gram matrix,
+//! whose Ritz values also give the captured energy), so the terms come out in decreasing
 //! energy and UVᵀ is an orthogonal projection of G up to f32 rounding. The eigenvector
 //! signs are those the iteration converged to. At least one assignment is made even with
 //! `max_iterations` = 0.

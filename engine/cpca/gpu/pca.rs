@@ -261,7 +261,7 @@ impl ChannelStep<'_> {
             self.layout.dim,
         );
         let k = ctx.params.terms;
-        let mut rotated = gram.rotated(&bytemuck::pod_collect_to_vec(&basis_back.bytes()?), k);
+        let mut rotated = gram.rotated(&bytemuck::pod_collect_to_vec(&basis_back.bytes()?), k)?;
         let mut convergence = Convergence::f32_gram(
             ctx.params.power_tolerance,
             gram.trace,
@@ -277,7 +277,7 @@ impl ChannelStep<'_> {
             marks.stage(&mut rec, "power iteration")?;
             let basis_back = rec.readback_buffer(&buffers.vectors)?;
             marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
-            rotated = gram.rotated(&bytemuck::pod_collect_to_vec(&basis_back.bytes()?), k);
+            rotated = gram.rotated(&bytemuck::pod_collect_to_vec(&basis_back.bytes()?), k)?;
         }
         Ok(rotated.basis)
     }
@@ -446,14 +446,14 @@ impl HostGram {
     /// after the CPU's Rayleigh–Ritz step, in f64: the columns found are re-orthonormalised
     /// by Gram–Schmidt, twice (columns that vanish are dropped), then rotated by the
     /// eigenvectors of BᵀAB, eigenvalues descending. Same layout; missing terms stay zero.
-    fn rotated(&self, vectors: &[f32], k: usize) -> Rotated {
+    fn rotated(&self, vectors: &[f32], k: usize) -> Result<Rotated> {
         let dim = self.a.nrows();
         let columns = (0..k)
             .map(|t| (0..dim).map(|i| f64::from(vectors[i * k + t])).collect())
             .collect();
         let x = matrix_of(&orthonormalise(columns), dim);
         let ax = product(self.a.as_ref(), x.as_ref(), Par::Seq);
-        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), Par::Seq);
+        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), Par::Seq)?;
         let b = product(x.as_ref(), ritz.rotation.as_ref(), Par::Seq);
         let mut basis = vec![0f32; dim * k];
         for t in 0..b.ncols() {
@@ -461,9 +461,9 @@ impl HostGram {
                 basis[i * k + t] = b[(i, t)] as f32;
             }
         }
-        Rotated {
+        Ok(Rotated {
             basis,
             energy: ritz.values.iter().sum(),
-        }
+        })
     }
 }

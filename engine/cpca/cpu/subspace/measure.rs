@@ -11,7 +11,7 @@
 //! does not hide the solver's), the eigenvalue error against a double-double Jacobi of the
 //! same f64 matrix, absolute (/‖H‖₂) and relative (/|λ|), all maxima, and the time per call.
 
-use super::{jacobi_eigen, matrix_of, orthonormalise, product, Ritz};
+use super::{matrix_of, orthonormalise, product, symmetric_eigen, Ritz};
 use crate::math::hash_words;
 use faer::{Mat, MatRef, Par};
 use std::hint::black_box;
@@ -120,7 +120,7 @@ fn reference_eigenvalues(h: MatRef<'_, f64>) -> Vec<f64> {
 /// An eigensolver under test: eigenvalues descending and their eigenvectors as columns.
 type Solver = fn(MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>);
 
-/// The hand-written cyclic Jacobi, as the Rayleigh–Ritz step calls it.
+/// The hand-written cyclic Jacobi, sorted as the Rayleigh–Ritz step sorted it.
 fn jacobi(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
     let p = h.nrows();
     let (values, q) = jacobi_eigen((0..p * p).map(|i| h[(i / p, i % p)]).collect(), p);
@@ -132,32 +132,57 @@ fn jacobi(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
     )
 }
 
-/// faer's self-adjoint eigensolver (Householder tridiagonalisation, implicit QR), sequential.
+/// faer's self-adjoint eigensolver, as the Rayleigh–Ritz step calls it.
 fn faer_evd(h: MatRef<'_, f64>) -> (Vec<f64>, Mat<f64>) {
-    use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::linalg::evd::{self, ComputeEigenvectors};
-    let p = h.nrows();
-    let mut s = faer::diag::Diag::<f64>::zeros(p);
-    let mut u = Mat::<f64>::zeros(p, p);
-    let scratch = evd::self_adjoint_evd_scratch::<f64>(
-        p,
-        ComputeEigenvectors::Yes,
-        Par::Seq,
-        Default::default(),
-    );
-    evd::self_adjoint_evd(
-        h,
-        s.as_mut(),
-        Some(u.as_mut()),
-        Par::Seq,
-        MemStack::new(&mut MemBuffer::new(scratch)),
-        Default::default(),
-    )
-    .expect("faer self-adjoint EVD converges");
-    (
-        (0..p).rev().map(|i| s[i]).collect(),
-        Mat::from_fn(p, p, |r, c| u[(r, p - 1 - c)]),
-    )
+    symmetric_eigen(h).expect("faer's self-adjoint eigendecomposition")
+}
+
+/// The hand-written solver the step used before faer's (module docs of [`super`]):
+/// eigenvalues and eigenvectors (columns of the row-major k × k result) of the symmetric
+/// row-major `a` by cyclic Jacobi rotations, until the off-diagonal part is below
+/// ε·‖A‖_F (at most 64 sweeps).
+fn jacobi_eigen(mut a: Vec<f64>, k: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut v = vec![0f64; k * k];
+    for i in 0..k {
+        v[i * k + i] = 1.0;
+    }
+    let norm: f64 = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for _ in 0..64 {
+        let off: f64 = (0..k)
+            .flat_map(|i| (0..k).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i * k + j] * a[i * k + j])
+            .sum::<f64>()
+            .sqrt();
+        if off <= f64::EPSILON * norm {
+            break;
+        }
+        for p in 0..k {
+            for q in p + 1..k {
+                let apq = a[p * k + q];
+                if apq == 0.0 {
+                    continue;
+                }
+                let theta = (a[q * k + q] - a[p * k + p]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for i in 0..k {
+                    let (aip, aiq) = (a[i * k + p], a[i * k + q]);
+                    a[i * k + p] = c * aip - s * aiq;
+                    a[i * k + q] = s * aip + c * aiq;
+                    let (vip, viq) = (v[i * k + p], v[i * k + q]);
+                    v[i * k + p] = c * vip - s * viq;
+                    v[i * k + q] = s * vip + c * viq;
+                }
+                for i in 0..k {
+                    let (api, aqi) = (a[p * k + i], a[q * k + i]);
+                    a[p * k + i] = c * api - s * aqi;
+                    a[q * k + i] = s * api + c * aqi;
+                }
+            }
+        }
+    }
+    ((0..k).map(|i| a[i * k + i]).collect(), v)
 }
 
 /// Uniform in [−1, 1) from (seed, index), 53 bits.
@@ -219,7 +244,7 @@ fn iterated(p: usize, seed: u64, steps: usize) -> Mat<f64> {
     let mut x = matrix_of(&orthonormalise(start), s);
     for _ in 1..steps {
         let ax = product(a.as_ref(), x.as_ref(), Par::Seq);
-        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), Par::Seq);
+        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), Par::Seq).expect("Rayleigh–Ritz");
         let next = product(ax.as_ref(), ritz.rotation.as_ref(), Par::Seq);
         x = matrix_of(&orthonormalise(super::columns_of(next.as_ref())), s);
     }
