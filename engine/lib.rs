@@ -2,8 +2,9 @@
 //!
 //! A static glTF scene is baked by a CPU path tracer into the radiance leaving every surface
 //! point in every direction, compressed by clustered PCA in Vulkan compute shaders, and
-//! reconstructed per pixel by a Vulkan raster renderer. See `DESIGN.md` in the shared folder
-//! for the pipeline; this crate is its library, `tools/slfvk.rs` the command line.
+//! reconstructed per pixel by a Vulkan raster renderer. See `docs/DESIGN.md` for the
+//! pipeline and `docs/ARCHITECTURE.md` for the rooms below and what each may use (enforced by
+//! `tests/layering.rs`); this crate is its library, `tools/slfvk.rs` the command line.
 //!
 //! A host program with its own Vulkan device draws light fields through [`embed`], the
 //! crate's front door for embedding.
@@ -17,7 +18,8 @@
 //! - [`bake`]: the planner, position maps, the bake into `.slfraw`, shards.
 //! - [`bench`](mod@bench): benchmark scenarios and their reports (`slfvk bench …`).
 //! - [`cpca`]: clustered PCA compression (CPU specification and Vulkan compute).
-//! - [`slf`]: the compressed-shape model, the `.slfraw` and `.slf` files, the radiance lookup.
+//! - [`slf`]: the data model and its settings vocabulary, the `.slfraw` and `.slf` files (one
+//!   container), the radiance lookup.
 //! - [`render`]: the GPU raster renderer, the CPU offline renderer, the path-traced reference
 //!   and image files.
 //! - [`pipeline`]: scene → plan → bake → compress → cached `.slf`: scene loading, seeds, the

@@ -24,7 +24,7 @@ use crate::scene::bvh::{Bvh, Ray};
 #[derive(Clone, Debug)]
 pub struct RaysBenchParams {
     /// Approximate triangle count of the procedural scene. Default 102 000 (the size the CPU
-    /// anchors in NOTES-vulkan.md were measured at).
+    /// anchors in docs/NOTES-vulkan.md were measured at).
     pub triangles_target: usize,
     /// Rays traced per measurement. Default 4 000 000.
     pub rays: usize,
