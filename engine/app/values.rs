@@ -82,13 +82,12 @@ mod tests {
     }
 
     #[test]
-    fn command_line_spellings_are_the_ones_the_types_print_and_parse() {
+    fn command_line_spellings_are_the_ones_the_types_print() {
         for quality in Quality::value_variants() {
-            assert_eq!(Quality::parse(&name(quality)).ok(), Some(*quality));
+            assert_eq!(name(quality), quality.name());
         }
         for precision in Precision::value_variants() {
             assert_eq!(name(precision), precision.to_string());
-            assert_eq!(name(precision).parse::<Precision>().ok(), Some(*precision));
         }
         for backend in Backend::value_variants() {
             assert_eq!(Backend::from_str(backend.name(), false), Ok(*backend));

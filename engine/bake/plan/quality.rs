@@ -2,8 +2,6 @@
 //! planner's per-shape rules and the overrides apply.
 #![forbid(unsafe_code)]
 
-use anyhow::{bail, Result};
-
 /// Quality presets. `Paper` is the seed's Table 3.1 (X×Y 256², glossy Z×W 64×32, k 8, η 256,
 /// s 5), except that view-independent shapes bake one direction, where the seed used 32×16.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -23,17 +21,6 @@ impl Quality {
             Quality::Final => "final",
             Quality::Paper => "paper",
         }
-    }
-
-    /// Parses `draft|preview|final|paper`.
-    pub fn parse(name: &str) -> Result<Self> {
-        Ok(match name {
-            "draft" => Quality::Draft,
-            "preview" => Quality::Preview,
-            "final" => Quality::Final,
-            "paper" => Quality::Paper,
-            other => bail!("quality {other:?} is not one of draft, preview, final, paper"),
-        })
     }
 
     /// What the preset sets.

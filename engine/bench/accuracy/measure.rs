@@ -101,13 +101,17 @@ pub fn plan_for(scene: &Scene, setting: &Setting, seed: u64) -> Result<BakePlan>
         ..SettingsOverrides::default()
     };
     let mut plan = plan(scene, Quality::Draft, &overrides, seed)?;
+    let glossy = SettingsOverrides {
+        z: Some(setting.z),
+        w: Some(setting.w),
+        s: Some(setting.s),
+        spp: Some(setting.spp),
+        k: Some(setting.k),
+        clusters: Some(setting.clusters),
+        ..SettingsOverrides::default()
+    };
     for p in plan.shapes.iter_mut().filter(|p| p.view_dependent) {
-        p.settings.grid.z = setting.z;
-        p.settings.grid.w = setting.w;
-        p.settings.sampling.s = setting.s;
-        p.settings.sampling.spp = setting.spp;
-        p.settings.compression.k = setting.k;
-        p.settings.compression.clusters = setting.clusters;
+        p.settings.apply(&glossy);
     }
     Ok(plan)
 }
@@ -117,9 +121,10 @@ pub fn plan_paths(plan: &BakePlan) -> u64 {
     plan.shapes
         .iter()
         .map(|p| {
-            u64::from(p.settings.grid.x * p.settings.grid.y)
-                * u64::from(p.settings.grid.z * p.settings.grid.w)
-                * u64::from(p.settings.sampling.s * p.settings.sampling.s * p.settings.sampling.spp)
+            let sampling = p.settings.sampling;
+            p.settings.grid.rows()
+                * p.settings.grid.columns()
+                * u64::from(sampling.s * sampling.s * sampling.spp)
         })
         .sum()
 }
@@ -129,9 +134,10 @@ pub fn compress_units(plan: &BakePlan) -> f64 {
     plan.shapes
         .iter()
         .map(|p| {
-            f64::from(p.settings.grid.x * p.settings.grid.y)
-                * f64::from(p.settings.grid.z * p.settings.grid.w)
-                * f64::from(p.settings.compression.k + p.settings.compression.clusters)
+            let (grid, compression) = (p.settings.grid, p.settings.compression);
+            (grid.rows() as f64)
+                * (grid.columns() as f64)
+                * f64::from(compression.k + compression.clusters)
         })
         .sum()
 }

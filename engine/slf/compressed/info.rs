@@ -3,7 +3,6 @@
 #![forbid(unsafe_code)]
 
 use std::fmt;
-use std::str::FromStr;
 
 use anyhow::{bail, Result};
 
@@ -67,19 +66,6 @@ impl fmt::Display for Precision {
             Precision::F32 => "f32",
             Precision::F16 => "f16",
         })
-    }
-}
-
-impl FromStr for Precision {
-    type Err = anyhow::Error;
-
-    /// `f32` or `f16`.
-    fn from_str(text: &str) -> Result<Precision> {
-        match text {
-            "f32" => Ok(Precision::F32),
-            "f16" => Ok(Precision::F16),
-            _ => bail!("unknown precision {text:?} (expected f32 or f16)"),
-        }
     }
 }
 
@@ -165,20 +151,4 @@ pub struct SlfHeader {
     pub precision: Precision,
     /// The number of shapes.
     pub shape_count: u32,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn precision_parses_and_prints() {
-        for precision in [Precision::F32, Precision::F16] {
-            assert_eq!(
-                precision.to_string().parse::<Precision>().ok(),
-                Some(precision)
-            );
-        }
-        assert!("f64".parse::<Precision>().is_err());
-    }
 }
