@@ -275,16 +275,9 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 /// The centre of the scene's bounding box.
 fn scene_centre(scene: &Scene) -> Vec3 {
-    let mut lo = Vec3::splat(f32::INFINITY);
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    for p in scene.shapes.iter().flat_map(|s| &s.positions) {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
-    }
-    if lo.x > hi.x {
-        Vec3::ZERO
-    } else {
-        (lo + hi) * 0.5
+    match scene.bounds() {
+        Some((lo, hi)) => (lo + hi) * 0.5,
+        None => Vec3::ZERO,
     }
 }
 

@@ -7,6 +7,19 @@ use anyhow::{bail, Result};
 use glam::{Mat4, Vec2, Vec3};
 
 impl Scene {
+    /// The bounding box (min, max corner) of every vertex, `None` for a scene without vertices.
+    /// The renderers and the viewer size their defaults (camera distance, speed, the probe's
+    /// ε, the light sampler's sphere) from it.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for p in self.shapes.iter().flat_map(|s| &s.positions) {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        (lo.x <= hi.x).then_some((lo, hi))
+    }
+
     /// Camera `index` (`--camera N`), else the first glTF camera, else one looking at the
     /// scene's bounding box along −Z from in front of it with a 45° field of view.
     pub fn camera_or_default(&self, index: Option<usize>) -> Result<Camera> {
@@ -26,15 +39,7 @@ impl Scene {
     }
 
     fn framing_camera(&self) -> Camera {
-        let mut lo = Vec3::splat(f32::INFINITY);
-        let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        for p in self.shapes.iter().flat_map(|s| &s.positions) {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-        if lo.x > hi.x {
-            (lo, hi) = (Vec3::splat(-1.0), Vec3::ONE);
-        }
+        let (lo, hi) = self.bounds().unwrap_or((Vec3::splat(-1.0), Vec3::ONE));
         let center = (lo + hi) * 0.5;
         let radius = ((hi - lo).length() * 0.5).max(1e-3);
         let yfov = 45f32.to_radians();

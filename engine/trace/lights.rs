@@ -266,14 +266,8 @@ impl Lights {
 
 /// Radius of the scene's bounding sphere (1 for an empty scene).
 fn bounding_radius(scene: &Scene) -> f32 {
-    let mut lo = Vec3::splat(f32::INFINITY);
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    for p in scene.shapes.iter().flat_map(|s| &s.positions) {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
+    match scene.bounds() {
+        Some((lo, hi)) => ((hi - lo).length() * 0.5).max(1e-3),
+        None => 1.0,
     }
-    if lo.x > hi.x {
-        return 1.0;
-    }
-    ((hi - lo).length() * 0.5).max(1e-3)
 }

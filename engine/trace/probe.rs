@@ -155,15 +155,8 @@ pub fn write_probe_csv(path: &Path, rays: &[ProbeRay], radiance: &[Vec3]) -> Res
 }
 
 fn scene_diagonal(scene: &crate::scene::Scene) -> f32 {
-    let mut lo = Vec3::splat(f32::INFINITY);
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    for p in scene.shapes.iter().flat_map(|s| &s.positions) {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
-    }
-    if lo.x > hi.x {
-        1.0
-    } else {
-        (hi - lo).length().max(1e-6)
+    match scene.bounds() {
+        Some((lo, hi)) => (hi - lo).length().max(1e-6),
+        None => 1.0,
     }
 }

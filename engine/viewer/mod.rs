@@ -189,16 +189,10 @@ fn start_view(input: &ViewerInput<'_>) -> Result<ViewState> {
 
 /// Half the diagonal of the scene's bounding box (1 for an empty scene).
 fn scene_radius(scene: &Scene) -> f32 {
-    let mut lo = glam::Vec3::splat(f32::INFINITY);
-    let mut hi = glam::Vec3::splat(f32::NEG_INFINITY);
-    for p in scene.shapes.iter().flat_map(|s| &s.positions) {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
+    match scene.bounds() {
+        Some((lo, hi)) => ((hi - lo).length() * 0.5).max(1e-3),
+        None => 1.0,
     }
-    if lo.x > hi.x {
-        return 1.0;
-    }
-    ((hi - lo).length() * 0.5).max(1e-3)
 }
 
 /// The line reporting validation messages (the viewer's tests read it).
