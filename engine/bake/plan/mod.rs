@@ -14,8 +14,11 @@
 //! - A glossy shape gets W from its GGX width α = roughness²: about π/(2α) cells over the polar
 //!   range so a lobe spans ≥ 2 cells, rounded up to a multiple of 4 and capped by the preset;
 //!   Z = 2W (azimuth spans twice the angle).
-//! - X = Y from the preset, raised for a textured material up to the texture's resolution
-//!   (capped at 4× the preset) so the texture is not blurred by the spatial sampling.
+//! - X = Y by area (`density`): one scene-wide density ρ texels/m from the preset's texel budget
+//!   over the baked shapes' areas, each side ρ·sqrt(A_world / A_uv), rounded (a room's wall gets
+//!   more texels than a vase); the paper preset fixes 256². Raised for a textured material up
+//!   to the texture's resolution (capped at 4× the preset's X) so the texture is not blurred
+//!   by the spatial sampling.
 //! - Shapes without lightmap UVs cannot be baked: they are excluded with a warning (later
 //!   stages path-trace them). So are shapes whose lightmap UVs are NaN or lie outside
 //!   [0, 1]² (the position map's check, [`check_lightmap_uvs`]), with its reason.
@@ -36,7 +39,8 @@
 //!
 //! The settings are [`crate::slf::settings`]'s vocabulary: a [`ShapePlan`] holds a
 //! [`ShapeSettings`], and `extras.slf` and the command line are both a [`SettingsOverrides`].
-//! Files: `quality` (the presets), `limits` (the checks above), this file (the rules).
+//! Files: `quality` (the presets), `density` (X×Y by area), `limits` (the checks above), this
+//! file (the rules).
 
 use super::position_map::{check_lightmap_uvs, rasterize, PositionMap, PositionMapParams};
 use crate::scene::{Material, Scene, Shape};
@@ -44,6 +48,7 @@ use crate::slf::settings::{Compression, Grid, Sampling, SettingsOverrides, Shape
 use anyhow::{bail, Context, Result};
 use std::fmt;
 
+mod density;
 mod limits;
 mod quality;
 
@@ -102,6 +107,9 @@ pub struct BakePlan {
     /// Shapes left out, with the reason.
     pub excluded: Vec<(String, String)>,
     pub effects: Effects,
+    /// The scene-wide texel density ρ [texels/m] the shapes' X×Y come from (`None`: the
+    /// preset fixes X×Y, or no baked shape has area).
+    pub texel_density: Option<f64>,
     /// Bounces before a path ends: 16 with glossy or transmissive paths, else 8.
     pub max_bounces: u32,
     /// Seed of every random number of the bake.
@@ -157,15 +165,25 @@ pub fn plan(
         );
     }
     let preset = quality.settings();
-    let mut shapes = Vec::new();
     let mut excluded = Vec::new();
+    let mut bakeable = Vec::new();
     for (i, shape) in scene.shapes.iter().enumerate() {
-        if let Some(reason) = unbakeable(shape) {
-            excluded.push((shape.name.clone(), reason));
-            continue;
+        match unbakeable(shape) {
+            Some(reason) => excluded.push((shape.name.clone(), reason)),
+            None => bakeable.push(i),
         }
+    }
+    let texel_density = preset.texel_budget.and_then(|budget| {
+        let areas = bakeable
+            .iter()
+            .filter_map(|&i| density::world_per_uv(&scene.shapes[i]));
+        density::scene_density(budget, areas)
+    });
+    let mut shapes = Vec::new();
+    for i in bakeable {
+        let shape = &scene.shapes[i];
         let material = &scene.materials[shape.material];
-        let mut p = shape_plan(scene, i, material, preset);
+        let mut p = shape_plan(scene, i, material, preset, texel_density);
         apply_overrides(&mut p, &shape.slf, "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
         let notes = limits::validate(&p.name, &mut p.settings)
@@ -178,6 +196,7 @@ pub fn plan(
         shapes,
         excluded,
         effects,
+        texel_density,
         max_bounces: if effects.glossy || effects.transmission {
             16
         } else {
@@ -196,10 +215,17 @@ fn unbakeable(shape: &Shape) -> Option<String> {
     check_lightmap_uvs(shape).err().map(|e| format!("{e:#}"))
 }
 
-fn shape_plan(scene: &Scene, index: usize, m: &Material, preset: Preset) -> ShapePlan {
+fn shape_plan(
+    scene: &Scene,
+    index: usize,
+    m: &Material,
+    preset: Preset,
+    texel_density: Option<f64>,
+) -> ShapePlan {
     let (diffuse, why) = view_independent(m);
     let mut reasons = Vec::new();
-    let xy = spatial_resolution(scene, m, preset, &mut reasons);
+    let shape = &scene.shapes[index];
+    let xy = spatial_resolution(scene, shape, m, preset, texel_density, &mut reasons);
     let grid = |z, w| Grid { x: xy, y: xy, z, w };
     let settings = if diffuse {
         reasons.push(format!(
@@ -246,14 +272,39 @@ fn shape_plan(scene: &Scene, index: usize, m: &Material, preset: Preset) -> Shap
     }
 }
 
-/// X = Y: the preset's, raised for a textured material up to its largest texture (at most 4×
-/// the preset); the reason goes to `reasons`.
+/// X = Y: from the scene's texel density and the shape's areas (`density`), or the preset's
+/// where the preset fixes it or the shape has no area; raised for a textured material up to
+/// its largest texture (at most 4× the preset's X) so the texture is not blurred. The reason
+/// goes to `reasons`.
 fn spatial_resolution(
     scene: &Scene,
+    shape: &Shape,
     m: &Material,
     preset: Preset,
+    texel_density: Option<f64>,
     reasons: &mut Vec<String>,
 ) -> u32 {
+    let by_area = texel_density.zip(density::world_per_uv(shape));
+    let (xy, why) = match by_area {
+        Some((rho, world_per_uv)) => {
+            let (world, _) = density::shape_areas(shape);
+            let xy = density::side(rho, world_per_uv);
+            let why = format!(
+                "X×Y {xy}² from {world:.3} m² at {rho:.1} texels/m ({:.3} m² per UV², \
+                 scene budget {} texels, rounded to a multiple of {}, at least {})",
+                world_per_uv,
+                preset.texel_budget.unwrap_or(0),
+                density::ROUND,
+                density::MIN_SIDE
+            );
+            (xy, why)
+        }
+        None if preset.texel_budget.is_some() => (
+            preset.xy,
+            format!("X×Y {}² from the preset (the shape has no area)", preset.xy),
+        ),
+        None => (preset.xy, format!("X×Y {}² from the preset", preset.xy)),
+    };
     let texture = [
         &m.base_color_texture,
         &m.metallic_roughness_texture,
@@ -266,17 +317,17 @@ fn spatial_resolution(
     .map(|t| t.width.max(t.height))
     .max();
     match texture {
-        Some(size) if size > preset.xy => {
-            let xy = size.min(4 * preset.xy);
+        Some(size) if size.min(4 * preset.xy) > xy => {
+            let raised = size.min(4 * preset.xy);
             reasons.push(format!(
-                "X×Y {xy}² from a {size}-texel texture (preset {})",
+                "X×Y {raised}² from a {size}-texel texture (cap 4×{}; by area: {xy}²)",
                 preset.xy
             ));
-            xy
+            raised
         }
         _ => {
-            reasons.push(format!("X×Y {}² from the preset", preset.xy));
-            preset.xy
+            reasons.push(why);
+            xy
         }
     }
 }
@@ -332,6 +383,12 @@ impl fmt::Display for BakePlan {
             on(e.transmission),
             on(e.textures)
         )?;
+        if let Some(rho) = self.texel_density {
+            writeln!(
+                f,
+                "texel density {rho:.1} texels/m: the preset's texel budget shared by world area"
+            )?;
+        }
         writeln!(
             f,
             "{:<32} {:>5} {:>5} {:>4} {:>4} {:>3} {:>3} {:>5} {:>5}",
@@ -567,6 +624,30 @@ mod tests {
         assert_eq!(p.shapes.len(), 1);
         assert_eq!(p.excluded[0].0, "quad1");
         assert!(p.to_string().contains("excluded: no lightmap UVs"));
+    }
+
+    #[test]
+    fn four_times_the_area_gets_twice_the_side_and_extras_and_flags_win() {
+        let mut s = scene(vec![material(0.0, 1.0, 1.0), material(0.0, 1.0, 0.0)]);
+        for p in &mut s.shapes[1].positions {
+            *p *= 2.0;
+        }
+        let p = plan(&s, Quality::Preview, &SettingsOverrides::default(), 1).unwrap();
+        let (small, big) = (p.shapes[0].settings.grid, p.shapes[1].settings.grid);
+        assert!(
+            big.x.abs_diff(2 * small.x) <= density::ROUND,
+            "{small:?} {big:?}"
+        );
+        assert_eq!((small.x, big.x), (small.y, big.y));
+        assert!(p.to_string().contains("texels/m"), "{p}");
+        s.shapes[1].slf.x = Some(20);
+        let o = SettingsOverrides {
+            y: Some(12),
+            ..Default::default()
+        };
+        let p = plan(&s, Quality::Preview, &o, 1).unwrap();
+        let g = p.shapes[1].settings.grid;
+        assert_eq!((g.x, g.y), (20, 12));
     }
 
     #[test]

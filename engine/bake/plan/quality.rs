@@ -3,7 +3,9 @@
 #![forbid(unsafe_code)]
 
 /// Quality presets. `Paper` is the seed's Table 3.1 (X×Y 256², glossy Z×W 64×32, k 8, η 256,
-/// s 5), except that view-independent shapes bake one direction, where the seed used 32×16.
+/// s 5), except that view-independent shapes bake one direction, where the seed used 32×16;
+/// like the seed, it gives every shape X×Y 256². The other presets share a scene-wide texel
+/// budget (draft 2¹⁴, preview 2¹⁶, final 2¹⁷ texels) by area (the planner's density rule).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
     Draft,
@@ -28,6 +30,7 @@ impl Quality {
         match self {
             Quality::Draft => Preset {
                 xy: 32,
+                texel_budget: Some(1 << 14),
                 max_w: 8,
                 s: 1,
                 k: 4,
@@ -37,6 +40,7 @@ impl Quality {
             },
             Quality::Preview => Preset {
                 xy: 64,
+                texel_budget: Some(1 << 16),
                 max_w: 16,
                 s: 3,
                 k: 6,
@@ -46,6 +50,7 @@ impl Quality {
             },
             Quality::Final => Preset {
                 xy: 128,
+                texel_budget: Some(1 << 17),
                 max_w: 32,
                 s: 5,
                 k: 8,
@@ -55,6 +60,7 @@ impl Quality {
             },
             Quality::Paper => Preset {
                 xy: 256,
+                texel_budget: None,
                 max_w: 32,
                 s: 5,
                 k: 8,
@@ -69,8 +75,12 @@ impl Quality {
 /// What a preset sets.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Preset {
-    /// Spatial resolution X = Y.
+    /// Spatial resolution X = Y where density does not decide it (the paper preset, a scene
+    /// without area); the texture rule's cap is 4× this.
     pub xy: u32,
+    /// The scene-wide texel budget Σ X·Y that the density rule shares out by area
+    /// (`density`); `None` for a fixed X = Y = `xy` on every shape.
+    pub texel_budget: Option<u64>,
     /// Largest W for glossy shapes (Z = 2W).
     pub max_w: u32,
     /// Super-sampling of glossy shapes.
