@@ -11,6 +11,9 @@
 //!   specular 0 or roughness ≥ [`DIFFUSE_ROUGHNESS`], where the dielectric lobe is at most ~4%
 //!   and broad) bakes one direction per point: Z = W = 1, s = 1, k = 1, η = 1. The single
 //!   column holds the radiance along the shading normal.
+//! - Metallic and roughness are the material's as its metallic-roughness texture has them
+//!   (`gloss`: a high quantile of the metalness, a low one of the specular texels' roughness),
+//!   so an asset whose roughness map is glossy does not bake as diffuse.
 //! - A glossy shape gets W from its GGX width α = roughness²: about π/(2α) cells over the polar
 //!   range so a lobe spans ≥ 2 cells, rounded up to a multiple of 4 and capped by the preset;
 //!   Z = 2W (azimuth spans twice the angle).
@@ -49,6 +52,7 @@ use anyhow::{bail, Context, Result};
 use std::fmt;
 
 mod density;
+mod gloss;
 mod limits;
 mod quality;
 
@@ -156,7 +160,13 @@ pub fn plan(
     overrides: &SettingsOverrides,
     seed: u64,
 ) -> Result<BakePlan> {
-    let effects = scene_effects(scene);
+    // Each material's metallic and roughness as its metallic-roughness texture has them.
+    let effective: Vec<(Material, Option<String>)> = scene
+        .materials
+        .iter()
+        .map(|m| gloss::effective(scene, m))
+        .collect();
+    let effects = scene_effects(scene, &effective);
     if !effects.area_lights && !effects.punctual_lights {
         bail!(
             "scene {:?} has no light (no emissive material and no KHR_lights_punctual light): \
@@ -182,8 +192,7 @@ pub fn plan(
     let mut shapes = Vec::new();
     for i in bakeable {
         let shape = &scene.shapes[i];
-        let material = &scene.materials[shape.material];
-        let mut p = shape_plan(scene, i, material, preset, texel_density);
+        let mut p = shape_plan(scene, i, &effective[shape.material], preset, texel_density);
         apply_overrides(&mut p, &shape.slf, "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
         let notes = limits::validate(&p.name, &mut p.settings)
@@ -218,12 +227,12 @@ fn unbakeable(shape: &Shape) -> Option<String> {
 fn shape_plan(
     scene: &Scene,
     index: usize,
-    m: &Material,
+    (m, gloss_note): &(Material, Option<String>),
     preset: Preset,
     texel_density: Option<f64>,
 ) -> ShapePlan {
     let (diffuse, why) = view_independent(m);
-    let mut reasons = Vec::new();
+    let mut reasons: Vec<String> = gloss_note.iter().cloned().collect();
     let shape = &scene.shapes[index];
     let xy = spatial_resolution(scene, shape, m, preset, texel_density, &mut reasons);
     let grid = |z, w| Grid { x: xy, y: xy, z, w };
@@ -341,11 +350,12 @@ fn apply_overrides(p: &mut ShapePlan, o: &SettingsOverrides, source: &str) {
     }
 }
 
-fn scene_effects(scene: &Scene) -> Effects {
+/// The effects of `scene`, whose materials as their textures have them are `effective`.
+fn scene_effects(scene: &Scene, effective: &[(Material, Option<String>)]) -> Effects {
     let used: Vec<&Material> = scene
         .shapes
         .iter()
-        .map(|s| &scene.materials[s.material])
+        .map(|s| &effective[s.material].0)
         .collect();
     let emitting = scene.shapes.iter().any(|s| {
         scene.materials[s.material].is_emissive()
@@ -648,6 +658,38 @@ mod tests {
         let p = plan(&s, Quality::Preview, &o, 1).unwrap();
         let g = p.shapes[1].settings.grid;
         assert_eq!((g.x, g.y), (20, 12));
+    }
+
+    #[test]
+    fn a_glossy_roughness_texture_makes_a_shape_view_dependent() {
+        use crate::scene::{Texture, TextureRef, Wrap};
+        let rough = material(0.0, 1.0, 0.0);
+        let mut s = scene(vec![material(0.0, 1.0, 1.0), rough.clone()]);
+        let p = plan(&s, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+        assert!(!p.shapes[1].view_dependent, "factors alone: roughness 1");
+        // Roughness 0.15 on 30% of the texels, 1 elsewhere: the 10th percentile is glossy.
+        let texels = (0..100)
+            .map(|i| Vec4::new(0.0, if i % 10 < 3 { 0.15 } else { 1.0 }, 0.0, 1.0))
+            .collect();
+        s.textures.push(Texture {
+            name: "mr".into(),
+            width: 10,
+            height: 10,
+            texels,
+            wrap: [Wrap::Repeat; 2],
+            linear: true,
+        });
+        s.materials[1].metallic_roughness_texture = Some(TextureRef {
+            texture: 0,
+            texcoord: 0,
+            transform: glam::Affine2::IDENTITY,
+        });
+        let p = plan(&s, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+        let shape = &p.shapes[1];
+        assert!(shape.view_dependent && shape.settings.grid.w > 1, "{p}");
+        assert!(p.effects.glossy);
+        assert!(shape.reasons[0].contains("roughness 0.150"), "{p}");
+        assert_eq!(shape.settings.grid.w, glossy_w(0.15, 8));
     }
 
     #[test]
