@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::export::export;
 use slfvk::scene::import::load;
-use slfvk::scene::{LightKind, Scene, TextureRef};
+use slfvk::scene::{AlphaMode, LightKind, Scene, TextureRef};
 
 /// A fresh empty directory under the target directory for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -278,6 +278,7 @@ fn assert_scenes_equal(a: &Scene, b: &Scene) {
             (n.specular, n.specular_color, n.transmission)
         );
         assert_eq!(m.double_sided, n.double_sided);
+        assert_eq!(m.alpha_mode, n.alpha_mode, "{}", m.name);
         assert_eq!(m.normal_scale, n.normal_scale);
         for (s, t) in [
             (m.base_color_texture, n.base_color_texture),
@@ -363,6 +364,8 @@ fn builtin_scene_round_trips_through_gltf_and_glb() {
         ..checker
     });
     scene.materials[5].normal_scale = 0.5;
+    scene.materials[1].alpha_mode = AlphaMode::Mask(0.3);
+    scene.materials[4].alpha_mode = AlphaMode::Blend;
     let blue = scene.shapes.iter_mut().find(|s| s.material == 5).unwrap();
     blue.tangents = blue
         .normals

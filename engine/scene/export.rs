@@ -24,7 +24,9 @@ use glam::{Affine2, Mat2, Quat, Vec2, Vec3, Vec4};
 use serde_json::{json, Map, Value};
 
 use super::texture::linear_to_srgb;
-use super::{Camera, Light, LightKind, Material, Scene, Shape, Texture, TextureRef, Wrap};
+use super::{
+    AlphaMode, Camera, Light, LightKind, Material, Scene, Shape, Texture, TextureRef, Wrap,
+};
 use crate::slf::settings::{SettingsOverrides, EXTRAS_KEYS};
 
 /// Writes `scene` as glTF 2.0: binary when `path` ends in `.glb`, JSON with an embedded
@@ -277,6 +279,14 @@ impl DocumentWriter {
             m.emissive_texture.as_ref(),
         );
         self.set_texture(&mut material, "normalTexture", m.normal_texture.as_ref());
+        match m.alpha_mode {
+            AlphaMode::Opaque => {}
+            AlphaMode::Mask(cutoff) => {
+                material["alphaMode"] = json!("MASK");
+                material["alphaCutoff"] = json!(cutoff);
+            }
+            AlphaMode::Blend => material["alphaMode"] = json!("BLEND"),
+        }
         if m.normal_texture.is_some() {
             material["normalTexture"]["scale"] = json!(m.normal_scale);
         }

@@ -2,7 +2,7 @@
 //! textures and lights (not names or cameras). Bakes record it so a resumed or merged bake, or
 //! a cached `.slf`, is refused for a different scene.
 
-use super::{Material, Scene, TextureRef};
+use super::{AlphaMode, Material, Scene, TextureRef};
 use crate::math::hash_words;
 
 /// Accumulates words into one order-sensitive hash.
@@ -40,6 +40,15 @@ impl Hasher {
         self.f32s(m.emissive.to_array());
         self.f32s(m.specular_color.to_array());
         self.word(u64::from(m.double_sided));
+        // Opaque adds nothing, so the hashes of scenes without alpha stay what they were.
+        match m.alpha_mode {
+            AlphaMode::Opaque => {}
+            AlphaMode::Mask(cutoff) => {
+                self.word(1);
+                self.f32s([cutoff]);
+            }
+            AlphaMode::Blend => self.word(2),
+        }
         for t in [
             &m.base_color_texture,
             &m.metallic_roughness_texture,

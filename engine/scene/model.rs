@@ -90,6 +90,26 @@ pub struct Material {
     pub transmission: f32,
     pub transmission_texture: Option<TextureRef>,
     pub double_sided: bool,
+    /// glTF `alphaMode` (with `alphaCutoff`): how the base colour's alpha (factor × texture)
+    /// covers the surface for rays.
+    pub alpha_mode: AlphaMode,
+}
+
+/// glTF `alphaMode`: the surface's coverage by its base-colour alpha α (factor × texture).
+///
+/// The tracer's hit and shadow rays test it ([`crate::trace::tracer::Tracer`]): `Mask` covers
+/// where α ≥ the cutoff and is a hole elsewhere; `Blend` is stochastic coverage, each ray
+/// accepting the hit with probability α from a hash of the ray and the triangle (deterministic,
+/// and on average the surface transmits 1 − α of the light straight through, unrefracted).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum AlphaMode {
+    /// α is ignored: the surface covers everywhere (the glTF default).
+    #[default]
+    Opaque,
+    /// Covered where α ≥ `alphaCutoff` (default 0.5), a hole elsewhere.
+    Mask(f32),
+    /// Covered with probability α (stochastic coverage).
+    Blend,
 }
 
 impl Default for Material {
@@ -114,6 +134,7 @@ impl Default for Material {
             transmission: 0.0,
             transmission_texture: None,
             double_sided: false,
+            alpha_mode: AlphaMode::Opaque,
         }
     }
 }

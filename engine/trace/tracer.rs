@@ -1,9 +1,17 @@
 //! Rays against the scene: one BVH over every shape's triangles, and the surface
 //! description at a hit (position, normals, texture coordinates) shared by the path tracer,
 //! the position maps' sample points and the probe.
+//!
+//! Alpha ([`AlphaMode`]): hits on a MASK or BLEND shape are alpha-tested, both for the closest
+//! hit and for shadow rays, by tracing on past a hit that does not cover (the next hit lies
+//! strictly farther along the ray, so the walk ends). A scene without such shapes keeps the
+//! BVH's any-hit query for shadow rays. BLEND coverage is a hash of the ray (origin and
+//! direction bits) and the triangle: the same ray always gets the same answer, and the ray is
+//! itself a pure function of (seed, point, direction, sample, dimension).
 
+use crate::math::{hash_words, unit_f32};
 use crate::scene::bvh::{Bvh, Ray};
-use crate::scene::{Scene, Shape};
+use crate::scene::{AlphaMode, Scene, Shape};
 use glam::{Vec2, Vec3, Vec4};
 
 /// A point on a shape's surface.
@@ -44,6 +52,10 @@ pub struct Tracer<'s> {
     pub scene: &'s Scene,
     bvh: Bvh,
     prims: Vec<(u32, u32)>,
+    /// Per shape: whether its material's alpha mode is MASK or BLEND (hits are alpha-tested).
+    cutout: Vec<bool>,
+    /// Whether any shape is alpha-tested (else shadow rays use the BVH's any-hit query).
+    any_cutout: bool,
     /// Ray-origin offset scale: 1e-5 of the scene's extent (at least 1e-6).
     epsilon: f32,
 }
@@ -70,10 +82,18 @@ impl<'s> Tracer<'s> {
         } else {
             (hi - lo).max_element()
         };
+        let cutout: Vec<bool> = scene
+            .shapes
+            .iter()
+            .map(|s| scene.materials[s.material].alpha_mode != AlphaMode::Opaque)
+            .collect();
+        let any_cutout = cutout.contains(&true);
         Self {
             scene,
             bvh: Bvh::build(&triangles),
             prims,
+            cutout,
+            any_cutout,
             epsilon: (extent * 1e-5).max(1e-6),
         }
     }
@@ -83,19 +103,62 @@ impl<'s> Tracer<'s> {
         self.epsilon
     }
 
-    /// The closest surface along `ray` within (0, t_max).
+    /// The closest surface along `ray` within (0, t_max) that covers the ray (alpha, module
+    /// docs).
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<SurfaceHit> {
-        let hit = self.bvh.intersect(ray, 0.0, t_max)?;
-        let (shape, triangle) = self.prims[hit.prim as usize];
-        let mut surface = self.surface(shape, triangle, Vec2::new(hit.u, hit.v));
-        surface.t = hit.t;
-        Some(surface)
+        let mut t_min = 0.0;
+        loop {
+            let hit = self.bvh.intersect(ray, t_min, t_max)?;
+            let (shape, triangle) = self.prims[hit.prim as usize];
+            let mut surface = self.surface(shape, triangle, Vec2::new(hit.u, hit.v));
+            surface.t = hit.t;
+            if !self.cutout[shape as usize] || self.covers(ray, &surface) {
+                return Some(surface);
+            }
+            t_min = hit.t;
+        }
     }
 
     /// Whether anything blocks the segment from `from` (a surface point, offset already) to
-    /// `to`, excluding its ends.
+    /// `to`, excluding its ends; holes in MASK and BLEND shapes let the ray through.
     pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
-        self.bvh.occluded(ray, 0.0, t_max)
+        if self.any_cutout {
+            self.intersect(ray, t_max).is_some()
+        } else {
+            self.bvh.occluded(ray, 0.0, t_max)
+        }
+    }
+
+    /// Whether the alpha-tested `hit` covers `ray`: base-colour alpha (factor × texture)
+    /// against the cutoff (MASK) or a hash of the ray and triangle (BLEND).
+    fn covers(&self, ray: &Ray, hit: &SurfaceHit) -> bool {
+        let m = &self.scene.materials[self.scene.shapes[hit.shape as usize].material];
+        let texture = m.base_color_texture.map_or(1.0, |t| {
+            self.scene.textures[t.texture]
+                .sample(t.uv(hit.uv0, hit.uv1))
+                .w
+        });
+        let alpha = m.base_color.w * texture;
+        match m.alpha_mode {
+            AlphaMode::Opaque => true,
+            AlphaMode::Mask(cutoff) => alpha >= cutoff,
+            AlphaMode::Blend => {
+                let bits = |v: Vec3| v.to_array().map(|c| u64::from(c.to_bits()));
+                let [ox, oy, oz] = bits(ray.origin);
+                let [dx, dy, dz] = bits(ray.dir);
+                let h = hash_words(&[
+                    ox,
+                    oy,
+                    oz,
+                    dx,
+                    dy,
+                    dz,
+                    hit.shape.into(),
+                    hit.triangle.into(),
+                ]);
+                unit_f32(h) < alpha
+            }
+        }
     }
 
     /// A ray leaving surface point `hit` in direction `dir`, its origin offset along the
@@ -148,5 +211,141 @@ impl<'s> Tracer<'s> {
             tangent,
             t: 0.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Material, Texture, TextureRef, Wrap};
+    use crate::trace::integrator::{Integrator, PathParams};
+    use crate::trace::probe::{locate, probe_reference, ProbeRay};
+    use glam::{Affine2, Vec4};
+
+    /// A horizontal 2 m square at height `y`, facing up (or down), UVs u = (x + 1)/2.
+    fn square(material: usize, y: f32, up: bool) -> Shape {
+        let mut positions = vec![
+            Vec3::new(-1.0, y, 1.0),
+            Vec3::new(1.0, y, 1.0),
+            Vec3::new(1.0, y, -1.0),
+            Vec3::new(-1.0, y, -1.0),
+        ];
+        if !up {
+            positions.reverse();
+        }
+        let uv0 = positions
+            .iter()
+            .map(|p| Vec2::new((p.x + 1.0) / 2.0, (1.0 - p.z) / 2.0))
+            .collect();
+        Shape {
+            name: format!("square{material}"),
+            material,
+            normals: vec![if up { Vec3::Y } else { Vec3::NEG_Y }; 4],
+            positions,
+            uv0,
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            ..Default::default()
+        }
+    }
+
+    fn black(emissive: f32) -> Material {
+        Material {
+            base_color: Vec4::new(0.0, 0.0, 0.0, 1.0),
+            metallic: 0.0,
+            specular: 0.0,
+            emissive: Vec3::splat(emissive),
+            ..Default::default()
+        }
+    }
+
+    /// A white floor at y = 0, a black occluder of `occluder` at y = 1 whose base-colour
+    /// texture is opaque for x < 0 and a hole (α 0) for x > 0, a light of radiance 1 at y = 2
+    /// facing down, all 2 m squares: the floor sees the light only through the occluder.
+    fn sandwich(occluder: Material) -> Scene {
+        let floor = Material {
+            base_color: Vec4::new(0.8, 0.8, 0.8, 1.0),
+            ..black(0.0)
+        };
+        let occluder = Material {
+            base_color_texture: Some(TextureRef {
+                texture: 0,
+                texcoord: 0,
+                transform: Affine2::IDENTITY,
+            }),
+            ..occluder
+        };
+        Scene {
+            name: "sandwich".into(),
+            shapes: vec![
+                square(0, 0.0, true),
+                square(1, 1.0, false),
+                square(2, 2.0, false),
+            ],
+            materials: vec![floor, occluder, black(1.0)],
+            textures: vec![Texture {
+                name: "cut-out".into(),
+                width: 2,
+                height: 1,
+                texels: vec![Vec4::new(1.0, 1.0, 1.0, 1.0), Vec4::new(1.0, 1.0, 1.0, 0.0)],
+                wrap: [Wrap::ClampToEdge; 2],
+                linear: false,
+            }],
+            ..Default::default()
+        }
+    }
+
+    /// The path-traced radiance leaving the floor upwards at (x, 0, 0).
+    fn floor_radiance(scene: &Scene, x: f32) -> f32 {
+        let integrator = Integrator::new(
+            Tracer::new(scene),
+            PathParams {
+                max_bounces: 8,
+                roulette_after: 3,
+            },
+        );
+        let rays = [ProbeRay {
+            point: Vec3::new(x, 0.0, 0.0),
+            direction: Vec3::Y,
+        }];
+        let hits = locate(&integrator.tracer, &rays).unwrap();
+        probe_reference(&integrator, &rays, &hits, 4096, 7)[0].x
+    }
+
+    #[test]
+    fn an_alpha_mask_cut_out_lets_light_through_and_blend_lets_through_one_minus_alpha() {
+        let opaque = sandwich(black(0.0));
+        assert_eq!(
+            floor_radiance(&opaque, 0.5),
+            0.0,
+            "opaque occluder: no light"
+        );
+        let mask = sandwich(Material {
+            alpha_mode: AlphaMode::Mask(0.5),
+            ..black(0.0)
+        });
+        let (under_hole, under_cover) = (floor_radiance(&mask, 0.5), floor_radiance(&mask, -0.5));
+        assert!(under_hole > 0.05, "through the hole: {under_hole}");
+        assert!(
+            under_cover < 0.7 * under_hole,
+            "half covered: {under_cover} vs {under_hole}"
+        );
+        // Without the texture, α = 0.5 everywhere: below a cutoff of 0.6 the whole occluder is
+        // a hole, and BLEND passes half the light.
+        let hole = |mode| {
+            let mut s = sandwich(Material {
+                alpha_mode: mode,
+                base_color: Vec4::new(0.0, 0.0, 0.0, 0.5),
+                ..black(0.0)
+            });
+            s.materials[1].base_color_texture = None;
+            s
+        };
+        let open = floor_radiance(&hole(AlphaMode::Mask(0.6)), 0.5);
+        let half = floor_radiance(&hole(AlphaMode::Blend), -0.5);
+        assert!(open > under_hole, "{open} vs {under_hole}");
+        assert!(
+            (half / open - 0.5).abs() < 0.05,
+            "BLEND α 0.5: {half} of {open}"
+        );
     }
 }

@@ -15,7 +15,7 @@ use gltf::Document;
 use super::accessors::view_bytes;
 use super::document::{read_uri, BufferData};
 use crate::scene::texture::srgb_to_linear;
-use crate::scene::{Material, Texture, TextureRef, Wrap};
+use crate::scene::{AlphaMode, Material, Texture, TextureRef, Wrap};
 
 /// The most texels one image may declare (8192²: 1 GiB as RGBA f32).
 pub const MAX_IMAGE_TEXELS: u64 = 1 << 26;
@@ -99,6 +99,11 @@ impl<'a> MaterialImporter<'a> {
             emissive: Vec3::from(m.emissive_factor()) * strength,
             ior: m.ior().unwrap_or(1.5),
             double_sided: m.double_sided(),
+            alpha_mode: match m.alpha_mode() {
+                gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+                gltf::material::AlphaMode::Mask => AlphaMode::Mask(m.alpha_cutoff().unwrap_or(0.5)),
+                gltf::material::AlphaMode::Blend => AlphaMode::Blend,
+            },
             ..Material::default()
         };
         material.base_color_texture = self.info_ref(pbr.base_color_texture(), ColorSpace::Srgb)?;
