@@ -38,6 +38,8 @@ fn plan_of_the_built_in_scene_lists_every_shape_with_reasons_and_effects() {
         "effects: area lights on",
         "one direction per point",
         "GGX lobe",
+        "texel density 26.0 texels/m",
+        "X×Y 52² from 4.000 m² at 26.0 texels/m",
     ] {
         assert!(plan.contains(needle), "missing {needle:?} in\n{plan}");
     }
