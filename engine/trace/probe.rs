@@ -160,3 +160,139 @@ fn scene_diagonal(scene: &crate::scene::Scene) -> f32 {
         None => 1.0,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! Alpha as authored ([`AlphaMode`], tested in `Tracer`): probes behind a cut-out.
+    use super::*;
+    use crate::scene::{AlphaMode, Material, Scene, Shape, Texture, TextureRef, Wrap};
+    use crate::trace::integrator::PathParams;
+    use glam::{Affine2, Vec2, Vec4};
+
+    /// A horizontal 2 m square at height `y`, facing up (or down), UVs u = (x + 1)/2.
+    fn square(material: usize, y: f32, up: bool) -> Shape {
+        let mut positions = vec![
+            Vec3::new(-1.0, y, 1.0),
+            Vec3::new(1.0, y, 1.0),
+            Vec3::new(1.0, y, -1.0),
+            Vec3::new(-1.0, y, -1.0),
+        ];
+        if !up {
+            positions.reverse();
+        }
+        let uv0 = positions
+            .iter()
+            .map(|p| Vec2::new((p.x + 1.0) / 2.0, (1.0 - p.z) / 2.0))
+            .collect();
+        Shape {
+            name: format!("square{material}"),
+            material,
+            normals: vec![if up { Vec3::Y } else { Vec3::NEG_Y }; 4],
+            positions,
+            uv0,
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            ..Default::default()
+        }
+    }
+
+    fn black(emissive: f32) -> Material {
+        Material {
+            base_color: Vec4::new(0.0, 0.0, 0.0, 1.0),
+            metallic: 0.0,
+            specular: 0.0,
+            emissive: Vec3::splat(emissive),
+            ..Default::default()
+        }
+    }
+
+    /// A white floor at y = 0, a black occluder of `occluder` at y = 1 whose base-colour
+    /// texture is opaque for x < 0 and a hole (α 0) for x > 0, a light of radiance 1 at y = 2
+    /// facing down, all 2 m squares: the floor sees the light only through the occluder.
+    fn sandwich(occluder: Material) -> Scene {
+        let floor = Material {
+            base_color: Vec4::new(0.8, 0.8, 0.8, 1.0),
+            ..black(0.0)
+        };
+        let occluder = Material {
+            base_color_texture: Some(TextureRef {
+                texture: 0,
+                texcoord: 0,
+                transform: Affine2::IDENTITY,
+            }),
+            ..occluder
+        };
+        Scene {
+            name: "sandwich".into(),
+            shapes: vec![
+                square(0, 0.0, true),
+                square(1, 1.0, false),
+                square(2, 2.0, false),
+            ],
+            materials: vec![floor, occluder, black(1.0)],
+            textures: vec![Texture {
+                name: "cut-out".into(),
+                width: 2,
+                height: 1,
+                texels: vec![Vec4::new(1.0, 1.0, 1.0, 1.0), Vec4::new(1.0, 1.0, 1.0, 0.0)],
+                wrap: [Wrap::ClampToEdge; 2],
+                linear: false,
+            }],
+            ..Default::default()
+        }
+    }
+
+    /// The path-traced radiance leaving the floor upwards at (x, 0, 0).
+    fn floor_radiance(scene: &Scene, x: f32) -> f32 {
+        let integrator = Integrator::new(
+            Tracer::new(scene),
+            PathParams {
+                max_bounces: 8,
+                roulette_after: 3,
+            },
+        );
+        let rays = [ProbeRay {
+            point: Vec3::new(x, 0.0, 0.0),
+            direction: Vec3::Y,
+        }];
+        let hits = locate(&integrator.tracer, &rays).unwrap();
+        probe_reference(&integrator, &rays, &hits, 4096, 7)[0].x
+    }
+
+    #[test]
+    fn an_alpha_mask_cut_out_lets_light_through_and_blend_lets_through_one_minus_alpha() {
+        let opaque = sandwich(black(0.0));
+        assert_eq!(
+            floor_radiance(&opaque, 0.5),
+            0.0,
+            "opaque occluder: no light"
+        );
+        let mask = sandwich(Material {
+            alpha_mode: AlphaMode::Mask(0.5),
+            ..black(0.0)
+        });
+        let (under_hole, under_cover) = (floor_radiance(&mask, 0.5), floor_radiance(&mask, -0.5));
+        assert!(under_hole > 0.05, "through the hole: {under_hole}");
+        assert!(
+            under_cover < 0.7 * under_hole,
+            "half covered: {under_cover} vs {under_hole}"
+        );
+        // Without the texture, α = 0.5 everywhere: below a cutoff of 0.6 the whole occluder is
+        // a hole, and BLEND passes half the light.
+        let hole = |mode| {
+            let mut s = sandwich(Material {
+                alpha_mode: mode,
+                base_color: Vec4::new(0.0, 0.0, 0.0, 0.5),
+                ..black(0.0)
+            });
+            s.materials[1].base_color_texture = None;
+            s
+        };
+        let open = floor_radiance(&hole(AlphaMode::Mask(0.6)), 0.5);
+        let half = floor_radiance(&hole(AlphaMode::Blend), -0.5);
+        assert!(open > under_hole, "{open} vs {under_hole}");
+        assert!(
+            (half / open - 0.5).abs() < 0.05,
+            "BLEND α 0.5: {half} of {open}"
+        );
+    }
+}

@@ -310,7 +310,10 @@ fn spatial_resolution(
         }
         None if preset.texel_budget.is_some() => (
             preset.xy,
-            format!("X×Y {}² from the preset (the shape has no area)", preset.xy),
+            format!(
+                "X×Y {}² from the preset (no world or lightmap-UV area to scale by)",
+                preset.xy
+            ),
         ),
         None => (preset.xy, format!("X×Y {}² from the preset", preset.xy)),
     };
