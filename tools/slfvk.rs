@@ -18,7 +18,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print the bake plan: per shape X, Y, Z, W, s, k, η, spp and why; the effects enabled.
+    /// Print the bake plan: per shape X, Y, Z, W, s, k, η, spp and why; the texel density
+    /// (texels per metre) X×Y comes from; the effects enabled.
     Plan(app::PlanArgs),
     /// Bake the surface light field into a .slfraw file (resumes an interrupted bake).
     Bake(app::BakeArgs),
