@@ -10,7 +10,7 @@
 //! `ρ = sqrt(budget / Σ A_world / A_uv)` over the shapes that are baked. N is rounded to a
 //! multiple of [`ROUND`], at least [`MIN_SIDE`] (a shape must keep enough points for its
 //! position map and its lookup), and at most what the position map
-//! ([`MAX_AXIS`], [`MAX_TEXELS`]) allows. No shape's side exceeds sqrt(budget) (128 at
+//! ([`MAX_AXIS`], [`MAX_TEXELS`]) allows. No shape's side exceeds sqrt(budget), rounded (128 at
 //! draft, 256 at preview, 362 at final, within the texture rule's 4× cap of each preset), so
 //! one large shape among small ones stays within the sizes the GPU upload and compression
 //! already handle. The matrix-size limit needs no clamp here: a
