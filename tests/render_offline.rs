@@ -313,6 +313,7 @@ fn two_chart_scene() -> Scene {
             range: None,
         }],
         cameras: Vec::new(),
+        environment: None,
     }
 }
 

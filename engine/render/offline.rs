@@ -336,7 +336,7 @@ impl<'s> OfflineRenderer<'s> {
             dir,
         };
         let Some(hit) = self.integrator.tracer.intersect(&ray, f32::INFINITY) else {
-            return Ok((Vec3::ZERO, Answer::PathTraced));
+            return Ok((self.integrator.lights.escaped(dir), Answer::PathTraced));
         };
         let wo = -dir;
         let shape = hit.shape as usize;

@@ -39,6 +39,7 @@ pub fn builtin_scene() -> Scene {
         textures: vec![checker_texture()],
         lights: Vec::new(),
         cameras: vec![camera()],
+        environment: None,
     }
 }
 

@@ -1,5 +1,5 @@
 //! A content hash of everything in a scene that changes its light: geometry, materials,
-//! textures and lights (not names or cameras). Bakes record it so a resumed or merged bake, or
+//! textures, lights and the environment (not names or cameras). Bakes record it so a resumed or merged bake, or
 //! a cached `.slf`, is refused for a different scene.
 
 use super::{Material, Scene, TextureRef};
@@ -96,6 +96,20 @@ impl Scene {
             h.f32s(l.direction.to_array());
             h.f32s(l.intensity.to_array());
             h.f32s([l.range.unwrap_or(-1.0)]);
+        }
+        // Only a scene with an environment hashes one, so every scene without keeps the hash
+        // (and the cache keys and bakes) it had before environments existed.
+        match &self.environment {
+            None => {}
+            Some(super::Environment::Uniform(l)) => {
+                h.word(0xE1);
+                h.f32s(l.to_array());
+            }
+            Some(super::Environment::Map(m)) => {
+                h.word(0xE2);
+                h.word(u64::from(m.width) << 32 | u64::from(m.height));
+                h.f32s(m.texels.iter().flat_map(|t| t.to_array()));
+            }
         }
         h.0
     }

@@ -1,8 +1,9 @@
 //! The scene: the model every stage reads ([`Scene`]), glTF import and export, the built-in
-//! scene, texture lookup, and the BVH that rays are traced against.
+//! scene, the environment, texture lookup, and the BVH that rays are traced against.
 #![forbid(unsafe_code)]
 
 pub mod builtin;
+pub mod environment;
 pub mod bvh;
 mod camera;
 pub mod export;
@@ -11,4 +12,5 @@ pub mod import;
 mod model;
 pub mod texture;
 
+pub use environment::{Environment, EnvironmentMap};
 pub use model::*;

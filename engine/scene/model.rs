@@ -6,6 +6,7 @@
 //! (`emissiveFactor × KHR_materials_emissive_strength`, times the emissive texture); point and
 //! spot intensity is radiant intensity [W/sr], directional intensity is irradiance [W/m²].
 
+use super::environment::Environment;
 use crate::slf::settings::SettingsOverrides;
 use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 
@@ -19,6 +20,24 @@ pub struct Scene {
     pub textures: Vec<Texture>,
     pub lights: Vec<Light>,
     pub cameras: Vec<Camera>,
+    /// What escaping rays see (`--env`); `None`: black. A scene loaded without any light gets
+    /// [`Environment::WHITE`] (see `pipeline::load_scene`).
+    pub environment: Option<Environment>,
+}
+
+impl Scene {
+    /// Whether anything in the scene itself emits: an emissive material on a triangle with
+    /// area, or a punctual light with non-zero intensity (the environment not counted).
+    pub fn has_light(&self) -> bool {
+        let emitting = self.shapes.iter().any(|s| {
+            self.materials[s.material].is_emissive()
+                && (0..s.triangles.len()).any(|t| {
+                    let [a, b, c] = s.triangle(t);
+                    (b - a).cross(c - a).length_squared() > 0.0
+                })
+        });
+        emitting || self.lights.iter().any(|l| l.intensity.max_element() > 0.0)
+    }
 }
 
 /// One mesh primitive instance, in world space, with indexed triangles.

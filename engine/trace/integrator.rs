@@ -1,6 +1,7 @@
 //! The path tracer: L(x→ω) by unidirectional path tracing with next-event estimation,
 //! multiple importance sampling (power heuristic) between light and BSDF sampling, and
-//! Russian roulette. Every random number comes from the [`Sampler`], whose seed the caller
+//! Russian roulette. Rays that leave the scene see the environment (camera rays fully,
+//! BSDF-sampled rays weighted against environment sampling). Every random number comes from the [`Sampler`], whose seed the caller
 //! derives from (bake seed, shape, point, direction), so results are bit-identical for any
 //! thread count. A non-finite path contribution is dropped, never returned.
 
@@ -91,7 +92,7 @@ impl<'s> Integrator<'s> {
             f32::INFINITY,
         ) {
             Some(hit) => self.radiance_from(&hit, -dir, sampler),
-            None => Vec3::ZERO,
+            None => self.lights.escaped(dir),
         }
     }
 
@@ -143,6 +144,7 @@ impl<'s> Integrator<'s> {
             }
             let ray = self.tracer.spawn(&hit, wi);
             let Some(next) = self.tracer.intersect(&ray, f32::INFINITY) else {
+                radiance += throughput * self.escaped(wi, sample.pdf);
                 break;
             };
             bsdf_pdf = Some((sample.pdf, hit.position));
@@ -150,6 +152,17 @@ impl<'s> Integrator<'s> {
             wo = -wi;
         }
         radiance
+    }
+
+    /// What a BSDF-sampled ray of direction `wi` (sampled with solid-angle pdf `bsdf_pdf`)
+    /// that leaves the scene brings back: the environment, weighted against environment
+    /// sampling.
+    fn escaped(&self, wi: Vec3, bsdf_pdf: f32) -> Vec3 {
+        let le = self.lights.escaped(wi);
+        if le == Vec3::ZERO {
+            return Vec3::ZERO;
+        }
+        le * power_heuristic(bsdf_pdf, self.lights.pdf_of_escape(wi))
     }
 
     /// Next-event estimation at `hit`: one light sample, weighted against BSDF sampling.

@@ -4,8 +4,12 @@
 //! Emissive triangles are weighted by luminance(emissive factor) × area (textures modulate
 //! the radiance at the sampled point, not the choice); point lights by 4π·luminance(I), spots
 //! by the solid angle of their cone, directional lights by E·π·r² over the scene's bounding
-//! sphere. The pdf of choosing an emissive triangle by BSDF sampling is known for MIS.
+//! sphere, the environment by π r²·4π·(its mean luminance), the power it sends into that
+//! sphere. The pdf of choosing an emissive triangle or an environment direction by BSDF
+//! sampling is known for MIS. A scene without an environment has no environment emitter, so
+//! its light choices (and bakes) are those it had before environments existed.
 
+use super::environment::EnvSampler;
 use super::tracer::{SurfaceHit, Tracer};
 use crate::scene::{Light, LightKind, Scene, Shape};
 use glam::{Vec2, Vec3};
@@ -20,6 +24,7 @@ enum Emitter {
         area: f32,
     },
     Punctual(usize),
+    Environment,
 }
 
 /// A sampled light contribution towards a shading point.
@@ -46,6 +51,8 @@ pub struct Lights {
     /// Emitter index of each (shape, triangle), `u32::MAX` when it does not emit.
     triangle_emitter: Vec<Vec<u32>>,
     punctual: Vec<Light>,
+    /// The environment's sampler and its emitter index.
+    environment: Option<(EnvSampler, usize)>,
 }
 
 /// Adds the triangles of shape `s` with area as emitters (when its material emits) and
@@ -131,6 +138,12 @@ impl Lights {
             emitters.push(Emitter::Punctual(i));
             weights.push(punctual_power(light, scene_radius));
         }
+        let environment = scene.environment.as_ref().map(|env| {
+            let sampler = EnvSampler::new(env);
+            emitters.push(Emitter::Environment);
+            weights.push(4.0 * PI * PI * scene_radius * scene_radius * sampler.mean_luminance());
+            (sampler, emitters.len() - 1)
+        });
         let (probability, cdf) = distribution(&weights);
         Self {
             emitters,
@@ -138,6 +151,7 @@ impl Lights {
             probability,
             triangle_emitter,
             punctual: scene.lights.clone(),
+            environment,
         }
     }
 
@@ -195,7 +209,33 @@ impl Lights {
                 })
             }
             Emitter::Punctual(l) => self.sample_punctual(l, p, chosen),
+            Emitter::Environment => {
+                let sample = self.environment.as_ref()?.0.sample(u)?;
+                let pdf = chosen * sample.pdf;
+                Some(LightSample {
+                    wi: sample.wi,
+                    distance: f32::INFINITY,
+                    weighted_radiance: sample.radiance / pdf,
+                    pdf,
+                })
+            }
         }
+    }
+
+    /// `Le(dir)` for a ray of unit direction `dir` that leaves the scene (zero without an
+    /// environment).
+    pub fn escaped(&self, dir: Vec3) -> Vec3 {
+        self.environment
+            .as_ref()
+            .map_or(Vec3::ZERO, |(env, _)| env.radiance(dir))
+    }
+
+    /// The solid-angle pdf with which [`Self::sample`] would have produced the environment
+    /// direction `dir` (for MIS when a BSDF-sampled ray escapes).
+    pub fn pdf_of_escape(&self, dir: Vec3) -> f32 {
+        self.environment
+            .as_ref()
+            .map_or(0.0, |(env, id)| self.probability[*id] * env.pdf(dir))
     }
 
     fn sample_punctual(&self, l: usize, p: Vec3, chosen: f32) -> Option<LightSample> {
