@@ -44,11 +44,84 @@ fn plan_of_the_built_in_scene_lists_every_shape_with_reasons_and_effects() {
 }
 
 #[test]
-fn a_scene_without_light_and_a_bad_quality_are_errors_with_exit_code_1() {
+fn a_scene_without_light_plans_and_bakes_in_the_white_environment_with_a_notice() {
+    // The built-in scene with its lamp switched off, as glTF. (No model in tests/data/models
+    // is both unlit and bakeable yet: their UVs tile or overlap until lightmap UVs are
+    // generated; Box.gltf, unlit and without UVs, plans in `bad_environments…` below.)
+    let dir = temp_dir("no-light");
+    let mut scene = slfvk::scene::builtin::builtin_scene();
+    for m in &mut scene.materials {
+        m.emissive = glam::Vec3::ZERO;
+    }
+    let gltf = dir.join("unlit.gltf");
+    slfvk::scene::export::export(&scene, &gltf).unwrap();
+    let unlit = gltf.to_str().unwrap();
+    let out = slfvk(&["plan", unlit, "--quality", "draft"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let notices: Vec<&str> = stderr.lines().filter(|l| l.contains("notice")).collect();
+    assert_eq!(notices.len(), 1, "one notice line:\n{stderr}");
+    assert!(notices[0].contains("no light") && notices[0].contains("white environment"));
+    assert!(text(&out).contains("environment on"), "{}", text(&out));
+    assert!(!text(&out).contains("excluded"), "{}", text(&out));
+    let raw = dir.join("unlit.slfraw");
+    let out = slfvk(&[
+        "bake",
+        unlit,
+        "--quality",
+        "draft",
+        "-o",
+        raw.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("white environment"), "{}", text(&out));
+    // The environment is part of the scene: the header's scene hash differs with --env-scale.
+    let info = |path: &std::path::Path| text(&slfvk(&["info", path.to_str().unwrap()]));
+    let dim = raw.with_file_name("dim.slfraw");
+    let out = slfvk(&[
+        "bake",
+        unlit,
+        "--quality",
+        "draft",
+        "--env",
+        "white",
+        "--env-scale",
+        "0.5",
+        "-o",
+        dim.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        !text(&out).contains("notice"),
+        "--env given: no notice\n{}",
+        text(&out)
+    );
+    let hash = |info: &str| {
+        let after = info.split_once(", scene ")?.1;
+        after.split(',').next().map(str::to_owned)
+    };
+    let (a, b) = (info(&raw), info(&dim));
+    assert!(hash(&a).is_some(), "info names the scene hash:\n{a}");
+    assert_ne!(hash(&a), hash(&b), "{a}\n{b}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_environments_and_a_bad_quality_are_errors_with_exit_code_1() {
+    for (env, needle) in [
+        ("sky", "not implemented"),
+        ("map.png", "expected white or an .exr/.hdr"),
+        ("/nonexistent/map.exr", "/nonexistent/map.exr"),
+    ] {
+        let out = slfvk(&["plan", "--env", env]);
+        assert_eq!(out.status.code(), Some(1), "{}", text(&out));
+        assert!(text(&out).contains(needle), "--env {env}: {}", text(&out));
+    }
+    // Unlit and without UVs: planned (in the white environment), its one shape excluded.
     let no_light = models().join("Box-Embedded/Box.gltf");
     let out = slfvk(&["plan", no_light.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(1), "{}", text(&out));
-    assert!(text(&out).contains("has no light"), "{}", text(&out));
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("white environment"), "{}", text(&out));
     let out = slfvk(&["plan", "--quality", "ultra"]);
     assert_eq!(out.status.code(), Some(1));
     for needle in ["'ultra'", "possible values: draft, preview, final, paper"] {

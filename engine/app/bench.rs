@@ -8,7 +8,7 @@
 //! the scenario's parameters and words its report. `bench fps --window` runs the viewer here,
 //! since the viewer sits above the benchmarks.
 
-use super::commands::{unless_interrupted, PlanArgs};
+use super::commands::{unless_interrupted, EnvArgs, PlanArgs};
 use super::values::FrameTiming;
 use crate::bake::plan::{fit_compression, Quality, MAX_MATRIX_BYTES};
 use crate::bench::accuracy::sweep::{Setting, SWEEPS};
@@ -21,7 +21,7 @@ use crate::bench::rays::{rays_benchmark, RaysBenchParams};
 use crate::bench::stages::{stages_benchmark, StagesParams};
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
-use crate::pipeline::{load_scene, Backend, DEFAULT_SEED};
+use crate::pipeline::{Backend, DEFAULT_SEED};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
 use crate::viewer::{self, ViewerDesc, ViewerInput};
@@ -82,7 +82,7 @@ pub fn bench_paths_command(args: &PathsArgs) -> Result<String> {
     if !(args.seconds > 0.0 && args.seconds.is_finite()) {
         bail!("--seconds {}: must be a positive number", args.seconds);
     }
-    let scene = load_scene(args.plan.scene.as_deref())?;
+    let scene = args.plan.load()?;
     let plan = args.plan.plan(&scene)?;
     let budget = std::time::Duration::from_secs_f64(args.seconds);
     Ok(format!("{}", paths_benchmark(&scene, &plan, budget)?))
@@ -162,6 +162,8 @@ fn check_cpca_size(params: &CpcaBenchParams) -> Result<()> {
 pub struct FpsArgs {
     /// glTF 2.0 scene; the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// The compressed light field of the scene.
     #[arg(long)]
     pub slf: PathBuf,
@@ -199,7 +201,7 @@ pub fn bench_fps_command(args: &FpsArgs) -> Result<String> {
         terms: args.terms.clone(),
     };
     params.check()?;
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = args.env.load(args.scene.as_deref())?;
     let mut report = fps_of_slf(&scene, &args.slf, args.camera, &params)?;
     if args.window {
         report.window = Some(window_run(args, &scene)?);
@@ -248,6 +250,8 @@ fn window_run(args: &FpsArgs, scene: &Scene) -> Result<String> {
 pub struct AccuracyArgs {
     /// glTF 2.0 scene; the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// Output folder (created).
     #[arg(long)]
     pub out: PathBuf,
@@ -297,7 +301,7 @@ pub struct AccuracyArgs {
 /// done and exits as interrupted.
 pub fn bench_accuracy_command(args: &AccuracyArgs, cancel: &AtomicBool) -> Result<String> {
     check_accuracy_args(args)?;
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = args.env.load(args.scene.as_deref())?;
     let params = accuracy_params(args)?;
     let report = run_accuracy(&scene, &params, &args.out, cancel)?;
     unless_interrupted(report.to_string(), report.cancelled)
@@ -397,6 +401,8 @@ fn base_setting(args: &AccuracyArgs) -> Result<Setting> {
 pub struct StagesArgs {
     /// glTF 2.0 scene; the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// Plan quality.
     #[arg(long, value_enum, default_value = "draft")]
     pub quality: Quality,
@@ -433,7 +439,7 @@ pub fn bench_stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<St
             bail!("{flag} 0: must be at least 1");
         }
     }
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = args.env.load(args.scene.as_deref())?;
     let params = StagesParams {
         quality: args.quality,
         width: args.width,

@@ -5,7 +5,7 @@ use crate::bake::plan::{plan, BakePlan, Quality};
 use crate::bake::run::{bake, BakeOptions, BakeReport};
 use crate::bake::shard::Shard;
 use crate::pipeline::probe::{probe, ProbeSource};
-use crate::pipeline::{load_scene, DEFAULT_SEED};
+use crate::pipeline::{load_scene, EnvSpec, DEFAULT_SEED};
 use crate::scene::{self, Scene};
 use crate::slf::merge::merge;
 use crate::slf::settings::SettingsOverrides;
@@ -13,15 +13,59 @@ use crate::trace::probe::{read_probe_csv, write_probe_csv};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+
+/// `--env` and `--env-scale`: what lights a scene from far away; every command that takes a
+/// scene has them.
+#[derive(Args, Clone, Debug)]
+pub struct EnvArgs {
+    /// Environment seen by rays that leave the scene: `white` (uniform radiance 1) or an
+    /// equirectangular `.exr`/`.hdr` map. Default: none, or `white` when the scene has no
+    /// light of its own.
+    #[arg(long, value_name = "white|FILE.exr|FILE.hdr")]
+    pub env: Option<String>,
+    /// Multiplies the environment's radiance.
+    #[arg(long, default_value_t = 1.0, requires = "env")]
+    pub env_scale: f32,
+}
+
+impl EnvArgs {
+    /// What `--env` asks for (`None`: not given).
+    pub fn spec(&self) -> Result<Option<EnvSpec>> {
+        let scale = self.env_scale;
+        Ok(match self.env.as_deref() {
+            None => None,
+            Some("white") => Some(EnvSpec::White { scale }),
+            Some("sky") => bail!(
+                "--env sky: the analytic sky is not implemented yet; use --env white or an \
+                 .exr/.hdr map"
+            ),
+            Some(file) => {
+                let path = PathBuf::from(file);
+                let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+                if !ext.eq_ignore_ascii_case("exr") && !ext.eq_ignore_ascii_case("hdr") {
+                    bail!("--env {file}: expected white or an .exr/.hdr file");
+                }
+                Some(EnvSpec::Map { path, scale })
+            }
+        })
+    }
+
+    /// The scene at `path` (the built-in one when `None`) lit as these flags say.
+    pub fn load(&self, path: Option<&Path>) -> Result<Scene> {
+        load_scene(path, self.spec()?.as_ref())
+    }
+}
 
 /// Options every planned command shares.
 #[derive(Args, Clone, Debug)]
 pub struct PlanArgs {
     /// glTF 2.0 scene (.gltf or .glb); the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// Quality preset.
     #[arg(long, value_enum, default_value = "preview")]
     pub quality: Quality,
@@ -35,6 +79,11 @@ pub struct PlanArgs {
 }
 
 impl PlanArgs {
+    /// The scene these options name, lit as `--env` says.
+    pub(super) fn load(&self) -> Result<Scene> {
+        self.env.load(self.scene.as_deref())
+    }
+
     /// The plan of `scene` with these options.
     pub(super) fn plan(&self, scene: &Scene) -> Result<BakePlan> {
         plan(scene, self.quality, &self.overrides, self.seed)
@@ -43,7 +92,7 @@ impl PlanArgs {
 
 /// `slfvk plan`: the plan and why.
 pub fn plan_command(args: &PlanArgs) -> Result<String> {
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = args.load()?;
     let plan = args.plan(&scene)?;
     Ok(format!(
         "scene {:?}: {} shapes\n{plan}",
@@ -76,7 +125,7 @@ pub struct BakeArgs {
 /// keeps what is done for the next run to resume.
 pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> {
     let shard = args.shard.as_deref().map(str::parse::<Shard>).transpose()?;
-    let scene = load_scene(args.plan.scene.as_deref())?;
+    let scene = args.plan.load()?;
     let plan = args.plan.plan(&scene)?;
     let options = BakeOptions {
         output: args.output.clone(),
@@ -152,6 +201,8 @@ pub fn merge_command(args: &MergeArgs, cancel: &AtomicBool) -> Result<String> {
 pub struct ProbeArgs {
     /// glTF 2.0 scene; the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// CSV with header x,y,z,dx,dy,dz: surface points and outgoing directions.
     #[arg(long)]
     pub rays: PathBuf,
@@ -180,7 +231,7 @@ pub fn probe_command(args: &ProbeArgs) -> Result<String> {
     if args.spp == 0 {
         bail!("--spp 0: at least one path per probe");
     }
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = args.env.load(args.scene.as_deref())?;
     let rays = read_probe_csv(&args.rays)?;
     let source = match (&args.slf, &args.slfraw, args.reference) {
         (Some(path), _, _) => ProbeSource::Compressed(path),
@@ -221,7 +272,7 @@ pub struct ExportArgs {
 
 /// `slfvk export-scene`: writes the (built-in) scene as glTF 2.0.
 pub fn export_command(args: &ExportArgs) -> Result<String> {
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = load_scene(args.scene.as_deref(), None)?;
     scene::export::export(&scene, &args.output)?;
     Ok(format!(
         "{} shapes → {}\n",

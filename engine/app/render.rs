@@ -11,8 +11,9 @@
 //! short offscreen frame and finishes it); either way nothing is written and the exit code
 //! says "interrupted".
 
+use super::commands::EnvArgs;
 use crate::pipeline::image::{render_image, ImageRequest, Made};
-use crate::pipeline::{load_scene, DEFAULT_SEED};
+use crate::pipeline::DEFAULT_SEED;
 use crate::render::image_file::Image;
 use crate::render::offline::FieldFormat;
 use anyhow::{bail, Result};
@@ -27,6 +28,8 @@ use std::time::Instant;
 pub struct RenderArgs {
     /// glTF 2.0 scene; the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// Path-trace every pixel (the ground truth).
     #[arg(long, conflicts_with_all = ["slf", "slfraw"])]
     pub reference: bool,
@@ -89,7 +92,7 @@ pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> 
     if !args.exposure.is_finite() {
         bail!("--exposure {}: must be a finite number", args.exposure);
     }
-    let scene = load_scene(args.scene.as_deref())?;
+    let scene = args.env.load(args.scene.as_deref())?;
     // The clock covers everything a render needs past the scene: the BVH, the light field's
     // reads, the pixels.
     let started = Instant::now();

@@ -2,6 +2,7 @@
 //! scene (or plans, bakes and compresses one first, see [`crate::pipeline::cache`]), then opens
 //! the viewer. Sizes and frame counts no viewer can use are refused before anything is baked.
 
+use super::commands::EnvArgs;
 use crate::bake::plan::Quality;
 use crate::pipeline::DEFAULT_SEED;
 use crate::viewer::{view_scene, SceneRequest, ViewerDesc};
@@ -15,6 +16,8 @@ use std::sync::atomic::AtomicBool;
 pub struct RunArgs {
     /// glTF 2.0 scene (.gltf or .glb); the built-in scene when absent.
     pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
     /// Bake quality when no up-to-date .slf exists. Default draft, so a first run bakes the
     /// built-in scene in seconds, not minutes.
     #[arg(long, value_enum, default_value = "draft")]
@@ -74,8 +77,10 @@ fn check_view_args(args: &RunArgs) -> Result<()> {
 /// `slfvk run`: the `.slf` (found or built), then the viewer.
 pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
     check_view_args(args)?;
+    let env = args.env.spec()?;
     let request = SceneRequest {
         scene: args.scene.as_deref(),
+        env: env.as_ref(),
         quality: args.quality,
         seed: args.seed,
     };

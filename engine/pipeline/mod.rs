@@ -2,8 +2,9 @@
 //! cache. What the command line (`app`), the viewer, the benchmarks and host programs
 //! (`embed`) call, so each of them states *what* it wants and none re-implements a step.
 //!
-//! - [`load_scene`] and [`DEFAULT_SEED`]: the scene a command names (or the built-in one) and
-//!   the seed of every random number unless the caller picks another.
+//! - [`load_scene`] and [`DEFAULT_SEED`]: the scene a command names (or the built-in one),
+//!   lit by the environment an [`EnvSpec`] asks for (white when it has no light), and the
+//!   seed of every random number unless the caller picks another.
 //! - [`cache`]: the key that says whether a `.slf` is up to date ([`SlfKey`]), where one is
 //!   looked for ([`slf_candidates`], [`cache_dir`]) and the raw bake beside it.
 //! - [`build`]: [`find_or_build_slf`], the up-to-date `.slf` of a scene and plan, baked and
@@ -36,20 +37,62 @@ pub use compress::{
 };
 
 use crate::gpu::Device;
-use crate::scene::{self, Scene};
+use crate::scene::{self, Environment, Scene};
 use anyhow::{Context, Result};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The seed of every random number unless `--seed` says otherwise.
 pub const DEFAULT_SEED: u64 = 0x5EED_51F0;
 
-/// Loads `path`, or the built-in scene when `None`.
-pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
-    match path {
-        Some(p) => scene::import::load(p),
-        None => Ok(scene::builtin::builtin_scene()),
+/// The environment a command asks for (`--env`, `--env-scale`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum EnvSpec {
+    /// A uniform radiance `scale` (`--env white`: 1, the white furnace).
+    White { scale: f32 },
+    /// An equirectangular `.exr` or `.hdr` map, times `scale`.
+    Map { path: PathBuf, scale: f32 },
+}
+
+impl EnvSpec {
+    /// The environment itself (a map read from its file).
+    pub fn load(&self) -> Result<Environment> {
+        match self {
+            EnvSpec::White { scale } => {
+                anyhow::ensure!(
+                    scale.is_finite() && *scale >= 0.0,
+                    "--env-scale {scale}: must be a finite number ≥ 0"
+                );
+                Ok(Environment::Uniform(glam::Vec3::splat(*scale)))
+            }
+            EnvSpec::Map { path, scale } => Environment::load_map(path, *scale),
+        }
     }
+}
+
+/// Loads `path`, or the built-in scene when `None`, lit by the environment `env` asks for.
+/// Without `env`, a scene that has no light of its own (no emissive triangle, no punctual
+/// light) gets the uniform white environment (radiance 1, DESIGN §4) and a one-line notice on
+/// stderr, so it bakes and shows instead of being refused; a scene with light gets none, and
+/// keeps the content hash, cache key and bake it had before environments existed.
+pub fn load_scene(path: Option<&Path>, env: Option<&EnvSpec>) -> Result<Scene> {
+    let mut scene = match path {
+        Some(p) => scene::import::load(p)?,
+        None => scene::builtin::builtin_scene(),
+    };
+    scene.environment = match env {
+        Some(spec) => Some(spec.load()?),
+        None if !scene.has_light() => {
+            eprintln!(
+                "notice: scene {:?} has no light; it is lit by the uniform white environment \
+                 (radiance 1; --env picks another)",
+                scene.name
+            );
+            Some(Environment::WHITE)
+        }
+        None => None,
+    };
+    Ok(scene)
 }
 
 /// The device GPU work runs on: `device` when the caller opened one (and shares it), else the

@@ -194,7 +194,11 @@ mod tests {
         assert_eq!(env.radiance(up_front), Vec3::splat(4.0), "texel (2, 0) × 2");
         // +X is u = 0.75: column 3; below the horizon: row 1.
         let down_right = Vec3::new(1.0, -0.5, 0.0).normalize();
-        assert_eq!(env.radiance(down_right), Vec3::splat(14.0), "texel (3, 1) × 2");
+        assert_eq!(
+            env.radiance(down_right),
+            Vec3::splat(14.0),
+            "texel (3, 1) × 2"
+        );
     }
 
     #[test]

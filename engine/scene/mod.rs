@@ -3,9 +3,9 @@
 #![forbid(unsafe_code)]
 
 pub mod builtin;
-pub mod environment;
 pub mod bvh;
 mod camera;
+pub mod environment;
 pub mod export;
 mod hash;
 pub mod import;

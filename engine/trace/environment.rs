@@ -176,7 +176,10 @@ impl EnvSampler {
                 let (y, ty) = invert(&d.marginal, u[0]);
                 let row = &d.conditional[y * d.width..(y + 1) * d.width];
                 let (x, tx) = invert(row, u[1]);
-                let (uu, vv) = ((x as f32 + tx) / d.width as f32, (y as f32 + ty) / d.height as f32);
+                let (uu, vv) = (
+                    (x as f32 + tx) / d.width as f32,
+                    (y as f32 + ty) / d.height as f32,
+                );
                 let pdf = d.pdf(y * d.width + x, vv);
                 (latlong_direction(2.0 * uu, vv), pdf)
             }
@@ -251,7 +254,11 @@ mod tests {
         for i in 0..1000 {
             let s = sampler.sample([u(i, 2), u(i, 3)]).unwrap();
             let again = sampler.pdf(s.wi);
-            assert!((s.pdf - again).abs() <= 1e-3 * s.pdf, "{} vs {again}", s.pdf);
+            assert!(
+                (s.pdf - again).abs() <= 1e-3 * s.pdf,
+                "{} vs {again}",
+                s.pdf
+            );
         }
     }
 
@@ -275,11 +282,9 @@ mod tests {
             (mean, (s2 / count as f64 - mean * mean).max(0.0))
         };
         let (importance, var_i) = stats(&|i| {
-            sampler
-                .sample([u(i, 4), u(i, 5)])
-                .map_or(0.0, |s| {
-                    f64::from(luminance(s.radiance) * n.dot(s.wi).max(0.0) / s.pdf)
-                })
+            sampler.sample([u(i, 4), u(i, 5)]).map_or(0.0, |s| {
+                f64::from(luminance(s.radiance) * n.dot(s.wi).max(0.0) / s.pdf)
+            })
         });
         let (uniform, var_u) = stats(&|i| {
             let wi = uniform_sphere([u(i, 6), u(i, 7)], &frame);

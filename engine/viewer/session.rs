@@ -4,7 +4,9 @@
 
 use super::{run, ViewerDesc, ViewerInput};
 use crate::bake::plan::{plan, Quality};
-use crate::pipeline::{cache_dir, find_or_build_slf, load_scene, raw_beside, SlfKey, SlfSource};
+use crate::pipeline::{
+    cache_dir, find_or_build_slf, load_scene, raw_beside, EnvSpec, SlfKey, SlfSource,
+};
 use crate::slf::compressed::SlfReader;
 use crate::slf::settings::SettingsOverrides;
 use anyhow::Result;
@@ -16,6 +18,8 @@ use std::sync::atomic::AtomicBool;
 pub struct SceneRequest<'a> {
     /// A glTF 2.0 file; `None`: the built-in scene.
     pub scene: Option<&'a Path>,
+    /// `--env`; `None`: none, or white when the scene has no light.
+    pub env: Option<&'a EnvSpec>,
     /// The plan's quality preset (the planner's defaults otherwise).
     pub quality: Quality,
     /// Seed of the bake's random numbers.
@@ -26,7 +30,7 @@ pub struct SceneRequest<'a> {
 /// report names the `.slf` used (or built) above the viewer's own. `stop` (Ctrl-C) stops a
 /// build after its current piece of work and the viewer after its current frame.
 pub fn view_scene(request: &SceneRequest, desc: &ViewerDesc, stop: &AtomicBool) -> Result<String> {
-    let scene = load_scene(request.scene)?;
+    let scene = load_scene(request.scene, request.env)?;
     let plan = plan(
         &scene,
         request.quality,

@@ -89,6 +89,8 @@ impl ShapePlan {
 pub struct Effects {
     pub area_lights: bool,
     pub punctual_lights: bool,
+    /// An environment lights the scene (`--env`, or white for a scene without light).
+    pub environment: bool,
     pub glossy: bool,
     pub transmission: bool,
     pub textures: bool,
@@ -149,10 +151,10 @@ pub fn plan(
     seed: u64,
 ) -> Result<BakePlan> {
     let effects = scene_effects(scene);
-    if !effects.area_lights && !effects.punctual_lights {
+    if !effects.area_lights && !effects.punctual_lights && !effects.environment {
         bail!(
-            "scene {:?} has no light (no emissive material and no KHR_lights_punctual light): \
-             a bake would be black",
+            "scene {:?} has no light (no emissive material, no KHR_lights_punctual light and \
+             no environment): a bake would be black",
             scene.name
         );
     }
@@ -306,6 +308,7 @@ fn scene_effects(scene: &Scene) -> Effects {
     Effects {
         area_lights: emitting,
         punctual_lights: scene.lights.iter().any(|l| l.intensity.max_element() > 0.0),
+        environment: scene.environment.is_some(),
         glossy: used.iter().any(|m| !view_independent(m).0),
         transmission: used.iter().any(|m| m.transmission > 0.0),
         textures: !scene.textures.is_empty(),
@@ -325,9 +328,10 @@ impl fmt::Display for BakePlan {
         )?;
         writeln!(
             f,
-            "effects: area lights {}, punctual lights {}, glossy paths {}, transmission {}, textures {}",
+            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}",
             on(e.area_lights),
             on(e.punctual_lights),
+            on(e.environment),
             on(e.glossy),
             on(e.transmission),
             on(e.textures)
@@ -428,10 +432,14 @@ mod tests {
     }
 
     #[test]
-    fn a_scene_without_light_is_an_error() {
+    fn a_scene_without_light_or_environment_is_an_error() {
         let s = scene(vec![material(0.0, 1.0, 0.0)]);
         let err = plan(&s, Quality::Draft, &SettingsOverrides::default(), 1).unwrap_err();
         assert!(err.to_string().contains("no light"), "{err}");
+        let mut furnace = s.clone();
+        furnace.environment = Some(crate::scene::Environment::WHITE);
+        let p = plan(&furnace, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+        assert!(p.effects.environment && p.to_string().contains("environment on"));
         let mut lit = s.clone();
         lit.lights.push(Light {
             name: "sun".into(),
