@@ -162,9 +162,10 @@ fn validator_corpus_through_the_plan_command_never_panics_or_hangs() {
     // Measured on tests/data/validator: how the importer and the planner treat the corpus. A
     // changed count is a changed behaviour, to be explained (and this table updated) or fixed.
     // The three "other" are two node graphs with a node reached twice and a primitive whose
-    // POSITION accessor does not exist; the three planned files have a punctual light.
+    // POSITION accessor does not exist. Of the 242 planned files three have a punctual light;
+    // the other 239 have no light and are planned in the white environment (before it, those
+    // 239 were refused with "has no light").
     let expected = [
-        ("no light", 239),
         ("fails validation", 67),
         ("does not parse", 51),
         ("bad GLB header", 7),
@@ -176,12 +177,12 @@ fn validator_corpus_through_the_plan_command_never_panics_or_hangs() {
         .map(|&(reason, count)| (reason.to_string(), count))
         .collect();
     assert_eq!(reasons, expected, "refusals per reason");
-    assert_eq!(planned, 3, "corpus files planned");
+    assert_eq!(planned, 242, "corpus files planned");
     planner_and_position_maps_on_the_corpus_geometry(&files);
 }
 
-/// Most corpus files have no light, so `plan` stops there: give every loadable file a light
-/// and run the planner and an 8×8 position map of each planned shape in-process, where a
+/// The planner in-process (where the white environment of `load_scene` is not added), with a
+/// light given to every loadable file: run the planner and an 8×8 position map of each planned shape in-process, where a
 /// panic is caught and named.
 fn planner_and_position_maps_on_the_corpus_geometry(files: &[PathBuf]) {
     use slfvk::bake::plan::{plan, Quality};
