@@ -131,6 +131,7 @@ fn a_lambertian_sphere_in_the_white_environment_has_radiance_equal_to_its_albedo
     let integrator = Integrator::new(Tracer::new(&s), PathParams::default());
     for (p, (hit, wo)) in probes(&integrator, 0, 8).into_iter().enumerate() {
         let l = radiance(&integrator, &hit, wo, 8192, hash_words(&[7, p as u64]));
+        eprintln!("white environment, albedo {albedo}: probe {p} L = {l}");
         for c in l.to_array() {
             assert!(
                 (c - albedo).abs() < 0.01 * albedo,
@@ -171,6 +172,7 @@ fn a_white_furnace_of_shapes_that_see_each_other_has_radiance_one_everywhere() {
     points.push((facing, Vec3::X));
     for (p, (hit, wo)) in points.into_iter().enumerate() {
         let l = radiance(&integrator, &hit, wo, 4096, hash_words(&[9, p as u64]));
+        eprintln!("white furnace: probe {p} L = {l}");
         for c in l.to_array() {
             assert!((c - 1.0).abs() < 0.02, "probe {p}: L = {l}, not 1");
         }
@@ -233,6 +235,7 @@ fn a_lambertian_sphere_in_a_map_has_the_quadrature_radiance() {
         let expected = irradiance(&map, hit.shading_normal, 4) * (albedo / PI);
         let l = radiance(&integrator, &hit, wo, 8192, hash_words(&[11, p as u64]));
         let error = (l - expected).abs().max_element() / expected.max_element();
+        eprintln!("map: probe {p} L = {l}, quadrature {expected} (error {error:.4})");
         assert!(error < 0.02, "probe {p}: L = {l}, quadrature {expected}");
     }
 }

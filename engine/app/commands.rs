@@ -270,9 +270,13 @@ pub struct ExportArgs {
     pub output: PathBuf,
 }
 
-/// `slfvk export-scene`: writes the (built-in) scene as glTF 2.0.
+/// `slfvk export-scene`: writes the (built-in) scene as glTF 2.0. glTF has no environment, so
+/// none is loaded (and an unlit scene gets no notice about one).
 pub fn export_command(args: &ExportArgs) -> Result<String> {
-    let scene = load_scene(args.scene.as_deref(), None)?;
+    let scene = match args.scene.as_deref() {
+        Some(path) => scene::import::load(path)?,
+        None => scene::builtin::builtin_scene(),
+    };
     scene::export::export(&scene, &args.output)?;
     Ok(format!(
         "{} shapes → {}\n",
