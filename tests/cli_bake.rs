@@ -108,15 +108,34 @@ fn a_scene_without_light_plans_and_bakes_in_the_white_environment_with_a_notice(
 
 #[test]
 fn bad_environments_and_a_bad_quality_are_errors_with_exit_code_1() {
-    for (env, needle) in [
-        ("sky", "not implemented"),
-        ("map.png", "expected white or an .exr/.hdr"),
-        ("/nonexistent/map.exr", "/nonexistent/map.exr"),
+    for (args, needle) in [
+        (
+            &["--env", "map.png"][..],
+            "expected white, sky or an .exr/.hdr",
+        ),
+        (&["--env", "/nonexistent/map.exr"], "/nonexistent/map.exr"),
+        (
+            &["--env", "white", "--turbidity", "3"],
+            "apply to --env sky only",
+        ),
+        (&["--env", "sky", "--turbidity", "20"], "turbidity 20"),
+        (&["--env", "sky", "--sun-elevation=-5"], "above the horizon"),
     ] {
-        let out = slfvk(&["plan", "--env", env]);
+        let out = slfvk(&[&["plan"][..], args].concat());
         assert_eq!(out.status.code(), Some(1), "{}", text(&out));
-        assert!(text(&out).contains(needle), "--env {env}: {}", text(&out));
+        assert!(text(&out).contains(needle), "{args:?}: {}", text(&out));
     }
+    let out = slfvk(&[
+        "plan",
+        "--env",
+        "sky",
+        "--sun-elevation",
+        "30",
+        "--quality",
+        "draft",
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("environment on"), "{}", text(&out));
     // Unlit and without UVs: planned (in the white environment), its one shape excluded.
     let no_light = models().join("Box-Embedded/Box.gltf");
     let out = slfvk(&["plan", no_light.to_str().unwrap()]);

@@ -21,32 +21,55 @@ use std::sync::Arc;
 /// scene has them.
 #[derive(Args, Clone, Debug)]
 pub struct EnvArgs {
-    /// Environment seen by rays that leave the scene: `white` (uniform radiance 1) or an
-    /// equirectangular `.exr`/`.hdr` map. Default: none, or `white` when the scene has no
-    /// light of its own.
-    #[arg(long, value_name = "white|FILE.exr|FILE.hdr")]
+    /// Environment seen by rays that leave the scene: `white` (uniform radiance 1), `sky`
+    /// (the Preetham daylight sky, no solar disc) or an equirectangular `.exr`/`.hdr` map.
+    /// Default: none, or `white` when the scene has no light of its own.
+    #[arg(long, value_name = "white|sky|FILE.exr|FILE.hdr")]
     pub env: Option<String>,
     /// Multiplies the environment's radiance.
     #[arg(long, default_value_t = 1.0, requires = "env")]
     pub env_scale: f32,
+    /// `--env sky`: the sun's elevation above the horizon in degrees (default 45).
+    #[arg(long, value_name = "DEG")]
+    pub sun_elevation: Option<f32>,
+    /// `--env sky`: the sun's azimuth in degrees, 0 towards −Z, 90 towards +X (default 0).
+    #[arg(long, value_name = "DEG")]
+    pub sun_azimuth: Option<f32>,
+    /// `--env sky`: atmospheric turbidity, 1.7 (clear) to 10 (hazy) (default 3).
+    #[arg(long)]
+    pub turbidity: Option<f32>,
 }
 
 impl EnvArgs {
     /// What `--env` asks for (`None`: not given).
     pub fn spec(&self) -> Result<Option<EnvSpec>> {
         let scale = self.env_scale;
+        let sky_flags = [self.sun_elevation, self.sun_azimuth, self.turbidity];
+        if self.env.as_deref() != Some("sky") && sky_flags.iter().any(Option::is_some) {
+            bail!("--sun-elevation, --sun-azimuth and --turbidity apply to --env sky only");
+        }
         Ok(match self.env.as_deref() {
             None => None,
             Some("white") => Some(EnvSpec::White { scale }),
-            Some("sky") => bail!(
-                "--env sky: the analytic sky is not implemented yet; use --env white or an \
-                 .exr/.hdr map"
-            ),
+            Some("sky") => {
+                let elevation = self.sun_elevation.unwrap_or(45.0).to_radians();
+                let azimuth = self.sun_azimuth.unwrap_or(0.0).to_radians();
+                let sun = glam::Vec3::new(
+                    elevation.cos() * azimuth.sin(),
+                    elevation.sin(),
+                    -elevation.cos() * azimuth.cos(),
+                );
+                Some(EnvSpec::Sky {
+                    sun,
+                    turbidity: self.turbidity.unwrap_or(3.0),
+                    scale,
+                })
+            }
             Some(file) => {
                 let path = PathBuf::from(file);
                 let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
                 if !ext.eq_ignore_ascii_case("exr") && !ext.eq_ignore_ascii_case("hdr") {
-                    bail!("--env {file}: expected white or an .exr/.hdr file");
+                    bail!("--env {file}: expected white, sky or an .exr/.hdr file");
                 }
                 Some(EnvSpec::Map { path, scale })
             }

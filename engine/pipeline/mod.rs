@@ -52,6 +52,12 @@ pub enum EnvSpec {
     White { scale: f32 },
     /// An equirectangular `.exr` or `.hdr` map, times `scale`.
     Map { path: PathBuf, scale: f32 },
+    /// The Preetham sky ([`scene::sky`]) with the sun towards `sun`, times `scale`.
+    Sky {
+        sun: glam::Vec3,
+        turbidity: f32,
+        scale: f32,
+    },
 }
 
 impl EnvSpec {
@@ -66,6 +72,16 @@ impl EnvSpec {
                 Ok(Environment::Uniform(glam::Vec3::splat(*scale)))
             }
             EnvSpec::Map { path, scale } => Environment::load_map(path, *scale),
+            EnvSpec::Sky {
+                sun,
+                turbidity,
+                scale,
+            } => {
+                let map = scene::sky::Sky::new(*sun, *turbidity)
+                    .and_then(|sky| sky.to_map(*scale))
+                    .context("--env sky")?;
+                Ok(Environment::Map(map))
+            }
         }
     }
 }

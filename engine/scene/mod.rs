@@ -1,5 +1,5 @@
 //! The scene: the model every stage reads ([`Scene`]), glTF import and export, the built-in
-//! scene, the environment, texture lookup, and the BVH that rays are traced against.
+//! scene, the environment (and the analytic sky), texture lookup, and the BVH that rays are traced against.
 #![forbid(unsafe_code)]
 
 pub mod builtin;
@@ -10,6 +10,7 @@ pub mod export;
 mod hash;
 pub mod import;
 mod model;
+pub mod sky;
 pub mod texture;
 
 pub use environment::{Environment, EnvironmentMap};
