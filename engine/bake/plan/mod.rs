@@ -98,6 +98,8 @@ impl ShapePlan {
 pub struct Effects {
     pub area_lights: bool,
     pub punctual_lights: bool,
+    /// An environment lights the scene (`--env`, or white for a scene without light).
+    pub environment: bool,
     pub glossy: bool,
     pub transmission: bool,
     pub textures: bool,
@@ -167,10 +169,10 @@ pub fn plan(
         .map(|m| gloss::effective(scene, m))
         .collect();
     let effects = scene_effects(scene, &effective);
-    if !effects.area_lights && !effects.punctual_lights {
+    if !effects.area_lights && !effects.punctual_lights && !effects.environment {
         bail!(
-            "scene {:?} has no light (no emissive material and no KHR_lights_punctual light): \
-             a bake would be black",
+            "scene {:?} has no light (no emissive material, no KHR_lights_punctual light and \
+             no environment): a bake would be black",
             scene.name
         );
     }
@@ -370,6 +372,7 @@ fn scene_effects(scene: &Scene, effective: &[(Material, Option<String>)]) -> Eff
     Effects {
         area_lights: emitting,
         punctual_lights: scene.lights.iter().any(|l| l.intensity.max_element() > 0.0),
+        environment: scene.environment.is_some(),
         glossy: used.iter().any(|m| !view_independent(m).0),
         transmission: used.iter().any(|m| m.transmission > 0.0),
         textures: !scene.textures.is_empty(),
@@ -389,9 +392,10 @@ impl fmt::Display for BakePlan {
         )?;
         writeln!(
             f,
-            "effects: area lights {}, punctual lights {}, glossy paths {}, transmission {}, textures {}",
+            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}",
             on(e.area_lights),
             on(e.punctual_lights),
+            on(e.environment),
             on(e.glossy),
             on(e.transmission),
             on(e.textures)
@@ -498,10 +502,14 @@ mod tests {
     }
 
     #[test]
-    fn a_scene_without_light_is_an_error() {
+    fn a_scene_without_light_or_environment_is_an_error() {
         let s = scene(vec![material(0.0, 1.0, 0.0)]);
         let err = plan(&s, Quality::Draft, &SettingsOverrides::default(), 1).unwrap_err();
         assert!(err.to_string().contains("no light"), "{err}");
+        let mut furnace = s.clone();
+        furnace.environment = Some(crate::scene::Environment::WHITE);
+        let p = plan(&furnace, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+        assert!(p.effects.environment && p.to_string().contains("environment on"));
         let mut lit = s.clone();
         lit.lights.push(Light {
             name: "sun".into(),
