@@ -240,8 +240,8 @@ fn planner_and_position_maps_on_the_corpus_geometry(files: &[PathBuf]) {
         panicked.len()
     );
     assert!(panicked.is_empty(), "panicked on {panicked:?}");
-    // Regression floor, measured: 242 (the rest do not load); the corpus's meshes have no
-    // UVs, so its shapes are excluded from the plan and few position maps exist.
+    // Regression floor, measured: 242 (the rest do not load), with 0 shapes excluded and 0
+    // position maps made (measured with generated lightmap UVs, engine/scene/lightmap.rs).
     assert!(
         planned >= 240,
         "only {planned} corpus scenes planned with a light"
@@ -513,7 +513,9 @@ fn adversarial_cases() -> Vec<Case> {
     ));
     let mut m = quad();
     m.uvs = None;
-    cases.push(case("no_uvs.gltf", &scene_json(&m), nothing_to_bake(&[])));
+    // A missing, tiling or NaN lightmap set gets generated UVs (engine/scene/lightmap.rs): the
+    // shape bakes. Overlap inside [0, 1]² is not regenerated: the position map refuses it.
+    cases.push(case("no_uvs.gltf", &scene_json(&m), plans(&[])));
     let mut m = quad();
     m.uvs = Some(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 0.0]]); // both triangles on one half
     cases.push(case(
@@ -529,11 +531,11 @@ fn adversarial_cases() -> Vec<Case> {
     cases.push(case(
         "uvs_outside.gltf",
         &scene_json(&m),
-        nothing_to_bake(&[]),
+        plans(&[]),
     ));
     let mut m = quad();
     m.uvs.as_mut().unwrap()[2] = [nan, 1.0];
-    cases.push(case("uvs_nan.gltf", &scene_json(&m), nothing_to_bake(&[])));
+    cases.push(case("uvs_nan.gltf", &scene_json(&m), plans(&[])));
 
     let mut m = quad();
     m.indices = Some(vec![0, 1, 7]);

@@ -59,8 +59,9 @@ use crate::scene::Shape;
 pub const MAX_AXIS: u32 = 1 << 16;
 /// The most texels in one map (2^26: 64 Mi texels, about 4.5 GB of samples).
 pub const MAX_TEXELS: u64 = 1 << 26;
-/// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round).
-pub const UV_EPSILON: f32 = 1e-4;
+/// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round);
+/// the importer's test for generating lightmap UVs uses the same tolerance.
+pub use crate::scene::lightmap::UV_EPSILON;
 /// The widest gutter accepted; the gutter search costs (2·gutter + 1)² per uncovered texel.
 pub const MAX_GUTTER: u32 = 16;
 

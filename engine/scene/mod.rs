@@ -1,5 +1,6 @@
 //! The scene: the model every stage reads ([`Scene`]), glTF import and export, the built-in
-//! scene, texture lookup, and the BVH that rays are traced against.
+//! scene, texture lookup, lightmap UVs generated for shapes without a usable set, and the BVH
+//! that rays are traced against.
 #![forbid(unsafe_code)]
 
 pub mod builtin;
@@ -8,6 +9,7 @@ mod camera;
 pub mod export;
 mod hash;
 pub mod import;
+pub mod lightmap;
 mod model;
 pub mod texture;
 

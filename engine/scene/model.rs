@@ -42,6 +42,9 @@ pub struct Shape {
     /// "z":64, "w":32, "s":5, "k":8, "clusters":256}}`); `None` leaves the choice to the
     /// planner.
     pub slf: SettingsOverrides,
+    /// Set when the asset's lightmap set was unusable and `uv1` was generated
+    /// ([`super::lightmap`]): why, and the chart count, for the plan to report.
+    pub generated_lightmap: Option<super::lightmap::GeneratedLightmap>,
 }
 
 impl Shape {

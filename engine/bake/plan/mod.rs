@@ -18,7 +18,11 @@
 //!   (capped at 4× the preset) so the texture is not blurred by the spatial sampling.
 //! - Shapes without lightmap UVs cannot be baked: they are excluded with a warning (later
 //!   stages path-trace them). So are shapes whose lightmap UVs are NaN or lie outside
-//!   [0, 1]² (the position map's check, [`check_lightmap_uvs`]), with its reason.
+//!   [0, 1]² (the position map's check, [`check_lightmap_uvs`]), with its reason. The
+//!   importer generates lightmap UVs for such shapes ([`crate::scene::lightmap`]), so this
+//!   happens only to scenes built in code and to shapes whose material reads `TEXCOORD_1`; a
+//!   shape with generated UVs gets the reason as its first plan line
+//!   (`TEXCOORD_0 tiles (…): generated lightmap UVs, N charts`).
 //!
 //! # Limits
 //!
@@ -166,6 +170,9 @@ pub fn plan(
         }
         let material = &scene.materials[shape.material];
         let mut p = shape_plan(scene, i, material, preset);
+        if let Some(generated) = &shape.generated_lightmap {
+            p.reasons.insert(0, generated.to_string());
+        }
         apply_overrides(&mut p, &shape.slf, "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
         let notes = limits::validate(&p.name, &mut p.settings)

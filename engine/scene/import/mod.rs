@@ -44,9 +44,9 @@
 //! the node transform), and triangles of zero area (repeated or collinear corners) are dropped,
 //! and vertices only they used are removed, so no NaN reaches the bounds, the BVH or the bake.
 //! A shape left without triangles is skipped with a warning (it has no surface to bake).
-//! UV problems are the planner's and the position map's to report, because they depend on
-//! which set is the lightmap: a missing set, NaN or out-of-[0, 1]² lightmap UVs exclude the
-//! shape from the plan with the reason; overlapping charts are measured when rasterised.
+//! A shape whose lightmap set is missing, NaN or outside [0, 1]² gets generated lightmap UVs
+//! ([`super::lightmap`]) as the last step of the load; overlapping charts are the position
+//! map's to measure when rasterised, at the planner's X×Y.
 //!
 //! # Files
 //!
@@ -94,5 +94,7 @@ pub fn load(path: &Path) -> Result<Scene> {
 pub fn load_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<Scene> {
     let (document, blob) = document::parse_document(bytes)?;
     let buffers = document::load_buffers(&document, base, blob);
-    nodes::Importer::new(&document, &buffers, base, file).import()
+    let mut scene = nodes::Importer::new(&document, &buffers, base, file).import()?;
+    super::lightmap::generate_missing(&mut scene)?;
+    Ok(scene)
 }
