@@ -528,11 +528,7 @@ fn adversarial_cases() -> Vec<Case> {
     ));
     let mut m = quad();
     m.uvs.as_mut().unwrap()[2] = [3.0, 1.0];
-    cases.push(case(
-        "uvs_outside.gltf",
-        &scene_json(&m),
-        plans(&[]),
-    ));
+    cases.push(case("uvs_outside.gltf", &scene_json(&m), plans(&[])));
     let mut m = quad();
     m.uvs.as_mut().unwrap()[2] = [nan, 1.0];
     cases.push(case("uvs_nan.gltf", &scene_json(&m), plans(&[])));

@@ -161,7 +161,10 @@ fn generate(shape: &mut Shape) -> Result<u32> {
     for (new, &old) in order.iter().enumerate() {
         new_index[old] = new as u32;
     }
-    let xref: Vec<usize> = order.iter().map(|&i| out.vertices[i].xref as usize).collect();
+    let xref: Vec<usize> = order
+        .iter()
+        .map(|&i| out.vertices[i].xref as usize)
+        .collect();
     reindex(&mut shape.positions, &xref);
     reindex(&mut shape.normals, &xref);
     reindex(&mut shape.tangents, &xref);
@@ -169,7 +172,10 @@ fn generate(shape: &mut Shape) -> Result<u32> {
     // uvunwrap crops the page to the rows used and spans it with v ∈ [0, 1], so the atlas
     // fills [0, 1]² (texels are then taller than wide when the crop was short; the bench's
     // stretch figures measure exactly these UVs).
-    shape.uv1 = order.iter().map(|&i| Vec2::from(out.vertices[i].uv)).collect();
+    shape.uv1 = order
+        .iter()
+        .map(|&i| Vec2::from(out.vertices[i].uv))
+        .collect();
     shape.triangles = out
         .indices
         .chunks_exact(3)
