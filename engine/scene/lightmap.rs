@@ -7,10 +7,12 @@
 //!
 //! Why it looks the way it does:
 //! - **uvunwrap** (pure Rust: segmentation, LSCM + ARAP, shape packing) and not xatlas-rs: on
-//!   the repository's models it gave lower stretch and higher utilisation at a comparable time
-//!   (BENCHMARKS.md "Lightmap UV generation"), keeps C++ out of the build, and without its
-//!   `direct-solver` feature its output depends only on IEEE-754 arithmetic: bit-identical for
-//!   any thread count and CPU, which a cache key needs.
+//!   the repository's models and the built-in scene's shapes it gave lower L2 stretch (mean
+//!   within 0.6% of optimal on every curved mesh; xatlas folds Suzanne), 2–5× faster, with
+//!   xatlas packing 1–15 points denser (BENCHMARKS.md "Lightmap UV generation"); xatlas-rs
+//!   0.1.3 does not link on Linux as published. uvunwrap keeps C++ out of the build, and
+//!   without its `direct-solver` feature its output depends only on IEEE-754 arithmetic:
+//!   bit-identical for any thread count and CPU, which a cache key needs.
 //! - **Which shapes**: those whose lightmap set is missing, not finite, or outside [0, 1]² by
 //!   more than [`UV_EPSILON`] ([`unusable_reason`]). Overlap within [0, 1]² is measured later,
 //!   by the position map at the planner's X×Y, and still refuses the bake. A shape whose
@@ -31,12 +33,10 @@
 //!   `export-scene` writes them as `TEXCOORD_1`, and the plan prints
 //!   [`Shape::generated_lightmap`] per shape.
 
-use std::fmt;
-
 use anyhow::{Context, Result};
 use glam::Vec2;
 
-use super::{Material, Scene, Shape};
+use super::{GeneratedLightmap, Material, Scene, Shape};
 
 /// The atlas resolution generated UVs are packed for (module docs: gutters).
 pub const RESOLUTION_HINT: u32 = 128;
@@ -44,25 +44,6 @@ pub const RESOLUTION_HINT: u32 = 128;
 pub const PADDING: u32 = 2;
 /// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round).
 pub const UV_EPSILON: f32 = 1e-4;
-
-/// Why a shape's lightmap UVs were generated, and how many charts the atlas has.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct GeneratedLightmap {
-    /// What was wrong with the asset's set, e.g. `TEXCOORD_0 tiles (23 of 673 coordinates
-    /// outside [0, 1]²)`.
-    pub reason: String,
-    pub charts: u32,
-}
-
-impl fmt::Display for GeneratedLightmap {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{}: generated lightmap UVs, {} charts",
-            self.reason, self.charts
-        )
-    }
-}
 
 /// Why `shape`'s lightmap set cannot be baked as it is, if it cannot: missing, not finite, or
 /// outside [0, 1]² (only the vertices a triangle uses count).
@@ -165,10 +146,10 @@ fn generate(shape: &mut Shape) -> Result<u32> {
         .iter()
         .map(|&i| out.vertices[i].xref as usize)
         .collect();
-    reindex(&mut shape.positions, &xref);
-    reindex(&mut shape.normals, &xref);
-    reindex(&mut shape.tangents, &xref);
-    reindex(&mut shape.uv0, &xref);
+    reindex(&mut shape.positions, &xref, "POSITION")?;
+    reindex(&mut shape.normals, &xref, "normals")?;
+    reindex(&mut shape.tangents, &xref, "tangents")?;
+    reindex(&mut shape.uv0, &xref, "TEXCOORD_0")?;
     // uvunwrap crops the page to the rows used and spans it with v ∈ [0, 1], so the atlas
     // fills [0, 1]² (texels are then taller than wide when the crop was short; the bench's
     // stretch figures measure exactly these UVs).
@@ -184,9 +165,17 @@ fn generate(shape: &mut Shape) -> Result<u32> {
     Ok(atlas.chart_count)
 }
 
-/// `attribute[i]` becomes `attribute[xref[i]]` (absent attributes stay absent).
-fn reindex<T: Copy>(attribute: &mut Vec<T>, xref: &[usize]) {
+/// `attribute[i]` becomes `attribute[xref[i]]` (absent attributes stay absent); an error naming
+/// the attribute when it is shorter than the positions.
+fn reindex<T: Copy>(attribute: &mut Vec<T>, xref: &[usize], name: &str) -> Result<()> {
     if !attribute.is_empty() {
-        *attribute = xref.iter().map(|&i| attribute[i]).collect();
+        let picked: Option<Vec<T>> = xref.iter().map(|&i| attribute.get(i).copied()).collect();
+        *attribute = picked.with_context(|| {
+            format!(
+                "{name} has {} entries, fewer than the positions",
+                attribute.len()
+            )
+        })?;
     }
+    Ok(())
 }

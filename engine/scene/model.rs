@@ -6,6 +6,8 @@
 //! (`emissiveFactor × KHR_materials_emissive_strength`, times the emissive texture); point and
 //! spot intensity is radiant intensity [W/sr], directional intensity is irradiance [W/m²].
 
+use std::fmt;
+
 use crate::slf::settings::SettingsOverrides;
 use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 
@@ -44,7 +46,7 @@ pub struct Shape {
     pub slf: SettingsOverrides,
     /// Set when the asset's lightmap set was unusable and `uv1` was generated
     /// ([`super::lightmap`]): why, and the chart count, for the plan to report.
-    pub generated_lightmap: Option<super::lightmap::GeneratedLightmap>,
+    pub generated_lightmap: Option<GeneratedLightmap>,
 }
 
 impl Shape {
@@ -61,6 +63,26 @@ impl Shape {
     /// The three corner positions of triangle `i`.
     pub fn triangle(&self, i: usize) -> [Vec3; 3] {
         self.triangles[i].map(|v| self.positions[v as usize])
+    }
+}
+
+/// Why a shape's lightmap UVs were generated ([`super::lightmap`]), and how many charts the
+/// atlas has.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GeneratedLightmap {
+    /// What was wrong with the asset's set, e.g. `TEXCOORD_0 tiles (23 of 673 coordinates
+    /// outside [0, 1]²)`.
+    pub reason: String,
+    pub charts: u32,
+}
+
+impl fmt::Display for GeneratedLightmap {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}: generated lightmap UVs, {} charts",
+            self.reason, self.charts
+        )
     }
 }
 
