@@ -7,6 +7,8 @@
 //! spot intensity is radiant intensity [W/sr], directional intensity is irradiance [W/m²].
 
 use super::environment::Environment;
+use std::fmt;
+
 use crate::slf::settings::SettingsOverrides;
 use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 
@@ -61,6 +63,9 @@ pub struct Shape {
     /// "z":64, "w":32, "s":5, "k":8, "clusters":256}}`); `None` leaves the choice to the
     /// planner.
     pub slf: SettingsOverrides,
+    /// Set when the asset's lightmap set was unusable and `uv1` was generated
+    /// ([`super::lightmap`]): why, and the chart count, for the plan to report.
+    pub generated_lightmap: Option<GeneratedLightmap>,
 }
 
 impl Shape {
@@ -77,6 +82,26 @@ impl Shape {
     /// The three corner positions of triangle `i`.
     pub fn triangle(&self, i: usize) -> [Vec3; 3] {
         self.triangles[i].map(|v| self.positions[v as usize])
+    }
+}
+
+/// Why a shape's lightmap UVs were generated ([`super::lightmap`]), and how many charts the
+/// atlas has.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GeneratedLightmap {
+    /// What was wrong with the asset's set, e.g. `TEXCOORD_0 tiles (23 of 673 coordinates
+    /// outside [0, 1]²)`.
+    pub reason: String,
+    pub charts: u32,
+}
+
+impl fmt::Display for GeneratedLightmap {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}: generated lightmap UVs, {} charts",
+            self.reason, self.charts
+        )
     }
 }
 

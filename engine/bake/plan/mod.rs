@@ -24,7 +24,11 @@
 //!   by the spatial sampling.
 //! - Shapes without lightmap UVs cannot be baked: they are excluded with a warning (later
 //!   stages path-trace them). So are shapes whose lightmap UVs are NaN or lie outside
-//!   [0, 1]² (the position map's check, [`check_lightmap_uvs`]), with its reason.
+//!   [0, 1]² (the position map's check, [`check_lightmap_uvs`]), with its reason. The
+//!   importer generates lightmap UVs for such shapes ([`crate::scene::lightmap`]), so this
+//!   happens only to scenes built in code and to shapes whose material reads `TEXCOORD_1`; a
+//!   shape with generated UVs gets the reason as its first plan line
+//!   (`TEXCOORD_0 tiles (…): generated lightmap UVs, N charts`).
 //!
 //! # Limits
 //!
@@ -195,6 +199,9 @@ pub fn plan(
     for i in bakeable {
         let shape = &scene.shapes[i];
         let mut p = shape_plan(scene, i, &effective[shape.material], preset, texel_density);
+        if let Some(generated) = &shape.generated_lightmap {
+            p.reasons.insert(0, generated.to_string());
+        }
         apply_overrides(&mut p, &shape.slf, "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
         let notes = limits::validate(&p.name, &mut p.settings)
