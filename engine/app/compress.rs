@@ -112,12 +112,9 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
         };
         writeln!(
             out,
-            "  {:<32} {}×{} points, {}×{} directions, s={}, spp={}, plan k={} η={}, {:.1} MiB{held}",
+            "  {:<32} {}, s={}, spp={}, plan k={} η={}, {:.1} MiB{held}",
             s.name,
-            s.settings.grid.x,
-            s.settings.grid.y,
-            s.settings.grid.z,
-            s.settings.grid.w,
+            s.settings.grid,
             s.settings.sampling.s,
             s.settings.sampling.spp,
             s.settings.compression.k,

@@ -140,12 +140,9 @@ impl fmt::Display for ShapeSummary<'_> {
         let (i, g) = (self.info, self.figures);
         writeln!(
             f,
-            "{} ({}×{} points, {}×{} directions, k={}{}, η={}, {})",
+            "{} ({}, k={}{}, η={}, {})",
             i.name,
-            i.settings.grid.x,
-            i.settings.grid.y,
-            i.settings.grid.z,
-            i.settings.grid.w,
+            i.settings.grid,
             i.settings.compression.k,
             if i.settings.compression.k == 0 {
                 " (mean only)"

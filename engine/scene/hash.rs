@@ -49,15 +49,7 @@ impl Hasher {
             }
             AlphaMode::Blend => self.word(2),
         }
-        for t in [
-            &m.base_color_texture,
-            &m.metallic_roughness_texture,
-            &m.normal_texture,
-            &m.emissive_texture,
-            &m.specular_texture,
-            &m.specular_color_texture,
-            &m.transmission_texture,
-        ] {
+        for t in m.textures() {
             self.texture_ref(t);
         }
     }

@@ -100,17 +100,9 @@ pub fn generate_missing(scene: &mut Scene) -> Result<()> {
 
 /// Whether any texture of `m` samples `TEXCOORD_1`.
 fn reads_texcoord_1(m: &Material) -> bool {
-    [
-        &m.base_color_texture,
-        &m.metallic_roughness_texture,
-        &m.normal_texture,
-        &m.emissive_texture,
-        &m.specular_texture,
-        &m.specular_color_texture,
-        &m.transmission_texture,
-    ]
-    .iter()
-    .any(|t| t.is_some_and(|t| t.texcoord == 1))
+    m.textures()
+        .iter()
+        .any(|t| t.is_some_and(|t| t.texcoord == 1))
 }
 
 /// Unwraps `shape` into one atlas page, stores the result as `uv1` with the vertex arrays

@@ -184,6 +184,19 @@ impl Default for Material {
 }
 
 impl Material {
+    /// Every texture slot, in a fixed order (the content hash depends on it).
+    pub fn textures(&self) -> [&Option<TextureRef>; 7] {
+        [
+            &self.base_color_texture,
+            &self.metallic_roughness_texture,
+            &self.normal_texture,
+            &self.emissive_texture,
+            &self.specular_texture,
+            &self.specular_color_texture,
+            &self.transmission_texture,
+        ]
+    }
+
     /// Whether the material emits light anywhere (a zero factor switches the texture off).
     pub fn is_emissive(&self) -> bool {
         self.emissive.max_element() > 0.0

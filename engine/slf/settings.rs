@@ -54,6 +54,17 @@ impl Grid {
     }
 }
 
+/// `X×Y points, Z×W directions`, as `info`, `compress` and the plan print a grid.
+impl std::fmt::Display for Grid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}×{} points, {}×{} directions",
+            self.x, self.y, self.z, self.w
+        )
+    }
+}
+
 /// How each direction of the grid is estimated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Sampling {
