@@ -199,9 +199,6 @@ pub fn plan(
     for i in bakeable {
         let shape = &scene.shapes[i];
         let mut p = shape_plan(scene, i, &effective[shape.material], preset, texel_density);
-        if let Some(generated) = &shape.generated_lightmap {
-            p.reasons.insert(0, generated.to_string());
-        }
         apply_overrides(&mut p, &shape.slf, "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
         let notes = limits::validate(&p.name, &mut p.settings)
@@ -241,8 +238,11 @@ fn shape_plan(
     texel_density: Option<f64>,
 ) -> ShapePlan {
     let (diffuse, why) = view_independent(m);
-    let mut reasons: Vec<String> = gloss_note.iter().cloned().collect();
     let shape = &scene.shapes[index];
+    // Generated lightmap UVs first: they decide what the rest of the reasons are about.
+    let mut reasons: Vec<String> = (shape.generated_lightmap.iter().map(ToString::to_string))
+        .chain(gloss_note.iter().cloned())
+        .collect();
     let xy = spatial_resolution(scene, shape, m, preset, texel_density, &mut reasons);
     let grid = |z, w| Grid { x: xy, y: xy, z, w };
     let settings = if diffuse {
