@@ -3,7 +3,8 @@
 //!
 //! A build says what it does on stderr as it goes (why it bakes, the bake's progress bars, the
 //! compression figures), since it runs before a viewer or a host shows anything and can take
-//! minutes. It compresses on the GPU, or on the CPU when no Vulkan device exists. Ctrl-C (the
+//! minutes. It compresses on the GPU, or on the CPU when no Vulkan device exists or the device
+//! is a CPU implementation (lavapipe), where the CPU backend is far faster. Ctrl-C (the
 //! cancel flag) stops the bake after its current tile and keeps the rows for the next run.
 #![forbid(unsafe_code)]
 
@@ -11,6 +12,7 @@ use super::cache::{slf_candidates, SlfKey};
 use super::compress::{compress_file, Backend, CompressOptions, CompressReport};
 use crate::bake::plan::BakePlan;
 use crate::bake::run::{bake, BakeOptions};
+use crate::gpu::{Device, DeviceType};
 use crate::scene::Scene;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -35,7 +37,7 @@ impl SlfSource {
 }
 
 /// The up-to-date `.slf` of `scene` and `plan`, building it into `cache` when none exists
-/// (bake with progress, then compress on the GPU, or the CPU when no Vulkan device exists).
+/// (bake with progress, then compress on the GPU, or the CPU when no GPU exists).
 pub fn find_or_build_slf(
     scene: &Scene,
     scene_path: Option<&Path>,
@@ -94,15 +96,31 @@ fn bake_for_cache(scene: &Scene, plan: &BakePlan, raw: &Path, cancel: &AtomicBoo
     Ok(())
 }
 
-/// [`compress_file`] of `raw` into `slf` with the plan's settings: on the GPU, on the CPU when
-/// no device exists.
+/// [`compress_file`] of `raw` into `slf` with the plan's settings: on the GPU when the default
+/// device is one, on the CPU when no Vulkan device exists or the device is a CPU implementation
+/// (lavapipe): there the GPU backend runs the same arithmetic about 79× slower than the CPU
+/// backend (BENCHMARKS.md, "CPCA"), so a first `slfvk run` would wait minutes for nothing.
 fn compress_any_backend(raw: &Path, slf: &Path, cancel: &AtomicBool) -> Result<CompressReport> {
-    let gpu = CompressOptions::new(Backend::Gpu);
-    match compress_file(raw, slf, &gpu, cancel) {
+    let cpu = CompressOptions::new(Backend::Cpu);
+    let device = match Device::open_default() {
+        Ok(device) => device,
         Err(e) if crate::gpu::is_no_device(&e) => {
             eprintln!("no Vulkan device for compression ({e:#}); compressing on the CPU");
-            compress_file(raw, slf, &CompressOptions::new(Backend::Cpu), cancel)
+            return compress_file(raw, slf, &cpu, cancel);
         }
-        result => result,
+        Err(e) => return Err(e.context("opening the Vulkan device for compression")),
+    };
+    if device.adapter().device_type == DeviceType::Cpu {
+        eprintln!(
+            "the Vulkan device {:?} runs on the CPU; compressing with the CPU backend, which is \
+             faster there",
+            device.adapter().name
+        );
+        return compress_file(raw, slf, &cpu, cancel);
     }
+    let gpu = CompressOptions {
+        device: Some(device),
+        ..CompressOptions::new(Backend::Gpu)
+    };
+    compress_file(raw, slf, &gpu, cancel)
 }
