@@ -8,6 +8,9 @@
 //!   importance sampling and MIS);
 //! - `.exr` and `.hdr` maps are read as written, with `--env-scale` applied.
 
+mod common;
+
+use common::shapes::sphere;
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::math::{hash_words, latlong_direction};
 use slfvk::scene::{Environment, EnvironmentMap, Material, Scene, Shape};
@@ -15,51 +18,6 @@ use slfvk::trace::integrator::{Integrator, PathParams};
 use slfvk::trace::sampler::Sampler;
 use slfvk::trace::tracer::{SurfaceHit, Tracer};
 use std::f32::consts::PI;
-
-/// A UV sphere of `radius` about `centre`, facing outwards, `seg × rings` quads.
-fn sphere(centre: Vec3, radius: f32, seg: u32, rings: u32, material: usize) -> Shape {
-    let mut positions = Vec::new();
-    let mut normals = Vec::new();
-    let mut uv0 = Vec::new();
-    for r in 0..=rings {
-        let phi = PI * r as f32 / rings as f32;
-        for s in 0..=seg {
-            let theta = 2.0 * PI * s as f32 / seg as f32;
-            let d = Vec3::new(phi.sin() * theta.cos(), phi.cos(), phi.sin() * theta.sin());
-            positions.push(centre + d * radius);
-            normals.push(d);
-            uv0.push(Vec2::new(s as f32 / seg as f32, r as f32 / rings as f32));
-        }
-    }
-    let mut triangles = Vec::new();
-    let row = seg + 1;
-    for r in 0..rings {
-        for s in 0..seg {
-            let (a, b, c, d) = (
-                r * row + s,
-                r * row + s + 1,
-                (r + 1) * row + s,
-                (r + 1) * row + s + 1,
-            );
-            // Counter-clockwise seen from outside; no zero-area triangles at the poles.
-            if r > 0 {
-                triangles.push([a, b, c]);
-            }
-            if r + 1 < rings {
-                triangles.push([b, d, c]);
-            }
-        }
-    }
-    Shape {
-        name: format!("sphere{material}"),
-        material,
-        positions,
-        normals,
-        uv0,
-        triangles,
-        ..Default::default()
-    }
-}
 
 fn lambert(albedo: f32) -> Material {
     Material {
