@@ -37,7 +37,7 @@ pub(super) fn read_vectors<const N: usize>(
 }
 
 /// A component's float value: normalized integers map to [0, 1] or [−1, 1].
-fn to_float(value: f64, ty: DataType, normalized: bool) -> f32 {
+pub(super) fn to_float(value: f64, ty: DataType, normalized: bool) -> f32 {
     if !normalized {
         return value as f32;
     }

@@ -13,6 +13,7 @@ pub(super) const LOG_TARGET: &str = "slfvk::scene::import";
 
 /// glTF extensions this importer reads (and the exporter may write).
 pub const SUPPORTED_EXTENSIONS: &[&str] = &[
+    "KHR_draco_mesh_compression",
     "KHR_lights_punctual",
     "KHR_materials_emissive_strength",
     "KHR_materials_ior",

@@ -9,6 +9,7 @@ use gltf::Accessor;
 
 use super::accessors::{read_indices, read_vectors};
 use super::document::BufferData;
+use super::draco::DracoPrimitive;
 use crate::scene::Shape;
 
 /// The largest vertex coordinate magnitude kept: differences and cross products of
@@ -56,48 +57,98 @@ impl Dropped {
     }
 }
 
+/// Where a primitive's attributes come from: its accessors, or the decoded Draco stream for
+/// the semantics the extension carries.
+struct Source<'a> {
+    buffers: &'a [BufferData],
+    draco: Option<&'a DracoPrimitive>,
+}
+
+impl Source<'_> {
+    /// Whether the Draco stream carries `semantic` (its accessor's count is then advisory).
+    fn decodes(&self, semantic: &Semantic) -> bool {
+        self.draco.is_some_and(|d| d.carries(&semantic.to_string()))
+    }
+
+    /// `semantic`'s vectors, read as `accessor` declares them.
+    fn vectors<const N: usize>(
+        &self,
+        semantic: &Semantic,
+        accessor: &Accessor,
+    ) -> Result<Vec<[f32; N]>> {
+        let what = semantic.to_string();
+        let decoded = match self.draco {
+            Some(draco) => draco.vectors::<N>(&what, accessor)?,
+            None => None,
+        };
+        match decoded {
+            Some(values) => Ok(values),
+            None => {
+                read_vectors::<N>(accessor, self.buffers).with_context(|| format!("reading {what}"))
+            }
+        }
+    }
+}
+
 impl LocalMesh {
-    /// Reads and checks a primitive's attributes and triangles in its local space.
-    pub(super) fn read(primitive: &gltf::Primitive, buffers: &[BufferData]) -> Result<Self> {
+    /// Reads and checks a primitive's attributes and triangles in its local space, from its
+    /// accessors or, for a `KHR_draco_mesh_compression` primitive, its decoded Draco stream.
+    pub(super) fn read(
+        primitive: &gltf::Primitive,
+        document: &gltf::Document,
+        buffers: &[BufferData],
+    ) -> Result<Self> {
+        let draco = DracoPrimitive::decode(primitive, document, buffers)?;
+        let source = Source {
+            buffers,
+            draco: draco.as_ref(),
+        };
         let positions_accessor = primitive
             .get(&Semantic::Positions)
             .ok_or_else(|| anyhow!("the primitive has no POSITION attribute"))?;
-        let positions: Vec<Vec3> = read_vectors::<3>(&positions_accessor, buffers)
-            .context("reading POSITION")?
+        let positions: Vec<Vec3> = source
+            .vectors::<3>(&Semantic::Positions, &positions_accessor)?
             .into_iter()
             .map(Vec3::from)
             .collect();
         let count = positions.len();
-        let attribute = |semantic: Semantic, what: &str| -> Result<Option<Accessor>> {
+        let attribute = |semantic: Semantic| -> Result<Option<Accessor>> {
             match primitive.get(&semantic) {
-                Some(a) if a.count() != count => {
+                Some(a) if a.count() != count && !source.decodes(&semantic) => {
+                    let what = semantic.to_string();
                     bail!("{what} has {} elements but POSITION has {count}", a.count())
                 }
                 other => Ok(other),
             }
         };
-        let normals = attribute(Semantic::Normals, "NORMAL")?
-            .map(|a| read_vectors::<3>(&a, buffers).context("reading NORMAL"))
+        let normals = attribute(Semantic::Normals)?
+            .map(|a| source.vectors::<3>(&Semantic::Normals, &a))
             .transpose()?
             .map(|v| v.into_iter().map(Vec3::from).collect());
-        let tangents = attribute(Semantic::Tangents, "TANGENT")?
-            .map(|a| read_vectors::<4>(&a, buffers).context("reading TANGENT"))
+        let tangents = attribute(Semantic::Tangents)?
+            .map(|a| source.vectors::<4>(&Semantic::Tangents, &a))
             .transpose()?
             .map(|v| v.into_iter().map(Vec4::from).collect());
         let mut uvs = [Vec::new(), Vec::new()];
         for (set, uv) in uvs.iter_mut().enumerate() {
-            let what = format!("TEXCOORD_{set}");
-            if let Some(a) = attribute(Semantic::TexCoords(set as u32), &what)? {
-                *uv = read_vectors::<2>(&a, buffers)
-                    .with_context(|| format!("reading {what}"))?
+            let semantic = Semantic::TexCoords(set as u32);
+            if let Some(a) = attribute(semantic.clone())? {
+                *uv = source
+                    .vectors::<2>(&semantic, &a)?
                     .into_iter()
                     .map(Vec2::from)
                     .collect();
             }
         }
-        let indices = match primitive.indices() {
-            Some(a) => read_indices(&a, buffers, count).context("reading indices")?,
-            None => (0..count as u32).collect(),
+        let triangles = match (&draco, primitive.indices()) {
+            (Some(draco), _) => draco.triangles()?,
+            (None, Some(a)) => {
+                let indices = read_indices(&a, buffers, count).context("reading indices")?;
+                assemble_triangles(&indices, primitive.mode())
+            }
+            (None, None) => {
+                assemble_triangles(&(0..count as u32).collect::<Vec<_>>(), primitive.mode())
+            }
         };
         let [uv0, uv1] = uvs;
         Ok(Self {
@@ -106,7 +157,7 @@ impl LocalMesh {
             tangents,
             uv0,
             uv1,
-            triangles: assemble_triangles(&indices, primitive.mode()),
+            triangles,
         })
     }
 

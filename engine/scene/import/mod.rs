@@ -65,6 +65,7 @@ use super::Scene;
 
 mod accessors;
 mod document;
+mod draco;
 mod extras;
 mod geometry;
 mod materials;
