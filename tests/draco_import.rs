@@ -1,21 +1,233 @@
-//! `KHR_draco_mesh_compression` import: the Draco Suzanne against its decoded twin, and
-//! truncated or corrupted Draco streams refused with a message instead of a panic.
+//! `KHR_draco_mesh_compression` import: the Draco-compressed Suzanne against its decoded twin
+//! (`tests/data/models/Suzanne`), and truncated, corrupted or mis-described Draco streams
+//! refused with a message naming the file and the shape instead of a panic.
 
 mod common;
 
-use common::models;
+use common::{models, Rng, TempDir};
+use glam::Vec3;
+use serde_json::Value;
 use slfvk::scene::import::load;
+use slfvk::scene::Scene;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+/// The shape `node/mesh#primitive` of Suzanne's one primitive, as error messages name it.
+const SHAPE: &str = "Suzanne/Suzanne#0";
+
+/// The JSON and binary chunks of a GLB.
+fn split_glb(bytes: &[u8]) -> (Value, Vec<u8>) {
+    let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    let json_len = word(12);
+    let json = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    let bin_at = 20 + json_len;
+    let bin_len = word(bin_at);
+    (json, bytes[bin_at + 8..bin_at + 8 + bin_len].to_vec())
+}
+
+/// A GLB of `json` and `bin` (both chunks padded to 4 bytes as the format requires).
+fn join_glb(json: &Value, bin: &[u8]) -> Vec<u8> {
+    let mut json = serde_json::to_vec(json).unwrap();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let mut bin = bin.to_vec();
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    for (chunk, kind) in [(&json, b"JSON"), (&bin, b"BIN\0")] {
+        out.extend_from_slice(&(chunk.len() as u32).to_le_bytes());
+        out.extend_from_slice(kind);
+        out.extend_from_slice(chunk);
+    }
+    out
+}
+
+fn suzanne_glb() -> (Value, Vec<u8>) {
+    split_glb(&std::fs::read(models().join("Suzanne/suzanne.glb")).unwrap())
+}
+
+/// The Draco stream's buffer view (offset, length) in the binary chunk.
+fn draco_view(json: &Value) -> (usize, usize) {
+    let primitive = &json["meshes"][0]["primitives"][0];
+    let view_index = primitive["extensions"]["KHR_draco_mesh_compression"]["bufferView"]
+        .as_u64()
+        .unwrap() as usize;
+    let view = &json["bufferViews"][view_index];
+    let offset = view["byteOffset"].as_u64().unwrap_or(0) as usize;
+    (offset, view["byteLength"].as_u64().unwrap() as usize)
+}
+
+/// Writes GLB bytes to `dir/name` and loads the file as `slfvk` does, turning a panic into a
+/// test failure that says which input.
+fn load_glb(dir: &TempDir, bytes: &[u8], name: &str) -> anyhow::Result<Scene> {
+    let path = dir.file(name);
+    std::fs::write(&path, bytes).unwrap();
+    let result = catch_unwind(AssertUnwindSafe(|| load(&path)))
+        .unwrap_or_else(|_| panic!("{name}: the importer panicked"));
+    std::fs::remove_file(&path).unwrap();
+    result
+}
+
+fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
+    points.iter().fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    )
+}
 
 #[test]
-fn probe() {
+fn suzanne_decodes_to_its_twin_within_the_quantisation_step() {
     let draco = load(&models().join("Suzanne/suzanne.glb")).unwrap();
     let twin = load(&models().join("Suzanne/suzanne_decoded.gltf")).unwrap();
-    for s in draco.shapes.iter().chain(&twin.shapes) {
-        eprintln!("{} v{} t{} uv0 {} uv1 {} gen {:?}", s.name, s.positions.len(), s.triangles.len(), s.uv0.len(), s.uv1.len(), s.generated_lightmap.is_some());
-    }
+    assert_eq!(draco.shapes.len(), 1);
     let (a, b) = (&draco.shapes[0], &twin.shapes[0]);
-    let d = a.positions.iter().zip(&b.positions).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0f32, f32::max);
-    let n = a.normals.iter().zip(&b.normals).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0f32, f32::max);
-    let u = a.uv0.iter().zip(&b.uv0).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0f32, f32::max);
-    eprintln!("pos {d} nrm {n} uv {u} tris equal {}", a.triangles == b.triangles);
+    assert_eq!(a.name, SHAPE);
+    assert_eq!((a.positions.len(), a.triangles.len()), (7872, 3936));
+    assert_eq!((a.uv0.len(), a.normals.len()), (7872, 7872));
+
+    // The GLB's POSITION min/max are the values before Draco quantised them: the decoded box
+    // lies within one quantisation step (gltf-transform's default of 14 position bits over the
+    // largest extent) of them.
+    let (json, _) = suzanne_glb();
+    let accessor = &json["accessors"][json["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        .as_u64()
+        .unwrap() as usize];
+    let vec3 =
+        |v: &Value| Vec3::from_slice(&serde_json::from_value::<Vec<f32>>(v.clone()).unwrap());
+    let (min, max) = (vec3(&accessor["min"]), vec3(&accessor["max"]));
+    let step = (max - min).max_element() / ((1 << 14) - 1) as f32;
+    let (lo, hi) = bounds(&a.positions);
+    assert!(
+        (lo - min).abs().max_element() <= step && (hi - max).abs().max_element() <= step,
+        "decoded box {lo}..{hi}, declared {min}..{max}, step {step}"
+    );
+
+    // The twin was decoded by Draco's own decoder (gltf-transform, draco3d): same vertex order,
+    // same triangles, values within the step (measured: bit-identical).
+    assert_eq!(a.triangles, b.triangles);
+    let worst = |x: &[Vec3], y: &[Vec3]| {
+        x.iter()
+            .zip(y)
+            .map(|(p, q)| (*p - *q).abs().max_element())
+            .fold(0.0f32, f32::max)
+    };
+    assert!(worst(&a.positions, &b.positions) <= step);
+    assert!(worst(&a.normals, &b.normals) <= 1e-3);
+    let uv_worst = a
+        .uv0
+        .iter()
+        .zip(&b.uv0)
+        .map(|(p, q)| (*p - *q).abs().max_element())
+        .fold(0.0f32, f32::max);
+    assert!(uv_worst <= 1e-3, "UVs differ by {uv_worst}");
+}
+
+/// Every truncation of the Draco stream (each of the first 64 lengths, then every 61st) is
+/// refused with an error naming the file, the shape and the extension.
+#[test]
+fn truncated_streams_are_refused_by_name() {
+    let dir = TempDir::new("draco");
+    let (mut json, bin) = suzanne_glb();
+    let (offset, length) = draco_view(&json);
+    let view = json["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]
+        ["bufferView"]
+        .as_u64()
+        .unwrap() as usize;
+    let lengths: Vec<usize> = (0..64).chain((64..length).step_by(61)).collect();
+    for &cut in &lengths {
+        json["bufferViews"][view]["byteLength"] = cut.into();
+        let name = format!("suzanne-cut-{cut}.glb");
+        let error = match load_glb(&dir, &join_glb(&json, &bin), &name) {
+            Ok(scene) => panic!(
+                "{name}: a stream cut to {cut} of {length} bytes (at {offset}) loaded {} shapes",
+                scene.shapes.len()
+            ),
+            Err(e) => format!("{e:#}"),
+        };
+        for part in [name.as_str(), SHAPE, "KHR_draco_mesh_compression"] {
+            assert!(error.contains(part), "{name}: {error}");
+        }
+    }
+}
+
+/// Random byte corruption of the stream never panics; what loads has indices in range and
+/// finite positions, and what is refused names the file and the shape.
+#[test]
+fn corrupted_streams_never_panic() {
+    let dir = TempDir::new("draco");
+    let (json, bin) = suzanne_glb();
+    let (offset, length) = draco_view(&json);
+    let mut rng = Rng(0xd7ac0);
+    let (mut loaded, mut refused) = (0, 0);
+    for trial in 0..300 {
+        let mut bytes = bin.clone();
+        for _ in 0..1 + trial % 4 {
+            let at = offset + rng.below(length);
+            bytes[at] ^= 1 + rng.below(255) as u8;
+        }
+        let name = format!("suzanne-corrupt-{trial}.glb");
+        match load_glb(&dir, &join_glb(&json, &bytes), &name) {
+            Ok(scene) => {
+                loaded += 1;
+                for shape in &scene.shapes {
+                    let n = shape.positions.len() as u32;
+                    assert!(shape.triangles.iter().flatten().all(|&i| i < n), "{name}");
+                    assert!(shape.positions.iter().all(|p| p.is_finite()), "{name}");
+                }
+            }
+            Err(e) => {
+                refused += 1;
+                let error = format!("{e:#}");
+                assert!(error.contains(&name) && error.contains(SHAPE), "{error}");
+            }
+        }
+    }
+    eprintln!("corrupted Draco streams: {loaded} loaded, {refused} refused");
+    assert!(
+        refused > 0,
+        "no corruption was detected: the test does not reach the decoder"
+    );
+}
+
+/// The extension object itself: a missing or out-of-range buffer view, or an attribute id the
+/// stream does not have, is an error naming what is wrong.
+#[test]
+fn bad_extension_objects_are_refused() {
+    let dir = TempDir::new("draco");
+    let (json, bin) = suzanne_glb();
+    let cases: [(&str, Value, &str); 4] = [
+        ("bufferView", Value::from(99), "buffer view 99"),
+        ("bufferView", Value::from("zero"), "no bufferView"),
+        (
+            "attributes",
+            serde_json::json!({"POSITION": 0, "NORMAL": 7, "TEXCOORD_0": 2}),
+            "NORMAL is Draco attribute 7",
+        ),
+        (
+            "attributes",
+            serde_json::json!({"POSITION": 2, "NORMAL": 1, "TEXCOORD_0": 0}),
+            "POSITION has 2 components",
+        ),
+    ];
+    for (key, value, expected) in cases {
+        let mut json = json.clone();
+        json["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"][key] =
+            value.clone();
+        let name = format!("suzanne-{key}.glb");
+        let error = format!(
+            "{:#}",
+            load_glb(&dir, &join_glb(&json, &bin), &name)
+                .err()
+                .unwrap_or_else(|| panic!("{name}: {key} = {value} loaded"))
+        );
+        assert!(
+            error.contains(expected) && error.contains(&name) && error.contains(SHAPE),
+            "{name}: {error}"
+        );
+    }
 }

@@ -86,6 +86,7 @@ fn real_models_load_with_their_declared_triangles() {
         ("Duck/Duck.gltf", 4212),
         ("Duck/Duck.glb", 4212),
         ("Cube-tinygltf/Cube.gltf", 12),
+        ("Suzanne/suzanne.glb", 3936),
         ("Suzanne/suzanne_decoded.gltf", 3936),
         ("CompareEmissiveStrength/CompareEmissiveStrength.glb", 2560),
         ("CompareMetallic/CompareMetallic.glb", 2560),
@@ -132,14 +133,6 @@ fn real_model_materials_and_textures() {
     let base = m.base_color_texture.unwrap().texture;
     let data = m.metallic_roughness_texture.unwrap().texture;
     assert_ne!(base, data);
-}
-
-#[test]
-fn draco_is_refused_by_name() {
-    let error = load(&models().join("Suzanne/suzanne.glb")).unwrap_err();
-    let message = format!("{error:#}");
-    assert!(message.contains("KHR_draco_mesh_compression"), "{message}");
-    assert!(message.contains("suzanne.glb"), "{message}");
 }
 
 #[test]
