@@ -127,6 +127,101 @@ fn suzanne_decodes_to_its_twin_within_the_quantisation_step() {
     assert!(uv_worst <= 1e-3, "UVs differ by {uv_worst}");
 }
 
+/// The nearest of `candidates` to `vertex` under the per-attribute tolerances (position,
+/// normal, UV), as (the lowest index at the least error, that error in tolerances).
+fn nearest(vertex: &Vertex, candidates: &[Vertex], tolerance: &Vertex) -> (usize, f32) {
+    let mut best = (usize::MAX, f32::INFINITY);
+    for (i, c) in candidates.iter().enumerate() {
+        let error = ((vertex.0 - c.0).length() / tolerance.0.x)
+            .max((vertex.1 - c.1).length() / tolerance.1.x)
+            .max((vertex.2 - c.2).length() / tolerance.2.x);
+        if error < best.1 {
+            best = (i, error);
+        }
+    }
+    best
+}
+
+/// A world-space vertex: position, normal, TEXCOORD_0.
+type Vertex = (Vec3, Vec3, glam::Vec2);
+
+fn vertices(shape: &slfvk::scene::Shape) -> Vec<Vertex> {
+    (0..shape.positions.len())
+        .map(|i| (shape.positions[i], shape.normals[i], shape.uv0[i]))
+        .collect()
+}
+
+/// Triangles over canonical vertex ids, each rotated to start at its least id (winding kept),
+/// sorted: equal lists are the same surface with the same orientation.
+fn canonical_triangles(triangles: &[[u32; 3]], ids: &[usize]) -> Vec<[usize; 3]> {
+    let mut out: Vec<[usize; 3]> = triangles
+        .iter()
+        .map(|t| {
+            let t = t.map(|i| ids[i as usize]);
+            let first = (0..3).min_by_key(|&k| t[k]).unwrap_or(0);
+            [t[first], t[(first + 1) % 3], t[(first + 2) % 3]]
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// The Khronos Duck compressed by gltf-transform 4.5.1 (Google's draco3dgltf 1.5.7 encoder,
+/// default quantisation: 14 position bits, 10 normal bits, 12 texture-coordinate bits) with the
+/// sequential and the edgebreaker method decodes to the uncompressed Duck: every decoded vertex
+/// lies within one quantisation step of an original vertex, and the triangles over those
+/// vertices are the original triangles with their winding.
+#[test]
+fn draco_duck_matches_the_uncompressed_duck_within_the_quantisation_step() {
+    let original = load(&models().join("Duck/Duck.glb")).unwrap();
+    let original = &original.shapes[0];
+    let reference = vertices(original);
+    let (lo, hi) = bounds(&original.positions);
+    let uv_extent = original.uv0.iter().fold(
+        (glam::Vec2::INFINITY, glam::Vec2::NEG_INFINITY),
+        |(a, b), &uv| (a.min(uv), b.max(uv)),
+    );
+    // One step of each attribute's grid, as a bound on the length of the error: positions over
+    // the box's diagonal (it bounds any extent of the local, scaled and rotated box); normals:
+    // half an octahedral step h = 2/(2^10 − 2) per axis moves (u, v, 1 − |u| − |v|) by at most
+    // √1.5·h, and normalising a vector of length ≥ 1/√3 at most multiplies that by 2√3, so
+    // 3√2·h; UVs over their box's diagonal.
+    let octahedral_step = 2.0 / ((1 << 10) - 2) as f32;
+    let tolerance: Vertex = (
+        Vec3::splat((hi - lo).length() / ((1 << 14) - 1) as f32),
+        Vec3::splat(3.0 * std::f32::consts::SQRT_2 * octahedral_step),
+        glam::Vec2::splat((uv_extent.1 - uv_extent.0).length() / ((1 << 12) - 1) as f32),
+    );
+    let reference_ids: Vec<usize> = reference
+        .iter()
+        .map(|v| nearest(v, &reference, &tolerance).0)
+        .collect();
+    let expected = canonical_triangles(&original.triangles, &reference_ids);
+    for variant in ["sequential", "edgebreaker"] {
+        let scene = load(&models().join(format!("Duck-Draco/Duck-{variant}.glb"))).unwrap();
+        assert_eq!(scene.shapes.len(), 1, "{variant}");
+        let shape = &scene.shapes[0];
+        assert_eq!(shape.triangles.len(), 4212, "{variant}");
+        let mut worst = 0.0f32;
+        let ids: Vec<usize> = vertices(shape)
+            .iter()
+            .map(|v| {
+                let (id, error) = nearest(v, &reference, &tolerance);
+                worst = worst.max(error);
+                id
+            })
+            .collect();
+        assert!(
+            worst <= 1.0,
+            "{variant}: a vertex is {worst} steps from any original one"
+        );
+        assert!(
+            canonical_triangles(&shape.triangles, &ids) == expected,
+            "{variant}: the triangles differ from the original's"
+        );
+    }
+}
+
 /// Every truncation of the Draco stream (each of the first 64 lengths, then every 61st) is
 /// refused with an error naming the file, the shape and the extension.
 #[test]
