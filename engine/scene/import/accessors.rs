@@ -9,7 +9,7 @@ use gltf::Accessor;
 use super::document::BufferData;
 
 /// The most accessor components (elements × components) one accessor may declare.
-const MAX_ACCESSOR_COMPONENTS: usize = 1 << 28;
+pub(super) const MAX_ACCESSOR_COMPONENTS: usize = 1 << 28;
 /// The most components of an accessor without a buffer view: its zeros are allocated from a
 /// count in the JSON alone, so the bound is tighter than for data the file actually holds.
 pub const MAX_ZERO_ACCESSOR_COMPONENTS: usize = 1 << 24;

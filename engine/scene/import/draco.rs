@@ -13,8 +13,10 @@
 //!   must then have the decoded vertex count.
 //! - Draco carries triangles only: its faces are the triangle list, whatever `mode` says.
 //! - A stream is untrusted input: the decoder never panics (the crate forbids `unsafe` and
-//!   checks every read), its output is capped at [`MAX_SCENE_VERTICES`] points, and every face
-//!   index is checked against the point count before use. A decode failure names the buffer view
+//!   checks every read), its output is capped at the vertices the scene may still have (the
+//!   importer's `MAX_SCENE_VERTICES` less those already imported) and at as many faces as an
+//!   index accessor may hold, before anything is allocated, and every face index is checked
+//!   against the point count before use. A decode failure names the buffer view
 //!   and the decoder's reason; the caller adds the file and the shape (`node/mesh#primitive`).
 //! - Each instance of a mesh decodes its primitives again: simple, and bounded by
 //!   [`super::MAX_SHAPES`]; a cache would matter only for heavily instanced Draco meshes.
@@ -25,9 +27,8 @@ use gltf::accessor::DataType;
 use gltf::Accessor;
 use serde_json::{Map, Value};
 
-use super::accessors::{to_float, view_bytes};
+use super::accessors::{to_float, view_bytes, MAX_ACCESSOR_COMPONENTS};
 use super::document::BufferData;
-use super::nodes::MAX_SCENE_VERTICES;
 
 /// The extension's name, as in `extensionsRequired` and on the primitive.
 pub(super) const EXTENSION: &str = "KHR_draco_mesh_compression";
@@ -40,11 +41,13 @@ pub(super) struct DracoPrimitive {
 }
 
 impl DracoPrimitive {
-    /// Decodes the primitive's Draco stream; `None` when the primitive has no such extension.
+    /// Decodes the primitive's Draco stream into at most `max_vertices` vertices; `None` when
+    /// the primitive has no such extension.
     pub(super) fn decode(
         primitive: &gltf::Primitive,
         document: &gltf::Document,
         buffers: &[BufferData],
+        max_vertices: usize,
     ) -> Result<Option<Self>> {
         let Some(extension) = primitive.extension_value(EXTENSION) else {
             return Ok(None);
@@ -57,7 +60,7 @@ impl DracoPrimitive {
             )
         })?;
         let bytes = view_bytes(&view, buffers).with_context(|| format!("reading {EXTENSION}"))?;
-        let mesh = decode_mesh(bytes).with_context(|| {
+        let mesh = decode_mesh(bytes, max_vertices).with_context(|| {
             format!("decoding the {EXTENSION} stream in buffer view {view_index}")
         })?;
         Ok(Some(Self { mesh, attributes }))
@@ -157,20 +160,20 @@ fn parse_extension(extension: &Value) -> Result<(usize, Map<String, Value>)> {
     Ok((view, attributes))
 }
 
-/// Decodes a Draco mesh stream with the output capped at [`MAX_SCENE_VERTICES`] points (a
-/// header naming more is refused before anything is allocated).
-fn decode_mesh(bytes: &[u8]) -> Result<Mesh> {
+/// Decodes a Draco mesh stream into at most `max_vertices` points and as many faces as an index
+/// accessor may hold (a header naming more is refused before anything is allocated).
+fn decode_mesh(bytes: &[u8], max_vertices: usize) -> Result<Mesh> {
     let limits = DecodeLimits::default()
-        .with_max_points(MAX_SCENE_VERTICES as u64)
-        .with_max_faces(2 * MAX_SCENE_VERTICES as u64);
+        .with_max_points(max_vertices as u64)
+        .with_max_faces((MAX_ACCESSOR_COMPONENTS / 3) as u64);
     let mut buffer = DecoderBuffer::new(bytes).with_limits(limits);
     let mut mesh = Mesh::new();
     MeshDecoder::new()
         .decode(&mut buffer, &mut mesh)
         .map_err(|e| anyhow!("{e}"))?;
     ensure!(
-        mesh.num_points() <= MAX_SCENE_VERTICES,
-        "the stream decodes {} vertices, more than {MAX_SCENE_VERTICES}",
+        mesh.num_points() <= max_vertices,
+        "the stream decodes {} vertices, more than the {max_vertices} the scene may still have",
         mesh.num_points()
     );
     Ok(mesh)

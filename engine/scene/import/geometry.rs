@@ -60,14 +60,32 @@ impl Dropped {
 /// Where a primitive's attributes come from: its accessors, or the decoded Draco stream for
 /// the semantics the extension carries.
 struct Source<'a> {
+    primitive: &'a gltf::Primitive<'a>,
     buffers: &'a [BufferData],
     draco: Option<&'a DracoPrimitive>,
 }
 
 impl Source<'_> {
-    /// Whether the Draco stream carries `semantic` (its accessor's count is then advisory).
-    fn decodes(&self, semantic: &Semantic) -> bool {
-        self.draco.is_some_and(|d| d.carries(&semantic.to_string()))
+    /// `semantic`'s vectors when the primitive has the attribute. An accessor the file reads
+    /// must have the vertex count `count`; for one the Draco stream carries, the decoded count
+    /// wins (the accessor's only describes it).
+    fn attribute<const N: usize>(
+        &self,
+        semantic: Semantic,
+        count: usize,
+    ) -> Result<Option<Vec<[f32; N]>>> {
+        let Some(accessor) = self.primitive.get(&semantic) else {
+            return Ok(None);
+        };
+        let decoded = self.draco.is_some_and(|d| d.carries(&semantic.to_string()));
+        if accessor.count() != count && !decoded {
+            bail!(
+                "{} has {} elements but POSITION has {count}",
+                semantic.to_string(),
+                accessor.count()
+            );
+        }
+        self.vectors::<N>(&semantic, &accessor).map(Some)
     }
 
     /// `semantic`'s vectors, read as `accessor` declares them.
@@ -92,14 +110,17 @@ impl Source<'_> {
 
 impl LocalMesh {
     /// Reads and checks a primitive's attributes and triangles in its local space, from its
-    /// accessors or, for a `KHR_draco_mesh_compression` primitive, its decoded Draco stream.
+    /// accessors or, for a `KHR_draco_mesh_compression` primitive, its decoded Draco stream
+    /// (which may decode at most `max_vertices` vertices).
     pub(super) fn read(
         primitive: &gltf::Primitive,
         document: &gltf::Document,
         buffers: &[BufferData],
+        max_vertices: usize,
     ) -> Result<Self> {
-        let draco = DracoPrimitive::decode(primitive, document, buffers)?;
+        let draco = DracoPrimitive::decode(primitive, document, buffers, max_vertices)?;
         let source = Source {
+            primitive,
             buffers,
             draco: draco.as_ref(),
         };
@@ -112,34 +133,17 @@ impl LocalMesh {
             .map(Vec3::from)
             .collect();
         let count = positions.len();
-        let attribute = |semantic: Semantic| -> Result<Option<Accessor>> {
-            match primitive.get(&semantic) {
-                Some(a) if a.count() != count && !source.decodes(&semantic) => {
-                    let what = semantic.to_string();
-                    bail!("{what} has {} elements but POSITION has {count}", a.count())
-                }
-                other => Ok(other),
-            }
-        };
-        let normals = attribute(Semantic::Normals)?
-            .map(|a| source.vectors::<3>(&Semantic::Normals, &a))
-            .transpose()?
+        let normals = source
+            .attribute::<3>(Semantic::Normals, count)?
             .map(|v| v.into_iter().map(Vec3::from).collect());
-        let tangents = attribute(Semantic::Tangents)?
-            .map(|a| source.vectors::<4>(&Semantic::Tangents, &a))
-            .transpose()?
+        let tangents = source
+            .attribute::<4>(Semantic::Tangents, count)?
             .map(|v| v.into_iter().map(Vec4::from).collect());
-        let mut uvs = [Vec::new(), Vec::new()];
-        for (set, uv) in uvs.iter_mut().enumerate() {
-            let semantic = Semantic::TexCoords(set as u32);
-            if let Some(a) = attribute(semantic.clone())? {
-                *uv = source
-                    .vectors::<2>(&semantic, &a)?
-                    .into_iter()
-                    .map(Vec2::from)
-                    .collect();
-            }
-        }
+        let uv = |set| -> Result<Vec<Vec2>> {
+            let uv = source.attribute::<2>(Semantic::TexCoords(set), count)?;
+            Ok(uv.unwrap_or_default().into_iter().map(Vec2::from).collect())
+        };
+        let (uv0, uv1) = (uv(0)?, uv(1)?);
         let triangles = match (&draco, primitive.indices()) {
             (Some(draco), _) => draco.triangles()?,
             (None, Some(a)) => {
@@ -147,10 +151,10 @@ impl LocalMesh {
                 assemble_triangles(&indices, primitive.mode())
             }
             (None, None) => {
-                assemble_triangles(&(0..count as u32).collect::<Vec<_>>(), primitive.mode())
+                let indices: Vec<u32> = (0..count as u32).collect();
+                assemble_triangles(&indices, primitive.mode())
             }
         };
-        let [uv0, uv1] = uvs;
         Ok(Self {
             positions,
             normals,

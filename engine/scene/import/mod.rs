@@ -18,7 +18,8 @@
 //!   a load. A texture is decoded once per colour space: an image used as colour (base colour,
 //!   emissive, specular colour: sRGB-decoded) and as data (linear) becomes two textures.
 //! - Extensions: those in [`SUPPORTED_EXTENSIONS`] are read; any other required extension is an
-//!   error naming it, any other used one a warning.
+//!   error naming it, any other used one a warning. A `KHR_draco_mesh_compression` primitive's
+//!   geometry comes from its decoded Draco stream (`draco`), the rest of the file as usual.
 //!
 //! # Hostile input
 //!
@@ -31,8 +32,11 @@
 //! is iterative and marks visited nodes, so a cycle ends the load instead of recursing), more
 //! than [`MAX_SHAPES`] shapes or [`MAX_SCENE_VERTICES`] vertices in all (10^5 instances of one
 //! mesh), an image beyond [`MAX_IMAGE_TEXELS`] texels (checked from its header before any
-//! pixel is decoded), and an accessor without a buffer view beyond
-//! [`MAX_ZERO_ACCESSOR_COMPONENTS`] (its zeros would be allocated from a number in the JSON).
+//! pixel is decoded), an accessor without a buffer view beyond
+//! [`MAX_ZERO_ACCESSOR_COMPONENTS`] (its zeros would be allocated from a number in the JSON),
+//! and a Draco stream that does not decode (truncated, corrupt, an attribute id it lacks, a
+//! component count that disagrees with the accessor, more vertices than the scene may still
+//! have).
 //! An external URI must name a regular file (not a device or pipe, which could stream forever).
 //!
 //! Material factors, light intensities and colours must be finite (a JSON number like `1e39`
@@ -54,7 +58,8 @@
 //! the JSON or GLB and loads the buffers; `nodes` walks the node hierarchy into shapes, lights
 //! and cameras; `materials` imports materials, textures and images on first use; `geometry`
 //! turns a primitive's local attributes into world-space triangles, normals and tangents;
-//! `accessors` reads accessor data with every offset checked; `extras` reads the per-shape
+//! `accessors` reads accessor data with every offset checked; `draco` decodes a
+//! `KHR_draco_mesh_compression` stream (for `geometry`); `extras` reads the per-shape
 //! `extras.slf` settings.
 
 use std::path::Path;

@@ -204,7 +204,12 @@ impl<'a> Importer<'a> {
             );
         }
         let material = self.materials.material(primitive.material())?;
-        let mut local = LocalMesh::read(primitive, self.document, self.buffers)?;
+        let mut local = LocalMesh::read(
+            primitive,
+            self.document,
+            self.buffers,
+            MAX_SCENE_VERTICES.saturating_sub(self.vertices),
+        )?;
         let total = local.triangles.len();
         let dropped = local.retain_usable_triangles(instance.world);
         if let Some(why) = dropped.describe() {
