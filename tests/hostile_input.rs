@@ -161,6 +161,8 @@ fn validator_corpus_through_the_plan_command_never_panics_or_hangs() {
     }
     // Measured on tests/data/validator: how the importer and the planner treat the corpus. A
     // changed count is a changed behaviour, to be explained (and this table updated) or fixed.
+    // The corpus has no Draco file: decoding KHR_draco_mesh_compression changed no count (the
+    // two "extension" refusals require other extensions).
     // The three "other" are two node graphs with a node reached twice and a primitive whose
     // POSITION accessor does not exist. Of the 242 planned files three have a punctual light;
     // the other 239 have no light and are planned in the white environment (before it, those
@@ -601,6 +603,26 @@ fn adversarial_cases() -> Vec<Case> {
         bytes: lying,
         beside: Vec::new(),
         expect: Refused(&["parsing glTF"]),
+    });
+    // The Draco Suzanne with its stream's buffer view cut to 20000 of 20997 bytes (a same-length
+    // edit of the JSON chunk, so the GLB's chunk lengths stay true).
+    let suzanne = std::fs::read(common::models().join("Suzanne/suzanne.glb")).unwrap();
+    let view = br#""bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":20997}"#;
+    let at = suzanne
+        .windows(view.len())
+        .position(|w| w == view)
+        .expect("suzanne.glb's buffer view");
+    let mut cut = suzanne.clone();
+    cut[at + view.len() - 6..at + view.len() - 1].copy_from_slice(b"20000");
+    cases.push(Case {
+        file: "draco_truncated.glb",
+        bytes: cut,
+        beside: Vec::new(),
+        expect: Refused(&[
+            "Suzanne/Suzanne#0",
+            "KHR_draco_mesh_compression",
+            "buffer view 0",
+        ]),
     });
     let mut lying = glb(scene_json(&quad()));
     lying[8..12].copy_from_slice(&u32::MAX.to_le_bytes()); // total length
