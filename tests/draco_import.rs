@@ -168,7 +168,9 @@ fn canonical_triangles(triangles: &[[u32; 3]], ids: &[usize]) -> Vec<[usize; 3]>
 
 /// The Khronos Duck compressed by gltf-transform 4.5.1 (Google's draco3dgltf 1.5.7 encoder,
 /// default quantisation: 14 position bits, 10 normal bits, 12 texture-coordinate bits) with the
-/// sequential and the edgebreaker method decodes to the uncompressed Duck: every decoded vertex
+/// sequential and the edgebreaker method, and (`quantized`) quantised first with
+/// `KHR_mesh_quantization` (normalized shorts for positions, normals and UVs, which Draco keeps
+/// as integers, at the same bit counts), decodes to the uncompressed Duck: every decoded vertex
 /// lies within one quantisation step of an original vertex, and the triangles over those
 /// vertices are the original triangles with their winding.
 #[test]
@@ -197,7 +199,7 @@ fn draco_duck_matches_the_uncompressed_duck_within_the_quantisation_step() {
         .map(|v| nearest(v, &reference, &tolerance).0)
         .collect();
     let expected = canonical_triangles(&original.triangles, &reference_ids);
-    for variant in ["sequential", "edgebreaker"] {
+    for variant in ["sequential", "edgebreaker", "quantized"] {
         let scene = load(&models().join(format!("Duck-Draco/Duck-{variant}.glb"))).unwrap();
         assert_eq!(scene.shapes.len(), 1, "{variant}");
         let shape = &scene.shapes[0];

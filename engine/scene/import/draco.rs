@@ -5,8 +5,9 @@
 //! - The extension names the buffer view and, per glTF attribute semantic, the Draco attribute's
 //!   unique id; the primitive's accessors still exist but usually have no buffer view (they give
 //!   the count, type and `normalized` only). So the decoded Draco attribute is the data, and the
-//!   accessor says how to read it: its component count must match, and a normalized integer
-//!   accessor (e.g. `KHR_mesh_quantization` texture coordinates) is normalised as glTF says.
+//!   accessor says how to read it: its component count must match, and when it is `normalized`
+//!   an integer Draco attribute (e.g. `KHR_mesh_quantization` texture coordinates stored as
+//!   shorts) is normalised as glTF says, by the stream's integer type.
 //!   Draco's own quantisation (positions, normals, UVs stored as n-bit integers) is undone by
 //!   the decoder: what comes out is what the encoder was given, within its quantisation step.
 //! - A semantic the extension does not list is read from its accessor as in any primitive; it
@@ -130,7 +131,9 @@ impl DracoPrimitive {
                 accessor.count()
             );
         }
-        let ty = accessor.data_type();
+        // The stream's own component type is what the values are in (an accessor of
+        // normalized shorts over a float Draco attribute must not divide floats by 65535).
+        let ty = gltf_type(attribute.data_type());
         let normalized = accessor.normalized() && ty != DataType::F32;
         let values = attribute.read_f32s(points, N);
         Ok(Some(
@@ -139,6 +142,20 @@ impl DracoPrimitive {
                 .map(|c| std::array::from_fn(|i| to_float(f64::from(c[i]), ty, normalized)))
                 .collect(),
         ))
+    }
+}
+
+/// The glTF component type whose normalisation applies to a Draco component type; `F32` (no
+/// normalisation) for the types glTF has no normalised form of.
+fn gltf_type(ty: draco_core::DataType) -> DataType {
+    use draco_core::DataType as Draco;
+    match ty {
+        Draco::Int8 => DataType::I8,
+        Draco::Uint8 => DataType::U8,
+        Draco::Int16 => DataType::I16,
+        Draco::Uint16 => DataType::U16,
+        Draco::Uint32 => DataType::U32,
+        _ => DataType::F32,
     }
 }
 
