@@ -59,6 +59,8 @@ use crate::scene::Shape;
 pub const MAX_AXIS: u32 = 1 << 16;
 /// The most texels in one map (2^26: 64 Mi texels, about 4.5 GB of samples).
 pub const MAX_TEXELS: u64 = 1 << 26;
+/// The default of [`PositionMapParams::max_overlap_fraction`], shared with the importer.
+pub use crate::scene::lightmap::MAX_OVERLAP_FRACTION;
 /// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round);
 /// the importer's test for generating lightmap UVs uses the same tolerance.
 pub use crate::scene::lightmap::UV_EPSILON;
@@ -154,8 +156,10 @@ pub struct PositionMapParams {
     /// At most [`MAX_GUTTER`].
     pub gutter: u32,
     /// The largest fraction of covered texels that may be claimed by more than one triangle
-    /// before the map is refused as overlapping, in [0, 1]. Default 0.001: tolerates the odd
-    /// centre on a seam whose two sides were exported with slightly different UVs.
+    /// before the map is refused as overlapping, in [0, 1]. Default
+    /// [`MAX_OVERLAP_FRACTION`] (0.001): tolerates the odd centre on a seam whose two sides were
+    /// exported with slightly different UVs. The importer generates lightmap UVs for a set whose
+    /// overlap, measured on a fine grid independent of X×Y, exceeds the same fraction.
     pub max_overlap_fraction: f32,
 }
 
@@ -163,7 +167,7 @@ impl Default for PositionMapParams {
     fn default() -> Self {
         Self {
             gutter: 2,
-            max_overlap_fraction: 0.001,
+            max_overlap_fraction: MAX_OVERLAP_FRACTION,
         }
     }
 }

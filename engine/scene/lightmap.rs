@@ -13,11 +13,17 @@
 //!   0.1.3 does not link on Linux as published. uvunwrap keeps C++ out of the build, and
 //!   without its `direct-solver` feature its output depends only on IEEE-754 arithmetic:
 //!   bit-identical for any thread count and CPU, which a cache key needs.
-//! - **Which shapes**: those whose lightmap set is missing, not finite, or outside [0, 1]² by
-//!   more than [`UV_EPSILON`] ([`unusable_reason`]). Overlap within [0, 1]² is measured later,
-//!   by the position map at the planner's X×Y, and still refuses the bake. A shape whose
-//!   material reads `TEXCOORD_1` in a texture keeps its UVs (and stays excluded): the generated
-//!   set becomes `TEXCOORD_1`, and material textures must keep sampling their own UVs.
+//! - **Which shapes**: those whose lightmap set is missing, not finite, outside [0, 1]² by
+//!   more than [`UV_EPSILON`], or overlapping: more than [`MAX_OVERLAP_FRACTION`] of its
+//!   covered area claimed by two triangles ([`unusable_reason`], [`overlap_fraction`]), as
+//!   when `TEXCOORD_0` reuses texture space for mirrored or repeated parts (Duck: 94%). The
+//!   overlap is measured once, at import, on a fixed fine grid with the position map's fill
+//!   rule, so the decision does not depend on the X×Y a bake picks later; the position map
+//!   applies the same fraction to its own texels (its `max_overlap_fraction` default), which
+//!   at a coarse X×Y can still refuse a set just under the threshold by sampling. A shape
+//!   whose material reads `TEXCOORD_1` in a texture keeps its UVs (and stays excluded or
+//!   refused): the generated set becomes `TEXCOORD_1`, and material textures must keep
+//!   sampling their own UVs.
 //! - **Gutters**: the planner picks X×Y after import, so the atlas is packed for a hint of
 //!   [`RESOLUTION_HINT`]² texels with [`PADDING`] texels of padding: charts are at least
 //!   `2·PADDING/RESOLUTION_HINT` = 1/32 of the atlas apart, i.e. X/32 texels at X×X. From
@@ -44,6 +50,16 @@ pub const RESOLUTION_HINT: u32 = 128;
 pub const PADDING: u32 = 2;
 /// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round).
 pub const UV_EPSILON: f32 = 1e-4;
+/// The largest fraction of a lightmap set's covered area that may be claimed twice: above it
+/// the importer generates a set ([`overlap_fraction`]), and the position map refuses a bake
+/// whose covered texels are claimed twice beyond it (its `max_overlap_fraction` default).
+pub const MAX_OVERLAP_FRACTION: f32 = 0.001;
+/// The side of the grid [`overlap_fraction`] measures on: fine enough that a chart covering
+/// 1% of [0, 1]² has ~10⁴ centres, so the 0.1% threshold is a measure, not a coin toss.
+pub const OVERLAP_GRID: u32 = 1024;
+/// The most centre tests [`overlap_fraction`] spends on one shape (the grid halves, down to
+/// 64², until the triangles' bounding boxes fit): keeps hostile input cheap.
+pub const OVERLAP_WORK: u64 = 1 << 24;
 
 /// Why `shape`'s lightmap set cannot be baked as it is, if it cannot: missing, not finite, or
 /// outside [0, 1]² (only the vertices a triangle uses count).
@@ -71,12 +87,119 @@ pub fn unusable_reason(shape: &Shape) -> Option<String> {
     let outside = used_uvs()
         .filter(|uv| uv.min_element() < -UV_EPSILON || uv.max_element() > 1.0 + UV_EPSILON)
         .count();
-    (outside > 0).then(|| {
-        format!(
+    if outside > 0 {
+        return Some(format!(
             "{set} tiles ({outside} of {} coordinates outside [0, 1]²)",
             used.iter().filter(|&&u| u).count()
+        ));
+    }
+    let fraction = overlap_fraction(shape);
+    (fraction > f64::from(MAX_OVERLAP_FRACTION)).then(|| {
+        format!(
+            "{set} overlaps ({} of its area claimed twice)",
+            percent(fraction)
         )
     })
+}
+
+/// `fraction` as a percentage with the digits that matter (`94%`, `0.35%`).
+fn percent(fraction: f64) -> String {
+    let p = fraction * 100.0;
+    if p >= 10.0 {
+        format!("{p:.0}%")
+    } else {
+        format!("{p:.2}%")
+    }
+}
+
+/// The fraction of the area `shape`'s lightmap triangles cover in [0, 1]² that more than one
+/// triangle claims, measured on a fixed grid of [`OVERLAP_GRID`]² centres (coarser when the
+/// triangles' bounding boxes would cost more than [`OVERLAP_WORK`] tests), with the position
+/// map's fill rule: corners snapped to 1/256 of a cell, exact integer edge functions, an edge
+/// owning the centres on it when it runs towards +v (or along −u), triangles reoriented to
+/// positive area. Triangles sharing an edge, or two triangles meeting at copies of the same
+/// UVs (vertices split for normals), then never claim a centre twice, so what is counted is
+/// two surfaces on one spot: stacked or mirrored charts, texture space reused. Triangles with
+/// zero UV or world area are skipped, as the position map skips them. The set must already be
+/// finite and inside [0, 1]² (within [`UV_EPSILON`]).
+pub fn overlap_fraction(shape: &Shape) -> f64 {
+    let uvs = shape.lightmap_uvs();
+    let corners = |t: &[u32; 3]| -> Option<[Vec2; 3]> {
+        let c = t.map(|v| uvs.get(v as usize).copied());
+        let [p0, p1, p2] = t.map(|v| shape.positions.get(v as usize).copied());
+        let world = (p1? - p0?).cross(p2? - p0?).length_squared();
+        (world > 0.0).then_some([c[0]?, c[1]?, c[2]?])
+    };
+    let triangles: Vec<[Vec2; 3]> = shape.triangles.iter().filter_map(corners).collect();
+    let mut grid = OVERLAP_GRID;
+    while grid > 64 && bounding_work(&triangles, grid) > OVERLAP_WORK {
+        grid /= 2;
+    }
+    let mut claims = vec![0u8; (grid * grid) as usize];
+    for t in &triangles {
+        claim_centres(t, grid, &mut claims);
+    }
+    let covered = claims.iter().filter(|&&c| c > 0).count();
+    let twice = claims.iter().filter(|&&c| c > 1).count();
+    twice as f64 / covered.max(1) as f64
+}
+
+/// Texel-centre tests the triangles' bounding boxes cost on a `grid`² grid.
+fn bounding_work(triangles: &[[Vec2; 3]], grid: u32) -> u64 {
+    let cells = |a: f32, b: f32| ((b - a) * grid as f32).max(0.0) as u64 + 2;
+    triangles
+        .iter()
+        .map(|t| {
+            let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+            cells(lo.x, hi.x) * cells(lo.y, hi.y)
+        })
+        .sum()
+}
+
+/// Adds one claim (saturating at 2) to each cell of `claims` whose centre triangle `t` covers
+/// (the fill rule of [`overlap_fraction`]).
+fn claim_centres(t: &[Vec2; 3], grid: u32, claims: &mut [u8]) {
+    const TEXEL: i64 = 256;
+    let snap = |uv: Vec2| {
+        let s = (uv.as_dvec2() * f64::from(grid) * TEXEL as f64).round();
+        [s.x as i64, s.y as i64]
+    };
+    let mut s = t.map(snap);
+    let edge = |a: [i64; 2], b: [i64; 2], p: [i64; 2]| {
+        (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+    };
+    match edge(s[0], s[1], s[2]) {
+        0 => return,
+        area if area < 0 => s.swap(1, 2),
+        _ => {}
+    }
+    let owns = |a: [i64; 2], b: [i64; 2]| b[1] > a[1] || (b[1] == a[1] && b[0] < a[0]);
+    let last = i64::from(grid) - 1;
+    let span = |k: usize| {
+        let (lo, hi) = (s.iter().map(|p| p[k]).min(), s.iter().map(|p| p[k]).max());
+        let first = (lo.unwrap_or(0) - TEXEL / 2 + TEXEL - 1)
+            .div_euclid(TEXEL)
+            .max(0);
+        (
+            first,
+            (hi.unwrap_or(0) - TEXEL / 2).div_euclid(TEXEL).min(last),
+        )
+    };
+    let ((x0, x1), (y0, y1)) = (span(0), span(1));
+    let edges = [(s[0], s[1]), (s[1], s[2]), (s[2], s[0])];
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let centre = [x * TEXEL + TEXEL / 2, y * TEXEL + TEXEL / 2];
+            let inside = edges.iter().all(|&(a, b)| {
+                let e = edge(a, b, centre);
+                e > 0 || (e == 0 && owns(a, b))
+            });
+            if inside {
+                let cell = &mut claims[(y * i64::from(grid) + x) as usize];
+                *cell = (*cell + 1).min(2);
+            }
+        }
+    }
 }
 
 /// Generates lightmap UVs for every shape of `scene` whose set is unusable (module docs).
