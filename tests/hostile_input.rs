@@ -514,19 +514,12 @@ fn adversarial_cases() -> Vec<Case> {
     ));
     let mut m = quad();
     m.uvs = None;
-    // A missing, tiling or NaN lightmap set gets generated UVs (engine/scene/lightmap.rs): the
-    // shape bakes. Overlap inside [0, 1]² is not regenerated: the position map refuses it.
+    // A missing, tiling, NaN or overlapping lightmap set gets generated UVs
+    // (engine/scene/lightmap.rs): the shape bakes.
     cases.push(case("no_uvs.gltf", &scene_json(&m), plans(&[])));
     let mut m = quad();
     m.uvs = Some(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 0.0]]); // both triangles on one half
-    cases.push(case(
-        "overlapping_uvs.gltf",
-        &scene_json(&m),
-        Plans {
-            warnings: &[],
-            bake: Bake::Refused(&["probe/m#0", "overlap"]),
-        },
-    ));
+    cases.push(case("overlapping_uvs.gltf", &scene_json(&m), plans(&[])));
     let mut m = quad();
     m.uvs.as_mut().unwrap()[2] = [3.0, 1.0];
     cases.push(case("uvs_outside.gltf", &scene_json(&m), plans(&[])));

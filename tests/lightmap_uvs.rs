@@ -204,3 +204,204 @@ fn usable_sets_and_texcoord_1_materials_are_left_alone() {
     assert!(after.shapes[0].generated_lightmap.is_none());
     assert_eq!(before.content_hash(), after.content_hash());
 }
+
+/// Every repository model that loads (suzanne.glb is Draco-compressed), lit as the pipeline
+/// lights it.
+fn repository_models() -> Vec<(String, Scene)> {
+    let mut scenes = Vec::new();
+    for dir in std::fs::read_dir(models()).unwrap() {
+        for file in std::fs::read_dir(dir.unwrap().path()).unwrap() {
+            let path = file.unwrap().path();
+            let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+            if !matches!(ext, "gltf" | "glb") {
+                continue;
+            }
+            if let Ok(scene) = slfvk::pipeline::load_scene(Some(&path), None) {
+                scenes.push((path.display().to_string(), scene));
+            }
+        }
+    }
+    scenes.sort_by(|a, b| a.0.cmp(&b.0));
+    assert!(scenes.len() >= 8, "{} models loaded", scenes.len());
+    scenes
+}
+
+/// Per triangle, its chart: triangles joined through bit-identical lightmap UVs (uvunwrap
+/// keeps charts ≥ 4 texels apart on their page, so two charts never share a UV point).
+fn charts_of(shape: &Shape) -> Vec<usize> {
+    let uvs = shape.lightmap_uvs();
+    let mut parent: Vec<usize> = (0..shape.triangles.len()).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut first = std::collections::HashMap::new();
+    for (t, tri) in shape.triangles.iter().enumerate() {
+        for &v in tri {
+            let uv = uvs[v as usize];
+            let other = *first.entry([uv.x.to_bits(), uv.y.to_bits()]).or_insert(t);
+            let (a, b) = (root(&mut parent, t), root(&mut parent, other));
+            parent[a] = b;
+        }
+    }
+    (0..parent.len()).map(|t| root(&mut parent, t)).collect()
+}
+
+/// Points of `shape`'s lightmap triangles (a barycentric lattice, edges and corners
+/// included) whose bilinear footprint at X×Y reads a texel baked from another chart (bleeding
+/// across a gutter), of how many points looked at, and how many read an empty texel (a chart
+/// so small at X×Y that it covers no texel centre, so no texel is baked for it).
+fn bilinear_bleeds(shape: &Shape, x: u32, y: u32) -> Bleeds {
+    let map = rasterize(shape, x, y, &no_overlap()).unwrap();
+    let chart = charts_of(shape);
+    let uvs = shape.lightmap_uvs();
+    let (mut bleeding, mut points, mut empty) = (0, 0, 0);
+    let n = 8;
+    for (t, tri) in shape.triangles.iter().enumerate() {
+        let c = tri.map(|v| uvs[v as usize]);
+        if (c[1] - c[0]).perp_dot(c[2] - c[0]).abs() < 1e-12 {
+            continue;
+        }
+        for i in 0..=n {
+            for j in 0..=n - i {
+                let (a, b) = (i as f32 / n as f32, j as f32 / n as f32);
+                let p = c[0] + a * (c[1] - c[0]) + b * (c[2] - c[0]);
+                let fx = (p.x * x as f32 - 0.5).floor() as i64;
+                let fy = (p.y * y as f32 - 0.5).floor() as i64;
+                let footprint = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(dx, dy)| {
+                    let tx = (fx + dx).clamp(0, i64::from(x) - 1) as u32;
+                    let ty = (fy + dy).clamp(0, i64::from(y) - 1) as u32;
+                    map.samples[map.index(tx, ty)].map(|s| chart[s.triangle as usize])
+                });
+                let foreign = footprint.iter().flatten().any(|&c| c != chart[t]);
+                empty += usize::from(footprint.iter().any(Option::is_none));
+                points += 1;
+                bleeding += usize::from(foreign);
+            }
+        }
+    }
+    Bleeds {
+        bleeding,
+        points,
+        empty,
+    }
+}
+
+/// What [`bilinear_bleeds`] counts.
+#[derive(Debug)]
+struct Bleeds {
+    bleeding: usize,
+    points: usize,
+    empty: usize,
+}
+
+#[test]
+fn duck_overlapping_texcoord_0_gets_generated_uvs_and_bakes_at_draft() {
+    let duck = models().join("Duck/Duck.glb");
+    let scene = slfvk::pipeline::load_scene(Some(&duck), None).unwrap();
+    let shape = &scene.shapes[0];
+    let generated = shape.generated_lightmap.as_ref().expect("generated UVs");
+    assert!(
+        generated.reason.starts_with("TEXCOORD_0 overlaps (9") && generated.reason.contains('%'),
+        "{generated}"
+    );
+    // The asset's own set is what the position map refused before.
+    let mut asset = shape.clone();
+    asset.uv1.clear();
+    assert!(slfvk::scene::lightmap::overlap_fraction(&asset) > 0.9);
+    assert!(rasterize(&asset, 128, 128, &PositionMapParams::default()).is_err());
+
+    let p = plan(&scene, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+    assert!(p.excluded.is_empty(), "{:?}", p.excluded);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("lightmap_uvs");
+    std::fs::create_dir_all(&dir).unwrap();
+    let options = slfvk::bake::run::BakeOptions {
+        output: dir.join("duck.slfraw"),
+        fresh: true,
+        progress: false,
+        shard: None,
+    };
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    slfvk::bake::run::bake(&scene, &p, &options, &cancel).unwrap();
+    let raw = slfvk::slf::raw::RawReader::open(&options.output).unwrap();
+    let values = raw.read_shape(0).unwrap();
+    assert!(!values.is_empty() && values.iter().all(|v| v.is_finite()));
+    assert!(values.iter().any(|&v| v > 0.0), "a black bake");
+    // Measured: 1.2% of the lookups on Duck's triangles at 128² read an empty texel, where a
+    // chart too small for the grid covers no texel centre (the position map bakes nothing for
+    // it). A regression bound, not a goal.
+    let b = bilinear_bleeds(
+        shape,
+        p.shapes[0].settings.grid.x,
+        p.shapes[0].settings.grid.y,
+    );
+    assert_eq!(b.bleeding, 0, "{b:?}");
+    assert!(b.empty * 50 < b.points, "{b:?}");
+}
+
+#[test]
+fn generated_uvs_never_overlap_and_gutters_hold_under_bilinear_lookup() {
+    for (name, scene) in repository_models() {
+        let p = plan(&scene, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+        assert!(p.excluded.is_empty(), "{name}: {:?}", p.excluded);
+        for sp in &p.shapes {
+            let shape = &scene.shapes[sp.shape];
+            let Some(generated) = &shape.generated_lightmap else {
+                continue;
+            };
+            let (x, y) = (sp.settings.grid.x, sp.settings.grid.y);
+            assert!(x.min(y) >= generated.page, "{name}: {x}×{y} below the page");
+            // At the planned X×Y and at the smallest the planner allows (the page).
+            for (x, y) in [(x, y), (generated.page, generated.page)] {
+                let b = bilinear_bleeds(shape, x, y);
+                println!("{name} {}: {x}×{y}: {b:?}", shape.name);
+                assert_eq!(b.bleeding, 0, "{name} {}: {x}×{y}: {b:?}", shape.name);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_bleed_measure_sees_charts_packed_closer_than_a_texel() {
+    // Baked at a quarter of its page, Duck's charts sit one texel apart, and bilinear lookups
+    // at their borders read the neighbours (the measure can fail).
+    let scene = load(&models().join("Duck/Duck.glb")).unwrap();
+    let shape = &scene.shapes[0];
+    let page = shape.generated_lightmap.as_ref().unwrap().page;
+    let b = bilinear_bleeds(shape, page / 4, page / 4);
+    assert!(b.bleeding * 20 > b.points, "{b:?}");
+}
+
+#[test]
+fn a_small_shape_is_raised_to_its_atlas_page_with_its_texels_per_metre() {
+    let mut scene = load(&models().join("Box-Embedded/Box.gltf")).unwrap();
+    let mut small = scene.shapes[0].clone();
+    small.name = "small box".into();
+    for p in &mut small.positions {
+        *p *= 0.1;
+    }
+    scene.shapes.push(small);
+    scene.environment = Some(slfvk::scene::Environment::WHITE);
+    let p = plan(&scene, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+    let small = &p.shapes[1];
+    let page = scene.shapes[1].generated_lightmap.as_ref().unwrap().page;
+    assert_eq!(small.settings.grid.x, page, "{:?}", small.reasons);
+    let text = small.reasons.join("\n");
+    assert!(
+        text.contains("raised from") && text.contains("texels/m"),
+        "{text}"
+    );
+    let b = bilinear_bleeds(&scene.shapes[1], page, page);
+    assert_eq!(b.bleeding, 0, "{b:?}");
+    // An override below the page still wins, with a warning in the plan.
+    let low = SettingsOverrides {
+        x: Some(8),
+        y: Some(8),
+        ..Default::default()
+    };
+    let p = plan(&scene, Quality::Draft, &low, 1).unwrap();
+    assert!(p.shapes[1].reasons.iter().any(|r| r.contains("gutter")));
+}

@@ -24,12 +24,25 @@
 //!   whose material reads `TEXCOORD_1` in a texture keeps its UVs (and stays excluded or
 //!   refused): the generated set becomes `TEXCOORD_1`, and material textures must keep
 //!   sampling their own UVs.
-//! - **Gutters**: the planner picks X×Y after import, so the atlas is packed for a hint of
-//!   [`RESOLUTION_HINT`]² texels with [`PADDING`] texels of padding: charts are at least
-//!   `2·PADDING/RESOLUTION_HINT` = 1/32 of the atlas apart, i.e. X/32 texels at X×X. From
-//!   X = 64 (the `preview` preset) every chart has at least one texel of its own gutter on each
-//!   side, which bilinear reconstruction needs; at `draft` (32) neighbouring charts share the one
-//!   texel between them. Larger X only widens the gutter.
+//! - **Gutters**: a generated atlas is packed for the smallest page of [`PAGES`] (16² to
+//!   256² texels) on which uvunwrap fits every chart on one page with [`PADDING`] = 2 texels
+//!   of padding (charts ≥ 4 texels apart) and still covers at least [`MIN_UTILISATION`] of it;
+//!   the page side is [`GeneratedLightmap::page`]. The planner never bakes the shape below
+//!   that side (it raises X×Y to it, with the reason, and the plan's texels per metre are those
+//!   of the X it bakes), so at the X×Y a shape is baked at every chart keeps ≥ 2·X/page ≥ 2
+//!   texels of its own gutter on each side: one for the bilinear footprint, one because a
+//!   gutter texel bakes the surface of the *nearest* covered texel, which beside a thin chart
+//!   can be the neighbour's (with 1 texel of padding, Duck's atlas at its page read another
+//!   chart in 0.8% of bilinear lookups; with 2, none: `tests/lightmap_uvs.rs`). Larger X only
+//!   widens the gutter. This makes the planner's X a fixed point of the packing rather than
+//!   re-packing per X: the UVs stay a function of the asset alone, so every consumer of a
+//!   scene (the bake, the renderers, probe, embed, the viewer, `export-scene`) sees the very
+//!   UVs the bake used, with no second code path that could disagree, and the content hash
+//!   (the cache key) covers them as it covers any `uv1`. The price: a shape baked well above
+//!   its page keeps the page's proportion of gutter (lower utilisation than a pack at its own
+//!   X), and a small shape whose charts need a large page gets more texels than its area's
+//!   share of the budget. uvunwrap crops the page to the rows used and the atlas spans
+//!   v ∈ [0, 1], which only widens gutters along v at Y = X.
 //! - **Seams**: uvunwrap splits vertices on chart seams. The shape's vertex arrays (positions,
 //!   normals, tangents, `TEXCOORD_0`) are re-indexed through each output vertex's `xref`, and
 //!   the triangles keep their order, so triangle indices elsewhere stay valid and materials see
@@ -44,10 +57,14 @@ use glam::Vec2;
 
 use super::{GeneratedLightmap, Material, Scene, Shape};
 
-/// The atlas resolution generated UVs are packed for (module docs: gutters).
-pub const RESOLUTION_HINT: u32 = 128;
-/// Empty texels around each chart at [`RESOLUTION_HINT`].
+/// The page sides a generated atlas may be packed for, smallest first (module docs: gutters).
+pub const PAGES: [u32; 5] = [16, 32, 64, 128, 256];
+/// Empty texels around each chart on its page: charts are ≥ 4 texels apart there (module
+/// docs: gutters).
 pub const PADDING: u32 = 2;
+/// The least fraction of its page a packing must cover to be taken; below it the relative
+/// gutter costs too much and the next page is tried (the last is taken whatever it covers).
+pub const MIN_UTILISATION: f32 = 0.4;
 /// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round).
 pub const UV_EPSILON: f32 = 1e-4;
 /// The largest fraction of a lightmap set's covered area that may be claimed twice: above it
@@ -214,9 +231,13 @@ pub fn generate_missing(scene: &mut Scene) -> Result<()> {
         if materials.get(shape.material).is_some_and(reads_texcoord_1) {
             continue;
         }
-        let charts = generate(shape)
+        let (charts, page) = generate(shape)
             .with_context(|| format!("generating lightmap UVs for shape '{}'", shape.name))?;
-        shape.generated_lightmap = Some(GeneratedLightmap { reason, charts });
+        shape.generated_lightmap = Some(GeneratedLightmap {
+            reason,
+            charts,
+            page,
+        });
     }
     Ok(())
 }
@@ -228,26 +249,36 @@ fn reads_texcoord_1(m: &Material) -> bool {
         .any(|t| t.is_some_and(|t| t.texcoord == 1))
 }
 
-/// Unwraps `shape` into one atlas page, stores the result as `uv1` with the vertex arrays
-/// re-indexed through the seams; returns the chart count.
-fn generate(shape: &mut Shape) -> Result<u32> {
+/// Unwraps `shape` into one atlas page (the smallest of [`PAGES`] that holds it well), stores
+/// the result as `uv1` with the vertex arrays re-indexed through the seams; returns the chart
+/// count and the page side.
+fn generate(shape: &mut Shape) -> Result<(u32, u32)> {
     let positions: Vec<[f32; 3]> = shape.positions.iter().map(|p| p.to_array()).collect();
     let indices: Vec<u32> = shape.triangles.iter().flatten().copied().collect();
-    let options = uvunwrap::Options {
-        density: uvunwrap::Density::Auto {
-            page_size: RESOLUTION_HINT,
-        },
-        padding: PADDING,
-        ..Default::default()
-    };
     let mesh = uvunwrap::MeshInput::new(&positions, &indices);
-    let atlas =
-        uvunwrap::generate(&[mesh], &options).map_err(|e| anyhow::anyhow!("uvunwrap: {e}"))?;
-    anyhow::ensure!(
-        atlas.page_count == 1 && atlas.meshes.len() == 1,
-        "uvunwrap made {} pages at {RESOLUTION_HINT}² texels; the bake needs one",
-        atlas.page_count
-    );
+    let mut packed = None;
+    for (i, &page) in PAGES.iter().enumerate() {
+        let options = uvunwrap::Options {
+            density: uvunwrap::Density::Auto { page_size: page },
+            padding: PADDING,
+            ..Default::default()
+        };
+        let last = i + 1 == PAGES.len();
+        match uvunwrap::generate(&[mesh], &options) {
+            Ok(a) if a.page_count == 1 && (a.utilization >= MIN_UTILISATION || last) => {
+                packed = Some((a, page));
+                break;
+            }
+            Ok(a) if last => anyhow::bail!(
+                "uvunwrap needs {} pages at {page}² texels; the bake needs one",
+                a.page_count
+            ),
+            Err(e) if last => anyhow::bail!("uvunwrap at {page}² texels: {e}"),
+            _ => {}
+        }
+    }
+    let (atlas, page) = packed.context("no page side to pack for")?;
+    anyhow::ensure!(atlas.meshes.len() == 1, "uvunwrap returned no mesh");
     let out = &atlas.meshes[0];
     // Output vertices in input order (seam copies after their original, in uvunwrap's order),
     // so a shape without seams keeps its vertex numbering and triangles exactly.
@@ -277,7 +308,7 @@ fn generate(shape: &mut Shape) -> Result<u32> {
         .chunks_exact(3)
         .map(|t| [0, 1, 2].map(|k| new_index[t[k] as usize]))
         .collect();
-    Ok(atlas.chart_count)
+    Ok((atlas.chart_count, page))
 }
 
 /// `attribute[i]` becomes `attribute[xref[i]]` (absent attributes stay absent); an error naming

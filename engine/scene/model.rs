@@ -93,14 +93,18 @@ pub struct GeneratedLightmap {
     /// outside [0, 1]²)`.
     pub reason: String,
     pub charts: u32,
+    /// The page side the atlas was packed for with [`super::lightmap::PADDING`] texels of
+    /// padding: at X, Y ≥ `page` every chart has ≥ 2 texels of its own gutter on each side,
+    /// so the planner bakes the shape at no less.
+    pub page: u32,
 }
 
 impl fmt::Display for GeneratedLightmap {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{}: generated lightmap UVs, {} charts",
-            self.reason, self.charts
+            "{}: generated lightmap UVs, {} charts packed for {}² (gutters of ≥ 2 texels at X×Y ≥ {}²)",
+            self.reason, self.charts, self.page, self.page
         )
     }
 }

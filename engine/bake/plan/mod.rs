@@ -28,7 +28,11 @@
 //!   importer generates lightmap UVs for such shapes ([`crate::scene::lightmap`]), so this
 //!   happens only to scenes built in code and to shapes whose material reads `TEXCOORD_1`; a
 //!   shape with generated UVs gets the reason as its first plan line
-//!   (`TEXCOORD_0 tiles (…): generated lightmap UVs, N charts`).
+//!   (`TEXCOORD_0 tiles (…): generated lightmap UVs, N charts packed for P² …`).
+//! - A shape with a generated atlas bakes at X = Y ≥ the page P its atlas was packed for, so
+//!   its charts keep ≥ 2 texels of gutter each side at the X×Y baked (`scene::lightmap`):
+//!   density by area is raised to P with the reason and the shape's texels per metre. An
+//!   `extras.slf` or command-line X or Y below P still wins, with a warning in the reasons.
 //!
 //! # Limits
 //!
@@ -201,6 +205,7 @@ pub fn plan(
         let mut p = shape_plan(scene, i, &effective[shape.material], preset, texel_density);
         apply_overrides(&mut p, &shape.slf, "extras.slf");
         apply_overrides(&mut p, overrides, "command line");
+        p.reasons.extend(gutter_note(shape, &p.settings));
         let notes = limits::validate(&p.name, &mut p.settings)
             .map_err(|e| e.context(format!("planning scene {:?}", scene.name)))?;
         p.reasons.extend(notes);
@@ -244,6 +249,7 @@ fn shape_plan(
         .chain(gloss_note.iter().cloned())
         .collect();
     let xy = spatial_resolution(scene, shape, m, preset, texel_density, &mut reasons);
+    let xy = gutter_floor(shape, xy, &mut reasons);
     let grid = |z, w| Grid { x: xy, y: xy, z, w };
     let settings = if diffuse {
         reasons.push(format!(
@@ -351,6 +357,40 @@ fn spatial_resolution(
             xy
         }
     }
+}
+
+/// `xy` raised to the page a generated atlas was packed for, where it is below it, so every
+/// chart keeps ≥ 2 texels of gutter on each side ([`crate::scene::lightmap`]: gutters); the
+/// reason gives the texels per metre the shape then has.
+fn gutter_floor(shape: &Shape, xy: u32, reasons: &mut Vec<String>) -> u32 {
+    let Some(page) = shape.generated_lightmap.as_ref().map(|g| g.page) else {
+        return xy;
+    };
+    if xy >= page {
+        return xy;
+    }
+    let density = density::world_per_uv(shape)
+        .map(|w| format!(", {:.1} texels/m on this shape", f64::from(page) / w.sqrt()))
+        .unwrap_or_default();
+    reasons.push(format!(
+        "X×Y raised from {xy}² to {page}², the page its generated atlas is packed for, so every \
+         chart keeps ≥ 2 texels of gutter{density}"
+    ));
+    page
+}
+
+/// A note when the settings bake a generated atlas below its page (an `extras.slf` or
+/// command-line X or Y): its charts then keep less than two texels of gutter, and bilinear
+/// lookups at their borders can mix neighbouring charts.
+fn gutter_note(shape: &Shape, settings: &ShapeSettings) -> Option<String> {
+    let page = shape.generated_lightmap.as_ref()?.page;
+    let Grid { x, y, .. } = settings.grid;
+    (x.min(y) < page).then(|| {
+        format!(
+            "warning: X×Y {x}×{y} is below the {page}² its generated atlas is packed for: \
+             charts keep less than two texels of gutter, so lookups at their borders may bleed"
+        )
+    })
 }
 
 fn apply_overrides(p: &mut ShapePlan, o: &SettingsOverrides, source: &str) {
