@@ -17,7 +17,7 @@
 //!   more than [`UV_EPSILON`], or overlapping: more than [`MAX_OVERLAP_FRACTION`] of its
 //!   covered area claimed by two triangles ([`unusable_reason`], [`overlap_fraction`]), as
 //!   when `TEXCOORD_0` reuses texture space for mirrored or repeated parts (Duck: 94%). The
-//!   overlap is measured once, at import, on a fixed fine grid with the position map's fill
+//!   overlap is measured once, at import, on a grid fixed by the mesh with the position map's fill
 //!   rule, so the decision does not depend on the X×Y a bake picks later; the position map
 //!   applies the same fraction to its own texels (its `max_overlap_fraction` default), which
 //!   at a coarse X×Y can still refuse a set just under the threshold by sampling. A shape
@@ -71,11 +71,16 @@ pub const UV_EPSILON: f32 = 1e-4;
 /// the importer generates a set ([`overlap_fraction`]), and the position map refuses a bake
 /// whose covered texels are claimed twice beyond it (its `max_overlap_fraction` default).
 pub const MAX_OVERLAP_FRACTION: f32 = 0.001;
-/// The side of the grid [`overlap_fraction`] measures on: fine enough that a chart covering
-/// 1% of [0, 1]² has ~10⁴ centres, so the 0.1% threshold is a measure, not a coin toss.
+/// The finest grid [`overlap_fraction`] measures on: a chart covering 1% of [0, 1]² has ~10⁴
+/// centres there, so the 0.1% threshold is a measure, not a coin toss.
 pub const OVERLAP_GRID: u32 = 1024;
+/// The coarsest: a set covering [0, 1]² still has 4096 centres, 4 of them at the threshold.
+pub const MIN_OVERLAP_GRID: u32 = 64;
+/// Cells per triangle the grid aims at (a mesh of 4096 triangles gets the finest grid):
+/// enough that a mesh's triangles are resolved, few enough that cost follows the mesh.
+pub const CELLS_PER_TRIANGLE: f64 = 256.0;
 /// The most centre tests [`overlap_fraction`] spends on one shape (the grid halves, down to
-/// 64², until the triangles' bounding boxes fit): keeps hostile input cheap.
+/// [`MIN_OVERLAP_GRID`], until the triangles' bounding boxes fit): keeps hostile input cheap.
 pub const OVERLAP_WORK: u64 = 1 << 24;
 
 /// Why `shape`'s lightmap set cannot be baked as it is, if it cannot: missing, not finite, or
@@ -130,8 +135,9 @@ fn percent(fraction: f64) -> String {
 }
 
 /// The fraction of the area `shape`'s lightmap triangles cover in [0, 1]² that more than one
-/// triangle claims, measured on a fixed grid of [`OVERLAP_GRID`]² centres (coarser when the
-/// triangles' bounding boxes would cost more than [`OVERLAP_WORK`] tests), with the position
+/// triangle claims, measured on a grid of up to [`OVERLAP_GRID`]² centres
+/// ([`CELLS_PER_TRIANGLE`] per triangle; coarser when the triangles' bounding boxes would cost
+/// more than [`OVERLAP_WORK`] tests), a function of the shape alone, never of a bake, with the position
 /// map's fill rule: corners snapped to 1/256 of a cell, exact integer edge functions, an edge
 /// owning the centres on it when it runs towards +v (or along −u), triangles reoriented to
 /// positive area. Triangles sharing an edge, or two triangles meeting at copies of the same
@@ -148,8 +154,8 @@ pub fn overlap_fraction(shape: &Shape) -> f64 {
         (world > 0.0).then_some([c[0]?, c[1]?, c[2]?])
     };
     let triangles: Vec<[Vec2; 3]> = shape.triangles.iter().filter_map(corners).collect();
-    let mut grid = OVERLAP_GRID;
-    while grid > 64 && bounding_work(&triangles, grid) > OVERLAP_WORK {
+    let mut grid = overlap_grid(triangles.len());
+    while grid > MIN_OVERLAP_GRID && bounding_work(&triangles, grid) > OVERLAP_WORK {
         grid /= 2;
     }
     let mut claims = vec![0u8; (grid * grid) as usize];
@@ -159,6 +165,16 @@ pub fn overlap_fraction(shape: &Shape) -> f64 {
     let covered = claims.iter().filter(|&&c| c > 0).count();
     let twice = claims.iter().filter(|&&c| c > 1).count();
     twice as f64 / covered.max(1) as f64
+}
+
+/// The grid side for `triangles` triangles: [`CELLS_PER_TRIANGLE`] cells each, a power of two
+/// in [[`MIN_OVERLAP_GRID`], [`OVERLAP_GRID`]], so a quad costs 64² cells, not 1024², and a
+/// scene of thousands of small shapes imports in a blink.
+fn overlap_grid(triangles: usize) -> u32 {
+    let wanted = (CELLS_PER_TRIANGLE * triangles as f64).sqrt().ceil() as u32;
+    wanted
+        .next_power_of_two()
+        .clamp(MIN_OVERLAP_GRID, OVERLAP_GRID)
 }
 
 /// Texel-centre tests the triangles' bounding boxes cost on a `grid`² grid.
