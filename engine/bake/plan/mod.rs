@@ -203,9 +203,7 @@ pub fn plan(
     for i in bakeable {
         let shape = &scene.shapes[i];
         let mut p = shape_plan(scene, i, &effective[shape.material], preset, texel_density);
-        apply_overrides(&mut p, &shape.slf, "extras.slf");
-        apply_overrides(&mut p, overrides, "command line");
-        p.reasons.extend(gutter_note(shape, &p.settings));
+        apply_all_overrides(&mut p, shape, overrides);
         let notes = limits::validate(&p.name, &mut p.settings)
             .map_err(|e| e.context(format!("planning scene {:?}", scene.name)))?;
         p.reasons.extend(notes);
@@ -391,6 +389,14 @@ fn gutter_note(shape: &Shape, settings: &ShapeSettings) -> Option<String> {
              charts keep less than two texels of gutter, so lookups at their borders may bleed"
         )
     })
+}
+
+/// `extras.slf`, then the command line, over the planner's settings; then the gutter warning
+/// when they bake a generated atlas below its page.
+fn apply_all_overrides(p: &mut ShapePlan, shape: &Shape, overrides: &SettingsOverrides) {
+    apply_overrides(p, &shape.slf, "extras.slf");
+    apply_overrides(p, overrides, "command line");
+    p.reasons.extend(gutter_note(shape, &p.settings));
 }
 
 fn apply_overrides(p: &mut ShapePlan, o: &SettingsOverrides, source: &str) {
