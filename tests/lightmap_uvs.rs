@@ -405,3 +405,162 @@ fn a_small_shape_is_raised_to_its_atlas_page_with_its_texels_per_metre() {
     let p = plan(&scene, Quality::Draft, &low, 1).unwrap();
     assert!(p.shapes[1].reasons.iter().any(|r| r.contains("gutter")));
 }
+
+/// A ridge along z, `y = 4·(1 − |x|)` for x ∈ [−1, 1], z ∈ [−1, 1], without UVs: its faces lie
+/// 76° either side of their mean normal, beyond uvunwrap's 70° chart cone, so the generated
+/// atlas cuts it into two charts along the crest x = 0. Lit by a point light above the crest
+/// and off-centre in z: each face has a gradient, both faces see the same light at mirrored
+/// points (so the true radiance is continuous across the crest), no noise (a point light's
+/// direct light is exact, and the faces do not see each other).
+fn ridge() -> Scene {
+    let (n, k) = (8, 4.0);
+    let mut shape = Shape {
+        name: "ridge".into(),
+        ..Default::default()
+    };
+    // Each face its own vertices with its own flat normal (the crest's vertices doubled, at
+    // bit-identical positions, so uvunwrap still sees one surface).
+    for side in [-1.0f32, 1.0] {
+        let first = shape.positions.len() as u32;
+        let normal = Vec3::new(side * k, 1.0, 0.0).normalize();
+        for i in 0..=n {
+            for j in 0..=n {
+                let x = side * j as f32 / n as f32;
+                let z = -1.0 + 2.0 * i as f32 / n as f32;
+                shape.positions.push(Vec3::new(x, k * (1.0 - x.abs()), z));
+                shape.normals.push(normal);
+            }
+        }
+        let row = n as u32 + 1;
+        for i in 0..n as u32 {
+            for j in 0..n as u32 {
+                let v = first + i * row + j;
+                let w = v + row;
+                // Wound to face up and outwards (x runs the other way on the left face).
+                if side > 0.0 {
+                    shape.triangles.push([v, w + 1, v + 1]);
+                    shape.triangles.push([v, w, w + 1]);
+                } else {
+                    shape.triangles.push([v, v + 1, w + 1]);
+                    shape.triangles.push([v, w + 1, w]);
+                }
+            }
+        }
+    }
+    let mut scene = Scene {
+        name: "ridge".into(),
+        shapes: vec![shape],
+        materials: vec![Material {
+            base_color: glam::Vec4::splat(0.8),
+            metallic: 0.0,
+            roughness: 1.0,
+            specular: 0.0,
+            ..Default::default()
+        }],
+        lights: vec![slfvk::scene::Light {
+            name: "lamp".into(),
+            kind: slfvk::scene::LightKind::Point,
+            position: Vec3::new(0.0, 6.0, 0.6),
+            direction: Vec3::NEG_Y,
+            intensity: Vec3::splat(30.0),
+            range: None,
+        }],
+        ..Default::default()
+    };
+    generate_missing(&mut scene).unwrap();
+    scene
+}
+
+/// Root mean square.
+fn rms(values: &[f32]) -> f32 {
+    (values.iter().map(|v| v * v).sum::<f32>() / values.len().max(1) as f32).sqrt()
+}
+
+/// The seam measure of `tests/render_offline.rs` along the 3D edge x = 0, for
+/// `radiance_at(x, z)` and a texel `texel` wide in x, at 16 points along the edge: per point
+/// the largest of the jump between the sides (at ±δ) and each side's departure from the line
+/// through its samples one and two texels in. Returns (rms seam, rms one-texel variation).
+fn chart_seam(radiance_at: &dyn Fn(f32, f32) -> Vec3, texel: f32) -> (f32, f32) {
+    let delta = 1e-4;
+    let (mut seams, mut variations) = (Vec::new(), Vec::new());
+    for i in 0..16 {
+        let z = -0.8 + 1.6 * i as f32 / 15.0;
+        let side = |sign: f32| {
+            let at = |texels: f32| radiance_at(sign * (delta + texels * texel), z);
+            (at(0.0), at(1.0), at(2.0))
+        };
+        let (l0, l1, l2) = side(-1.0);
+        let (r0, r1, r2) = side(1.0);
+        let jump = (l0 - r0).length();
+        let left_line = (l0 - (2.0 * l1 - l2)).length();
+        let right_line = (r0 - (2.0 * r1 - r2)).length();
+        seams.push(jump.max(left_line).max(right_line));
+        variations.push((l1 - l2).length().max((r1 - r2).length()));
+    }
+    (rms(&seams), rms(&variations))
+}
+
+#[test]
+fn no_seam_where_generated_charts_meet_at_draft_and_at_the_page() {
+    use slfvk::render::offline::{Answer, FieldFormat, LightField, OfflineRenderer};
+    let scene = ridge();
+    let generated = scene.shapes[0].generated_lightmap.clone().unwrap();
+    assert!(generated.charts >= 2, "{generated}");
+    let page = generated.page;
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("lightmap_uvs");
+    std::fs::create_dir_all(&dir).unwrap();
+    // The draft plan's X×Y, the page (the least the planner gives), and a quarter of the page,
+    // where charts sit one texel apart and the measure must see the seam.
+    for xy in [None, Some(page), Some(page / 4)] {
+        let overrides = SettingsOverrides {
+            x: xy,
+            y: xy,
+            spp: Some(1),
+            ..Default::default()
+        };
+        let p = plan(&scene, Quality::Draft, &overrides, 1).unwrap();
+        let x = p.shapes[0].settings.grid.x;
+        let options = slfvk::bake::run::BakeOptions {
+            output: dir.join(format!("ridge-{x}.slfraw")),
+            fresh: true,
+            progress: false,
+            shard: None,
+        };
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        slfvk::bake::run::bake(&scene, &p, &options, &cancel).unwrap();
+        let field = LightField::open(&options.output, FieldFormat::Raw, &scene, false).unwrap();
+        let renderer = OfflineRenderer::new(&scene, &field, None, 8).unwrap();
+        let rendered = |x: f32, z: f32| {
+            let ray = slfvk::scene::bvh::Ray {
+                origin: Vec3::new(x, 10.0, z),
+                dir: Vec3::NEG_Y,
+            };
+            let mut sampler = slfvk::trace::sampler::Sampler::new(0);
+            let (radiance, answer) = renderer.radiance_along(&ray, &mut sampler).unwrap();
+            assert_eq!(answer, Answer::LightField);
+            radiance
+        };
+        // One texel is sqrt(A_world / A_uv) / X metres on the surface; a face rises 4 m per
+        // metre of x, so a texel spans 1/sqrt(17) of that in x.
+        let shape = &scene.shapes[0];
+        let (mut world, mut uv) = (0.0, 0.0);
+        for (t, tri) in shape.triangles.iter().enumerate() {
+            let [a, b, c] = shape.triangle(t);
+            world += 0.5 * (b - a).cross(c - a).length();
+            let [p, q, r] = tri.map(|v| shape.uv1[v as usize]);
+            uv += 0.5 * (q - p).perp_dot(r - p).abs();
+        }
+        let texel = (world / uv).sqrt() / x as f32 / 17f32.sqrt();
+        let (seam, variation) = chart_seam(&rendered, texel);
+        println!("ridge at {x}² (page {page}²): rms seam {seam:.3e}, variation {variation:.3e}");
+        assert!(variation > 1e-3, "the light gives the faces a gradient");
+        if x >= page {
+            assert!(
+                seam <= 0.5 * variation,
+                "{x}²: seam {seam:.3e} > half {variation:.3e}"
+            );
+        } else {
+            assert!(seam > 0.5 * variation, "{x}²: the measure misses the seam");
+        }
+    }
+}
