@@ -330,16 +330,11 @@ fn duck_overlapping_texcoord_0_gets_generated_uvs_and_bakes_at_draft() {
     let values = raw.read_shape(0).unwrap();
     assert!(!values.is_empty() && values.iter().all(|v| v.is_finite()));
     assert!(values.iter().any(|&v| v > 0.0), "a black bake");
-    // Measured: 1.2% of the lookups on Duck's triangles at 128² read an empty texel, where a
-    // chart too small for the grid covers no texel centre (the position map bakes nothing for
-    // it). A regression bound, not a goal.
-    let b = bilinear_bleeds(
-        shape,
-        p.shapes[0].settings.grid.x,
-        p.shapes[0].settings.grid.y,
-    );
-    assert_eq!(b.bleeding, 0, "{b:?}");
-    assert!(b.empty * 50 < b.points, "{b:?}");
+    // Charts too small to cover a texel centre at 128² get the texel under them (the position
+    // map's isolated-triangle rule): no lookup on Duck reads an empty texel (1.2% did before).
+    let (x, y) = (p.shapes[0].settings.grid.x, p.shapes[0].settings.grid.y);
+    let b = bilinear_bleeds(shape, x, y);
+    assert_eq!((b.bleeding, b.empty), (0, 0), "{b:?}");
 }
 
 #[test]
@@ -360,6 +355,32 @@ fn generated_uvs_never_overlap_and_gutters_hold_under_bilinear_lookup() {
                 println!("{name} {}: {x}×{y}: {b:?}", shape.name);
                 assert_eq!(b.bleeding, 0, "{name} {}: {x}×{y}: {b:?}", shape.name);
             }
+        }
+    }
+}
+
+#[test]
+fn the_isolated_triangle_rule_leaves_the_built_in_scene_as_it_was() {
+    // The rule changes a map only where it claims a texel, and then it warns: no built-in
+    // shape at any preset's X×Y has a chart alone in its gutter, so its bake is unchanged.
+    let scene = builtin_scene();
+    for quality in [
+        Quality::Draft,
+        Quality::Preview,
+        Quality::Final,
+        Quality::Paper,
+    ] {
+        let p = plan(&scene, quality, &SettingsOverrides::default(), 1).unwrap();
+        for sp in &p.shapes {
+            let map = sp.position_map(&scene).unwrap();
+            assert!(
+                map.warnings
+                    .iter()
+                    .all(|w| !w.contains("alone in their gutter")),
+                "{}: {:?}",
+                sp.name,
+                map.warnings
+            );
         }
     }
 }

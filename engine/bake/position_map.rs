@@ -20,6 +20,13 @@
 //! so a centre on an edge or a vertex shared inside one chart belongs to exactly one triangle.
 //! Mirrored (clockwise) UV triangles are reoriented first, so winding does not matter.
 //!
+//! A triangle that covers no centre and has no covered texel within the gutter radius (a chart
+//! too small for the grid, as generated atlases of small shapes have at low X×Y) is given the
+//! texel under its UV centroid as a covered texel, in triangle order, so its surface is baked
+//! and bilinear lookups on it read it and its gutter instead of empty texels. Triangles with a
+//! covered texel nearby are left to the gutter, so layouts whose charts all cover centres map
+//! exactly as without this rule.
+//!
 //! Covered samples interpolate world position, shading normal (renormalised) and both UV sets
 //! barycentrically at the centre (in the unsnapped UVs, clamped into the triangle so snapping
 //! can never extrapolate).
@@ -180,8 +187,11 @@ pub fn rasterize(shape: &Shape, x: u32, y: u32, params: &PositionMapParams) -> R
     let uvs = validated_lightmap_uvs(shape)?;
     let mut warnings = Vec::new();
     let triangles = prepare_triangles(shape, uvs, grid, &mut warnings);
-    let claims = claim_texels(&triangles, grid);
+    let mut claims = claim_texels(&triangles, grid);
     warnings.extend(claims.warnings(shape, grid, params)?);
+    if let Some(w) = claim_isolated(&mut claims, &triangles, grid, params.gutter) {
+        warnings.push(format!("shape '{}': {w}", shape.name));
+    }
     let sources = gutter_sources(&claims.owner, grid, params.gutter);
     let samples = sources
         .par_iter()
@@ -511,8 +521,8 @@ struct Claims {
     overlapped: usize,
     /// The first such texel and the two triangles' indices in the shape, for the message.
     first_overlap: Option<(usize, u32, u32)>,
-    /// Rasterised triangles that cover no texel centre.
-    without_texels: usize,
+    /// Rasterised triangles that cover no texel centre, by position in the prepared list.
+    bare: Vec<usize>,
 }
 
 fn claim_texels(triangles: &[UvTriangle], grid: Grid) -> Claims {
@@ -524,12 +534,12 @@ fn claim_texels(triangles: &[UvTriangle], grid: Grid) -> Claims {
         owner: vec![NONE; grid.texels()],
         overlapped: 0,
         first_overlap: None,
-        without_texels: 0,
+        bare: Vec::new(),
     };
     let mut counted = vec![false; grid.texels()];
     for (position, texels) in hits.iter().enumerate() {
         if texels.is_empty() {
-            claims.without_texels += 1;
+            claims.bare.push(position);
         }
         for &texel in texels {
             let texel = texel as usize;
@@ -558,11 +568,13 @@ impl Claims {
     ) -> Result<Vec<String>> {
         let name = &shape.name;
         let mut warnings = Vec::new();
-        if self.without_texels > 0 {
+        if !self.bare.is_empty() {
             warnings.push(format!(
                 "shape '{name}': {} triangles cover no texel centre at {}×{}; their surface is \
                  represented only by neighbouring texels",
-                self.without_texels, grid.width, grid.height
+                self.bare.len(),
+                grid.width,
+                grid.height
             ));
         }
         let Some((texel, first, second)) = self.first_overlap else {
@@ -586,6 +598,45 @@ impl Claims {
         warnings.push(message);
         Ok(warnings)
     }
+}
+
+/// Gives each triangle that covers no texel centre and has no covered texel within `gutter`
+/// (a chart too small for the grid, alone in its gutter) the texel under its UV centroid, in
+/// triangle order, so its surface is baked and its lookups read it rather than empty texels
+/// (module docs: coverage). Returns the warning when any was claimed.
+fn claim_isolated(
+    claims: &mut Claims,
+    triangles: &[UvTriangle],
+    grid: Grid,
+    gutter: u32,
+) -> Option<String> {
+    let (width, height) = (i64::from(grid.width), i64::from(grid.height));
+    let radius = i64::from(gutter);
+    let mut claimed = 0;
+    for &position in &claims.bare {
+        let [a, b, c] = triangles[position].corners;
+        let centroid = (a + b + c) / 3.0;
+        let x = ((centroid.x * width as f64).floor() as i64).clamp(0, width - 1);
+        let y = ((centroid.y * height as f64).floor() as i64).clamp(0, height - 1);
+        let near = (y - radius..=y + radius).any(|ny| {
+            (x - radius..=x + radius).any(|nx| {
+                (0..width).contains(&nx)
+                    && (0..height).contains(&ny)
+                    && claims.owner[(ny * width + nx) as usize] != NONE
+            })
+        });
+        if !near {
+            claims.owner[(y * width + x) as usize] = position as u32;
+            claimed += 1;
+        }
+    }
+    (claimed > 0).then(|| {
+        format!(
+            "{claimed} triangles too small for {}×{} and alone in their gutter each got the \
+             texel under their centroid",
+            grid.width, grid.height
+        )
+    })
 }
 
 /// Per texel, the covered texel whose triangle it samples: itself when covered, the nearest
