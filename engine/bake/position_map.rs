@@ -21,11 +21,9 @@
 //! Mirrored (clockwise) UV triangles are reoriented first, so winding does not matter.
 //!
 //! A triangle that covers no centre and has no covered texel within the gutter radius (a chart
-//! too small for the grid, as generated atlases of small shapes have at low X×Y) is given the
-//! texel under its UV centroid as a covered texel, in triangle order, so its surface is baked
-//! and bilinear lookups on it read it and its gutter instead of empty texels. Triangles with a
-//! covered texel nearby are left to the gutter, so layouts whose charts all cover centres map
-//! exactly as without this rule.
+//! too small for the grid) gets the texel under its UV centroid, in triangle order, so its
+//! surface is baked and lookups on it read that texel and its gutter, not empty texels; where
+//! every chart covers a centre, the map is as without this rule.
 //!
 //! Covered samples interpolate world position, shading normal (renormalised) and both UV sets
 //! barycentrically at the centre (in the unsnapped UVs, clamped into the triangle so snapping
@@ -66,11 +64,10 @@ use crate::scene::Shape;
 pub const MAX_AXIS: u32 = 1 << 16;
 /// The most texels in one map (2^26: 64 Mi texels, about 4.5 GB of samples).
 pub const MAX_TEXELS: u64 = 1 << 26;
-/// The default of [`PositionMapParams::max_overlap_fraction`], shared with the importer.
-pub use crate::scene::lightmap::MAX_OVERLAP_FRACTION;
 /// How far outside [0, 1]² a lightmap UV may lie and still count as inside (exporters round);
-/// the importer's test for generating lightmap UVs uses the same tolerance.
-pub use crate::scene::lightmap::UV_EPSILON;
+/// the importer's test for generating lightmap UVs uses the same tolerance, and its overlap
+/// threshold is the default of [`PositionMapParams::max_overlap_fraction`].
+pub use crate::scene::lightmap::{MAX_OVERLAP_FRACTION, UV_EPSILON};
 /// The widest gutter accepted; the gutter search costs (2·gutter + 1)² per uncovered texel.
 pub const MAX_GUTTER: u32 = 16;
 
@@ -162,11 +159,9 @@ pub struct PositionMapParams {
     /// around every chart. Default 2: bilinear reconstruction needs 1, mip level 1 needs 2.
     /// At most [`MAX_GUTTER`].
     pub gutter: u32,
-    /// The largest fraction of covered texels that may be claimed by more than one triangle
-    /// before the map is refused as overlapping, in [0, 1]. Default
-    /// [`MAX_OVERLAP_FRACTION`] (0.001): tolerates the odd centre on a seam whose two sides were
-    /// exported with slightly different UVs. The importer generates lightmap UVs for a set whose
-    /// overlap, measured on a fine grid independent of X×Y, exceeds the same fraction.
+    /// The largest fraction of covered texels claimed by more than one triangle before the map
+    /// is refused as overlapping, in [0, 1]. Default [`MAX_OVERLAP_FRACTION`] (0.001, the
+    /// importer's threshold for generating UVs): tolerates the odd centre on a seam.
     pub max_overlap_fraction: f32,
 }
 
@@ -189,8 +184,13 @@ pub fn rasterize(shape: &Shape, x: u32, y: u32, params: &PositionMapParams) -> R
     let triangles = prepare_triangles(shape, uvs, grid, &mut warnings);
     let mut claims = claim_texels(&triangles, grid);
     warnings.extend(claims.warnings(shape, grid, params)?);
-    if let Some(w) = claim_isolated(&mut claims, &triangles, grid, params.gutter) {
-        warnings.push(format!("shape '{}': {w}", shape.name));
+    let isolated = claim_isolated(&mut claims, &triangles, grid, params.gutter);
+    if isolated > 0 {
+        warnings.push(format!(
+            "shape '{}': {isolated} triangles too small for {x}×{y} and alone in their gutter \
+             each got the texel under their centroid",
+            shape.name
+        ));
     }
     let sources = gutter_sources(&claims.owner, grid, params.gutter);
     let samples = sources
@@ -568,13 +568,11 @@ impl Claims {
     ) -> Result<Vec<String>> {
         let name = &shape.name;
         let mut warnings = Vec::new();
-        if !self.bare.is_empty() {
+        let (bare, width, height) = (self.bare.len(), grid.width, grid.height);
+        if bare > 0 {
             warnings.push(format!(
-                "shape '{name}': {} triangles cover no texel centre at {}×{}; their surface is \
-                 represented only by neighbouring texels",
-                self.bare.len(),
-                grid.width,
-                grid.height
+                "shape '{name}': {bare} triangles cover no texel centre at {width}×{height}; \
+                 their surface is represented only by neighbouring texels"
             ));
         }
         let Some((texel, first, second)) = self.first_overlap else {
@@ -602,41 +600,25 @@ impl Claims {
 
 /// Gives each triangle that covers no texel centre and has no covered texel within `gutter`
 /// (a chart too small for the grid, alone in its gutter) the texel under its UV centroid, in
-/// triangle order, so its surface is baked and its lookups read it rather than empty texels
-/// (module docs: coverage). Returns the warning when any was claimed.
-fn claim_isolated(
-    claims: &mut Claims,
-    triangles: &[UvTriangle],
-    grid: Grid,
-    gutter: u32,
-) -> Option<String> {
-    let (width, height) = (i64::from(grid.width), i64::from(grid.height));
-    let radius = i64::from(gutter);
+/// triangle order (module docs: coverage); returns how many it gave.
+fn claim_isolated(claims: &mut Claims, triangles: &[UvTriangle], grid: Grid, r: u32) -> usize {
+    let (w, h, r) = (i64::from(grid.width), i64::from(grid.height), i64::from(r));
     let mut claimed = 0;
     for &position in &claims.bare {
         let [a, b, c] = triangles[position].corners;
         let centroid = (a + b + c) / 3.0;
-        let x = ((centroid.x * width as f64).floor() as i64).clamp(0, width - 1);
-        let y = ((centroid.y * height as f64).floor() as i64).clamp(0, height - 1);
-        let near = (y - radius..=y + radius).any(|ny| {
-            (x - radius..=x + radius).any(|nx| {
-                (0..width).contains(&nx)
-                    && (0..height).contains(&ny)
-                    && claims.owner[(ny * width + nx) as usize] != NONE
-            })
+        let x = ((centroid.x * w as f64) as i64).clamp(0, w - 1);
+        let y = ((centroid.y * h as f64) as i64).clamp(0, h - 1);
+        let near = ((y - r).max(0)..=(y + r).min(h - 1)).any(|ny| {
+            ((x - r).max(0)..=(x + r).min(w - 1))
+                .any(|nx| claims.owner[(ny * w + nx) as usize] != NONE)
         });
         if !near {
-            claims.owner[(y * width + x) as usize] = position as u32;
+            claims.owner[(y * w + x) as usize] = position as u32;
             claimed += 1;
         }
     }
-    (claimed > 0).then(|| {
-        format!(
-            "{claimed} triangles too small for {}×{} and alone in their gutter each got the \
-             texel under their centroid",
-            grid.width, grid.height
-        )
-    })
+    claimed
 }
 
 /// Per texel, the covered texel whose triangle it samples: itself when covered, the nearest
