@@ -15,6 +15,7 @@
 //! towards the viewer, lat-long of DESIGN §1), so a fragment looks up `normalize(eye − p)`.
 #![forbid(unsafe_code)]
 
+mod background;
 mod offscreen;
 mod renderer;
 mod scene;

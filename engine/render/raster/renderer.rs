@@ -1,9 +1,11 @@
-//! The raster renderer: a geometry pass (the public [`SlfRenderer`], one draw per shape,
-//! depth-tested) into an RGBA16F HDR target, then a fullscreen tone-mapping pass into the
+//! The raster renderer: the background (the scene's environment, see [`super::background`]),
+//! a geometry pass (the public [`SlfRenderer`], one draw per shape, depth-tested) into an
+//! RGBA16F HDR target, then a fullscreen tone-mapping pass into the
 //! output image; GPU timestamps around both passes. The viewer, `slfvk render --gpu` and the
 //! benchmarks draw through it, so they record the same geometry commands an embedding host does.
 #![forbid(unsafe_code)]
 
+use super::background::{Background, BackgroundPass};
 use super::scene::GpuScene;
 use super::slf_renderer::{DrawParams, SlfRenderer, SlfRendererDesc};
 use super::view::{Mode, View};
@@ -50,6 +52,7 @@ pub struct Renderer {
     device: Arc<Device>,
     output_format: Format,
     geometry: SlfRenderer,
+    background: BackgroundPass,
     tonemap: GraphicsPipeline,
     targets: Option<Targets>,
     /// Start, after the geometry pass, after the tone-mapping pass.
@@ -88,6 +91,7 @@ impl Renderer {
             device: device.clone(),
             output_format,
             geometry,
+            background: BackgroundPass::new(device, HDR_FORMAT)?,
             tonemap,
             targets: None,
             timestamps,
@@ -229,10 +233,29 @@ impl Renderer {
         view: &View,
     ) -> Result<()> {
         // The scene's textures and vertex buffers were prepared for draws at upload.
+        let clear = match (&scene.background, view.mode) {
+            (Background::Map { set, size }, Mode::Radiance) => {
+                rec.begin_rendering(&RenderingDesc {
+                    color: &[ColorAttachment {
+                        image: &targets.hdr,
+                        clear: Some([0.0, 0.0, 0.0, 1.0]),
+                    }],
+                    depth: None,
+                    reads: &[],
+                    vertex_buffers: &[],
+                })?;
+                self.background
+                    .draw(rec, set, *size, targets.extent, view.view_proj, view.eye)?;
+                rec.end_rendering()?;
+                None
+            }
+            (Background::Clear(colour), Mode::Radiance) => Some(*colour),
+            _ => Some([0.0, 0.0, 0.0, 1.0]),
+        };
         rec.begin_rendering(&RenderingDesc {
             color: &[ColorAttachment {
                 image: &targets.hdr,
-                clear: Some([0.0, 0.0, 0.0, 1.0]),
+                clear,
             }],
             depth: Some((&targets.depth, 0.0)),
             reads: &[],

@@ -4,6 +4,7 @@
 //! Optionally the raw bake of each shape, for the reconstruction-error view.
 #![forbid(unsafe_code)]
 
+use super::background::Background;
 use super::textures::{map_format, texel_bytes, LayoutInfo, ShapeLayout, ShapeTextures};
 use crate::gpu::{
     Buffer, BufferDesc, DescriptorSet, Device, Filter, Format, Image, ImageDesc, Recorder, Sampler,
@@ -54,6 +55,8 @@ pub struct GpuScene {
     pub(crate) placeholder_uint: Arc<Image>,
     /// 1×1 zero RGBA, bound as the mean map of plain shapes.
     pub(crate) placeholder_2d: Arc<Image>,
+    /// What the HDR target shows where no shape is drawn: the scene's environment.
+    pub(crate) background: Background,
 }
 
 /// The samplers and placeholders every shape's descriptor set draws from.
@@ -117,6 +120,7 @@ impl GpuScene {
             placeholder_float: common.placeholder_float,
             placeholder_uint: common.placeholder_uint,
             placeholder_2d: common.placeholder_2d,
+            background: Background::upload(device, scene.environment.as_ref())?,
         };
         gpu_scene.prepare_reads()?;
         Ok(gpu_scene)
@@ -126,7 +130,12 @@ impl GpuScene {
     /// to the vertex-input state, and waits: afterwards draws need no barrier, so they can be
     /// recorded inside any rendering scope (a host's too) and on any later command buffer.
     fn prepare_reads(&self) -> Result<()> {
-        let sets: Vec<&DescriptorSet> = self.shapes.iter().map(|s| &s.set).collect();
+        let sets: Vec<&DescriptorSet> = self
+            .shapes
+            .iter()
+            .map(|s| &s.set)
+            .chain(self.background.set())
+            .collect();
         let vertices: Vec<&Buffer> = self.shapes.iter().map(|s| &s.vertices).collect();
         let mut rec = Recorder::new(&self.device, "slf scene: prepare reads")?;
         rec.prepare_reads(&sets, &vertices)?;

@@ -1,0 +1,238 @@
+//! The raster renderer's background, alpha modes and fallback on lavapipe under validation
+//! (`render::raster::background`, `surface.frag`):
+//!
+//! - an equirectangular environment behind a quad: every background pixel of `render --gpu`
+//!   equals the CPU lookup `Environment::radiance` along `Camera::ray` through the pixel
+//!   centre, which is also what the offline renderer (`render --slf`, unjittered) shows there;
+//!   a pixel may take a neighbouring texel only where its ray lies within rounding of a texel
+//!   border (at most 2% of the background pixels);
+//! - a uniform environment is the clear colour, exactly; no environment stays black.
+
+mod common;
+
+use glam::{Mat4, Vec2, Vec3};
+use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
+use slfvk::render::raster::{render_offscreen, GpuScene, View};
+use slfvk::scene::{Camera, Environment, EnvironmentMap, Material, Scene, Shape};
+use slfvk::slf::compressed::{
+    write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
+};
+use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
+use slfvk::slf::Compressed;
+use std::path::PathBuf;
+
+const SIZE: [u32; 2] = [48, 40];
+
+/// The quad x, y ∈ [−1, 1] at z = 0 facing +z, uv = ((x + 1)/2, (1 − y)/2), moved by `offset`.
+fn quad(name: &str, material: usize, offset: Vec3) -> Shape {
+    let corners = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]].map(Vec2::from);
+    Shape {
+        name: name.into(),
+        material,
+        positions: corners
+            .iter()
+            .map(|c| offset + Vec3::new(c.x, c.y, 0.0))
+            .collect(),
+        normals: vec![Vec3::Z; 4],
+        uv0: corners
+            .iter()
+            .map(|c| Vec2::new((c.x + 1.0) / 2.0, (1.0 - c.y) / 2.0))
+            .collect(),
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
+    }
+}
+
+/// The quad in the lower left of the view, the rest sky; the camera looks a little up and to
+/// the side, so rows and columns of the map pass through the image.
+fn scene(environment: Option<Environment>) -> Scene {
+    Scene {
+        name: "quad under a sky".into(),
+        shapes: vec![quad("quad", 0, Vec3::new(-1.2, -1.0, 0.0))],
+        materials: vec![Material::default()],
+        environment,
+        cameras: vec![camera()],
+        ..Default::default()
+    }
+}
+
+fn camera() -> Camera {
+    Camera {
+        name: "front".into(),
+        world_from_camera: Mat4::from_translation(Vec3::new(0.0, 0.0, 3.0))
+            * Mat4::from_rotation_y(0.7)
+            * Mat4::from_rotation_x(0.35),
+        yfov: 70f32.to_radians(),
+        aspect: None,
+        znear: 0.1,
+        zfar: None,
+    }
+}
+
+/// A 24×12 map whose texel (x, y) has radiance ((x + 1)/32, (y + 1)/16, 0.5): every texel
+/// differs and every value is exact in the f16 HDR target.
+fn sky() -> Environment {
+    let (w, h) = (24u32, 12u32);
+    let texels = (0..w * h)
+        .map(|i| Vec3::new((i % w + 1) as f32 / 32.0, (i / w + 1) as f32 / 16.0, 0.5))
+        .collect();
+    Environment::Map(EnvironmentMap::new("test sky".into(), w, h, texels, 1.0).unwrap())
+}
+
+/// A one-texel, view-independent `.slf` for the quad (radiance 0.25).
+fn write_slf_file(dir: &common::TempDir) -> PathBuf {
+    let c = Compressed {
+        rows: 1,
+        columns: 1,
+        terms: 1,
+        clusters: 1,
+        mean: vec![0.25; 3],
+        cluster_of: vec![0],
+        surface: vec![0.0; 3],
+        view: vec![0.0; 3],
+    };
+    let info = CompressedShapeInfo {
+        name: "quad".into(),
+        settings: ShapeSettings {
+            grid: Grid {
+                x: 1,
+                y: 1,
+                z: 1,
+                w: 1,
+            },
+            sampling: Sampling { s: 1, spp: 1 },
+            compression: Compression { k: 1, clusters: 1 },
+        },
+    };
+    let figures = ShapeFigures {
+        memory_bytes: 0,
+        raw_bytes: 0,
+        compression_ratio: 1.0,
+        eq24_error: 0.0,
+        relative_rmse: 0.0,
+        psnr_db: 0.0,
+        f16_relative_rmse: None,
+        backend: "test".into(),
+        stage_seconds: vec![],
+    };
+    let path = dir.file("quad.slf");
+    let shape = SlfShape {
+        info,
+        figures,
+        data: c,
+    };
+    write_slf(&path, 1, 2, Precision::F32, &[shape]).unwrap();
+    path
+}
+
+/// The ray through the centre of pixel (px, py), and whether it misses the quad by a margin
+/// (pixels at the quad's edge may be covered either way).
+fn background_ray(camera: &Camera, px: u32, py: u32) -> Option<Vec3> {
+    let aspect = SIZE[0] as f32 / SIZE[1] as f32;
+    let film = Vec2::new(
+        (px as f32 + 0.5) / SIZE[0] as f32,
+        (py as f32 + 0.5) / SIZE[1] as f32,
+    );
+    let ray = camera.ray(film, aspect);
+    let t = -ray.origin.z / ray.dir.z;
+    let p = ray.origin + ray.dir * t - Vec3::new(-1.2, -1.0, 0.0);
+    let near_quad = t > 0.0 && p.x.abs() < 1.1 && p.y.abs() < 1.1;
+    (!near_quad).then_some(ray.dir)
+}
+
+fn gpu_render(gpu: &common::GpuTest, scene: &Scene, slf: &PathBuf) -> Vec<Vec3> {
+    let reader = SlfReader::open(slf).unwrap();
+    let gpu_scene = GpuScene::upload(&gpu.device, scene, &reader).unwrap();
+    let view = View::from_camera(&camera(), SIZE[0] as f32 / SIZE[1] as f32, 1, 0.0);
+    let image = render_offscreen(&gpu.device, &gpu_scene, SIZE[0], SIZE[1], &view).unwrap();
+    image.pixels
+}
+
+#[test]
+fn the_background_is_the_environment_as_the_cpu_sees_it() {
+    let Some(gpu) = common::gpu("the_background_is_the_environment_as_the_cpu_sees_it") else {
+        return;
+    };
+    let dir = common::TempDir::new("raster-env");
+    let slf = write_slf_file(&dir);
+    let scene = scene(Some(sky()));
+    let Some(Environment::Map(map)) = &scene.environment else {
+        unreachable!()
+    };
+    let gpu_pixels = gpu_render(&gpu, &scene, &slf);
+    let field = LightField::open(&slf, FieldFormat::Compressed, &scene, true).unwrap();
+    let offline = OfflineRenderer::new(&scene, &field, None, 1)
+        .unwrap()
+        .render(&OfflineParams {
+            width: SIZE[0],
+            height: SIZE[1],
+            spp: 1,
+            camera: None,
+            seed: 1,
+            terms: None,
+            max_bounces: 1,
+            jitter: false,
+        })
+        .unwrap();
+    let camera = camera();
+    let (mut checked, mut neighbours) = (0, 0);
+    for py in 0..SIZE[1] {
+        for px in 0..SIZE[0] {
+            let Some(dir) = background_ray(&camera, px, py) else {
+                continue;
+            };
+            let i = (py * SIZE[0] + px) as usize;
+            let want = scene.environment.as_ref().unwrap().radiance(dir);
+            assert_eq!(offline.image.pixels[i], want, "offline pixel ({px}, {py})");
+            let got = gpu_pixels[i];
+            checked += 1;
+            if got == want {
+                continue;
+            }
+            // Only a neighbouring texel of the CPU's, on a ray within rounding of a border.
+            let (x, y) = map.texel_of(dir);
+            let near = (0..map.height as usize)
+                .flat_map(|ny| (0..map.width as usize).map(move |nx| (nx, ny)))
+                .filter(|&(nx, ny)| nx.abs_diff(x) <= 1 && ny.abs_diff(y) <= 1)
+                .any(|(nx, ny)| map.texels[ny * map.width as usize + nx] == got);
+            assert!(near, "pixel ({px}, {py}) dir {dir}: GPU {got}, CPU {want}");
+            neighbours += 1;
+        }
+    }
+    assert!(checked > 1000, "only {checked} background pixels");
+    assert!(
+        neighbours * 50 <= checked,
+        "{neighbours} of {checked} background pixels took a neighbouring texel"
+    );
+    eprintln!("{checked} background pixels, {neighbours} on a neighbouring texel");
+    gpu.finish();
+}
+
+#[test]
+fn a_uniform_environment_is_the_clear_colour_and_none_stays_black() {
+    let Some(gpu) = common::gpu("a_uniform_environment_is_the_clear_colour") else {
+        return;
+    };
+    let dir = common::TempDir::new("raster-uniform");
+    let slf = write_slf_file(&dir);
+    let camera = camera();
+    for (environment, want) in [
+        (
+            Some(Environment::Uniform(Vec3::new(0.75, 1.5, 3.0))),
+            Vec3::new(0.75, 1.5, 3.0),
+        ),
+        (None, Vec3::ZERO),
+    ] {
+        let pixels = gpu_render(&gpu, &scene(environment), &slf);
+        let background = (0..SIZE[0] * SIZE[1])
+            .filter(|i| background_ray(&camera, i % SIZE[0], i / SIZE[0]).is_some())
+            .map(|i| pixels[i as usize]);
+        let mut count = 0;
+        for got in background {
+            assert_eq!(got, want);
+            count += 1;
+        }
+        assert!(count > 1000, "{count} background pixels");
+    }
+    gpu.finish();
+}
