@@ -19,7 +19,7 @@ use slfvk::slf::compressed::{
 };
 use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use slfvk::slf::Compressed;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 const SIZE: [u32; 2] = [48, 40];
 
@@ -140,7 +140,7 @@ fn background_ray(camera: &Camera, px: u32, py: u32) -> Option<Vec3> {
     (!near_quad).then_some(ray.dir)
 }
 
-fn gpu_render(gpu: &common::GpuTest, scene: &Scene, slf: &PathBuf) -> Vec<Vec3> {
+fn gpu_render(gpu: &common::GpuTest, scene: &Scene, slf: &Path) -> Vec<Vec3> {
     let reader = SlfReader::open(slf).unwrap();
     let gpu_scene = GpuScene::upload(&gpu.device, scene, &reader).unwrap();
     let view = View::from_camera(&camera(), SIZE[0] as f32 / SIZE[1] as f32, 1, 0.0);
