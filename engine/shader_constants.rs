@@ -54,6 +54,18 @@ shader_constants! {
     RASTER_KIND_SLF: u32 = 0;
     /// Geometry-pass shape kind: a shape without SLF maps, drawn in one colour.
     RASTER_KIND_PLAIN: u32 = 1;
+    /// Alpha mode of a shape's material (`render::raster::material`): α ignored.
+    RASTER_ALPHA_OPAQUE: u32 = 0;
+    /// Alpha mode: discarded where α < the cutoff.
+    RASTER_ALPHA_MASK: u32 = 1;
+    /// Alpha mode: hashed alpha test, kept where a per-fragment hash < α.
+    RASTER_ALPHA_BLEND: u32 = 2;
+    /// Texture wrap of the alpha test: repeat.
+    RASTER_WRAP_REPEAT: u32 = 0;
+    /// Texture wrap: mirrored repeat.
+    RASTER_WRAP_MIRROR: u32 = 1;
+    /// Texture wrap: clamp to edge.
+    RASTER_WRAP_CLAMP: u32 = 2;
 }
 
 #[cfg(test)]

@@ -6,14 +6,22 @@
 //!   centre, which is also what the offline renderer (`render --slf`, unjittered) shows there;
 //!   a pixel may take a neighbouring texel only where its ray lies within rounding of a texel
 //!   border (at most 2% of the background pixels);
-//! - a uniform environment is the clear colour, exactly; no environment stays black.
+//! - a uniform environment is the clear colour, exactly; no environment stays black;
+//! - alphaMode MASK: a checker alpha texture (through a KHR_texture_transform, times the
+//!   factor's alpha) against the cutoff cuts exactly the holes the CPU's `Texture::sample`
+//!   predicts at each pixel's ray hit (pixels within 5% of a texel of a check border skipped);
+//! - alphaMode BLEND: the hashed alpha test covers a fraction α of the pixels (0.5 ± 0.1 over
+//!   hundreds of pixels), all at α = 1, none at α = 0, and the same pixels every frame.
 
 mod common;
 
-use glam::{Mat4, Vec2, Vec3};
+use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
 use slfvk::render::raster::{render_offscreen, GpuScene, View};
-use slfvk::scene::{Camera, Environment, EnvironmentMap, Material, Scene, Shape};
+use slfvk::scene::{
+    AlphaMode, Camera, Environment, EnvironmentMap, Material, Scene, Shape, Texture, TextureRef,
+    Wrap,
+};
 use slfvk::slf::compressed::{
     write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
@@ -233,6 +241,166 @@ fn a_uniform_environment_is_the_clear_colour_and_none_stays_black() {
             count += 1;
         }
         assert!(count > 1000, "{count} background pixels");
+    }
+    gpu.finish();
+}
+
+const SKY: Vec3 = Vec3::new(0.75, 1.5, 3.0);
+
+/// The quad at the origin seen straight on, under a uniform sky, with `material`.
+fn alpha_scene(material: Material, textures: Vec<Texture>) -> (Scene, Camera) {
+    let camera = Camera {
+        name: "front".into(),
+        world_from_camera: Mat4::from_translation(Vec3::new(0.1, -0.05, 2.2)),
+        yfov: 60f32.to_radians(),
+        aspect: None,
+        znear: 0.1,
+        zfar: Some(10.0),
+    };
+    let scene = Scene {
+        name: "alpha quad".into(),
+        shapes: vec![quad("quad", 0, Vec3::ZERO)],
+        materials: vec![material],
+        textures,
+        environment: Some(Environment::Uniform(SKY)),
+        cameras: vec![camera.clone()],
+        ..Default::default()
+    };
+    (scene, camera)
+}
+
+/// The quad's uv where the ray through the centre of pixel (px, py) meets it, inside by a
+/// margin.
+fn quad_uv(camera: &Camera, px: u32, py: u32) -> Option<Vec2> {
+    let aspect = SIZE[0] as f32 / SIZE[1] as f32;
+    let film = Vec2::new(
+        (px as f32 + 0.5) / SIZE[0] as f32,
+        (py as f32 + 0.5) / SIZE[1] as f32,
+    );
+    let ray = camera.ray(film, aspect);
+    let p = ray.origin + ray.dir * (-ray.origin.z / ray.dir.z);
+    (p.x.abs() < 0.97 && p.y.abs() < 0.97).then(|| Vec2::new((p.x + 1.0) / 2.0, (1.0 - p.y) / 2.0))
+}
+
+fn render_alpha(gpu: &common::GpuTest, slf: &Path, scene: &Scene, camera: &Camera) -> Vec<Vec3> {
+    let reader = SlfReader::open(slf).unwrap();
+    let gpu_scene = GpuScene::upload(&gpu.device, scene, &reader).unwrap();
+    let view = View::from_camera(camera, SIZE[0] as f32 / SIZE[1] as f32, 1, 0.0);
+    let image = render_offscreen(&gpu.device, &gpu_scene, SIZE[0], SIZE[1], &view).unwrap();
+    let again = render_offscreen(&gpu.device, &gpu_scene, SIZE[0], SIZE[1], &view).unwrap();
+    assert_eq!(image.pixels, again.pixels, "the same frame twice");
+    image.pixels
+}
+
+#[test]
+fn alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts() {
+    let Some(gpu) = common::gpu("alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts") else {
+        return;
+    };
+    let dir = common::TempDir::new("raster-mask");
+    let slf = write_slf_file(&dir);
+    // 4×4 checks of alpha 1 and 0.5; × factor 0.8 → 0.8 (covered) or 0.4 (< 0.6: a hole).
+    let texels = (0..16)
+        .map(|i| {
+            Vec4::new(
+                1.0,
+                1.0,
+                1.0,
+                if (i % 4 + i / 4) % 2 == 0 { 1.0 } else { 0.5 },
+            )
+        })
+        .collect();
+    let checker = Texture {
+        name: "checker".into(),
+        width: 4,
+        height: 4,
+        texels,
+        wrap: [Wrap::Repeat, Wrap::MirroredRepeat],
+        linear: false,
+    };
+    let reference = TextureRef {
+        texture: 0,
+        texcoord: 0,
+        transform: Affine2::from_scale_angle_translation(
+            Vec2::new(1.5, 1.25),
+            0.3,
+            Vec2::new(0.1, -0.2),
+        ),
+    };
+    let material = Material {
+        base_color: Vec4::new(1.0, 1.0, 1.0, 0.8),
+        base_color_texture: Some(reference),
+        alpha_mode: AlphaMode::Mask(0.6),
+        ..Default::default()
+    };
+    let (scene, camera) = alpha_scene(material, vec![checker.clone()]);
+    let pixels = render_alpha(&gpu, &slf, &scene, &camera);
+    let (mut holes, mut covered) = (0, 0);
+    for py in 0..SIZE[1] {
+        for px in 0..SIZE[0] {
+            let Some(uv) = quad_uv(&camera, px, py) else {
+                continue;
+            };
+            let t = reference.uv(uv, uv) * 4.0;
+            let border = |c: f32| (c - c.round()).abs() < 0.05;
+            if border(t.x) || border(t.y) {
+                continue;
+            }
+            let alpha = 0.8 * checker.sample(reference.uv(uv, uv)).w;
+            let want = if alpha >= 0.6 { Vec3::splat(0.25) } else { SKY };
+            let got = pixels[(py * SIZE[0] + px) as usize];
+            assert_eq!(got, want, "pixel ({px}, {py}) uv {uv}: α {alpha}");
+            if alpha >= 0.6 {
+                covered += 1;
+            } else {
+                holes += 1;
+            }
+        }
+    }
+    assert!(
+        holes > 200 && covered > 200,
+        "{holes} holes, {covered} covered pixels"
+    );
+    gpu.finish();
+}
+
+#[test]
+fn alpha_blend_covers_a_fraction_alpha_of_the_pixels_the_same_every_frame() {
+    let Some(gpu) = common::gpu("alpha_blend_covers_a_fraction_alpha_of_the_pixels") else {
+        return;
+    };
+    let dir = common::TempDir::new("raster-blend");
+    let slf = write_slf_file(&dir);
+    for (alpha, low, high) in [(0.5, 0.4, 0.6), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)] {
+        let material = Material {
+            base_color: Vec4::new(1.0, 1.0, 1.0, alpha),
+            alpha_mode: AlphaMode::Blend,
+            ..Default::default()
+        };
+        let (scene, camera) = alpha_scene(material, vec![]);
+        let pixels = render_alpha(&gpu, &slf, &scene, &camera);
+        let (mut on_quad, mut covered) = (0, 0);
+        for py in 0..SIZE[1] {
+            for px in 0..SIZE[0] {
+                if quad_uv(&camera, px, py).is_none() {
+                    continue;
+                }
+                let got = pixels[(py * SIZE[0] + px) as usize];
+                assert!(
+                    got == Vec3::splat(0.25) || got == SKY,
+                    "pixel ({px}, {py}): {got}"
+                );
+                on_quad += 1;
+                covered += usize::from(got == Vec3::splat(0.25));
+            }
+        }
+        let fraction = covered as f32 / on_quad as f32;
+        assert!(on_quad > 500, "{on_quad} pixels on the quad");
+        assert!(
+            (low..=high).contains(&fraction),
+            "α {alpha}: {covered} of {on_quad} pixels covered"
+        );
+        eprintln!("α {alpha}: {covered} of {on_quad} pixels covered");
     }
     gpu.finish();
 }

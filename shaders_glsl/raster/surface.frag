@@ -6,6 +6,7 @@
 #define SLF_BINDING 0
 #include "reconstruct.glsl"
 #include "cluster_color.glsl"
+#include "alpha.glsl"
 
 // The raw bake of the shape (RASTER_MODE_ERROR only): X×Y×(Z·W), RGB of direction column v·Z + u.
 layout(set = 0, binding = 5) uniform sampler3D raw_radiance;
@@ -13,6 +14,8 @@ layout(set = 0, binding = 5) uniform sampler3D raw_radiance;
 layout(location = 0) in vec3 v_position;
 layout(location = 1) in vec3 v_normal;
 layout(location = 2) in vec2 v_uv;
+layout(location = 3) in vec2 v_texcoord;  // the base-colour texture's coordinates
+layout(location = 4) flat in uint v_triangle;
 
 layout(location = 0) out vec4 out_color;
 
@@ -59,6 +62,9 @@ vec3 heat(float e) {
 }
 
 void main() {
+    if (!alpha_covers(v_texcoord, uvec2(gl_FragCoord.xy), v_triangle)) {
+        discard;
+    }
     uint mode = push.params.y;
     if (push.params.z == RASTER_KIND_PLAIN) {
         // No SLF maps: lights show their emission, anything else its colour under a headlight.

@@ -16,6 +16,7 @@
 #![forbid(unsafe_code)]
 
 mod background;
+mod material;
 mod offscreen;
 mod renderer;
 mod scene;

@@ -5,20 +5,22 @@
 #![forbid(unsafe_code)]
 
 use super::background::Background;
+use super::material::{texcoord, AlphaImages, AlphaUploader};
 use super::textures::{map_format, texel_bytes, LayoutInfo, ShapeLayout, ShapeTextures};
 use crate::gpu::{
     Buffer, BufferDesc, DescriptorSet, Device, Filter, Format, Image, ImageDesc, Recorder, Sampler,
     SamplerDesc, SetEntry,
 };
-use crate::scene::{Scene, Shape};
+use crate::scene::{Material, Scene, Shape};
 use crate::slf::compressed::SlfReader;
 use crate::slf::raw::RawReader;
 use anyhow::{bail, Context, Result};
 use glam::{Vec2, Vec3};
 use std::sync::Arc;
 
-/// Floats per vertex: position (3), normal (3), lightmap UV (2).
-pub(crate) const VERTEX_FLOATS: usize = 8;
+/// Floats per vertex: position (3), normal (3), lightmap UV (2), base-colour texture
+/// coordinates (2, for the alpha test).
+pub(crate) const VERTEX_FLOATS: usize = 10;
 
 /// How one shape is drawn.
 pub(crate) enum ShapeLook {
@@ -36,7 +38,9 @@ pub(crate) struct GpuShape {
     pub look: ShapeLook,
     /// The raw bake as X×Y×(Z·W) RGBA32F, when attached.
     pub raw: Option<Arc<Image>>,
-    /// The six images its draw reads (`SURFACE_BINDINGS`), written once; placeholders where
+    /// Its material's alpha test (`super::material`).
+    pub alpha: AlphaImages,
+    /// The eight images its draw reads (`SURFACE_BINDINGS`), written once; placeholders where
     /// the shape has none. Rebuilt when raw data is attached.
     pub set: DescriptorSet,
 }
@@ -75,7 +79,8 @@ impl GpuScene {
         let format = map_format(slf.header().precision);
         let common = Common::new(device)?;
         let mut shapes = Vec::with_capacity(scene.shapes.len());
-        for shape in &scene.shapes {
+        let mut alpha = AlphaUploader::new(device);
+        for (index, shape) in scene.shapes.iter().enumerate() {
             let look = match slf.find(&shape.name) {
                 Some(index) => {
                     let stored = slf.read_shape(index)?;
@@ -89,12 +94,7 @@ impl GpuScene {
                     )?))
                 }
                 None => {
-                    let material = scene.materials.get(shape.material).with_context(|| {
-                        format!(
-                            "shape {:?}: material {} does not exist",
-                            shape.name, shape.material
-                        )
-                    })?;
+                    let material = material_of(scene, shape)?;
                     if material.is_emissive() {
                         ShapeLook::Plain {
                             color: material.emissive,
@@ -108,7 +108,14 @@ impl GpuScene {
                     }
                 }
             };
-            if let Some(gpu_shape) = upload_shape(device, shape, look, &common)? {
+            let material = material_of(scene, shape)?;
+            let alpha = alpha.images(scene, material, index, &shape.name)?;
+            let drawn = Drawn {
+                look,
+                material,
+                alpha,
+            };
+            if let Some(gpu_shape) = upload_shape(device, shape, drawn, &common)? {
                 shapes.push(gpu_shape);
             }
         }
@@ -188,6 +195,7 @@ impl GpuScene {
                 &shape.name,
                 &shape.look,
                 shape.raw.as_ref(),
+                &shape.alpha,
                 &common,
             )?;
         }
@@ -314,6 +322,7 @@ fn shape_set(
     name: &str,
     look: &ShapeLook,
     raw: Option<&Arc<Image>>,
+    alpha: &AlphaImages,
     common: &Common,
 ) -> Result<DescriptorSet> {
     let linear = &common.linear;
@@ -323,7 +332,7 @@ fn shape_set(
         SetEntry::Sampled(image.clone(), sampler.clone())
     };
     let raw = sampled(raw.unwrap_or(volume), nearest);
-    let entries = match look {
+    let mut entries = match look {
         ShapeLook::Slf(t) => vec![
             sampled(t.surface.as_ref().unwrap_or(volume), nearest),
             sampled(t.atlas.as_ref().unwrap_or(volume), linear),
@@ -341,14 +350,36 @@ fn shape_set(
             raw,
         ],
     };
+    entries.push(sampled(
+        alpha.alpha.as_ref().unwrap_or(&common.placeholder_2d),
+        nearest,
+    ));
+    entries.push(sampled(&alpha.params, nearest));
     DescriptorSet::graphics(device, entries, &format!("{name} draw set"))
+}
+
+/// How one shape is drawn, before its vertex buffer exists.
+struct Drawn<'s> {
+    look: ShapeLook,
+    material: &'s Material,
+    alpha: AlphaImages,
+}
+
+/// The material of `shape`, or an error naming both.
+fn material_of<'s>(scene: &'s Scene, shape: &Shape) -> Result<&'s Material> {
+    scene.materials.get(shape.material).with_context(|| {
+        format!(
+            "shape {:?}: material {} does not exist",
+            shape.name, shape.material
+        )
+    })
 }
 
 /// The vertex buffer of `shape`; `None` for a shape without triangles.
 fn upload_shape(
     device: &Arc<Device>,
     shape: &Shape,
-    look: ShapeLook,
+    drawn: Drawn<'_>,
     common: &Common,
 ) -> Result<Option<GpuShape>> {
     let uvs = shape.lightmap_uvs();
@@ -368,6 +399,7 @@ fn upload_shape(
             vertices.extend_from_slice(&position.to_array());
             vertices.extend_from_slice(&normal.to_array());
             vertices.extend_from_slice(&uv.to_array());
+            vertices.extend_from_slice(&texcoord(shape, drawn.material, v).to_array());
         }
     }
     if vertices.is_empty() {
@@ -380,13 +412,14 @@ fn upload_shape(
         &format!("{} vertices", shape.name),
     )?;
     device.write_buffer(&buffer, bytes)?;
-    let set = shape_set(device, &shape.name, &look, None, common)?;
+    let set = shape_set(device, &shape.name, &drawn.look, None, &drawn.alpha, common)?;
     Ok(Some(GpuShape {
         name: shape.name.clone(),
         vertex_count: (vertices.len() / VERTEX_FLOATS) as u32,
         vertices: buffer,
-        look,
+        look: drawn.look,
         raw: None,
+        alpha: drawn.alpha,
         set,
     }))
 }

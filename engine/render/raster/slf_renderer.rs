@@ -22,8 +22,9 @@ use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3, Vec4};
 use std::sync::Arc;
 
-/// Bindings of the geometry pass: the five SLF maps, then the raw bake.
-const SURFACE_BINDINGS: [BindingKind; 6] = [BindingKind::SampledImage; 6];
+/// Bindings of the geometry pass: the five SLF maps, the raw bake, then the alpha test's
+/// texture and parameters (`super::material`).
+const SURFACE_BINDINGS: [BindingKind; 8] = [BindingKind::SampledImage; 8];
 
 /// The geometry pass's push constants (`shaders_glsl/raster/surface.glsl`).
 #[repr(C)]
@@ -193,6 +194,11 @@ impl SlfRenderer {
                 location: 2,
                 format: VertexFormat::Float2,
                 offset: 24,
+            },
+            VertexAttribute {
+                location: 3,
+                format: VertexFormat::Float2,
+                offset: 32,
             },
         ];
         let pipeline = GraphicsPipeline::multisampled(
