@@ -11,13 +11,17 @@
 //!   factor's alpha) against the cutoff cuts exactly the holes the CPU's `Texture::sample`
 //!   predicts at each pixel's ray hit (pixels within 5% of a texel of a check border skipped);
 //! - alphaMode BLEND: the hashed alpha test covers a fraction α of the pixels (0.5 ± 0.1 over
-//!   hundreds of pixels), all at α = 1, none at α = 0, and the same pixels every frame.
+//!   hundreds of pixels), all at α = 1, none at α = 0, and the same pixels every frame;
+//! - a shape the `.slf` lacks is its base colour × the environment's irradiance / π: exactly
+//!   base × L under a uniform environment, the CPU twin `fallback_irradiance` under a map.
 
 mod common;
 
 use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
-use slfvk::render::raster::{render_offscreen, GpuScene, View};
+use slfvk::render::raster::{
+    fallback_irradiance, irradiance_coefficients, render_offscreen, GpuScene, View,
+};
 use slfvk::scene::{
     AlphaMode, Camera, Environment, EnvironmentMap, Material, Scene, Shape, Texture, TextureRef,
     Wrap,
@@ -401,6 +405,54 @@ fn alpha_blend_covers_a_fraction_alpha_of_the_pixels_the_same_every_frame() {
             "α {alpha}: {covered} of {on_quad} pixels covered"
         );
         eprintln!("α {alpha}: {covered} of {on_quad} pixels covered");
+    }
+    gpu.finish();
+}
+
+#[test]
+fn a_shape_the_slf_lacks_is_its_base_colour_lit_by_the_environment() {
+    let Some(gpu) = common::gpu("a_shape_the_slf_lacks_is_its_base_colour_lit_by_the_environment")
+    else {
+        return;
+    };
+    let dir = common::TempDir::new("raster-fallback");
+    let slf = write_slf_file(&dir);
+    let base = Vec3::new(0.5, 0.25, 1.0);
+    let material = Material {
+        base_color: Vec4::from((base, 1.0)),
+        ..Default::default()
+    };
+    for environment in [Environment::Uniform(SKY), sky()] {
+        let (mut scene, camera) = alpha_scene(material.clone(), vec![]);
+        scene.shapes[0].name = "not baked".into();
+        scene.environment = Some(environment.clone());
+        let reader = SlfReader::open(&slf).unwrap();
+        let gpu_scene = GpuScene::upload(&gpu.device, &scene, &reader).unwrap();
+        assert_eq!(gpu_scene.plain_shapes(), ["not baked"]);
+        drop(gpu_scene);
+        let pixels = render_alpha(&gpu, &slf, &scene, &camera);
+        // The quad faces +z, towards the camera.
+        let want = base * fallback_irradiance(&irradiance_coefficients(&environment), Vec3::Z);
+        if matches!(environment, Environment::Uniform(_)) {
+            assert!((want - base * SKY).abs().max_element() < 1e-5, "{want}");
+        }
+        let mut checked = 0;
+        for py in 0..SIZE[1] {
+            for px in 0..SIZE[0] {
+                if quad_uv(&camera, px, py).is_none() {
+                    continue;
+                }
+                let got = pixels[(py * SIZE[0] + px) as usize];
+                // f16 HDR target: 2⁻¹¹ relative.
+                let tolerance = 1e-3 * want.max_element();
+                assert!(
+                    (got - want).abs().max_element() <= tolerance,
+                    "pixel ({px}, {py}): GPU {got}, CPU {want}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 500, "{checked} pixels");
     }
     gpu.finish();
 }

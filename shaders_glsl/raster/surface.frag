@@ -7,6 +7,7 @@
 #include "reconstruct.glsl"
 #include "cluster_color.glsl"
 #include "alpha.glsl"
+#include "fallback.glsl"
 
 // The raw bake of the shape (RASTER_MODE_ERROR only): X×Y×(Z·W), RGB of direction column v·Z + u.
 layout(set = 0, binding = 5) uniform sampler3D raw_radiance;
@@ -67,9 +68,18 @@ void main() {
     }
     uint mode = push.params.y;
     if (push.params.z == RASTER_KIND_PLAIN) {
-        // No SLF maps: lights show their emission, anything else its colour under a headlight.
-        float facing = abs(dot(normalize(v_normal), normalize(push.eye.xyz - v_position)));
-        vec3 shade = push.color.a > 0.5 ? push.color.rgb : push.color.rgb * (0.2 + 0.8 * facing);
+        // No SLF maps (render::raster::fallback): lights show their emission; anything else
+        // its base colour lit by the environment's irradiance, or under a headlight.
+        vec3 n = normalize(v_normal);
+        vec3 to_eye = normalize(push.eye.xyz - v_position);
+        vec3 shade;
+        if (push.color.a > 0.5) {
+            shade = push.color.rgb;
+        } else if (fallback_lit()) {
+            shade = push.color.rgb * fallback_irradiance(dot(n, to_eye) < 0.0 ? -n : n);
+        } else {
+            shade = push.color.rgb * (0.2 + 0.8 * abs(dot(n, to_eye)));
+        }
         out_color = vec4(mode == RASTER_MODE_RADIANCE ? shade : vec3(0.05), 1.0);
         return;
     }

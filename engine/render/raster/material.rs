@@ -19,9 +19,12 @@
 //! - OPAQUE: α is ignored, as glTF says.
 //!
 //! The parameters are per shape and the push constants are full, so each shape's descriptor
-//! set carries a 2×1 RGBA32F image of them (bindings 6 and 7 of `SURFACE_BINDINGS`), written
-//! at upload like the SLF maps: (mode, cutoff, factor α, bilinear), (wrap s, wrap t, has a
-//! texture, shape index), modes and wraps the `RASTER_ALPHA_*` / `RASTER_WRAP_*` constants.
+//! set carries a 12×1 RGBA32F image of them (binding 7 of `SURFACE_BINDINGS`; binding 6 is the
+//! alpha texture), written at upload like the SLF maps: texel 0 (mode, cutoff, factor α,
+//! bilinear), 1 (wrap s, wrap t, has a texture, shape index), modes and wraps the
+//! `RASTER_ALPHA_*` / `RASTER_WRAP_*` constants; texel 2 (1 when the shape is drawn with the
+//! environment fallback of [`super::fallback`], else 0) and texels 3..12 that fallback's nine
+//! RGB irradiance coefficients.
 #![forbid(unsafe_code)]
 
 use crate::gpu::{Device, Format, Image, ImageDesc};
@@ -31,12 +34,12 @@ use crate::shader_constants::{
     RASTER_WRAP_MIRROR, RASTER_WRAP_REPEAT,
 };
 use anyhow::{Context, Result};
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// The per-shape images of the alpha test: the base-colour alpha (a placeholder without a
-/// texture) and the 2×1 parameter image.
+/// The per-shape images of the alpha test and the fallback: the base-colour alpha (a
+/// placeholder without a texture) and the 12×1 parameter image.
 pub(crate) struct AlphaImages {
     pub alpha: Option<Arc<Image>>,
     pub params: Arc<Image>,
@@ -56,14 +59,14 @@ impl AlphaUploader {
         }
     }
 
-    /// The alpha-test images of scene shape `index` with `material` (named `shape` in
-    /// errors).
+    /// The images of scene shape `index` with `material` (named `shape` in errors), drawn
+    /// with the environment fallback's `coefficients` when given.
     pub fn images(
         &mut self,
         scene: &Scene,
         material: &Material,
-        index: usize,
-        shape: &str,
+        (index, shape): (usize, &str),
+        coefficients: Option<&[Vec3; 9]>,
     ) -> Result<AlphaImages> {
         let texture = match (material.alpha_mode, material.base_color_texture) {
             (AlphaMode::Opaque, _) | (_, None) => None,
@@ -86,7 +89,7 @@ impl AlphaUploader {
         let (linear, wrap) = texture
             .and_then(|i| scene.textures.get(i))
             .map_or((false, [Wrap::Repeat; 2]), |t| (t.linear, t.wrap));
-        let texels: [f32; 8] = [
+        let mut texels = vec![
             mode as f32,
             cutoff,
             material.base_color.w,
@@ -97,9 +100,13 @@ impl AlphaUploader {
             // Exact in f32 below 2^24 shapes; the hash only needs shapes to differ.
             index as f32,
         ];
+        texels.extend([f32::from(u8::from(coefficients.is_some())), 0.0, 0.0, 0.0]);
+        for c in coefficients.unwrap_or(&[Vec3::ZERO; 9]) {
+            texels.extend([c.x, c.y, c.z, 0.0]);
+        }
         let params = Image::new(
             &self.device,
-            ImageDesc::new_2d(Format::Rgba32Float, [2, 1]),
+            ImageDesc::new_2d(Format::Rgba32Float, [12, 1]),
             &format!("{shape} alpha parameters"),
         )?;
         self.device

@@ -16,6 +16,7 @@
 #![forbid(unsafe_code)]
 
 mod background;
+mod fallback;
 mod material;
 mod offscreen;
 mod renderer;
@@ -24,6 +25,7 @@ mod slf_renderer;
 pub mod textures;
 mod view;
 
+pub use fallback::{fallback_irradiance, irradiance_coefficients};
 pub use offscreen::{render_offscreen, render_offscreen_frame, OffscreenFrame};
 pub use renderer::{PassTimes, Renderer, HDR_FORMAT};
 pub use scene::GpuScene;

@@ -1,10 +1,12 @@
 //! A scene on the GPU: per shape its world-space triangles (one vertex buffer each: position,
 //! normal, lightmap UV, non-indexed) and, when the `.slf` holds the shape (matched by name),
-//! its SLF textures; otherwise a plain colour (the emission of a light, else the base colour).
+//! its SLF textures; otherwise the fallback of [`super::fallback`] (the emission of a light,
+//! else the base colour lit by the environment's irradiance, or under a headlight).
 //! Optionally the raw bake of each shape, for the reconstruction-error view.
 #![forbid(unsafe_code)]
 
 use super::background::Background;
+use super::fallback::irradiance_coefficients;
 use super::material::{texcoord, AlphaImages, AlphaUploader};
 use super::textures::{map_format, texel_bytes, LayoutInfo, ShapeLayout, ShapeTextures};
 use crate::gpu::{
@@ -26,7 +28,8 @@ pub(crate) const VERTEX_FLOATS: usize = 10;
 pub(crate) enum ShapeLook {
     /// From its SLF maps.
     Slf(Box<ShapeTextures>),
-    /// A plain colour: `emitted` colours are drawn as they are, others shaded by a headlight.
+    /// Not in the light field ([`super::fallback`]): `emitted` colours are drawn as they are,
+    /// others are a base colour lit by the environment fallback or a headlight.
     Plain { color: Vec3, emitted: bool },
 }
 
@@ -80,6 +83,7 @@ impl GpuScene {
         let common = Common::new(device)?;
         let mut shapes = Vec::with_capacity(scene.shapes.len());
         let mut alpha = AlphaUploader::new(device);
+        let coefficients = scene.environment.as_ref().map(irradiance_coefficients);
         for (index, shape) in scene.shapes.iter().enumerate() {
             let look = match slf.find(&shape.name) {
                 Some(index) => {
@@ -109,7 +113,13 @@ impl GpuScene {
                 }
             };
             let material = material_of(scene, shape)?;
-            let alpha = alpha.images(scene, material, index, &shape.name)?;
+            let lit_by_fallback = matches!(look, ShapeLook::Plain { emitted: false, .. });
+            let alpha = alpha.images(
+                scene,
+                material,
+                (index, &shape.name),
+                coefficients.as_ref().filter(|_| lit_by_fallback),
+            )?;
             let drawn = Drawn {
                 look,
                 material,
@@ -211,7 +221,7 @@ impl GpuScene {
             .collect()
     }
 
-    /// The names of the shapes drawn with a plain colour (not in the `.slf`).
+    /// The names of the shapes drawn with the fallback (not in the `.slf`).
     pub fn plain_shapes(&self) -> Vec<&str> {
         self.shapes
             .iter()
