@@ -159,7 +159,7 @@ fn how(made: &Made, shapes: usize) -> String {
             terms,
         } => format!(
             "from {} on {device} ({covered} of {shapes} shapes, {terms} terms; the rest drawn \
-             flat: emission or lit base colour)",
+             with the fallback: emission, or base colour lit by the environment)",
             path.display()
         ),
     }

@@ -107,8 +107,10 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// Opens the `.slf` at `slf` and uploads `scene`'s triangles and the maps of every shape the
-/// file holds (shapes it lacks are drawn flat: emission, or the base colour under a
-/// headlight). Returns once the upload has completed on the device's queue, with the
+/// file holds (shapes it lacks get the raster fallback: emission, or the base colour lit by
+/// the scene environment's irradiance, under a headlight without one). The scene's
+/// environment background is drawn by slfvk's own `Renderer`, not by [`SlfRenderer::draw`]:
+/// a host draws its own background. Returns once the upload has completed on the device's queue, with the
 /// textures in SHADER_READ_ONLY_OPTIMAL.
 pub fn load_scene(device: &Arc<Device>, scene: &Scene, slf: &Path) -> Result<GpuScene> {
     let reader = SlfReader::open(slf)?;

@@ -1,7 +1,9 @@
 //! Rendering: what a user sees of a scene, on every path the same picture.
 //!
 //! - [`raster`]: the GPU renderer — SLF maps as 3D textures, reconstruction per pixel in the
-//!   fragment shader, an HDR target tone-mapped into any output image (offscreen or swapchain).
+//!   fragment shader, the environment as the background, alphaMode as an alpha test, a
+//!   documented fallback for shapes the light field lacks, an HDR target tone-mapped into any
+//!   output image (offscreen or swapchain).
 //! - [`offline`]: the CPU ray caster with the same reconstruction (`slf::lookup`), shapes not in
 //!   the light field path-traced.
 //! - [`mod@reference`]: the path-traced ground truth every render is measured against.

@@ -14,7 +14,10 @@
 //! - a hit on the back of an opaque light-field shape (the bake stores no radiance below an
 //!   opaque surface, yet both sides of a surface scatter, see `trace::shading`), on a shape not
 //!   in the light field, or a miss → the path tracer's answer for that ray, so lights and
-//!   unbaked shapes still look right (a miss is black, as in the reference).
+//!   unbaked shapes still look right: a shape the plan excluded is path-traced with the
+//!   reference integrator (`tests/render_offline.rs` checks those answers equal the
+//!   reference's exactly), and a miss shows the scene's environment (black without one), the
+//!   same background the raster renderer draws (`render::raster`, `tests/raster_environment.rs`).
 //!
 //! A [`LightField`] is a `.slf` (compressed) or a `.slfraw` (the uncompressed reference,
 //! "raw mode"). Its shapes are read on first use and kept for the renderer's lifetime, each

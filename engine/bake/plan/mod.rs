@@ -436,6 +436,15 @@ impl fmt::Display for BakePlan {
         for (name, why) in &self.excluded {
             writeln!(f, "{name:<32} excluded: {why}")?;
         }
+        if !self.excluded.is_empty() {
+            // What `render::raster::fallback` and `render::offline` do with them.
+            writeln!(
+                f,
+                "    excluded shapes are path-traced by `render --slf`; `run` and `render --gpu` \
+                 draw a light's emission, anything else its base colour lit by the environment's \
+                 irradiance (under a headlight in a scene without an environment)"
+            )?;
+        }
         Ok(())
     }
 }
@@ -652,6 +661,7 @@ mod tests {
         assert_eq!(p.shapes.len(), 1);
         assert_eq!(p.excluded[0].0, "quad1");
         assert!(p.to_string().contains("excluded: no lightmap UVs"));
+        assert!(p.to_string().contains("path-traced by `render --slf`"));
     }
 
     #[test]

@@ -11,6 +11,11 @@
 //! filtering-weight precision (the direction filtering is hardware bilinear inside each
 //! cluster's gutter-padded tile; everything else is f32 arithmetic as on the CPU).
 //!
+//! Around the light field: the scene's environment as the background (`background`, its own
+//! pass before the geometry), glTF `alphaMode` as an alpha test in the geometry pass
+//! (`material`: MASK discards, BLEND a hashed alpha test), and what a shape the `.slf` lacks
+//! gets (`fallback`: its emission, or its base colour lit by the environment's irradiance).
+//!
 //! The radiance a texel stores is for the outgoing world-space direction (from the surface
 //! towards the viewer, lat-long of DESIGN §1), so a fragment looks up `normalize(eye − p)`.
 #![forbid(unsafe_code)]

@@ -85,33 +85,7 @@ impl GpuScene {
         let mut alpha = AlphaUploader::new(device);
         let coefficients = scene.environment.as_ref().map(irradiance_coefficients);
         for (index, shape) in scene.shapes.iter().enumerate() {
-            let look = match slf.find(&shape.name) {
-                Some(index) => {
-                    let stored = slf.read_shape(index)?;
-                    let layout = ShapeLayout::new(&stored.info, &stored.data)
-                        .with_context(|| format!("{}", slf.path().display()))?;
-                    ShapeLook::Slf(Box::new(ShapeTextures::upload(
-                        device,
-                        &shape.name,
-                        &layout,
-                        format,
-                    )?))
-                }
-                None => {
-                    let material = material_of(scene, shape)?;
-                    if material.is_emissive() {
-                        ShapeLook::Plain {
-                            color: material.emissive,
-                            emitted: true,
-                        }
-                    } else {
-                        ShapeLook::Plain {
-                            color: material.base_color.truncate(),
-                            emitted: false,
-                        }
-                    }
-                }
-            };
+            let look = shape_look(device, scene, slf, shape, format)?;
             let material = material_of(scene, shape)?;
             let lit_by_fallback = matches!(look, ShapeLook::Plain { emitted: false, .. });
             let alpha = alpha.images(
@@ -366,6 +340,39 @@ fn shape_set(
     ));
     entries.push(sampled(&alpha.params, nearest));
     DescriptorSet::graphics(device, entries, &format!("{name} draw set"))
+}
+
+/// How `shape` is drawn: from its maps in `slf` (uploaded in `format`), else the fallback.
+fn shape_look(
+    device: &Arc<Device>,
+    scene: &Scene,
+    slf: &SlfReader,
+    shape: &Shape,
+    format: Format,
+) -> Result<ShapeLook> {
+    let Some(index) = slf.find(&shape.name) else {
+        let material = material_of(scene, shape)?;
+        return Ok(if material.is_emissive() {
+            ShapeLook::Plain {
+                color: material.emissive,
+                emitted: true,
+            }
+        } else {
+            ShapeLook::Plain {
+                color: material.base_color.truncate(),
+                emitted: false,
+            }
+        });
+    };
+    let stored = slf.read_shape(index)?;
+    let layout = ShapeLayout::new(&stored.info, &stored.data)
+        .with_context(|| format!("{}", slf.path().display()))?;
+    Ok(ShapeLook::Slf(Box::new(ShapeTextures::upload(
+        device,
+        &shape.name,
+        &layout,
+        format,
+    )?)))
 }
 
 /// How one shape is drawn, before its vertex buffer exists.

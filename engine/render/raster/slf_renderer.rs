@@ -26,6 +26,33 @@ use std::sync::Arc;
 /// texture and parameters (`super::material`).
 const SURFACE_BINDINGS: [BindingKind; 8] = [BindingKind::SampledImage; 8];
 
+/// The vertex buffer's attributes (`surface.vert`): position, normal, lightmap UV, the
+/// base-colour texture's coordinates.
+const VERTEX_ATTRIBUTES: [VertexAttribute; 4] = [
+    VertexAttribute {
+        location: 0,
+        format: VertexFormat::Float3,
+        offset: 0,
+    },
+    VertexAttribute {
+        location: 1,
+        format: VertexFormat::Float3,
+        offset: 12,
+    },
+    VertexAttribute {
+        location: 2,
+        format: VertexFormat::Float2,
+        offset: 24,
+    },
+    VertexAttribute {
+        location: 3,
+        format: VertexFormat::Float2,
+        offset: 32,
+    },
+];
+
+const _: () = assert!(VERTEX_FLOATS * 4 == 40, "VERTEX_ATTRIBUTES end at byte 40");
+
 /// The geometry pass's push constants (`shaders_glsl/raster/surface.glsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -179,28 +206,6 @@ impl SlfRenderer {
                 bail!("the SLF renderer's depth attachment must be Depth32Float, not {depth:?}");
             }
         }
-        let attributes = [
-            VertexAttribute {
-                location: 0,
-                format: VertexFormat::Float3,
-                offset: 0,
-            },
-            VertexAttribute {
-                location: 1,
-                format: VertexFormat::Float3,
-                offset: 12,
-            },
-            VertexAttribute {
-                location: 2,
-                format: VertexFormat::Float2,
-                offset: 24,
-            },
-            VertexAttribute {
-                location: 3,
-                format: VertexFormat::Float2,
-                offset: 32,
-            },
-        ];
         let pipeline = GraphicsPipeline::multisampled(
             device,
             &GraphicsPipelineDesc {
@@ -210,7 +215,7 @@ impl SlfRenderer {
                 push_constant_bytes: std::mem::size_of::<SurfacePush>() as u32,
                 vertex_layout: Some(VertexLayout {
                     stride: (VERTEX_FLOATS * 4) as u32,
-                    attributes: &attributes,
+                    attributes: &VERTEX_ATTRIBUTES,
                 }),
                 color_formats: &[desc.color_format],
                 depth_format: desc.depth_format,
