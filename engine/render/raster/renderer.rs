@@ -1,7 +1,7 @@
 //! The raster renderer: the background (the scene's environment, see [`super::background`]),
 //! a geometry pass (the public [`SlfRenderer`], one draw per shape, depth-tested) into an
-//! RGBA16F HDR target, then a fullscreen tone-mapping pass into the
-//! output image; GPU timestamps around both passes. The viewer, `slfvk render --gpu` and the
+//! RGBA16F HDR target, then a fullscreen tone-mapping pass into the output image; GPU
+//! timestamps around the background and geometry passes together and the tone-mapping pass. The viewer, `slfvk render --gpu` and the
 //! benchmarks draw through it, so they record the same geometry commands an embedding host does.
 #![forbid(unsafe_code)]
 
@@ -36,6 +36,7 @@ const _: () = assert!(std::mem::size_of::<TonemapPush>() == 16);
 /// GPU time of each pass of the last frame read back, in milliseconds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PassTimes {
+    /// The background pass (an environment map only) and the geometry pass.
     pub geometry_ms: f64,
     pub tonemap_ms: f64,
 }
