@@ -14,6 +14,8 @@
 //!   hundreds of pixels), all at α = 1, none at α = 0, and the same pixels every frame;
 //! - a shape the `.slf` lacks is its base colour × the environment's irradiance / π: exactly
 //!   base × L under a uniform environment, the CPU twin `fallback_irradiance` under a map.
+//!
+//! `SLFVK_TEST_FRAMES=DIR` writes every frame as a PNG into DIR, to look at.
 
 mod common;
 
@@ -152,6 +154,20 @@ fn background_ray(camera: &Camera, px: u32, py: u32) -> Option<Vec3> {
     (!near_quad).then_some(ray.dir)
 }
 
+/// Writes `pixels` as `name.png` into `$SLFVK_TEST_FRAMES` when it is set, to look at.
+fn keep(name: &str, pixels: &[Vec3]) {
+    if let Some(dir) = std::env::var_os("SLFVK_TEST_FRAMES") {
+        let image = slfvk::render::image_file::Image {
+            width: SIZE[0],
+            height: SIZE[1],
+            pixels: pixels.to_vec(),
+        };
+        image
+            .write(&Path::new(&dir).join(format!("{name}.png")), 0.0)
+            .unwrap();
+    }
+}
+
 fn gpu_render(gpu: &common::GpuTest, scene: &Scene, slf: &Path) -> Vec<Vec3> {
     let reader = SlfReader::open(slf).unwrap();
     let gpu_scene = GpuScene::upload(&gpu.device, scene, &reader).unwrap();
@@ -172,6 +188,7 @@ fn the_background_is_the_environment_as_the_cpu_sees_it() {
         unreachable!()
     };
     let gpu_pixels = gpu_render(&gpu, &scene, &slf);
+    keep("background-gpu", &gpu_pixels);
     let field = LightField::open(&slf, FieldFormat::Compressed, &scene, true).unwrap();
     let offline = OfflineRenderer::new(&scene, &field, None, 1)
         .unwrap()
@@ -186,6 +203,7 @@ fn the_background_is_the_environment_as_the_cpu_sees_it() {
             jitter: false,
         })
         .unwrap();
+    keep("background-offline", &offline.image.pixels);
     let camera = camera();
     let (mut checked, mut neighbours) = (0, 0);
     for py in 0..SIZE[1] {
@@ -339,6 +357,7 @@ fn alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts() {
     };
     let (scene, camera) = alpha_scene(material, vec![checker.clone()]);
     let pixels = render_alpha(&gpu, &slf, &scene, &camera);
+    keep("alpha-mask", &pixels);
     let (mut holes, mut covered) = (0, 0);
     for py in 0..SIZE[1] {
         for px in 0..SIZE[0] {
@@ -383,6 +402,7 @@ fn alpha_blend_covers_a_fraction_alpha_of_the_pixels_the_same_every_frame() {
         };
         let (scene, camera) = alpha_scene(material, vec![]);
         let pixels = render_alpha(&gpu, &slf, &scene, &camera);
+        keep(&format!("alpha-blend-{alpha}"), &pixels);
         let (mut on_quad, mut covered) = (0, 0);
         for py in 0..SIZE[1] {
             for px in 0..SIZE[0] {
@@ -431,6 +451,11 @@ fn a_shape_the_slf_lacks_is_its_base_colour_lit_by_the_environment() {
         assert_eq!(gpu_scene.plain_shapes(), ["not baked"]);
         drop(gpu_scene);
         let pixels = render_alpha(&gpu, &slf, &scene, &camera);
+        let kind = match environment {
+            Environment::Uniform(_) => "uniform",
+            Environment::Map(_) => "map",
+        };
+        keep(&format!("fallback-{kind}"), &pixels);
         // The quad faces +z, towards the camera.
         let want = base * fallback_irradiance(&irradiance_coefficients(&environment), Vec3::Z);
         if matches!(environment, Environment::Uniform(_)) {
