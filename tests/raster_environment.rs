@@ -438,12 +438,33 @@ fn a_shape_the_slf_lacks_is_its_base_colour_lit_by_the_environment() {
     let dir = common::TempDir::new("raster-fallback");
     let slf = write_slf_file(&dir);
     let base = Vec3::new(0.5, 0.25, 1.0);
+    // A 2×2 colour checker, nearest: the base colour is factor × texture.
+    let checks = [
+        Vec4::ONE,
+        Vec4::new(0.5, 1.0, 0.25, 1.0),
+        Vec4::new(0.25, 0.5, 1.0, 1.0),
+        Vec4::new(1.0, 0.125, 0.5, 1.0),
+    ];
+    let texture = Texture {
+        name: "colours".into(),
+        width: 2,
+        height: 2,
+        texels: checks.to_vec(),
+        wrap: [Wrap::Repeat; 2],
+        linear: false,
+    };
+    let reference = TextureRef {
+        texture: 0,
+        texcoord: 0,
+        transform: Affine2::IDENTITY,
+    };
     let material = Material {
         base_color: Vec4::from((base, 1.0)),
+        base_color_texture: Some(reference),
         ..Default::default()
     };
     for environment in [Environment::Uniform(SKY), sky()] {
-        let (mut scene, camera) = alpha_scene(material.clone(), vec![]);
+        let (mut scene, camera) = alpha_scene(material.clone(), vec![texture.clone()]);
         scene.shapes[0].name = "not baked".into();
         scene.environment = Some(environment.clone());
         let reader = SlfReader::open(&slf).unwrap();
@@ -457,22 +478,26 @@ fn a_shape_the_slf_lacks_is_its_base_colour_lit_by_the_environment() {
         };
         keep(&format!("fallback-{kind}"), &pixels);
         // The quad faces +z, towards the camera.
-        let want = base * fallback_irradiance(&irradiance_coefficients(&environment), Vec3::Z);
+        let light = fallback_irradiance(&irradiance_coefficients(&environment), Vec3::Z);
         if matches!(environment, Environment::Uniform(_)) {
-            assert!((want - base * SKY).abs().max_element() < 1e-5, "{want}");
+            assert!((light - SKY).abs().max_element() < 1e-5, "{light}");
         }
         let mut checked = 0;
         for py in 0..SIZE[1] {
             for px in 0..SIZE[0] {
-                if quad_uv(&camera, px, py).is_none() {
+                let Some(uv) = quad_uv(&camera, px, py) else {
                     continue;
+                };
+                if ((uv - Vec2::splat(0.5)).abs()).min_element() < 0.03 {
+                    continue; // at a check border
                 }
+                let want = base * texture.sample(reference.uv(uv, uv)).truncate() * light;
                 let got = pixels[(py * SIZE[0] + px) as usize];
                 // f16 HDR target: 2⁻¹¹ relative.
                 let tolerance = 1e-3 * want.max_element();
                 assert!(
                     (got - want).abs().max_element() <= tolerance,
-                    "pixel ({px}, {py}): GPU {got}, CPU {want}"
+                    "{kind}: pixel ({px}, {py}) uv {uv}: GPU {got}, CPU {want}"
                 );
                 checked += 1;
             }

@@ -76,7 +76,8 @@ void main() {
         if (push.color.a > 0.5) {
             shade = push.color.rgb;
         } else if (fallback_lit()) {
-            shade = push.color.rgb * fallback_irradiance(dot(n, to_eye) < 0.0 ? -n : n);
+            vec3 albedo = push.color.rgb * base_texture(v_texcoord).rgb;
+            shade = albedo * fallback_irradiance(dot(n, to_eye) < 0.0 ? -n : n);
         } else {
             shade = push.color.rgb * (0.2 + 0.8 * abs(dot(n, to_eye)));
         }

@@ -2,9 +2,10 @@
 //! a `.slf` from before the shape existed), DESIGN §3 and issue 14 item 5:
 //!
 //! - an emissive shape: its emission, as it is (a light looks like a light);
-//! - otherwise, in a scene with an environment: a Lambertian surface of the material's
-//!   base-colour *factor* (no texture, no metallic or specular term) lit by the environment
-//!   alone, unoccluded: `base colour × E(n)/π`, with the irradiance `E(n)` from the order-2
+//! - otherwise, in a scene with an environment: a Lambertian surface of the material's base
+//!   colour (factor × texture at its own coordinates, as `super::material` reads it; no
+//!   metallic or specular term) lit by the environment alone, unoccluded:
+//!   `base colour × E(n)/π`, with the irradiance `E(n)` from the order-2
 //!   spherical-harmonic projection of the environment (Ramamoorthi & Hanrahan 2001, nine RGB
 //!   coefficients computed once per scene on the CPU, evaluated per fragment at the shading
 //!   normal turned towards the viewer). Exact for a uniform environment (a convex white shape

@@ -5,9 +5,12 @@
 //! - Alpha α = base-colour factor alpha × the base-colour texture's alpha at the texture's own
 //!   coordinates: `TEXCOORD_n` by the texture's `texCoord`, through its KHR_texture_transform
 //!   (`TextureRef::uv`). The transform is affine, so it is applied per vertex on the CPU and
-//!   the rasteriser interpolates the result (vertex attribute 3). The texture's alpha channel
-//!   is uploaded as R32F and read with `texelFetch`; the shader does the wrap (repeat, mirrored
-//!   repeat, clamp) and the nearest or bilinear filter itself, the twin of `Texture::sample`.
+//!   the rasteriser interpolates the result (vertex attribute 3). The texture (linear RGBA as
+//!   the importer decoded it) is uploaded as RGBA32F, so values are the CPU's bit for bit, and
+//!   read with `texelFetch`; the shader does the wrap (repeat, mirrored repeat, clamp) and the
+//!   nearest or bilinear filter itself, the twin of `Texture::sample`. The same texture gives
+//!   the colour of a shape drawn by the environment fallback (`super::fallback`); a shape that
+//!   neither alpha-tests nor uses the fallback uploads none.
 //! - MASK: `discard` where α < `alphaCutoff` (the tracer's hole), so no depth is written there.
 //! - BLEND: hashed alpha testing (Wyman & McGuire 2017, without the derivative-scaled hash
 //!   grid): the fragment is kept when a hash of (pixel, shape, triangle) — a unit float — is
@@ -20,7 +23,7 @@
 //!
 //! The parameters are per shape and the push constants are full, so each shape's descriptor
 //! set carries a 12×1 RGBA32F image of them (binding 7 of `SURFACE_BINDINGS`; binding 6 is the
-//! alpha texture), written at upload like the SLF maps: texel 0 (mode, cutoff, factor α,
+//! base-colour texture), written at upload like the SLF maps: texel 0 (mode, cutoff, factor α,
 //! bilinear), 1 (wrap s, wrap t, has a texture, shape index), modes and wraps the
 //! `RASTER_ALPHA_*` / `RASTER_WRAP_*` constants; texel 2 (1 when the shape is drawn with the
 //! environment fallback of [`super::fallback`], else 0) and texels 3..12 that fallback's nine
@@ -38,14 +41,14 @@ use glam::{Vec2, Vec3};
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// The per-shape images of the alpha test and the fallback: the base-colour alpha (a
-/// placeholder without a texture) and the 12×1 parameter image.
+/// The per-shape images of the alpha test and the fallback: the base-colour texture (`None`
+/// where neither reads it) and the 12×1 parameter image.
 pub(crate) struct AlphaImages {
     pub alpha: Option<Arc<Image>>,
     pub params: Arc<Image>,
 }
 
-/// Uploads each alpha texture once for all the shapes that use it.
+/// Uploads each base-colour texture once for all the shapes that use it.
 pub(crate) struct AlphaUploader {
     device: Arc<Device>,
     textures: HashMap<usize, Arc<Image>>,
@@ -68,10 +71,12 @@ impl AlphaUploader {
         (index, shape): (usize, &str),
         coefficients: Option<&[Vec3; 9]>,
     ) -> Result<AlphaImages> {
-        let texture = match (material.alpha_mode, material.base_color_texture) {
-            (AlphaMode::Opaque, _) | (_, None) => None,
-            (_, Some(t)) => Some(t.texture),
-        };
+        // The texture is read by the alpha test and by the fallback's colour only.
+        let reads_texture = material.alpha_mode != AlphaMode::Opaque || coefficients.is_some();
+        let texture = material
+            .base_color_texture
+            .filter(|_| reads_texture)
+            .map(|t| t.texture);
         let alpha = match texture {
             Some(index) => Some(self.texture(scene, index, shape)?),
             None => None,
@@ -126,26 +131,26 @@ impl AlphaUploader {
         })?;
         let context = || {
             format!(
-                "shape {shape:?}: uploading the alpha of texture {:?} ({}×{})",
+                "shape {shape:?}: uploading base-colour texture {:?} ({}×{})",
                 texture.name, texture.width, texture.height
             )
         };
         // A texture without texels reads as opaque white (`Texture::sample`): one texel of 1.
-        let (size, alpha): ([u32; 2], Vec<f32>) =
+        let (size, texels): ([u32; 2], Vec<[f32; 4]>) =
             if texture.width == 0 || texture.height == 0 || texture.texels.is_empty() {
-                ([1, 1], vec![1.0])
+                ([1, 1], vec![[1.0; 4]])
             } else {
-                let alpha = texture.texels.iter().map(|t| t.w).collect();
-                ([texture.width, texture.height], alpha)
+                let texels = texture.texels.iter().map(|t| t.to_array()).collect();
+                ([texture.width, texture.height], texels)
             };
         let image = Image::new(
             &self.device,
-            ImageDesc::new_2d(Format::R32Float, size),
-            &format!("{} alpha", texture.name),
+            ImageDesc::new_2d(Format::Rgba32Float, size),
+            &format!("{} base colour", texture.name),
         )
         .with_context(context)?;
         self.device
-            .write_image(&image, bytemuck::cast_slice(&alpha))
+            .write_image(&image, bytemuck::cast_slice(&texels))
             .with_context(context)?;
         let image = Arc::new(image);
         self.textures.insert(index, image.clone());
