@@ -59,11 +59,11 @@ vec4 base_texture(vec2 uv) {
 // Whether the fragment at `pixel` of `triangle`, texture coordinates `uv`, is covered.
 bool alpha_covers(vec2 uv, uvec2 pixel, uint triangle) {
     vec4 p0 = texelFetch(alpha_params, ivec2(0, 0), 0);
-    vec4 p1 = texelFetch(alpha_params, ivec2(1, 0), 0);
     uint mode = uint(p0.x);
     if (mode == RASTER_ALPHA_OPAQUE) {
-        return true;
+        return true;  // one fetch for an opaque shape
     }
+    vec4 p1 = texelFetch(alpha_params, ivec2(1, 0), 0);
     float alpha = p0.z * base_texture(uv).a;
     if (mode == RASTER_ALPHA_MASK) {
         return alpha >= p0.y;
