@@ -9,7 +9,8 @@
 //! - a uniform environment is the clear colour, exactly; no environment stays black;
 //! - alphaMode MASK: a checker alpha texture (through a KHR_texture_transform, times the
 //!   factor's alpha) against the cutoff cuts exactly the holes the CPU's `Texture::sample`
-//!   predicts at each pixel's ray hit (pixels within 5% of a texel of a check border skipped);
+//!   predicts at each pixel's ray hit, nearest and bilinear, with each wrap mode (pixels
+//!   within 5% of a texel of a check border, or bilinear α within 0.02 of the cutoff, skipped);
 //! - alphaMode BLEND: the hashed alpha test covers a fraction α of the pixels (0.5 ± 0.1 over
 //!   hundreds of pixels), all at α = 1, none at α = 0, and the same pixels every frame;
 //! - a shape the `.slf` lacks is its base colour × the environment's irradiance / π: exactly
@@ -321,15 +322,28 @@ fn alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts() {
     };
     let dir = common::TempDir::new("raster-mask");
     let slf = write_slf_file(&dir);
+    // Nearest (repeat × mirrored repeat) and bilinear (clamp × repeat) lookups.
+    for (linear, wrap) in [
+        (false, [Wrap::Repeat, Wrap::MirroredRepeat]),
+        (true, [Wrap::ClampToEdge, Wrap::Repeat]),
+    ] {
+        let (holes, covered) = check_mask(&gpu, &slf, linear, wrap);
+        assert!(
+            holes > 200 && covered > 200,
+            "linear {linear}: {holes} holes, {covered} covered pixels"
+        );
+    }
+    gpu.finish();
+}
+
+/// Renders the quad with a checker alpha texture and the cutoff 0.6, asserts every pixel the
+/// CPU lookup decides clearly, and returns the (hole, covered) pixel counts.
+fn check_mask(gpu: &common::GpuTest, slf: &Path, linear: bool, wrap: [Wrap; 2]) -> (u32, u32) {
     // 4×4 checks of alpha 1 and 0.5; × factor 0.8 → 0.8 (covered) or 0.4 (< 0.6: a hole).
     let texels = (0..16)
         .map(|i| {
-            Vec4::new(
-                1.0,
-                1.0,
-                1.0,
-                if (i % 4 + i / 4) % 2 == 0 { 1.0 } else { 0.5 },
-            )
+            let alpha = if (i % 4 + i / 4) % 2 == 0 { 1.0 } else { 0.5 };
+            Vec4::new(1.0, 1.0, 1.0, alpha)
         })
         .collect();
     let checker = Texture {
@@ -337,8 +351,8 @@ fn alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts() {
         width: 4,
         height: 4,
         texels,
-        wrap: [Wrap::Repeat, Wrap::MirroredRepeat],
-        linear: false,
+        wrap,
+        linear,
     };
     let reference = TextureRef {
         texture: 0,
@@ -356,23 +370,33 @@ fn alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts() {
         ..Default::default()
     };
     let (scene, camera) = alpha_scene(material, vec![checker.clone()]);
-    let pixels = render_alpha(&gpu, &slf, &scene, &camera);
-    keep("alpha-mask", &pixels);
+    let pixels = render_alpha(gpu, slf, &scene, &camera);
+    keep(&format!("alpha-mask-linear-{linear}"), &pixels);
     let (mut holes, mut covered) = (0, 0);
     for py in 0..SIZE[1] {
         for px in 0..SIZE[0] {
             let Some(uv) = quad_uv(&camera, px, py) else {
                 continue;
             };
+            let alpha = 0.8 * checker.sample(reference.uv(uv, uv)).w;
+            // Skip what rounding may decide either way: a check border (nearest), an α
+            // within 0.02 of the cutoff (bilinear).
             let t = reference.uv(uv, uv) * 4.0;
             let border = |c: f32| (c - c.round()).abs() < 0.05;
-            if border(t.x) || border(t.y) {
+            let unclear = if linear {
+                (alpha - 0.6).abs() < 0.02
+            } else {
+                border(t.x) || border(t.y)
+            };
+            if unclear {
                 continue;
             }
-            let alpha = 0.8 * checker.sample(reference.uv(uv, uv)).w;
             let want = if alpha >= 0.6 { Vec3::splat(0.25) } else { SKY };
             let got = pixels[(py * SIZE[0] + px) as usize];
-            assert_eq!(got, want, "pixel ({px}, {py}) uv {uv}: α {alpha}");
+            assert_eq!(
+                got, want,
+                "linear {linear}: pixel ({px}, {py}) uv {uv}: α {alpha}"
+            );
             if alpha >= 0.6 {
                 covered += 1;
             } else {
@@ -380,11 +404,7 @@ fn alpha_mask_cuts_the_holes_the_cpu_texture_lookup_predicts() {
             }
         }
     }
-    assert!(
-        holes > 200 && covered > 200,
-        "{holes} holes, {covered} covered pixels"
-    );
-    gpu.finish();
+    (holes, covered)
 }
 
 #[test]
