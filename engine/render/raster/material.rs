@@ -43,18 +43,18 @@ use std::sync::Arc;
 
 /// The per-shape images of the alpha test and the fallback: the base-colour texture (`None`
 /// where neither reads it) and the 12×1 parameter image.
-pub(crate) struct AlphaImages {
+pub(crate) struct MaterialImages {
     pub alpha: Option<Arc<Image>>,
     pub params: Arc<Image>,
 }
 
 /// Uploads each base-colour texture once for all the shapes that use it.
-pub(crate) struct AlphaUploader {
+pub(crate) struct MaterialUploader {
     device: Arc<Device>,
     textures: HashMap<usize, Arc<Image>>,
 }
 
-impl AlphaUploader {
+impl MaterialUploader {
     pub fn new(device: &Arc<Device>) -> Self {
         Self {
             device: device.clone(),
@@ -70,7 +70,7 @@ impl AlphaUploader {
         material: &Material,
         (index, shape): (usize, &str),
         coefficients: Option<&[Vec3; 9]>,
-    ) -> Result<AlphaImages> {
+    ) -> Result<MaterialImages> {
         // The texture is read by the alpha test and by the fallback's colour only.
         let reads_texture = material.alpha_mode != AlphaMode::Opaque || coefficients.is_some();
         let texture = material
@@ -116,7 +116,7 @@ impl AlphaUploader {
         )?;
         self.device
             .write_image(&params, bytemuck::cast_slice(&texels))?;
-        Ok(AlphaImages {
+        Ok(MaterialImages {
             alpha,
             params: Arc::new(params),
         })

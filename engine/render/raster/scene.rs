@@ -1,5 +1,6 @@
 //! A scene on the GPU: per shape its world-space triangles (one vertex buffer each: position,
-//! normal, lightmap UV, non-indexed) and, when the `.slf` holds the shape (matched by name),
+//! normal, lightmap UV, base-colour texture coordinates, non-indexed), its material's images
+//! (`super::material`: alpha test, base-colour texture, fallback light) and, when the `.slf` holds the shape (matched by name),
 //! its SLF textures; otherwise the fallback of [`super::fallback`] (the emission of a light,
 //! else the base colour lit by the environment's irradiance, or under a headlight).
 //! Optionally the raw bake of each shape, for the reconstruction-error view.
@@ -7,7 +8,7 @@
 
 use super::background::Background;
 use super::fallback::irradiance_coefficients;
-use super::material::{texcoord, AlphaImages, AlphaUploader};
+use super::material::{texcoord, MaterialImages, MaterialUploader};
 use super::textures::{map_format, texel_bytes, LayoutInfo, ShapeLayout, ShapeTextures};
 use crate::gpu::{
     Buffer, BufferDesc, DescriptorSet, Device, Filter, Format, Image, ImageDesc, Recorder, Sampler,
@@ -21,7 +22,7 @@ use glam::{Vec2, Vec3};
 use std::sync::Arc;
 
 /// Floats per vertex: position (3), normal (3), lightmap UV (2), base-colour texture
-/// coordinates (2, for the alpha test).
+/// coordinates (2, for the alpha test and the fallback's colour).
 pub(crate) const VERTEX_FLOATS: usize = 10;
 
 /// How one shape is drawn.
@@ -41,8 +42,8 @@ pub(crate) struct GpuShape {
     pub look: ShapeLook,
     /// The raw bake as X×Y×(Z·W) RGBA32F, when attached.
     pub raw: Option<Arc<Image>>,
-    /// Its material's alpha test (`super::material`).
-    pub alpha: AlphaImages,
+    /// Its material's alpha test, base-colour texture and fallback light (`super::material`).
+    pub alpha: MaterialImages,
     /// The eight images its draw reads (`SURFACE_BINDINGS`), written once; placeholders where
     /// the shape has none. Rebuilt when raw data is attached.
     pub set: DescriptorSet,
@@ -82,13 +83,13 @@ impl GpuScene {
         let format = map_format(slf.header().precision);
         let common = Common::new(device)?;
         let mut shapes = Vec::with_capacity(scene.shapes.len());
-        let mut alpha = AlphaUploader::new(device);
+        let mut materials = MaterialUploader::new(device);
         let coefficients = scene.environment.as_ref().map(irradiance_coefficients);
         for (index, shape) in scene.shapes.iter().enumerate() {
             let look = shape_look(device, scene, slf, shape, format)?;
             let material = material_of(scene, shape)?;
             let lit_by_fallback = matches!(look, ShapeLook::Plain { emitted: false, .. });
-            let alpha = alpha.images(
+            let alpha = materials.images(
                 scene,
                 material,
                 (index, &shape.name),
@@ -306,7 +307,7 @@ fn shape_set(
     name: &str,
     look: &ShapeLook,
     raw: Option<&Arc<Image>>,
-    alpha: &AlphaImages,
+    alpha: &MaterialImages,
     common: &Common,
 ) -> Result<DescriptorSet> {
     let linear = &common.linear;
@@ -379,7 +380,7 @@ fn shape_look(
 struct Drawn<'s> {
     look: ShapeLook,
     material: &'s Material,
-    alpha: AlphaImages,
+    alpha: MaterialImages,
 }
 
 /// The material of `shape`, or an error naming both.
