@@ -1,29 +1,36 @@
 //! A scene on the GPU: per shape its world-space triangles (one vertex buffer each: position,
-//! normal, lightmap UV, non-indexed) and, when the `.slf` holds the shape (matched by name),
-//! its SLF textures; otherwise a plain colour (the emission of a light, else the base colour).
+//! normal, lightmap UV, base-colour texture coordinates, non-indexed), its material's images
+//! (`super::material`: alpha test, base-colour texture, fallback light) and, when the `.slf` holds the shape (matched by name),
+//! its SLF textures; otherwise the fallback of [`super::fallback`] (the emission of a light,
+//! else the base colour lit by the environment's irradiance, or under a headlight).
 //! Optionally the raw bake of each shape, for the reconstruction-error view.
 #![forbid(unsafe_code)]
 
+use super::background::Background;
+use super::fallback::irradiance_coefficients;
+use super::material::{texcoord, MaterialImages, MaterialUploader};
 use super::textures::{map_format, texel_bytes, LayoutInfo, ShapeLayout, ShapeTextures};
 use crate::gpu::{
     Buffer, BufferDesc, DescriptorSet, Device, Filter, Format, Image, ImageDesc, Recorder, Sampler,
     SamplerDesc, SetEntry,
 };
-use crate::scene::{Scene, Shape};
+use crate::scene::{Material, Scene, Shape};
 use crate::slf::compressed::SlfReader;
 use crate::slf::raw::RawReader;
 use anyhow::{bail, Context, Result};
 use glam::{Vec2, Vec3};
 use std::sync::Arc;
 
-/// Floats per vertex: position (3), normal (3), lightmap UV (2).
-pub(crate) const VERTEX_FLOATS: usize = 8;
+/// Floats per vertex: position (3), normal (3), lightmap UV (2), base-colour texture
+/// coordinates (2, for the alpha test and the fallback's colour).
+pub(crate) const VERTEX_FLOATS: usize = 10;
 
 /// How one shape is drawn.
 pub(crate) enum ShapeLook {
     /// From its SLF maps.
     Slf(Box<ShapeTextures>),
-    /// A plain colour: `emitted` colours are drawn as they are, others shaded by a headlight.
+    /// Not in the light field ([`super::fallback`]): `emitted` colours are drawn as they are,
+    /// others are a base colour lit by the environment fallback or a headlight.
     Plain { color: Vec3, emitted: bool },
 }
 
@@ -35,7 +42,9 @@ pub(crate) struct GpuShape {
     pub look: ShapeLook,
     /// The raw bake as X×Y×(Z·W) RGBA32F, when attached.
     pub raw: Option<Arc<Image>>,
-    /// The six images its draw reads (`SURFACE_BINDINGS`), written once; placeholders where
+    /// Its material's alpha test, base-colour texture and fallback light (`super::material`).
+    pub alpha: MaterialImages,
+    /// The eight images its draw reads (`SURFACE_BINDINGS`), written once; placeholders where
     /// the shape has none. Rebuilt when raw data is attached.
     pub set: DescriptorSet,
 }
@@ -54,6 +63,8 @@ pub struct GpuScene {
     pub(crate) placeholder_uint: Arc<Image>,
     /// 1×1 zero RGBA, bound as the mean map of plain shapes.
     pub(crate) placeholder_2d: Arc<Image>,
+    /// What the HDR target shows where no shape is drawn: the scene's environment.
+    pub(crate) background: Background,
 }
 
 /// The samplers and placeholders every shape's descriptor set draws from.
@@ -72,40 +83,24 @@ impl GpuScene {
         let format = map_format(slf.header().precision);
         let common = Common::new(device)?;
         let mut shapes = Vec::with_capacity(scene.shapes.len());
-        for shape in &scene.shapes {
-            let look = match slf.find(&shape.name) {
-                Some(index) => {
-                    let stored = slf.read_shape(index)?;
-                    let layout = ShapeLayout::new(&stored.info, &stored.data)
-                        .with_context(|| format!("{}", slf.path().display()))?;
-                    ShapeLook::Slf(Box::new(ShapeTextures::upload(
-                        device,
-                        &shape.name,
-                        &layout,
-                        format,
-                    )?))
-                }
-                None => {
-                    let material = scene.materials.get(shape.material).with_context(|| {
-                        format!(
-                            "shape {:?}: material {} does not exist",
-                            shape.name, shape.material
-                        )
-                    })?;
-                    if material.is_emissive() {
-                        ShapeLook::Plain {
-                            color: material.emissive,
-                            emitted: true,
-                        }
-                    } else {
-                        ShapeLook::Plain {
-                            color: material.base_color.truncate(),
-                            emitted: false,
-                        }
-                    }
-                }
+        let mut materials = MaterialUploader::new(device);
+        let coefficients = scene.environment.as_ref().map(irradiance_coefficients);
+        for (index, shape) in scene.shapes.iter().enumerate() {
+            let look = shape_look(device, scene, slf, shape, format)?;
+            let material = material_of(scene, shape)?;
+            let lit_by_fallback = matches!(look, ShapeLook::Plain { emitted: false, .. });
+            let alpha = materials.images(
+                scene,
+                material,
+                (index, &shape.name),
+                coefficients.as_ref().filter(|_| lit_by_fallback),
+            )?;
+            let drawn = Drawn {
+                look,
+                material,
+                alpha,
             };
-            if let Some(gpu_shape) = upload_shape(device, shape, look, &common)? {
+            if let Some(gpu_shape) = upload_shape(device, shape, drawn, &common)? {
                 shapes.push(gpu_shape);
             }
         }
@@ -117,6 +112,7 @@ impl GpuScene {
             placeholder_float: common.placeholder_float,
             placeholder_uint: common.placeholder_uint,
             placeholder_2d: common.placeholder_2d,
+            background: Background::upload(device, scene.environment.as_ref())?,
         };
         gpu_scene.prepare_reads()?;
         Ok(gpu_scene)
@@ -126,7 +122,12 @@ impl GpuScene {
     /// to the vertex-input state, and waits: afterwards draws need no barrier, so they can be
     /// recorded inside any rendering scope (a host's too) and on any later command buffer.
     fn prepare_reads(&self) -> Result<()> {
-        let sets: Vec<&DescriptorSet> = self.shapes.iter().map(|s| &s.set).collect();
+        let sets: Vec<&DescriptorSet> = self
+            .shapes
+            .iter()
+            .map(|s| &s.set)
+            .chain(self.background.set())
+            .collect();
         let vertices: Vec<&Buffer> = self.shapes.iter().map(|s| &s.vertices).collect();
         let mut rec = Recorder::new(&self.device, "slf scene: prepare reads")?;
         rec.prepare_reads(&sets, &vertices)?;
@@ -179,6 +180,7 @@ impl GpuScene {
                 &shape.name,
                 &shape.look,
                 shape.raw.as_ref(),
+                &shape.alpha,
                 &common,
             )?;
         }
@@ -194,7 +196,7 @@ impl GpuScene {
             .collect()
     }
 
-    /// The names of the shapes drawn with a plain colour (not in the `.slf`).
+    /// The names of the shapes drawn with the fallback (not in the `.slf`).
     pub fn plain_shapes(&self) -> Vec<&str> {
         self.shapes
             .iter()
@@ -305,6 +307,7 @@ fn shape_set(
     name: &str,
     look: &ShapeLook,
     raw: Option<&Arc<Image>>,
+    alpha: &MaterialImages,
     common: &Common,
 ) -> Result<DescriptorSet> {
     let linear = &common.linear;
@@ -314,7 +317,7 @@ fn shape_set(
         SetEntry::Sampled(image.clone(), sampler.clone())
     };
     let raw = sampled(raw.unwrap_or(volume), nearest);
-    let entries = match look {
+    let mut entries = match look {
         ShapeLook::Slf(t) => vec![
             sampled(t.surface.as_ref().unwrap_or(volume), nearest),
             sampled(t.atlas.as_ref().unwrap_or(volume), linear),
@@ -332,14 +335,69 @@ fn shape_set(
             raw,
         ],
     };
+    entries.push(sampled(
+        alpha.alpha.as_ref().unwrap_or(&common.placeholder_2d),
+        nearest,
+    ));
+    entries.push(sampled(&alpha.params, nearest));
     DescriptorSet::graphics(device, entries, &format!("{name} draw set"))
+}
+
+/// How `shape` is drawn: from its maps in `slf` (uploaded in `format`), else the fallback.
+fn shape_look(
+    device: &Arc<Device>,
+    scene: &Scene,
+    slf: &SlfReader,
+    shape: &Shape,
+    format: Format,
+) -> Result<ShapeLook> {
+    let Some(index) = slf.find(&shape.name) else {
+        let material = material_of(scene, shape)?;
+        return Ok(if material.is_emissive() {
+            ShapeLook::Plain {
+                color: material.emissive,
+                emitted: true,
+            }
+        } else {
+            ShapeLook::Plain {
+                color: material.base_color.truncate(),
+                emitted: false,
+            }
+        });
+    };
+    let stored = slf.read_shape(index)?;
+    let layout = ShapeLayout::new(&stored.info, &stored.data)
+        .with_context(|| format!("{}", slf.path().display()))?;
+    Ok(ShapeLook::Slf(Box::new(ShapeTextures::upload(
+        device,
+        &shape.name,
+        &layout,
+        format,
+    )?)))
+}
+
+/// How one shape is drawn, before its vertex buffer exists.
+struct Drawn<'s> {
+    look: ShapeLook,
+    material: &'s Material,
+    alpha: MaterialImages,
+}
+
+/// The material of `shape`, or an error naming both.
+fn material_of<'s>(scene: &'s Scene, shape: &Shape) -> Result<&'s Material> {
+    scene.materials.get(shape.material).with_context(|| {
+        format!(
+            "shape {:?}: material {} does not exist",
+            shape.name, shape.material
+        )
+    })
 }
 
 /// The vertex buffer of `shape`; `None` for a shape without triangles.
 fn upload_shape(
     device: &Arc<Device>,
     shape: &Shape,
-    look: ShapeLook,
+    drawn: Drawn<'_>,
     common: &Common,
 ) -> Result<Option<GpuShape>> {
     let uvs = shape.lightmap_uvs();
@@ -359,6 +417,7 @@ fn upload_shape(
             vertices.extend_from_slice(&position.to_array());
             vertices.extend_from_slice(&normal.to_array());
             vertices.extend_from_slice(&uv.to_array());
+            vertices.extend_from_slice(&texcoord(shape, drawn.material, v).to_array());
         }
     }
     if vertices.is_empty() {
@@ -371,13 +430,14 @@ fn upload_shape(
         &format!("{} vertices", shape.name),
     )?;
     device.write_buffer(&buffer, bytes)?;
-    let set = shape_set(device, &shape.name, &look, None, common)?;
+    let set = shape_set(device, &shape.name, &drawn.look, None, &drawn.alpha, common)?;
     Ok(Some(GpuShape {
         name: shape.name.clone(),
         vertex_count: (vertices.len() / VERTEX_FLOATS) as u32,
         vertices: buffer,
-        look,
+        look: drawn.look,
         raw: None,
+        alpha: drawn.alpha,
         set,
     }))
 }
