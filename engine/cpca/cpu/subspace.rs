@@ -123,6 +123,12 @@ impl Ritz {
 /// thread count.
 pub(crate) fn symmetric_eigen(h: MatRef<'_, f64>) -> Result<(Vec<f64>, Mat<f64>)> {
     let p = h.nrows();
+    if p == 0 {
+        // faer's decomposition underflows an index on an empty matrix; an empty basis (every
+        // trial vector dropped by the orthonormalisation, e.g. a cluster of one constant row)
+        // has no eigenpairs.
+        return Ok((Vec::new(), Mat::zeros(0, 0)));
+    }
     let mut values = Diag::<f64>::zeros(p);
     let mut vectors = Mat::<f64>::zeros(p, p);
     let scratch = evd::self_adjoint_evd_scratch::<f64>(
@@ -214,7 +220,7 @@ mod tests {
 
     #[test]
     fn symmetric_eigen_diagonalises_in_descending_order() {
-        for p in [1, 2, 5, 9, 32] {
+        for p in [0, 1, 2, 5, 9, 32] {
             let h = Mat::<f64>::from_fn(p, p, |r, c| {
                 let (lo, hi) = (r.min(c) as u64, r.max(c) as u64);
                 f64::from(unit_f32(hash_words(&[p as u64, lo, hi]))) - 0.5
