@@ -27,11 +27,11 @@ fn split_glb(bytes: &[u8]) -> (Value, Vec<u8>) {
 /// A GLB of `json` and `bin` (both chunks padded to 4 bytes as the format requires).
 fn join_glb(json: &Value, bin: &[u8]) -> Vec<u8> {
     let mut json = serde_json::to_vec(json).unwrap();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let mut bin = bin.to_vec();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();

@@ -55,7 +55,7 @@ fn shape(name: &str, grid: [u32; 4], terms: u32, clusters: u32, seed: u64) -> Sl
             eq24_error: 0.0123,
             relative_rmse: 0.0456,
             psnr_db: 41.5,
-            f16_relative_rmse: (seed % 2 == 0).then_some(1.5e-4),
+            f16_relative_rmse: seed.is_multiple_of(2).then_some(1.5e-4),
             backend: "cpu".to_string(),
             stage_seconds: vec![("mean".to_string(), 0.001), ("kmeans".to_string(), 0.25)],
         },

@@ -346,7 +346,7 @@ impl PipelineCore {
         name: &str,
     ) -> Result<Self> {
         let max_push = device.adapter.max_push_constants_size;
-        if push_constant_bytes % 4 != 0 || push_constant_bytes > max_push {
+        if !push_constant_bytes.is_multiple_of(4) || push_constant_bytes > max_push {
             bail!(
                 "pipeline {name:?}: {push_constant_bytes} push-constant bytes (must be a multiple \
                  of 4 and at most {max_push} on {:?})",

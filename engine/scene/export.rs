@@ -201,7 +201,7 @@ impl DocumentWriter {
 
     /// Appends bytes (4-byte aligned) as a buffer view and returns its index.
     fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let mut view =
@@ -681,11 +681,11 @@ fn embed_buffer(document: &mut Value, bin: &[u8]) {
 /// A GLB container: header, JSON chunk (space-padded), BIN chunk (zero-padded).
 fn glb_bytes(document: &Value, bin: &[u8]) -> Result<Vec<u8>> {
     let mut json = serde_json::to_vec(document).context("serialising glTF JSON")?;
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let mut bin = bin.to_vec();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let bin_chunk = if bin.is_empty() { 0 } else { 8 + bin.len() };

@@ -188,7 +188,7 @@ impl RawWriter {
             )
         };
         ensure!(
-            rows.len() % row_floats == 0,
+            rows.len().is_multiple_of(row_floats),
             "{}: {} floats are not whole rows of {row_floats}",
             context(),
             rows.len()
