@@ -100,11 +100,48 @@ fn stretch(pos: &[[f32; 3]], uv: &[[f32; 2]], tri: &[[u32; 3]]) -> (f64, f64, f6
     (mean, max, sum_auv)
 }
 
+/// World-space length of the seams: edges of the input mesh whose two sides landed on different
+/// output vertices (a chart boundary), where the bake sees two texels for one surface point and
+/// shows whatever differs between them. `xref` maps output vertices to input ones. Input
+/// vertices at one position count as one (glTF meshes split vertices for normals and UVs, which
+/// the unwrappers see as boundaries).
+fn seam_length(positions: &[[f32; 3]], xref: &[u32], out: &[[u32; 3]]) -> f64 {
+    use std::collections::{BTreeMap, BTreeSet};
+    let mut first: BTreeMap<[u32; 3], u32> = BTreeMap::new();
+    let welded: Vec<u32> = (0..positions.len() as u32)
+        .map(|i| {
+            *first
+                .entry(positions[i as usize].map(f32::to_bits))
+                .or_insert(i)
+        })
+        .collect();
+    let xref: Vec<u32> = xref.iter().map(|&i| welded[i as usize]).collect();
+    let mut sides: BTreeMap<(u32, u32), BTreeSet<(u32, u32)>> = BTreeMap::new();
+    for t in out {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let (ia, ib) = (xref[a as usize], xref[b as usize]);
+            let key = (ia.min(ib), ia.max(ib));
+            let side = if ia <= ib { (a, b) } else { (b, a) };
+            sides.entry(key).or_default().insert(side);
+        }
+    }
+    sides
+        .iter()
+        .filter(|(_, s)| s.len() > 1)
+        .map(|(&(a, b), _)| {
+            let (p, q) = (positions[a as usize], positions[b as usize]);
+            let d = [0, 1, 2].map(|k| f64::from(p[k] - q[k]));
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        })
+        .sum()
+}
+
 fn tris(idx: &[u32]) -> Vec<[u32; 3]> {
     idx.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
 }
 
-fn run_uvunwrap(m: &Mesh) -> (f64, usize, f64, f64, f64) {
+fn run_uvunwrap(m: &Mesh) -> (f64, usize, f64, f64, f64, f64) {
     let t = Instant::now();
     let opts = uvunwrap::Options {
         density: uvunwrap::Density::Auto { page_size: 128 },
@@ -122,13 +159,15 @@ fn run_uvunwrap(m: &Mesh) -> (f64, usize, f64, f64, f64) {
         .collect();
     let uv: Vec<[f32; 2]> = out.vertices.iter().map(|v| v.uv).collect();
     let (mean, max, auv) = stretch(&pos, &uv, &tris(&out.indices));
+    let xref: Vec<u32> = out.vertices.iter().map(|v| v.xref).collect();
+    let seam = seam_length(&m.positions, &xref, &tris(&out.indices));
     let util = auv; // UVs span the (cropped) width × height page
     assert_eq!(
         atlas.page_count, 1,
         "{}: {} pages",
         m.name, atlas.page_count
     );
-    (ms, atlas.chart_count as usize, util, mean, max)
+    (ms, atlas.chart_count as usize, util, mean, max, seam)
 }
 
 /// xatlas through its C++ API directly: xatlas-rs 0.1.3's own bindings do not link on Linux
@@ -220,7 +259,7 @@ mod ffi {
     }
 }
 
-fn run_xatlas(m: &Mesh) -> (f64, usize, f64, f64, f64) {
+fn run_xatlas(m: &Mesh) -> (f64, usize, f64, f64, f64, f64) {
     let _link = xatlas_rs::IndexFormat::Uint32; // links libxatlas.a
                                                 // xatlas with a fixed resolution spills into several pages on small meshes: give it the
                                                 // density that puts the surface on about 0.6 · 128² texels, one page that grows to fit.
@@ -278,7 +317,7 @@ fn run_xatlas(m: &Mesh) -> (f64, usize, f64, f64, f64) {
         padding: 2,
     };
     // SAFETY: the declarations above follow vendor/xatlas.h; the slices outlive the calls.
-    let (w, h, charts, pos, uv, idx) = unsafe {
+    let (w, h, charts, pos, uv, idx, xref) = unsafe {
         let a = ffi::create();
         assert_eq!(ffi::add_mesh(a, &decl), 0, "{}: AddMesh failed", m.name);
         ffi::generate(
@@ -301,31 +340,33 @@ fn run_xatlas(m: &Mesh) -> (f64, usize, f64, f64, f64) {
         let idx = std::slice::from_raw_parts(mesh.indices, mesh.index_count as usize).to_vec();
         let (w, h) = (atlas.width as f32, atlas.height as f32);
         let pos: Vec<[f32; 3]> = verts.iter().map(|v| m.positions[v.xref as usize]).collect();
+        let xref: Vec<u32> = verts.iter().map(|v| v.xref).collect();
         let uv: Vec<[f32; 2]> = verts.iter().map(|v| [v.uv[0] / w, v.uv[1] / h]).collect();
-        let r = (w, h, atlas.chart_count as usize, pos, uv, idx);
+        let r = (w, h, atlas.chart_count as usize, pos, uv, idx, xref);
         ffi::destroy(a);
         r
     };
     let ms = t.elapsed().as_secs_f64() * 1e3;
     let _ = (w, h);
     let (mean, max, auv) = stretch(&pos, &uv, &tris(&idx));
-    (ms, charts, auv, mean, max)
+    let seam = seam_length(&m.positions, &xref, &tris(&idx));
+    (ms, charts, auv, mean, max, seam)
 }
 
 fn main() {
-    println!("| mesh | triangles | crate | time ms | charts | utilisation | mean L2 | max L2 | collapsed |");
-    println!("|---|---:|---|---:|---:|---:|---:|---:|---:|");
+    println!("| mesh | triangles | crate | time ms | charts | utilisation | mean L2 | max L2 | seam m | collapsed |");
+    println!("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|");
     for path in std::env::args().skip(1) {
         for m in load(&path) {
             let n = m.indices.len() / 3;
             for name in ["xatlas-rs", "uvunwrap"] {
-                let (ms, charts, util, mean, max) = if name == "uvunwrap" {
+                let (ms, charts, util, mean, max, seam) = if name == "uvunwrap" {
                     run_uvunwrap(&m)
                 } else {
                     run_xatlas(&m)
                 };
                 let collapsed = COLLAPSED.with(|c| c.get());
-                println!("| {} | {n} | {name} | {ms:.1} | {charts} | {:.1} % | {mean:.3} | {max:.2} | {collapsed} |", m.name, util * 100.0);
+                println!("| {} | {n} | {name} | {ms:.1} | {charts} | {:.1} % | {mean:.3} | {max:.2} | {seam:.3} | {collapsed} |", m.name, util * 100.0);
             }
         }
     }
