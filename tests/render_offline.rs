@@ -33,8 +33,8 @@ use std::process::{Command, Output};
 use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
 
-/// The bounces of `slfvk render` and of the built-in scene's bake (it has glossy shapes).
-const MAX_BOUNCES: u32 = 16;
+/// The bounces of `slfvk render` and of the bake: the safety cap (Russian roulette ends paths).
+const MAX_BOUNCES: u32 = slfvk::trace::integrator::SAFETY_MAX_BOUNCES;
 
 /// This file's scratch folder under Cargo's target tmp dir, emptied once per run.
 fn scratch() -> &'static Path {

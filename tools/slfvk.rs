@@ -19,7 +19,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Print the bake plan: per shape X, Y, Z, W, s, k, η, spp and why; the texel density
-    /// (texels per metre) X×Y comes from; the effects enabled.
+    /// (texels per metre) X×Y comes from; the effects enabled and the path-tracer strategies
+    /// they leave out.
     Plan(app::PlanArgs),
     /// Bake the surface light field into a .slfraw file (resumes an interrupted bake).
     Bake(app::BakeArgs),

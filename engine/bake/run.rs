@@ -102,7 +102,7 @@ pub fn bake(
     check_bakeable(scene, plan)?;
     let header = raw_header(scene, plan);
     let (writer, held) = open_output(scene, plan, &header, options)?;
-    let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
+    let integrator = plan.integrator(scene)?;
     let total_rows: usize = held.iter().map(|ranges| stored_rows(ranges)).sum();
     let done_rows: usize = (0..header.shapes.len()).map(|i| writer.rows_done(i)).sum();
     let mut run = Run {

@@ -10,7 +10,6 @@ use crate::bake::plan::BakePlan;
 use crate::bake::position_map::TexelKind;
 use crate::bake::run::ShapeJob;
 use crate::scene::Scene;
-use crate::trace::integrator::Integrator;
 use anyhow::Result;
 use rayon::prelude::*;
 use std::fmt;
@@ -49,7 +48,7 @@ pub fn paths_benchmark(
     plan: &BakePlan,
     budget: Duration,
 ) -> Result<PathsBenchReport> {
-    let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
+    let integrator = plan.integrator(scene)?;
     let mut shapes = Vec::new();
     for (index, shape_plan) in plan.shapes.iter().enumerate() {
         let map = shape_plan.position_map(scene)?;

@@ -7,7 +7,7 @@
 use super::image_file::Image;
 use crate::math::hash_words;
 use crate::scene::Scene;
-use crate::trace::integrator::Integrator;
+use crate::trace::integrator::{Integrator, PathParams, Strategies};
 use crate::trace::sampler::Sampler;
 use anyhow::{bail, Result};
 use glam::{Vec2, Vec3};
@@ -41,7 +41,13 @@ pub fn render_reference_until(
     super::check_render_size(params.width, params.height, params.spp)?;
     let camera = scene.camera_or_default(params.camera)?;
     let aspect = params.width as f32 / params.height as f32;
-    let integrator = Integrator::with_max_bounces(scene, params.max_bounces);
+    // Only the strategies the scene needs: each switch is exact, so the reference stays
+    // unbiased (and Russian roulette with a cap ≥ 64 keeps it so).
+    let path = PathParams {
+        max_bounces: params.max_bounces,
+        ..PathParams::default()
+    };
+    let integrator = Integrator::configured(scene, Strategies::required(scene), path)?;
     let (w, h) = (params.width, params.height);
     let pixels: Vec<Vec3> = (0..w * h)
         .into_par_iter()

@@ -343,6 +343,63 @@ impl Bsdf {
     }
 }
 
+/// The Lambertian BSDF `base_color/π` that [`Bsdf`] reduces to when
+/// [`Bsdf::is_diffuse_only`] holds, without the specular albedo table: what the integrator
+/// evaluates in a scene whose every surface is Lambertian (the plan's effects say so). It
+/// computes the same floating-point operations as [`Bsdf`] does for such a material (the
+/// specular terms it leaves out are exact zeros there), so both give the same bits.
+#[derive(Clone, Copy, Debug)]
+pub struct Lambert {
+    base_color: Vec3,
+}
+
+impl Lambert {
+    /// The Lambertian lobe of `params`, whose base colour is sanitised as [`Bsdf::new`] does;
+    /// every other field is ignored (the caller knows they are zero).
+    pub fn new(params: &BsdfParams) -> Lambert {
+        let base = params
+            .base_color
+            .to_array()
+            .map(|c| finite_or(c, 1.0).clamp(0.0, 1.0));
+        Lambert {
+            base_color: Vec3::from(base),
+        }
+    }
+
+    /// `f(wo, wi)·|cos θi|`: `base/π·|cos θi|` with `wi` on `wo`'s side, else 0.
+    pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        match orient(wo, wi) {
+            Some((_, wi)) if wi.z > 0.0 => self.base_color * FRAC_1_PI * wi.z,
+            _ => Vec3::ZERO,
+        }
+    }
+
+    /// The cosine-weighted pdf of `wi` on `wo`'s side.
+    pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+        match orient(wo, wi) {
+            Some((_, wi)) if wi.z > 0.0 => wi.z * FRAC_1_PI,
+            _ => 0.0,
+        }
+    }
+
+    /// A cosine-weighted `wi` on `wo`'s side from `u[1..]` (`u[0]`, [`Bsdf::sample`]'s lobe
+    /// choice, is unused, so both read the same dimensions); `None` for a black surface, as
+    /// [`Bsdf::sample`] has no lobe to choose there.
+    pub fn sample(&self, wo: Vec3, u: [f32; 3]) -> Option<BsdfSample> {
+        if wo.z == 0.0 || self.base_color.max_element() <= 0.0 {
+            return None;
+        }
+        let up = sample_cosine(u[1], u[2])?;
+        let wi = if wo.z < 0.0 { mirror(up) } else { up };
+        let pdf = self.pdf(wo, wi);
+        if !(pdf > 0.0 && pdf.is_finite()) {
+            return None;
+        }
+        let weight = self.eval(wo, wi) / pdf;
+        weight.is_finite().then_some(BsdfSample { wi, weight, pdf })
+    }
+}
+
 /// Normalises lobe weights `(weight, can_be_non_zero)` to probabilities, each active lobe at
 /// least [`LOBE_PROBABILITY_MIN`]; all zero when no lobe is active.
 fn lobe_floor(weights: [(f32, bool); 3]) -> [f32; 3] {

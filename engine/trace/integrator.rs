@@ -1,23 +1,52 @@
 //! The path tracer: L(x→ω) by unidirectional path tracing with next-event estimation,
 //! multiple importance sampling (power heuristic) between light and BSDF sampling, and
 //! Russian roulette. Rays that leave the scene see the environment (camera rays fully,
-//! BSDF-sampled rays weighted against environment sampling). Every random number comes from the [`Sampler`], whose seed the caller
-//! derives from (bake seed, shape, point, direction), so results are bit-identical for any
-//! thread count. A non-finite path contribution is dropped, never returned.
+//! BSDF-sampled rays weighted against environment sampling). Every random number comes from
+//! the [`Sampler`], whose seed the caller derives from (bake seed, shape, point, direction), so
+//! results are bit-identical for any thread count. A non-finite path contribution is dropped,
+//! never returned.
+//!
+//! # Which work a path does: [`Strategies`]
+//! The integrator is built from the strategies a scene can use (the bake plan's effects, DESIGN
+//! §4): next-event estimation towards emissive triangles and punctual lights, the environment
+//! (its sampling and what escaped rays see), and the full glTF BSDF. Each switch is exact: it is
+//! off only where its contribution is zero (no emitter, no environment, every surface
+//! Lambertian), [`Integrator::configured`] refuses a switch the scene contradicts, and a
+//! switched-off strategy still draws its sampler dimensions, so each path reads the same random
+//! numbers and returns the same value, only sooner. The one switch that saves real work per
+//! vertex is the BSDF: a Lambert-only scene evaluates [`Lambert`] instead of building [`Bsdf`]
+//! (whose specular-albedo table column costs two 32-node interpolations and two integrals).
+//!
+//! # How paths end
+//! Russian roulette from bounce [`PathParams::roulette_after`] on: after the BSDF sample, the
+//! path survives with probability `q = min(max(throughput), 0.95)` (the throughput includes the
+//! earlier survivals' `1/q`) and its throughput is divided by `q`, which keeps the estimate
+//! unbiased. The decision reads a fixed dimension of each bounce's block (the fourth 2D draw's
+//! second value, dimension `8·bounce + 7`), so it is a pure function of (seed, point, direction,
+//! sample, dimension) like every other number. [`PathParams::max_bounces`] is a safety limit
+//! only ([`SAFETY_MAX_BOUNCES`] = 64 by default): a diffuse enclosure of albedo 0.8 loses
+//! 0.8⁶⁵ ≈ 5·10⁻⁷ of its interreflection to it, where the old cap of 8 lost 0.8⁹ ≈ 13%.
 
-use super::brdf::Bsdf;
+use super::brdf::{Bsdf, BsdfSample, Lambert};
 use super::lights::Lights;
 use super::sampler::Sampler;
-use super::shading::shade;
+use super::shading::{shade, Shading};
 use super::tracer::{SurfaceHit, Tracer};
 use crate::scene::bvh::Ray;
-use crate::scene::Scene;
+use crate::scene::{Material, Scene};
+use anyhow::{bail, Result};
 use glam::Vec3;
+use std::fmt;
+
+/// The default bounce limit: a safety limit for paths Russian roulette has not ended (DESIGN
+/// §1), never a way to save time.
+pub const SAFETY_MAX_BOUNCES: u32 = 64;
 
 /// Path-tracer settings.
 #[derive(Clone, Copy, Debug)]
 pub struct PathParams {
-    /// Scattering events after which a path ends. Default 16.
+    /// Scattering events after which a path ends: a safety limit, default
+    /// [`SAFETY_MAX_BOUNCES`].
     pub max_bounces: u32,
     /// Bounces before Russian roulette may end a path. Default 3.
     pub roulette_after: u32,
@@ -26,10 +55,89 @@ pub struct PathParams {
 impl Default for PathParams {
     fn default() -> Self {
         Self {
-            max_bounces: 16,
+            max_bounces: SAFETY_MAX_BOUNCES,
             roulette_after: 3,
         }
     }
+}
+
+/// The sampling strategies the integrator runs (module docs). [`Strategies::ALL`] is the full
+/// integrator; [`Strategies::required`] is the least a scene needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Strategies {
+    /// Next-event estimation towards emissive triangles and punctual lights. Off: the scene has
+    /// none.
+    pub emitters: bool,
+    /// Environment sampling and the environment seen by escaped rays. Off: no environment.
+    pub environment: bool,
+    /// The full glTF BSDF (specular layer, transmission). Off: every surface's metallic,
+    /// specular and transmission factors are 0 (textures multiply factors, so they are 0
+    /// everywhere) and each vertex evaluates and samples [`Lambert`].
+    pub specular: bool,
+}
+
+impl Strategies {
+    /// Every strategy on.
+    pub const ALL: Strategies = Strategies {
+        emitters: true,
+        environment: true,
+        specular: true,
+    };
+
+    /// The strategies `scene` cannot do without (emitters and environment as
+    /// [`Lights::new`] finds them).
+    pub fn required(scene: &Scene) -> Strategies {
+        let area_light = scene.shapes.iter().any(|s| {
+            scene.materials[s.material].is_emissive()
+                && (0..s.triangles.len()).any(|t| {
+                    let [a, b, c] = s.triangle(t);
+                    (b - a).cross(c - a).length_squared() > 0.0
+                })
+        });
+        Strategies {
+            emitters: area_light || scene.lights.iter().any(|l| l.intensity.max_element() > 0.0),
+            environment: scene.environment.is_some(),
+            specular: scene
+                .shapes
+                .iter()
+                .any(|s| !is_lambertian(&scene.materials[s.material])),
+        }
+    }
+
+    /// What is off and why, one phrase per switch (empty when everything is on).
+    pub fn turned_off(&self) -> Vec<&'static str> {
+        [
+            (
+                self.emitters,
+                "light sampling (no emissive surface or punctual light)",
+            ),
+            (self.environment, "environment sampling (no environment)"),
+            (
+                self.specular,
+                "specular and transmission lobes (every surface Lambertian: Lambert BSDF only)",
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(on, what)| (!on).then_some(what))
+        .collect()
+    }
+}
+
+impl fmt::Display for Strategies {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let off = self.turned_off();
+        if off.is_empty() {
+            write!(f, "full (light and environment sampling, glTF BSDF)")
+        } else {
+            write!(f, "off: {}", off.join("; "))
+        }
+    }
+}
+
+/// Whether `m` shades as a Lambertian surface everywhere: metallic, specular and transmission
+/// factors exactly 0 ([`Bsdf::is_diffuse_only`] for every texel, textures being finite).
+pub fn is_lambertian(m: &Material) -> bool {
+    m.metallic == 0.0 && m.specular == 0.0 && m.transmission == 0.0
 }
 
 /// The scene, its lights and the settings: everything one radiance estimate reads.
@@ -37,6 +145,38 @@ pub struct Integrator<'s> {
     pub tracer: Tracer<'s>,
     pub lights: Lights,
     pub params: PathParams,
+    pub strategies: Strategies,
+}
+
+/// The BSDF one vertex evaluates: the full one or, in a Lambert-only scene, [`Lambert`].
+// One per vertex, on the stack: boxing the full BSDF would allocate at every bounce.
+#[allow(clippy::large_enum_variant)]
+enum VertexBsdf {
+    Full(Bsdf),
+    Lambert(Lambert),
+}
+
+impl VertexBsdf {
+    fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        match self {
+            VertexBsdf::Full(b) => b.eval(wo, wi),
+            VertexBsdf::Lambert(b) => b.eval(wo, wi),
+        }
+    }
+
+    fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+        match self {
+            VertexBsdf::Full(b) => b.pdf(wo, wi),
+            VertexBsdf::Lambert(b) => b.pdf(wo, wi),
+        }
+    }
+
+    fn sample(&self, wo: Vec3, u: [f32; 3]) -> Option<BsdfSample> {
+        match self {
+            VertexBsdf::Full(b) => b.sample(wo, u),
+            VertexBsdf::Lambert(b) => b.sample(wo, u),
+        }
+    }
 }
 
 fn power_heuristic(a: f32, b: f32) -> f32 {
@@ -49,17 +189,56 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
 }
 
 impl<'s> Integrator<'s> {
+    /// The full integrator ([`Strategies::ALL`]).
     pub fn new(tracer: Tracer<'s>, params: PathParams) -> Self {
         let lights = Lights::new(tracer.scene);
         Self {
             tracer,
             lights,
             params,
+            strategies: Strategies::ALL,
         }
     }
 
-    /// The integrator of `scene` with the default parameters but `max_bounces` (what a plan
-    /// or a render asks for).
+    /// The integrator of `scene` that runs only `strategies`; an error if the scene needs one
+    /// they turn off (the switch would change the answer, not only its cost).
+    pub fn configured(
+        scene: &'s Scene,
+        strategies: Strategies,
+        params: PathParams,
+    ) -> Result<Self> {
+        let need = Strategies::required(scene);
+        let missing: Vec<&str> = [
+            (
+                need.emitters && !strategies.emitters,
+                "light sampling (it has emissive surfaces or punctual lights)",
+            ),
+            (
+                need.environment && !strategies.environment,
+                "environment sampling (it has an environment)",
+            ),
+            (
+                need.specular && !strategies.specular,
+                "the specular and transmission lobes (a surface is not Lambertian)",
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(m, what)| m.then_some(what))
+        .collect();
+        if !missing.is_empty() {
+            bail!(
+                "scene {:?} needs {}, which the integrator was asked to leave out: that would \
+                 change the radiance, not only its cost",
+                scene.name,
+                missing.join(", ")
+            );
+        }
+        let mut integrator = Self::new(Tracer::new(scene), params);
+        integrator.strategies = strategies;
+        Ok(integrator)
+    }
+
+    /// The full integrator of `scene` with the default parameters but `max_bounces`.
     pub fn with_max_bounces(scene: &'s Scene, max_bounces: u32) -> Self {
         Self::new(
             Tracer::new(scene),
@@ -115,7 +294,7 @@ impl<'s> Integrator<'s> {
             if bounce == self.params.max_bounces {
                 break;
             }
-            let bsdf = Bsdf::new(&shading.bsdf);
+            let bsdf = self.vertex_bsdf(&shading);
             let wo_local = shading.frame.to_local(wo);
             let [pick, _] = sampler.next_2d();
             let light_u = sampler.next_2d();
@@ -154,10 +333,22 @@ impl<'s> Integrator<'s> {
         radiance
     }
 
+    /// The BSDF of a vertex: [`Lambert`] when the specular strategies are off.
+    fn vertex_bsdf(&self, shading: &Shading) -> VertexBsdf {
+        if self.strategies.specular {
+            VertexBsdf::Full(Bsdf::new(&shading.bsdf))
+        } else {
+            VertexBsdf::Lambert(Lambert::new(&shading.bsdf))
+        }
+    }
+
     /// What a BSDF-sampled ray of direction `wi` (sampled with solid-angle pdf `bsdf_pdf`)
     /// that leaves the scene brings back: the environment, weighted against environment
     /// sampling.
     fn escaped(&self, wi: Vec3, bsdf_pdf: f32) -> Vec3 {
+        if !self.strategies.environment {
+            return Vec3::ZERO;
+        }
         let le = self.lights.escaped(wi);
         if le == Vec3::ZERO {
             return Vec3::ZERO;
@@ -169,12 +360,15 @@ impl<'s> Integrator<'s> {
     fn direct_light(
         &self,
         hit: &SurfaceHit,
-        shading: &super::shading::Shading,
-        bsdf: &Bsdf,
+        shading: &Shading,
+        bsdf: &VertexBsdf,
         wo_local: Vec3,
         pick: f32,
         u: [f32; 2],
     ) -> Vec3 {
+        if !(self.strategies.emitters || self.strategies.environment) {
+            return Vec3::ZERO;
+        }
         let Some(light) = self.lights.sample(&self.tracer, hit.position, pick, u) else {
             return Vec3::ZERO;
         };

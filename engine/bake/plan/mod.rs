@@ -4,7 +4,8 @@
 //! the compression plan (k terms, η clusters) and the samples per sub-direction, each with the
 //! reason, from the shape's material, its textures and the quality preset; glTF `extras.slf`
 //! and command-line overrides win, in that order (command line last). For the scene it lists
-//! the light-transport effects present; a scene without light is an error.
+//! the light-transport effects present, which configure the path tracer (`effects`); a scene
+//! without light is an error.
 //!
 //! Rules:
 //! - A shape whose material is view-independent (metallic 0, no transmission, and either
@@ -56,14 +57,18 @@
 use super::position_map::{check_lightmap_uvs, rasterize, PositionMap, PositionMapParams};
 use crate::scene::{Material, Scene, Shape};
 use crate::slf::settings::{Compression, Grid, Sampling, SettingsOverrides, ShapeSettings};
+use crate::trace::integrator::{Integrator, PathParams, SAFETY_MAX_BOUNCES};
 use anyhow::{bail, Context, Result};
 use std::fmt;
 
 mod density;
+mod effects;
 mod gloss;
 mod limits;
 mod quality;
 
+use effects::scene_effects;
+pub use effects::Effects;
 pub use limits::{
     fit_compression, CompressionFit, MAX_DIRECTIONS, MAX_MATRIX_BYTES, MAX_S, MAX_SUB_SAMPLES,
 };
@@ -101,18 +106,6 @@ impl ShapePlan {
     }
 }
 
-/// Light-transport effects present in the scene (the path tracer evaluates exactly these).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Effects {
-    pub area_lights: bool,
-    pub punctual_lights: bool,
-    /// An environment lights the scene (`--env`, or white for a scene without light).
-    pub environment: bool,
-    pub glossy: bool,
-    pub transmission: bool,
-    pub textures: bool,
-}
-
 /// The whole plan.
 #[derive(Clone, Debug)]
 pub struct BakePlan {
@@ -124,10 +117,24 @@ pub struct BakePlan {
     /// The scene-wide texel density ρ [texels/m] the shapes' X×Y come from (`None`: the
     /// preset fixes X×Y, or no baked shape has area).
     pub texel_density: Option<f64>,
-    /// Bounces before a path ends: 16 with glossy or transmissive paths, else 8.
+    /// The path tracer's safety limit on bounces ([`SAFETY_MAX_BOUNCES`]); Russian roulette
+    /// ends paths long before it (DESIGN §1).
     pub max_bounces: u32,
     /// Seed of every random number of the bake.
     pub seed: u64,
+}
+
+impl BakePlan {
+    /// The path tracer this plan bakes with: the strategies its effects call for, Russian
+    /// roulette and the safety cap on bounces.
+    pub fn integrator<'s>(&self, scene: &'s Scene) -> Result<Integrator<'s>> {
+        let params = PathParams {
+            max_bounces: self.max_bounces,
+            ..PathParams::default()
+        };
+        Integrator::configured(scene, self.effects.strategies(), params)
+            .with_context(|| format!("building the integrator of scene {:?}", scene.name))
+    }
 }
 
 /// Whether `m` is baked view-independent, and why.
@@ -215,11 +222,7 @@ pub fn plan(
         excluded,
         effects,
         texel_density,
-        max_bounces: if effects.glossy || effects.transmission {
-            16
-        } else {
-            8
-        },
+        max_bounces: SAFETY_MAX_BOUNCES,
         seed,
     })
 }
@@ -408,51 +411,37 @@ fn apply_overrides(p: &mut ShapePlan, o: &SettingsOverrides, source: &str) {
     }
 }
 
-/// The effects of `scene`, whose materials as their textures have them are `effective`.
-fn scene_effects(scene: &Scene, effective: &[(Material, Option<String>)]) -> Effects {
-    let used: Vec<&Material> = scene
-        .shapes
-        .iter()
-        .map(|s| &effective[s.material].0)
-        .collect();
-    let emitting = scene.shapes.iter().any(|s| {
-        scene.materials[s.material].is_emissive()
-            && (0..s.triangles.len()).any(|t| {
-                let [a, b, c] = s.triangle(t);
-                (b - a).cross(c - a).length_squared() > 0.0
-            })
-    });
-    Effects {
-        area_lights: emitting,
-        punctual_lights: scene.lights.iter().any(|l| l.intensity.max_element() > 0.0),
-        environment: scene.environment.is_some(),
-        glossy: used.iter().any(|m| !view_independent(m).0),
-        transmission: used.iter().any(|m| m.transmission > 0.0),
-        textures: !scene.textures.is_empty(),
-    }
-}
-
-impl fmt::Display for BakePlan {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl BakePlan {
+    /// The plan's first lines: quality, seed and how paths end; the effects and what they
+    /// turn off in the integrator.
+    fn write_summary(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let e = &self.effects;
         let on = |b: bool| if b { "on" } else { "off" };
         writeln!(
             f,
-            "quality {}; seed {}; up to {} bounces",
+            "quality {}; seed {}; Russian roulette after {} bounces, safety cap {}",
             self.quality.name(),
             self.seed,
+            PathParams::default().roulette_after,
             self.max_bounces
         )?;
         writeln!(
             f,
-            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}",
+            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}\nintegrator: {}",
             on(e.area_lights),
             on(e.punctual_lights),
             on(e.environment),
             on(e.glossy),
             on(e.transmission),
-            on(e.textures)
-        )?;
+            on(e.textures),
+            e.strategies()
+        )
+    }
+}
+
+impl fmt::Display for BakePlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.write_summary(f)?;
         if let Some(rho) = self.texel_density {
             writeln!(
                 f,
@@ -572,6 +561,13 @@ mod tests {
         furnace.environment = Some(crate::scene::Environment::WHITE);
         let p = plan(&furnace, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
         assert!(p.effects.environment && p.to_string().contains("environment on"));
+        // Lit by the environment alone, glTF-default specular: no light sampling, full BSDF.
+        assert!(
+            p.to_string().contains(
+                "\nintegrator: off: light sampling (no emissive surface or punctual light)\n"
+            ),
+            "{p}"
+        );
         let mut lit = s.clone();
         lit.lights.push(Light {
             name: "sun".into(),
