@@ -713,6 +713,45 @@ mod tests {
     }
 
     #[test]
+    fn lambert_gives_the_diffuse_only_bsdfs_bits() {
+        // Base colours inside and outside [0, 1] (clamped alike), any roughness and ior:
+        // eval, pdf and sample agree bit for bit, on both sides and for grazing `wo`.
+        let cases = [
+            (Vec3::new(0.7, 0.2, 0.0), 1.0, 1.5),
+            (Vec3::new(1.3, 0.5, -0.2), 0.1, 2.0),
+        ];
+        for (base, roughness, ior) in cases {
+            let params = BsdfParams {
+                base_color: base,
+                metallic: 0.0,
+                roughness,
+                ior,
+                specular: 0.0,
+                ..BsdfParams::default()
+            };
+            let (full, lambert) = (Bsdf::new(&params), Lambert::new(&params));
+            for k in 0..64u32 {
+                let u = [(k as f32 + 0.5) / 64.0, ((k * 37) % 64) as f32 / 64.0, 0.37];
+                let side = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let wo = Vec3::new(0.3, -0.2, side * (0.01 + u[0])).normalize();
+                let wi = Vec3::new(u[1] - 0.5, 0.4, side * (u[0] - 0.3)).normalize();
+                let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+                assert_eq!(
+                    bits(full.eval(wo, wi)),
+                    bits(lambert.eval(wo, wi)),
+                    "{wo} {wi}"
+                );
+                assert_eq!(full.pdf(wo, wi).to_bits(), lambert.pdf(wo, wi).to_bits());
+                let (a, b) = (full.sample(wo, u), lambert.sample(wo, u));
+                assert_eq!(
+                    a.map(|s| (bits(s.wi), bits(s.weight), s.pdf.to_bits())),
+                    b.map(|s| (bits(s.wi), bits(s.weight), s.pdf.to_bits()))
+                );
+            }
+        }
+    }
+
+    #[test]
     fn a_black_lambertian_scatters_nothing_and_never_samples() {
         let b = Bsdf::new(&BsdfParams {
             base_color: Vec3::ZERO,
@@ -721,6 +760,12 @@ mod tests {
             ..BsdfParams::default()
         });
         assert!(b.sample(Vec3::Z, [0.3, 0.3, 0.3]).is_none());
+        assert!(Lambert::new(&BsdfParams {
+            base_color: Vec3::ZERO,
+            ..BsdfParams::default()
+        })
+        .sample(Vec3::Z, [0.3, 0.3, 0.3])
+        .is_none());
         assert_eq!(b.pdf(Vec3::Z, Vec3::Z), 0.0);
         assert_eq!(b.albedo_estimate(), Vec3::ZERO);
     }
