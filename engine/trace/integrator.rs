@@ -21,9 +21,10 @@
 //! Russian roulette from bounce [`PathParams::roulette_after`] on: after the BSDF sample, the
 //! path survives with probability `q = min(max(throughput), 0.95)` (the throughput includes the
 //! earlier survivals' `1/q`) and its throughput is divided by `q`, which keeps the estimate
-//! unbiased. The decision reads a fixed dimension of each bounce's block (the fourth 2D draw's
-//! second value, dimension `8·bounce + 7`), so it is a pure function of (seed, point, direction,
-//! sample, dimension) like every other number. [`PathParams::max_bounces`] is a safety limit
+//! unbiased. The decision reads a fixed dimension of each bounce's block of four 2D draws (the
+//! fourth draw's second value: dimension `8·bounce + 7` after the caller's own draws, such as a
+//! camera ray's film jitter), so it is a pure function of (seed, point, direction, sample,
+//! dimension) like every other number. [`PathParams::max_bounces`] is a safety limit
 //! only ([`SAFETY_MAX_BOUNCES`] = 64 by default): a diffuse enclosure of albedo 0.8 loses
 //! 0.8⁶⁵ ≈ 5·10⁻⁷ of its interreflection to it, where the old cap of 8 lost 0.8⁹ ≈ 13%.
 
