@@ -1,8 +1,9 @@
 //! `slfvk plan`, `bake`, `merge`, `probe` and `export-scene`, and the options every planned
 //! command shares.
 
+use crate::bake::adaptive::Adaptive;
 use crate::bake::plan::{plan, BakePlan, Quality};
-use crate::bake::run::{bake, BakeOptions, BakeReport};
+use crate::bake::run::{bake_adaptive, BakeOptions, BakeReport};
 use crate::bake::shard::Shard;
 use crate::pipeline::probe::{probe, ProbeSource};
 use crate::pipeline::{load_scene, EnvSpec, DEFAULT_SEED};
@@ -142,6 +143,20 @@ pub struct BakeArgs {
     /// with `slfvk merge`. Every shard must get the same scene and flags.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
+    /// Sample each direction cell adaptively, in batches of the planned spp, until its
+    /// estimated relative standard error is at most PCT percent (`1` or `1%`) of its value
+    /// (floored at 1% of the scene's brightest emitter), after at least 8 batches and at most
+    /// 128. Without it every cell takes spp paths per sub-direction, as planned.
+    #[arg(long, value_name = "PCT")]
+    pub target_error: Option<String>,
+}
+
+/// The value of `--target-error`: a percentage, with or without a trailing `%`.
+fn parse_percent(text: &str) -> Result<f32> {
+    let number = text.trim().trim_end_matches('%').trim();
+    number
+        .parse::<f32>()
+        .with_context(|| format!("--target-error {text:?} is not a percentage such as 1 or 1%"))
 }
 
 /// `slfvk bake`: plans, then bakes with progress; Ctrl-C stops after the current tile and
@@ -150,13 +165,19 @@ pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> 
     let shard = args.shard.as_deref().map(str::parse::<Shard>).transpose()?;
     let scene = args.plan.load()?;
     let plan = args.plan.plan(&scene)?;
+    let adaptive = match &args.target_error {
+        Some(text) => Some(Adaptive::for_scene(&scene, parse_percent(text)?)?),
+        None => None,
+    };
     let options = BakeOptions {
         output: args.output.clone(),
         fresh: args.fresh,
         progress: true,
         shard,
     };
-    let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
+    let report = with_threads(args.threads, || {
+        bake_adaptive(&scene, &plan, &options, adaptive, &cancel)
+    })??;
     let mut out = bake_lines(&plan, &report);
     if report.cancelled || cancel.load(Ordering::SeqCst) {
         bail!("{out}interrupted: the finished rows are kept; run the same command to resume");
@@ -193,6 +214,10 @@ fn bake_lines(plan: &BakePlan, report: &BakeReport) -> String {
         report.elapsed.as_secs_f64(),
         rate * 1e-6
     ));
+    if let Some(summary) = &report.adaptive {
+        out.push_str(&summary.line("a batch is spp paths per sub-direction"));
+        out.push('\n');
+    }
     out
 }
 

@@ -2,6 +2,7 @@
 //! (evaluated by the path tracer of [`crate::trace`]) and the shards a bake is cut into.
 #![forbid(unsafe_code)]
 
+pub mod adaptive;
 pub mod plan;
 pub mod position_map;
 pub mod run;

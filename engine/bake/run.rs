@@ -15,6 +15,7 @@
 //! filter, seed §2.1). Directions below the geometric surface of an opaque shape carry zero
 //! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
 
+use super::adaptive::{batch_seed, estimate_cell, Adaptive, AdaptiveSummary};
 use super::plan::{BakePlan, ShapePlan};
 use super::position_map::PositionMap;
 use super::shard::{assign, Shard, TILE_ROWS};
@@ -60,10 +61,20 @@ pub struct BakeReport {
     pub shape_seconds: Vec<(String, f64)>,
     /// Position-map warnings (each names its shape).
     pub warnings: Vec<String>,
+    /// With `--target-error`: the samples and estimated errors of the cells computed in this
+    /// run (resumed rows not counted).
+    pub adaptive: Option<AdaptiveSummary>,
 }
 
 /// The `.slfraw` header a plan produces.
 pub fn raw_header(scene: &Scene, plan: &BakePlan) -> RawHeader {
+    raw_header_with(scene, plan, None)
+}
+
+/// The `.slfraw` header of a bake of `plan`, adaptive under `adaptive`: its stop rule is part
+/// of the settings hash (a non-adaptive bake's hash is unchanged), so a partial bake is resumed
+/// only under the same rule.
+pub fn raw_header_with(scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptive>) -> RawHeader {
     let shapes: Vec<RawShapeInfo> = plan
         .shapes
         .iter()
@@ -80,6 +91,7 @@ pub fn raw_header(scene: &Scene, plan: &BakePlan) -> RawHeader {
             [g.x, g.y, g.z, g.w, s.s, s.spp].map(u64::from)
         })
         .chain([plan.seed, u64::from(plan.max_bounces)])
+        .chain(adaptive.into_iter().flat_map(Adaptive::hash_words))
         .collect();
     RawHeader {
         scene_hash: scene.content_hash(),
@@ -98,9 +110,20 @@ pub fn bake(
     options: &BakeOptions,
     cancel: &AtomicBool,
 ) -> Result<BakeReport> {
+    bake_adaptive(scene, plan, options, None, cancel)
+}
+
+/// [`bake`], sampling each cell adaptively under `adaptive` ([`super::adaptive`]) when given.
+pub fn bake_adaptive(
+    scene: &Scene,
+    plan: &BakePlan,
+    options: &BakeOptions,
+    adaptive: Option<Adaptive>,
+    cancel: &AtomicBool,
+) -> Result<BakeReport> {
     let started = Instant::now();
     check_bakeable(scene, plan)?;
-    let header = raw_header(scene, plan);
+    let header = raw_header_with(scene, plan, adaptive.as_ref());
     let (writer, held) = open_output(scene, plan, &header, options)?;
     let integrator = Integrator::with_max_bounces(scene, plan.max_bounces);
     let total_rows: usize = held.iter().map(|ranges| stored_rows(ranges)).sum();
@@ -110,6 +133,7 @@ pub fn bake(
         bars: Progress::new(options.progress, total_rows, done_rows),
         report: BakeReport {
             rows_resumed: done_rows,
+            adaptive: adaptive.map(|_| AdaptiveSummary::default()),
             ..Default::default()
         },
         cancel,
@@ -132,6 +156,7 @@ pub fn bake(
             map: &map,
             shape_index: index as u64,
             seed: plan.seed,
+            adaptive,
         };
         run.bake_shape(&job, index, ranges)?;
         run.report.shape_seconds.push((
@@ -220,14 +245,23 @@ impl Run<'_> {
             }
             let texels = tile_texels(ranges, next, TILE_ROWS);
             let end = next + texels.len();
-            let tile: Vec<f32> = texels
+            let rows: Vec<(Vec<f32>, AdaptiveSummary)> = texels
                 .into_par_iter()
-                .map(|row| job.row(row))
-                .collect::<Vec<_>>()
-                .concat();
+                .map(|row| job.row_with_summary(row))
+                .collect();
+            let mut tile = Vec::with_capacity(rows.iter().map(|(r, _)| r.len()).sum());
+            for (row, summary) in rows {
+                tile.extend_from_slice(&row);
+                if let Some(total) = &mut self.report.adaptive {
+                    self.report.paths += summary.paths;
+                    total.merge(&summary);
+                }
+            }
             self.writer.write_rows(index, next, &tile)?;
             self.report.rows_computed += end - next;
-            self.report.paths += (end - next) as u64 * job.paths_per_row();
+            if self.report.adaptive.is_none() {
+                self.report.paths += (end - next) as u64 * job.paths_per_row();
+            }
             self.bars.advance(&bar, (end - next) as u64);
             next = end;
         }
@@ -271,6 +305,8 @@ pub(crate) struct ShapeJob<'a, 's> {
     /// Index of the shape in the plan (part of every seed).
     pub shape_index: u64,
     pub seed: u64,
+    /// Sample each cell adaptively (`None`: `spp` paths per sub-direction, as planned).
+    pub adaptive: Option<Adaptive>,
 }
 
 impl ShapeJob<'_, '_> {
@@ -287,14 +323,20 @@ impl ShapeJob<'_, '_> {
     /// Row `row` of F: the point of texel `row` (x = row mod X, y = row div X), Z·W
     /// directions × RGB.
     pub fn row(&self, row: usize) -> Vec<f32> {
-        self.point(row)
-            .into_iter()
-            .flat_map(|c| c.to_array())
-            .collect()
+        self.row_with_summary(row).0
+    }
+
+    /// [`ShapeJob::row`], with what the adaptive sampling of its cells did (empty when not
+    /// adaptive).
+    pub fn row_with_summary(&self, row: usize) -> (Vec<f32>, AdaptiveSummary) {
+        let mut summary = AdaptiveSummary::default();
+        let radiance = self.point(row, &mut summary);
+        let floats = radiance.into_iter().flat_map(|c| c.to_array()).collect();
+        (floats, summary)
     }
 
     /// Radiance of texel `texel` in every direction of the grid.
-    fn point(&self, texel: usize) -> Vec<Vec3> {
+    fn point(&self, texel: usize, summary: &mut AdaptiveSummary) -> Vec<Vec3> {
         let grid = self.grid();
         let Some(sample) = self.map.samples[texel] else {
             return vec![Vec3::ZERO; grid.len()];
@@ -308,7 +350,7 @@ impl ShapeJob<'_, '_> {
         let seed =
             |column: usize| hash_words(&[self.seed, self.shape_index, texel as u64, column as u64]);
         if grid.len() == 1 {
-            return vec![self.estimate(&hit, &[hit.shading_normal], seed(0))];
+            return vec![self.cell(&hit, &[hit.shading_normal], seed(0), summary)];
         }
         let mut radiance = Vec::with_capacity(grid.len());
         for v in 0..grid.w {
@@ -316,10 +358,42 @@ impl ShapeJob<'_, '_> {
                 let subs: Vec<Vec3> = (0..grid.s * grid.s)
                     .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
                     .collect();
-                radiance.push(self.estimate(&hit, &subs, seed(grid.column(u, v))));
+                radiance.push(self.cell(&hit, &subs, seed(grid.column(u, v)), summary));
             }
         }
         radiance
+    }
+
+    /// One cell's radiance: [`ShapeJob::estimate`], or with adaptive sampling its batches
+    /// (each an `estimate` of its own scramble, [`batch_seed`]) until the stop rule holds (recorded in `summary`; cells with no direction above an
+    /// opaque surface are zero without a sample).
+    fn cell(
+        &self,
+        hit: &SurfaceHit,
+        directions: &[Vec3],
+        seed: u64,
+        summary: &mut AdaptiveSummary,
+    ) -> Vec3 {
+        let Some(adaptive) = &self.adaptive else {
+            return self.estimate(hit, directions, seed);
+        };
+        let above = directions
+            .iter()
+            .filter(|dir| self.plan.transmissive || dir.dot(hit.geometric_normal) > 0.0)
+            .count() as u64;
+        if above == 0 {
+            return Vec3::ZERO;
+        }
+        let spp = self.plan.settings.sampling.spp;
+        let estimate = estimate_cell(adaptive, |k| {
+            self.estimate(hit, directions, batch_seed(seed, k))
+        });
+        summary.add(
+            adaptive,
+            &estimate,
+            u64::from(estimate.batches * spp) * above,
+        );
+        estimate.radiance
     }
 
     /// Box-filtered radiance over `directions` (the sub-directions of one cell), `spp` paths

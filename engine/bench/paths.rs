@@ -62,6 +62,7 @@ pub fn paths_benchmark(
             map: &map,
             shape_index: index as u64,
             seed: plan.seed,
+            adaptive: None,
         };
         let batch = rayon::current_num_threads().max(1) * 2;
         let started = Instant::now();

@@ -1,0 +1,361 @@
+//! Adaptive sampling per direction cell (`slfvk bake --target-error PCT`, issue 15 item 1).
+//!
+//! # Design
+//!
+//! - A *cell* is one (point, direction) entry of F. Its paths come in *batches*: a batch is
+//!   one whole non-adaptive estimate of the cell (spp paths per sub-direction above the
+//!   surface, box-filtered), and batch `k` draws its numbers from its own independent Owen
+//!   scramble, seeded by [`batch_seed`]`(cell seed, k)` (batch 0 is the cell's own seed, so it
+//!   is exactly the non-adaptive estimate). Batches are thus independent randomised-QMC
+//!   replicates: the spread of their means is an honest error estimate. (Batches cut from one
+//!   scrambled Sobol sequence are stratified against each other, and their spread overstated
+//!   the error: measured, 86% of furnace cells within 1σ instead of ~65%.)
+//! - A cell's sample sequence is fixed: sample `i` of batch `k` always uses the same numbers,
+//!   whatever the other batches did, so more batches only extend the sequence.
+//! - Stop rule: after at least [`Adaptive::min_batches`] batches, stop as soon as the standard
+//!   error of the mean of the batch means (luminance, sample variance over n − 1) is at most
+//!   `target × max(mean, floor)`; else stop at [`Adaptive::max_batches`]. Batches, not single
+//!   paths, carry the variance estimate so that a heavy-tailed path distribution shows up as
+//!   a spread of batch means instead of hiding inside one path; the minimum catches rare paths.
+//! - The floor is [`FLOOR_FRACTION`] of the scene's brightness ([`scene_brightness`]: the
+//!   brightest emissive material or environment), so a cell far darker than anything in the
+//!   scene stops once its error is small against what the eye can see; a black cell (every
+//!   batch zero) has zero spread and stops at the minimum.
+//! - Determinism for any thread count, for resume and for shards follows because only a
+//!   cell's own samples decide where it stops: nothing is shared between cells.
+//!
+//! Without `--target-error` none of this runs and the bake is byte-identical to before.
+//! Not yet done: storing each cell's samples and error in the `.slfraw` (the bake report
+//! prints their summary instead), and a plan setting; see the module's report in the bake.
+#![forbid(unsafe_code)]
+
+use anyhow::{ensure, Result};
+use glam::Vec3;
+
+use crate::math::hash_words;
+use crate::scene::{Environment, Scene};
+
+/// Fraction of the scene's brightness below which a cell's relative error is measured against
+/// the floor instead of its own value (1%: ten times darker than the faintest wall one sees).
+pub const FLOOR_FRACTION: f32 = 0.01;
+/// Batches every cell takes before it may stop (enough for the spread of batch means to mean
+/// something: with 8, the t-distribution's 1σ coverage is 65% instead of the normal's 68%).
+pub const DEFAULT_MIN_BATCHES: u32 = 8;
+/// Batches at most, as a multiple of the minimum (the per-cell cap).
+pub const DEFAULT_CAP_FACTOR: u32 = 16;
+
+/// The adaptive settings of a bake.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Adaptive {
+    /// Relative standard error a cell stops at (0.01 = 1%).
+    pub target: f32,
+    /// Absolute radiance under which the target is taken relative to this floor.
+    pub floor: f32,
+    /// Batches before the stop rule is checked.
+    pub min_batches: u32,
+    /// Batches at most (the per-cell cap).
+    pub max_batches: u32,
+}
+
+impl Adaptive {
+    /// The settings for `--target-error PCT` (a percentage) on `scene`; refuses a percentage
+    /// that is not a finite number in (0, 100].
+    pub fn for_scene(scene: &Scene, percent: f32) -> Result<Adaptive> {
+        ensure!(
+            percent.is_finite() && percent > 0.0 && percent <= 100.0,
+            "--target-error {percent} is not a percentage in (0, 100]"
+        );
+        Ok(Adaptive {
+            target: percent / 100.0,
+            floor: FLOOR_FRACTION * scene_brightness(scene),
+            min_batches: DEFAULT_MIN_BATCHES,
+            max_batches: DEFAULT_MIN_BATCHES * DEFAULT_CAP_FACTOR,
+        })
+    }
+
+    /// Words for the settings hash: a resumed bake must have the same stop rule.
+    pub fn hash_words(&self) -> [u64; 4] {
+        [
+            u64::from(self.target.to_bits()),
+            u64::from(self.floor.to_bits()),
+            u64::from(self.min_batches),
+            u64::from(self.max_batches),
+        ]
+    }
+}
+
+/// The sampler seed of batch `k` of the cell seeded `cell`: the cell's seed for batch 0 (the
+/// non-adaptive estimate), a hash of both after.
+pub fn batch_seed(cell: u64, k: u32) -> u64 {
+    if k == 0 {
+        cell
+    } else {
+        hash_words(&[cell, u64::from(k)])
+    }
+}
+
+/// The brightest radiance the scene emits: its brightest emissive material's largest channel,
+/// or the environment's (a map's mean texel), whichever is larger; 0 for a scene lit only by
+/// punctual lights (whose floor is then 0: only black cells stop early).
+pub fn scene_brightness(scene: &Scene) -> f32 {
+    let emitted = scene
+        .materials
+        .iter()
+        .map(|m| m.emissive.max_element())
+        .fold(0.0f32, f32::max);
+    let environment = match &scene.environment {
+        None => 0.0,
+        Some(Environment::Uniform(l)) => l.max_element(),
+        Some(Environment::Map(map)) => {
+            let sum: f64 = map.texels.iter().map(|t| f64::from(t.max_element())).sum();
+            (sum / map.texels.len().max(1) as f64) as f32
+        }
+    };
+    emitted.max(environment)
+}
+
+/// One cell's adaptive estimate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellEstimate {
+    /// The mean over all batches taken.
+    pub radiance: Vec3,
+    /// Batches taken.
+    pub batches: u32,
+    /// Estimated standard error of `radiance`'s luminance, relative to max(luminance, floor).
+    pub relative_error: f32,
+}
+
+/// Luminance (Rec. 709), what the stop rule watches.
+pub fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+/// Estimates one cell: calls `batch(k)` for k = 0, 1, … (each a box-filtered estimate of the
+/// cell from its batch `k`) until the stop rule of the [module docs](self) holds.
+pub fn estimate_cell(settings: &Adaptive, mut batch: impl FnMut(u32) -> Vec3) -> CellEstimate {
+    let (mut sum, mut lum_sum, mut lum_sq) = (Vec3::ZERO, 0.0f64, 0.0f64);
+    let mut n = 0u32;
+    loop {
+        let b = batch(n);
+        n += 1;
+        sum += b;
+        let y = f64::from(luminance(b));
+        lum_sum += y;
+        lum_sq += y * y;
+        let error = standard_error(n, lum_sum, lum_sq);
+        let scale = (lum_sum / f64::from(n)).max(f64::from(settings.floor));
+        let done = n >= settings.min_batches && error <= f64::from(settings.target) * scale;
+        if done || n >= settings.max_batches.max(1) {
+            let relative_error = if scale > 0.0 { error / scale } else { 0.0 };
+            return CellEstimate {
+                radiance: sum / n as f32,
+                batches: n,
+                relative_error: relative_error as f32,
+            };
+        }
+    }
+}
+
+/// Standard error of the mean of `n` values with sum `sum` and sum of squares `sq` (sample
+/// variance over n − 1; 0 for a single value, which the minimum batches never stop at).
+fn standard_error(n: u32, sum: f64, sq: f64) -> f64 {
+    if n < 2 {
+        return 0.0;
+    }
+    let n = f64::from(n);
+    let mean = sum / n;
+    let variance = ((sq - n * mean * mean) / (n - 1.0)).max(0.0);
+    (variance / n).sqrt()
+}
+
+/// Bins per decade of the error histogram (quantiles within 10^(1/32) ≈ 7.5%).
+const BINS_PER_DECADE: f64 = 32.0;
+/// The histogram spans 10^-6 .. 10^2 (relative errors outside are clamped to the ends).
+const LOWEST_DECADE: f64 = -6.0;
+const DECADES: usize = 8;
+const BINS: usize = DECADES * BINS_PER_DECADE as usize + 1;
+
+/// What the adaptive part of a bake did: samples and estimated errors over its cells. The
+/// errors are kept as a log histogram (bin 0 holds exact zeros and errors below 10⁻⁶), so the
+/// summary of a billion cells stays a few kilobytes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AdaptiveSummary {
+    /// Cells estimated (cells with no direction above the surface are not counted).
+    pub cells: u64,
+    /// Batches over all cells, and the most one cell took.
+    pub batches: u64,
+    pub max_batches: u32,
+    /// Cells that stopped at the cap rather than at the target.
+    pub capped: u64,
+    /// Paths traced over all cells.
+    pub paths: u64,
+    histogram: Vec<u64>,
+}
+
+impl Default for AdaptiveSummary {
+    fn default() -> Self {
+        Self {
+            cells: 0,
+            batches: 0,
+            max_batches: 0,
+            capped: 0,
+            paths: 0,
+            histogram: vec![0; BINS],
+        }
+    }
+}
+
+/// The histogram bin of relative error `e`.
+fn bin_of(e: f32) -> usize {
+    if e.is_nan() || e <= 0.0 {
+        return 0;
+    }
+    let position = (f64::from(e).log10() - LOWEST_DECADE) * BINS_PER_DECADE;
+    (position.ceil().max(0.0) as usize).min(BINS - 1)
+}
+
+/// The upper edge of bin `bin` (0 for bin 0).
+fn bin_value(bin: usize) -> f32 {
+    if bin == 0 {
+        return 0.0;
+    }
+    10f64.powf(LOWEST_DECADE + bin as f64 / BINS_PER_DECADE) as f32
+}
+
+impl AdaptiveSummary {
+    /// Adds one cell that took `estimate` (`paths` paths), under `settings`.
+    pub fn add(&mut self, settings: &Adaptive, estimate: &CellEstimate, paths: u64) {
+        self.cells += 1;
+        self.paths += paths;
+        self.batches += u64::from(estimate.batches);
+        self.max_batches = self.max_batches.max(estimate.batches);
+        if estimate.batches >= settings.max_batches && estimate.relative_error > settings.target {
+            self.capped += 1;
+        }
+        self.histogram[bin_of(estimate.relative_error)] += 1;
+    }
+
+    /// Joins another summary (of other cells) into this one.
+    pub fn merge(&mut self, other: &AdaptiveSummary) {
+        self.cells += other.cells;
+        self.batches += other.batches;
+        self.max_batches = self.max_batches.max(other.max_batches);
+        self.capped += other.capped;
+        self.paths += other.paths;
+        for (mine, theirs) in self.histogram.iter_mut().zip(&other.histogram) {
+            *mine += theirs;
+        }
+    }
+
+    /// Mean batches per cell (0 without cells).
+    pub fn mean_batches(&self) -> f64 {
+        self.batches as f64 / self.cells.max(1) as f64
+    }
+
+    /// The `q`-quantile (0..=1) of the estimated relative errors: the upper edge of the
+    /// histogram bin holding the cell of rank ⌈q·cells⌉ (0 if there are no cells).
+    pub fn error_quantile(&self, q: f64) -> f32 {
+        let rank = ((q.clamp(0.0, 1.0) * self.cells as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (bin, &count) in self.histogram.iter().enumerate() {
+            seen += count;
+            if seen >= rank {
+                return bin_value(bin);
+            }
+        }
+        0.0
+    }
+
+    /// One line: mean and max batches per cell (`batch_note` says what a batch is), capped
+    /// cells, median and 95th percentile estimated error.
+    pub fn line(&self, batch_note: &str) -> String {
+        format!(
+            "adaptive: {} cells, batches per cell mean {:.1}, max {} ({batch_note}), {} capped; \
+             estimated error median {:.2}%, 95th percentile {:.2}%",
+            self.cells,
+            self.mean_batches(),
+            self.max_batches,
+            self.capped,
+            100.0 * self.error_quantile(0.5),
+            100.0 * self.error_quantile(0.95)
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(target: f32, floor: f32) -> Adaptive {
+        Adaptive {
+            target,
+            floor,
+            min_batches: 8,
+            max_batches: 128,
+        }
+    }
+
+    #[test]
+    fn black_cells_stop_at_the_minimum_batches() {
+        let got = estimate_cell(&settings(0.01, 0.0), |_| Vec3::ZERO);
+        assert_eq!(got.batches, 8);
+        assert_eq!(got.radiance, Vec3::ZERO);
+        assert_eq!(got.relative_error, 0.0);
+    }
+
+    #[test]
+    fn noiseless_cells_stop_at_the_minimum_and_noisy_ones_go_on() {
+        let flat = estimate_cell(&settings(0.01, 0.0), |_| Vec3::ONE);
+        assert_eq!((flat.batches, flat.radiance), (8, Vec3::ONE));
+        // Batch means alternating 0.5 and 1.5: relative sd 0.5, SE 0.5/√n ≤ 0.1 needs n ≥ 25.
+        let noisy = estimate_cell(&settings(0.1, 0.0), |k| {
+            Vec3::splat(if k.is_multiple_of(2) { 0.5 } else { 1.5 })
+        });
+        assert!((25..=27).contains(&noisy.batches), "{noisy:?}");
+        assert!(noisy.relative_error <= 0.1, "{noisy:?}");
+    }
+
+    #[test]
+    fn the_floor_stops_dark_noisy_cells_and_the_cap_holds() {
+        let dark = |k: u32| Vec3::splat(if k.is_multiple_of(2) { 0.0 } else { 0.002 });
+        // Relative to itself (mean 0.001) it never reaches 1%: capped.
+        let capped = estimate_cell(&settings(0.01, 0.0), dark);
+        assert_eq!(capped.batches, 128);
+        // Against a floor of 1 its error (~1e-4) is far below 1% at once.
+        assert_eq!(estimate_cell(&settings(0.01, 1.0), dark).batches, 8);
+    }
+
+    #[test]
+    fn a_percentage_outside_0_to_100_is_refused() {
+        let scene = Scene::default();
+        for bad in [0.0, -1.0, 101.0, f32::NAN] {
+            let err = Adaptive::for_scene(&scene, bad).unwrap_err().to_string();
+            assert!(err.contains("--target-error"), "{err}");
+        }
+        assert_eq!(Adaptive::for_scene(&scene, 1.0).unwrap().target, 0.01);
+    }
+
+    #[test]
+    fn the_summary_reports_quantiles_of_the_cells_errors() {
+        let s = settings(0.01, 0.0);
+        let mut summary = AdaptiveSummary::default();
+        for i in 0..=100 {
+            let e = CellEstimate {
+                radiance: Vec3::ONE,
+                batches: 8 + i,
+                relative_error: i as f32 / 1000.0,
+            };
+            summary.add(&s, &e, 1);
+        }
+        // Bin edges are 10^(1/32) ≈ 7.5% apart: the quantile is the edge at or just above.
+        let median = summary.error_quantile(0.5);
+        assert!((0.05..0.05 * 1.075).contains(&median), "{median}");
+        let p95 = summary.error_quantile(0.95);
+        assert!((0.095..0.095 * 1.075).contains(&p95), "{p95}");
+        assert_eq!((summary.cells, summary.max_batches), (101, 108));
+        let mut twice = summary.clone();
+        twice.merge(&summary);
+        assert_eq!((twice.cells, twice.error_quantile(0.5)), (202, median));
+        assert_eq!(AdaptiveSummary::default().error_quantile(0.5), 0.0);
+    }
+}

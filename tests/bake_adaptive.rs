@@ -1,0 +1,327 @@
+//! Adaptive bakes (`--target-error`, `bake::adaptive`): byte-identical for 1 or 2 threads,
+//! resumed and sharded; black cells stop at the minimum batches; and the per-cell error
+//! estimate is calibrated on a furnace, whose radiance is known.
+
+use glam::{Vec2, Vec3, Vec4};
+use slfvk::bake::adaptive::{batch_seed, estimate_cell, Adaptive, DEFAULT_MIN_BATCHES};
+use slfvk::bake::plan::{plan, BakePlan, Quality};
+use slfvk::bake::run::{bake, bake_adaptive, BakeOptions, BakeReport};
+use slfvk::bake::shard::Shard;
+use slfvk::math::hash_words;
+use slfvk::scene::{Material, Scene, Shape};
+use slfvk::slf::settings::SettingsOverrides;
+use slfvk::trace::integrator::Integrator;
+use slfvk::trace::sampler::Sampler;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A quad with corners `origin`, `origin + a`, `origin + a + b`, `origin + b`, facing a × b.
+fn quad(name: &str, material: usize, origin: Vec3, a: Vec3, b: Vec3) -> Shape {
+    let n = a.cross(b).normalize();
+    Shape {
+        name: name.into(),
+        material,
+        positions: vec![origin, origin + a, origin + a + b, origin + b],
+        normals: vec![n; 4],
+        uv0: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
+    }
+}
+
+fn material(albedo: f32, metallic: f32, roughness: f32, emissive: f32) -> Material {
+    Material {
+        base_color: Vec4::new(albedo, albedo, albedo, 1.0),
+        metallic,
+        roughness,
+        specular: if metallic > 0.0 { 0.5 } else { 0.0 },
+        emissive: Vec3::splat(emissive),
+        ..Default::default()
+    }
+}
+
+/// A diffuse floor and a glossy tile (several directions per point) under a small emissive
+/// panel facing down: cells of very different noise.
+fn small_scene() -> Scene {
+    Scene {
+        name: "small".into(),
+        shapes: vec![
+            quad(
+                "floor",
+                0,
+                Vec3::new(-1.0, 0.0, 1.0),
+                Vec3::X * 2.0,
+                Vec3::NEG_Z * 2.0,
+            ),
+            quad(
+                "tile",
+                1,
+                Vec3::new(-0.3, 0.01, 0.3),
+                Vec3::X * 0.6,
+                Vec3::NEG_Z * 0.6,
+            ),
+            quad(
+                "panel",
+                2,
+                Vec3::new(-0.2, 1.5, -0.2),
+                Vec3::X * 0.4,
+                Vec3::Z * 0.4,
+            ),
+        ],
+        materials: vec![
+            material(0.7, 0.0, 1.0, 0.0),
+            material(0.8, 1.0, 0.4, 0.0),
+            material(0.0, 0.0, 1.0, 20.0),
+        ],
+        ..Default::default()
+    }
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("slfvk-adaptive-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("out.slfraw")
+}
+
+fn small_plan(scene: &Scene, x: u32) -> BakePlan {
+    let overrides = SettingsOverrides {
+        x: Some(x),
+        y: Some(x),
+        spp: Some(2),
+        ..Default::default()
+    };
+    plan(scene, Quality::Draft, &overrides, 7).unwrap()
+}
+
+fn options(output: &Path, shard: Option<Shard>) -> BakeOptions {
+    BakeOptions {
+        output: output.to_path_buf(),
+        fresh: true,
+        progress: false,
+        shard,
+    }
+}
+
+/// Bakes `plan` adaptively (target 10%) on `threads` threads.
+fn bake_on(scene: &Scene, p: &BakePlan, threads: usize, opts: &BakeOptions) -> BakeReport {
+    let adaptive = Adaptive::for_scene(scene, 10.0).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let report = pool
+        .install(|| bake_adaptive(scene, p, opts, Some(adaptive), &AtomicBool::new(false)))
+        .unwrap();
+    assert!(!report.cancelled && report.rows_computed > 0);
+    report
+}
+
+#[test]
+fn adaptive_bakes_are_byte_identical_with_one_or_two_threads_and_adapt() {
+    let scene = small_scene();
+    let p = small_plan(&scene, 8);
+    let (one, two, fixed) = (temp("t1"), temp("t2"), temp("fixed"));
+    let report = bake_on(&scene, &p, 1, &options(&one, None));
+    bake_on(&scene, &p, 2, &options(&two, None));
+    assert!(
+        std::fs::read(&one).unwrap() == std::fs::read(&two).unwrap(),
+        "files differ"
+    );
+    // Cells took different numbers of batches: some stopped at the minimum, some went on.
+    let summary = report.adaptive.expect("an adaptive summary");
+    let min = f64::from(DEFAULT_MIN_BATCHES);
+    assert!(summary.mean_batches() > min, "{summary:?}");
+    assert!(summary.max_batches > DEFAULT_MIN_BATCHES, "{summary:?}");
+    assert!(report.paths == summary.paths && summary.paths > 0);
+    // And the adaptive bake is not the fixed one under another name (the settings hash too).
+    bake(&scene, &p, &options(&fixed, None), &AtomicBool::new(false)).unwrap();
+    assert!(std::fs::read(&one).unwrap() != std::fs::read(&fixed).unwrap());
+}
+
+#[test]
+fn a_resumed_adaptive_bake_equals_an_uninterrupted_one() {
+    let scene = small_scene();
+    let p = small_plan(&scene, 32);
+    let (whole, resumed) = (temp("whole"), temp("resumed"));
+    bake_on(&scene, &p, 2, &options(&whole, None));
+    let adaptive = Adaptive::for_scene(&scene, 10.0).unwrap();
+    let cancel = AtomicBool::new(false);
+    let partial = slfvk::slf::raw::partial_path(&resumed);
+    // Stop once the floor's chunk (1024 rows of 12 bytes) is on disk, then resume.
+    let first = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            while !cancel.load(Ordering::SeqCst) {
+                if std::fs::metadata(&partial).map(|m| m.len()).unwrap_or(0) > 12 * 1024 + 64 {
+                    cancel.store(true, Ordering::SeqCst);
+                }
+                std::thread::yield_now();
+            }
+        });
+        let report = bake_adaptive(
+            &scene,
+            &p,
+            &options(&resumed, None),
+            Some(adaptive),
+            &cancel,
+        )
+        .unwrap();
+        cancel.store(true, Ordering::SeqCst);
+        report
+    });
+    let resume = BakeOptions {
+        fresh: false,
+        ..options(&resumed, None)
+    };
+    let second =
+        bake_adaptive(&scene, &p, &resume, Some(adaptive), &AtomicBool::new(false)).unwrap();
+    assert!(!second.cancelled);
+    if first.cancelled && first.rows_computed >= 1024 {
+        assert_eq!(second.rows_resumed, 1024, "{first:?} / {second:?}");
+    }
+    assert!(
+        std::fs::read(&whole).unwrap() == std::fs::read(&resumed).unwrap(),
+        "resumed file differs"
+    );
+}
+
+#[test]
+fn sharded_adaptive_bakes_merge_into_the_whole_one() {
+    let scene = small_scene();
+    let p = small_plan(&scene, 8);
+    let whole = temp("shard-whole");
+    bake_on(&scene, &p, 2, &options(&whole, None));
+    let parts: Vec<PathBuf> = (0..3)
+        .map(|index| {
+            let part = temp(&format!("shard-{index}"));
+            bake_on(
+                &scene,
+                &p,
+                1,
+                &options(&part, Some(Shard { index, count: 3 })),
+            );
+            part
+        })
+        .collect();
+    let merged = temp("shard-merged");
+    slfvk::slf::merge::merge(&parts, &merged, &AtomicBool::new(false)).unwrap();
+    assert!(
+        std::fs::read(&whole).unwrap() == std::fs::read(&merged).unwrap(),
+        "the merged shards differ from the whole bake"
+    );
+}
+
+#[test]
+fn black_cells_stop_at_the_minimum_batches() {
+    // A floor above a panel that shines down, away from it: the floor sees nothing, every
+    // cell is black (the panel's own cells are pure emission, noiseless, and stop at the
+    // minimum too).
+    let mut scene = small_scene();
+    scene.shapes.remove(1);
+    scene.shapes[1] = quad(
+        "panel",
+        1,
+        Vec3::new(-0.2, -1.5, -0.2),
+        Vec3::X * 0.4,
+        Vec3::Z * 0.4,
+    );
+    scene.materials.remove(1);
+    let p = small_plan(&scene, 8);
+    let out = temp("black");
+    let report = bake_on(&scene, &p, 2, &options(&out, None));
+    let summary = report.adaptive.expect("an adaptive summary");
+    assert!(summary.cells > 0);
+    assert_eq!(summary.max_batches, DEFAULT_MIN_BATCHES, "{summary:?}");
+    assert_eq!(summary.error_quantile(1.0), 0.0, "{summary:?}");
+}
+
+/// A UV sphere of radius 1 with `seg × rings` quads, facing inwards.
+fn inward_sphere(seg: u32, rings: u32) -> Shape {
+    let (mut positions, mut normals, mut uv0) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..=rings {
+        let phi = std::f32::consts::PI * r as f32 / rings as f32;
+        for s in 0..=seg {
+            let theta = 2.0 * std::f32::consts::PI * s as f32 / seg as f32;
+            let d = Vec3::new(phi.sin() * theta.cos(), phi.cos(), phi.sin() * theta.sin());
+            positions.push(d);
+            normals.push(-d);
+            uv0.push(Vec2::new(s as f32 / seg as f32, r as f32 / rings as f32));
+        }
+    }
+    let mut triangles = Vec::new();
+    let row = seg + 1;
+    for r in 0..rings {
+        for s in 0..seg {
+            let (a, b, c, d) = (
+                r * row + s,
+                r * row + s + 1,
+                (r + 1) * row + s,
+                (r + 1) * row + s + 1,
+            );
+            if r > 0 {
+                triangles.push([a, c, b]);
+            }
+            if r + 1 < rings {
+                triangles.push([b, c, d]);
+            }
+        }
+    }
+    Shape {
+        name: "sphere".into(),
+        positions,
+        normals,
+        uv0,
+        triangles,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn the_error_estimate_is_calibrated_on_a_furnace() {
+    // Closed emissive Lambertian sphere: L = Le / (1 − a) at every point, in every direction.
+    let (albedo, le) = (0.3f32, 1.0f32);
+    let truth = le / (1.0 - albedo);
+    let scene = Scene {
+        name: "furnace".into(),
+        shapes: vec![inward_sphere(64, 32)],
+        materials: vec![material(albedo, 0.0, 1.0, le)],
+        ..Default::default()
+    };
+    let integrator = Integrator::with_max_bounces(&scene, 64);
+    let settings = Adaptive::for_scene(&scene, 0.7).unwrap();
+    // Batches of 16 paths, as a draft diffuse cell's (its spp): batch means of 4 paths are
+    // skewed enough (Russian roulette's heavy tail) that 8 of them cover only ~50%.
+    let spp = 16u32;
+    let cells = 400u32;
+    let (mut within, mut batches) = (0u32, 0u64);
+    for cell in 0..cells {
+        let triangle = (cell * 7919) % scene.shapes[0].triangles.len() as u32;
+        let hit = integrator.tracer.surface(0, triangle, Vec2::new(0.3, 0.3));
+        let seed = hash_words(&[3, u64::from(cell)]);
+        // As the bake does it: batch k = spp paths of the cell's one direction, its own scramble.
+        let estimate = estimate_cell(&settings, |k| {
+            let mut sampler = Sampler::new(batch_seed(seed, k));
+            let mut sum = Vec3::ZERO;
+            for i in 0..spp {
+                sampler.start(i);
+                sum += integrator.radiance_from(&hit, hit.shading_normal, &mut sampler);
+            }
+            sum / spp as f32
+        });
+        let error = (estimate.radiance.x - truth).abs() / truth;
+        within += u32::from(error <= estimate.relative_error);
+        batches += u64::from(estimate.batches);
+    }
+    let coverage = f64::from(within) / f64::from(cells);
+    let mean_batches = batches as f64 / f64::from(cells);
+    eprintln!("furnace: {within} of {cells} cells within 1σ, mean batches {mean_batches:.1}");
+    // 1σ covers 68% of a normal mean, 65% of a t with 7 degrees of freedom (the minimum
+    // batches); stopping when the spread happens to be small lowers it a little (measured:
+    // 60%, 241 of 400 cells, mean 11.7 batches; 86% when the batches were cut from one Sobol
+    // sequence, 50% with batches of 4 paths). The binomial spread over 400 cells is
+    // √(0.65·0.35/400) = 2.4%: ±3 of those around 0.65 gives 0.58..0.72.
+    assert!(
+        (0.58..=0.72).contains(&coverage),
+        "{within} of {cells} cells within their estimated 1σ (coverage {coverage:.3}), mean \
+         batches {mean_batches:.1}"
+    );
+}
