@@ -25,8 +25,13 @@
 //!   cell's own samples decide where it stops: nothing is shared between cells.
 //!
 //! Without `--target-error` none of this runs and the bake is byte-identical to before.
-//! Not yet done: storing each cell's samples and error in the `.slfraw` (the bake report
-//! prints their summary instead), and a plan setting; see the module's report in the bake.
+//! Batches must hold enough paths for their means to be near normal: on a furnace, 8 batches
+//! of 4 paths put only 50% of cells within their estimated 1σ (Russian roulette's heavy
+//! tail), 8 of 16 paths (a draft diffuse cell) 61%, against 65% for a t with 7 degrees of
+//! freedom (`tests/bake_adaptive.rs` checks the calibration).
+//!
+//! Not yet done: storing each cell's samples and error in the `.slfraw` (the bake prints
+//! their summary, [`AdaptiveSummary`], instead) and a plan setting.
 #![forbid(unsafe_code)]
 
 use anyhow::{ensure, Result};

@@ -12,8 +12,9 @@
 //! computed together.
 //!
 //! Direction (u, v) of a point averages `spp` paths in each of its s×s sub-directions (a box
-//! filter, seed §2.1). Directions below the geometric surface of an opaque shape carry zero
-//! radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
+//! filter, seed §2.1); with [`bake_adaptive`] it takes such estimates in batches until its
+//! estimated error reaches a target ([`super::adaptive`]). Directions below the geometric
+//! surface of an opaque shape carry zero radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
 
 use super::adaptive::{batch_seed, estimate_cell, Adaptive, AdaptiveSummary};
 use super::plan::{BakePlan, ShapePlan};
