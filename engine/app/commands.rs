@@ -354,3 +354,17 @@ fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -
             .install(f)),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_percent;
+
+    #[test]
+    fn target_error_takes_a_percentage_with_or_without_the_sign() {
+        assert_eq!(parse_percent("1%").unwrap(), 1.0);
+        assert_eq!(parse_percent(" 2.5 % ").unwrap(), 2.5);
+        assert_eq!(parse_percent("0.5").unwrap(), 0.5);
+        let err = parse_percent("one%").unwrap_err().to_string();
+        assert!(err.contains("--target-error \"one%\""), "{err}");
+    }
+}
