@@ -2,6 +2,9 @@
 //! resumed and sharded; black cells stop at the minimum batches; and the per-cell error
 //! estimate is calibrated on a furnace, whose radiance is known.
 
+mod common;
+
+use common::shapes::inward_sphere;
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::adaptive::{batch_seed, estimate_cell, Adaptive, DEFAULT_MIN_BATCHES};
 use slfvk::bake::plan::{plan, BakePlan, Quality};
@@ -234,47 +237,6 @@ fn black_cells_stop_at_the_minimum_batches() {
     assert_eq!(summary.error_quantile(1.0), 0.0, "{summary:?}");
 }
 
-/// A UV sphere of radius 1 with `seg × rings` quads, facing inwards.
-fn inward_sphere(seg: u32, rings: u32) -> Shape {
-    let (mut positions, mut normals, mut uv0) = (Vec::new(), Vec::new(), Vec::new());
-    for r in 0..=rings {
-        let phi = std::f32::consts::PI * r as f32 / rings as f32;
-        for s in 0..=seg {
-            let theta = 2.0 * std::f32::consts::PI * s as f32 / seg as f32;
-            let d = Vec3::new(phi.sin() * theta.cos(), phi.cos(), phi.sin() * theta.sin());
-            positions.push(d);
-            normals.push(-d);
-            uv0.push(Vec2::new(s as f32 / seg as f32, r as f32 / rings as f32));
-        }
-    }
-    let mut triangles = Vec::new();
-    let row = seg + 1;
-    for r in 0..rings {
-        for s in 0..seg {
-            let (a, b, c, d) = (
-                r * row + s,
-                r * row + s + 1,
-                (r + 1) * row + s,
-                (r + 1) * row + s + 1,
-            );
-            if r > 0 {
-                triangles.push([a, c, b]);
-            }
-            if r + 1 < rings {
-                triangles.push([b, c, d]);
-            }
-        }
-    }
-    Shape {
-        name: "sphere".into(),
-        positions,
-        normals,
-        uv0,
-        triangles,
-        ..Default::default()
-    }
-}
-
 #[test]
 fn the_error_estimate_is_calibrated_on_a_furnace() {
     // Closed emissive Lambertian sphere: L = Le / (1 − a) at every point, in every direction.
@@ -282,7 +244,7 @@ fn the_error_estimate_is_calibrated_on_a_furnace() {
     let truth = le / (1.0 - albedo);
     let scene = Scene {
         name: "furnace".into(),
-        shapes: vec![inward_sphere(64, 32)],
+        shapes: vec![inward_sphere(1.0, 64, 32)],
         materials: vec![material(albedo, 0.0, 1.0, le)],
         ..Default::default()
     };

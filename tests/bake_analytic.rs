@@ -5,6 +5,9 @@
 //! Lambert-only scene whose cheaper integrator gives the full one's answer. Seeded,
 //! deterministic.
 
+mod common;
+
+use common::shapes::inward_sphere;
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::plan::{plan, Quality};
 use slfvk::math::hash_words;
@@ -13,50 +16,6 @@ use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::integrator::{Integrator, PathParams, Strategies};
 use slfvk::trace::sampler::Sampler;
 use slfvk::trace::tracer::Tracer;
-
-/// A UV sphere of `radius` with `seg × rings` quads, wound and normalled to face inwards.
-fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {
-    let mut positions = Vec::new();
-    let mut normals = Vec::new();
-    let mut uv0 = Vec::new();
-    for r in 0..=rings {
-        let phi = std::f32::consts::PI * r as f32 / rings as f32;
-        for s in 0..=seg {
-            let theta = 2.0 * std::f32::consts::PI * s as f32 / seg as f32;
-            let d = Vec3::new(phi.sin() * theta.cos(), phi.cos(), phi.sin() * theta.sin());
-            positions.push(d * radius);
-            normals.push(-d);
-            uv0.push(Vec2::new(s as f32 / seg as f32, r as f32 / rings as f32));
-        }
-    }
-    let mut triangles = Vec::new();
-    let row = seg + 1;
-    for r in 0..rings {
-        for s in 0..seg {
-            let (a, b, c, d) = (
-                r * row + s,
-                r * row + s + 1,
-                (r + 1) * row + s,
-                (r + 1) * row + s + 1,
-            );
-            // Counter-clockwise seen from inside; no zero-area triangles at the poles.
-            if r > 0 {
-                triangles.push([a, c, b]);
-            }
-            if r + 1 < rings {
-                triangles.push([b, c, d]);
-            }
-        }
-    }
-    Shape {
-        name: "sphere".into(),
-        positions,
-        normals,
-        uv0,
-        triangles,
-        ..Default::default()
-    }
-}
 
 fn lambert(albedo: f32, emissive: f32) -> Material {
     Material {

@@ -48,3 +48,17 @@ pub fn sphere(centre: Vec3, radius: f32, seg: u32, rings: u32, material: usize) 
         ..Default::default()
     }
 }
+
+/// The [`sphere`] of `radius` about the origin turned inside out: normals inwards, every
+/// triangle wound counter-clockwise seen from inside; named `sphere`, material 0.
+pub fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {
+    let mut shape = sphere(Vec3::ZERO, radius, seg, rings, 0);
+    shape.name = "sphere".into();
+    for n in &mut shape.normals {
+        *n = -*n;
+    }
+    for t in &mut shape.triangles {
+        t.swap(1, 2);
+    }
+    shape
+}
