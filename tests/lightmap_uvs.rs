@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::seams::chart_seam;
+
 use std::path::PathBuf;
 
 use common::models;
@@ -490,35 +492,6 @@ fn ridge() -> Scene {
     };
     generate_missing(&mut scene).unwrap();
     scene
-}
-
-/// Root mean square.
-fn rms(values: &[f32]) -> f32 {
-    (values.iter().map(|v| v * v).sum::<f32>() / values.len().max(1) as f32).sqrt()
-}
-
-/// The seam measure of `tests/render_offline.rs` along the 3D edge x = 0, for
-/// `radiance_at(x, z)` and a texel `texel` wide in x, at 16 points along the edge: per point
-/// the largest of the jump between the sides (at ±δ) and each side's departure from the line
-/// through its samples one and two texels in. Returns (rms seam, rms one-texel variation).
-fn chart_seam(radiance_at: &dyn Fn(f32, f32) -> Vec3, texel: f32) -> (f32, f32) {
-    let delta = 1e-4;
-    let (mut seams, mut variations) = (Vec::new(), Vec::new());
-    for i in 0..16 {
-        let z = -0.8 + 1.6 * i as f32 / 15.0;
-        let side = |sign: f32| {
-            let at = |texels: f32| radiance_at(sign * (delta + texels * texel), z);
-            (at(0.0), at(1.0), at(2.0))
-        };
-        let (l0, l1, l2) = side(-1.0);
-        let (r0, r1, r2) = side(1.0);
-        let jump = (l0 - r0).length();
-        let left_line = (l0 - (2.0 * l1 - l2)).length();
-        let right_line = (r0 - (2.0 * r1 - r2)).length();
-        seams.push(jump.max(left_line).max(right_line));
-        variations.push((l1 - l2).length().max((r1 - r2).length()));
-    }
-    (rms(&seams), rms(&variations))
 }
 
 #[test]

@@ -7,6 +7,7 @@
 //! random numbers the file tests draw from.
 #![allow(dead_code)] // each test target uses a different part of the harness
 
+pub mod seams;
 pub mod shapes;
 
 use slfvk::gpu::{is_no_device, Device, Diagnostics, Instance, InstanceDesc, Validation};
