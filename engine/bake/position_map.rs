@@ -303,11 +303,7 @@ pub fn check_lightmap_uvs(shape: &Shape) -> Result<()> {
 
 fn validated_lightmap_uvs(shape: &Shape) -> Result<&[Vec2]> {
     let name = &shape.name;
-    let set = if shape.uv1.is_empty() {
-        "TEXCOORD_0"
-    } else {
-        "TEXCOORD_1"
-    };
+    let set = shape.lightmap_set_name();
     let uvs = shape.lightmap_uvs();
     if uvs.is_empty() {
         bail!(

@@ -86,11 +86,7 @@ pub const OVERLAP_WORK: u64 = 1 << 24;
 /// Why `shape`'s lightmap set cannot be baked as it is, if it cannot: missing, not finite, or
 /// outside [0, 1]² (only the vertices a triangle uses count).
 pub fn unusable_reason(shape: &Shape) -> Option<String> {
-    let set = if shape.uv1.is_empty() {
-        "TEXCOORD_0"
-    } else {
-        "TEXCOORD_1"
-    };
+    let set = shape.lightmap_set_name();
     let uvs = shape.lightmap_uvs();
     if uvs.is_empty() {
         return Some("no TEXCOORD_0/1".to_string());

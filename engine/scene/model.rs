@@ -79,6 +79,15 @@ impl Shape {
         }
     }
 
+    /// The glTF name of [`Shape::lightmap_uvs`]'s set, for messages.
+    pub fn lightmap_set_name(&self) -> &'static str {
+        if self.uv1.is_empty() {
+            "TEXCOORD_0"
+        } else {
+            "TEXCOORD_1"
+        }
+    }
+
     /// The three corner positions of triangle `i`.
     pub fn triangle(&self, i: usize) -> [Vec3; 3] {
         self.triangles[i].map(|v| self.positions[v as usize])
