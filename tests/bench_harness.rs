@@ -6,6 +6,10 @@
 //! budget that shrinks the plan. CPU only (compression and frames on the CPU); timings are
 //! never asserted.
 
+mod common;
+
+use common::shapes::lambertian_sphere_in_white;
+use slfvk::bake::plan::{plan, Quality};
 use slfvk::bench::accuracy::measure::PointResult;
 use slfvk::bench::accuracy::outputs::{tradeoffs, CSV_COLUMNS};
 use slfvk::bench::accuracy::ranking::{pareto_front, rank_steps, Candidate, Step, Tradeoff};
@@ -13,8 +17,10 @@ use slfvk::bench::accuracy::report::ranked_steps;
 use slfvk::bench::accuracy::sweep::{fit_budget, sweep_points, Setting};
 use slfvk::bench::accuracy::truth::TruthDesc;
 use slfvk::bench::accuracy::{estimate_costs, run_accuracy, AccuracyParams};
-use slfvk::pipeline::Backend;
+use slfvk::bench::chain::{chain_benchmark, ChainParams};
+use slfvk::pipeline::{Backend, DEFAULT_SEED};
 use slfvk::scene::builtin::builtin_scene;
+use slfvk::slf::settings::SettingsOverrides;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
@@ -290,4 +296,48 @@ fn a_budget_shrinks_the_plan() {
     assert!(!report.dropped.is_empty());
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("left out"), "{md}");
+}
+
+/// `bench chain` on a scene with a known answer (a Lambertian sphere of albedo 0.6 in the
+/// white environment: L = 0.6 everywhere): the chain's image is right on average and per pixel
+/// within the bake's and the truth's noise, with no speckles; a second run reuses the truth.
+#[test]
+fn the_chain_bench_finds_a_lambertian_sphere_in_white_light_right_and_reuses_its_truth() {
+    let scene = lambertian_sphere_in_white(0.6);
+    let p = plan(
+        &scene,
+        Quality::Draft,
+        &SettingsOverrides::default(),
+        DEFAULT_SEED,
+    )
+    .unwrap();
+    let params = ChainParams {
+        width: 32,
+        height: 32,
+        truth_spp: 256,
+        seed: DEFAULT_SEED,
+        adaptive: None,
+        out: scratch("chain-sphere"),
+        progress: false,
+    };
+    let cancel = AtomicBool::new(false);
+    let report = chain_benchmark(&scene, &p, &params, &cancel).unwrap();
+    eprintln!("{report}");
+    assert!(report.pixels > 200, "{report}");
+    assert_eq!(report.diffuse_pixels, report.pixels, "{report}");
+    for errors in [report.raw, report.compressed] {
+        assert!(errors.rel_rmse < 0.05, "{report}");
+        assert!((errors.mean_ratio - 1.0).abs() < 0.01, "{report}");
+        assert_eq!(errors.speckles, 0, "{report}");
+    }
+    for png in ["truth.png", "raw.png", "chain.png"] {
+        assert_eq!(png_size(&params.out.join(png)), (32, 32), "{png}");
+    }
+    assert!(report.truth_line.contains("computed now"), "{report}");
+    let again = chain_benchmark(&scene, &p, &params, &cancel).unwrap();
+    assert!(again.truth_line.contains("from the cache"), "{again}");
+    assert_eq!(
+        again.raw, report.raw,
+        "the same bake and truth measure the same"
+    );
 }

@@ -8,35 +8,19 @@
 
 mod common;
 
-use common::shapes::sphere;
-use glam::{Mat4, Vec2, Vec3, Vec4};
+use common::shapes::lambertian_sphere_in_white;
+use glam::{Mat4, Vec2, Vec3};
 use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::pipeline::{compress_file, Backend, CompressOptions, DEFAULT_SEED};
 use slfvk::render::raster::{render_offscreen, GpuScene, View};
-use slfvk::scene::{Camera, Environment, Material, Scene};
+use slfvk::scene::Camera;
 use slfvk::slf::compressed::SlfReader;
 use slfvk::slf::settings::SettingsOverrides;
 use std::sync::atomic::AtomicBool;
 
 const ALBEDO: f32 = 0.6;
 const SIZE: u32 = 48;
-
-fn scene() -> Scene {
-    Scene {
-        name: "lambertian sphere in the white environment".into(),
-        shapes: vec![sphere(Vec3::ZERO, 1.0, 96, 48, 0)],
-        materials: vec![Material {
-            base_color: Vec4::new(ALBEDO, ALBEDO, ALBEDO, 1.0),
-            metallic: 0.0,
-            roughness: 1.0,
-            specular: 0.0,
-            ..Default::default()
-        }],
-        environment: Some(Environment::WHITE),
-        ..Default::default()
-    }
-}
 
 /// Looks at the sphere from +Z and a little above, so a pole is in view.
 fn camera() -> Camera {
@@ -78,7 +62,7 @@ fn a_lambertian_sphere_in_the_white_environment_survives_the_chain_within_3_perc
         return;
     };
     let dir = common::TempDir::new("environment-chain");
-    let scene = scene();
+    let scene = lambertian_sphere_in_white(ALBEDO);
     let p = plan(
         &scene,
         Quality::Preview,

@@ -76,6 +76,10 @@ enum BenchCommand {
     /// The seed's Table 3.2 for this build: per shape bake and compression time (CPU and
     /// GPU backends); per frame CPU offline render time, GPU FPS, reference render time.
     Stages(app::StagesArgs),
+    /// The whole chain's picture against a path-traced ground truth: bake at a quality (fixed
+    /// or adaptive), CPU compression, pixel-centre lookups through the scene camera; relative
+    /// RMSE, PSNR and speckles of the raw bake and of the compressed file, and PNGs (--out).
+    Chain(app::ChainArgs),
 }
 
 fn main() -> ExitCode {
@@ -101,7 +105,9 @@ fn main() -> ExitCode {
             | Command::Compress(_)
             | Command::Render(_)
             | Command::Run(_)
-            | Command::Bench(BenchCommand::Accuracy(_) | BenchCommand::Stages(_))
+            | Command::Bench(
+                BenchCommand::Accuracy(_) | BenchCommand::Stages(_) | BenchCommand::Chain(_)
+            )
     );
     let _ = ctrlc::set_handler(move || {
         if !observes_cancel {
@@ -129,6 +135,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Fps(args)) => app::bench_fps_command(args),
         Command::Bench(BenchCommand::Accuracy(args)) => app::bench_accuracy_command(args, &cancel),
         Command::Bench(BenchCommand::Stages(args)) => app::bench_stages_command(args, &cancel),
+        Command::Bench(BenchCommand::Chain(args)) => app::bench_chain_command(args, &cancel),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

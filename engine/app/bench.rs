@@ -8,12 +8,14 @@
 //! the scenario's parameters and words its report. `bench fps --window` runs the viewer here,
 //! since the viewer sits above the benchmarks.
 
-use super::commands::{unless_interrupted, EnvArgs, PlanArgs};
+use super::commands::{parse_percent, unless_interrupted, EnvArgs, PlanArgs};
 use super::values::FrameTiming;
+use crate::bake::adaptive::Adaptive;
 use crate::bake::plan::{fit_compression, Quality, MAX_MATRIX_BYTES};
 use crate::bench::accuracy::sweep::{Setting, SWEEPS};
 use crate::bench::accuracy::truth::TruthDesc;
 use crate::bench::accuracy::{run_accuracy, AccuracyParams};
+use crate::bench::chain::{chain_benchmark, ChainParams};
 use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
 use crate::bench::fps::{fps_of_slf, FpsParams};
 use crate::bench::paths::paths_benchmark;
@@ -451,4 +453,64 @@ pub fn bench_stages_command(args: &StagesArgs, cancel: &AtomicBool) -> Result<St
         json: args.json.clone(),
     };
     Ok(stages_benchmark(&scene, &params, cancel)?.to_string())
+}
+
+/// `slfvk bench chain` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct ChainArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    /// Output folder (created): the cached ground truth, the bake, the `.slf` and the PNGs.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Size of the pixel-centre image.
+    #[arg(long, default_value_t = 128)]
+    pub width: u32,
+    #[arg(long, default_value_t = 128)]
+    pub height: u32,
+    /// Paths per pixel of the ground truth.
+    #[arg(long, default_value_t = 4096)]
+    pub truth_spp: u32,
+    /// Adaptive sampling to this relative standard error per cell, as `slfvk bake`.
+    #[arg(long, value_name = "PCT")]
+    pub target_error: Option<String>,
+    /// Draw no progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `slfvk bench chain`: bake, compress and measure against the ground truth.
+pub fn bench_chain_command(args: &ChainArgs, cancel: &AtomicBool) -> Result<String> {
+    for (flag, value) in [
+        ("--width", args.width),
+        ("--height", args.height),
+        ("--truth-spp", args.truth_spp),
+    ] {
+        if value == 0 {
+            bail!("{flag} 0: must be at least 1");
+        }
+    }
+    let percent = args
+        .target_error
+        .as_deref()
+        .map(parse_percent)
+        .transpose()?;
+    let scene = args.plan.load()?;
+    let plan = args.plan.plan(&scene)?;
+    let adaptive = percent
+        .map(|p| Adaptive::for_scene(&scene, p))
+        .transpose()?;
+    let params = ChainParams {
+        width: args.width,
+        height: args.height,
+        truth_spp: args.truth_spp,
+        seed: args.plan.seed,
+        adaptive,
+        out: args.out.clone(),
+        progress: !args.quiet,
+    };
+    Ok(format!(
+        "{}\n",
+        chain_benchmark(&scene, &plan, &params, cancel)?
+    ))
 }

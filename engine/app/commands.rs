@@ -152,7 +152,7 @@ pub struct BakeArgs {
 }
 
 /// The value of `--target-error`: a percentage, with or without a trailing `%`.
-fn parse_percent(text: &str) -> Result<f32> {
+pub(super) fn parse_percent(text: &str) -> Result<f32> {
     let number = text.trim().trim_end_matches('%').trim();
     number
         .parse::<f32>()

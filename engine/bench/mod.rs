@@ -11,6 +11,7 @@
 #![forbid(unsafe_code)]
 
 pub mod accuracy;
+pub mod chain;
 pub mod cpca;
 pub mod fps;
 pub mod paths;

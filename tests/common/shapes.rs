@@ -1,7 +1,7 @@
 //! Shapes with known geometry that several test targets build scenes from.
 
-use glam::{Vec2, Vec3};
-use slfvk::scene::Shape;
+use glam::{Vec2, Vec3, Vec4};
+use slfvk::scene::{Environment, Material, Scene, Shape};
 use std::f32::consts::PI;
 
 /// A UV sphere of `radius` about `centre`, facing outwards, `seg × rings` quads.
@@ -61,4 +61,22 @@ pub fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {
         t.swap(1, 2);
     }
     shape
+}
+
+/// A Lambertian sphere of `albedo` (radius 1 at the origin) alone in the white environment
+/// (radiance 1): its outgoing radiance is exactly `albedo` in every direction.
+pub fn lambertian_sphere_in_white(albedo: f32) -> Scene {
+    Scene {
+        name: "lambertian sphere in the white environment".into(),
+        shapes: vec![sphere(Vec3::ZERO, 1.0, 96, 48, 0)],
+        materials: vec![Material {
+            base_color: Vec4::new(albedo, albedo, albedo, 1.0),
+            metallic: 0.0,
+            roughness: 1.0,
+            specular: 0.0,
+            ..Default::default()
+        }],
+        environment: Some(Environment::WHITE),
+        ..Default::default()
+    }
 }

@@ -217,7 +217,10 @@ fn precision(setting: &Setting) -> Precision {
 }
 
 /// The maps of every scene shape the file holds (by name), as stored.
-fn load_maps(scene: &Scene, slf: &Path) -> Result<Vec<Option<(CompressedShapeInfo, Compressed)>>> {
+pub fn load_maps(
+    scene: &Scene,
+    slf: &Path,
+) -> Result<Vec<Option<(CompressedShapeInfo, Compressed)>>> {
     let reader = SlfReader::open(slf)?;
     scene
         .shapes
@@ -233,7 +236,7 @@ fn load_maps(scene: &Scene, slf: &Path) -> Result<Vec<Option<(CompressedShapeInf
 }
 
 /// The light field's answer to `query` with `lookup`.
-fn answer(
+pub fn answer(
     maps: &[Option<(CompressedShapeInfo, Compressed)>],
     q: &FieldQuery,
     lookup: Lookup,

@@ -1,0 +1,328 @@
+//! `slfvk bench chain`: the whole chain's picture against a path-traced ground truth. One
+//! scene is planned at a quality, baked (fixed or adaptive sampling), compressed on the CPU,
+//! and looked up through the scene camera at every pixel centre, as the raster renderer
+//! samples; the raw bake is looked up the same way, so the error the bake leaves and the error
+//! compression adds are told apart.
+//!
+//! The ground truth is [`crate::bench::accuracy::truth`]'s pixel-centre image: `truth_spp`
+//! paths of L(x→ω) at each pixel's first hit, with the reference integrator (every strategy,
+//! the safety bounce cap), cached in the output folder by scene hash and settings, so a second
+//! run of other bake settings reuses it. Only *light-field pixels* are measured: the first hit
+//! is a baked shape's front face and not an emitter (an emitter's radiance is its own, not a
+//! result of the bake). Figures, each over those pixels:
+//!
+//! - relative RMSE √(Σ‖L − L̃‖² / Σ‖L̃‖²) of the linear radiance, all of them and split into
+//!   diffuse shapes (one direction per point) and view-dependent ones;
+//! - PSNR of the tone-mapped image (exposure 0), what a person sees;
+//! - the mean ratio Σ lum(L) / Σ lum(L̃) (bias shows here, noise mostly averages out);
+//! - *speckles*: diffuse-shape pixels whose luminance exceeds the truth's by more than half
+//!   (and by more than 1% of the mean), the coloured dots of a path tracer's rare paths.
+//!
+//! The output folder gets `truth.png`, `raw.png` and `chain.png` (light-field pixels looked up,
+//! the others copied from the truth), the bake and the `.slf`.
+#![forbid(unsafe_code)]
+
+use super::accuracy::measure::{answer, errors, load_maps};
+use super::accuracy::sweep::Lookup;
+use super::accuracy::truth::{ground_truth, Truth, TruthDesc};
+use crate::bake::adaptive::{luminance, Adaptive, AdaptiveSummary};
+use crate::bake::plan::BakePlan;
+use crate::bake::run::{bake_adaptive, BakeOptions};
+use crate::pipeline::{compress_file, Backend, CompressOptions};
+use crate::render::image_file::Image;
+use crate::scene::Scene;
+use crate::slf::lookup::{interpolate, RawTable};
+use crate::slf::raw::RawReader;
+use crate::trace::integrator::{Integrator, PathParams};
+use anyhow::{bail, Context, Result};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// A speckle is a diffuse-shape pixel brighter than the truth by more than this share of it.
+const SPECKLE_EXCESS: f32 = 0.5;
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct ChainParams {
+    /// Size of the pixel-centre image.
+    pub width: u32,
+    pub height: u32,
+    /// Paths per pixel of the ground truth.
+    pub truth_spp: u32,
+    pub seed: u64,
+    /// Adaptive sampling (`None`: the plan's fixed samples).
+    pub adaptive: Option<Adaptive>,
+    /// Output folder (created).
+    pub out: PathBuf,
+    pub progress: bool,
+}
+
+/// The errors of one image against the truth (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ImageErrors {
+    pub rel_rmse: f64,
+    pub diffuse_rel_rmse: f64,
+    pub glossy_rel_rmse: f64,
+    pub psnr_db: f64,
+    pub mean_ratio: f64,
+    pub speckles: usize,
+}
+
+/// What a chain run measured.
+#[derive(Clone, Debug)]
+pub struct ChainReport {
+    pub quality: String,
+    pub truth_line: String,
+    /// Measured pixels: all, and on diffuse shapes.
+    pub pixels: usize,
+    pub diffuse_pixels: usize,
+    pub bake_seconds: f64,
+    pub bake_paths: u64,
+    pub adaptive: Option<AdaptiveSummary>,
+    pub compress_seconds: f64,
+    /// The raw bake and the compressed file, looked up.
+    pub raw: ImageErrors,
+    pub compressed: ImageErrors,
+    pub out: PathBuf,
+}
+
+/// A measured pixel and whether its shape is view-dependent.
+struct Measured {
+    pixel: usize,
+    glossy: bool,
+}
+
+/// Bakes `plan`, compresses it and measures both against the ground truth.
+pub fn chain_benchmark(
+    scene: &Scene,
+    plan: &BakePlan,
+    params: &ChainParams,
+    cancel: &AtomicBool,
+) -> Result<ChainReport> {
+    let out = &params.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let (truth, truth_line) = chain_truth(scene, plan, params)?;
+    let measured = measured_pixels(scene, plan, &truth);
+    if measured.is_empty() {
+        bail!("the camera sees no light-field pixel that is not an emitter: nothing to measure");
+    }
+    let raw = out.join("chain.slfraw");
+    let options = BakeOptions {
+        output: raw.clone(),
+        fresh: true,
+        progress: params.progress,
+        shard: None,
+    };
+    let bake = bake_adaptive(scene, plan, &options, params.adaptive, cancel)?;
+    if bake.cancelled {
+        bail!("interrupted during the bake");
+    }
+    let slf = out.join("chain.slf");
+    let compress = compress_file(&raw, &slf, &CompressOptions::new(Backend::Cpu), cancel)?;
+    let raw_image = raw_lookups(scene, &raw, &truth)?;
+    let maps = load_maps(scene, &slf)?;
+    let chain_image: Vec<Vec3> = truth
+        .pixels
+        .par_iter()
+        .zip(&truth.image)
+        .map(|(q, t)| {
+            q.as_ref()
+                .map_or(*t, |q| answer(&maps, q, Lookup::Interpolated))
+        })
+        .collect();
+    write_png(&truth.image, params, &out.join("truth.png"))?;
+    write_png(&raw_image, params, &out.join("raw.png"))?;
+    write_png(&chain_image, params, &out.join("chain.png"))?;
+    Ok(ChainReport {
+        quality: plan.quality.name().to_string(),
+        truth_line,
+        pixels: measured.len(),
+        diffuse_pixels: measured.iter().filter(|m| !m.glossy).count(),
+        bake_seconds: bake.elapsed.as_secs_f64(),
+        bake_paths: bake.paths,
+        adaptive: bake.adaptive,
+        compress_seconds: compress.shape_seconds().iter().sum(),
+        raw: image_errors(&measured, &raw_image, &truth.image),
+        compressed: image_errors(&measured, &chain_image, &truth.image),
+        out: out.clone(),
+    })
+}
+
+/// The ground truth for the plan's shapes (cached in the output folder) and its description.
+fn chain_truth(scene: &Scene, plan: &BakePlan, params: &ChainParams) -> Result<(Truth, String)> {
+    let max_bounces = PathParams::default().max_bounces;
+    let desc = TruthDesc {
+        width: params.width,
+        height: params.height,
+        spp: params.truth_spp,
+        probes: 0,
+        seed: params.seed,
+        max_bounces,
+    };
+    let field_shapes: Vec<usize> = plan.shapes.iter().map(|p| p.shape).collect();
+    let integrator = Integrator::with_max_bounces(scene, max_bounces);
+    if params.progress {
+        eprintln!(
+            "ground truth: {}×{} pixel centres at {} paths",
+            desc.width, desc.height, desc.spp
+        );
+    }
+    let truth = ground_truth(&integrator, &field_shapes, &desc, &params.out)?;
+    let line = format!(
+        "{}×{} pixel centres at {} paths, {} ({:.1} s, {:.2} Mpaths/s)",
+        desc.width,
+        desc.height,
+        desc.spp,
+        if truth.cached {
+            "from the cache"
+        } else {
+            "computed now"
+        },
+        truth.seconds,
+        truth.paths_per_second() * 1e-6
+    );
+    Ok((truth, line))
+}
+
+/// The light-field pixels that are not emitters, with whether their shape is view-dependent.
+fn measured_pixels(scene: &Scene, plan: &BakePlan, truth: &Truth) -> Vec<Measured> {
+    truth
+        .pixels
+        .iter()
+        .enumerate()
+        .filter_map(|(pixel, q)| {
+            let query = (*q)?;
+            let shape = &scene.shapes[query.shape];
+            let emissive = scene.materials[shape.material].emissive.max_element() > 0.0;
+            let planned = plan.shapes.iter().find(|p| p.shape == query.shape)?;
+            (!emissive).then_some(Measured {
+                pixel,
+                glossy: planned.view_dependent,
+            })
+        })
+        .collect()
+}
+
+/// The truth image with its light-field pixels looked up in the raw bake `raw`.
+fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
+    let reader = RawReader::open(raw)?;
+    let header = reader.header().clone();
+    let mut shapes: Vec<Option<(usize, Vec<f32>)>> = vec![None; scene.shapes.len()];
+    for (index, info) in header.shapes.iter().enumerate() {
+        let Some(shape) = scene.shapes.iter().position(|s| s.name == info.name) else {
+            bail!(
+                "{}: shape {:?} is not in the scene",
+                raw.display(),
+                info.name
+            );
+        };
+        shapes[shape] = Some((index, reader.read_shape(index)?));
+    }
+    Ok(truth
+        .pixels
+        .par_iter()
+        .zip(&truth.image)
+        .map(|(q, t)| {
+            let Some(q) = q else { return *t };
+            let Some((index, data)) = &shapes[q.shape] else {
+                return Vec3::ZERO;
+            };
+            let table = RawTable {
+                settings: header.shapes[*index].settings,
+                data,
+            };
+            interpolate(&table, q.uv, q.wo)
+        })
+        .collect())
+}
+
+/// The errors of `image` against `truth` over the measured pixels.
+fn image_errors(measured: &[Measured], image: &[Vec3], truth: &[Vec3]) -> ImageErrors {
+    let pick = |glossy: Option<bool>| -> (Vec<Vec3>, Vec<Vec3>) {
+        measured
+            .iter()
+            .filter(|m| glossy.is_none_or(|g| m.glossy == g))
+            .map(|m| (image[m.pixel], truth[m.pixel]))
+            .unzip()
+    };
+    let (all, all_truth) = pick(None);
+    let (diffuse, diffuse_truth) = pick(Some(false));
+    let (glossy, glossy_truth) = pick(Some(true));
+    let (rel_rmse, psnr_db) = errors(&all, &all_truth);
+    let sum = |v: &[Vec3]| v.iter().map(|c| f64::from(luminance(*c))).sum::<f64>();
+    let mean_truth = (sum(&all_truth) / all_truth.len().max(1) as f64) as f32;
+    let speckles = diffuse
+        .iter()
+        .zip(&diffuse_truth)
+        .filter(|(l, t)| {
+            let (l, t) = (luminance(**l), luminance(**t));
+            l - t > SPECKLE_EXCESS * t && l - t > 0.01 * mean_truth
+        })
+        .count();
+    let rmse_or_zero = |a: &[Vec3], t: &[Vec3]| if a.is_empty() { 0.0 } else { errors(a, t).0 };
+    ImageErrors {
+        rel_rmse,
+        diffuse_rel_rmse: rmse_or_zero(&diffuse, &diffuse_truth),
+        glossy_rel_rmse: rmse_or_zero(&glossy, &glossy_truth),
+        psnr_db,
+        mean_ratio: sum(&all) / sum(&all_truth).max(f64::MIN_POSITIVE),
+        speckles,
+    }
+}
+
+fn write_png(pixels: &[Vec3], params: &ChainParams, path: &Path) -> Result<()> {
+    let image = Image {
+        width: params.width,
+        height: params.height,
+        pixels: pixels.to_vec(),
+    };
+    image.write(path, 0.0)
+}
+
+impl fmt::Display for ImageErrors {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(
+            f,
+            "relative RMSE {:.4} (diffuse {:.4}, glossy {:.4}), {:.2} dB, mean ratio {:.4}, {} speckles",
+            self.rel_rmse,
+            self.diffuse_rel_rmse,
+            self.glossy_rel_rmse,
+            self.psnr_db,
+            self.mean_ratio,
+            self.speckles
+        )
+    }
+}
+
+impl fmt::Display for ChainReport {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        writeln!(
+            f,
+            "quality {}; ground truth {}",
+            self.quality, self.truth_line
+        )?;
+        writeln!(
+            f,
+            "measured {} light-field pixels ({} on diffuse shapes; emitters left out)",
+            self.pixels, self.diffuse_pixels
+        )?;
+        writeln!(
+            f,
+            "bake {:.1} s, {} paths; compression (CPU) {:.1} s",
+            self.bake_seconds, self.bake_paths, self.compress_seconds
+        )?;
+        if let Some(summary) = &self.adaptive {
+            writeln!(f, "{}", summary.line(""))?;
+        }
+        writeln!(f, "raw bake:   {}", self.raw)?;
+        writeln!(f, "compressed: {}", self.compressed)?;
+        write!(
+            f,
+            "images: {} (truth.png, raw.png, chain.png)",
+            self.out.display()
+        )
+    }
+}
