@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod adaptive;
+pub mod denoise;
 pub mod plan;
 pub mod position_map;
 pub mod run;
