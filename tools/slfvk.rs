@@ -29,6 +29,9 @@ enum Command {
     Merge(app::MergeArgs),
     /// Compress a bake with clustered PCA (Vulkan compute or the CPU reference) into a .slf.
     Compress(app::CompressArgs),
+    /// Write a raw bake again denoised (texture space, per direction cell, never across UV
+    /// charts) into a .slfraw that `render --slfraw` draws; the input keeps the unbiased bake.
+    Denoise(app::DenoiseArgs),
     /// Print the contents of a .slfraw or .slf file.
     Info(app::InfoArgs),
     /// Radiance at surface points and directions from a CSV (x,y,z,dx,dy,dz): path-traced
@@ -99,6 +102,7 @@ fn main() -> ExitCode {
         Command::Bake(_)
             | Command::Merge(_)
             | Command::Compress(_)
+            | Command::Denoise(_)
             | Command::Render(_)
             | Command::Run(_)
             | Command::Bench(BenchCommand::Accuracy(_) | BenchCommand::Stages(_))
@@ -118,6 +122,7 @@ fn main() -> ExitCode {
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
         Command::Merge(args) => app::merge_command(args, &cancel),
         Command::Compress(args) => app::compress_command(args, &cancel),
+        Command::Denoise(args) => app::denoise_command(args, &cancel),
         Command::Info(args) => app::info_command(args),
         Command::Probe(args) => app::probe_command(args),
         Command::Render(args) => app::render_command(args, &cancel),

@@ -1,16 +1,21 @@
 //! `slfvk compress` and `slfvk info`: the arguments, one call into [`crate::pipeline`] each,
 //! and the words.
 
+use super::commands::EnvArgs;
+use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::cpca::CpcaParams;
 use crate::gpu::Device;
 use crate::pipeline::inspect::{inspect, FileInfo, RawFileInfo};
-use crate::pipeline::{compress_file, Backend, CompressOptions, ShapeSummary, TermsOverride};
+use crate::pipeline::{
+    compress_file, Backend, CompressOptions, Denoise, ShapeSummary, TermsOverride,
+};
 use crate::slf::compressed::{CompressedShapeInfo, Precision, ShapeFigures, SlfHeader};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 /// `slfvk compress` arguments.
 #[derive(Args, Clone, Debug)]
@@ -38,6 +43,18 @@ pub struct CompressArgs {
     /// Seed of the k-means++ initialisation.
     #[arg(long, default_value_t = CpcaParams::new(1, 1).seed)]
     pub seed: u64,
+    /// Denoise each shape before compressing it (texture space, per direction cell, never
+    /// across UV charts); needs the scene it was baked from (--scene; the built-in scene when
+    /// absent). The .slf's settings hash then differs from the bake's.
+    #[arg(long, value_enum, default_value = "off")]
+    pub denoise: DenoiseSwitch,
+    /// With --denoise on: the glTF scene the bake was made from; the built-in scene when absent.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
+    #[command(flatten)]
+    pub denoise_flags: DenoiseFlags,
 }
 
 /// `slfvk compress`: every shape of a bake, with its figures ([`compress_file`]); stops before
@@ -55,8 +72,16 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
                 .context("--backend gpu needs a Vulkan device (or use --backend cpu)")?,
         ),
     };
+    let denoise = match args.denoise {
+        DenoiseSwitch::Off => None,
+        DenoiseSwitch::On => Some(Denoise {
+            scene: Arc::new(args.env.load(args.scene.as_deref())?),
+            params: args.denoise_flags.params(),
+        }),
+    };
     let options = CompressOptions {
         device,
+        denoise,
         precision: args.precision,
         seed: args.seed,
         overrides: vec![TermsOverride {

@@ -12,6 +12,7 @@
 mod bench;
 mod commands;
 mod compress;
+mod denoise;
 mod render;
 mod run;
 mod values;
@@ -19,6 +20,7 @@ mod values;
 pub use bench::*;
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};
+pub use denoise::{denoise_command, DenoiseArgs, DenoiseFlags, DenoiseSwitch};
 pub use render::{render_command, RenderArgs};
 pub use run::{run_command, RunArgs};
 pub use values::FrameTiming;

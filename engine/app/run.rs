@@ -3,6 +3,7 @@
 //! the viewer. Sizes and frame counts no viewer can use are refused before anything is baked.
 
 use super::commands::EnvArgs;
+use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::plan::Quality;
 use crate::pipeline::DEFAULT_SEED;
 use crate::viewer::{view_scene, SceneRequest, ViewerDesc};
@@ -41,6 +42,13 @@ pub struct RunArgs {
     /// Seed of the bake's random numbers.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
+    /// Denoise the bake before compressing it (texture space, per direction cell, never
+    /// across UV charts; BENCHMARKS.md "Denoising" has the measurements behind the default).
+    /// The raw bake is shared: switching bakes nothing again.
+    #[arg(long, value_enum, default_value = DEFAULT_DENOISE)]
+    pub denoise: DenoiseSwitch,
+    #[command(flatten)]
+    pub denoise_flags: DenoiseFlags,
     /// Test hook: request this window size (WxH) halfway through --frames.
     #[arg(long, hide = true, value_parser = parse_size)]
     pub test_resize: Option<[u32; 2]>,
@@ -48,6 +56,10 @@ pub struct RunArgs {
     #[arg(long, hide = true)]
     pub screenshot_at: Option<usize>,
 }
+
+/// `slfvk run`'s `--denoise` when not given, chosen by measurement (BENCHMARKS.md,
+/// "Denoising").
+const DEFAULT_DENOISE: &str = "on";
 
 /// `WxH` → `[W, H]`.
 fn parse_size(text: &str) -> Result<[u32; 2], String> {
@@ -83,6 +95,10 @@ pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
         env: env.as_ref(),
         quality: args.quality,
         seed: args.seed,
+        denoise: match args.denoise {
+            DenoiseSwitch::On => Some(args.denoise_flags.params()),
+            DenoiseSwitch::Off => None,
+        },
     };
     let desc = ViewerDesc {
         width: args.width,

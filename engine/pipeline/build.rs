@@ -8,8 +8,9 @@
 //! cancel flag) stops the bake after its current tile and keeps the rows for the next run.
 #![forbid(unsafe_code)]
 
-use super::cache::{slf_candidates, SlfKey};
-use super::compress::{compress_file, Backend, CompressOptions, CompressReport};
+use super::cache::{raw_beside, slf_candidates, SlfKey};
+use super::compress::{compress_file, Backend, CompressOptions, CompressReport, Denoise};
+use crate::bake::denoise::DenoiseParams;
 use crate::bake::plan::BakePlan;
 use crate::bake::run::{bake, BakeOptions};
 use crate::gpu::{Device, DeviceType};
@@ -17,6 +18,7 @@ use crate::scene::Scene;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// Where the `.slf` came from.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -45,7 +47,25 @@ pub fn find_or_build_slf(
     cache: &Path,
     cancel: &AtomicBool,
 ) -> Result<SlfSource> {
-    let key = SlfKey::new(scene, plan);
+    find_or_build_slf_denoised(scene, scene_path, plan, cache, None, cancel)
+}
+
+/// [`find_or_build_slf`], denoised before compression with `denoise` when given: its own
+/// cache key ([`SlfKey::denoised`]) and file, from the same raw bake as the plain `.slf`
+/// (the raw bake beside the plain one's name, so switching baking nothing again).
+pub fn find_or_build_slf_denoised(
+    scene: &Scene,
+    scene_path: Option<&Path>,
+    plan: &BakePlan,
+    cache: &Path,
+    denoise: Option<&DenoiseParams>,
+    cancel: &AtomicBool,
+) -> Result<SlfSource> {
+    let plain = SlfKey::new(scene, plan);
+    let key = match denoise {
+        Some(params) => plain.denoised(params),
+        None => plain,
+    };
     let candidates = slf_candidates(scene_path, &key, cache);
     if let Some(found) = candidates.iter().find(|p| key.matches(p)) {
         return Ok(SlfSource::Found(found.clone()));
@@ -59,9 +79,15 @@ pub fn find_or_build_slf(
         plan.quality.name()
     );
     std::fs::create_dir_all(cache).with_context(|| format!("creating {}", cache.display()))?;
-    let raw = target.with_extension("slfraw");
-    bake_for_cache(scene, plan, &raw, cancel)?;
-    let report = compress_any_backend(&raw, &target, cancel)?;
+    let raw = plain_raw(scene_path, &plain, cache);
+    if raw_beside(&raw.with_extension("slf"), &plain).is_none() {
+        bake_for_cache(scene, plan, &raw, cancel)?;
+    }
+    let denoise = denoise.map(|params| Denoise {
+        scene: Arc::new(scene.clone()),
+        params: *params,
+    });
+    let report = compress_any_backend(&raw, &target, denoise, cancel)?;
     eprint!("{report}");
     if !key.matches(&target) {
         bail!(
@@ -71,6 +97,17 @@ pub fn find_or_build_slf(
         );
     }
     Ok(SlfSource::Built(target))
+}
+
+/// Where the raw bake of `key` (a plain, not denoised, key) lies in `cache`: beside the cache's
+/// plain `.slf`, which both the plain and the denoised `.slf` are compressed from.
+fn plain_raw(scene_path: Option<&Path>, key: &SlfKey, cache: &Path) -> PathBuf {
+    let candidates = slf_candidates(scene_path, key, cache);
+    let slf = candidates
+        .last()
+        .cloned()
+        .unwrap_or_else(|| cache.join("scene.slf"));
+    slf.with_extension("slfraw")
 }
 
 /// Bakes `plan` into `raw` with progress bars, resuming what an interrupted build left there.
@@ -100,8 +137,16 @@ fn bake_for_cache(scene: &Scene, plan: &BakePlan, raw: &Path, cancel: &AtomicBoo
 /// device is one, on the CPU when no Vulkan device exists or the device is a CPU implementation
 /// (lavapipe): there the GPU backend runs the same arithmetic about 79× slower than the CPU
 /// backend (BENCHMARKS.md, "CPCA"), so a first `slfvk run` would wait minutes for nothing.
-fn compress_any_backend(raw: &Path, slf: &Path, cancel: &AtomicBool) -> Result<CompressReport> {
-    let cpu = CompressOptions::new(Backend::Cpu);
+fn compress_any_backend(
+    raw: &Path,
+    slf: &Path,
+    denoise: Option<Denoise>,
+    cancel: &AtomicBool,
+) -> Result<CompressReport> {
+    let cpu = CompressOptions {
+        denoise: denoise.clone(),
+        ..CompressOptions::new(Backend::Cpu)
+    };
     let device = match Device::open_default() {
         Ok(device) => device,
         Err(e) if crate::gpu::is_no_device(&e) => {
@@ -120,6 +165,7 @@ fn compress_any_backend(raw: &Path, slf: &Path, cancel: &AtomicBool) -> Result<C
     }
     let gpu = CompressOptions {
         device: Some(device),
+        denoise,
         ..CompressOptions::new(Backend::Gpu)
     };
     compress_file(raw, slf, &gpu, cancel)

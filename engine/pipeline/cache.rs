@@ -15,6 +15,7 @@
 //! at draft quality); deleting it only costs the error view.
 #![forbid(unsafe_code)]
 
+use crate::bake::denoise::{denoised_settings_hash, DenoiseParams};
 use crate::bake::plan::BakePlan;
 use crate::bake::run::raw_header;
 use crate::scene::Scene;
@@ -39,6 +40,16 @@ impl SlfKey {
         Self {
             scene_hash: header.scene_hash,
             settings_hash: header.settings_hash,
+        }
+    }
+
+    /// The key of the same bake denoised with `params` before compression: the settings hash
+    /// a denoised `.slf` carries ([`denoised_settings_hash`]), so a denoised and a plain
+    /// `.slf` of one bake never stand in for each other.
+    pub fn denoised(self, params: &DenoiseParams) -> Self {
+        Self {
+            settings_hash: denoised_settings_hash(self.settings_hash, params),
+            ..self
         }
     }
 

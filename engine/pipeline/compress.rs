@@ -8,11 +8,20 @@
 //! between Lloyd iterations and between clusters' PCA, on either backend) and writes nothing
 //! then: a `.slf` holds every shape of its bake or none. A lost GPU device is reported by what
 //! was being compressed when it went.
+//!
+//! With [`CompressOptions::denoise`] every shape is denoised in memory before it is compressed
+//! ([`crate::bake::denoise`]: why there, and not in the bake), the `.slf`'s settings hash is
+//! [`denoised_settings_hash`] of the bake's (so the cache tells the two apart), and the error
+//! figures are measured against the denoised matrix, the compression's input.
 #![forbid(unsafe_code)]
 
+use crate::bake::denoise::{
+    bake_guides, denoise_shape, denoised_settings_hash, DenoiseParams, ShapeGuide,
+};
 use crate::bake::plan::{fit_compression, CompressionFit};
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::{explain_device_lost, Device};
+use crate::scene::Scene;
 use crate::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfShape,
 };
@@ -72,6 +81,17 @@ pub struct CompressOptions {
     /// Measure each shape's error against its bake (Eq. 2.4, relative RMSE, PSNR, and the f16
     /// relative RMSE): two more passes over every matrix. Default `true`; `false` stores NaN.
     pub error_figures: bool,
+    /// Denoise each shape before compressing it, guided by the scene it was baked from.
+    /// Default `None`: compress the bake as it is.
+    pub denoise: Option<Denoise>,
+}
+
+/// What denoising before compression needs: the scene the bake was made from (its position
+/// maps and albedo guide the filter) and the filter's settings.
+#[derive(Clone)]
+pub struct Denoise {
+    pub scene: Arc<Scene>,
+    pub params: DenoiseParams,
 }
 
 impl CompressOptions {
@@ -84,6 +104,7 @@ impl CompressOptions {
             seed: CpcaParams::new(1, 1).seed,
             overrides: Vec::new(),
             error_figures: true,
+            denoise: None,
         }
     }
 }
@@ -187,10 +208,12 @@ pub fn compress_file(
     let header = reader.header().clone();
     check_override_shapes(raw, &header, &options.overrides)?;
     let fits = fit_shapes(raw, &header, &options.overrides)?;
+    let guides = denoise_guides(raw, &header, options.denoise.as_ref())?;
     let job = Job {
         reader: &reader,
         device: device.as_ref(),
         options,
+        guides: guides.as_deref(),
         output,
         cancel,
     };
@@ -199,13 +222,11 @@ pub fn compress_file(
         bail!("interrupted: {} was not written", output.display());
     }
     let precision = options.precision;
-    write_slf(
-        output,
-        header.scene_hash,
-        header.settings_hash,
-        precision,
-        &shapes,
-    )?;
+    let settings_hash = match &options.denoise {
+        Some(d) => denoised_settings_hash(header.settings_hash, &d.params),
+        None => header.settings_hash,
+    };
+    write_slf(output, header.scene_hash, settings_hash, precision, &shapes)?;
     let notes = header
         .shapes
         .iter()
@@ -218,6 +239,32 @@ pub fn compress_file(
         notes,
         shapes: shapes.into_iter().map(|s| (s.info, s.figures)).collect(),
     })
+}
+
+/// Every shape's denoising guides when `denoise` asks (`None` otherwise); refuses a bake of
+/// another scene.
+fn denoise_guides(
+    raw: &Path,
+    header: &RawHeader,
+    denoise: Option<&Denoise>,
+) -> Result<Option<Vec<ShapeGuide>>> {
+    let Some(denoise) = denoise else {
+        return Ok(None);
+    };
+    let scene = &denoise.scene;
+    if header.scene_hash != scene.content_hash() {
+        bail!(
+            "{} was baked from another scene (scene hash {:016x}; scene {:?} has {:016x}): \
+             denoise it with the scene it was baked from",
+            raw.display(),
+            header.scene_hash,
+            scene.name,
+            scene.content_hash()
+        );
+    }
+    let guides = bake_guides(scene, header, &denoise.params)
+        .with_context(|| format!("denoising {}", raw.display()))?;
+    Ok(Some(guides))
 }
 
 /// Refuses an override naming a shape the bake does not hold, listing the ones it does.
@@ -271,6 +318,8 @@ struct Job<'a> {
     /// The device when the backend is the GPU.
     device: Option<&'a Arc<Device>>,
     options: &'a CompressOptions,
+    /// Per shape, the denoising guides when the options ask for denoising.
+    guides: Option<&'a [ShapeGuide]>,
     output: &'a Path,
     cancel: &'a AtomicBool,
 }
@@ -317,7 +366,10 @@ impl Job<'_> {
         info: &RawShapeInfo,
         fit: &CompressionFit,
     ) -> Result<SlfShape> {
-        let data = self.reader.read_shape(index)?;
+        let mut data = self.reader.read_shape(index)?;
+        if let (Some(guides), Some(denoise)) = (self.guides, &self.options.denoise) {
+            data = denoise_shape(&guides[index], &data, None, &denoise.params)?;
+        }
         let matrix = ShapeMatrix {
             name: &info.name,
             rows: info.rows(),

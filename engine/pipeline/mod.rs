@@ -30,10 +30,10 @@ pub mod image;
 pub mod inspect;
 pub mod probe;
 
-pub use build::{find_or_build_slf, SlfSource};
+pub use build::{find_or_build_slf, find_or_build_slf_denoised, SlfSource};
 pub use cache::{cache_dir, raw_beside, slf_candidates, SlfKey};
 pub use compress::{
-    compress_file, Backend, CompressOptions, CompressReport, ShapeSummary, TermsOverride,
+    compress_file, Backend, CompressOptions, CompressReport, Denoise, ShapeSummary, TermsOverride,
 };
 
 use crate::gpu::Device;

@@ -1,11 +1,14 @@
 //! `slfvk run` as one call: the scene, its plan, the up-to-date `.slf` (found, or baked and
-//! compressed into the cache by [`crate::pipeline::find_or_build_slf`]), the raw bake beside it
-//! for the error view when there is one, then the viewer.
+//! compressed into the cache by [`crate::pipeline::find_or_build_slf`], denoised before
+//! compression when asked), the raw bake beside it for the error view when there is one, then
+//! the viewer.
 
 use super::{run, ViewerDesc, ViewerInput};
+use crate::bake::denoise::DenoiseParams;
 use crate::bake::plan::{plan, Quality};
 use crate::pipeline::{
-    cache_dir, find_or_build_slf, load_scene, raw_beside, EnvSpec, SlfKey, SlfSource,
+    cache_dir, find_or_build_slf_denoised, load_scene, raw_beside, slf_candidates, EnvSpec, SlfKey,
+    SlfSource,
 };
 use crate::slf::compressed::SlfReader;
 use crate::slf::settings::SettingsOverrides;
@@ -24,6 +27,8 @@ pub struct SceneRequest<'a> {
     pub quality: Quality,
     /// Seed of the bake's random numbers.
     pub seed: u64,
+    /// Denoise the bake before compression with these settings (`None`: compress it as is).
+    pub denoise: Option<DenoiseParams>,
 }
 
 /// Views the scene of `request` as `desc` says, finding or building its `.slf` first; the
@@ -38,7 +43,8 @@ pub fn view_scene(request: &SceneRequest, desc: &ViewerDesc, stop: &AtomicBool) 
         request.seed,
     )?;
     let cache = cache_dir()?;
-    let source = find_or_build_slf(&scene, request.scene, &plan, &cache, stop)?;
+    let denoise = request.denoise.as_ref();
+    let source = find_or_build_slf_denoised(&scene, request.scene, &plan, &cache, denoise, stop)?;
     let reader = SlfReader::open(source.path())?;
     let max_terms = reader
         .shapes()
@@ -46,7 +52,11 @@ pub fn view_scene(request: &SceneRequest, desc: &ViewerDesc, stop: &AtomicBool) 
         .map(|(info, _)| info.settings.compression.k)
         .max()
         .unwrap_or(1);
-    let raw = raw_beside(source.path(), &SlfKey::new(&scene, &plan));
+    // The raw bake beside the `.slf`, or (for a denoised one) beside the plain one's name.
+    let key = SlfKey::new(&scene, &plan);
+    let plain = slf_candidates(request.scene, &key, &cache);
+    let raw = raw_beside(source.path(), &key)
+        .or_else(|| plain.iter().find_map(|slf| raw_beside(slf, &key)));
     let input = ViewerInput {
         scene: &scene,
         slf: source.path(),
