@@ -319,6 +319,8 @@ fn the_chain_bench_finds_a_lambertian_sphere_in_white_light_right_and_reuses_its
         adaptive: None,
         out: scratch("chain-sphere"),
         progress: false,
+        denoise: None,
+        reuse_bake: false,
     };
     let cancel = AtomicBool::new(false);
     let report = chain_benchmark(&scene, &p, &params, &cancel).unwrap();

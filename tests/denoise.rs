@@ -303,7 +303,10 @@ fn directional_case() -> (Scene, PositionMap, DirectionGrid, Vec<f32>) {
 #[test]
 fn denoising_is_bit_identical_on_one_or_two_threads() {
     let (scene, map, grid, data) = directional_case();
-    let params = DenoiseParams::default();
+    let params = DenoiseParams {
+        view_dependent: true,
+        ..DenoiseParams::default()
+    };
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -328,8 +331,16 @@ fn denoising_is_bit_identical_on_one_or_two_threads() {
 #[test]
 fn the_bakes_error_estimate_steers_the_filter() {
     let (scene, map, grid, data) = directional_case();
-    let params = DenoiseParams::default();
+    let params = DenoiseParams {
+        view_dependent: true,
+        ..DenoiseParams::default()
+    };
     let guide = ShapeGuide::new(&scene, &scene.shapes[0], &map, grid, &params).unwrap();
+    let plain = denoise_shape(&guide, &data, None, &DenoiseParams::default()).unwrap();
+    assert_eq!(
+        plain, data,
+        "a view-dependent shape was filtered by default"
+    );
     let cells = 24 * 24 * grid.len();
     let exact = denoise_shape(&guide, &data, Some(&vec![0.0; cells]), &params).unwrap();
     let noisy = denoise_shape(&guide, &data, Some(&vec![0.3; cells]), &params).unwrap();
@@ -355,4 +366,32 @@ fn the_bakes_error_estimate_steers_the_filter() {
     );
     let wrong = denoise_shape(&guide, &data, Some(&[0.0; 3]), &params);
     assert!(wrong.is_err_and(|e| e.to_string().contains("3 relative errors")));
+}
+
+#[test]
+fn a_firefly_is_flattened_and_its_chart_keeps_its_energy() {
+    let scene = scene_of(
+        quads(&[(Vec2::ZERO, Vec2::ONE)]),
+        lambert(0.5, 0.0),
+        Vec::new(),
+    );
+    let map = map_of(&scene, 16, 16);
+    let params = DenoiseParams::default();
+    let guide = ShapeGuide::new(&scene, &scene.shapes[0], &map, one_direction(), &params).unwrap();
+    let mut rng = Rng(21);
+    let mut data: Vec<f32> = (0..16 * 16)
+        .flat_map(|_| [1.0 + 0.3 * noise(&mut rng); 3])
+        .collect();
+    // A path tracer's firefly on a wall of 30% noise: σ_ℓ·σ_rel > 1, so it reads as noise.
+    let firefly = 8 * 16 + 7;
+    data[firefly * 3..][..3].copy_from_slice(&[50.0; 3]);
+    let out = denoise_shape(&guide, &data, None, &params).unwrap();
+    let peak = out.iter().copied().fold(0.0, f32::max);
+    assert!(peak < 0.1 * 50.0, "the firefly is still {peak}");
+    let total = |d: &[f32]| d.iter().map(|&v| f64::from(v)).sum::<f64>();
+    let (before, after) = (total(&data), total(&out));
+    assert!(
+        (after / before - 1.0).abs() < 1e-4,
+        "the chart's energy changed from {before} to {after}"
+    );
 }

@@ -9,6 +9,7 @@
 //! since the viewer sits above the benchmarks.
 
 use super::commands::{parse_percent, unless_interrupted, EnvArgs, PlanArgs};
+use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use super::values::FrameTiming;
 use crate::bake::adaptive::Adaptive;
 use crate::bake::plan::{fit_compression, Quality, MAX_MATRIX_BYTES};
@@ -477,6 +478,16 @@ pub struct ChainArgs {
     /// Draw no progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// `on`: also measure the same bake denoised (raw and compressed), beside the figures
+    /// as baked.
+    #[arg(long, value_enum, default_value = "on")]
+    pub denoise: DenoiseSwitch,
+    #[command(flatten)]
+    pub denoise_flags: DenoiseFlags,
+    /// Measure the bake already in --out (chain.slfraw) when it is one of this scene and
+    /// plan, instead of baking again.
+    #[arg(long)]
+    pub reuse_bake: bool,
 }
 
 /// `slfvk bench chain`: bake, compress and measure against the ground truth.
@@ -508,6 +519,8 @@ pub fn bench_chain_command(args: &ChainArgs, cancel: &AtomicBool) -> Result<Stri
         adaptive,
         out: args.out.clone(),
         progress: !args.quiet,
+        denoise: (args.denoise == DenoiseSwitch::On).then(|| args.denoise_flags.params()),
+        reuse_bake: args.reuse_bake,
     };
     Ok(format!(
         "{}\n",

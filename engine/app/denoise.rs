@@ -30,6 +30,9 @@ pub struct DenoiseFlags {
     /// Filter the radiance itself, not the radiance divided by the surface albedo.
     #[arg(long)]
     pub denoise_no_demodulate: bool,
+    /// Denoise view-dependent (glossy) shapes too, not only the diffuse ones.
+    #[arg(long)]
+    pub denoise_view_dependent: bool,
 }
 
 impl DenoiseFlags {
@@ -39,6 +42,7 @@ impl DenoiseFlags {
             levels: self.denoise_levels,
             sigma_luminance: self.denoise_sigma,
             demodulate: !self.denoise_no_demodulate,
+            view_dependent: self.denoise_view_dependent,
             ..DenoiseParams::default()
         }
     }

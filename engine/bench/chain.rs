@@ -20,15 +20,20 @@
 //!
 //! The output folder gets `truth.png`, `raw.png` and `chain.png` (light-field pixels looked up,
 //! the others copied from the truth), the bake and the `.slf`.
+//!
+//! With [`ChainParams::denoise`] the same bake is also denoised ([`crate::bake::denoise`]) and
+//! measured both ways again (`raw-denoised.png`, `chain-denoised.png`): the denoiser's effect
+//! at equal bake time.
 #![forbid(unsafe_code)]
 
 use super::accuracy::measure::{answer, errors, load_maps};
 use super::accuracy::sweep::Lookup;
 use super::accuracy::truth::{ground_truth, Truth, TruthDesc};
 use crate::bake::adaptive::{luminance, Adaptive, AdaptiveSummary};
+use crate::bake::denoise::{denoise_raw_file, DenoiseParams};
 use crate::bake::plan::BakePlan;
-use crate::bake::run::{bake_adaptive, BakeOptions};
-use crate::pipeline::{compress_file, Backend, CompressOptions};
+use crate::bake::run::{bake_adaptive, raw_header_with, BakeOptions, BakeReport};
+use crate::pipeline::{compress_file, Backend, CompressOptions, Denoise};
 use crate::render::image_file::Image;
 use crate::scene::Scene;
 use crate::slf::lookup::{interpolate, RawTable};
@@ -40,6 +45,7 @@ use rayon::prelude::*;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 /// A speckle is a diffuse-shape pixel brighter than the truth by more than this share of it.
 const SPECKLE_EXCESS: f32 = 0.5;
@@ -58,6 +64,11 @@ pub struct ChainParams {
     /// Output folder (created).
     pub out: PathBuf,
     pub progress: bool,
+    /// Also measure the bake denoised with these settings (`None`: only as baked).
+    pub denoise: Option<DenoiseParams>,
+    /// Measure the bake already in the output folder (`chain.slfraw`) when it is one of this
+    /// scene and plan, instead of baking again (a preview bake takes minutes).
+    pub reuse_bake: bool,
 }
 
 /// The errors of one image against the truth (see the module docs).
@@ -81,12 +92,25 @@ pub struct ChainReport {
     pub diffuse_pixels: usize,
     pub bake_seconds: f64,
     pub bake_paths: u64,
+    /// Whether the bake in the output folder was measured instead of a new one.
+    pub bake_reused: bool,
     pub adaptive: Option<AdaptiveSummary>,
     pub compress_seconds: f64,
     /// The raw bake and the compressed file, looked up.
     pub raw: ImageErrors,
     pub compressed: ImageErrors,
+    /// The same, denoised, when asked.
+    pub denoised: Option<Denoised>,
     pub out: PathBuf,
+}
+
+/// The bake's figures denoised ([`ChainParams::denoise`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Denoised {
+    /// Seconds of filtering the raw bake (every shape).
+    pub seconds: f64,
+    pub raw: ImageErrors,
+    pub compressed: ImageErrors,
 }
 
 /// A measured pixel and whether its shape is view-dependent.
@@ -110,32 +134,34 @@ pub fn chain_benchmark(
         bail!("the camera sees no light-field pixel that is not an emitter: nothing to measure");
     }
     let raw = out.join("chain.slfraw");
-    let options = BakeOptions {
-        output: raw.clone(),
-        fresh: true,
-        progress: params.progress,
-        shard: None,
+    let reused = params.reuse_bake && is_bake_of(&raw, scene, plan, params.adaptive.as_ref());
+    let bake = if reused {
+        BakeReport::default()
+    } else {
+        let options = BakeOptions {
+            output: raw.clone(),
+            fresh: true,
+            progress: params.progress,
+            shard: None,
+        };
+        bake_adaptive(scene, plan, &options, params.adaptive, cancel)?
     };
-    let bake = bake_adaptive(scene, plan, &options, params.adaptive, cancel)?;
     if bake.cancelled {
         bail!("interrupted during the bake");
     }
     let slf = out.join("chain.slf");
     let compress = compress_file(&raw, &slf, &CompressOptions::new(Backend::Cpu), cancel)?;
     let raw_image = raw_lookups(scene, &raw, &truth)?;
-    let maps = load_maps(scene, &slf)?;
-    let chain_image: Vec<Vec3> = truth
-        .pixels
-        .par_iter()
-        .zip(&truth.image)
-        .map(|(q, t)| {
-            q.as_ref()
-                .map_or(*t, |q| answer(&maps, q, Lookup::Interpolated))
-        })
-        .collect();
+    let chain_image = slf_lookups(scene, &slf, &truth)?;
     write_png(&truth.image, params, &out.join("truth.png"))?;
     write_png(&raw_image, params, &out.join("raw.png"))?;
     write_png(&chain_image, params, &out.join("chain.png"))?;
+    let denoised = match &params.denoise {
+        Some(denoise) => Some(denoised_figures(
+            scene, &raw, denoise, params, &truth, &measured, cancel,
+        )?),
+        None => None,
+    };
     Ok(ChainReport {
         quality: plan.quality.name().to_string(),
         truth_line,
@@ -143,12 +169,70 @@ pub fn chain_benchmark(
         diffuse_pixels: measured.iter().filter(|m| !m.glossy).count(),
         bake_seconds: bake.elapsed.as_secs_f64(),
         bake_paths: bake.paths,
+        bake_reused: reused,
         adaptive: bake.adaptive,
         compress_seconds: compress.shape_seconds().iter().sum(),
         raw: image_errors(&measured, &raw_image, &truth.image),
         compressed: image_errors(&measured, &chain_image, &truth.image),
+        denoised,
         out: out.clone(),
     })
+}
+
+/// Whether `raw` is a whole bake of `scene` and `plan` (sampled under `adaptive`).
+fn is_bake_of(raw: &Path, scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptive>) -> bool {
+    let expected = raw_header_with(scene, plan, adaptive);
+    RawReader::open(raw).is_ok_and(|reader| {
+        let header = reader.header();
+        header.scene_hash == expected.scene_hash && header.settings_hash == expected.settings_hash
+    })
+}
+
+/// The bake `raw` denoised with `denoise`, alone and compressed, measured as the bake is.
+fn denoised_figures(
+    scene: &Scene,
+    raw: &Path,
+    denoise: &DenoiseParams,
+    params: &ChainParams,
+    truth: &Truth,
+    measured: &[Measured],
+    cancel: &AtomicBool,
+) -> Result<Denoised> {
+    let out = &params.out;
+    let raw_denoised = out.join("chain-denoised.slfraw");
+    let seconds = denoise_raw_file(scene, raw, &raw_denoised, denoise, cancel)?;
+    let slf = out.join("chain-denoised.slf");
+    let options = CompressOptions {
+        denoise: Some(Denoise {
+            scene: Arc::new(scene.clone()),
+            params: *denoise,
+        }),
+        ..CompressOptions::new(Backend::Cpu)
+    };
+    compress_file(raw, &slf, &options, cancel)?;
+    let raw_image = raw_lookups(scene, &raw_denoised, truth)?;
+    let chain_image = slf_lookups(scene, &slf, truth)?;
+    write_png(&raw_image, params, &out.join("raw-denoised.png"))?;
+    write_png(&chain_image, params, &out.join("chain-denoised.png"))?;
+    Ok(Denoised {
+        seconds,
+        raw: image_errors(measured, &raw_image, &truth.image),
+        compressed: image_errors(measured, &chain_image, &truth.image),
+    })
+}
+
+/// The truth image with its light-field pixels looked up in the `.slf` `slf`.
+fn slf_lookups(scene: &Scene, slf: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
+    let maps = load_maps(scene, slf)?;
+    Ok(truth
+        .pixels
+        .par_iter()
+        .zip(&truth.image)
+        .map(|(q, t)| {
+            q.as_ref()
+                .map_or(*t, |q| answer(&maps, q, Lookup::Interpolated))
+        })
+        .collect())
 }
 
 /// The ground truth for the plan's shapes (cached in the output folder) and its description.
@@ -309,16 +393,29 @@ impl fmt::Display for ChainReport {
             "measured {} light-field pixels ({} on diffuse shapes; emitters left out)",
             self.pixels, self.diffuse_pixels
         )?;
-        writeln!(
-            f,
-            "bake {:.1} s, {} paths; compression (CPU) {:.1} s",
-            self.bake_seconds, self.bake_paths, self.compress_seconds
-        )?;
+        if self.bake_reused {
+            writeln!(
+                f,
+                "bake reused from the output folder; compression (CPU) {:.1} s",
+                self.compress_seconds
+            )?;
+        } else {
+            writeln!(
+                f,
+                "bake {:.1} s, {} paths; compression (CPU) {:.1} s",
+                self.bake_seconds, self.bake_paths, self.compress_seconds
+            )?;
+        }
         if let Some(summary) = &self.adaptive {
             writeln!(f, "{}", summary.line(""))?;
         }
         writeln!(f, "raw bake:   {}", self.raw)?;
         writeln!(f, "compressed: {}", self.compressed)?;
+        if let Some(d) = &self.denoised {
+            writeln!(f, "denoised ({:.2} s of filtering):", d.seconds)?;
+            writeln!(f, "raw bake:   {}", d.raw)?;
+            writeln!(f, "compressed: {}", d.compressed)?;
+        }
         write!(
             f,
             "images: {} (truth.png, raw.png, chain.png)",

@@ -1,11 +1,13 @@
 //! The à-trous filter of one direction cell over one shape's texels (module docs: "The
-//! filter", "Noise"): demodulate, estimate the noise, filter level by level with the variance
-//! carried along, remodulate, refill the gutter.
+//! filter", "Noise", "Energy"): demodulate, estimate the noise, filter level by level with the
+//! variance carried along, keep each chart's energy, remodulate, refill the gutter.
 #![forbid(unsafe_code)]
+
+use std::collections::BTreeMap;
 
 use glam::Vec3;
 
-use super::guide::{ShapeGuide, NONE, TAPS};
+use super::guide::{ShapeGuide, NONE};
 use super::DenoiseParams;
 use crate::bake::position_map::TexelKind;
 
@@ -60,7 +62,26 @@ pub(super) fn filter_column(
     for level in 0..params.levels {
         cell = filter_level(guide, &cell, level, params);
     }
+    preserve_energy(guide, &mut cell, &raw, &modulation);
     remodulate(guide, &cell, &raw, &modulation)
+}
+
+/// Scales every chart's filtered values so that the chart's total luminance over its active
+/// texels is the bake's (module docs: "Energy"): the filter's asymmetric treatment of
+/// fireflies would otherwise drop their energy, where this spreads it over their chart.
+fn preserve_energy(guide: &ShapeGuide, cell: &mut Cell, raw: &[Vec3], modulation: &[Vec3]) {
+    let mut sums: BTreeMap<u32, (f64, f64)> = BTreeMap::new();
+    for t in (0..guide.texels()).filter(|&t| cell.active[t]) {
+        let entry = sums.entry(guide.charts[t]).or_default();
+        entry.0 += f64::from(luminance(raw[t]));
+        entry.1 += f64::from(luminance(cell.value[t] * modulation[t]));
+    }
+    for t in (0..guide.texels()).filter(|&t| cell.active[t]) {
+        let (baked, filtered) = sums[&guide.charts[t]];
+        if filtered > 0.0 && baked > 0.0 {
+            cell.value[t] *= (baked / filtered) as f32;
+        }
+    }
 }
 
 /// What texel `t`'s radiance is divided by before filtering: its albedo, or 1 when
@@ -196,8 +217,7 @@ fn filter_level(guide: &ShapeGuide, cell: &Cell, level: u32, params: &DenoisePar
         let centre = luminance(cell.value[p]);
         let scale = params.sigma_luminance * cell.variance[p].sqrt() + 1e-3 * centre.abs() + 1e-12;
         let (mut sum, mut sum_w, mut sum_var) = (Vec3::ZERO, 0f32, 0f32);
-        for tap in 0..TAPS {
-            let geometric = weights[p][tap];
+        for (tap, &geometric) in weights[p].iter().enumerate() {
             let Some(q) = guide.tap_texel(p, tap, step) else {
                 continue;
             };

@@ -53,8 +53,20 @@
 //! the mean of its same-chart 4-neighbours, relative to that mean and scaled by √(1 + 1/k) for
 //! k neighbours, and σ_rel = 1.4826·median|r| (the MAD, so edges and fireflies do not inflate
 //! it). Either way σ_p = σ_rel·max(ℓ_p, median of its 3×3 same-chart neighbourhood): a
-//! firefly gets a wide σ and is averaged away, a dark speckle gets its neighbourhood's σ and
-//! is pulled up, instead of each protecting itself as an "edge".
+//! firefly gets a σ in proportion to its own value and is averaged away, a dark speckle gets
+//! its neighbourhood's σ and is pulled up, instead of each protecting itself as an "edge".
+//! The firefly rule holds where σ_ℓ·σ_rel is about 1 or more (a low-spp bake, σ_rel ≳ 25%);
+//! in a cleaner cell a texel many times brighter than its neighbours is kept as detail.
+//!
+//! # Energy
+//!
+//! The luminance weight is asymmetric on purpose, and that alone would lose energy: a
+//! firefly's neighbours leave it out while it averages them in, so the rare paths' light (on
+//! `cornell-metal.gltf`, caustics off the metal spheres) would vanish, about 4% of the image's
+//! mean at draft. After the last level each chart's values are therefore scaled so that its
+//! total luminance over its filtered texels equals the bake's: the rare paths' energy is
+//! spread over their chart instead of lost. Measured at draft on `cornell-metal.gltf` this
+//! also gave the lowest wall error of the variants tried (BENCHMARKS.md, "Denoising").
 //!
 //! # Borders, gutter, empty texels
 //!
@@ -62,6 +74,15 @@
 //! nearest covered texel of its own chart (its demodulated value times the gutter texel's own
 //! albedo and coverage), so bilinear reconstruction at a chart border reads the chart's own
 //! denoised radiance. Empty texels keep their baked value (zero, no sample).
+//!
+//! # Which shapes
+//!
+//! By default only view-independent shapes (one direction cell: the diffuse walls) are
+//! filtered. On a view-dependent shape each cell's image over the texels holds the highlight
+//! as a few bright texels, which the filter reads as fireflies and flattens: on
+//! `cornell-metal.gltf` at draft that lowered the metal spheres' brightness by several percent
+//! and raised their error, where the walls' error fell to less than a third
+//! (BENCHMARKS.md, "Denoising"). [`DenoiseParams::view_dependent`] filters them too.
 //!
 //! # Determinism
 //!
@@ -103,6 +124,10 @@ pub struct DenoiseParams {
     pub sigma_albedo: f32,
     /// Filter radiance divided by albedo (and multiply back). Default `true`.
     pub demodulate: bool,
+    /// Filter view-dependent shapes (more than one direction cell) too. Default `false`: on
+    /// the measured scenes it raised their error (BENCHMARKS.md, "Denoising"; module docs,
+    /// "Which shapes").
+    pub view_dependent: bool,
 }
 
 impl Default for DenoiseParams {
@@ -114,6 +139,7 @@ impl Default for DenoiseParams {
             normal_power: 32.0,
             sigma_albedo: 0.1,
             demodulate: true,
+            view_dependent: false,
         }
     }
 }
@@ -144,7 +170,7 @@ impl DenoiseParams {
     }
 
     /// The words a denoised result's settings hash adds to the bake's.
-    fn hash_words(&self) -> [u64; 6] {
+    fn hash_words(&self) -> [u64; 7] {
         [
             u64::from(self.levels),
             u64::from(self.sigma_luminance.to_bits()),
@@ -152,12 +178,13 @@ impl DenoiseParams {
             u64::from(self.normal_power.to_bits()),
             u64::from(self.sigma_albedo.to_bits()),
             u64::from(self.demodulate),
+            u64::from(self.view_dependent),
         ]
     }
 }
 
 /// Tags a settings hash as denoised (an arbitrary constant: "denoise" in ASCII).
-const DENOISE_TAG: u64 = 0x6465_6e6f_6973_65;
+const DENOISE_TAG: u64 = 0x0064_656e_6f69_7365;
 
 /// The settings hash of a result denoised with `params` from a bake of `settings_hash`.
 pub fn denoised_settings_hash(settings_hash: u64, params: &DenoiseParams) -> u64 {
@@ -168,7 +195,8 @@ pub fn denoised_settings_hash(settings_hash: u64, params: &DenoiseParams) -> u64
 
 /// One shape's matrix `data` (m·n·3 floats, row-major: the raw bake's layout) denoised over
 /// `guide` (module docs); `relative_error`: the bake's relative standard error per cell (m·n)
-/// when it has one.
+/// when it has one. A view-dependent shape comes back as it is unless
+/// [`DenoiseParams::view_dependent`].
 pub fn denoise_shape(
     guide: &ShapeGuide,
     data: &[f32],
@@ -182,6 +210,9 @@ pub fn denoise_shape(
         "denoise: a matrix of {} floats for {m} texels × {n} directions × RGB",
         data.len()
     );
+    if n > 1 && !params.view_dependent {
+        return Ok(data.to_vec());
+    }
     if let Some(errors) = relative_error {
         ensure!(
             errors.len() == m * n,
