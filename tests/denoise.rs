@@ -1,22 +1,28 @@
 //! The texture-space denoiser (`bake::denoise`): charts never bleed into each other, gutter
 //! and empty texels follow their rules, denoising a furnace bake lowers its error against the
-//! known answer, checker texture detail survives, the bake's error estimate steers the
-//! filter, and the result is bit-identical on one or two threads.
+//! known answer, checker texture detail survives, a firefly is flattened without losing its
+//! chart's energy, the bake's error estimate steers the filter, the result is bit-identical on
+//! one or two threads, and a denoised bake or `.slf` names itself by its settings hash.
 
 mod common;
 
 use common::shapes::inward_sphere;
 use common::{Rng, TempDir};
 use glam::{Vec2, Vec3, Vec4};
-use slfvk::bake::denoise::{bake_guides, denoise_shape, DenoiseParams, ShapeGuide};
+use slfvk::bake::denoise::{
+    bake_guides, denoise_raw_file, denoise_shape, denoised_settings_hash, DenoiseParams, ShapeGuide,
+};
 use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::position_map::{rasterize, PositionMap, PositionMapParams, TexelKind};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::DirectionGrid;
+use slfvk::pipeline::{compress_file, Backend, CompressOptions, Denoise};
 use slfvk::scene::{Material, Scene, Shape, Texture, TextureRef, Wrap};
+use slfvk::slf::compressed::SlfReader;
 use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
 use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 fn lambert(albedo: f32, emissive: f32) -> Material {
     Material {
@@ -394,4 +400,57 @@ fn a_firefly_is_flattened_and_its_chart_keeps_its_energy() {
         (after / before - 1.0).abs() < 1e-4,
         "the chart's energy changed from {before} to {after}"
     );
+}
+
+#[test]
+fn a_denoised_bake_and_its_slf_name_themselves_and_a_foreign_scene_is_refused() {
+    let dir = TempDir::new("denoise-files");
+    let (scene, reader) = furnace_bake(&dir, 2);
+    let params = DenoiseParams::default();
+    let raw = reader.path().to_path_buf();
+    let out = dir.file("denoised.slfraw");
+    let cancel = AtomicBool::new(false);
+    denoise_raw_file(&scene, &raw, &out, &params, &cancel).unwrap();
+    let denoised = RawReader::open(&out).unwrap();
+    let expected_hash = denoised_settings_hash(reader.header().settings_hash, &params);
+    assert_eq!(denoised.header().settings_hash, expected_hash);
+    assert_ne!(expected_hash, reader.header().settings_hash);
+    assert_eq!(denoised.header().shapes, reader.header().shapes);
+    let guides = bake_guides(&scene, reader.header(), &params).unwrap();
+    let want = denoise_shape(&guides[0], &reader.read_shape(0).unwrap(), None, &params).unwrap();
+    assert_eq!(denoised.read_shape(0).unwrap(), want);
+
+    let slf = dir.file("denoised.slf");
+    let options = CompressOptions {
+        denoise: Some(Denoise {
+            scene: Arc::new(scene.clone()),
+            params,
+        }),
+        ..CompressOptions::new(Backend::Cpu)
+    };
+    compress_file(&raw, &slf, &options, &cancel).unwrap();
+    let header = SlfReader::open(&slf).unwrap().header().clone();
+    assert_eq!(header.settings_hash, expected_hash);
+
+    let mut other = scene.clone();
+    other.materials[0].base_color = Vec4::new(0.4, 0.4, 0.4, 1.0);
+    let refused = denoise_raw_file(&other, &raw, &dir.file("x.slfraw"), &params, &cancel);
+    let message = format!("{:#}", refused.unwrap_err());
+    assert!(
+        message.contains("baked from another scene") && message.contains("furnace.slfraw"),
+        "{message}"
+    );
+    let refused = compress_file(
+        &raw,
+        &dir.file("x.slf"),
+        &CompressOptions {
+            denoise: Some(Denoise {
+                scene: Arc::new(other),
+                params,
+            }),
+            ..CompressOptions::new(Backend::Cpu)
+        },
+        &cancel,
+    );
+    assert!(format!("{:#}", refused.unwrap_err()).contains("baked from another scene"));
 }
