@@ -12,11 +12,14 @@ use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::denoise::{
     bake_guides, denoise_raw_file, denoise_shape, denoised_settings_hash, DenoiseParams, ShapeGuide,
 };
-use slfvk::bake::plan::{plan, Quality};
+use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::bake::position_map::{rasterize, PositionMap, PositionMapParams, TexelKind};
 use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::DirectionGrid;
-use slfvk::pipeline::{compress_file, Backend, CompressOptions, Denoise};
+use slfvk::pipeline::{
+    compress_file, find_or_build_slf, find_or_build_slf_denoised, Backend, CompressOptions,
+    Denoise, SlfKey, SlfSource,
+};
 use slfvk::scene::{Material, Scene, Shape, Texture, TextureRef, Wrap};
 use slfvk::slf::compressed::SlfReader;
 use slfvk::slf::raw::RawReader;
@@ -149,8 +152,9 @@ fn two_charts_side_by_side_never_bleed_and_gutter_and_empty_texels_follow_their_
     }
 }
 
-/// The closed emissive Lambertian sphere (L = Le / (1 − a) everywhere), baked at `spp`.
-fn furnace_bake(dir: &TempDir, spp: u32) -> (Scene, RawReader) {
+/// The closed emissive Lambertian sphere (L = Le / (1 − a) everywhere) and its 32² plan at
+/// `spp`.
+fn furnace(spp: u32) -> (Scene, BakePlan) {
     let scene = Scene {
         name: "furnace".into(),
         shapes: vec![inward_sphere(1.0, 64, 32)],
@@ -164,6 +168,12 @@ fn furnace_bake(dir: &TempDir, spp: u32) -> (Scene, RawReader) {
         ..Default::default()
     };
     let p = plan(&scene, Quality::Draft, &overrides, 3).unwrap();
+    (scene, p)
+}
+
+/// [`furnace`] baked.
+fn furnace_bake(dir: &TempDir, spp: u32) -> (Scene, RawReader) {
+    let (scene, p) = furnace(spp);
     let raw = dir.file("furnace.slfraw");
     let options = BakeOptions {
         output: raw.clone(),
@@ -453,4 +463,39 @@ fn a_denoised_bake_and_its_slf_name_themselves_and_a_foreign_scene_is_refused() 
         &cancel,
     );
     assert!(format!("{:#}", refused.unwrap_err()).contains("baked from another scene"));
+}
+
+#[test]
+fn the_denoised_and_the_plain_slf_have_their_own_cache_keys_and_share_one_raw_bake() {
+    let cache = TempDir::new("denoise-cache");
+    let (scene, p) = furnace(2);
+    let params = DenoiseParams::default();
+    let cancel = AtomicBool::new(false);
+    let denoised =
+        find_or_build_slf_denoised(&scene, None, &p, &cache.0, Some(&params), &cancel).unwrap();
+    let key = SlfKey::new(&scene, &p);
+    assert!(matches!(denoised, SlfSource::Built(_)), "{denoised:?}");
+    assert!(key.denoised(&params).matches(denoised.path()));
+    assert!(!key.matches(denoised.path()));
+    let raw_bake = cache
+        .file(&key.cache_name("builtin"))
+        .with_extension("slfraw");
+    let baked_at = std::fs::metadata(&raw_bake).unwrap().modified().unwrap();
+    let plain = find_or_build_slf(&scene, None, &p, &cache.0, &cancel).unwrap();
+    assert!(matches!(plain, SlfSource::Built(_)) && key.matches(plain.path()));
+    assert_ne!(plain.path(), denoised.path());
+    let raws: Vec<String> = cache
+        .entries()
+        .into_iter()
+        .filter(|e| e.ends_with(".slfraw"))
+        .collect();
+    assert_eq!(raws.len(), 1, "{:?}", cache.entries());
+    assert_eq!(
+        std::fs::metadata(&raw_bake).unwrap().modified().unwrap(),
+        baked_at,
+        "baked again"
+    );
+    let again =
+        find_or_build_slf_denoised(&scene, None, &p, &cache.0, Some(&params), &cancel).unwrap();
+    assert_eq!(again, SlfSource::Found(denoised.path().to_path_buf()));
 }

@@ -5,6 +5,7 @@
 mod common;
 
 use glam::{Mat4, Vec3};
+use slfvk::bake::denoise::DenoiseParams;
 use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::pipeline::{
     find_or_build_slf, raw_beside, slf_candidates, SlfKey, SlfSource, DEFAULT_SEED,
@@ -544,7 +545,9 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
     // And the library's offscreen render of that camera (RGBA8 UNORM, sRGB-encoded by the
     // shader rather than by the hardware: a rounding step apart).
     let scene = builtin_scene();
-    let key = SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED));
+    // `slfvk run` denoises by default: its `.slf` has the denoised key.
+    let key =
+        SlfKey::new(&scene, &draft_plan(&scene, DEFAULT_SEED)).denoised(&DenoiseParams::default());
     let slf = SlfReader::open(&dir.join("slfvk").join(key.cache_name("builtin"))).unwrap();
     let terms = slf
         .shapes()
