@@ -3,7 +3,9 @@
 //!
 //! A build says what it does on stderr as it goes (why it bakes, the bake's progress bars, the
 //! compression figures), since it runs before a viewer or a host shows anything and can take
-//! minutes. It compresses on the GPU, or on the CPU when no Vulkan device exists or the device
+//! minutes. A complete raw bake of the plan already in the cache (a lost `.slf`, or the
+//! other of the plain and the denoised `.slf`) is compressed again without baking. It
+//! compresses on the GPU, or on the CPU when no Vulkan device exists or the device
 //! is a CPU implementation (lavapipe), where the CPU backend is far faster. Ctrl-C (the
 //! cancel flag) stops the bake after its current tile and keeps the rows for the next run.
 #![forbid(unsafe_code)]
@@ -72,15 +74,17 @@ pub fn find_or_build_slf_denoised(
     }
     let target = candidates.last().context("no cache candidate")?.clone();
     let looked: Vec<String> = candidates.iter().map(|p| p.display().to_string()).collect();
-    eprintln!(
-        "no up-to-date .slf for scene {:?} (looked at {}): baking at quality {} first",
+    let looked = format!(
+        "no up-to-date .slf for scene {:?} (looked at {})",
         scene.name,
-        looked.join(", "),
-        plan.quality.name()
+        looked.join(", ")
     );
     std::fs::create_dir_all(cache).with_context(|| format!("creating {}", cache.display()))?;
     let raw = plain_raw(scene_path, &plain, cache);
-    if raw_beside(&raw.with_extension("slf"), &plain).is_none() {
+    if raw_beside(&raw.with_extension("slf"), &plain).is_some() {
+        eprintln!("{looked}: compressing its raw bake {}", raw.display());
+    } else {
+        eprintln!("{looked}: baking at quality {} first", plan.quality.name());
         bake_for_cache(scene, plan, &raw, cancel)?;
     }
     let denoise = denoise.map(|params| Denoise {
