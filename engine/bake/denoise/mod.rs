@@ -84,6 +84,13 @@
 //! and raised their error, where the walls' error fell to less than a third
 //! (BENCHMARKS.md, "Denoising"). [`DenoiseParams::view_dependent`] filters them too.
 //!
+//! # Cost
+//!
+//! The geometric weights do not depend on the cell, so [`ShapeGuide`] computes them once:
+//! 25 per texel and level, 400 bytes per texel at the default 4 levels (105 MB for a 512²
+//! shape; a shape near the position map's limit of 2^26 texels would need 27 GB, which this
+//! does not guard against). Filtering then costs 25 taps per texel, level and cell.
+//!
 //! # Determinism
 //!
 //! The filter has no random numbers; cells are filtered in parallel, each into its own
