@@ -335,6 +335,30 @@ fn denoising_is_bit_identical_on_one_or_two_threads() {
     };
     let (one, two) = (run(1), run(2));
     let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    // One cell: the filter is parallel over texels instead.
+    let wall = scene_of(
+        quads(&[(Vec2::ZERO, Vec2::ONE)]),
+        lambert(0.5, 0.0),
+        Vec::new(),
+    );
+    let wall_map = map_of(&wall, 40, 40);
+    let mut rng = Rng(4);
+    let wall_data: Vec<f32> = (0..40 * 40 * 3)
+        .map(|_| 1.0 + 0.3 * noise(&mut rng))
+        .collect();
+    let run_wall = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let guide =
+                ShapeGuide::new(&wall, &wall.shapes[0], &wall_map, one_direction(), &params)
+                    .unwrap();
+            denoise_shape(&guide, &wall_data, None, &params).unwrap()
+        })
+    };
+    assert_eq!(bits(&run_wall(1)), bits(&run_wall(2)));
     assert_eq!(bits(&one), bits(&two));
     assert_ne!(bits(&one), bits(&data), "the filter changed nothing");
     for (i, (&d, &o)) in data.iter().zip(&one).enumerate() {

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 
 use glam::Vec3;
 
-use super::guide::{ShapeGuide, NONE};
+use rayon::prelude::*;
+
+use super::guide::{ShapeGuide, NONE, TAPS};
 use super::DenoiseParams;
 use crate::bake::position_map::TexelKind;
 
@@ -210,33 +212,49 @@ fn relative_noise(guide: &ShapeGuide, luma: &[f32], active: &[bool]) -> f32 {
 /// its variance Σw²σ²/(Σw)².
 fn filter_level(guide: &ShapeGuide, cell: &Cell, level: u32, params: &DenoiseParams) -> Cell {
     let step = 1usize << level;
-    let weights = &guide.weights[level as usize];
-    let mut value = cell.value.clone();
-    let mut variance = cell.variance.clone();
-    for p in (0..guide.texels()).filter(|&p| cell.active[p]) {
-        let centre = luminance(cell.value[p]);
-        let scale = params.sigma_luminance * cell.variance[p].sqrt() + 1e-3 * centre.abs() + 1e-12;
-        let (mut sum, mut sum_w, mut sum_var) = (Vec3::ZERO, 0f32, 0f32);
-        for (tap, &geometric) in weights[p].iter().enumerate() {
-            let Some(q) = guide.tap_texel(p, tap, step) else {
-                continue;
-            };
-            if geometric == 0.0 || !cell.active[q] {
-                continue;
-            }
-            let w = geometric * (-(luminance(cell.value[q]) - centre).abs() / scale).exp();
-            sum += cell.value[q] * w;
-            sum_w += w;
-            sum_var += w * w * cell.variance[q];
-        }
-        if sum_w > 0.0 {
-            value[p] = sum / sum_w;
-            variance[p] = sum_var / (sum_w * sum_w);
-        }
-    }
+    let weights = guide.weights_of_level(level, params);
+    let (value, variance): (Vec<Vec3>, Vec<f32>) = (0..guide.texels())
+        .into_par_iter()
+        .map(|p| filter_texel(guide, cell, &weights[p], p, step, params))
+        .unzip();
     Cell {
         value,
         variance,
         active: cell.active.clone(),
+    }
+}
+
+/// Texel `p`'s value and variance after one level with `weights` (its taps' geometric weights).
+fn filter_texel(
+    guide: &ShapeGuide,
+    cell: &Cell,
+    weights: &[f32; TAPS],
+    p: usize,
+    step: usize,
+    params: &DenoiseParams,
+) -> (Vec3, f32) {
+    let unchanged = (cell.value[p], cell.variance[p]);
+    if !cell.active[p] {
+        return unchanged;
+    }
+    let centre = luminance(cell.value[p]);
+    let scale = params.sigma_luminance * cell.variance[p].sqrt() + 1e-3 * centre.abs() + 1e-12;
+    let (mut sum, mut sum_w, mut sum_var) = (Vec3::ZERO, 0f32, 0f32);
+    for (tap, &geometric) in weights.iter().enumerate() {
+        let Some(q) = guide.tap_texel(p, tap, step) else {
+            continue;
+        };
+        if geometric == 0.0 || !cell.active[q] {
+            continue;
+        }
+        let w = geometric * (-(luminance(cell.value[q]) - centre).abs() / scale).exp();
+        sum += cell.value[q] * w;
+        sum_w += w;
+        sum_var += w * w * cell.variance[q];
+    }
+    if sum_w > 0.0 {
+        (sum / sum_w, sum_var / (sum_w * sum_w))
+    } else {
+        unchanged
     }
 }

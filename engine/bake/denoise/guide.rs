@@ -3,10 +3,12 @@
 //! independent of the direction cell (module docs: "Guides").
 #![forbid(unsafe_code)]
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 use anyhow::{ensure, Result};
 use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 use super::DenoiseParams;
 use crate::bake::position_map::{PositionMap, TexelKind};
@@ -37,9 +39,14 @@ pub struct ShapeGuide {
     geometric_normals: Vec<Vec3>,
     /// Per gutter texel, the covered texel of its own chart it is refilled from, else [`NONE`].
     pub(super) refill: Vec<u32>,
-    /// Per level, per texel, per tap: kernel × position × normal × albedo weight, 0 where the
-    /// tap leaves the map, is not a covered texel or lies in another chart.
-    pub(super) weights: Vec<Vec<[f32; TAPS]>>,
+    /// World positions and shading normals, for the weights.
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    /// The median world distance between adjacent texels of a chart.
+    spacing: f32,
+    /// For a shape of several cells, per level [`ShapeGuide::level_weights`], computed once for
+    /// all its cells; empty for one cell, whose filter computes each level's as it goes.
+    weights: Vec<Vec<[f32; TAPS]>>,
     /// The cells of the shape's matrix, and whether its surface transmits.
     grid: DirectionGrid,
     transmissive: bool,
@@ -82,8 +89,6 @@ impl ShapeGuide {
                 .map(|s| s.as_ref().map_or(zero, f))
                 .collect()
         };
-        let positions = field(|s| s.position);
-        let normals = field(|s| s.normal);
         let mut guide = ShapeGuide {
             width: map.width as usize,
             height: map.height as usize,
@@ -92,6 +97,9 @@ impl ShapeGuide {
             albedo,
             geometric_normals: field(|s| s.geometric_normal),
             refill: Vec::new(),
+            positions: field(|s| s.position),
+            normals: field(|s| s.normal),
+            spacing: 1.0,
             weights: Vec::new(),
             grid,
             transmissive: scene
@@ -100,10 +108,12 @@ impl ShapeGuide {
                 .is_some_and(|m| m.transmission > 0.0),
         };
         guide.refill = guide.refill_sources();
-        let spacing = guide.texel_spacing(&positions);
-        guide.weights = (0..params.levels)
-            .map(|level| guide.level_weights(level, spacing, &positions, &normals, params))
-            .collect();
+        guide.spacing = guide.texel_spacing();
+        if grid.len() > 1 {
+            guide.weights = (0..params.levels)
+                .map(|level| guide.level_weights(level, params))
+                .collect();
+        }
         Ok(guide)
     }
 
@@ -160,7 +170,8 @@ impl ShapeGuide {
 
     /// The median world distance between horizontally or vertically adjacent covered texels of
     /// one chart: the scale of the position weight (1 when no two are adjacent).
-    fn texel_spacing(&self, positions: &[Vec3]) -> f32 {
+    fn texel_spacing(&self) -> f32 {
+        let positions = &self.positions;
         let mut distances: Vec<f32> = (0..self.texels())
             .flat_map(|t| [(t, t + 1), (t, t + self.width)])
             .filter(|&(a, b)| b < self.texels() && (b != a + 1 || b % self.width != 0))
@@ -180,20 +191,29 @@ impl ShapeGuide {
         }
     }
 
-    /// Level `level`'s weights (step 2^level texels).
-    fn level_weights(
+    /// Level `level`'s weights (step 2^level texels): per texel, per tap, kernel × position ×
+    /// normal × albedo weight, 0 where the tap leaves the map, is not a covered texel or lies
+    /// in another chart. Precomputed ones when the guide holds them.
+    pub(super) fn weights_of_level(
         &self,
         level: u32,
-        spacing: f32,
-        positions: &[Vec3],
-        normals: &[Vec3],
         params: &DenoiseParams,
-    ) -> Vec<[f32; TAPS]> {
+    ) -> Cow<'_, [[f32; TAPS]]> {
+        match self.weights.get(level as usize) {
+            Some(weights) => Cow::Borrowed(weights),
+            None => Cow::Owned(self.level_weights(level, params)),
+        }
+    }
+
+    /// [`ShapeGuide::weights_of_level`], computed (in parallel over texels).
+    fn level_weights(&self, level: u32, params: &DenoiseParams) -> Vec<[f32; TAPS]> {
+        let (positions, normals) = (&self.positions, &self.normals);
         let step = 1usize << level;
-        let position_scale = params.sigma_position * step as f32 * spacing;
+        let position_scale = params.sigma_position * step as f32 * self.spacing;
         let position_norm = 1.0 / (2.0 * position_scale * position_scale);
         let albedo_norm = 1.0 / (2.0 * params.sigma_albedo * params.sigma_albedo);
         (0..self.texels())
+            .into_par_iter()
             .map(|p| {
                 let mut taps = [0f32; TAPS];
                 for (tap, weight) in taps.iter_mut().enumerate() {

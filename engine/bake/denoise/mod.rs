@@ -86,16 +86,17 @@
 //!
 //! # Cost
 //!
-//! The geometric weights do not depend on the cell, so [`ShapeGuide`] computes them once:
-//! 25 per texel and level, 400 bytes per texel at the default 4 levels (105 MB for a 512²
-//! shape; a shape near the position map's limit of 2^26 texels would need 27 GB, which this
-//! does not guard against). Filtering then costs 25 taps per texel, level and cell.
+//! The geometric weights do not depend on the cell: for a shape of several cells
+//! [`ShapeGuide`] computes them once, 25 per texel and level (400 bytes per texel at the
+//! default 4 levels, at most a few times the matrix itself for Z·W ≥ 8 cells). A shape of one
+//! cell computes each level's as it filters it and drops it (100 bytes per texel at a time).
+//! Filtering costs 25 taps per texel, level and cell, in parallel over cells and over texels.
 //!
 //! # Determinism
 //!
-//! The filter has no random numbers; cells are filtered in parallel, each into its own
-//! buffer, and put together in column order, so the result is bit-identical for any thread
-//! count.
+//! The filter has no random numbers; cells and the texels of a level are filtered in
+//! parallel, each into its own slot, and each chart's energy is summed in texel order, so the
+//! result is bit-identical for any thread count.
 #![forbid(unsafe_code)]
 
 mod filter;
