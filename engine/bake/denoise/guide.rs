@@ -72,15 +72,7 @@ impl ShapeGuide {
             map.kinds.len(),
             map.samples.len()
         );
-        let triangle_charts = triangle_charts(shape);
-        let chart_of = |t: usize| match map.samples[t] {
-            Some(s) => triangle_charts
-                .get(s.triangle as usize)
-                .copied()
-                .unwrap_or(NONE),
-            None => NONE,
-        };
-        let charts: Vec<u32> = (0..map.kinds.len()).map(chart_of).collect();
+        let charts = texel_charts(shape, map);
         let albedo = texel_albedo(scene, shape, map);
         let zero = Vec3::ZERO;
         let field = |f: fn(&crate::bake::position_map::SurfaceSample) -> Vec3| -> Vec<Vec3> {
@@ -263,6 +255,20 @@ impl ShapeGuide {
             })
             .collect()
     }
+}
+
+/// Per texel of `map`, the chart of its sample's triangle ([`triangle_charts`]), [`NONE`] for
+/// an empty texel.
+fn texel_charts(shape: &Shape, map: &PositionMap) -> Vec<u32> {
+    let triangle_charts = triangle_charts(shape);
+    map.samples
+        .iter()
+        .map(|sample| {
+            sample
+                .and_then(|s| triangle_charts.get(s.triangle as usize).copied())
+                .unwrap_or(NONE)
+        })
+        .collect()
 }
 
 /// Per triangle of `shape`, its UV chart: the smallest triangle index of its connected
