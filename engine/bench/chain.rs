@@ -15,8 +15,11 @@
 //!   diffuse shapes (one direction per point) and view-dependent ones;
 //! - PSNR of the tone-mapped image (exposure 0), what a person sees;
 //! - the mean ratio Σ lum(L) / Σ lum(L̃) (bias shows here, noise mostly averages out);
-//! - *speckles*: diffuse-shape pixels whose luminance exceeds the truth's by more than half
-//!   (and by more than 1% of the mean), the coloured dots of a path tracer's rare paths.
+//! - *speckles*: diffuse-shape pixels whose luminance exceeds by more than half (and by more
+//!   than 1% of the mean) both the median of their 7×7 neighbours on the same shape in the
+//!   image and the truth at the pixel: isolated bright dots the truth lacks, the coloured dots
+//!   of a path tracer's rare paths (the truth's own rare bright pixels are no dots of the
+//!   image, so they make none).
 //!
 //! The output folder gets `truth.png`, `raw.png` and `chain.png` (light-field pixels looked up,
 //! the others copied from the truth), the bake and the `.slf`.
@@ -47,8 +50,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-/// A speckle is a diffuse-shape pixel brighter than the truth by more than this share of it.
+/// A speckle is a diffuse-shape pixel brighter than its neighbourhood by more than this share.
 const SPECKLE_EXCESS: f32 = 0.5;
+/// The neighbourhood of a speckle: (2r + 1)² pixels, wide enough that a hot draft texel
+/// (about 3 pixels across at 128², spread by the bilinear lookup) is not its own median.
+const SPECKLE_RADIUS: usize = 3;
 
 /// What to measure.
 #[derive(Clone, Debug)]
@@ -116,6 +122,7 @@ pub struct Denoised {
 /// A measured pixel and whether its shape is view-dependent.
 struct Measured {
     pixel: usize,
+    shape: usize,
     glossy: bool,
 }
 
@@ -172,8 +179,8 @@ pub fn chain_benchmark(
         bake_reused: reused,
         adaptive: bake.adaptive,
         compress_seconds: compress.shape_seconds().iter().sum(),
-        raw: image_errors(&measured, &raw_image, &truth.image),
-        compressed: image_errors(&measured, &chain_image, &truth.image),
+        raw: image_errors(&measured, &raw_image, &truth.image, params.width),
+        compressed: image_errors(&measured, &chain_image, &truth.image, params.width),
         denoised,
         out: out.clone(),
     })
@@ -216,8 +223,8 @@ fn denoised_figures(
     write_png(&chain_image, params, &out.join("chain-denoised.png"))?;
     Ok(Denoised {
         seconds,
-        raw: image_errors(measured, &raw_image, &truth.image),
-        compressed: image_errors(measured, &chain_image, &truth.image),
+        raw: image_errors(measured, &raw_image, &truth.image, params.width),
+        compressed: image_errors(measured, &chain_image, &truth.image, params.width),
     })
 }
 
@@ -284,6 +291,7 @@ fn measured_pixels(scene: &Scene, plan: &BakePlan, truth: &Truth) -> Vec<Measure
             let planned = plan.shapes.iter().find(|p| p.shape == query.shape)?;
             (!emissive).then_some(Measured {
                 pixel,
+                shape: query.shape,
                 glossy: planned.view_dependent,
             })
         })
@@ -324,7 +332,7 @@ fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
 }
 
 /// The errors of `image` against `truth` over the measured pixels.
-fn image_errors(measured: &[Measured], image: &[Vec3], truth: &[Vec3]) -> ImageErrors {
+fn image_errors(measured: &[Measured], image: &[Vec3], truth: &[Vec3], width: u32) -> ImageErrors {
     let pick = |glossy: Option<bool>| -> (Vec<Vec3>, Vec<Vec3>) {
         measured
             .iter()
@@ -337,15 +345,6 @@ fn image_errors(measured: &[Measured], image: &[Vec3], truth: &[Vec3]) -> ImageE
     let (glossy, glossy_truth) = pick(Some(true));
     let (rel_rmse, psnr_db) = errors(&all, &all_truth);
     let sum = |v: &[Vec3]| v.iter().map(|c| f64::from(luminance(*c))).sum::<f64>();
-    let mean_truth = (sum(&all_truth) / all_truth.len().max(1) as f64) as f32;
-    let speckles = diffuse
-        .iter()
-        .zip(&diffuse_truth)
-        .filter(|(l, t)| {
-            let (l, t) = (luminance(**l), luminance(**t));
-            l - t > SPECKLE_EXCESS * t && l - t > 0.01 * mean_truth
-        })
-        .count();
     let rmse_or_zero = |a: &[Vec3], t: &[Vec3]| if a.is_empty() { 0.0 } else { errors(a, t).0 };
     ImageErrors {
         rel_rmse,
@@ -353,8 +352,51 @@ fn image_errors(measured: &[Measured], image: &[Vec3], truth: &[Vec3]) -> ImageE
         glossy_rel_rmse: rmse_or_zero(&glossy, &glossy_truth),
         psnr_db,
         mean_ratio: sum(&all) / sum(&all_truth).max(f64::MIN_POSITIVE),
-        speckles,
+        speckles: speckles(measured, image, truth, width),
     }
+}
+
+/// The speckles of `image` (see the module docs): diffuse-shape pixels brighter by more than
+/// [`SPECKLE_EXCESS`] (and 1% of the mean) than both the median of their neighbours on the
+/// same shape in the image and the truth at the pixel. The first makes it an isolated dot (the
+/// truth's own rare bright pixels are no dots of the image), the second one the truth lacks
+/// (a bright checker cell is in both).
+fn speckles(measured: &[Measured], image: &[Vec3], truth: &[Vec3], width: u32) -> usize {
+    let width = width as usize;
+    let mut shape_of = vec![None; image.len()];
+    for m in measured.iter().filter(|m| !m.glossy) {
+        shape_of[m.pixel] = Some(m.shape);
+    }
+    let mean = measured
+        .iter()
+        .map(|m| luminance(truth[m.pixel]))
+        .sum::<f32>()
+        / measured.len().max(1) as f32;
+    let height = image.len() / width.max(1);
+    measured
+        .par_iter()
+        .filter(|m| !m.glossy)
+        .filter(|m| {
+            let (x, y) = (m.pixel % width, m.pixel / width);
+            let mut near = Vec::new();
+            for ny in y.saturating_sub(SPECKLE_RADIUS)..(y + SPECKLE_RADIUS + 1).min(height) {
+                for nx in x.saturating_sub(SPECKLE_RADIUS)..(x + SPECKLE_RADIUS + 1).min(width) {
+                    let q = ny * width + nx;
+                    if q != m.pixel && shape_of[q] == Some(m.shape) {
+                        near.push(luminance(image[q]));
+                    }
+                }
+            }
+            if near.len() < 8 {
+                return false;
+            }
+            let mid = near.len() / 2;
+            let median = *near.select_nth_unstable_by(mid, f32::total_cmp).1;
+            let l = luminance(image[m.pixel]);
+            let above = |reference: f32| l > (1.0 + SPECKLE_EXCESS) * reference + 0.01 * mean;
+            above(median) && above(luminance(truth[m.pixel]))
+        })
+        .count()
 }
 
 fn write_png(pixels: &[Vec3], params: &ChainParams, path: &Path) -> Result<()> {
