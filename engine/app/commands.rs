@@ -2,7 +2,7 @@
 //! command shares.
 
 use crate::bake::adaptive::Adaptive;
-use crate::bake::plan::{plan, BakePlan, Quality};
+use crate::bake::plan::{plan, BakePlan, CausticsChoice, Quality};
 use crate::bake::run::{bake_adaptive, BakeOptions, BakeReport};
 use crate::bake::shard::Shard;
 use crate::pipeline::probe::{probe, ProbeSource};
@@ -100,6 +100,13 @@ pub struct PlanArgs {
     /// Seed of every random number.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
+    /// What the bake does about caustic paths (diffuse → glossy → light): `auto` clamps each
+    /// sample's indirect light at 4 × its cell's trimmed mean where a glossy surface can send a
+    /// light's energy to a diffuse one, and is off elsewhere; `off`, `clamp` and `regularize`
+    /// (glossy vertices after a diffuse one at roughness ≥ 0.6) force a choice. Biased; the
+    /// reference renderer never uses it.
+    #[arg(long, default_value = "auto", value_name = "auto|off|clamp|regularize")]
+    pub caustics: CausticsChoice,
 }
 
 impl PlanArgs {
@@ -110,7 +117,9 @@ impl PlanArgs {
 
     /// The plan of `scene` with these options.
     pub(super) fn plan(&self, scene: &Scene) -> Result<BakePlan> {
-        plan(scene, self.quality, &self.overrides, self.seed)
+        let mut plan = plan(scene, self.quality, &self.overrides, self.seed)?;
+        plan.set_caustics(self.caustics);
+        Ok(plan)
     }
 }
 

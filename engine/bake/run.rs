@@ -23,6 +23,7 @@ use super::shard::{assign, Shard, TILE_ROWS};
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
 use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
+use crate::trace::caustics::{clamped_sum, CellSample};
 use crate::trace::integrator::Integrator;
 use crate::trace::sampler::Sampler;
 use crate::trace::tracer::SurfaceHit;
@@ -84,7 +85,8 @@ pub fn raw_header_with(scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptiv
             settings: p.settings,
         })
         .collect();
-    // What the radiance depends on: each shape's grid and sampling, the seed, the bounces.
+    // What the radiance depends on: each shape's grid and sampling, the seed, the bounces,
+    // the caustic remedy (none when off, so a bake without one keeps its key).
     let settings: Vec<u64> = shapes
         .iter()
         .flat_map(|info| {
@@ -92,6 +94,7 @@ pub fn raw_header_with(scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptiv
             [g.x, g.y, g.z, g.w, s.s, s.spp].map(u64::from)
         })
         .chain([plan.seed, u64::from(plan.max_bounces)])
+        .chain(plan.caustics.hash_words())
         .chain(adaptive.into_iter().flat_map(Adaptive::hash_words))
         .collect();
     RawHeader {
@@ -400,6 +403,9 @@ impl ShapeJob<'_, '_> {
     /// Box-filtered radiance over `directions` (the sub-directions of one cell), `spp` paths
     /// each, from one Sobol sequence; below-surface directions of opaque shapes count zero.
     fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
+        if let Some(factor) = self.integrator.caustics.clamp_factor() {
+            return self.clamped_estimate(hit, directions, seed, factor);
+        }
         let mut sampler = Sampler::new(seed);
         let spp = self.plan.settings.sampling.spp;
         let mut sum = Vec3::ZERO;
@@ -413,6 +419,25 @@ impl ShapeJob<'_, '_> {
             }
         }
         sum / (directions.len() as f32 * spp as f32)
+    }
+
+    /// [`ShapeJob::estimate`] with the caustic clamp (`trace::caustics`): the same paths,
+    /// each sample's indirect part clamped at `factor` × the cell's trimmed mean.
+    fn clamped_estimate(&self, hit: &SurfaceHit, dirs: &[Vec3], seed: u64, factor: f32) -> Vec3 {
+        let mut sampler = Sampler::new(seed);
+        let spp = self.plan.settings.sampling.spp;
+        let mut samples = Vec::with_capacity(dirs.len() * spp as usize);
+        for (d, &dir) in dirs.iter().enumerate() {
+            if !self.plan.transmissive && dir.dot(hit.geometric_normal) <= 0.0 {
+                continue;
+            }
+            for i in 0..spp {
+                sampler.start(d as u32 * spp + i);
+                let (total, indirect) = self.integrator.radiance_split_from(hit, dir, &mut sampler);
+                samples.push(CellSample { total, indirect });
+            }
+        }
+        clamped_sum(&samples, factor).0 / (dirs.len() as f32 * spp as f32)
     }
 }
 

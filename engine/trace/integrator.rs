@@ -29,6 +29,9 @@
 //! 0.8⁶⁵ ≈ 5·10⁻⁷ of its interreflection to it, where the old cap of 8 lost 0.8⁹ ≈ 13%.
 
 use super::brdf::{Bsdf, BsdfSample, Lambert};
+use super::caustics::{
+    is_glossy_vertex, CausticRemedy, IndirectPart, PathEvent, PathObserver, Via,
+};
 use super::lights::Lights;
 use super::sampler::Sampler;
 use super::shading::{shade, Shading};
@@ -147,6 +150,10 @@ pub struct Integrator<'s> {
     pub lights: Lights,
     pub params: PathParams,
     pub strategies: Strategies,
+    /// What the bake does about caustic paths ([`super::caustics`]); [`CausticRemedy::Off`]
+    /// unless the bake plan sets it. The path tracer applies regularisation; the bake applies
+    /// the clamp to each cell's samples ([`Integrator::radiance_split_from`]).
+    pub caustics: CausticRemedy,
 }
 
 /// The BSDF one vertex evaluates: the full one or, in a Lambert-only scene, [`Lambert`].
@@ -198,6 +205,7 @@ impl<'s> Integrator<'s> {
             lights,
             params,
             strategies: Strategies::ALL,
+            caustics: CausticRemedy::Off,
         }
     }
 
@@ -253,7 +261,37 @@ impl<'s> Integrator<'s> {
     /// One estimate of the radiance leaving surface point `hit` in direction `wo` (unit,
     /// away from the surface), for the sample the sampler was started on.
     pub fn radiance_from(&self, hit: &SurfaceHit, wo: Vec3, sampler: &mut Sampler) -> Vec3 {
-        let l = self.trace(*hit, wo, sampler);
+        self.observed_radiance_from(hit, wo, sampler, &mut ())
+    }
+
+    /// [`Integrator::radiance_from`] and its indirect part (the terms that reached the point
+    /// through another vertex, [`PathEvent::is_indirect`]); both zero when non-finite. The
+    /// total is bit-identical to `radiance_from`'s.
+    pub fn radiance_split_from(
+        &self,
+        hit: &SurfaceHit,
+        wo: Vec3,
+        sampler: &mut Sampler,
+    ) -> (Vec3, Vec3) {
+        let mut indirect = IndirectPart::default();
+        let total = self.observed_radiance_from(hit, wo, sampler, &mut indirect);
+        if total == Vec3::ZERO || !indirect.0.is_finite() {
+            return (total, Vec3::ZERO);
+        }
+        (total, indirect.0)
+    }
+
+    /// [`Integrator::radiance_from`], showing `observer` every term it adds (a diagnostic:
+    /// `tests/caustics.rs` breaks cells down by path signature with it). A non-finite
+    /// estimate is dropped after the observer has seen its terms.
+    pub fn observed_radiance_from<O: PathObserver>(
+        &self,
+        hit: &SurfaceHit,
+        wo: Vec3,
+        sampler: &mut Sampler,
+        observer: &mut O,
+    ) -> Vec3 {
+        let l = self.trace(*hit, wo, sampler, observer);
         if l.is_finite() {
             l
         } else {
@@ -276,33 +314,51 @@ impl<'s> Integrator<'s> {
         }
     }
 
-    /// Path tracing from `hit` towards `wo`, the first vertex's emission included.
-    fn trace(&self, mut hit: SurfaceHit, mut wo: Vec3, sampler: &mut Sampler) -> Vec3 {
+    /// Path tracing from `hit` towards `wo`, the first vertex's emission included; every term
+    /// added is shown to `observer`.
+    fn trace<O: PathObserver>(
+        &self,
+        mut hit: SurfaceHit,
+        mut wo: Vec3,
+        sampler: &mut Sampler,
+        observer: &mut O,
+    ) -> Vec3 {
         let mut radiance = Vec3::ZERO;
         let mut throughput = Vec3::ONE;
         // Solid-angle pdf of the BSDF sample that found `hit` (None: not found by BSDF
         // sampling, so its emission is counted fully).
         let mut bsdf_pdf: Option<(f32, Vec3)> = None;
+        let mut path = PathState::default();
         for bounce in 0..=self.params.max_bounces {
-            let shading = shade(self.tracer.scene, &hit, wo);
+            let mut shading = shade(self.tracer.scene, &hit, wo);
             if shading.emitted != Vec3::ZERO {
                 let weight = match bsdf_pdf {
                     Some((pdf, from)) => power_heuristic(pdf, self.lights.pdf_of_hit(from, &hit)),
                     None => 1.0,
                 };
-                radiance += throughput * shading.emitted * weight;
+                let term = throughput * shading.emitted * weight;
+                radiance += term;
+                let via = if bounce == 0 {
+                    Via::Emission
+                } else {
+                    Via::BsdfHit
+                };
+                observer.term(path.event(bounce, via), term);
             }
             if bounce == self.params.max_bounces {
                 break;
             }
+            path.scatter(bounce, &mut shading, self.caustics.regularize_roughness());
             let bsdf = self.vertex_bsdf(&shading);
             let wo_local = shading.frame.to_local(wo);
             let [pick, _] = sampler.next_2d();
             let light_u = sampler.next_2d();
             let [u0, u1] = sampler.next_2d();
             let [u2, rr] = sampler.next_2d();
-            radiance +=
+            let direct =
                 throughput * self.direct_light(&hit, &shading, &bsdf, wo_local, pick, light_u);
+            radiance += direct;
+            observer.term(path.event(bounce + 1, Via::LightSample), direct);
 
             let Some(sample) = bsdf.sample(wo_local, [u0, u1, u2]) else {
                 break;
@@ -324,7 +380,9 @@ impl<'s> Integrator<'s> {
             }
             let ray = self.tracer.spawn(&hit, wi);
             let Some(next) = self.tracer.intersect(&ray, f32::INFINITY) else {
-                radiance += throughput * self.escaped(wi, sample.pdf);
+                let term = throughput * self.escaped(wi, sample.pdf);
+                radiance += term;
+                observer.term(path.event(bounce + 1, Via::Escape), term);
                 break;
             };
             bsdf_pdf = Some((sample.pdf, hit.position));
@@ -393,5 +451,39 @@ impl<'s> Integrator<'s> {
             1.0
         };
         f * light.weighted_radiance * weight
+    }
+}
+
+/// What a path has been through: which vertices were glossy, and whether a diffuse one came
+/// before (regularisation's condition).
+#[derive(Clone, Copy, Debug, Default)]
+struct PathState {
+    glossy: u64,
+    after_diffuse: bool,
+}
+
+impl PathState {
+    /// Records scattering vertex `bounce`; a glossy one after a diffuse one is roughened to
+    /// `regularize` when given ([`CausticRemedy::Regularize`]).
+    fn scatter(&mut self, bounce: u32, shading: &mut Shading, regularize: Option<f32>) {
+        let glossy = is_glossy_vertex(&shading.bsdf);
+        if glossy {
+            if let (true, Some(r)) = (self.after_diffuse, regularize) {
+                shading.bsdf.roughness = shading.bsdf.roughness.max(r);
+            }
+            if bounce < 64 {
+                self.glossy |= 1 << bounce;
+            }
+        } else {
+            self.after_diffuse = true;
+        }
+    }
+
+    fn event(&self, vertices: u32, via: Via) -> PathEvent {
+        PathEvent {
+            vertices,
+            glossy: self.glossy,
+            via,
+        }
     }
 }

@@ -6,6 +6,7 @@
 #![forbid(unsafe_code)]
 
 pub mod brdf;
+pub mod caustics;
 pub mod environment;
 pub mod integrator;
 pub mod lights;

@@ -5,9 +5,24 @@
 //! the specular and transmission lobes when every surface is Lambertian (metallic, specular and
 //! transmission factors 0). Glossy (view-dependent) shapes are a different, coarser question:
 //! a rough dielectric bakes one direction per point, yet its 4% specular lobe is traced.
+//!
+//! # Caustics
+//! The caustic remedy (`trace::caustics`) is on only where caustic paths exist: a glossy
+//! surface (a specular layer of roughness below 0.6, `is_glossy_vertex`) and a light (emitter
+//! or environment) it can send energy from, and a diffuse surface to receive it. Without one of
+//! the three no path carries light light → glossy → diffuse, so the remedy would only cost
+//! (the clamp) or change the answer for nothing (regularisation): the plan turns it off and
+//! says why. `--caustics` overrides the choice ([`CausticsChoice`]). Which glossy surface can
+//! *see* a light is not tested: a glossy shape hidden from every light still turns it on.
 
 use crate::scene::{Material, Scene};
+use crate::trace::brdf::BsdfParams;
+use crate::trace::caustics::{
+    is_glossy_vertex, CausticRemedy, DEFAULT_CLAMP_FACTOR, DEFAULT_REGULARIZE_ROUGHNESS,
+};
 use crate::trace::integrator::{is_lambertian, Strategies};
+use anyhow::{bail, Result};
+use std::str::FromStr;
 
 /// Light-transport effects present in the scene; they configure the path tracer
 /// ([`Effects::strategies`]).
@@ -24,6 +39,8 @@ pub struct Effects {
     /// Lambertian, even a rough dielectric the plan bakes view-independent is not.
     pub specular_layer: bool,
     pub textures: bool,
+    /// Caustic paths exist: a glossy surface, a light and a diffuse surface (module docs).
+    pub caustics: bool,
 }
 
 impl Effects {
@@ -64,5 +81,110 @@ pub(super) fn scene_effects(scene: &Scene, effective: &[(Material, Option<String
             .iter()
             .any(|s| !is_lambertian(&scene.materials[s.material])),
         textures: !scene.textures.is_empty(),
+        caustics: false,
     }
+    .with_caustics(caustic_paths(scene, effective).is_ok())
+}
+
+impl Effects {
+    fn with_caustics(self, surfaces: bool) -> Effects {
+        let light = self.area_lights || self.punctual_lights || self.environment;
+        Effects {
+            caustics: surfaces && light,
+            ..self
+        }
+    }
+}
+
+/// Whether `m` (as its textures have it) is a glossy surface for caustics.
+fn glossy_material(m: &Material) -> bool {
+    is_glossy_vertex(&BsdfParams {
+        metallic: m.metallic,
+        roughness: m.roughness,
+        specular: m.specular,
+        transmission: m.transmission,
+        ..BsdfParams::default()
+    })
+}
+
+/// Why caustic paths can exist among the materials of `scene`'s shapes (as their textures
+/// have them, `effective`): a glossy one that can reflect light onto a diffuse one (a
+/// non-glossy one with a non-black base colour); or why they cannot. Lights are not checked.
+pub(super) fn caustic_paths(
+    scene: &Scene,
+    effective: &[(Material, Option<String>)],
+) -> Result<String, String> {
+    let used: Vec<&Material> = scene
+        .shapes
+        .iter()
+        .map(|s| &effective[s.material].0)
+        .collect();
+    let Some(glossy) = used.iter().find(|m| glossy_material(m)) else {
+        return Err("no glossy surface".into());
+    };
+    let receives = |m: &&&Material| !glossy_material(m) && m.base_color.max_element() > 0.0;
+    let Some(diffuse) = used.iter().find(receives) else {
+        return Err("no diffuse surface".into());
+    };
+    Ok(format!(
+        "glossy {:?} (roughness {}) can send a light's energy to diffuse {:?}",
+        glossy.name, glossy.roughness, diffuse.name
+    ))
+}
+
+/// What `--caustics` asks for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CausticsChoice {
+    /// The default remedy where caustic paths exist, off elsewhere.
+    #[default]
+    Auto,
+    Off,
+    Clamp,
+    Regularize,
+}
+
+impl FromStr for CausticsChoice {
+    type Err = anyhow::Error;
+
+    fn from_str(text: &str) -> Result<Self> {
+        Ok(match text {
+            "auto" => CausticsChoice::Auto,
+            "off" => CausticsChoice::Off,
+            "clamp" => CausticsChoice::Clamp,
+            "regularize" | "regularise" => CausticsChoice::Regularize,
+            other => bail!("--caustics {other:?}: expected auto, off, clamp or regularize"),
+        })
+    }
+}
+
+/// The caustic remedy of a scene whose caustic paths are `paths` ([`caustic_paths`]) and
+/// effects `effects`, under `choice`, and the plan's line saying why.
+pub(super) fn caustic_remedy(
+    paths: &Result<String, String>,
+    effects: &Effects,
+    choice: CausticsChoice,
+) -> (CausticRemedy, String) {
+    let default = CausticRemedy::Clamp {
+        factor: DEFAULT_CLAMP_FACTOR,
+    };
+    let (remedy, why) = match (choice, paths.clone()) {
+        (CausticsChoice::Off, _) => (CausticRemedy::Off, "--caustics off".to_string()),
+        (CausticsChoice::Clamp, _) => (default, "--caustics clamp".into()),
+        (CausticsChoice::Regularize, _) => (
+            CausticRemedy::Regularize {
+                roughness: DEFAULT_REGULARIZE_ROUGHNESS,
+            },
+            "--caustics regularize".into(),
+        ),
+        (CausticsChoice::Auto, Err(why)) => (CausticRemedy::Off, why),
+        (CausticsChoice::Auto, Ok(_)) if !effects.caustics => {
+            (CausticRemedy::Off, "no light".into())
+        }
+        (CausticsChoice::Auto, Ok(why)) => (default, why),
+    };
+    let line = match remedy {
+        CausticRemedy::Off => format!("caustic remedy: off: {why}"),
+        on => format!("caustic remedy: {on}, because {why}"),
+    };
+    (remedy, line)
 }

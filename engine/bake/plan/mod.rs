@@ -67,8 +67,9 @@ mod gloss;
 mod limits;
 mod quality;
 
-use effects::scene_effects;
-pub use effects::Effects;
+use crate::trace::caustics::CausticRemedy;
+use effects::{caustic_paths, caustic_remedy, scene_effects};
+pub use effects::{CausticsChoice, Effects};
 pub use limits::{
     fit_compression, CompressionFit, MAX_DIRECTIONS, MAX_MATRIX_BYTES, MAX_S, MAX_SUB_SAMPLES,
 };
@@ -122,6 +123,12 @@ pub struct BakePlan {
     pub max_bounces: u32,
     /// Seed of every random number of the bake.
     pub seed: u64,
+    /// What the bake does about caustic paths (`effects`' docs; `--caustics` sets it with
+    /// [`BakePlan::set_caustics`]), and the plan's line saying what and why.
+    pub caustics: CausticRemedy,
+    pub caustics_line: String,
+    /// Why caustic paths exist in the scene (a glossy and a diffuse surface), or why not.
+    pub caustic_paths: Result<String, String>,
 }
 
 impl BakePlan {
@@ -132,8 +139,17 @@ impl BakePlan {
             max_bounces: self.max_bounces,
             ..PathParams::default()
         };
-        Integrator::configured(scene, self.effects.strategies(), params)
-            .with_context(|| format!("building the integrator of scene {:?}", scene.name))
+        let mut integrator = Integrator::configured(scene, self.effects.strategies(), params)
+            .with_context(|| format!("building the integrator of scene {:?}", scene.name))?;
+        integrator.caustics = self.caustics;
+        Ok(integrator)
+    }
+
+    /// Sets the caustic remedy as `--caustics` asks (`Auto`: the default remedy only where
+    /// caustic paths exist).
+    pub fn set_caustics(&mut self, choice: CausticsChoice) {
+        (self.caustics, self.caustics_line) =
+            caustic_remedy(&self.caustic_paths, &self.effects, choice);
     }
 }
 
@@ -216,7 +232,7 @@ pub fn plan(
         p.reasons.extend(notes);
         shapes.push(p);
     }
-    Ok(BakePlan {
+    let mut plan = BakePlan {
         quality,
         shapes,
         excluded,
@@ -224,7 +240,12 @@ pub fn plan(
         texel_density,
         max_bounces: SAFETY_MAX_BOUNCES,
         seed,
-    })
+        caustics: CausticRemedy::Off,
+        caustics_line: String::new(),
+        caustic_paths: caustic_paths(scene, &effective),
+    };
+    plan.set_caustics(CausticsChoice::Auto);
+    Ok(plan)
 }
 
 /// Why `shape` cannot be baked, if it cannot: no lightmap UVs, or lightmap UVs the position
@@ -427,14 +448,16 @@ impl BakePlan {
         )?;
         writeln!(
             f,
-            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}\nintegrator: {}",
+            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}, caustics {}\nintegrator: {}\n{}",
             on(e.area_lights),
             on(e.punctual_lights),
             on(e.environment),
             on(e.glossy),
             on(e.transmission),
             on(e.textures),
-            e.strategies()
+            on(e.caustics),
+            e.strategies(),
+            self.caustics_line
         )
     }
 }
