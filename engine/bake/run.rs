@@ -403,7 +403,7 @@ impl ShapeJob<'_, '_> {
     /// Box-filtered radiance over `directions` (the sub-directions of one cell), `spp` paths
     /// each, from one Sobol sequence; below-surface directions of opaque shapes count zero.
     fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
-        if let Some(factor) = self.integrator.caustics.clamp_factor() {
+        if let Some(factor) = self.integrator.caustics.clamp {
             return self.clamped_estimate(hit, directions, seed, factor);
         }
         let mut sampler = Sampler::new(seed);

@@ -10,7 +10,7 @@
 //! "Caustics").
 //!
 //! # The remedies ([`CausticRemedy`]), both biased, never used by the reference renderer
-//! - [`CausticRemedy::Clamp`]: each sample's *indirect* part (light that reached the point
+//! - The clamp ([`CausticRemedy::clamp`]): each sample's *indirect* part (light that reached the point
 //!   through ≥ 1 other scattering vertex, [`PathEvent::vertices`] ≥ 2) is scaled down so its
 //!   luminance is at most `factor` × a robust estimate of the cell from its own samples: the
 //!   mean luminance of the cell's samples without their ⌈n/32⌉ largest ([`clamped_mean`]).
@@ -21,7 +21,7 @@
 //!   lie within `factor` × the trimmed mean lose nothing (a furnace at albedo 0.8 loses < 1%,
 //!   `tests/caustics.rs`), the cells that lose most are those lit mainly by rare caustic
 //!   paths (the shadow of a metal sphere: measured in BENCHMARKS.md).
-//! - [`CausticRemedy::Regularize`]: path regularisation (Kaplanyan & Dachsbacher 2013, with a
+//! - Regularisation ([`CausticRemedy::regularize`]): path regularisation (Kaplanyan & Dachsbacher 2013, with a
 //!   fixed width): a glossy vertex reached after a diffuse one shades with roughness at least
 //!   `roughness`, so NEE at the sphere finds the light and D→G→L paths carry smaller,
 //!   commoner values. It blurs caustics and changes glossy inter-reflections seen from walls.
@@ -40,60 +40,56 @@ pub const DEFAULT_CLAMP_FACTOR: f32 = 4.0;
 /// ≥ 0.6 ([`GLOSSY_ROUGHNESS`]).
 pub const DEFAULT_REGULARIZE_ROUGHNESS: f32 = GLOSSY_ROUGHNESS;
 
-/// What the bake does about caustic paths (module docs).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum CausticRemedy {
-    /// Plain path tracing.
-    Off,
-    /// Clamp each sample's indirect part at `factor` × the cell's trimmed mean.
-    Clamp { factor: f32 },
-    /// Glossy vertices after a diffuse one shade at roughness ≥ `roughness`.
-    Regularize { roughness: f32 },
+/// What the bake does about caustic paths (module docs): either remedy, both, or neither.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CausticRemedy {
+    /// Clamp each sample's indirect part at this factor × the cell's trimmed mean.
+    pub clamp: Option<f32>,
+    /// Glossy vertices after a diffuse one shade at roughness ≥ this.
+    pub regularize: Option<f32>,
 }
 
 impl CausticRemedy {
+    /// Plain path tracing.
+    pub const OFF: CausticRemedy = CausticRemedy {
+        clamp: None,
+        regularize: None,
+    };
+
+    /// Whether neither remedy is on.
+    pub fn is_off(&self) -> bool {
+        self.clamp.is_none() && self.regularize.is_none()
+    }
+
     /// The words this remedy adds to a bake's settings hash: none when off, so a bake without
     /// a remedy keeps its key.
     pub fn hash_words(&self) -> Vec<u64> {
-        match *self {
-            CausticRemedy::Off => Vec::new(),
-            CausticRemedy::Clamp { factor } => vec![0xca05_0001, u64::from(factor.to_bits())],
-            CausticRemedy::Regularize { roughness } => {
-                vec![0xca05_0002, u64::from(roughness.to_bits())]
-            }
-        }
-    }
-
-    /// The clamp factor, if this remedy clamps.
-    pub fn clamp_factor(&self) -> Option<f32> {
-        match *self {
-            CausticRemedy::Clamp { factor } => Some(factor),
-            _ => None,
-        }
-    }
-
-    /// The minimum roughness of glossy vertices after a diffuse one, if this remedy
-    /// regularises.
-    pub fn regularize_roughness(&self) -> Option<f32> {
-        match *self {
-            CausticRemedy::Regularize { roughness } => Some(roughness),
-            _ => None,
-        }
+        let word = |tag: u64, v: Option<f32>| v.map(|v| [tag, u64::from(v.to_bits())]);
+        word(0xca05_0001, self.clamp)
+            .into_iter()
+            .chain(word(0xca05_0002, self.regularize))
+            .flatten()
+            .collect()
     }
 }
 
 impl std::fmt::Display for CausticRemedy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CausticRemedy::Off => write!(f, "off"),
-            CausticRemedy::Clamp { factor } => write!(
-                f,
-                "clamp at {factor} × the cell's trimmed mean (indirect light only)"
-            ),
-            CausticRemedy::Regularize { roughness } => write!(
-                f,
-                "regularise glossy vertices after a diffuse one to roughness ≥ {roughness}"
-            ),
+        let mut parts = Vec::new();
+        if let Some(r) = self.regularize {
+            parts.push(format!(
+                "regularise glossy vertices after a diffuse one to roughness ≥ {r}"
+            ));
+        }
+        if let Some(c) = self.clamp {
+            parts.push(format!(
+                "clamp indirect light at {c} × the cell's trimmed mean"
+            ));
+        }
+        if parts.is_empty() {
+            write!(f, "off")
+        } else {
+            write!(f, "{}", parts.join(", then "))
         }
     }
 }

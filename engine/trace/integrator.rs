@@ -150,7 +150,7 @@ pub struct Integrator<'s> {
     pub lights: Lights,
     pub params: PathParams,
     pub strategies: Strategies,
-    /// What the bake does about caustic paths ([`super::caustics`]); [`CausticRemedy::Off`]
+    /// What the bake does about caustic paths ([`super::caustics`]); [`CausticRemedy::OFF`]
     /// unless the bake plan sets it. The path tracer applies regularisation; the bake applies
     /// the clamp to each cell's samples ([`Integrator::radiance_split_from`]).
     pub caustics: CausticRemedy,
@@ -205,7 +205,7 @@ impl<'s> Integrator<'s> {
             lights,
             params,
             strategies: Strategies::ALL,
-            caustics: CausticRemedy::Off,
+            caustics: CausticRemedy::OFF,
         }
     }
 
@@ -348,7 +348,7 @@ impl<'s> Integrator<'s> {
             if bounce == self.params.max_bounces {
                 break;
             }
-            path.scatter(bounce, &mut shading, self.caustics.regularize_roughness());
+            path.scatter(bounce, &mut shading, self.caustics.regularize);
             let bsdf = self.vertex_bsdf(&shading);
             let wo_local = shading.frame.to_local(wo);
             let [pick, _] = sampler.next_2d();
@@ -464,7 +464,7 @@ struct PathState {
 
 impl PathState {
     /// Records scattering vertex `bounce`; a glossy one after a diffuse one is roughened to
-    /// `regularize` when given ([`CausticRemedy::Regularize`]).
+    /// `regularize` when given ([`CausticRemedy::regularize`]).
     fn scatter(&mut self, bounce: u32, shading: &mut Shading, regularize: Option<f32>) {
         let glossy = is_glossy_vertex(&shading.bsdf);
         if glossy {

@@ -164,27 +164,29 @@ pub(super) fn caustic_remedy(
     effects: &Effects,
     choice: CausticsChoice,
 ) -> (CausticRemedy, String) {
-    let default = CausticRemedy::Clamp {
-        factor: DEFAULT_CLAMP_FACTOR,
+    let clamp = CausticRemedy {
+        clamp: Some(DEFAULT_CLAMP_FACTOR),
+        regularize: None,
     };
+    let regularize = CausticRemedy {
+        clamp: None,
+        regularize: Some(DEFAULT_REGULARIZE_ROUGHNESS),
+    };
+    let default = clamp;
     let (remedy, why) = match (choice, paths.clone()) {
-        (CausticsChoice::Off, _) => (CausticRemedy::Off, "--caustics off".to_string()),
-        (CausticsChoice::Clamp, _) => (default, "--caustics clamp".into()),
-        (CausticsChoice::Regularize, _) => (
-            CausticRemedy::Regularize {
-                roughness: DEFAULT_REGULARIZE_ROUGHNESS,
-            },
-            "--caustics regularize".into(),
-        ),
-        (CausticsChoice::Auto, Err(why)) => (CausticRemedy::Off, why),
+        (CausticsChoice::Off, _) => (CausticRemedy::OFF, "--caustics off".to_string()),
+        (CausticsChoice::Clamp, _) => (clamp, "--caustics clamp".into()),
+        (CausticsChoice::Regularize, _) => (regularize, "--caustics regularize".into()),
+        (CausticsChoice::Auto, Err(why)) => (CausticRemedy::OFF, why),
         (CausticsChoice::Auto, Ok(_)) if !effects.caustics => {
-            (CausticRemedy::Off, "no light".into())
+            (CausticRemedy::OFF, "no light".into())
         }
         (CausticsChoice::Auto, Ok(why)) => (default, why),
     };
-    let line = match remedy {
-        CausticRemedy::Off => format!("caustic remedy: off: {why}"),
-        on => format!("caustic remedy: {on}, because {why}"),
+    let line = if remedy.is_off() {
+        format!("caustic remedy: off: {why}")
+    } else {
+        format!("caustic remedy: {remedy}, because {why}")
     };
     (remedy, line)
 }

@@ -240,7 +240,7 @@ pub fn plan(
         texel_density,
         max_bounces: SAFETY_MAX_BOUNCES,
         seed,
-        caustics: CausticRemedy::Off,
+        caustics: CausticRemedy::OFF,
         caustics_line: String::new(),
         caustic_paths: caustic_paths(scene, &effective),
     };
