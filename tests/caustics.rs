@@ -12,13 +12,17 @@
 //! diffuse-only scene bakes byte-identically with and without it, the clamp's bias on the
 //! furnace is bounded, and a clamped bake is deterministic for the thread count.
 
+mod common;
+
 use glam::Vec3;
 use rayon::prelude::*;
 use slfvk::bake::plan::{plan, BakePlan, CausticsChoice, Quality};
 use slfvk::bake::position_map::TexelKind;
+use slfvk::bake::run::{bake, raw_header, BakeOptions};
 use slfvk::math::hash_words;
 use slfvk::pipeline::load_scene;
 use slfvk::scene::Scene;
+use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::caustics::{
     clamped_sum, luminance, CausticRemedy, CellSample, PathEvent, PathObserver,
@@ -27,7 +31,8 @@ use slfvk::trace::integrator::Integrator;
 use slfvk::trace::sampler::Sampler;
 use slfvk::trace::tracer::SurfaceHit;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 const WALLS: [&str; 5] = ["floor", "ceiling", "back_wall", "left_wall", "right_wall"];
@@ -400,4 +405,197 @@ fn remedies_against_a_long_reference_on_the_walls_of_cornell_metal_at_preview() 
             c.worst_block.1
         );
     }
+}
+
+/// cornell-metal with its metal spheres made Lambertian: a diffuse-only scene.
+fn diffuse_cornell() -> Scene {
+    let mut scene = cornell_metal();
+    for m in &mut scene.materials {
+        m.metallic = 0.0;
+        m.specular = 0.0;
+        m.transmission = 0.0;
+    }
+    scene
+}
+
+/// Small settings for every shape: a bake of cornell-metal in a few seconds.
+fn small() -> SettingsOverrides {
+    SettingsOverrides {
+        x: Some(8),
+        y: Some(8),
+        z: Some(4),
+        w: Some(2),
+        s: Some(1),
+        spp: Some(4),
+        ..Default::default()
+    }
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("slfvk-caustics-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("out.slfraw")
+}
+
+/// Bakes `scene` at `small()` settings under `choice` with `threads` threads; the file's bytes
+/// and the plan.
+fn bake_small(
+    scene: &Scene,
+    choice: CausticsChoice,
+    threads: usize,
+    name: &str,
+) -> (Vec<u8>, BakePlan) {
+    let mut p = plan(scene, Quality::Draft, &small(), 7).unwrap();
+    p.set_caustics(choice);
+    let output = temp(name);
+    let options = BakeOptions {
+        output: output.clone(),
+        fresh: true,
+        progress: false,
+        shard: None,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let report = pool
+        .install(|| bake(scene, &p, &options, &AtomicBool::new(false)))
+        .unwrap();
+    assert!(!report.cancelled && report.rows_computed > 0);
+    (std::fs::read(&output).unwrap(), p)
+}
+
+#[test]
+fn the_planner_turns_the_remedy_on_only_where_a_glossy_surface_meets_a_diffuse_one() {
+    let metal = plan(
+        &cornell_metal(),
+        Quality::Preview,
+        &SettingsOverrides::default(),
+        1,
+    )
+    .unwrap();
+    assert!(metal.effects.caustics);
+    assert_eq!(metal.caustics.clamp, Some(16.0));
+    assert_eq!(metal.caustics.regularize, Some(0.6));
+    let text = metal.to_string();
+    assert!(text.contains("caustics on"), "{text}");
+    assert!(
+        text.contains("caustic remedy: regularise glossy vertices after a diffuse one to roughness ≥ 0.6, then clamp indirect light at 16 × the cell's trimmed mean, because glossy \"silver\""),
+        "{text}"
+    );
+    let diffuse = plan(
+        &diffuse_cornell(),
+        Quality::Preview,
+        &SettingsOverrides::default(),
+        1,
+    )
+    .unwrap();
+    assert!(!diffuse.effects.caustics && diffuse.caustics.is_off());
+    assert!(
+        diffuse
+            .to_string()
+            .contains("caustic remedy: off: no glossy surface"),
+        "{diffuse}"
+    );
+    let mut off = metal.clone();
+    off.set_caustics("off".parse().unwrap());
+    assert!(off.caustics.is_off());
+    assert!(off
+        .to_string()
+        .contains("caustic remedy: off: --caustics off"));
+    assert!("sometimes".parse::<CausticsChoice>().is_err());
+}
+
+#[test]
+fn a_diffuse_only_scene_bakes_byte_identically_with_and_without_the_remedy() {
+    let scene = diffuse_cornell();
+    let (auto, p) = bake_small(&scene, CausticsChoice::Auto, 2, "diffuse-auto");
+    let (off, _) = bake_small(&scene, CausticsChoice::Off, 2, "diffuse-off");
+    assert!(p.caustics.is_off());
+    assert!(auto == off, "auto and off differ on a diffuse-only scene");
+    // Regularisation forced on changes nothing either: no glossy vertex to roughen (its
+    // settings hash differs, so compare the rows, not the files).
+    let (regularized, _) = bake_small(&scene, CausticsChoice::Regularize, 2, "diffuse-reg");
+    let rows = |bytes: &[u8], name: &str| {
+        let path = temp(name);
+        std::fs::write(&path, bytes).unwrap();
+        let reader = RawReader::open(&path).unwrap();
+        (0..reader.header().shapes.len())
+            .map(|i| reader.read_shape(i).unwrap())
+            .collect::<Vec<_>>()
+    };
+    assert!(rows(&regularized, "rows-reg") == rows(&off, "rows-off"));
+}
+
+#[test]
+fn a_bake_with_the_remedy_is_deterministic_for_the_thread_count_and_keyed_apart() {
+    let scene = cornell_metal();
+    let (one, p) = bake_small(&scene, CausticsChoice::Auto, 1, "metal-1");
+    let (two, _) = bake_small(&scene, CausticsChoice::Auto, 2, "metal-2");
+    assert!(!p.caustics.is_off());
+    assert!(one == two, "1 and 2 threads differ");
+    let (_, off) = bake_small(&scene, CausticsChoice::Off, 2, "metal-off");
+    let with = raw_header(&scene, &p).settings_hash;
+    assert_ne!(with, raw_header(&scene, &off).settings_hash);
+}
+
+#[test]
+fn the_clamp_removes_under_one_percent_of_a_furnace_at_albedo_0_8() {
+    // The closed emissive Lambertian sphere: L = 1 / (1 − 0.8) = 5 everywhere; every path's
+    // value lies within a small factor of it, so the clamp at 16 × the trimmed mean (module
+    // docs) should remove almost nothing: measured on the very samples the bake would take.
+    let scene = Scene {
+        name: "furnace".into(),
+        shapes: vec![common::shapes::inward_sphere(1.0, 64, 32)],
+        materials: vec![slfvk::scene::Material {
+            name: "lambert".into(),
+            base_color: glam::Vec4::new(0.8, 0.8, 0.8, 1.0),
+            metallic: 0.0,
+            roughness: 1.0,
+            specular: 0.0,
+            emissive: Vec3::ONE,
+            ..Default::default()
+        }],
+        ..Default::default()
+    };
+    let mut p = plan(&scene, Quality::Draft, &SettingsOverrides::default(), 7).unwrap();
+    assert!(
+        p.caustics.is_off(),
+        "no glossy surface: {}",
+        p.caustics_line
+    );
+    p.set_caustics(CausticsChoice::Clamp);
+    let integrator = p.integrator(&scene).unwrap();
+    let shape = &scene.shapes[0];
+    let (mut kept, mut removed, mut total) = (0.0f64, 0.0f64, 0.0f64);
+    for point in 0..256u32 {
+        let triangle = (point * 7919) % shape.triangles.len() as u32;
+        let hit = integrator
+            .tracer
+            .surface(0, triangle, glam::Vec2::new(0.3, 0.3));
+        let mut sampler = Sampler::new(hash_words(&[3, u64::from(point)]));
+        let samples: Vec<CellSample> = (0..64)
+            .map(|i| {
+                sampler.start(i);
+                let dir = hit.shading_normal;
+                let (total, indirect) = integrator.radiance_split_from(&hit, dir, &mut sampler);
+                CellSample { total, indirect }
+            })
+            .collect();
+        let (sum, cut) = clamped_sum(&samples, p.caustics.clamp.unwrap());
+        kept += f64::from(luminance(sum));
+        removed += f64::from(cut);
+        total += samples
+            .iter()
+            .map(|s| f64::from(luminance(s.total)))
+            .sum::<f64>();
+    }
+    let share = removed / total;
+    let mean = kept / (256.0 * 64.0);
+    println!(
+        "furnace a = 0.8, clamp 16: removed {:.4}% of the energy, L = {mean:.4}",
+        100.0 * share
+    );
+    assert!(share < 0.01, "removed {share}");
+    assert!((mean - 5.0).abs() < 0.05 * 5.0, "L = {mean}");
 }

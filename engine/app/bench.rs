@@ -361,7 +361,8 @@ fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
             spp: args.spp,
             probes: args.probes,
             seed: args.seed,
-            max_bounces: 16,
+            // The integrator's safety cap: Russian roulette ends the paths (issue 15 item 4).
+            max_bounces: crate::trace::integrator::SAFETY_MAX_BOUNCES,
         },
         budget_seconds: args.budget_minutes.map(|m| m * 60.0),
         sweeps: args.sweeps.clone(),

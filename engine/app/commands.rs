@@ -100,12 +100,17 @@ pub struct PlanArgs {
     /// Seed of every random number.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
-    /// What the bake does about caustic paths (diffuse → glossy → light): `auto` clamps each
-    /// sample's indirect light at 4 × its cell's trimmed mean where a glossy surface can send a
-    /// light's energy to a diffuse one, and is off elsewhere; `off`, `clamp` and `regularize`
-    /// (glossy vertices after a diffuse one at roughness ≥ 0.6) force a choice. Biased; the
-    /// reference renderer never uses it.
-    #[arg(long, default_value = "auto", value_name = "auto|off|clamp|regularize")]
+    /// What the bake does about caustic paths (diffuse → glossy → light): `auto` is `both`
+    /// where a glossy surface can send a light's energy to a diffuse one, `off` elsewhere;
+    /// `regularize` shades glossy vertices after a diffuse one at roughness ≥ 0.6, `clamp`
+    /// caps each sample's indirect light at 16 × its cell's trimmed mean, `both` does the
+    /// first then the second. Biased (the walls of tests/data/scenes/cornell-metal.gltf lose
+    /// ≈ 3%); the reference renderer never uses it.
+    #[arg(
+        long,
+        default_value = "auto",
+        value_name = "auto|off|clamp|regularize|both"
+    )]
     pub caustics: CausticsChoice,
 }
 

@@ -32,9 +32,10 @@ use glam::Vec3;
 /// `DIFFUSE_ROUGHNESS`, 0.6, where a GGX lobe is broad enough for NEE to find a light).
 pub const GLOSSY_ROUGHNESS: f32 = 0.6;
 
-/// The default clamp: `factor` × the cell's trimmed mean (chosen by measurement,
-/// BENCHMARKS.md "Caustics").
-pub const DEFAULT_CLAMP_FACTOR: f32 = 4.0;
+/// The default clamp: 16 × the cell's trimmed mean (chosen by measurement with
+/// regularisation, BENCHMARKS.md "Caustics": lower factors remove more of the ceiling's real
+/// caustic, higher ones leave speckles).
+pub const DEFAULT_CLAMP_FACTOR: f32 = 16.0;
 
 /// The default regularisation width: glossy vertices after a diffuse one shade at roughness
 /// ≥ 0.6 ([`GLOSSY_ROUGHNESS`]).

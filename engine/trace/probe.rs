@@ -243,13 +243,7 @@ mod tests {
 
     /// The path-traced radiance leaving the floor upwards at (x, 0, 0).
     fn floor_radiance(scene: &Scene, x: f32) -> f32 {
-        let integrator = Integrator::new(
-            Tracer::new(scene),
-            PathParams {
-                max_bounces: 8,
-                roulette_after: 3,
-            },
-        );
+        let integrator = Integrator::new(Tracer::new(scene), PathParams::default());
         let rays = [ProbeRay {
             point: Vec3::new(x, 0.0, 0.0),
             direction: Vec3::Y,

@@ -135,12 +135,17 @@ pub(super) fn caustic_paths(
 /// What `--caustics` asks for.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum CausticsChoice {
-    /// The default remedy where caustic paths exist, off elsewhere.
+    /// The default remedy ([`CausticsChoice::Both`]) where caustic paths exist, off
+    /// elsewhere.
     #[default]
     Auto,
     Off,
+    /// The clamp only.
     Clamp,
+    /// Regularisation only.
     Regularize,
+    /// Regularisation, then the clamp (the default remedy).
+    Both,
 }
 
 impl FromStr for CausticsChoice {
@@ -152,7 +157,8 @@ impl FromStr for CausticsChoice {
             "off" => CausticsChoice::Off,
             "clamp" => CausticsChoice::Clamp,
             "regularize" | "regularise" => CausticsChoice::Regularize,
-            other => bail!("--caustics {other:?}: expected auto, off, clamp or regularize"),
+            "both" => CausticsChoice::Both,
+            other => bail!("--caustics {other:?}: expected auto, off, clamp, regularize or both"),
         })
     }
 }
@@ -172,16 +178,21 @@ pub(super) fn caustic_remedy(
         clamp: None,
         regularize: Some(DEFAULT_REGULARIZE_ROUGHNESS),
     };
-    let default = clamp;
+    // Both, chosen by measurement (BENCHMARKS.md "Caustics").
+    let both = CausticRemedy {
+        clamp: clamp.clamp,
+        regularize: regularize.regularize,
+    };
     let (remedy, why) = match (choice, paths.clone()) {
         (CausticsChoice::Off, _) => (CausticRemedy::OFF, "--caustics off".to_string()),
         (CausticsChoice::Clamp, _) => (clamp, "--caustics clamp".into()),
         (CausticsChoice::Regularize, _) => (regularize, "--caustics regularize".into()),
+        (CausticsChoice::Both, _) => (both, "--caustics both".into()),
         (CausticsChoice::Auto, Err(why)) => (CausticRemedy::OFF, why),
         (CausticsChoice::Auto, Ok(_)) if !effects.caustics => {
             (CausticRemedy::OFF, "no light".into())
         }
-        (CausticsChoice::Auto, Ok(why)) => (default, why),
+        (CausticsChoice::Auto, Ok(why)) => (both, why),
     };
     let line = if remedy.is_off() {
         format!("caustic remedy: off: {why}")

@@ -416,7 +416,7 @@ fn frame_ms(ctx: &PointContext, slf: &Path, setting: &Setting) -> Result<f64> {
                 camera: None,
                 seed: ctx.seed,
                 terms: None,
-                max_bounces: 16,
+                max_bounces: crate::trace::integrator::SAFETY_MAX_BOUNCES,
                 jitter: false,
             };
             let started = Instant::now();

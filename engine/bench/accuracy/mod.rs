@@ -41,7 +41,7 @@ use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
 use crate::pipeline::{device_or_default, Backend};
 use crate::scene::Scene;
-use crate::trace::integrator::Integrator;
+use crate::trace::integrator::{Integrator, PathParams, Strategies};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use measure::{
@@ -196,7 +196,13 @@ impl Budget {
 fn measure_truth(scene: &Scene, params: &AccuracyParams, out: &Path) -> Result<(Truth, String)> {
     let base_plan = plan_for(scene, &params.base, params.seed)?;
     let field_shapes: Vec<usize> = base_plan.shapes.iter().map(|p| p.shape).collect();
-    let integrator = Integrator::with_max_bounces(scene, params.truth.max_bounces);
+    // The integrator the scene needs (each strategy switch is exact), unbiased: no caustic
+    // remedy, Russian roulette, the truth's safety cap.
+    let path = PathParams {
+        max_bounces: params.truth.max_bounces,
+        ..PathParams::default()
+    };
+    let integrator = Integrator::configured(scene, Strategies::required(scene), path)?;
     let desc = &params.truth;
     if params.progress {
         eprintln!(

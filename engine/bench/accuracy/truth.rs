@@ -47,6 +47,9 @@ pub struct TruthDesc {
     /// Number of probes.
     pub probes: u32,
     pub seed: u64,
+    /// The path tracer's safety cap on bounces (the CLI passes
+    /// [`SAFETY_MAX_BOUNCES`](crate::trace::integrator::SAFETY_MAX_BOUNCES): Russian roulette
+    /// ends paths).
     pub max_bounces: u32,
 }
 
