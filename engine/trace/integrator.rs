@@ -331,18 +331,9 @@ impl<'s> Integrator<'s> {
         let mut path = PathState::default();
         for bounce in 0..=self.params.max_bounces {
             let mut shading = shade(self.tracer.scene, &hit, wo);
-            if shading.emitted != Vec3::ZERO {
-                let weight = match bsdf_pdf {
-                    Some((pdf, from)) => power_heuristic(pdf, self.lights.pdf_of_hit(from, &hit)),
-                    None => 1.0,
-                };
-                let term = throughput * shading.emitted * weight;
+            if let Some(term) = self.emission(&shading, &hit, bsdf_pdf, throughput) {
                 radiance += term;
-                let via = if bounce == 0 {
-                    Via::Emission
-                } else {
-                    Via::BsdfHit
-                };
+                let via = [Via::BsdfHit, Via::Emission][usize::from(bounce == 0)];
                 observer.term(path.event(bounce, via), term);
             }
             if bounce == self.params.max_bounces {
@@ -360,36 +351,78 @@ impl<'s> Integrator<'s> {
             radiance += direct;
             observer.term(path.event(bounce + 1, Via::LightSample), direct);
 
-            let Some(sample) = bsdf.sample(wo_local, [u0, u1, u2]) else {
+            let step = Step {
+                shading: &shading,
+                wo_local,
+                u: [u0, u1, u2],
+                rr,
+                bounce,
+            };
+            let Some((wi, pdf)) = self.continue_path(&bsdf, &step, &mut throughput) else {
                 break;
             };
-            let wi = shading.frame.to_world(sample.wi);
-            if sample.pdf <= 0.0
-                || !sample.weight.is_finite()
-                || wi.dot(shading.geometric_normal) * sample.wi.z < 0.0
-            {
-                break;
-            }
-            throughput *= sample.weight;
-            if bounce + 1 >= self.params.roulette_after {
-                let survive = throughput.max_element().min(0.95);
-                if rr >= survive {
-                    break;
-                }
-                throughput /= survive;
-            }
             let ray = self.tracer.spawn(&hit, wi);
             let Some(next) = self.tracer.intersect(&ray, f32::INFINITY) else {
-                let term = throughput * self.escaped(wi, sample.pdf);
+                let term = throughput * self.escaped(wi, pdf);
                 radiance += term;
                 observer.term(path.event(bounce + 1, Via::Escape), term);
                 break;
             };
-            bsdf_pdf = Some((sample.pdf, hit.position));
+            bsdf_pdf = Some((pdf, hit.position));
             hit = next;
             wo = -wi;
         }
         radiance
+    }
+
+    /// The emission of `hit` towards the path, times `throughput`: fully when the vertex was
+    /// not found by BSDF sampling (`bsdf_pdf` None), else weighted against light sampling.
+    /// `None` when it emits nothing.
+    fn emission(
+        &self,
+        shading: &Shading,
+        hit: &SurfaceHit,
+        bsdf_pdf: Option<(f32, Vec3)>,
+        throughput: Vec3,
+    ) -> Option<Vec3> {
+        if shading.emitted == Vec3::ZERO {
+            return None;
+        }
+        let weight = match bsdf_pdf {
+            Some((pdf, from)) => power_heuristic(pdf, self.lights.pdf_of_hit(from, hit)),
+            None => 1.0,
+        };
+        Some(throughput * shading.emitted * weight)
+    }
+
+    /// The direction (world space) and solid-angle pdf of the BSDF sample that continues the
+    /// path at `step`'s vertex, `throughput` multiplied by its weight and Russian roulette's
+    /// `1/q`; `None` ends the path (no sample, a sample below the geometric surface, or
+    /// roulette).
+    fn continue_path(
+        &self,
+        bsdf: &VertexBsdf,
+        step: &Step,
+        throughput: &mut Vec3,
+    ) -> Option<(Vec3, f32)> {
+        let sample = bsdf.sample(step.wo_local, step.u)?;
+        let shading = step.shading;
+        let wi = shading.frame.to_world(sample.wi);
+        if sample.pdf <= 0.0
+            || !sample.weight.is_finite()
+            || wi.dot(shading.geometric_normal) * sample.wi.z < 0.0
+        {
+            return None;
+        }
+        *throughput *= sample.weight;
+        if step.bounce + 1 >= self.params.roulette_after {
+            let survive = throughput.max_element().min(0.95);
+            if step.rr >= survive {
+                return None;
+            }
+            *throughput /= survive;
+        }
+        Some((wi, sample.pdf))
     }
 
     /// The BSDF of a vertex: [`Lambert`] when the specular strategies are off.
@@ -452,6 +485,16 @@ impl<'s> Integrator<'s> {
         };
         f * light.weighted_radiance * weight
     }
+}
+
+/// One vertex's BSDF-sampling inputs: its shading, the outgoing direction in its frame, the
+/// BSDF sample's three numbers, roulette's number and the bounce index.
+struct Step<'a> {
+    shading: &'a Shading,
+    wo_local: Vec3,
+    u: [f32; 3],
+    rr: f32,
+    bounce: u32,
 }
 
 /// What a path has been through: which vertices were glossy, and whether a diffuse one came

@@ -15,6 +15,7 @@
 //! says why. `--caustics` overrides the choice ([`CausticsChoice`]). Which glossy surface can
 //! *see* a light is not tested: a glossy shape hidden from every light still turns it on.
 
+use super::BakePlan;
 use crate::scene::{Material, Scene};
 use crate::trace::brdf::BsdfParams;
 use crate::trace::caustics::{
@@ -22,6 +23,7 @@ use crate::trace::caustics::{
 };
 use crate::trace::integrator::{is_lambertian, Strategies};
 use anyhow::{bail, Result};
+use std::fmt;
 use std::str::FromStr;
 
 /// Light-transport effects present in the scene; they configure the path tracer
@@ -165,7 +167,7 @@ impl FromStr for CausticsChoice {
 
 /// The caustic remedy of a scene whose caustic paths are `paths` ([`caustic_paths`]) and
 /// effects `effects`, under `choice`, and the plan's line saying why.
-pub(super) fn caustic_remedy(
+fn caustic_remedy(
     paths: &Result<String, String>,
     effects: &Effects,
     choice: CausticsChoice,
@@ -200,4 +202,33 @@ pub(super) fn caustic_remedy(
         format!("caustic remedy: {remedy}, because {why}")
     };
     (remedy, line)
+}
+
+impl BakePlan {
+    /// Sets the caustic remedy as `--caustics` asks (`Auto`: the default remedy only where
+    /// caustic paths exist).
+    pub fn set_caustics(&mut self, choice: CausticsChoice) {
+        (self.caustics, self.caustics_line) =
+            caustic_remedy(&self.caustic_paths, &self.effects, choice);
+    }
+}
+
+impl fmt::Display for Effects {
+    /// The plan's `effects:` line and its `integrator:` line (what the effects turn off).
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let on = |b: bool| if b { "on" } else { "off" };
+        write!(
+            f,
+            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, \
+             transmission {}, textures {}, caustics {}\nintegrator: {}",
+            on(self.area_lights),
+            on(self.punctual_lights),
+            on(self.environment),
+            on(self.glossy),
+            on(self.transmission),
+            on(self.textures),
+            on(self.caustics),
+            self.strategies()
+        )
+    }
 }

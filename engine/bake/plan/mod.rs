@@ -68,7 +68,7 @@ mod limits;
 mod quality;
 
 use crate::trace::caustics::CausticRemedy;
-use effects::{caustic_paths, caustic_remedy, scene_effects};
+use effects::{caustic_paths, scene_effects};
 pub use effects::{CausticsChoice, Effects};
 pub use limits::{
     fit_compression, CompressionFit, MAX_DIRECTIONS, MAX_MATRIX_BYTES, MAX_S, MAX_SUB_SAMPLES,
@@ -143,13 +143,6 @@ impl BakePlan {
             .with_context(|| format!("building the integrator of scene {:?}", scene.name))?;
         integrator.caustics = self.caustics;
         Ok(integrator)
-    }
-
-    /// Sets the caustic remedy as `--caustics` asks (`Auto`: the default remedy only where
-    /// caustic paths exist).
-    pub fn set_caustics(&mut self, choice: CausticsChoice) {
-        (self.caustics, self.caustics_line) =
-            caustic_remedy(&self.caustic_paths, &self.effects, choice);
     }
 }
 
@@ -436,8 +429,6 @@ impl BakePlan {
     /// The plan's first lines: quality, seed and how paths end; the effects and what they
     /// turn off in the integrator.
     fn write_summary(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let e = &self.effects;
-        let on = |b: bool| if b { "on" } else { "off" };
         writeln!(
             f,
             "quality {}; seed {}; Russian roulette after {} bounces, safety cap {}",
@@ -446,19 +437,7 @@ impl BakePlan {
             PathParams::default().roulette_after,
             self.max_bounces
         )?;
-        writeln!(
-            f,
-            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}, caustics {}\nintegrator: {}\n{}",
-            on(e.area_lights),
-            on(e.punctual_lights),
-            on(e.environment),
-            on(e.glossy),
-            on(e.transmission),
-            on(e.textures),
-            on(e.caustics),
-            e.strategies(),
-            self.caustics_line
-        )
+        writeln!(f, "{}\n{}", self.effects, self.caustics_line)
     }
 }
 
