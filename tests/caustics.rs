@@ -177,7 +177,7 @@ impl EventTable {
 }
 
 #[test]
-#[ignore = "a measurement: ~0.5 M paths; BENCHMARKS.md \"Caustics\""]
+#[ignore = "a measurement: ~1 M paths; BENCHMARKS.md \"Caustics\""]
 fn event_table_of_the_wall_cells_of_cornell_metal_at_preview() {
     let scene = cornell_metal();
     let mut p = plan(&scene, Quality::Preview, &SettingsOverrides::default(), 1).unwrap();
@@ -347,7 +347,7 @@ fn compare(
 }
 
 #[test]
-#[ignore = "a measurement: ~40 M paths; BENCHMARKS.md \"Caustics\""]
+#[ignore = "a measurement: ~50 M paths (the reference cached); BENCHMARKS.md \"Caustics\""]
 fn remedies_against_a_long_reference_on_the_walls_of_cornell_metal_at_preview() {
     let scene = cornell_metal();
     let mut p = plan(&scene, Quality::Preview, &SettingsOverrides::default(), 1).unwrap();
@@ -566,7 +566,25 @@ fn the_clamp_removes_under_one_percent_of_a_furnace_at_albedo_0_8() {
     );
     p.set_caustics(CausticsChoice::Clamp);
     let integrator = p.integrator(&scene).unwrap();
-    let shape = &scene.shapes[0];
+    let factor = p.caustics.clamp.unwrap();
+    let (share, mean) = furnace_clamp(&integrator, factor);
+    println!(
+        "furnace a = 0.8, clamp {factor}: removed {:.4}% of the energy, L = {mean:.4}",
+        100.0 * share
+    );
+    assert!(share < 0.01, "removed {share}");
+    assert!((mean - 5.0).abs() < 0.02 * 5.0, "L = {mean}");
+    // A tight clamp does cut (the bookkeeping above is exercised): still a bounded share.
+    let (tight, _) = furnace_clamp(&integrator, 1.5);
+    println!("clamp 1.5: removed {:.3}%", 100.0 * tight);
+    assert!(tight > 0.0 && tight < 0.2, "clamp 1.5 removed {tight}");
+}
+
+/// The share of the furnace's energy the clamp at `factor` removes from 256 cells of 64
+/// paths (the removed luminance [`clamped_sum`] reports, checked against the sums), and the
+/// clamped mean radiance.
+fn furnace_clamp(integrator: &Integrator<'_>, factor: f32) -> (f64, f64) {
+    let shape = &integrator.tracer.scene.shapes[0];
     let (mut kept, mut removed, mut total) = (0.0f64, 0.0f64, 0.0f64);
     for point in 0..256u32 {
         let triangle = (point * 7919) % shape.triangles.len() as u32;
@@ -582,20 +600,16 @@ fn the_clamp_removes_under_one_percent_of_a_furnace_at_albedo_0_8() {
                 CellSample { total, indirect }
             })
             .collect();
-        let (sum, cut) = clamped_sum(&samples, p.caustics.clamp.unwrap());
-        kept += f64::from(luminance(sum));
+        let (sum, cut) = clamped_sum(&samples, factor);
+        let all: f64 = samples.iter().map(|s| f64::from(luminance(s.total))).sum();
+        let sum = f64::from(luminance(sum));
+        assert!(
+            (sum + f64::from(cut) - all).abs() <= 1e-4 * all,
+            "{sum} + {cut} ≠ {all}"
+        );
+        kept += sum;
         removed += f64::from(cut);
-        total += samples
-            .iter()
-            .map(|s| f64::from(luminance(s.total)))
-            .sum::<f64>();
+        total += all;
     }
-    let share = removed / total;
-    let mean = kept / (256.0 * 64.0);
-    println!(
-        "furnace a = 0.8, clamp 16: removed {:.4}% of the energy, L = {mean:.4}",
-        100.0 * share
-    );
-    assert!(share < 0.01, "removed {share}");
-    assert!((mean - 5.0).abs() < 0.05 * 5.0, "L = {mean}");
+    (removed / total, kept / (256.0 * 64.0))
 }

@@ -25,6 +25,15 @@
 //!   fixed width): a glossy vertex reached after a diffuse one shades with roughness at least
 //!   `roughness`, so NEE at the sphere finds the light and D→G→L paths carry smaller,
 //!   commoner values. It blurs caustics and changes glossy inter-reflections seen from walls.
+//!
+//! # The default: both
+//! Measured on the walls of `tests/data/scenes/cornell-metal.gltf` at `preview` against a
+//! 2 048-path reference (BENCHMARKS.md "Caustics"): plain path tracing 30.8% relative RMSE and
+//! 522 speckles; regularisation at 0.6 alone 10.2% but 110 speckles; the clamp alone removes
+//! the ceiling's real caustic (−65% to −83% there); regularisation at
+//! [`DEFAULT_REGULARIZE_ROUGHNESS`] then the clamp at [`DEFAULT_CLAMP_FACTOR`]: 10.2%, 3
+//! speckles, the walls 2.9% darker, at the same cost per path. The planner picks it where
+//! caustic paths exist (`bake::plan`'s effects).
 
 use glam::Vec3;
 
