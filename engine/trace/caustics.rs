@@ -10,21 +10,22 @@
 //! "Caustics").
 //!
 //! # The remedies ([`CausticRemedy`]), both biased, never used by the reference renderer
-//! - The clamp ([`CausticRemedy::clamp`]): each sample's *indirect* part (light that reached the point
-//!   through ≥ 1 other scattering vertex, [`PathEvent::vertices`] ≥ 2) is scaled down so its
-//!   luminance is at most `factor` × a robust estimate of the cell from its own samples: the
-//!   mean luminance of the cell's samples without their ⌈n/32⌉ largest ([`clamped_mean`]).
-//!   Direct light (emission, one-vertex NEE and BSDF hits) is never touched. The bound is a
-//!   function of the cell's samples only, so the result is deterministic; in an adaptive bake
-//!   each batch clamps its own samples. Bias: the energy removed from a cell is at most
-//!   Σᵢ (Yᵢ − B)₊ / n over its samples' indirect luminances Yᵢ and bound B; samples that all
-//!   lie within `factor` × the trimmed mean lose nothing (a furnace at albedo 0.8 loses < 1%,
-//!   `tests/caustics.rs`), the cells that lose most are those lit mainly by rare caustic
-//!   paths (the shadow of a metal sphere: measured in BENCHMARKS.md).
-//! - Regularisation ([`CausticRemedy::regularize`]): path regularisation (Kaplanyan & Dachsbacher 2013, with a
-//!   fixed width): a glossy vertex reached after a diffuse one shades with roughness at least
-//!   `roughness`, so NEE at the sphere finds the light and D→G→L paths carry smaller,
-//!   commoner values. It blurs caustics and changes glossy inter-reflections seen from walls.
+//! - The clamp ([`CausticRemedy::clamp`] = c): each sample's *indirect* part (light that
+//!   reached the point through ≥ 1 other scattering vertex, [`PathEvent::vertices`] ≥ 2) is
+//!   scaled down so its luminance is at most B = c × a robust estimate of the cell from its own
+//!   samples: the mean luminance of their totals without the ⌈n/32⌉ largest
+//!   ([`clamped_sum`], [`trimmed_mean_luminance`]). Direct light (emission, one-vertex NEE and
+//!   BSDF hits) is never touched. B is a function of the cell's samples only, so the result is
+//!   deterministic; in an adaptive bake each batch clamps its own samples. Bias: the cell
+//!   loses exactly Σᵢ (Yᵢ − B)₊ / n of luminance over its samples' indirect luminances Yᵢ
+//!   (what [`clamped_sum`] reports); cells whose samples all lie within c × the trimmed mean
+//!   lose nothing (the furnace at albedo 0.8 loses 0.000% at c = 16, `tests/caustics.rs`);
+//!   cells lit mostly by rare caustic paths lose most (cornell-metal's ceiling around the
+//!   light, where the spheres focus it: BENCHMARKS.md).
+//! - Regularisation ([`CausticRemedy::regularize`] = r): path regularisation (Kaplanyan &
+//!   Dachsbacher 2013, with a fixed width): a glossy vertex reached after a diffuse one shades
+//!   with roughness at least r, so NEE at the sphere finds the light and D→G→L paths carry
+//!   smaller, commoner values. It blurs caustics and the walls' reflections in glossy shapes.
 //!
 //! # The default: both
 //! Measured on the walls of `tests/data/scenes/cornell-metal.gltf` at `preview` against a

@@ -27,6 +27,14 @@
 //! dimension) like every other number. [`PathParams::max_bounces`] is a safety limit
 //! only ([`SAFETY_MAX_BOUNCES`] = 64 by default): a diffuse enclosure of albedo 0.8 loses
 //! 0.8⁶⁵ ≈ 5·10⁻⁷ of its interreflection to it, where the old cap of 8 lost 0.8⁹ ≈ 13%.
+//!
+//! # Caustics
+//! [`Integrator::caustics`] (off unless the bake plan sets it, `super::caustics`) roughens
+//! glossy vertices reached after a diffuse one; the bake clamps each cell's samples with the
+//! indirect part [`Integrator::radiance_split_from`] gives. Every term the path adds can be
+//! shown to a [`PathObserver`] (a diagnostic; the plain calls pass `()`, whose `term` is an
+//! empty inlined function), tagged with its [`PathEvent`]: how many scattering vertices, which
+//! were glossy, and whether the light was found by BSDF sampling, light sampling or escape.
 
 use super::brdf::{Bsdf, BsdfSample, Lambert};
 use super::caustics::{
