@@ -613,3 +613,64 @@ fn furnace_clamp(integrator: &Integrator<'_>, factor: f32) -> (f64, f64) {
     }
     (removed / total, kept / (256.0 * 64.0))
 }
+
+#[test]
+fn a_glossy_shape_that_sees_no_light_leaves_the_remedy_off() {
+    // A metal ball inside a closed diffuse shell, the light outside: no caustic path starts
+    // at the ball. Without the shell it sees the light and the remedy is on.
+    let material = |name: &str, metallic: f32, emissive: f32| slfvk::scene::Material {
+        name: name.into(),
+        base_color: glam::Vec4::new(0.8, 0.8, 0.8, 1.0),
+        metallic,
+        roughness: 0.2,
+        specular: 0.0,
+        emissive: Vec3::splat(emissive),
+        ..Default::default()
+    };
+    let light = slfvk::scene::Shape {
+        name: "light".into(),
+        material: 2,
+        positions: vec![
+            Vec3::new(-0.5, 2.0, -0.5),
+            Vec3::new(0.5, 2.0, -0.5),
+            Vec3::new(0.5, 2.0, 0.5),
+            Vec3::new(-0.5, 2.0, 0.5),
+        ],
+        normals: vec![Vec3::NEG_Y; 4],
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
+    };
+    let ball = common::shapes::sphere(Vec3::ZERO, 0.2, 16, 8, 0);
+    let shell = common::shapes::sphere(Vec3::ZERO, 0.5, 32, 16, 1);
+    let scene = |shapes: Vec<slfvk::scene::Shape>| Scene {
+        name: "hidden ball".into(),
+        shapes,
+        materials: vec![
+            material("metal", 1.0, 0.0),
+            material("white", 0.0, 0.0),
+            material("light", 0.0, 10.0),
+        ],
+        ..Default::default()
+    };
+    let hidden = scene(vec![ball.clone(), shell.clone(), light.clone()]);
+    let p = plan(&hidden, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+    assert!(
+        p.caustics.is_off() && !p.effects.caustics,
+        "{}",
+        p.caustics_line
+    );
+    assert!(
+        p.caustics_line
+            .contains("off: no glossy surface sees a light"),
+        "{}",
+        p.caustics_line
+    );
+    // The shell moved aside (still in the scene as the diffuse receiver).
+    let mut aside = shell;
+    for v in &mut aside.positions {
+        *v += Vec3::new(3.0, 0.0, 0.0);
+    }
+    let open = scene(vec![ball, aside, light]);
+    let p = plan(&open, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+    assert!(!p.caustics.is_off(), "{}", p.caustics_line);
+}

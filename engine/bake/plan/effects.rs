@@ -12,17 +12,21 @@
 //! or environment) it can send energy from, and a diffuse surface to receive it. Without one of
 //! the three no path carries light light → glossy → diffuse, so the remedy would only cost
 //! (the clamp) or change the answer for nothing (regularisation): the plan turns it off and
-//! says why. `--caustics` overrides the choice ([`CausticsChoice`]). Which glossy surface can
-//! *see* a light is not tested: a glossy shape hidden from every light still turns it on.
+//! says why. A glossy surface must also *see* a light (`glossy_sees_light`, a sampled
+//! visibility test): caustic paths then start there (light → glossy → diffuse); one lit only
+//! through other surfaces sends the diffuse surfaces light that NEE at those finds anyway.
+//! `--caustics` overrides the choice ([`CausticsChoice`]).
 
 use super::BakePlan;
-use crate::scene::{Material, Scene};
+use crate::scene::{LightKind, Material, Scene};
 use crate::trace::brdf::BsdfParams;
 use crate::trace::caustics::{
     is_glossy_vertex, CausticRemedy, DEFAULT_CLAMP_FACTOR, DEFAULT_REGULARIZE_ROUGHNESS,
 };
 use crate::trace::integrator::{is_lambertian, Strategies};
+use crate::trace::tracer::Tracer;
 use anyhow::{bail, Result};
+use glam::{Vec2, Vec3};
 use std::fmt;
 use std::str::FromStr;
 
@@ -128,10 +132,71 @@ pub(super) fn caustic_paths(
     let Some(diffuse) = used.iter().find(receives) else {
         return Err("no diffuse surface".into());
     };
+    if !glossy_sees_light(scene, effective) {
+        return Err("no glossy surface sees a light".into());
+    }
     Ok(format!(
         "glossy {:?} (roughness {}) can send a light's energy to diffuse {:?}",
         glossy.name, glossy.roughness, diffuse.name
     ))
+}
+
+/// Points of a shape [`glossy_sees_light`] tries (triangle centroids, evenly strided), and
+/// of an emitter it aims at.
+const SIGHT_POINTS: usize = 64;
+
+/// Whether some point of a glossy shape has an unoccluded line to a light: an emissive
+/// triangle's centroid, a punctual light, or (with an environment) the sky along one of 26
+/// fixed directions. A sampled test (centroids of up to [`SIGHT_POINTS`] triangles per shape):
+/// a glossy shape that sees a light only between them is missed.
+fn glossy_sees_light(scene: &Scene, effective: &[(Material, Option<String>)]) -> bool {
+    let tracer = &Tracer::new(scene);
+    let points = |shape: usize| {
+        let n = scene.shapes[shape].triangles.len();
+        let stride = n.div_ceil(SIGHT_POINTS).max(1);
+        (0..n)
+            .step_by(stride)
+            .map(move |t| tracer.surface(shape as u32, t as u32, Vec2::splat(1.0 / 3.0)))
+    };
+    let mut targets: Vec<Vec3> = Vec::new();
+    for (i, shape) in scene.shapes.iter().enumerate() {
+        if scene.materials[shape.material].is_emissive() {
+            targets.extend(points(i).map(|hit| hit.position));
+        }
+    }
+    let mut directions: Vec<Vec3> = Vec::new();
+    for light in &scene.lights {
+        match light.kind {
+            LightKind::Directional => directions.push(-light.direction),
+            _ => targets.push(light.position),
+        }
+    }
+    if scene.environment.is_some() {
+        let axis = [-1.0f32, 0.0, 1.0];
+        for (x, y, z) in axis_triples(axis) {
+            if (x, y, z) != (0.0, 0.0, 0.0) {
+                directions.push(Vec3::new(x, y, z).normalize());
+            }
+        }
+    }
+    let glossy = (0..scene.shapes.len())
+        .filter(|&i| glossy_material(&effective[scene.shapes[i].material].0));
+    glossy.flat_map(points).any(|hit| {
+        let sees = |dir: Vec3, reach: f32| !tracer.occluded(&tracer.spawn(&hit, dir), reach);
+        targets.iter().any(|&t| {
+            let d = t - hit.position;
+            let len = d.length();
+            len > 0.0 && sees(d / len, len * (1.0 - 1e-3))
+        }) || directions.iter().any(|&d| sees(d, f32::INFINITY))
+    })
+}
+
+/// The 27 triples of `axis` values.
+fn axis_triples(axis: [f32; 3]) -> impl Iterator<Item = (f32, f32, f32)> {
+    axis.into_iter().flat_map(move |x| {
+        axis.into_iter()
+            .flat_map(move |y| axis.into_iter().map(move |z| (x, y, z)))
+    })
 }
 
 /// What `--caustics` asks for.
