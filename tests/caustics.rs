@@ -8,17 +8,19 @@
 //! Both evaluate wall cells exactly as the bake's fixed-spp estimate does (same seeds, same
 //! sample indices), on every `stride`-th covered texel of the five walls.
 //!
-//! The other tests: the planner turns the remedy on only where caustic paths exist, a
-//! diffuse-only scene bakes byte-identically with and without it, the clamp's bias on the
-//! furnace is bounded, and a clamped bake is deterministic for the thread count.
+//! The other tests: the planner turns the remedy on only where caustic paths exist (a glossy
+//! surface that sees a light, a diffuse one), a diffuse-only scene bakes byte-identically with
+//! and without it, the clamp's bias on the furnace is bounded and exactly what it reports, and
+//! a bake with the remedy (fixed spp and adaptive) is deterministic for the thread count.
 
 mod common;
 
 use glam::Vec3;
 use rayon::prelude::*;
+use slfvk::bake::adaptive::Adaptive;
 use slfvk::bake::plan::{plan, BakePlan, CausticsChoice, Quality};
 use slfvk::bake::position_map::TexelKind;
-use slfvk::bake::run::{bake, raw_header, BakeOptions};
+use slfvk::bake::run::{bake_adaptive, raw_header, BakeOptions};
 use slfvk::math::hash_words;
 use slfvk::pipeline::load_scene;
 use slfvk::scene::Scene;
@@ -437,13 +439,14 @@ fn temp(name: &str) -> PathBuf {
     dir.join("out.slfraw")
 }
 
-/// Bakes `scene` at `small()` settings under `choice` with `threads` threads; the file's bytes
-/// and the plan.
+/// Bakes `scene` at `small()` settings under `choice` with `threads` threads, adaptively to
+/// `adaptive_percent` when given; the file's bytes and the plan.
 fn bake_small(
     scene: &Scene,
     choice: CausticsChoice,
     threads: usize,
     name: &str,
+    adaptive_percent: Option<f32>,
 ) -> (Vec<u8>, BakePlan) {
     let mut p = plan(scene, Quality::Draft, &small(), 7).unwrap();
     p.set_caustics(choice);
@@ -458,8 +461,9 @@ fn bake_small(
         .num_threads(threads)
         .build()
         .unwrap();
+    let adaptive = adaptive_percent.map(|pct| Adaptive::for_scene(scene, pct).unwrap());
     let report = pool
-        .install(|| bake(scene, &p, &options, &AtomicBool::new(false)))
+        .install(|| bake_adaptive(scene, &p, &options, adaptive, &AtomicBool::new(false)))
         .unwrap();
     assert!(!report.cancelled && report.rows_computed > 0);
     (std::fs::read(&output).unwrap(), p)
@@ -509,13 +513,13 @@ fn the_planner_turns_the_remedy_on_only_where_a_glossy_surface_meets_a_diffuse_o
 #[test]
 fn a_diffuse_only_scene_bakes_byte_identically_with_and_without_the_remedy() {
     let scene = diffuse_cornell();
-    let (auto, p) = bake_small(&scene, CausticsChoice::Auto, 2, "diffuse-auto");
-    let (off, _) = bake_small(&scene, CausticsChoice::Off, 2, "diffuse-off");
+    let (auto, p) = bake_small(&scene, CausticsChoice::Auto, 2, "diffuse-auto", None);
+    let (off, _) = bake_small(&scene, CausticsChoice::Off, 2, "diffuse-off", None);
     assert!(p.caustics.is_off());
     assert!(auto == off, "auto and off differ on a diffuse-only scene");
     // Regularisation forced on changes nothing either: no glossy vertex to roughen (its
     // settings hash differs, so compare the rows, not the files).
-    let (regularized, _) = bake_small(&scene, CausticsChoice::Regularize, 2, "diffuse-reg");
+    let (regularized, _) = bake_small(&scene, CausticsChoice::Regularize, 2, "diffuse-reg", None);
     let rows = |bytes: &[u8], name: &str| {
         let path = temp(name);
         std::fs::write(&path, bytes).unwrap();
@@ -530,11 +534,15 @@ fn a_diffuse_only_scene_bakes_byte_identically_with_and_without_the_remedy() {
 #[test]
 fn a_bake_with_the_remedy_is_deterministic_for_the_thread_count_and_keyed_apart() {
     let scene = cornell_metal();
-    let (one, p) = bake_small(&scene, CausticsChoice::Auto, 1, "metal-1");
-    let (two, _) = bake_small(&scene, CausticsChoice::Auto, 2, "metal-2");
+    let (one, p) = bake_small(&scene, CausticsChoice::Auto, 1, "metal-1", None);
+    let (two, _) = bake_small(&scene, CausticsChoice::Auto, 2, "metal-2", None);
     assert!(!p.caustics.is_off());
     assert!(one == two, "1 and 2 threads differ");
-    let (_, off) = bake_small(&scene, CausticsChoice::Off, 2, "metal-off");
+    // Adaptive: each batch clamps its own samples, still independent of the thread count.
+    let (one, _) = bake_small(&scene, CausticsChoice::Auto, 1, "metal-a1", Some(5.0));
+    let (two, _) = bake_small(&scene, CausticsChoice::Auto, 2, "metal-a2", Some(5.0));
+    assert!(one == two, "adaptive: 1 and 2 threads differ");
+    let (_, off) = bake_small(&scene, CausticsChoice::Off, 2, "metal-off", None);
     let with = raw_header(&scene, &p).settings_hash;
     assert_ne!(with, raw_header(&scene, &off).settings_hash);
 }
