@@ -27,8 +27,19 @@
 //! dimension) like every other number. [`PathParams::max_bounces`] is a safety limit
 //! only ([`SAFETY_MAX_BOUNCES`] = 64 by default): a diffuse enclosure of albedo 0.8 loses
 //! 0.8⁶⁵ ≈ 5·10⁻⁷ of its interreflection to it, where the old cap of 8 lost 0.8⁹ ≈ 13%.
+//!
+//! # Caustics
+//! [`Integrator::caustics`] (off unless the bake plan sets it, `super::caustics`) roughens
+//! glossy vertices reached after a diffuse one; the bake clamps each cell's samples with the
+//! indirect part [`Integrator::radiance_split_from`] gives. Every term the path adds can be
+//! shown to a [`PathObserver`] (a diagnostic; the plain calls pass `()`, whose `term` is an
+//! empty inlined function), tagged with its [`PathEvent`]: how many scattering vertices, which
+//! were glossy, and whether the light was found by BSDF sampling, light sampling or escape.
 
 use super::brdf::{Bsdf, BsdfSample, Lambert};
+use super::caustics::{
+    is_glossy_vertex, CausticRemedy, IndirectPart, PathEvent, PathObserver, Via,
+};
 use super::lights::Lights;
 use super::sampler::Sampler;
 use super::shading::{shade, Shading};
@@ -147,6 +158,10 @@ pub struct Integrator<'s> {
     pub lights: Lights,
     pub params: PathParams,
     pub strategies: Strategies,
+    /// What the bake does about caustic paths ([`super::caustics`]); [`CausticRemedy::OFF`]
+    /// unless the bake plan sets it. The path tracer applies regularisation; the bake applies
+    /// the clamp to each cell's samples ([`Integrator::radiance_split_from`]).
+    pub caustics: CausticRemedy,
 }
 
 /// The BSDF one vertex evaluates: the full one or, in a Lambert-only scene, [`Lambert`].
@@ -198,6 +213,7 @@ impl<'s> Integrator<'s> {
             lights,
             params,
             strategies: Strategies::ALL,
+            caustics: CausticRemedy::OFF,
         }
     }
 
@@ -253,7 +269,37 @@ impl<'s> Integrator<'s> {
     /// One estimate of the radiance leaving surface point `hit` in direction `wo` (unit,
     /// away from the surface), for the sample the sampler was started on.
     pub fn radiance_from(&self, hit: &SurfaceHit, wo: Vec3, sampler: &mut Sampler) -> Vec3 {
-        let l = self.trace(*hit, wo, sampler);
+        self.observed_radiance_from(hit, wo, sampler, &mut ())
+    }
+
+    /// [`Integrator::radiance_from`] and its indirect part (the terms that reached the point
+    /// through another vertex, [`PathEvent::is_indirect`]); both zero when non-finite. The
+    /// total is bit-identical to `radiance_from`'s.
+    pub fn radiance_split_from(
+        &self,
+        hit: &SurfaceHit,
+        wo: Vec3,
+        sampler: &mut Sampler,
+    ) -> (Vec3, Vec3) {
+        let mut indirect = IndirectPart::default();
+        let total = self.observed_radiance_from(hit, wo, sampler, &mut indirect);
+        if total == Vec3::ZERO || !indirect.0.is_finite() {
+            return (total, Vec3::ZERO);
+        }
+        (total, indirect.0)
+    }
+
+    /// [`Integrator::radiance_from`], showing `observer` every term it adds (a diagnostic:
+    /// `tests/caustics.rs` breaks cells down by path signature with it). A non-finite
+    /// estimate is dropped after the observer has seen its terms.
+    pub fn observed_radiance_from<O: PathObserver>(
+        &self,
+        hit: &SurfaceHit,
+        wo: Vec3,
+        sampler: &mut Sampler,
+        observer: &mut O,
+    ) -> Vec3 {
+        let l = self.trace(*hit, wo, sampler, observer);
         if l.is_finite() {
             l
         } else {
@@ -276,62 +322,115 @@ impl<'s> Integrator<'s> {
         }
     }
 
-    /// Path tracing from `hit` towards `wo`, the first vertex's emission included.
-    fn trace(&self, mut hit: SurfaceHit, mut wo: Vec3, sampler: &mut Sampler) -> Vec3 {
+    /// Path tracing from `hit` towards `wo`, the first vertex's emission included; every term
+    /// added is shown to `observer`.
+    fn trace<O: PathObserver>(
+        &self,
+        mut hit: SurfaceHit,
+        mut wo: Vec3,
+        sampler: &mut Sampler,
+        observer: &mut O,
+    ) -> Vec3 {
         let mut radiance = Vec3::ZERO;
         let mut throughput = Vec3::ONE;
         // Solid-angle pdf of the BSDF sample that found `hit` (None: not found by BSDF
         // sampling, so its emission is counted fully).
         let mut bsdf_pdf: Option<(f32, Vec3)> = None;
+        let mut path = PathState::default();
         for bounce in 0..=self.params.max_bounces {
-            let shading = shade(self.tracer.scene, &hit, wo);
-            if shading.emitted != Vec3::ZERO {
-                let weight = match bsdf_pdf {
-                    Some((pdf, from)) => power_heuristic(pdf, self.lights.pdf_of_hit(from, &hit)),
-                    None => 1.0,
-                };
-                radiance += throughput * shading.emitted * weight;
+            let mut shading = shade(self.tracer.scene, &hit, wo);
+            if let Some(term) = self.emission(&shading, &hit, bsdf_pdf, throughput) {
+                radiance += term;
+                let via = [Via::BsdfHit, Via::Emission][usize::from(bounce == 0)];
+                observer.term(path.event(bounce, via), term);
             }
             if bounce == self.params.max_bounces {
                 break;
             }
+            path.scatter(bounce, &mut shading, self.caustics.regularize);
             let bsdf = self.vertex_bsdf(&shading);
             let wo_local = shading.frame.to_local(wo);
             let [pick, _] = sampler.next_2d();
             let light_u = sampler.next_2d();
             let [u0, u1] = sampler.next_2d();
             let [u2, rr] = sampler.next_2d();
-            radiance +=
+            let direct =
                 throughput * self.direct_light(&hit, &shading, &bsdf, wo_local, pick, light_u);
+            radiance += direct;
+            observer.term(path.event(bounce + 1, Via::LightSample), direct);
 
-            let Some(sample) = bsdf.sample(wo_local, [u0, u1, u2]) else {
+            let step = Step {
+                shading: &shading,
+                wo_local,
+                u: [u0, u1, u2],
+                rr,
+                bounce,
+            };
+            let Some((wi, pdf)) = self.continue_path(&bsdf, &step, &mut throughput) else {
                 break;
             };
-            let wi = shading.frame.to_world(sample.wi);
-            if sample.pdf <= 0.0
-                || !sample.weight.is_finite()
-                || wi.dot(shading.geometric_normal) * sample.wi.z < 0.0
-            {
-                break;
-            }
-            throughput *= sample.weight;
-            if bounce + 1 >= self.params.roulette_after {
-                let survive = throughput.max_element().min(0.95);
-                if rr >= survive {
-                    break;
-                }
-                throughput /= survive;
-            }
             let ray = self.tracer.spawn(&hit, wi);
             let Some(next) = self.tracer.intersect(&ray, f32::INFINITY) else {
-                radiance += throughput * self.escaped(wi, sample.pdf);
+                let term = throughput * self.escaped(wi, pdf);
+                radiance += term;
+                observer.term(path.event(bounce + 1, Via::Escape), term);
                 break;
             };
-            bsdf_pdf = Some((sample.pdf, hit.position));
+            bsdf_pdf = Some((pdf, hit.position));
             hit = next;
             wo = -wi;
         }
         radiance
+    }
+
+    /// The emission of `hit` towards the path, times `throughput`: fully when the vertex was
+    /// not found by BSDF sampling (`bsdf_pdf` None), else weighted against light sampling.
+    /// `None` when it emits nothing.
+    fn emission(
+        &self,
+        shading: &Shading,
+        hit: &SurfaceHit,
+        bsdf_pdf: Option<(f32, Vec3)>,
+        throughput: Vec3,
+    ) -> Option<Vec3> {
+        if shading.emitted == Vec3::ZERO {
+            return None;
+        }
+        let weight = match bsdf_pdf {
+            Some((pdf, from)) => power_heuristic(pdf, self.lights.pdf_of_hit(from, hit)),
+            None => 1.0,
+        };
+        Some(throughput * shading.emitted * weight)
+    }
+
+    /// The direction (world space) and solid-angle pdf of the BSDF sample that continues the
+    /// path at `step`'s vertex, `throughput` multiplied by its weight and Russian roulette's
+    /// `1/q`; `None` ends the path (no sample, a sample below the geometric surface, or
+    /// roulette).
+    fn continue_path(
+        &self,
+        bsdf: &VertexBsdf,
+        step: &Step,
+        throughput: &mut Vec3,
+    ) -> Option<(Vec3, f32)> {
+        let sample = bsdf.sample(step.wo_local, step.u)?;
+        let shading = step.shading;
+        let wi = shading.frame.to_world(sample.wi);
+        if sample.pdf <= 0.0
+            || !sample.weight.is_finite()
+            || wi.dot(shading.geometric_normal) * sample.wi.z < 0.0
+        {
+            return None;
+        }
+        *throughput *= sample.weight;
+        if step.bounce + 1 >= self.params.roulette_after {
+            let survive = throughput.max_element().min(0.95);
+            if step.rr >= survive {
+                return None;
+            }
+            *throughput /= survive;
+        }
+        Some((wi, sample.pdf))
     }
 
     /// The BSDF of a vertex: [`Lambert`] when the specular strategies are off.
@@ -393,5 +492,49 @@ impl<'s> Integrator<'s> {
             1.0
         };
         f * light.weighted_radiance * weight
+    }
+}
+
+/// One vertex's BSDF-sampling inputs: its shading, the outgoing direction in its frame, the
+/// BSDF sample's three numbers, roulette's number and the bounce index.
+struct Step<'a> {
+    shading: &'a Shading,
+    wo_local: Vec3,
+    u: [f32; 3],
+    rr: f32,
+    bounce: u32,
+}
+
+/// What a path has been through: which vertices were glossy, and whether a diffuse one came
+/// before (regularisation's condition).
+#[derive(Clone, Copy, Debug, Default)]
+struct PathState {
+    glossy: u64,
+    after_diffuse: bool,
+}
+
+impl PathState {
+    /// Records scattering vertex `bounce`; a glossy one after a diffuse one is roughened to
+    /// `regularize` when given ([`CausticRemedy::regularize`]).
+    fn scatter(&mut self, bounce: u32, shading: &mut Shading, regularize: Option<f32>) {
+        let glossy = is_glossy_vertex(&shading.bsdf);
+        if glossy {
+            if let (true, Some(r)) = (self.after_diffuse, regularize) {
+                shading.bsdf.roughness = shading.bsdf.roughness.max(r);
+            }
+            if bounce < 64 {
+                self.glossy |= 1 << bounce;
+            }
+        } else {
+            self.after_diffuse = true;
+        }
+    }
+
+    fn event(&self, vertices: u32, via: Via) -> PathEvent {
+        PathEvent {
+            vertices,
+            glossy: self.glossy,
+            via,
+        }
     }
 }

@@ -67,8 +67,9 @@ mod gloss;
 mod limits;
 mod quality;
 
-use effects::scene_effects;
-pub use effects::Effects;
+use crate::trace::caustics::CausticRemedy;
+use effects::{caustic_paths, scene_effects};
+pub use effects::{CausticsChoice, Effects};
 pub use limits::{
     fit_compression, CompressionFit, MAX_DIRECTIONS, MAX_MATRIX_BYTES, MAX_S, MAX_SUB_SAMPLES,
 };
@@ -122,6 +123,12 @@ pub struct BakePlan {
     pub max_bounces: u32,
     /// Seed of every random number of the bake.
     pub seed: u64,
+    /// What the bake does about caustic paths (`effects`' docs; `--caustics` sets it with
+    /// [`BakePlan::set_caustics`]), and the plan's line saying what and why.
+    pub caustics: CausticRemedy,
+    pub caustics_line: String,
+    /// Why caustic paths exist in the scene (a glossy and a diffuse surface), or why not.
+    pub caustic_paths: Result<String, String>,
 }
 
 impl BakePlan {
@@ -132,8 +139,10 @@ impl BakePlan {
             max_bounces: self.max_bounces,
             ..PathParams::default()
         };
-        Integrator::configured(scene, self.effects.strategies(), params)
-            .with_context(|| format!("building the integrator of scene {:?}", scene.name))
+        let mut integrator = Integrator::configured(scene, self.effects.strategies(), params)
+            .with_context(|| format!("building the integrator of scene {:?}", scene.name))?;
+        integrator.caustics = self.caustics;
+        Ok(integrator)
     }
 }
 
@@ -216,7 +225,7 @@ pub fn plan(
         p.reasons.extend(notes);
         shapes.push(p);
     }
-    Ok(BakePlan {
+    let mut plan = BakePlan {
         quality,
         shapes,
         excluded,
@@ -224,7 +233,12 @@ pub fn plan(
         texel_density,
         max_bounces: SAFETY_MAX_BOUNCES,
         seed,
-    })
+        caustics: CausticRemedy::OFF,
+        caustics_line: String::new(),
+        caustic_paths: caustic_paths(scene, &effective),
+    };
+    plan.set_caustics(CausticsChoice::Auto);
+    Ok(plan)
 }
 
 /// Why `shape` cannot be baked, if it cannot: no lightmap UVs, or lightmap UVs the position
@@ -415,8 +429,6 @@ impl BakePlan {
     /// The plan's first lines: quality, seed and how paths end; the effects and what they
     /// turn off in the integrator.
     fn write_summary(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let e = &self.effects;
-        let on = |b: bool| if b { "on" } else { "off" };
         writeln!(
             f,
             "quality {}; seed {}; Russian roulette after {} bounces, safety cap {}",
@@ -425,17 +437,7 @@ impl BakePlan {
             PathParams::default().roulette_after,
             self.max_bounces
         )?;
-        writeln!(
-            f,
-            "effects: area lights {}, punctual lights {}, environment {}, glossy paths {}, transmission {}, textures {}\nintegrator: {}",
-            on(e.area_lights),
-            on(e.punctual_lights),
-            on(e.environment),
-            on(e.glossy),
-            on(e.transmission),
-            on(e.textures),
-            e.strategies()
-        )
+        writeln!(f, "{}\n{}", self.effects, self.caustics_line)
     }
 }
 
