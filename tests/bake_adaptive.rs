@@ -12,6 +12,7 @@ use slfvk::bake::run::{bake, bake_adaptive, BakeOptions, BakeReport};
 use slfvk::bake::shard::Shard;
 use slfvk::math::hash_words;
 use slfvk::scene::{Material, Scene, Shape};
+use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::integrator::Integrator;
 use slfvk::trace::sampler::Sampler;
@@ -136,6 +137,23 @@ fn adaptive_bakes_are_byte_identical_with_one_or_two_threads_and_adapt() {
     assert!(summary.mean_batches() > min, "{summary:?}");
     assert!(summary.max_batches > DEFAULT_MIN_BATCHES, "{summary:?}");
     assert!(report.paths == summary.paths && summary.paths > 0);
+    // The file (format version 2) holds every cell's statistics, which add up to the summary.
+    let reader = RawReader::open(&one).unwrap();
+    let (mut cells, mut batches) = (0u64, 0u64);
+    for shape in 0..reader.header().shapes.len() {
+        let stats = reader.cell_stats(shape).unwrap().expect("cell statistics");
+        let info = &reader.header().shapes[shape];
+        assert_eq!(stats.len(), info.rows() * info.columns());
+        cells += stats.batches.iter().filter(|&&b| b > 0).count() as u64;
+        batches += stats.batches.iter().map(|&b| u64::from(b)).sum::<u64>();
+        assert!(stats
+            .relative_error
+            .iter()
+            .all(|e| e.is_finite() && *e >= 0.0));
+    }
+    assert_eq!((cells, batches), (summary.cells, summary.batches));
+    let record = reader.header().adaptive.expect("the stop rule");
+    assert_eq!(record.target, 0.1);
     // And the adaptive bake is not the fixed one under another name (the settings hash too).
     bake(&scene, &p, &options(&fixed, None), &AtomicBool::new(false)).unwrap();
     assert!(std::fs::read(&one).unwrap() != std::fs::read(&fixed).unwrap());
@@ -150,11 +168,12 @@ fn a_resumed_adaptive_bake_equals_an_uninterrupted_one() {
     let adaptive = Adaptive::for_scene(&scene, 10.0).unwrap();
     let cancel = AtomicBool::new(false);
     let partial = slfvk::slf::raw::partial_path(&resumed);
-    // Stop once the floor's chunk (1024 rows of 12 bytes) is on disk, then resume.
+    // Stop once the floor's chunk (1024 rows of 12 bytes, each with 4 bytes of cell
+    // statistics) is on disk, then resume.
     let first = std::thread::scope(|scope| {
         scope.spawn(|| {
             while !cancel.load(Ordering::SeqCst) {
-                if std::fs::metadata(&partial).map(|m| m.len()).unwrap_or(0) > 12 * 1024 + 64 {
+                if std::fs::metadata(&partial).map(|m| m.len()).unwrap_or(0) > 16 * 1024 + 64 {
                     cancel.store(true, Ordering::SeqCst);
                 }
                 std::thread::yield_now();

@@ -34,6 +34,7 @@ fn header(scene_hash: u64) -> RawHeader {
             shape("teapot/0", 9, 7, 8, 4),
             shape("mirror", 20, 20, 64, 32),
         ],
+        adaptive: None,
     }
 }
 
@@ -506,14 +507,14 @@ fn reader_names_foreign_and_newer_files() {
     );
 
     let mut newer = bytes.clone();
-    newer[8..12].copy_from_slice(&2u32.to_le_bytes());
+    newer[8..12].copy_from_slice(&3u32.to_le_bytes());
     std::fs::write(&path, &newer).expect("write");
     let message = format!(
         "{:#}",
         RawReader::open(&path).err().expect("newer accepted")
     );
     assert!(
-        message.contains("newer") && message.contains("version 2"),
+        message.contains("newer") && message.contains("version 3"),
         "{message}"
     );
 

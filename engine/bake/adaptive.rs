@@ -30,8 +30,9 @@
 //! tail), 8 of 16 paths (a draft diffuse cell) 61%, against 65% for a t with 7 degrees of
 //! freedom (`tests/bake_adaptive.rs` checks the calibration).
 //!
-//! Not yet done: storing each cell's samples and error in the `.slfraw` (the bake prints
-//! their summary, [`AdaptiveSummary`], instead) and a plan setting.
+//! Each cell's batches and estimated error are stored in the `.slfraw` (format version 2,
+//! `slf::raw`'s "Statistics"; the header records the stop rule, [`Adaptive::record`]), and
+//! the bake prints their summary ([`AdaptiveSummary`]).
 #![forbid(unsafe_code)]
 
 use anyhow::{ensure, Result};
@@ -39,6 +40,7 @@ use glam::Vec3;
 
 use crate::math::hash_words;
 use crate::scene::{Environment, Scene};
+use crate::slf::raw::RawAdaptive;
 
 /// Fraction of the scene's brightness below which a cell's relative error is measured against
 /// the floor instead of its own value (1%: ten times darker than the faintest wall one sees).
@@ -48,6 +50,8 @@ pub const FLOOR_FRACTION: f32 = 0.01;
 pub const DEFAULT_MIN_BATCHES: u32 = 8;
 /// Batches at most, as a multiple of the minimum (the per-cell cap).
 pub const DEFAULT_CAP_FACTOR: u32 = 16;
+/// Fewest paths one batch holds.
+pub const DEFAULT_MIN_BATCH_PATHS: u32 = 1;
 
 /// The adaptive settings of a bake.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,6 +64,9 @@ pub struct Adaptive {
     pub min_batches: u32,
     /// Batches at most (the per-cell cap).
     pub max_batches: u32,
+    /// Fewest paths one batch holds: a cell whose estimate traces fewer (spp × its
+    /// sub-directions above the surface) puts several independent estimates in each batch.
+    pub min_batch_paths: u32,
 }
 
 impl Adaptive {
@@ -75,17 +82,30 @@ impl Adaptive {
             floor: FLOOR_FRACTION * scene_brightness(scene),
             min_batches: DEFAULT_MIN_BATCHES,
             max_batches: DEFAULT_MIN_BATCHES * DEFAULT_CAP_FACTOR,
+            min_batch_paths: DEFAULT_MIN_BATCH_PATHS,
         })
     }
 
     /// Words for the settings hash: a resumed bake must have the same stop rule.
-    pub fn hash_words(&self) -> [u64; 4] {
+    pub fn hash_words(&self) -> [u64; 5] {
         [
             u64::from(self.target.to_bits()),
             u64::from(self.floor.to_bits()),
             u64::from(self.min_batches),
             u64::from(self.max_batches),
+            u64::from(self.min_batch_paths),
         ]
+    }
+
+    /// The stop rule as the `.slfraw` header records it (format version 2).
+    pub fn record(&self) -> RawAdaptive {
+        RawAdaptive {
+            target: self.target,
+            floor: self.floor,
+            min_batches: self.min_batches,
+            max_batches: self.max_batches,
+            min_batch_paths: self.min_batch_paths,
+        }
     }
 }
 
@@ -297,6 +317,7 @@ mod tests {
             floor,
             min_batches: 8,
             max_batches: 128,
+            min_batch_paths: 1,
         }
     }
 

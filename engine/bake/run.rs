@@ -22,7 +22,7 @@ use super::position_map::PositionMap;
 use super::shard::{assign, Shard, TILE_ROWS};
 use crate::math::{hash_words, DirectionGrid};
 use crate::scene::Scene;
-use crate::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
+use crate::slf::raw::{CellStats, RawHeader, RawShapeInfo, RawWriter};
 use crate::trace::integrator::Integrator;
 use crate::trace::sampler::Sampler;
 use crate::trace::tracer::SurfaceHit;
@@ -100,6 +100,7 @@ pub fn raw_header_with(scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptiv
         seed: plan.seed,
         quality: plan.quality.name().to_string(),
         shapes,
+        adaptive: adaptive.map(Adaptive::record),
     }
 }
 
@@ -246,19 +247,26 @@ impl Run<'_> {
             }
             let texels = tile_texels(ranges, next, TILE_ROWS);
             let end = next + texels.len();
-            let rows: Vec<(Vec<f32>, AdaptiveSummary)> = texels
+            let rows: Vec<RowOut> = texels
                 .into_par_iter()
-                .map(|row| job.row_with_summary(row))
+                .map(|row| job.row_with_stats(row))
                 .collect();
-            let mut tile = Vec::with_capacity(rows.iter().map(|(r, _)| r.len()).sum());
-            for (row, summary) in rows {
-                tile.extend_from_slice(&row);
+            let mut tile = Vec::with_capacity(rows.iter().map(|r| r.values.len()).sum());
+            let mut stats = CellStats::default();
+            for row in rows {
+                tile.extend_from_slice(&row.values);
+                stats.extend(&row.stats);
                 if let Some(total) = &mut self.report.adaptive {
-                    self.report.paths += summary.paths;
-                    total.merge(&summary);
+                    self.report.paths += row.summary.paths;
+                    total.merge(&row.summary);
                 }
             }
-            self.writer.write_rows(index, next, &tile)?;
+            if job.adaptive.is_some() {
+                self.writer
+                    .write_rows_with_stats(index, next, &tile, &stats)?;
+            } else {
+                self.writer.write_rows(index, next, &tile)?;
+            }
             self.report.rows_computed += end - next;
             if self.report.adaptive.is_none() {
                 self.report.paths += (end - next) as u64 * job.paths_per_row();
@@ -298,6 +306,16 @@ fn tile_texels(ranges: &[Range<u32>], next: usize, max: usize) -> Range<usize> {
     next..next
 }
 
+/// One row of F as the bake computed it.
+pub(crate) struct RowOut {
+    /// Z·W directions × RGB.
+    pub values: Vec<f32>,
+    /// What the adaptive sampling of its cells did (empty when not adaptive).
+    pub summary: AdaptiveSummary,
+    /// Per cell: batches and estimated relative error (empty when not adaptive).
+    pub stats: CellStats,
+}
+
 /// One shape's bake: the plan, its points, the integrator.
 pub(crate) struct ShapeJob<'a, 's> {
     pub integrator: &'a Integrator<'s>,
@@ -324,22 +342,29 @@ impl ShapeJob<'_, '_> {
     /// Row `row` of F: the point of texel `row` (x = row mod X, y = row div X), Z·W
     /// directions × RGB.
     pub fn row(&self, row: usize) -> Vec<f32> {
-        self.row_with_summary(row).0
+        self.row_with_stats(row).values
     }
 
-    /// [`ShapeJob::row`], with what the adaptive sampling of its cells did (empty when not
-    /// adaptive).
-    pub fn row_with_summary(&self, row: usize) -> (Vec<f32>, AdaptiveSummary) {
-        let mut summary = AdaptiveSummary::default();
-        let radiance = self.point(row, &mut summary);
-        let floats = radiance.into_iter().flat_map(|c| c.to_array()).collect();
-        (floats, summary)
+    /// [`ShapeJob::row`], with what the adaptive sampling of its cells did.
+    pub fn row_with_stats(&self, row: usize) -> RowOut {
+        let mut out = RowOut {
+            values: Vec::new(),
+            summary: AdaptiveSummary::default(),
+            stats: CellStats::default(),
+        };
+        let radiance = self.point(row, &mut out);
+        out.values = radiance.into_iter().flat_map(|c| c.to_array()).collect();
+        out
     }
 
-    /// Radiance of texel `texel` in every direction of the grid.
-    fn point(&self, texel: usize, summary: &mut AdaptiveSummary) -> Vec<Vec3> {
+    /// Radiance of texel `texel` in every direction of the grid; with adaptive sampling its
+    /// cells' statistics go to `out`.
+    fn point(&self, texel: usize, out: &mut RowOut) -> Vec<Vec3> {
         let grid = self.grid();
         let Some(sample) = self.map.samples[texel] else {
+            if self.adaptive.is_some() {
+                (0..grid.len()).for_each(|_| out.stats.push(0, 0.0));
+            }
             return vec![Vec3::ZERO; grid.len()];
         };
         let tracer = &self.integrator.tracer;
@@ -351,7 +376,7 @@ impl ShapeJob<'_, '_> {
         let seed =
             |column: usize| hash_words(&[self.seed, self.shape_index, texel as u64, column as u64]);
         if grid.len() == 1 {
-            return vec![self.cell(&hit, &[hit.shading_normal], seed(0), summary)];
+            return vec![self.cell(&hit, &[hit.shading_normal], seed(0), out)];
         }
         let mut radiance = Vec::with_capacity(grid.len());
         for v in 0..grid.w {
@@ -359,22 +384,17 @@ impl ShapeJob<'_, '_> {
                 let subs: Vec<Vec3> = (0..grid.s * grid.s)
                     .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
                     .collect();
-                radiance.push(self.cell(&hit, &subs, seed(grid.column(u, v)), summary));
+                radiance.push(self.cell(&hit, &subs, seed(grid.column(u, v)), out));
             }
         }
         radiance
     }
 
     /// One cell's radiance: [`ShapeJob::estimate`], or with adaptive sampling its batches
-    /// (each an `estimate` of its own scramble, [`batch_seed`]) until the stop rule holds (recorded in `summary`; cells with no direction above an
-    /// opaque surface are zero without a sample).
-    fn cell(
-        &self,
-        hit: &SurfaceHit,
-        directions: &[Vec3],
-        seed: u64,
-        summary: &mut AdaptiveSummary,
-    ) -> Vec3 {
+    /// (each an `estimate` of its own scramble, [`batch_seed`]) until the stop rule holds,
+    /// recorded in `out` (cells with no direction above an opaque surface are zero without a
+    /// sample, and record 0 batches).
+    fn cell(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64, out: &mut RowOut) -> Vec3 {
         let Some(adaptive) = &self.adaptive else {
             return self.estimate(hit, directions, seed);
         };
@@ -383,17 +403,21 @@ impl ShapeJob<'_, '_> {
             .filter(|dir| self.plan.transmissive || dir.dot(hit.geometric_normal) > 0.0)
             .count() as u64;
         if above == 0 {
+            out.stats.push(0, 0.0);
             return Vec3::ZERO;
         }
         let spp = self.plan.settings.sampling.spp;
         let estimate = estimate_cell(adaptive, |k| {
             self.estimate(hit, directions, batch_seed(seed, k))
         });
-        summary.add(
+        out.summary.add(
             adaptive,
             &estimate,
             u64::from(estimate.batches * spp) * above,
         );
+        // The cap is at most MAX_STORED_BATCHES (checked by the raw header).
+        let batches = u16::try_from(estimate.batches).unwrap_or(u16::MAX);
+        out.stats.push(batches, estimate.relative_error);
         estimate.radiance
     }
 

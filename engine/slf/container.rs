@@ -59,6 +59,8 @@ pub(super) struct Framing {
 pub(super) struct Framed {
     /// The file's magic, one of [`Framing::magics`].
     pub magic: [u8; 8],
+    /// The file's format version, `1..=`[`Framing::version`].
+    pub version: u32,
     /// Preamble, body and CRC: bytes `0..end`.
     bytes: Vec<u8>,
 }
@@ -140,7 +142,11 @@ impl Framing {
         read_at(file, 0, &mut bytes)?;
         let (covered, stored) = bytes.split_at(end as usize - HEADER_CRC_BYTES as usize);
         check_crc(covered, le_u32(stored)).with_context(|| format!("corrupt {}", self.header))?;
-        Ok(Framed { magic, bytes })
+        Ok(Framed {
+            magic,
+            version,
+            bytes,
+        })
     }
 
     /// Checks that the payload the header implies ends exactly at the end of the file.

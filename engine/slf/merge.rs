@@ -9,6 +9,8 @@
 //! - The output is written by the same [`RawWriter`] a whole bake uses, each shape's rows in
 //!   order, so it is byte-identical to a bake on one machine (the rows themselves are, see
 //!   `bake::run`) and appears under its final name only when complete.
+//! - An adaptive bake's cell statistics (format version 2) travel with their rows, so the
+//!   merged file holds the statistics the whole bake would have.
 //! - Rows are copied about one chunk ([`CHUNK_TARGET_BYTES`]) at a time: memory stays small
 //!   for a bake of any size. The payload CRCs are checked as the rows are read.
 //! - At most `MAX_OPEN_SHARDS` (64) shard files are open at once (a 4096-task array job would
@@ -85,8 +87,14 @@ fn copy_rows(
                     "interrupted: nothing was written; run merge again"
                 );
                 let count = batch.min(piece.rows - done);
-                let rows = reader.read_rows(shape, piece.stored_first + done, count)?;
-                writer.write_rows(shape, piece.first + done, &rows)?;
+                let (stored, first) = (piece.stored_first + done, piece.first + done);
+                let rows = reader.read_rows(shape, stored, count)?;
+                if header.adaptive.is_some() {
+                    let stats = reader.read_stats(shape, stored, count)?;
+                    writer.write_rows_with_stats(shape, first, &rows, &stats)?;
+                } else {
+                    writer.write_rows(shape, first, &rows)?;
+                }
                 done += count;
                 rows_copied += count as u64;
                 bytes += count as u64 * row_bytes;
@@ -350,6 +358,7 @@ mod tests {
             seed: 1,
             quality: "draft".to_string(),
             shapes: vec![shape("a", 5, 4), shape("b", 2, 1)],
+            adaptive: None,
         }
     }
 

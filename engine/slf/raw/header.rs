@@ -17,8 +17,14 @@ use crate::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 pub const MAGIC: [u8; 8] = *b"SLFRAW\0\0";
 /// The first 8 bytes of a shard of a bake (see the module docs).
 pub const PART_MAGIC: [u8; 8] = *b"SLFPART\0";
-/// The format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The newest format version this build reads: 2, the version adaptive bakes are written in.
+pub const FORMAT_VERSION: u32 = 2;
+/// The version of a bake without per-cell statistics (every non-adaptive bake): its bytes are
+/// those of the first format, so older readers keep reading it.
+pub const PLAIN_VERSION: u32 = 1;
+/// The version of an adaptive bake: its header records the stop rule and every chunk carries
+/// its cells' statistics (see the module docs).
+pub const STATS_VERSION: u32 = 2;
 /// Most shards one bake may be cut into.
 pub const MAX_SHARDS: u32 = 1 << 16;
 
@@ -66,6 +72,27 @@ impl RawShapeInfo {
     }
 }
 
+/// The stop rule of an adaptive bake (`bake::adaptive`), as its version-2 header records it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RawAdaptive {
+    /// Relative standard error a cell stops at (0.01 = 1%), in (0, 1].
+    pub target: f32,
+    /// Radiance under which the target is relative to this floor instead (≥ 0).
+    pub floor: f32,
+    /// Batches every cell takes before it may stop (≥ 1).
+    pub min_batches: u32,
+    /// Batches at most per cell (the cap), `min_batches..=`[`MAX_STORED_BATCHES`].
+    pub max_batches: u32,
+    /// Fewest paths one batch holds (≥ 1).
+    pub min_batch_paths: u32,
+}
+
+// Validated finite (never NaN), so equality is reflexive.
+impl Eq for RawAdaptive {}
+
+/// Most batches a cell may record: its count is stored as a u16.
+pub const MAX_STORED_BATCHES: u32 = u16::MAX as u32;
+
 /// Everything a raw bake says about itself before its matrices.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RawHeader {
@@ -79,6 +106,20 @@ pub struct RawHeader {
     pub quality: String,
     /// The shapes, in the order their chunks appear.
     pub shapes: Vec<RawShapeInfo>,
+    /// An adaptive bake's stop rule (`None`: a fixed-sample bake, format version 1). With it
+    /// the file is version 2 and stores every cell's statistics ([`crate::slf::raw::CellStats`]).
+    pub adaptive: Option<RawAdaptive>,
+}
+
+impl RawHeader {
+    /// The format version a file with this header has: 2 with statistics, else 1.
+    pub fn version(&self) -> u32 {
+        if self.adaptive.is_some() {
+            STATS_VERSION
+        } else {
+            PLAIN_VERSION
+        }
+    }
 }
 
 /// Which rows of each shape a shard file holds (see the module docs).
@@ -129,6 +170,9 @@ pub(super) fn validate_header(header: &RawHeader) -> Result<()> {
     for (index, info) in header.shapes.iter().enumerate() {
         validate_shape(info).with_context(|| format!("shape {index} '{}'", info.name))?;
     }
+    if let Some(adaptive) = &header.adaptive {
+        validate_adaptive(adaptive)?;
+    }
     let body_len = encode_body(header, None, &vec![0; header.shapes.len()]).len() as u64;
     ensure!(
         body_len <= MAX_HEADER_BYTES,
@@ -172,6 +216,31 @@ fn validate_shape(info: &RawShapeInfo) -> Result<()> {
     ensure!(
         bytes <= MAX_SHAPE_BYTES,
         "the matrix would be {bytes} bytes (limit {MAX_SHAPE_BYTES})"
+    );
+    Ok(())
+}
+
+fn validate_adaptive(a: &RawAdaptive) -> Result<()> {
+    ensure!(
+        a.target.is_finite() && a.target > 0.0 && a.target <= 1.0,
+        "adaptive target {} is outside (0, 1]",
+        a.target
+    );
+    ensure!(
+        a.floor.is_finite() && a.floor >= 0.0,
+        "adaptive floor {} is not a finite radiance ≥ 0",
+        a.floor
+    );
+    ensure!(
+        a.min_batches >= 1 && a.min_batches <= a.max_batches && a.max_batches <= MAX_STORED_BATCHES,
+        "adaptive batches {}..={} are not within 1..={MAX_STORED_BATCHES}",
+        a.min_batches,
+        a.max_batches
+    );
+    ensure!(
+        (1..=MAX_PARAM).contains(&a.min_batch_paths),
+        "adaptive batch size {} paths is outside 1..={MAX_PARAM}",
+        a.min_batch_paths
     );
     Ok(())
 }
@@ -239,6 +308,14 @@ pub(super) fn encode_body(
             put_u32(&mut out, value);
         }
     }
+    if let Some(a) = &header.adaptive {
+        for value in [a.target.to_bits(), a.floor.to_bits()] {
+            put_u32(&mut out, value);
+        }
+        for value in [a.min_batches, a.max_batches, a.min_batch_paths] {
+            put_u32(&mut out, value);
+        }
+    }
     if let Some(part) = part {
         put_u32(&mut out, part.index);
         put_u32(&mut out, part.count);
@@ -257,7 +334,8 @@ pub(super) fn encode_body(
 /// A decoded header body: the header, a shard's rows, each shape's chunk height.
 pub(super) type DecodedBody = (RawHeader, Option<RawPart>, Vec<u32>);
 
-pub(super) fn decode_body(body: &[u8], is_part: bool) -> Result<DecodedBody> {
+/// Decodes a header body of format `version` (2: with the adaptive stop rule after the shapes).
+pub(super) fn decode_body(body: &[u8], is_part: bool, version: u32) -> Result<DecodedBody> {
     let mut cursor = Cursor::new(body, "header body");
     let scene_hash = cursor.u64("scene_hash")?;
     let settings_hash = cursor.u64("settings_hash")?;
@@ -276,6 +354,11 @@ pub(super) fn decode_body(body: &[u8], is_part: bool) -> Result<DecodedBody> {
         shapes.push(info);
         chunk_rows.push(rows);
     }
+    let adaptive = if version >= STATS_VERSION {
+        Some(decode_adaptive(&mut cursor)?)
+    } else {
+        None
+    };
     let part = if is_part {
         Some(decode_part(&mut cursor, count)?)
     } else {
@@ -292,8 +375,22 @@ pub(super) fn decode_body(body: &[u8], is_part: bool) -> Result<DecodedBody> {
         seed,
         quality,
         shapes,
+        adaptive,
     };
     Ok((header, part, chunk_rows))
+}
+
+/// The adaptive stop rule of a version-2 header.
+fn decode_adaptive(cursor: &mut Cursor) -> Result<RawAdaptive> {
+    let target = f32::from_bits(cursor.u32("adaptive target")?);
+    let floor = f32::from_bits(cursor.u32("adaptive floor")?);
+    Ok(RawAdaptive {
+        target,
+        floor,
+        min_batches: cursor.u32("adaptive minimum batches")?,
+        max_batches: cursor.u32("adaptive maximum batches")?,
+        min_batch_paths: cursor.u32("adaptive batch size")?,
+    })
 }
 
 /// Shape `index`'s entry: its info and chunk height.

@@ -10,6 +10,7 @@ use super::header::{
     decode_body, encode_body, stored_rows, validate_header, validate_part, RawHeader, RawPart,
     RawShapeInfo, FRAMING, MAGIC, PART_MAGIC, TRIPLE_BYTES,
 };
+use super::stats::{STATS_CRC_BYTES, STAT_BYTES};
 use crate::slf::codec::le_u32;
 use crate::slf::container::{frame, payload_start, MAX_HEADER_BYTES};
 
@@ -25,6 +26,8 @@ pub(super) const CHUNK_HEADER_BYTES: u64 = 32;
 pub(super) struct ShapeLayout {
     pub rows: u64,
     pub row_bytes: u64,
+    /// Bytes of one row's cell statistics (0 without statistics: format version 1).
+    pub stat_row_bytes: u64,
     pub chunk_rows: u64,
     pub chunks: u64,
     /// Offset of chunk 0's chunk header.
@@ -32,9 +35,21 @@ pub(super) struct ShapeLayout {
 }
 
 impl ShapeLayout {
-    /// The layout of `rows` stored rows of `info` (all its rows, or a shard's).
-    pub fn new(info: &RawShapeInfo, rows: u64, chunk_rows: u32, start: u64) -> Result<ShapeLayout> {
+    /// The layout of `rows` stored rows of `info` (all its rows, or a shard's), each chunk
+    /// with its cells' statistics when `stats`.
+    pub fn new(
+        info: &RawShapeInfo,
+        rows: u64,
+        chunk_rows: u32,
+        start: u64,
+        stats: bool,
+    ) -> Result<ShapeLayout> {
         let row_bytes = info.columns() as u64 * TRIPLE_BYTES;
+        let stat_row_bytes = if stats {
+            info.columns() as u64 * STAT_BYTES
+        } else {
+            0
+        };
         let chunk_rows = u64::from(chunk_rows);
         ensure!(
             (1..=rows.max(1)).contains(&chunk_rows),
@@ -45,6 +60,7 @@ impl ShapeLayout {
         let layout = ShapeLayout {
             rows,
             row_bytes,
+            stat_row_bytes,
             chunk_rows,
             chunks: rows.div_ceil(chunk_rows),
             start,
@@ -73,17 +89,60 @@ impl ShapeLayout {
         self.chunk_row_count(chunk) * self.row_bytes
     }
 
+    /// Whether every chunk carries its cells' statistics (format version 2).
+    pub fn has_stats(&self) -> bool {
+        self.stat_row_bytes > 0
+    }
+
+    /// Bytes after a chunk's payload: its statistics block and the block's CRC, if any.
+    fn stats_block_bytes(&self, rows: u64) -> u64 {
+        if self.has_stats() {
+            rows * self.stat_row_bytes + STATS_CRC_BYTES
+        } else {
+            0
+        }
+    }
+
     /// Offset of the chunk header; every chunk but the last has the full size.
     pub fn chunk_offset(&self, chunk: u64) -> u64 {
-        self.start + chunk * (CHUNK_HEADER_BYTES + self.chunk_rows * self.row_bytes)
+        let slot = CHUNK_HEADER_BYTES
+            + self.chunk_rows * self.row_bytes
+            + self.stats_block_bytes(self.chunk_rows);
+        self.start + chunk * slot
     }
 
     pub fn payload_offset(&self, chunk: u64) -> u64 {
         self.chunk_offset(chunk) + CHUNK_HEADER_BYTES
     }
 
+    /// Offset of the chunk's statistics (right after its payload).
+    pub fn stats_offset(&self, chunk: u64) -> u64 {
+        self.payload_offset(chunk) + self.chunk_payload_len(chunk)
+    }
+
+    /// Bytes of the chunk's statistics (0 without).
+    pub fn stats_len(&self, chunk: u64) -> u64 {
+        self.chunk_row_count(chunk) * self.stat_row_bytes
+    }
+
+    /// Offset of the CRC-32 of the chunk's statistics (right after them).
+    pub fn stats_crc_offset(&self, chunk: u64) -> u64 {
+        self.stats_offset(chunk) + self.stats_len(chunk)
+    }
+
+    /// Where the chunk ends: the next chunk's header, or the end of the shape.
+    pub fn chunk_end(&self, chunk: u64) -> u64 {
+        self.stats_offset(chunk) + self.stats_block_bytes(self.chunk_row_count(chunk))
+    }
+
+    /// Bytes of the whole shape: every chunk.
+    fn bytes(&self) -> u64 {
+        self.rows * (self.row_bytes + self.stat_row_bytes)
+            + self.chunks * (CHUNK_HEADER_BYTES + self.stats_block_bytes(0))
+    }
+
     /// Rows `a..b` of chunk `chunk`, for messages.
-    fn chunk_rows_text(&self, chunk: u64) -> String {
+    pub fn chunk_rows_text(&self, chunk: u64) -> String {
         let first = self.chunk_first_row(chunk);
         format!("{first}..{}", first + self.chunk_row_count(chunk))
     }
@@ -131,13 +190,13 @@ impl StoredHeader {
     ) -> Result<StoredHeader> {
         let mut offset = payload_start(body_len);
         let mut layouts = Vec::with_capacity(header.shapes.len());
+        let stats = header.adaptive.is_some();
         for (shape, (info, &chunk)) in header.shapes.iter().zip(chunk_rows).enumerate() {
             let rows = stored_rows(info, part.as_ref(), shape);
-            let layout = ShapeLayout::new(info, rows, chunk, offset)?;
-            // Each shape is below 2^49 bytes, but 2^16 of them could overflow a u64.
-            let shape_bytes = layout.rows * layout.row_bytes + layout.chunks * CHUNK_HEADER_BYTES;
+            let layout = ShapeLayout::new(info, rows, chunk, offset, stats)?;
+            // Each shape is below 2^50 bytes, but 2^16 of them could overflow a u64.
             offset = offset
-                .checked_add(shape_bytes)
+                .checked_add(layout.bytes())
                 .context("the shapes' total size overflows a 64-bit offset")?;
             layouts.push(layout);
         }
@@ -164,7 +223,7 @@ impl StoredHeader {
         } else {
             &MAGIC
         };
-        frame(magic, FRAMING.version, &body)
+        frame(magic, self.header.version(), &body)
     }
 
     /// Reads and checks the preamble and header of `file` (`len` bytes long).
@@ -172,7 +231,7 @@ impl StoredHeader {
         let framed = FRAMING.read(file, len)?;
         let is_part = framed.magic == PART_MAGIC;
         let (header, part, chunk_rows) =
-            decode_body(framed.body(), is_part).context("corrupt header")?;
+            decode_body(framed.body(), is_part, framed.version).context("corrupt header")?;
         validate_header(&header).context("corrupt header")?;
         if let Some(part) = &part {
             validate_part(part, &header).context("corrupt header")?;
@@ -217,6 +276,26 @@ pub(super) fn check_chunk_header(
         layout.chunk_rows_text(chunk)
     );
     Ok(payload_crc)
+}
+
+/// The shape and chunk that end beyond `len` bytes, for the error of a truncated file.
+pub(super) fn cut_at(stored: &StoredHeader, len: u64) -> Option<String> {
+    let (shape, layout) = stored
+        .layouts
+        .iter()
+        .enumerate()
+        .find(|(_, layout)| layout.chunks > 0 && layout.chunk_end(layout.chunks - 1) > len)?;
+    let chunk = (0..layout.chunks).find(|&chunk| layout.chunk_end(chunk) > len)?;
+    let part = if layout.has_stats() && layout.stats_offset(chunk) < len {
+        "the statistics of "
+    } else {
+        ""
+    };
+    Some(format!(
+        "shape {shape} '{}' is cut short in {part}chunk {chunk} (rows {})",
+        stored.header.shapes[shape].name,
+        layout.chunk_rows_text(chunk)
+    ))
 }
 
 /// The error for a chunk payload whose CRC does not match, naming the chunk.
@@ -265,7 +344,7 @@ mod tests {
     #[test]
     fn chunk_slots_tile_the_shape_without_gaps() {
         let info = shape(20, 20, 64, 32);
-        let layout = ShapeLayout::new(&info, 400, 170, 100).expect("layout");
+        let layout = ShapeLayout::new(&info, 400, 170, 100, false).expect("layout");
         assert_eq!(layout.chunks, 3);
         assert_eq!(layout.chunk_row_count(2), 60);
         let slot = CHUNK_HEADER_BYTES + 170 * layout.row_bytes;
@@ -274,5 +353,26 @@ mod tests {
             layout.payload_offset(2) + layout.chunk_payload_len(2),
             100 + 3 * CHUNK_HEADER_BYTES + 400 * layout.row_bytes
         );
+        assert_eq!(layout.chunk_end(2), 100 + layout.bytes());
+    }
+
+    #[test]
+    fn chunks_with_statistics_hold_them_after_the_payload() {
+        let info = shape(20, 20, 64, 32);
+        let layout = ShapeLayout::new(&info, 400, 170, 100, true).expect("layout");
+        let (rows, stats) = (layout.row_bytes, layout.stat_row_bytes);
+        assert_eq!(stats, 64 * 32 * 4);
+        let slot = CHUNK_HEADER_BYTES + 170 * (rows + stats) + STATS_CRC_BYTES;
+        assert_eq!(layout.chunk_offset(2), 100 + 2 * slot);
+        assert_eq!(
+            layout.stats_offset(1),
+            layout.payload_offset(1) + 170 * rows
+        );
+        assert_eq!(
+            layout.stats_crc_offset(2),
+            layout.stats_offset(2) + 60 * stats
+        );
+        assert_eq!(layout.chunk_end(1), layout.chunk_offset(2));
+        assert_eq!(layout.chunk_end(2), 100 + layout.bytes());
     }
 }

@@ -6,11 +6,11 @@
 //! `r = y·X + x`) and n = Z·W columns (directions, column `c = v·Z + u`). A row is stored as n
 //! RGB triples, `[R, G, B] × n`, each an `f32` little-endian, so a row is `12·n` bytes.
 //!
-//! # Byte layout (format version 1, every integer little-endian)
+//! # Byte layout (format version 1, every integer little-endian; version 2 below)
 //!
 //! ```text
 //! offset 0   magic            8 bytes  b"SLFRAW\0\0"
-//!        8   version          u32      1
+//!        8   version          u32      1 (2: with statistics)
 //!       12   header_len       u32      length H of the header body (≤ 16 MiB)
 //!       16   header body      H bytes  (below)
 //!   16 + H   header_crc       u32      CRC-32 (IEEE) of bytes 0 .. 16 + H
@@ -28,6 +28,30 @@
 //!   payload_crc u32 (CRC-32 of the payload), chunk_header_crc u32 (CRC-32 of the 28 bytes before),
 //!   payload: rows first_row .. first_row + row_count, row_count · 12·n bytes
 //! ```
+//!
+//! # Statistics (format version 2)
+//!
+//! An adaptive bake (`slfvk bake --target-error`) records what each cell's sampling did, so
+//! `info`, the planner, the denoiser and the reports can use it without re-running anything.
+//! Such a file has version 2; every other bake stays version 1 with exactly the bytes it had,
+//! since a version-1 reader checks the exact file length the header implies and could not skip
+//! an optional trailer. Version 2 differs in two places:
+//!
+//! ```text
+//! header body, after the last shape (before a shard's section):
+//!   target f32, floor f32, min_batches u32, max_batches u32, min_batch_paths u32
+//!
+//! chunk: chunk header and payload as in version 1, then
+//!   stats: row_count · n cells, each batches u16 + relative error f16
+//!   stats_crc u32 (CRC-32 of the stats)
+//! ```
+//!
+//! The statistics of a chunk's rows lie inside the chunk's slot and are written with its rows
+//! and closed (their CRC, then the chunk header) under the same fsync: a resumed bake trusts a
+//! chunk only when payload and statistics both check, so resume stays exact and an interrupted
+//! file is detected as before. The radiance payload is where a version-1 reader expects it
+//! within the chunk, so reading rows costs no more. [`RawReader::cell_stats`] reads them back,
+//! in the order of the values. Cost: 4 bytes per cell against the 12 of its radiance.
 //!
 //! # Why fixed chunk slots
 //!
@@ -90,9 +114,14 @@
 mod header;
 mod layout;
 mod reader;
+mod stats;
 mod writer;
 
-pub use header::{RawHeader, RawPart, RawShapeInfo, FORMAT_VERSION, MAGIC, MAX_SHARDS, PART_MAGIC};
+pub use header::{
+    RawAdaptive, RawHeader, RawPart, RawShapeInfo, FORMAT_VERSION, MAGIC, MAX_SHARDS,
+    MAX_STORED_BATCHES, PART_MAGIC, PLAIN_VERSION, STATS_VERSION,
+};
 pub use layout::CHUNK_TARGET_BYTES;
 pub use reader::RawReader;
+pub use stats::CellStats;
 pub use writer::{partial_path, RawWriter};

@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, ensure, Context, Result};
 
 use super::header::{RawHeader, RawPart, FRAMING};
-use super::layout::{check_chunk_header, corrupt_chunk, ShapeLayout, StoredHeader};
+use super::layout::{check_chunk_header, corrupt_chunk, cut_at, ShapeLayout, StoredHeader};
+use super::stats::{CellStats, STATS_CRC_BYTES};
 use crate::slf::container::{self, check_crc, f32_from_le_in_place, read_at, SharedFile};
 
 /// Reads a finished raw bake, one shape (or a row range) at a time.
@@ -51,9 +52,12 @@ impl RawReader {
         let context = || format!("reading raw bake {}", path.display());
         let (mut file, len) = container::open(path).with_context(context)?;
         let stored = StoredHeader::read(&mut file, len).with_context(context)?;
-        FRAMING
-            .check_length(len, stored.total_len)
-            .with_context(context)?;
+        let checked = FRAMING.check_length(len, stored.total_len);
+        let checked = match cut_at(&stored, len) {
+            Some(where_) => checked.context(where_),
+            None => checked,
+        };
+        checked.with_context(context)?;
         let mut payload_crcs = Vec::with_capacity(stored.layouts.len());
         for (shape, layout) in stored.layouts.iter().enumerate() {
             let name = &stored.header.shapes[shape].name;
@@ -96,6 +100,59 @@ impl RawReader {
     /// The file this reader reads.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Shape `shape`'s cell statistics (an adaptive bake, format version 2): batches and
+    /// estimated relative error per cell, in the order of [`RawReader::read_shape`]'s values
+    /// (one per RGB triple). `None` for a bake without statistics. Each chunk's statistics are
+    /// checked against their CRC; a mismatch names the file, the shape and the chunk.
+    pub fn cell_stats(&self, shape: usize) -> Result<Option<CellStats>> {
+        let layout = self.shape_layout(shape)?;
+        if !layout.has_stats() {
+            return Ok(None);
+        }
+        self.read_stats(shape, 0, layout.rows as usize).map(Some)
+    }
+
+    /// The cell statistics of rows `first..first + count` of shape `shape` (stored rows, as
+    /// [`RawReader::read_rows`] counts them); an error for a bake without statistics.
+    pub fn read_stats(&self, shape: usize, first: usize, count: usize) -> Result<CellStats> {
+        let layout = self.shape_layout(shape)?;
+        let name = &self.stored.header.shapes[shape].name;
+        let context = || format!("{}: shape {shape} '{name}'", self.path.display());
+        ensure!(
+            layout.has_stats(),
+            "{}: the bake has no cell statistics (format version 1: not adaptive)",
+            context()
+        );
+        let end = first as u64 + count as u64;
+        ensure!(
+            end <= layout.rows,
+            "{}: rows {first}..{end} exceed the shape's {} rows",
+            context(),
+            layout.rows
+        );
+        let mut stats = CellStats::default();
+        if count == 0 {
+            return Ok(stats);
+        }
+        let mut file = self.file.lock();
+        let cell_bytes = layout.stat_row_bytes as usize;
+        for chunk in first as u64 / layout.chunk_rows..=(end - 1) / layout.chunk_rows {
+            let bytes = read_chunk_stats(&mut file, &layout, chunk).with_context(|| {
+                format!(
+                    "{}: statistics of {}",
+                    context(),
+                    chunk_name(&layout, chunk)
+                )
+            })?;
+            let chunk_start = layout.chunk_first_row(chunk);
+            let from = chunk_start.max(first as u64) - chunk_start;
+            let to = (layout.chunk_first_row(chunk) + layout.chunk_row_count(chunk)).min(end)
+                - chunk_start;
+            stats.decode_into(&bytes[from as usize * cell_bytes..to as usize * cell_bytes]);
+        }
+        Ok(stats)
     }
 
     /// Shape `shape`'s whole matrix (a shard's: its stored rows): m·n·3 floats, row-major,
@@ -174,4 +231,21 @@ impl RawReader {
         check_crc(bytes, self.payload_crcs[shape][chunk as usize])
             .with_context(|| corrupt_chunk(layout, chunk))
     }
+}
+
+/// "chunk k (rows a..b)", for messages.
+fn chunk_name(layout: &ShapeLayout, chunk: u64) -> String {
+    format!("chunk {chunk} (rows {})", layout.chunk_rows_text(chunk))
+}
+
+/// Chunk `chunk`'s statistics block, checked against the CRC-32 that follows it.
+fn read_chunk_stats(file: &mut File, layout: &ShapeLayout, chunk: u64) -> Result<Vec<u8>> {
+    let len = layout.stats_len(chunk) as usize;
+    let mut bytes = vec![0u8; len + STATS_CRC_BYTES as usize];
+    read_at(file, layout.stats_offset(chunk), &mut bytes).context("reading them")?;
+    let mut crc = [0u8; 4];
+    crc.copy_from_slice(&bytes[len..]);
+    bytes.truncate(len);
+    check_crc(&bytes, u32::from_le_bytes(crc)).context("they are corrupt")?;
+    Ok(bytes)
 }

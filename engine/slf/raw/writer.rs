@@ -10,6 +10,7 @@ use anyhow::{bail, ensure, Context, Result};
 
 use super::header::{RawHeader, RawPart};
 use super::layout::{check_chunk_header, encode_chunk_header, ShapeLayout, StoredHeader};
+use super::stats::{CellStats, STATS_CRC_BYTES};
 use crate::files::{commit, disk_full};
 use crate::slf::container::{f32_le_bytes, read_at, write_at};
 
@@ -26,6 +27,8 @@ struct ShapeProgress {
     next_row: u64,
     /// CRC of the current chunk's payload written so far.
     chunk_crc: crc32fast::Hasher,
+    /// CRC of the current chunk's statistics written so far (format version 2).
+    stats_crc: crc32fast::Hasher,
 }
 
 /// Writes a raw bake as it is produced, resumably. See the module docs for the contract.
@@ -90,6 +93,7 @@ impl RawWriter {
                 .map(|_| ShapeProgress {
                     next_row: 0,
                     chunk_crc: crc32fast::Hasher::new(),
+                    stats_crc: crc32fast::Hasher::new(),
                 })
                 .collect(),
             stored,
@@ -114,11 +118,35 @@ impl RawWriter {
     }
 
     /// Appends rows `first..first + rows.len()/row_floats` of `shape`; must continue exactly at
-    /// rows_done(shape). Each chunk completed by these rows is fsynced before returning.
+    /// rows_done(shape). Each chunk completed by these rows is fsynced before returning. A bake
+    /// with statistics (an adaptive header) takes its rows by [`RawWriter::write_rows_with_stats`].
     pub fn write_rows(&mut self, shape: usize, first: usize, rows: &[f32]) -> Result<()> {
+        self.write(shape, first, rows, None)
+    }
+
+    /// [`RawWriter::write_rows`] for a bake with statistics: `stats` holds the cells of these
+    /// rows, in the order of their values, and goes into the same chunks, under the same fsync.
+    pub fn write_rows_with_stats(
+        &mut self,
+        shape: usize,
+        first: usize,
+        rows: &[f32],
+        stats: &CellStats,
+    ) -> Result<()> {
+        self.write(shape, first, rows, Some(stats))
+    }
+
+    fn write(
+        &mut self,
+        shape: usize,
+        first: usize,
+        rows: &[f32],
+        stats: Option<&CellStats>,
+    ) -> Result<()> {
         self.check_not_failed()?;
         let (name, layout, count) = self.check_rows(shape, first, rows)?;
-        if let Err(error) = self.write_pieces(shape, &layout, rows) {
+        self.check_stats(shape, &layout, count, stats)?;
+        if let Err(error) = self.write_pieces(shape, &layout, rows, stats) {
             self.failed = true;
             return Err(self.explain_full(error)).with_context(|| {
                 format!(
@@ -210,6 +238,47 @@ impl RawWriter {
         Ok((info.name.clone(), layout, count))
     }
 
+    /// Checks that `stats` is given exactly when the file stores statistics, one per cell of
+    /// the `count` rows.
+    fn check_stats(
+        &self,
+        shape: usize,
+        layout: &ShapeLayout,
+        count: u64,
+        stats: Option<&CellStats>,
+    ) -> Result<()> {
+        let info = &self.stored.header.shapes[shape];
+        let context = || {
+            format!(
+                "shape {shape} '{}' in {}",
+                info.name,
+                self.partial.display()
+            )
+        };
+        match (layout.has_stats(), stats) {
+            (false, None) => Ok(()),
+            (false, Some(_)) => bail!(
+                "{}: cell statistics given for a bake without them (not adaptive)",
+                context()
+            ),
+            (true, None) => bail!(
+                "{}: an adaptive bake needs each row's cell statistics",
+                context()
+            ),
+            (true, Some(stats)) => {
+                let cells = count * info.columns() as u64;
+                ensure!(
+                    stats.len() as u64 == cells,
+                    "{}: {} cell statistics for {count} rows of {} cells",
+                    context(),
+                    stats.len(),
+                    info.columns()
+                );
+                Ok(())
+            }
+        }
+    }
+
     fn start_fresh(&mut self, header_bytes: &[u8]) -> Result<()> {
         let file = &mut self.file;
         // Write first, then cut whatever a torn earlier start left behind.
@@ -260,10 +329,19 @@ impl RawWriter {
         Ok(())
     }
 
-    /// Writes `rows` (continuing at the shape's next row), closing every chunk they complete.
-    fn write_pieces(&mut self, shape: usize, layout: &ShapeLayout, rows: &[f32]) -> Result<()> {
+    /// Writes `rows` (continuing at the shape's next row) and their `stats`, closing every
+    /// chunk they complete: statistics CRC, chunk header, then one fsync for all of it.
+    fn write_pieces(
+        &mut self,
+        shape: usize,
+        layout: &ShapeLayout,
+        rows: &[f32],
+        stats: Option<&CellStats>,
+    ) -> Result<()> {
         let row_floats = (layout.row_bytes / 4) as usize;
+        let columns = row_floats / 3;
         let mut rest = rows;
+        let mut cell = 0;
         while !rest.is_empty() {
             let row = self.progress[shape].next_row;
             let chunk = row / layout.chunk_rows;
@@ -277,12 +355,26 @@ impl RawWriter {
                 layout.payload_offset(chunk) + within * layout.row_bytes,
                 &bytes,
             )?;
+            if let Some(stats) = stats {
+                let cells = cell..cell + take as usize * columns;
+                let stat_bytes = stats.encode(cells.clone());
+                let at = layout.stats_offset(chunk) + within * layout.stat_row_bytes;
+                write_at(&mut self.file, at, &stat_bytes)?;
+                self.progress[shape].stats_crc.update(&stat_bytes);
+                cell = cells.end;
+            }
             let progress = &mut self.progress[shape];
             progress.chunk_crc.update(&bytes);
             progress.next_row += take;
             if within + take == layout.chunk_row_count(chunk) {
                 let crc =
                     std::mem::replace(&mut progress.chunk_crc, crc32fast::Hasher::new()).finalize();
+                let stats_crc =
+                    std::mem::replace(&mut progress.stats_crc, crc32fast::Hasher::new()).finalize();
+                if layout.has_stats() {
+                    let at = layout.stats_crc_offset(chunk);
+                    write_at(&mut self.file, at, &stats_crc.to_le_bytes())?;
+                }
                 let chunk_header = encode_chunk_header(shape, layout, chunk, crc);
                 write_at(&mut self.file, layout.chunk_offset(chunk), &chunk_header)?;
                 self.file.sync_data()?;
@@ -364,7 +456,8 @@ fn check_resumable(
     )
 }
 
-/// Whether chunk `chunk` of `shape` is completely and correctly on disk.
+/// Whether chunk `chunk` of `shape` is completely and correctly on disk: its header, its
+/// payload and (format version 2) its statistics under their CRCs.
 fn chunk_is_valid(
     file: &mut File,
     len: u64,
@@ -374,7 +467,7 @@ fn chunk_is_valid(
     payload: &mut Vec<u8>,
 ) -> Result<bool> {
     let payload_len = layout.chunk_payload_len(chunk);
-    if layout.payload_offset(chunk) + payload_len > len {
+    if layout.chunk_end(chunk) > len {
         return Ok(false);
     }
     let mut chunk_header = [0u8; 32];
@@ -384,5 +477,14 @@ fn chunk_is_valid(
     };
     payload.resize(payload_len as usize, 0);
     read_at(file, layout.payload_offset(chunk), payload)?;
-    Ok(crc32fast::hash(payload) == stored_crc)
+    if crc32fast::hash(payload) != stored_crc {
+        return Ok(false);
+    }
+    if !layout.has_stats() {
+        return Ok(true);
+    }
+    payload.resize((layout.stats_len(chunk) + STATS_CRC_BYTES) as usize, 0);
+    read_at(file, layout.stats_offset(chunk), payload)?;
+    let (stats, crc) = payload.split_at(layout.stats_len(chunk) as usize);
+    Ok(crc32fast::hash(stats).to_le_bytes() == crc)
 }
