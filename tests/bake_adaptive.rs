@@ -6,11 +6,14 @@ mod common;
 
 use common::shapes::inward_sphere;
 use glam::{Vec2, Vec3, Vec4};
-use slfvk::bake::adaptive::{batch_seed, estimate_cell, Adaptive, DEFAULT_MIN_BATCHES};
+use slfvk::bake::adaptive::{
+    batch_seed, estimate_cell, Adaptive, AdaptiveSummary, DEFAULT_MIN_BATCHES,
+};
 use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::bake::run::{bake, bake_adaptive, BakeOptions, BakeReport};
 use slfvk::bake::shard::Shard;
 use slfvk::math::hash_words;
+use slfvk::pipeline::inspect::{inspect, FileInfo};
 use slfvk::scene::{Material, Scene, Shape};
 use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
@@ -154,6 +157,22 @@ fn adaptive_bakes_are_byte_identical_with_one_or_two_threads_and_adapt() {
     assert_eq!((cells, batches), (summary.cells, summary.batches));
     let record = reader.header().adaptive.expect("the stop rule");
     assert_eq!(record.target, 0.1);
+    // `slfvk info`'s per-shape statistics add up to what the bake reported.
+    let Ok(FileInfo::Raw(info)) = inspect(&one) else {
+        panic!("inspecting {}", one.display());
+    };
+    let mut all = AdaptiveSummary::default();
+    info.stats.iter().for_each(|shape| all.merge(shape));
+    let counts = |s: &AdaptiveSummary| (s.cells, s.batches, s.max_batches, s.capped);
+    assert_eq!(counts(&all), counts(&summary));
+    for q in [0.5, 0.95] {
+        let (stored, baked) = (all.error_quantile(q), summary.error_quantile(q));
+        // Stored errors are f16 (rounded by ≤ 0.05%): at most one 0.9% bin apart.
+        assert!(
+            (stored / baked - 1.0).abs() < 0.01,
+            "{q}: {stored} vs {baked}"
+        );
+    }
     // And the adaptive bake is not the fixed one under another name (the settings hash too).
     bake(&scene, &p, &options(&fixed, None), &AtomicBool::new(false)).unwrap();
     assert!(std::fs::read(&one).unwrap() != std::fs::read(&fixed).unwrap());

@@ -1338,9 +1338,31 @@ fn mutated_gltf_and_glb_never_panic_and_finish_in_bounded_time() {
 fn damaged_light_field_files_are_refused_by_the_commands_with_exit_code_1() {
     let dir = scratch("damaged");
     let (raw, slf) = tiny_files();
+    // And an adaptive one (format version 2, with cell statistics), which `info` summarises.
+    let adaptive = dir.join("adaptive.slfraw");
+    let mut bake = vec![
+        "bake",
+        "-o",
+        adaptive.to_str().unwrap(),
+        "--quality",
+        "draft",
+    ];
+    bake.extend(["--x", "2", "--y", "2", "--z", "2", "--w", "2", "--spp", "1"]);
+    bake.extend(["--s", "1", "--target-error", "20"]);
+    assert_success(&slfvk(&bake, &dir));
+    let info = slfvk(&["info", adaptive.to_str().unwrap()], &dir);
+    assert_success(&info);
+    for needle in [
+        "format version 2",
+        "target error 20.00%",
+        "cells sampled",
+        "all shapes",
+    ] {
+        assert!(info.text().contains(needle), "{needle}: {}", info.text());
+    }
     let mut rng = Rng(0xDA_3A6E);
     let mut runs = 0;
-    for (original, extension) in [(raw, "slfraw"), (slf, "slf")] {
+    for (original, extension) in [(raw, "slfraw"), (slf, "slf"), (&adaptive, "slfraw")] {
         let bytes = std::fs::read(original).unwrap();
         for i in 0..6 {
             let mutant = match i % 3 {

@@ -1,6 +1,7 @@
 //! `slfvk compress` and `slfvk info`: the arguments, one call into [`crate::pipeline`] each,
 //! and the words.
 
+use crate::bake::adaptive::AdaptiveSummary;
 use crate::cpca::CpcaParams;
 use crate::gpu::Device;
 use crate::pipeline::inspect::{inspect, FileInfo, RawFileInfo};
@@ -105,7 +106,20 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
         h.settings_hash,
         h.seed
     )?;
-    for (s, &rows) in h.shapes.iter().zip(&raw.stored_rows) {
+    if let Some(a) = &h.adaptive {
+        writeln!(
+            out,
+            "adaptive (format version {}): target error {:.2}%, floor {}, {}..={} batches of \
+             at least {} paths",
+            h.version(),
+            100.0 * a.target,
+            a.floor,
+            a.min_batches,
+            a.max_batches,
+            a.min_batch_paths
+        )?;
+    }
+    for (index, (s, &rows)) in h.shapes.iter().zip(&raw.stored_rows).enumerate() {
         let held = match raw.part {
             Some(_) => format!(", {rows} of its {} rows here", s.rows()),
             None => String::new(),
@@ -121,8 +135,30 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
             s.settings.compression.clusters,
             (rows * s.row_floats() * 4) as f64 / (1 << 20) as f64
         )?;
+        if let Some(stats) = raw.stats.get(index) {
+            writeln!(out, "    {}", stats_line(stats))?;
+        }
+    }
+    if !raw.stats.is_empty() {
+        let mut all = AdaptiveSummary::default();
+        raw.stats.iter().for_each(|stats| all.merge(stats));
+        writeln!(out, "  all shapes: {}", stats_line(&all))?;
     }
     Ok(())
+}
+
+/// One shape's stored cell statistics: `slfvk bake`'s adaptive line, without the paths.
+fn stats_line(stats: &AdaptiveSummary) -> String {
+    format!(
+        "{} cells sampled, batches mean {:.1}, max {}, {} capped; estimated error median \
+         {:.2}%, 95th percentile {:.2}%",
+        stats.cells,
+        stats.mean_batches(),
+        stats.max_batches,
+        stats.capped,
+        100.0 * stats.error_quantile(0.5),
+        100.0 * stats.error_quantile(0.95)
+    )
 }
 
 /// A compressed file: its header, then each shape as `slfvk compress` printed it.

@@ -193,17 +193,19 @@ fn standard_error(n: u32, sum: f64, sq: f64) -> f64 {
     (variance / n).sqrt()
 }
 
-/// Bins per decade of the error histogram (quantiles within 10^(1/32) ≈ 7.5%).
-const BINS_PER_DECADE: f64 = 32.0;
+/// Bins per decade of the error histogram (quantiles within 10^(1/256) ≈ 0.9% above the
+/// cell's: a median printed as 2.01% for cells that stopped at a 2% target).
+const BINS_PER_DECADE: f64 = 256.0;
 /// The histogram spans 10^-6 .. 10^2 (relative errors outside are clamped to the ends).
 const LOWEST_DECADE: f64 = -6.0;
 const DECADES: usize = 8;
 const BINS: usize = DECADES * BINS_PER_DECADE as usize + 1;
 
 /// What the adaptive part of a bake did: samples and estimated errors over its cells. The
-/// errors are kept as a log histogram (bin 0 holds exact zeros and errors below 10⁻⁶), so the
+/// errors are kept as a log histogram (bin 0 holds exact zeros and errors below 10⁻⁶;
+/// allocated with the first cell, so a non-adaptive row's empty summary costs nothing), so the
 /// summary of a billion cells stays a few kilobytes.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct AdaptiveSummary {
     /// Cells estimated (cells with no direction above the surface are not counted).
     pub cells: u64,
@@ -215,19 +217,6 @@ pub struct AdaptiveSummary {
     /// Paths traced over all cells.
     pub paths: u64,
     histogram: Vec<u64>,
-}
-
-impl Default for AdaptiveSummary {
-    fn default() -> Self {
-        Self {
-            cells: 0,
-            batches: 0,
-            max_batches: 0,
-            capped: 0,
-            paths: 0,
-            histogram: vec![0; BINS],
-        }
-    }
 }
 
 /// The histogram bin of relative error `e`.
@@ -250,14 +239,23 @@ fn bin_value(bin: usize) -> f32 {
 impl AdaptiveSummary {
     /// Adds one cell that took `estimate` (`paths` paths), under `settings`.
     pub fn add(&mut self, settings: &Adaptive, estimate: &CellEstimate, paths: u64) {
-        self.cells += 1;
+        let capped =
+            estimate.batches >= settings.max_batches && estimate.relative_error > settings.target;
+        self.add_cell(estimate.batches, estimate.relative_error, capped);
         self.paths += paths;
-        self.batches += u64::from(estimate.batches);
-        self.max_batches = self.max_batches.max(estimate.batches);
-        if estimate.batches >= settings.max_batches && estimate.relative_error > settings.target {
-            self.capped += 1;
-        }
-        self.histogram[bin_of(estimate.relative_error)] += 1;
+    }
+
+    /// Adds one cell's statistics as a `.slfraw` stores them (no path count): `batches`
+    /// taken, its estimated relative error, and whether it stopped at the cap. A stored
+    /// error is rounded to f16, so a cell at the cap whose error is within 0.05% of the target
+    /// may be counted differently than the bake counted it.
+    pub fn add_cell(&mut self, batches: u32, relative_error: f32, capped: bool) {
+        self.cells += 1;
+        self.batches += u64::from(batches);
+        self.max_batches = self.max_batches.max(batches);
+        self.capped += u64::from(capped);
+        self.histogram.resize(BINS, 0);
+        self.histogram[bin_of(relative_error)] += 1;
     }
 
     /// Joins another summary (of other cells) into this one.
@@ -267,6 +265,9 @@ impl AdaptiveSummary {
         self.max_batches = self.max_batches.max(other.max_batches);
         self.capped += other.capped;
         self.paths += other.paths;
+        if !other.histogram.is_empty() {
+            self.histogram.resize(BINS, 0);
+        }
         for (mine, theirs) in self.histogram.iter_mut().zip(&other.histogram) {
             *mine += theirs;
         }

@@ -1,6 +1,6 @@
 //! The `.slfraw` reader: the input is written to a file (the reader works on files, as a bake
 //! streams to one), opened as a whole bake or else as a shard (`bake --shard`), and every
-//! shape read. Errors are fine; panics, hangs and
+//! shape read, with its cell statistics (an adaptive bake, format version 2). Errors are fine; panics, hangs and
 //! allocations sized by an unchecked header are not.
 #![no_main]
 
@@ -13,6 +13,7 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(reader) = RawReader::open(&path).or_else(|_| RawReader::open_shard(&path)) {
         for shape in 0..reader.header().shapes.len() {
             let _ = reader.read_shape(shape);
+            let _ = reader.cell_stats(shape);
         }
     }
 });
