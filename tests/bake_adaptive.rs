@@ -7,7 +7,8 @@ mod common;
 use common::shapes::inward_sphere;
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::adaptive::{
-    batch_seed, estimate_cell, Adaptive, AdaptiveSummary, DEFAULT_MIN_BATCHES,
+    batch_of, estimate_cell, estimates_per_batch, Adaptive, AdaptiveSummary, DEFAULT_MIN_BATCHES,
+    DEFAULT_MIN_BATCH_PATHS,
 };
 use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::bake::run::{bake, bake_adaptive, BakeOptions, BakeReport};
@@ -109,9 +110,19 @@ fn options(output: &Path, shard: Option<Shard>) -> BakeOptions {
     }
 }
 
-/// Bakes `plan` adaptively (target 10%) on `threads` threads.
+/// The adaptive settings of these tests: target 10%, batches of at least 4 paths (two
+/// estimates of the plans' 2 spp for a one-direction cell: the grouping of estimates into
+/// batches is exercised, at an eighth of the default's cost).
+fn test_adaptive(scene: &Scene) -> Adaptive {
+    Adaptive {
+        min_batch_paths: 4,
+        ..Adaptive::for_scene(scene, 10.0).unwrap()
+    }
+}
+
+/// Bakes `plan` adaptively ([`test_adaptive`]) on `threads` threads.
 fn bake_on(scene: &Scene, p: &BakePlan, threads: usize, opts: &BakeOptions) -> BakeReport {
-    let adaptive = Adaptive::for_scene(scene, 10.0).unwrap();
+    let adaptive = test_adaptive(scene);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -184,7 +195,7 @@ fn a_resumed_adaptive_bake_equals_an_uninterrupted_one() {
     let p = small_plan(&scene, 32);
     let (whole, resumed) = (temp("whole"), temp("resumed"));
     bake_on(&scene, &p, 2, &options(&whole, None));
-    let adaptive = Adaptive::for_scene(&scene, 10.0).unwrap();
+    let adaptive = test_adaptive(&scene);
     let cancel = AtomicBool::new(false);
     let partial = slfvk::slf::raw::partial_path(&resumed);
     // Stop once the floor's chunk (1024 rows of 12 bytes, each with 4 bytes of cell
@@ -275,8 +286,10 @@ fn black_cells_stop_at_the_minimum_batches() {
     assert_eq!(summary.error_quantile(1.0), 0.0, "{summary:?}");
 }
 
-#[test]
-fn the_error_estimate_is_calibrated_on_a_furnace() {
+/// Coverage of the furnace: the fraction of `cells` cells whose error against the known
+/// answer is within their estimated 1σ, and the mean batches, when one estimate traces `spp`
+/// paths and a batch holds at least `min_batch_paths` (the bake's grouping, `batch_of`).
+fn furnace_coverage(spp: u32, min_batch_paths: u32, cells: u32) -> (f64, f64) {
     // Closed emissive Lambertian sphere: L = Le / (1 − a) at every point, in every direction.
     let (albedo, le) = (0.3f32, 1.0f32);
     let truth = le / (1.0 - albedo);
@@ -287,41 +300,54 @@ fn the_error_estimate_is_calibrated_on_a_furnace() {
         ..Default::default()
     };
     let integrator = Integrator::with_max_bounces(&scene, 64);
-    let settings = Adaptive::for_scene(&scene, 0.7).unwrap();
-    // Batches of 16 paths, as a draft diffuse cell's (its spp): batch means of 4 paths are
-    // skewed enough (Russian roulette's heavy tail) that 8 of them cover only ~50%.
-    let spp = 16u32;
-    let cells = 400u32;
+    let settings = Adaptive {
+        min_batch_paths,
+        ..Adaptive::for_scene(&scene, 0.7).unwrap()
+    };
+    let per_batch = estimates_per_batch(&settings, u64::from(spp));
     let (mut within, mut batches) = (0u32, 0u64);
     for cell in 0..cells {
         let triangle = (cell * 7919) % scene.shapes[0].triangles.len() as u32;
         let hit = integrator.tracer.surface(0, triangle, Vec2::new(0.3, 0.3));
         let seed = hash_words(&[3, u64::from(cell)]);
-        // As the bake does it: batch k = spp paths of the cell's one direction, its own scramble.
+        // As the bake does it: an estimate = spp paths of the cell's one direction from its
+        // own scramble, a batch = the mean of `per_batch` of them.
         let estimate = estimate_cell(&settings, |k| {
-            let mut sampler = Sampler::new(batch_seed(seed, k));
-            let mut sum = Vec3::ZERO;
-            for i in 0..spp {
-                sampler.start(i);
-                sum += integrator.radiance_from(&hit, hit.shading_normal, &mut sampler);
-            }
-            sum / spp as f32
+            batch_of(seed, k, per_batch, |s| {
+                let mut sampler = Sampler::new(s);
+                let mut sum = Vec3::ZERO;
+                for i in 0..spp {
+                    sampler.start(i);
+                    sum += integrator.radiance_from(&hit, hit.shading_normal, &mut sampler);
+                }
+                sum / spp as f32
+            })
         });
         let error = (estimate.radiance.x - truth).abs() / truth;
         within += u32::from(error <= estimate.relative_error);
         batches += u64::from(estimate.batches);
     }
     let coverage = f64::from(within) / f64::from(cells);
-    let mean_batches = batches as f64 / f64::from(cells);
-    eprintln!("furnace: {within} of {cells} cells within 1σ, mean batches {mean_batches:.1}");
+    (coverage, batches as f64 / f64::from(cells))
+}
+
+#[test]
+fn the_error_estimate_is_calibrated_on_a_furnace() {
     // 1σ covers 68% of a normal mean, 65% of a t with 7 degrees of freedom (the minimum
-    // batches); stopping when the spread happens to be small lowers it a little (measured:
-    // 60%, 241 of 400 cells, mean 11.7 batches; 86% when the batches were cut from one Sobol
-    // sequence, 50% with batches of 4 paths). The binomial spread over 400 cells is
-    // √(0.65·0.35/400) = 2.4%: ±3 of those around 0.65 gives 0.58..0.72.
-    assert!(
-        (0.58..=0.72).contains(&coverage),
-        "{within} of {cells} cells within their estimated 1σ (coverage {coverage:.3}), mean \
-         batches {mean_batches:.1}"
-    );
+    // batches); stopping when the spread happens to be small lowers it a little. The binomial
+    // spread over 1600 cells is √(0.65·0.35/1600) = 1.2%: ±3 of those around 0.65 gives
+    // 0.61..0.69. Cells of 16 spp (a draft wall's) and of 4 spp (a draft glossy cell's)
+    // must both be calibrated. Measured over these 1600 cells (coverage, mean batches): with
+    // batches of ≥ 32 paths (the default) 0.647, 8.9 at 16 spp and 0.623, 9.9 at 4 spp; with
+    // ≥ 16 paths 0.610, 11.9 and 0.565, 14.5; with one 4-path estimate per batch 0.372, 35.1
+    // (400 cells): Russian roulette's heavy tail skews small batches' means.
+    for spp in [16, 4] {
+        let (coverage, mean_batches) = furnace_coverage(spp, DEFAULT_MIN_BATCH_PATHS, 1600);
+        eprintln!("furnace, spp {spp}: coverage {coverage:.3}, mean batches {mean_batches:.1}");
+        assert!(
+            (0.61..=0.69).contains(&coverage),
+            "spp {spp}: coverage {coverage:.3} of 1600 cells within their estimated 1σ, mean \
+             batches {mean_batches:.1}"
+        );
+    }
 }

@@ -143,10 +143,12 @@ pub struct BakeArgs {
     /// with `slfvk merge`. Every shard must get the same scene and flags.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
-    /// Sample each direction cell adaptively, in batches of the planned spp, until its
-    /// estimated relative standard error is at most PCT percent (`1` or `1%`) of its value
-    /// (floored at 1% of the scene's brightest emitter), after at least 8 batches and at most
-    /// 128. Without it every cell takes spp paths per sub-direction, as planned.
+    /// Sample each direction cell adaptively, in batches of at least 32 paths (whole
+    /// estimates of the planned spp), until its estimated relative standard error is at most
+    /// PCT percent (`1` or `1%`) of its value (floored at 1% of the scene's brightest
+    /// emitter), after at least 8 batches and at most 128; the `.slfraw` then stores each
+    /// cell's batches and error (format version 2). Without it every cell takes spp paths per
+    /// sub-direction, as planned.
     #[arg(long, value_name = "PCT")]
     pub target_error: Option<String>,
 }
@@ -215,7 +217,7 @@ fn bake_lines(plan: &BakePlan, report: &BakeReport) -> String {
         rate * 1e-6
     ));
     if let Some(summary) = &report.adaptive {
-        out.push_str(&summary.line("a batch is spp paths per sub-direction"));
+        out.push_str(&summary.line("a batch: at least 32 paths, whole estimates of the spp"));
         out.push('\n');
     }
     out

@@ -2,12 +2,15 @@
 //!
 //! # Design
 //!
-//! - A *cell* is one (point, direction) entry of F. Its paths come in *batches*: a batch is
-//!   one whole non-adaptive estimate of the cell (spp paths per sub-direction above the
-//!   surface, box-filtered), and batch `k` draws its numbers from its own independent Owen
-//!   scramble, seeded by [`batch_seed`]`(cell seed, k)` (batch 0 is the cell's own seed, so it
-//!   is exactly the non-adaptive estimate). Batches are thus independent randomised-QMC
-//!   replicates: the spread of their means is an honest error estimate. (Batches cut from one
+//! - A *cell* is one (point, direction) entry of F. Its paths come in *estimates*: one whole
+//!   non-adaptive estimate of the cell (spp paths per sub-direction above the surface,
+//!   box-filtered), estimate `k` drawing its numbers from its own independent Owen scramble,
+//!   seeded by [`batch_seed`]`(cell seed, k)` (estimate 0 is the cell's own seed, so it is
+//!   exactly the non-adaptive estimate). A *batch* is the mean of
+//!   [`estimates_per_batch`] consecutive estimates, enough for at least
+//!   [`Adaptive::min_batch_paths`] paths (32: two estimates for a draft wall's 16 spp, eight
+//!   for a draft glossy cell's 4). Batches are thus independent randomised-QMC replicates: the
+//!   spread of their means is an honest error estimate. (Batches cut from one
 //!   scrambled Sobol sequence are stratified against each other, and their spread overstated
 //!   the error: measured, 86% of furnace cells within 1σ instead of ~65%.)
 //! - A cell's sample sequence is fixed: sample `i` of batch `k` always uses the same numbers,
@@ -25,10 +28,14 @@
 //!   cell's own samples decide where it stops: nothing is shared between cells.
 //!
 //! Without `--target-error` none of this runs and the bake is byte-identical to before.
-//! Batches must hold enough paths for their means to be near normal: on a furnace, 8 batches
-//! of 4 paths put only 50% of cells within their estimated 1σ (Russian roulette's heavy
-//! tail), 8 of 16 paths (a draft diffuse cell) 61%, against 65% for a t with 7 degrees of
-//! freedom (`tests/bake_adaptive.rs` checks the calibration).
+//! Batches must hold enough paths for their means to be near normal (Russian roulette's heavy
+//! tail skews small batches). Measured on a furnace (1600 cells, `tests/bake_adaptive.rs`),
+//! the fraction of cells within their estimated 1σ, against 65% for a t with 7 degrees of
+//! freedom: batches of one 4-path estimate 37%; of ≥ 16 paths 61% (16-spp cells) and 56.5%
+//! (4-spp cells, four estimates per batch); of ≥ 32 paths 64.7% and 62.3%. Hence the default
+//! of 32 paths per batch, which the test checks for both kinds of cell. It doubles the cost of
+//! a cell that stops at the minimum batches (8 × 32 paths); a cell that the target stops costs
+//! about the same, since its error is set by its paths, not by how they are grouped.
 //!
 //! Each cell's batches and estimated error are stored in the `.slfraw` (format version 2,
 //! `slf::raw`'s "Statistics"; the header records the stop rule, [`Adaptive::record`]), and
@@ -50,8 +57,9 @@ pub const FLOOR_FRACTION: f32 = 0.01;
 pub const DEFAULT_MIN_BATCHES: u32 = 8;
 /// Batches at most, as a multiple of the minimum (the per-cell cap).
 pub const DEFAULT_CAP_FACTOR: u32 = 16;
-/// Fewest paths one batch holds.
-pub const DEFAULT_MIN_BATCH_PATHS: u32 = 1;
+/// Fewest paths one batch holds: batch means of fewer are too skewed (Russian roulette's
+/// heavy tail) for their spread to be an honest error (measured, see the module docs).
+pub const DEFAULT_MIN_BATCH_PATHS: u32 = 32;
 
 /// The adaptive settings of a bake.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -109,14 +117,40 @@ impl Adaptive {
     }
 }
 
-/// The sampler seed of batch `k` of the cell seeded `cell`: the cell's seed for batch 0 (the
-/// non-adaptive estimate), a hash of both after.
+/// The sampler seed of estimate `k` of the cell seeded `cell`: the cell's seed for estimate 0
+/// (the non-adaptive estimate), a hash of both after. With one estimate per batch (the cell
+/// traces at least [`Adaptive::min_batch_paths`] paths per estimate) estimate k is batch k.
 pub fn batch_seed(cell: u64, k: u32) -> u64 {
-    if k == 0 {
+    estimate_seed(cell, u64::from(k))
+}
+
+/// [`batch_seed`] for any estimate index.
+fn estimate_seed(cell: u64, index: u64) -> u64 {
+    if index == 0 {
         cell
     } else {
-        hash_words(&[cell, u64::from(k)])
+        hash_words(&[cell, index])
     }
+}
+
+/// Independent estimates one batch averages so that it holds at least
+/// [`Adaptive::min_batch_paths`] paths, when one estimate of the cell traces
+/// `paths_per_estimate` (spp × its sub-directions above the surface): ⌈min / paths⌉, ≥ 1.
+pub fn estimates_per_batch(settings: &Adaptive, paths_per_estimate: u64) -> u32 {
+    let estimates = u64::from(settings.min_batch_paths).div_ceil(paths_per_estimate.max(1));
+    u32::try_from(estimates.max(1)).unwrap_or(u32::MAX)
+}
+
+/// Batch `k` of the cell seeded `cell` when a batch averages `per_batch` estimates: the mean
+/// of `estimate(seed)` over the seeds of estimates `k·per_batch .. (k + 1)·per_batch`. The
+/// cell's estimates are one fixed sequence however they are grouped, and batch 0 starts with
+/// the non-adaptive estimate.
+pub fn batch_of(cell: u64, k: u32, per_batch: u32, mut estimate: impl FnMut(u64) -> Vec3) -> Vec3 {
+    let first = u64::from(k) * u64::from(per_batch);
+    let sum: Vec3 = (0..u64::from(per_batch))
+        .map(|r| estimate(estimate_seed(cell, first + r)))
+        .sum();
+    sum / per_batch.max(1) as f32
 }
 
 /// The brightest radiance the scene emits: its brightest emissive material's largest channel,
@@ -350,6 +384,26 @@ mod tests {
         assert_eq!(capped.batches, 128);
         // Against a floor of 1 its error (~1e-4) is far below 1% at once.
         assert_eq!(estimate_cell(&settings(0.01, 1.0), dark).batches, 8);
+    }
+
+    #[test]
+    fn batches_group_one_fixed_sequence_of_estimates_into_enough_paths() {
+        let s = Adaptive {
+            min_batch_paths: 32,
+            ..settings(0.01, 0.0)
+        };
+        assert_eq!(estimates_per_batch(&s, 16), 2);
+        assert_eq!(estimates_per_batch(&s, 4), 8);
+        assert_eq!(estimates_per_batch(&s, 5), 7);
+        assert_eq!(estimates_per_batch(&s, 64), 1);
+        assert_eq!(estimates_per_batch(&s, 0), 32);
+        // An estimate's value is its seed: the grouping must take estimates k·n .. (k+1)·n.
+        let value = |seed: u64| Vec3::splat((seed % 1000) as f32);
+        let cell = 12345;
+        assert_eq!(batch_of(cell, 0, 1, value), value(cell));
+        assert_eq!(batch_of(cell, 3, 1, value), value(batch_seed(cell, 3)));
+        let pair = (value(batch_seed(cell, 2)) + value(batch_seed(cell, 3))) / 2.0;
+        assert_eq!(batch_of(cell, 1, 2, value), pair);
     }
 
     #[test]

@@ -12,11 +12,12 @@
 //! computed together.
 //!
 //! Direction (u, v) of a point averages `spp` paths in each of its s×s sub-directions (a box
-//! filter, seed §2.1); with [`bake_adaptive`] it takes such estimates in batches until its
-//! estimated error reaches a target ([`super::adaptive`]). Directions below the geometric
-//! surface of an opaque shape carry zero radiance (DESIGN §1). A 1×1 grid holds the radiance along the shading normal.
+//! filter, seed §2.1); with [`bake_adaptive`] it takes such estimates in batches (of at least
+//! 16 paths) until its estimated error reaches a target ([`super::adaptive`]). Directions
+//! below the geometric surface of an opaque shape carry zero radiance (DESIGN §1). A 1×1 grid
+//! holds the radiance along the shading normal.
 
-use super::adaptive::{batch_seed, estimate_cell, Adaptive, AdaptiveSummary};
+use super::adaptive::{batch_of, estimate_cell, estimates_per_batch, Adaptive, AdaptiveSummary};
 use super::plan::{BakePlan, ShapePlan};
 use super::position_map::PositionMap;
 use super::shard::{assign, Shard, TILE_ROWS};
@@ -391,7 +392,8 @@ impl ShapeJob<'_, '_> {
     }
 
     /// One cell's radiance: [`ShapeJob::estimate`], or with adaptive sampling its batches
-    /// (each an `estimate` of its own scramble, [`batch_seed`]) until the stop rule holds,
+    /// (each the mean of one or more `estimate`s, each of its own scramble: [`batch_of`])
+    /// until the stop rule holds,
     /// recorded in `out` (cells with no direction above an opaque surface are zero without a
     /// sample, and record 0 batches).
     fn cell(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64, out: &mut RowOut) -> Vec3 {
@@ -406,15 +408,13 @@ impl ShapeJob<'_, '_> {
             out.stats.push(0, 0.0);
             return Vec3::ZERO;
         }
-        let spp = self.plan.settings.sampling.spp;
+        let paths_per_estimate = u64::from(self.plan.settings.sampling.spp) * above;
+        let per_batch = estimates_per_batch(adaptive, paths_per_estimate);
         let estimate = estimate_cell(adaptive, |k| {
-            self.estimate(hit, directions, batch_seed(seed, k))
+            batch_of(seed, k, per_batch, |s| self.estimate(hit, directions, s))
         });
-        out.summary.add(
-            adaptive,
-            &estimate,
-            u64::from(estimate.batches * spp) * above,
-        );
+        let paths = u64::from(estimate.batches) * u64::from(per_batch) * paths_per_estimate;
+        out.summary.add(adaptive, &estimate, paths);
         // The cap is at most MAX_STORED_BATCHES (checked by the raw header).
         let batches = u16::try_from(estimate.batches).unwrap_or(u16::MAX);
         out.stats.push(batches, estimate.relative_error);
