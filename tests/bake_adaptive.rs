@@ -11,7 +11,7 @@ use slfvk::bake::adaptive::{
     DEFAULT_MIN_BATCH_PATHS,
 };
 use slfvk::bake::plan::{plan, BakePlan, Quality};
-use slfvk::bake::run::{bake, bake_adaptive, BakeOptions, BakeReport};
+use slfvk::bake::run::{bake, bake_adaptive, raw_header, raw_header_with, BakeOptions, BakeReport};
 use slfvk::bake::shard::Shard;
 use slfvk::math::hash_words;
 use slfvk::pipeline::inspect::{inspect, FileInfo};
@@ -350,4 +350,51 @@ fn the_error_estimate_is_calibrated_on_a_furnace() {
              batches {mean_batches:.1}"
         );
     }
+}
+
+#[test]
+fn the_plan_carries_the_target_into_the_header_and_the_bake() {
+    let scene = small_scene();
+    let fixed = small_plan(&scene, 8);
+    let planned = fixed.clone().with_target_error(&scene, Some(2.5)).unwrap();
+    let text = planned.to_string();
+    assert!(
+        text.contains("adaptive sampling: target error 2.50% per cell"),
+        "{text}"
+    );
+    assert!(!fixed.to_string().contains("adaptive sampling"));
+    // The header's settings hash records the rule; without one it is what it always was.
+    let rule = planned.adaptive.expect("a stop rule");
+    assert_eq!(
+        raw_header(&scene, &planned),
+        raw_header_with(&scene, &fixed, Some(&rule))
+    );
+    assert_eq!(
+        raw_header(&scene, &fixed),
+        raw_header_with(&scene, &fixed, None)
+    );
+    assert_ne!(
+        raw_header(&scene, &planned).settings_hash,
+        raw_header(&scene, &fixed).settings_hash
+    );
+    assert!(fixed.clone().with_target_error(&scene, Some(0.0)).is_err());
+    let none = planned.clone().with_target_error(&scene, None).unwrap();
+    assert!(none.adaptive.is_none());
+    // `bake` bakes the plan's rule: the same file as `bake_adaptive` given it.
+    let cheap = BakePlan {
+        adaptive: Some(test_adaptive(&scene)),
+        ..fixed
+    };
+    let (by_plan, explicit) = (temp("by-plan"), temp("explicit"));
+    bake(
+        &scene,
+        &cheap,
+        &options(&by_plan, None),
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    bake_on(&scene, &cheap, 2, &options(&explicit, None));
+    assert!(std::fs::read(&by_plan).unwrap() == std::fs::read(&explicit).unwrap());
+    let header = RawReader::open(&by_plan).unwrap().header().clone();
+    assert_eq!(header.adaptive, cheap.adaptive.map(|a| a.record()));
 }

@@ -21,7 +21,7 @@ enum Command {
     /// Print the bake plan: per shape X, Y, Z, W, s, k, η, spp and why; the texel density
     /// (texels per metre) X×Y comes from; the effects enabled and the path-tracer strategies
     /// they leave out.
-    Plan(app::PlanArgs),
+    Plan(app::PlanCommandArgs),
     /// Bake the surface light field into a .slfraw file (resumes an interrupted bake).
     Bake(app::BakeArgs),
     /// Join the shard files of a bake cut over machines (`bake --shard I/N`) into one .slfraw,

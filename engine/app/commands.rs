@@ -1,9 +1,8 @@
 //! `slfvk plan`, `bake`, `merge`, `probe` and `export-scene`, and the options every planned
 //! command shares.
 
-use crate::bake::adaptive::Adaptive;
 use crate::bake::plan::{plan, BakePlan, Quality};
-use crate::bake::run::{bake_adaptive, BakeOptions, BakeReport};
+use crate::bake::run::{bake, BakeOptions, BakeReport};
 use crate::bake::shard::Shard;
 use crate::pipeline::probe::{probe, ProbeSource};
 use crate::pipeline::{load_scene, EnvSpec, DEFAULT_SEED};
@@ -114,10 +113,45 @@ impl PlanArgs {
     }
 }
 
+/// `--target-error`: adaptive sampling, a setting of the plan (`slfvk plan` prints it,
+/// `slfvk bake` bakes with it).
+#[derive(Args, Clone, Debug)]
+pub struct TargetArgs {
+    /// Sample each direction cell adaptively, in batches of at least 32 paths (whole
+    /// estimates of the planned spp), until its estimated relative standard error is at most
+    /// PCT percent (`1` or `1%`) of its value (floored at 1% of the scene's brightest
+    /// emitter), after at least 8 batches and at most 128; the `.slfraw` then stores each
+    /// cell's batches and error (format version 2). Without it every cell takes spp paths per
+    /// sub-direction, as planned.
+    #[arg(long, value_name = "PCT")]
+    pub target_error: Option<String>,
+}
+
+impl TargetArgs {
+    /// `plan` with the adaptive sampling these flags ask for.
+    fn apply(&self, scene: &Scene, plan: BakePlan) -> Result<BakePlan> {
+        let percent = self
+            .target_error
+            .as_deref()
+            .map(parse_percent)
+            .transpose()?;
+        plan.with_target_error(scene, percent)
+    }
+}
+
+/// `slfvk plan` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct PlanCommandArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    #[command(flatten)]
+    pub target: TargetArgs,
+}
+
 /// `slfvk plan`: the plan and why.
-pub fn plan_command(args: &PlanArgs) -> Result<String> {
-    let scene = args.load()?;
-    let plan = args.plan(&scene)?;
+pub fn plan_command(args: &PlanCommandArgs) -> Result<String> {
+    let scene = args.plan.load()?;
+    let plan = args.target.apply(&scene, args.plan.plan(&scene)?)?;
     Ok(format!(
         "scene {:?}: {} shapes\n{plan}",
         scene.name,
@@ -143,14 +177,8 @@ pub struct BakeArgs {
     /// with `slfvk merge`. Every shard must get the same scene and flags.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
-    /// Sample each direction cell adaptively, in batches of at least 32 paths (whole
-    /// estimates of the planned spp), until its estimated relative standard error is at most
-    /// PCT percent (`1` or `1%`) of its value (floored at 1% of the scene's brightest
-    /// emitter), after at least 8 batches and at most 128; the `.slfraw` then stores each
-    /// cell's batches and error (format version 2). Without it every cell takes spp paths per
-    /// sub-direction, as planned.
-    #[arg(long, value_name = "PCT")]
-    pub target_error: Option<String>,
+    #[command(flatten)]
+    pub target: TargetArgs,
 }
 
 /// The value of `--target-error`: a percentage, with or without a trailing `%`.
@@ -166,20 +194,14 @@ fn parse_percent(text: &str) -> Result<f32> {
 pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> {
     let shard = args.shard.as_deref().map(str::parse::<Shard>).transpose()?;
     let scene = args.plan.load()?;
-    let plan = args.plan.plan(&scene)?;
-    let adaptive = match &args.target_error {
-        Some(text) => Some(Adaptive::for_scene(&scene, parse_percent(text)?)?),
-        None => None,
-    };
+    let plan = args.target.apply(&scene, args.plan.plan(&scene)?)?;
     let options = BakeOptions {
         output: args.output.clone(),
         fresh: args.fresh,
         progress: true,
         shard,
     };
-    let report = with_threads(args.threads, || {
-        bake_adaptive(&scene, &plan, &options, adaptive, &cancel)
-    })??;
+    let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
     let mut out = bake_lines(&plan, &report);
     if report.cancelled || cancel.load(Ordering::SeqCst) {
         bail!("{out}interrupted: the finished rows are kept; run the same command to resume");

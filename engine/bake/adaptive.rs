@@ -45,6 +45,7 @@
 use anyhow::{ensure, Result};
 use glam::Vec3;
 
+use super::plan::BakePlan;
 use crate::math::hash_words;
 use crate::scene::{Environment, Scene};
 use crate::slf::raw::RawAdaptive;
@@ -114,6 +115,36 @@ impl Adaptive {
             max_batches: self.max_batches,
             min_batch_paths: self.min_batch_paths,
         }
+    }
+}
+
+impl std::fmt::Display for Adaptive {
+    /// The plan's line: `adaptive sampling: target error 2.00% per cell, …`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "adaptive sampling: target error {:.2}% per cell (relative to its value, floored at \
+             {:.4}: {}% of the scene's brightest emitter), {}..={} batches of at least {} paths",
+            100.0 * self.target,
+            self.floor,
+            100.0 * FLOOR_FRACTION,
+            self.min_batches,
+            self.max_batches,
+            self.min_batch_paths
+        )
+    }
+}
+
+impl BakePlan {
+    /// This plan sampling adaptively to `percent` ([`Adaptive::for_scene`]), or with its
+    /// planned spp when `None`. The stop rule goes into the `.slfraw` header's settings hash
+    /// (`bake::run::raw_header`), so a bake is resumed or found in the cache only under the
+    /// same rule.
+    pub fn with_target_error(self, scene: &Scene, percent: Option<f32>) -> Result<BakePlan> {
+        let adaptive = percent
+            .map(|percent| Adaptive::for_scene(scene, percent))
+            .transpose()?;
+        Ok(BakePlan { adaptive, ..self })
     }
 }
 

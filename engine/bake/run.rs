@@ -68,9 +68,9 @@ pub struct BakeReport {
     pub adaptive: Option<AdaptiveSummary>,
 }
 
-/// The `.slfraw` header a plan produces.
+/// The `.slfraw` header a plan produces (adaptive when the plan is).
 pub fn raw_header(scene: &Scene, plan: &BakePlan) -> RawHeader {
-    raw_header_with(scene, plan, None)
+    raw_header_with(scene, plan, plan.adaptive.as_ref())
 }
 
 /// The `.slfraw` header of a bake of `plan`, adaptive under `adaptive`: its stop rule is part
@@ -105,18 +105,20 @@ pub fn raw_header_with(scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptiv
     }
 }
 
-/// Bakes `plan` into `options.output`, resuming a partial file of the same scene and plan.
-/// Stops between tiles when `cancel` becomes true.
+/// Bakes `plan` into `options.output`, resuming a partial file of the same scene and plan,
+/// adaptively when the plan says so ([`BakePlan::adaptive`]). Stops between tiles when
+/// `cancel` becomes true.
 pub fn bake(
     scene: &Scene,
     plan: &BakePlan,
     options: &BakeOptions,
     cancel: &AtomicBool,
 ) -> Result<BakeReport> {
-    bake_adaptive(scene, plan, options, None, cancel)
+    bake_adaptive(scene, plan, options, plan.adaptive, cancel)
 }
 
-/// [`bake`], sampling each cell adaptively under `adaptive` ([`super::adaptive`]) when given.
+/// [`bake`] under the stop rule `adaptive` instead of the plan's: each cell sampled
+/// adaptively ([`super::adaptive`]) when given, with its planned spp when `None`.
 pub fn bake_adaptive(
     scene: &Scene,
     plan: &BakePlan,

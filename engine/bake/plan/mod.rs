@@ -54,6 +54,7 @@
 //! Files: `quality` (the presets), `density` (X×Y by area), `limits` (the checks above), this
 //! file (the rules).
 
+use super::adaptive::Adaptive;
 use super::position_map::{check_lightmap_uvs, rasterize, PositionMap, PositionMapParams};
 use crate::scene::{Material, Scene, Shape};
 use crate::slf::settings::{Compression, Grid, Sampling, SettingsOverrides, ShapeSettings};
@@ -122,6 +123,9 @@ pub struct BakePlan {
     pub max_bounces: u32,
     /// Seed of every random number of the bake.
     pub seed: u64,
+    /// Adaptive sampling's stop rule (`--target-error`, [`BakePlan::with_target_error`]);
+    /// `None`: every cell takes its spp per sub-direction.
+    pub adaptive: Option<Adaptive>,
 }
 
 impl BakePlan {
@@ -224,6 +228,7 @@ pub fn plan(
         texel_density,
         max_bounces: SAFETY_MAX_BOUNCES,
         seed,
+        adaptive: None,
     })
 }
 
@@ -442,6 +447,9 @@ impl BakePlan {
 impl fmt::Display for BakePlan {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         self.write_summary(f)?;
+        if let Some(adaptive) = &self.adaptive {
+            writeln!(f, "{adaptive}")?;
+        }
         if let Some(rho) = self.texel_density {
             writeln!(
                 f,
