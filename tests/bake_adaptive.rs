@@ -12,7 +12,7 @@ use slfvk::bake::adaptive::{
 };
 use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::bake::run::{bake, bake_adaptive, raw_header, raw_header_with, BakeOptions, BakeReport};
-use slfvk::bake::shard::Shard;
+use slfvk::bake::shard::{assign, Shard};
 use slfvk::math::hash_words;
 use slfvk::pipeline::inspect::{inspect, FileInfo};
 use slfvk::scene::{Material, Scene, Shape};
@@ -239,7 +239,19 @@ fn a_resumed_adaptive_bake_equals_an_uninterrupted_one() {
 #[test]
 fn sharded_adaptive_bakes_merge_into_the_whole_one() {
     let scene = small_scene();
-    let p = small_plan(&scene, 8);
+    // The plan carries the rule, so the shards are cut by the adaptive cost, differently
+    // than a fixed bake's.
+    let fixed = small_plan(&scene, 8);
+    let p = BakePlan {
+        adaptive: Some(test_adaptive(&scene)),
+        ..fixed.clone()
+    };
+    let cuts = |plan: &BakePlan| {
+        (0..3)
+            .map(|index| assign(&scene, plan, Shard { index, count: 3 }).unwrap())
+            .collect::<Vec<_>>()
+    };
+    assert_ne!(cuts(&p), cuts(&fixed));
     let whole = temp("shard-whole");
     bake_on(&scene, &p, 2, &options(&whole, None));
     let parts: Vec<PathBuf> = (0..3)

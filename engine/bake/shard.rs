@@ -14,11 +14,20 @@
 //!   load is then within one tile of the mean (≈3 %), and every shard gets pieces of every
 //!   expensive shape, so what the estimate misses (longer paths in one corner of a room)
 //!   averages out instead of landing on one machine.
-//! - The estimate leaves out path length (bounces differ by material); the interleaving above
-//!   is what keeps that from mattering much.
+//! - An adaptive plan ([`BakePlan::adaptive`]) weighs each cell by what its minimum batches
+//!   cost (`min_batches` × the estimates a batch needs for its minimum paths × an estimate's
+//!   paths): the part of an adaptive cell's cost known before baking. A draft glossy cell
+//!   (4 spp) then weighs as much as a wall's (16 spp), since both take at least 8 batches of
+//!   32 paths; weighed by their fixed cost it would weigh a quarter. The assignment is still a function
+//!   of the scene and the plan alone, so shards stay byte-identical to the whole bake.
+//! - The estimate leaves out path length (bounces differ by material) and the batches a cell
+//!   takes beyond the minimum (measured on the draft built-in scene at 2%: walls ~15–30 batches
+//!   on average, glossy spheres ~30–70); the interleaving above is what keeps that from
+//!   mattering much.
 //! - The result is a [`RawPart`]: the shard file records its ranges, so `slfvk merge` needs no
 //!   scene and checks coverage from the files alone.
 
+use super::adaptive::{estimates_per_batch, Adaptive};
 use super::plan::{BakePlan, ShapePlan};
 use crate::scene::Scene;
 use crate::slf::raw::{RawPart, MAX_SHARDS};
@@ -66,20 +75,32 @@ impl std::fmt::Display for Shard {
     }
 }
 
-/// What one row of `plan` costs when its texel is covered, in paths.
-fn covered_row_cost(plan: &ShapePlan) -> u64 {
+/// What one row of `plan` costs when its texel is covered, in paths; sampled adaptively
+/// under `adaptive`, what its cells' minimum batches cost. An opaque shape's cells below the
+/// surface (about half of them, Z·W being even) cost nothing.
+fn covered_row_cost(plan: &ShapePlan, adaptive: Option<&Adaptive>) -> u64 {
     let sampling = plan.settings.sampling;
     let spp = u64::from(sampling.spp);
     let cells = plan.settings.grid.columns();
-    if cells == 1 {
-        return spp;
-    }
-    let paths = cells * u64::from(sampling.s) * u64::from(sampling.s) * spp;
-    if plan.transmissive {
-        paths
+    let (sampled_cells, paths) = if cells == 1 {
+        (1, spp)
     } else {
-        paths.div_ceil(2)
-    }
+        let paths = u64::from(sampling.s) * u64::from(sampling.s) * spp;
+        let sampled = if plan.transmissive {
+            cells
+        } else {
+            cells.div_ceil(2)
+        };
+        (sampled, paths)
+    };
+    let per_cell = match adaptive {
+        Some(rule) => {
+            let estimates = estimates_per_batch(rule, paths);
+            paths * u64::from(estimates) * u64::from(rule.min_batches)
+        }
+        None => paths,
+    };
+    sampled_cells * per_cell
 }
 
 /// Per shape of the plan, the estimated cost of every row.
@@ -88,7 +109,7 @@ fn row_costs(scene: &Scene, plan: &BakePlan) -> Result<Vec<Vec<u64>>> {
         .iter()
         .map(|shape_plan| {
             let map = shape_plan.position_map(scene)?;
-            let covered = 1 + covered_row_cost(shape_plan);
+            let covered = 1 + covered_row_cost(shape_plan, plan.adaptive.as_ref());
             Ok(map
                 .samples
                 .iter()
@@ -235,6 +256,37 @@ mod tests {
                 assert!(part.rows(1) > 0, "shard {index}/{count} has no sphere rows");
             }
         }
+    }
+
+    #[test]
+    fn adaptive_rows_weigh_their_minimum_batches() {
+        use crate::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
+        let shape = |z, w, s, spp| ShapePlan {
+            shape: 0,
+            name: "shape".into(),
+            settings: ShapeSettings {
+                grid: Grid { x: 8, y: 8, z, w },
+                sampling: Sampling { s, spp },
+                compression: Compression { k: 1, clusters: 1 },
+            },
+            view_dependent: z * w > 1,
+            transmissive: false,
+            reasons: Vec::new(),
+        };
+        let (wall, glossy) = (shape(1, 1, 1, 16), shape(16, 8, 1, 4));
+        assert_eq!(covered_row_cost(&wall, None), 16);
+        assert_eq!(covered_row_cost(&glossy, None), 64 * 4);
+        let rule = Adaptive {
+            target: 0.02,
+            floor: 0.0,
+            min_batches: 8,
+            max_batches: 128,
+            min_batch_paths: 32,
+        };
+        // A wall cell: 8 batches of 2 estimates of 16 paths; a glossy cell above the surface
+        // (half of them): 8 batches of 8 estimates of 4 paths.
+        assert_eq!(covered_row_cost(&wall, Some(&rule)), 8 * 2 * 16);
+        assert_eq!(covered_row_cost(&glossy, Some(&rule)), 64 * 8 * 8 * 4);
     }
 
     #[test]
