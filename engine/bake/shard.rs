@@ -76,8 +76,8 @@ impl std::fmt::Display for Shard {
 }
 
 /// What one row of `plan` costs when its texel is covered, in paths; sampled adaptively
-/// under `adaptive`, what its cells' minimum batches cost. An opaque shape's cells below the
-/// surface (about half of them, Z·W being even) cost nothing.
+/// under `adaptive`, what its cells' minimum batches cost. An opaque shape's directions below
+/// the surface (about half of them) cost nothing.
 fn covered_row_cost(plan: &ShapePlan, adaptive: Option<&Adaptive>) -> u64 {
     let sampling = plan.settings.sampling;
     let spp = u64::from(sampling.spp);
@@ -86,12 +86,14 @@ fn covered_row_cost(plan: &ShapePlan, adaptive: Option<&Adaptive>) -> u64 {
         (1, spp)
     } else {
         let paths = u64::from(sampling.s) * u64::from(sampling.s) * spp;
-        let sampled = if plan.transmissive {
-            cells
+        if plan.transmissive {
+            (cells, paths)
+        } else if adaptive.is_none() {
+            return (cells * paths).div_ceil(2);
         } else {
-            cells.div_ceil(2)
-        };
-        (sampled, paths)
+            // Whole cells are above or below, but for those on the horizon.
+            (cells.div_ceil(2), paths)
+        }
     };
     let per_cell = match adaptive {
         Some(rule) => {
