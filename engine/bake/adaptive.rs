@@ -45,7 +45,6 @@
 use anyhow::{ensure, Result};
 use glam::Vec3;
 
-use super::plan::BakePlan;
 use crate::math::hash_words;
 use crate::scene::{Environment, Scene};
 use crate::slf::raw::RawAdaptive;
@@ -132,19 +131,6 @@ impl std::fmt::Display for Adaptive {
             self.max_batches,
             self.min_batch_paths
         )
-    }
-}
-
-impl BakePlan {
-    /// This plan sampling adaptively to `percent` ([`Adaptive::for_scene`]), or with its
-    /// planned spp when `None`. The stop rule goes into the `.slfraw` header's settings hash
-    /// (`bake::run::raw_header`), so a bake is resumed or found in the cache only under the
-    /// same rule.
-    pub fn with_target_error(self, scene: &Scene, percent: Option<f32>) -> Result<BakePlan> {
-        let adaptive = percent
-            .map(|percent| Adaptive::for_scene(scene, percent))
-            .transpose()?;
-        Ok(BakePlan { adaptive, ..self })
     }
 }
 

@@ -51,8 +51,8 @@
 //!
 //! The settings are [`crate::slf::settings`]'s vocabulary: a [`ShapePlan`] holds a
 //! [`ShapeSettings`], and `extras.slf` and the command line are both a [`SettingsOverrides`].
-//! Files: `quality` (the presets), `density` (X×Y by area), `limits` (the checks above), this
-//! file (the rules).
+//! Files: `quality` (the presets), `density` (X×Y by area), `limits` (the checks above),
+//! `target` (the adaptive stop rule a plan may carry, `--target-error`), this file (the rules).
 
 use super::adaptive::Adaptive;
 use super::position_map::{check_lightmap_uvs, rasterize, PositionMap, PositionMapParams};
@@ -67,6 +67,7 @@ mod effects;
 mod gloss;
 mod limits;
 mod quality;
+mod target;
 
 use effects::scene_effects;
 pub use effects::Effects;
