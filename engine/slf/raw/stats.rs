@@ -4,7 +4,9 @@
 //! A cell takes 4 bytes: its batches as a u16 (the cap is at most
 //! [`MAX_STORED_BATCHES`](super::header::MAX_STORED_BATCHES)) and its estimated relative
 //! standard error as an IEEE half float (f16, three significant digits: plenty for an error
-//! estimate that is itself only good to a few percent), both little-endian. A third of the
+//! estimate that is itself only good to a few percent; below 6·10⁻⁵, f16's subnormal range,
+//! the step is 6·10⁻⁸, far under any target; above 65504 it saturates to infinity), both
+//! little-endian. A third of the
 //! 12 bytes of the cell's radiance, where f32 errors would have taken half.
 #![forbid(unsafe_code)]
 
