@@ -2,12 +2,15 @@
 //!
 //! # Design
 //!
-//! - A *cell* is one (point, direction) entry of F. Its paths come in *batches*: a batch is
-//!   one whole non-adaptive estimate of the cell (spp paths per sub-direction above the
-//!   surface, box-filtered), and batch `k` draws its numbers from its own independent Owen
-//!   scramble, seeded by [`batch_seed`]`(cell seed, k)` (batch 0 is the cell's own seed, so it
-//!   is exactly the non-adaptive estimate). Batches are thus independent randomised-QMC
-//!   replicates: the spread of their means is an honest error estimate. (Batches cut from one
+//! - A *cell* is one (point, direction) entry of F. Its paths come in *estimates*: one whole
+//!   non-adaptive estimate of the cell (spp paths per sub-direction above the surface,
+//!   box-filtered), estimate `k` drawing its numbers from its own independent Owen scramble,
+//!   seeded by [`batch_seed`]`(cell seed, k)` (estimate 0 is the cell's own seed, so it is
+//!   exactly the non-adaptive estimate). A *batch* is the mean of
+//!   [`estimates_per_batch`] consecutive estimates, enough for at least
+//!   [`Adaptive::min_batch_paths`] paths (32: two estimates for a draft wall's 16 spp, eight
+//!   for a draft glossy cell's 4). Batches are thus independent randomised-QMC replicates: the
+//!   spread of their means is an honest error estimate. (Batches cut from one
 //!   scrambled Sobol sequence are stratified against each other, and their spread overstated
 //!   the error: measured, 86% of furnace cells within 1σ instead of ~65%.)
 //! - A cell's sample sequence is fixed: sample `i` of batch `k` always uses the same numbers,
@@ -25,13 +28,18 @@
 //!   cell's own samples decide where it stops: nothing is shared between cells.
 //!
 //! Without `--target-error` none of this runs and the bake is byte-identical to before.
-//! Batches must hold enough paths for their means to be near normal: on a furnace, 8 batches
-//! of 4 paths put only 50% of cells within their estimated 1σ (Russian roulette's heavy
-//! tail), 8 of 16 paths (a draft diffuse cell) 61%, against 65% for a t with 7 degrees of
-//! freedom (`tests/bake_adaptive.rs` checks the calibration).
+//! Batches must hold enough paths for their means to be near normal (Russian roulette's heavy
+//! tail skews small batches). Measured on a furnace (1600 cells, `tests/bake_adaptive.rs`),
+//! the fraction of cells within their estimated 1σ, against 65% for a t with 7 degrees of
+//! freedom: batches of one 4-path estimate 37%; of ≥ 16 paths 61% (16-spp cells) and 56.5%
+//! (4-spp cells, four estimates per batch); of ≥ 32 paths 64.7% and 62.3%. Hence the default
+//! of 32 paths per batch, which the test checks for both kinds of cell. It doubles the cost of
+//! a cell that stops at the minimum batches (8 × 32 paths); a cell that the target stops costs
+//! about the same, since its error is set by its paths, not by how they are grouped.
 //!
-//! Not yet done: storing each cell's samples and error in the `.slfraw` (the bake prints
-//! their summary, [`AdaptiveSummary`], instead) and a plan setting.
+//! Each cell's batches and estimated error are stored in the `.slfraw` (format version 2,
+//! `slf::raw`'s "Statistics"; the header records the stop rule, [`Adaptive::record`]), and
+//! the bake prints their summary ([`AdaptiveSummary`]).
 #![forbid(unsafe_code)]
 
 use anyhow::{ensure, Result};
@@ -39,6 +47,7 @@ use glam::Vec3;
 
 use crate::math::hash_words;
 use crate::scene::{Environment, Scene};
+use crate::slf::raw::RawAdaptive;
 
 /// Fraction of the scene's brightness below which a cell's relative error is measured against
 /// the floor instead of its own value (1%: ten times darker than the faintest wall one sees).
@@ -48,6 +57,9 @@ pub const FLOOR_FRACTION: f32 = 0.01;
 pub const DEFAULT_MIN_BATCHES: u32 = 8;
 /// Batches at most, as a multiple of the minimum (the per-cell cap).
 pub const DEFAULT_CAP_FACTOR: u32 = 16;
+/// Fewest paths one batch holds: batch means of fewer are too skewed (Russian roulette's
+/// heavy tail) for their spread to be an honest error (measured, see the module docs).
+pub const DEFAULT_MIN_BATCH_PATHS: u32 = 32;
 
 /// The adaptive settings of a bake.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,6 +72,9 @@ pub struct Adaptive {
     pub min_batches: u32,
     /// Batches at most (the per-cell cap).
     pub max_batches: u32,
+    /// Fewest paths one batch holds: a cell whose estimate traces fewer (spp × its
+    /// sub-directions above the surface) puts several independent estimates in each batch.
+    pub min_batch_paths: u32,
 }
 
 impl Adaptive {
@@ -75,28 +90,84 @@ impl Adaptive {
             floor: FLOOR_FRACTION * scene_brightness(scene),
             min_batches: DEFAULT_MIN_BATCHES,
             max_batches: DEFAULT_MIN_BATCHES * DEFAULT_CAP_FACTOR,
+            min_batch_paths: DEFAULT_MIN_BATCH_PATHS,
         })
     }
 
     /// Words for the settings hash: a resumed bake must have the same stop rule.
-    pub fn hash_words(&self) -> [u64; 4] {
+    pub fn hash_words(&self) -> [u64; 5] {
         [
             u64::from(self.target.to_bits()),
             u64::from(self.floor.to_bits()),
             u64::from(self.min_batches),
             u64::from(self.max_batches),
+            u64::from(self.min_batch_paths),
         ]
+    }
+
+    /// The stop rule as the `.slfraw` header records it (format version 2).
+    pub fn record(&self) -> RawAdaptive {
+        RawAdaptive {
+            target: self.target,
+            floor: self.floor,
+            min_batches: self.min_batches,
+            max_batches: self.max_batches,
+            min_batch_paths: self.min_batch_paths,
+        }
     }
 }
 
-/// The sampler seed of batch `k` of the cell seeded `cell`: the cell's seed for batch 0 (the
-/// non-adaptive estimate), a hash of both after.
+impl std::fmt::Display for Adaptive {
+    /// The plan's line: `adaptive sampling: target error 2.00% per cell, …`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "adaptive sampling: target error {:.2}% per cell (relative to its value, floored at \
+             {:.4}: {}% of the scene's brightest emitter), {}..={} batches of at least {} paths",
+            100.0 * self.target,
+            self.floor,
+            100.0 * FLOOR_FRACTION,
+            self.min_batches,
+            self.max_batches,
+            self.min_batch_paths
+        )
+    }
+}
+
+/// The sampler seed of estimate `k` of the cell seeded `cell`: the cell's seed for estimate 0
+/// (the non-adaptive estimate), a hash of both after. With one estimate per batch (the cell
+/// traces at least [`Adaptive::min_batch_paths`] paths per estimate) estimate k is batch k.
 pub fn batch_seed(cell: u64, k: u32) -> u64 {
-    if k == 0 {
+    estimate_seed(cell, u64::from(k))
+}
+
+/// [`batch_seed`] for any estimate index.
+fn estimate_seed(cell: u64, index: u64) -> u64 {
+    if index == 0 {
         cell
     } else {
-        hash_words(&[cell, u64::from(k)])
+        hash_words(&[cell, index])
     }
+}
+
+/// Independent estimates one batch averages so that it holds at least
+/// [`Adaptive::min_batch_paths`] paths, when one estimate of the cell traces
+/// `paths_per_estimate` (spp × its sub-directions above the surface): ⌈min / paths⌉, ≥ 1.
+pub fn estimates_per_batch(settings: &Adaptive, paths_per_estimate: u64) -> u32 {
+    let estimates = u64::from(settings.min_batch_paths).div_ceil(paths_per_estimate.max(1));
+    u32::try_from(estimates.max(1)).unwrap_or(u32::MAX)
+}
+
+/// Batch `k` of the cell seeded `cell` when a batch averages `per_batch` estimates: the mean
+/// of `estimate(seed)` over the seeds of estimates `k·per_batch .. (k + 1)·per_batch`. The
+/// cell's estimates are one fixed sequence however they are grouped, and batch 0 starts with
+/// the non-adaptive estimate.
+pub fn batch_of(cell: u64, k: u32, per_batch: u32, mut estimate: impl FnMut(u64) -> Vec3) -> Vec3 {
+    let first = u64::from(k) * u64::from(per_batch);
+    let sum: Vec3 = (0..u64::from(per_batch))
+        .map(|r| estimate(estimate_seed(cell, first + r)))
+        .sum();
+    sum / per_batch.max(1) as f32
 }
 
 /// The brightest radiance the scene emits: its brightest emissive material's largest channel,
@@ -173,17 +244,19 @@ fn standard_error(n: u32, sum: f64, sq: f64) -> f64 {
     (variance / n).sqrt()
 }
 
-/// Bins per decade of the error histogram (quantiles within 10^(1/32) ≈ 7.5%).
-const BINS_PER_DECADE: f64 = 32.0;
+/// Bins per decade of the error histogram (quantiles within 10^(1/256) ≈ 0.9% above the
+/// cell's: a median printed as 2.01% for cells that stopped at a 2% target).
+const BINS_PER_DECADE: f64 = 256.0;
 /// The histogram spans 10^-6 .. 10^2 (relative errors outside are clamped to the ends).
 const LOWEST_DECADE: f64 = -6.0;
 const DECADES: usize = 8;
 const BINS: usize = DECADES * BINS_PER_DECADE as usize + 1;
 
 /// What the adaptive part of a bake did: samples and estimated errors over its cells. The
-/// errors are kept as a log histogram (bin 0 holds exact zeros and errors below 10⁻⁶), so the
+/// errors are kept as a log histogram (bin 0 holds exact zeros and errors below 10⁻⁶;
+/// allocated with the first cell, so a non-adaptive row's empty summary costs nothing), so the
 /// summary of a billion cells stays a few kilobytes.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct AdaptiveSummary {
     /// Cells estimated (cells with no direction above the surface are not counted).
     pub cells: u64,
@@ -195,19 +268,6 @@ pub struct AdaptiveSummary {
     /// Paths traced over all cells.
     pub paths: u64,
     histogram: Vec<u64>,
-}
-
-impl Default for AdaptiveSummary {
-    fn default() -> Self {
-        Self {
-            cells: 0,
-            batches: 0,
-            max_batches: 0,
-            capped: 0,
-            paths: 0,
-            histogram: vec![0; BINS],
-        }
-    }
 }
 
 /// The histogram bin of relative error `e`.
@@ -230,14 +290,23 @@ fn bin_value(bin: usize) -> f32 {
 impl AdaptiveSummary {
     /// Adds one cell that took `estimate` (`paths` paths), under `settings`.
     pub fn add(&mut self, settings: &Adaptive, estimate: &CellEstimate, paths: u64) {
-        self.cells += 1;
+        let capped =
+            estimate.batches >= settings.max_batches && estimate.relative_error > settings.target;
+        self.add_cell(estimate.batches, estimate.relative_error, capped);
         self.paths += paths;
-        self.batches += u64::from(estimate.batches);
-        self.max_batches = self.max_batches.max(estimate.batches);
-        if estimate.batches >= settings.max_batches && estimate.relative_error > settings.target {
-            self.capped += 1;
-        }
-        self.histogram[bin_of(estimate.relative_error)] += 1;
+    }
+
+    /// Adds one cell's statistics as a `.slfraw` stores them (no path count): `batches`
+    /// taken, its estimated relative error, and whether it stopped at the cap. A stored
+    /// error is rounded to f16, so a cell at the cap whose error is within 0.05% of the target
+    /// may be counted differently than the bake counted it.
+    pub fn add_cell(&mut self, batches: u32, relative_error: f32, capped: bool) {
+        self.cells += 1;
+        self.batches += u64::from(batches);
+        self.max_batches = self.max_batches.max(batches);
+        self.capped += u64::from(capped);
+        self.histogram.resize(BINS, 0);
+        self.histogram[bin_of(relative_error)] += 1;
     }
 
     /// Joins another summary (of other cells) into this one.
@@ -247,6 +316,9 @@ impl AdaptiveSummary {
         self.max_batches = self.max_batches.max(other.max_batches);
         self.capped += other.capped;
         self.paths += other.paths;
+        if !other.histogram.is_empty() {
+            self.histogram.resize(BINS, 0);
+        }
         for (mine, theirs) in self.histogram.iter_mut().zip(&other.histogram) {
             *mine += theirs;
         }
@@ -297,6 +369,7 @@ mod tests {
             floor,
             min_batches: 8,
             max_batches: 128,
+            min_batch_paths: 1,
         }
     }
 
@@ -328,6 +401,26 @@ mod tests {
         assert_eq!(capped.batches, 128);
         // Against a floor of 1 its error (~1e-4) is far below 1% at once.
         assert_eq!(estimate_cell(&settings(0.01, 1.0), dark).batches, 8);
+    }
+
+    #[test]
+    fn batches_group_one_fixed_sequence_of_estimates_into_enough_paths() {
+        let s = Adaptive {
+            min_batch_paths: 32,
+            ..settings(0.01, 0.0)
+        };
+        assert_eq!(estimates_per_batch(&s, 16), 2);
+        assert_eq!(estimates_per_batch(&s, 4), 8);
+        assert_eq!(estimates_per_batch(&s, 5), 7);
+        assert_eq!(estimates_per_batch(&s, 64), 1);
+        assert_eq!(estimates_per_batch(&s, 0), 32);
+        // An estimate's value is its seed: the grouping must take estimates k·n .. (k+1)·n.
+        let value = |seed: u64| Vec3::splat((seed % 1000) as f32);
+        let cell = 12345;
+        assert_eq!(batch_of(cell, 0, 1, value), value(cell));
+        assert_eq!(batch_of(cell, 3, 1, value), value(batch_seed(cell, 3)));
+        let pair = (value(batch_seed(cell, 2)) + value(batch_seed(cell, 3))) / 2.0;
+        assert_eq!(batch_of(cell, 1, 2, value), pair);
     }
 
     #[test]

@@ -368,7 +368,10 @@ impl Job<'_> {
     ) -> Result<SlfShape> {
         let mut data = self.reader.read_shape(index)?;
         if let (Some(guides), Some(denoise)) = (self.guides, &self.options.denoise) {
-            data = denoise_shape(&guides[index], &data, None, &denoise.params)?;
+            // An adaptive bake's own error estimate steers the filter (`None` for fixed spp).
+            let stats = self.reader.cell_stats(index)?;
+            let errors = stats.as_ref().map(|s| s.relative_error.as_slice());
+            data = denoise_shape(&guides[index], &data, errors, &denoise.params)?;
         }
         let matrix = ShapeMatrix {
             name: &info.name,

@@ -299,7 +299,9 @@ pub fn denoise_raw_file(
         }
         let data = reader.read_shape(index)?;
         let start = std::time::Instant::now();
-        let denoised = denoise_shape(guide, &data, None, params)
+        let stats = reader.cell_stats(index)?;
+        let errors = stats.as_ref().map(|s| s.relative_error.as_slice());
+        let denoised = denoise_shape(guide, &data, errors, params)
             .with_context(|| format!("denoising shape {:?}", header.shapes[index].name))?;
         seconds += start.elapsed().as_secs_f64();
         writer.write_rows(index, 0, &denoised)?;

@@ -51,9 +51,10 @@
 //!
 //! The settings are [`crate::slf::settings`]'s vocabulary: a [`ShapePlan`] holds a
 //! [`ShapeSettings`], and `extras.slf` and the command line are both a [`SettingsOverrides`].
-//! Files: `quality` (the presets), `density` (X×Y by area), `limits` (the checks above), this
-//! file (the rules).
+//! Files: `quality` (the presets), `density` (X×Y by area), `limits` (the checks above),
+//! `target` (the adaptive stop rule a plan may carry, `--target-error`), this file (the rules).
 
+use super::adaptive::Adaptive;
 use super::position_map::{check_lightmap_uvs, rasterize, PositionMap, PositionMapParams};
 use crate::scene::{Material, Scene, Shape};
 use crate::slf::settings::{Compression, Grid, Sampling, SettingsOverrides, ShapeSettings};
@@ -66,6 +67,7 @@ mod effects;
 mod gloss;
 mod limits;
 mod quality;
+mod target;
 
 use crate::trace::caustics::CausticRemedy;
 use effects::{caustic_paths, scene_effects};
@@ -129,6 +131,9 @@ pub struct BakePlan {
     pub caustics_line: String,
     /// Why caustic paths exist in the scene (a glossy and a diffuse surface), or why not.
     pub caustic_paths: Result<String, String>,
+    /// Adaptive sampling's stop rule (`--target-error`, [`BakePlan::with_target_error`]);
+    /// `None`: every cell takes its spp per sub-direction.
+    pub adaptive: Option<Adaptive>,
 }
 
 impl BakePlan {
@@ -236,6 +241,7 @@ pub fn plan(
         caustics: CausticRemedy::OFF,
         caustics_line: String::new(),
         caustic_paths: caustic_paths(scene, &effective),
+        adaptive: None,
     };
     plan.set_caustics(CausticsChoice::Auto);
     Ok(plan)
@@ -444,6 +450,9 @@ impl BakePlan {
 impl fmt::Display for BakePlan {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         self.write_summary(f)?;
+        if let Some(adaptive) = &self.adaptive {
+            writeln!(f, "{adaptive}")?;
+        }
         if let Some(rho) = self.texel_density {
             writeln!(
                 f,
