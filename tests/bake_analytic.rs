@@ -7,27 +7,15 @@
 
 mod common;
 
-use common::shapes::inward_sphere;
-use glam::{Vec2, Vec3, Vec4};
+use common::shapes::{inward_sphere, lambert};
+use glam::{Vec2, Vec3};
 use slfvk::bake::plan::{plan, Quality};
 use slfvk::math::hash_words;
-use slfvk::scene::{Light, LightKind, Material, Scene, Shape};
+use slfvk::scene::{Light, LightKind, Scene, Shape};
 use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::integrator::{Integrator, PathParams, Strategies};
 use slfvk::trace::sampler::Sampler;
 use slfvk::trace::tracer::Tracer;
-
-fn lambert(albedo: f32, emissive: f32) -> Material {
-    Material {
-        name: "lambert".into(),
-        base_color: Vec4::new(albedo, albedo, albedo, 1.0),
-        metallic: 0.0,
-        roughness: 1.0,
-        specular: 0.0,
-        emissive: Vec3::splat(emissive),
-        ..Default::default()
-    }
-}
 
 /// Mean radiance leaving 32 points of shape 0 along their normals, `samples` each. (The
 /// furnace's per-path variance is a/(1−a)² in units of Le², so 1% at a = 0.8 needs ~65k paths.)

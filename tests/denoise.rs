@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::shapes::inward_sphere;
+use common::shapes::{inward_sphere, lambert};
 use common::{Rng, TempDir};
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::denoise::{
@@ -26,18 +26,6 @@ use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-
-fn lambert(albedo: f32, emissive: f32) -> Material {
-    Material {
-        name: "lambert".into(),
-        base_color: Vec4::new(albedo, albedo, albedo, 1.0),
-        metallic: 0.0,
-        roughness: 1.0,
-        specular: 0.0,
-        emissive: Vec3::splat(emissive),
-        ..Default::default()
-    }
-}
 
 /// A quad facing +z over UV rectangle `uv0..uv1`, placed in the world at (2u, v, 0): world
 /// distances follow UV distances, so only the chart guard can keep two such quads apart.

@@ -175,14 +175,11 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
 /// One shape's stored cell statistics: `slfvk bake`'s adaptive line, without the paths.
 fn stats_line(stats: &AdaptiveSummary) -> String {
     format!(
-        "{} cells sampled, batches mean {:.1}, max {}, {} capped; estimated error median \
-         {:.2}%, 95th percentile {:.2}%",
+        "{} cells sampled, batches mean {:.1}, max {}, {}",
         stats.cells,
         stats.mean_batches(),
         stats.max_batches,
-        stats.capped,
-        100.0 * stats.error_quantile(0.5),
-        100.0 * stats.error_quantile(0.95)
+        stats.capped_and_errors()
     )
 }
 

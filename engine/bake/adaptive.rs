@@ -347,11 +347,18 @@ impl AdaptiveSummary {
     /// cells, median and 95th percentile estimated error.
     pub fn line(&self, batch_note: &str) -> String {
         format!(
-            "adaptive: {} cells, batches per cell mean {:.1}, max {} ({batch_note}), {} capped; \
-             estimated error median {:.2}%, 95th percentile {:.2}%",
+            "adaptive: {} cells, batches per cell mean {:.1}, max {} ({batch_note}), {}",
             self.cells,
             self.mean_batches(),
             self.max_batches,
+            self.capped_and_errors()
+        )
+    }
+
+    /// "N capped; estimated error median …%, 95th percentile …%": the end of every summary line.
+    pub fn capped_and_errors(&self) -> String {
+        format!(
+            "{} capped; estimated error median {:.2}%, 95th percentile {:.2}%",
             self.capped,
             100.0 * self.error_quantile(0.5),
             100.0 * self.error_quantile(0.95)

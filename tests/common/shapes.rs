@@ -63,19 +63,26 @@ pub fn inward_sphere(radius: f32, seg: u32, rings: u32) -> Shape {
     shape
 }
 
+/// A Lambertian material (glTF with specular 0) of grey `albedo`, emitting `emissive`.
+pub fn lambert(albedo: f32, emissive: f32) -> Material {
+    Material {
+        name: "lambert".into(),
+        base_color: Vec4::new(albedo, albedo, albedo, 1.0),
+        metallic: 0.0,
+        roughness: 1.0,
+        specular: 0.0,
+        emissive: Vec3::splat(emissive),
+        ..Default::default()
+    }
+}
+
 /// A Lambertian sphere of `albedo` (radius 1 at the origin) alone in the white environment
 /// (radiance 1): its outgoing radiance is exactly `albedo` in every direction.
 pub fn lambertian_sphere_in_white(albedo: f32) -> Scene {
     Scene {
         name: "lambertian sphere in the white environment".into(),
         shapes: vec![sphere(Vec3::ZERO, 1.0, 96, 48, 0)],
-        materials: vec![Material {
-            base_color: Vec4::new(albedo, albedo, albedo, 1.0),
-            metallic: 0.0,
-            roughness: 1.0,
-            specular: 0.0,
-            ..Default::default()
-        }],
+        materials: vec![lambert(albedo, 0.0)],
         environment: Some(Environment::WHITE),
         ..Default::default()
     }

@@ -117,20 +117,10 @@ impl RawReader {
     /// The cell statistics of rows `first..first + count` of shape `shape` (stored rows, as
     /// [`RawReader::read_rows`] counts them); an error for a bake without statistics.
     pub fn read_stats(&self, shape: usize, first: usize, count: usize) -> Result<CellStats> {
-        let layout = self.shape_layout(shape)?;
-        let name = &self.stored.header.shapes[shape].name;
-        let context = || format!("{}: shape {shape} '{name}'", self.path.display());
+        let (layout, end, context) = self.row_range(shape, first, count)?;
         ensure!(
             layout.has_stats(),
-            "{}: the bake has no cell statistics (format version 1: not adaptive)",
-            context()
-        );
-        let end = first as u64 + count as u64;
-        ensure!(
-            end <= layout.rows,
-            "{}: rows {first}..{end} exceed the shape's {} rows",
-            context(),
-            layout.rows
+            "{context}: the bake has no cell statistics (format version 1: not adaptive)"
         );
         let mut stats = CellStats::default();
         if count == 0 {
@@ -140,11 +130,7 @@ impl RawReader {
         let cell_bytes = layout.stat_row_bytes as usize;
         for chunk in first as u64 / layout.chunk_rows..=(end - 1) / layout.chunk_rows {
             let bytes = read_chunk_stats(&mut file, &layout, chunk).with_context(|| {
-                format!(
-                    "{}: statistics of {}",
-                    context(),
-                    chunk_name(&layout, chunk)
-                )
+                format!("{}: statistics of {}", context, chunk_name(&layout, chunk))
             })?;
             let chunk_start = layout.chunk_first_row(chunk);
             let from = chunk_start.max(first as u64) - chunk_start;
@@ -165,16 +151,7 @@ impl RawReader {
     /// Rows `first..first + count` of shape `shape` (count·3n floats). Every chunk that covers
     /// the range is read whole to check its CRC.
     pub fn read_rows(&self, shape: usize, first: usize, count: usize) -> Result<Vec<f32>> {
-        let layout = self.shape_layout(shape)?;
-        let name = &self.stored.header.shapes[shape].name;
-        let context = || format!("{}: shape {shape} '{name}'", self.path.display());
-        let end = first as u64 + count as u64;
-        ensure!(
-            end <= layout.rows,
-            "{}: rows {first}..{end} exceed the shape's {} rows",
-            context(),
-            layout.rows
-        );
+        let (layout, end, context) = self.row_range(shape, first, count)?;
         let row_floats = (layout.row_bytes / 4) as usize;
         let mut out = vec![0f32; count * row_floats];
         if count == 0 {
@@ -196,7 +173,7 @@ impl RawReader {
                 &mut scratch[..]
             };
             self.read_chunk(&mut file, shape, chunk, target)
-                .with_context(context)?;
+                .with_context(|| context.clone())?;
             if !whole {
                 let skip = (from - chunk_start) as usize * row_floats;
                 out[out_range.clone()].copy_from_slice(&scratch[skip..skip + out_range.len()]);
@@ -204,6 +181,26 @@ impl RawReader {
         }
         f32_from_le_in_place(&mut out);
         Ok(out)
+    }
+
+    /// Shape `shape`'s layout, the end of rows `first..first + count` (checked against its
+    /// rows) and the words naming the file and the shape in messages.
+    fn row_range(
+        &self,
+        shape: usize,
+        first: usize,
+        count: usize,
+    ) -> Result<(ShapeLayout, u64, String)> {
+        let layout = self.shape_layout(shape)?;
+        let name = &self.stored.header.shapes[shape].name;
+        let context = format!("{}: shape {shape} '{name}'", self.path.display());
+        let end = first as u64 + count as u64;
+        ensure!(
+            end <= layout.rows,
+            "{context}: rows {first}..{end} exceed the shape's {} rows",
+            layout.rows
+        );
+        Ok((layout, end, context))
     }
 
     fn shape_layout(&self, shape: usize) -> Result<ShapeLayout> {
