@@ -4,6 +4,7 @@
 
 mod common;
 
+use common::bake::bake_on_threads;
 use common::shapes::inward_sphere;
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::adaptive::{
@@ -122,16 +123,7 @@ fn test_adaptive(scene: &Scene) -> Adaptive {
 
 /// Bakes `plan` adaptively ([`test_adaptive`]) on `threads` threads.
 fn bake_on(scene: &Scene, p: &BakePlan, threads: usize, opts: &BakeOptions) -> BakeReport {
-    let adaptive = test_adaptive(scene);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    let report = pool
-        .install(|| bake_adaptive(scene, p, opts, Some(adaptive), &AtomicBool::new(false)))
-        .unwrap();
-    assert!(!report.cancelled && report.rows_computed > 0);
-    report
+    bake_on_threads(scene, p, Some(test_adaptive(scene)), threads, opts)
 }
 
 #[test]

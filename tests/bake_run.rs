@@ -1,6 +1,9 @@
 //! The bake end to end on a small scene: determinism across thread counts, a Lambertian
 //! shape's radiance equal in every direction above it, and resuming after a stop.
 
+mod common;
+
+use common::bake::bake_on_threads;
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
@@ -84,14 +87,7 @@ fn bake_with(scene: &Scene, overrides: &SettingsOverrides, threads: usize, outpu
         progress: false,
         shard: None,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    let report = pool
-        .install(|| bake(scene, &p, &options, &AtomicBool::new(false)))
-        .unwrap();
-    assert!(!report.cancelled && report.rows_computed > 0);
+    bake_on_threads(scene, &p, None, threads, &options);
 }
 
 #[test]

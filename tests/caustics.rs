@@ -15,12 +15,13 @@
 
 mod common;
 
+use common::bake::bake_on_threads;
 use glam::Vec3;
 use rayon::prelude::*;
 use slfvk::bake::adaptive::Adaptive;
 use slfvk::bake::plan::{plan, BakePlan, CausticsChoice, Quality};
 use slfvk::bake::position_map::TexelKind;
-use slfvk::bake::run::{bake_adaptive, raw_header, BakeOptions};
+use slfvk::bake::run::{raw_header, BakeOptions};
 use slfvk::math::hash_words;
 use slfvk::pipeline::load_scene;
 use slfvk::scene::Scene;
@@ -34,7 +35,6 @@ use slfvk::trace::sampler::Sampler;
 use slfvk::trace::tracer::SurfaceHit;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 const WALLS: [&str; 5] = ["floor", "ceiling", "back_wall", "left_wall", "right_wall"];
@@ -459,15 +459,8 @@ fn bake_small(
         progress: false,
         shard: None,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
     let adaptive = adaptive_percent.map(|pct| Adaptive::for_scene(scene, pct).unwrap());
-    let report = pool
-        .install(|| bake_adaptive(scene, &p, &options, adaptive, &AtomicBool::new(false)))
-        .unwrap();
-    assert!(!report.cancelled && report.rows_computed > 0);
+    bake_on_threads(scene, &p, adaptive, threads, &options);
     (std::fs::read(&output).unwrap(), p)
 }
 

@@ -6,37 +6,15 @@
 
 mod common;
 
+use common::raw::{self, rows_data};
 use common::{Rng, TempDir};
-use slfvk::slf::raw::{
-    partial_path, CellStats, RawAdaptive, RawHeader, RawReader, RawShapeInfo, RawWriter,
-};
-use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
+use slfvk::slf::raw::{partial_path, CellStats, RawAdaptive, RawHeader, RawReader, RawWriter};
 use std::path::Path;
-
-fn shape(name: &str, x: u32, y: u32, z: u32, w: u32) -> RawShapeInfo {
-    RawShapeInfo {
-        name: name.to_string(),
-        settings: ShapeSettings {
-            grid: Grid { x, y, z, w },
-            sampling: Sampling { s: 3, spp: 4 },
-            compression: Compression { k: 4, clusters: 8 },
-        },
-    }
-}
 
 /// An adaptive bake of three shapes; the last one has three chunks (64×32 directions,
 /// 170 rows per chunk).
 fn header() -> RawHeader {
     RawHeader {
-        scene_hash: 0x51a7,
-        settings_hash: 0x5e77,
-        seed: 7,
-        quality: "draft".to_string(),
-        shapes: vec![
-            shape("floor", 37, 23, 1, 1),
-            shape("teapot/0", 9, 7, 8, 4),
-            shape("mirror", 20, 20, 64, 32),
-        ],
         adaptive: Some(RawAdaptive {
             target: 0.02,
             floor: 0.05,
@@ -44,18 +22,12 @@ fn header() -> RawHeader {
             max_batches: 128,
             min_batch_paths: 16,
         }),
+        ..raw::header(0x51a7)
     }
 }
 
 fn hash(shape: usize, row: usize, cell: usize) -> u64 {
     Rng((shape as u64) << 48 ^ (row as u64) << 24 ^ cell as u64).next_u64()
-}
-
-fn rows_data(header: &RawHeader, shape: usize, first: usize, count: usize) -> Vec<f32> {
-    let floats = header.shapes[shape].row_floats();
-    (first..first + count)
-        .flat_map(|row| (0..floats).map(move |f| (hash(shape, row, f) >> 44) as f32 / 64.0))
-        .collect()
 }
 
 /// Statistics that differ per cell; the errors are multiples of 1/1024 below 1, exact in f16.
@@ -72,16 +44,7 @@ fn stats_data(header: &RawHeader, shape: usize, first: usize, count: usize) -> C
 }
 
 fn write_remaining(writer: &mut RawWriter, header: &RawHeader, rng: &mut Rng) {
-    loop {
-        let open: Vec<usize> = (0..header.shapes.len())
-            .filter(|&s| writer.rows_done(s) < header.shapes[s].rows())
-            .collect();
-        if open.is_empty() {
-            return;
-        }
-        let s = open[rng.below(open.len())];
-        let done = writer.rows_done(s);
-        let count = 1 + rng.below((header.shapes[s].rows() - done).min(97));
+    raw::write_remaining(writer, header, rng, |writer, s, done, count| {
         let (rows, stats) = (
             rows_data(header, s, done, count),
             stats_data(header, s, done, count),
@@ -89,7 +52,7 @@ fn write_remaining(writer: &mut RawWriter, header: &RawHeader, rng: &mut Rng) {
         writer
             .write_rows_with_stats(s, done, &rows, &stats)
             .expect("write rows");
-    }
+    });
 }
 
 fn bake(path: &Path, header: &RawHeader, seed: u64) {

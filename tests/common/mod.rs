@@ -7,6 +7,8 @@
 //! random numbers the file tests draw from.
 #![allow(dead_code)] // each test target uses a different part of the harness
 
+pub mod bake;
+pub mod raw;
 pub mod seams;
 pub mod shapes;
 
