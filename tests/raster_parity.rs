@@ -7,10 +7,10 @@
 //! Tolerance, and why: everything but the direction filtering is f32 arithmetic on the same
 //! values (f16 maps hold exactly the f16-rounded values the CPU reconstructs from), so it
 //! agrees to ~1e-5 relative. The direction filtering is hardware bilinear filtering, whose
-//! weights are quantised to `subTexelPrecisionBits` fractional bits (8 on lavapipe and the
-//! desktop GPUs; Vulkan's minimum is 4): a weight may be off by up to 2⁻⁸, so a texel's
-//! value may be off by 2⁻⁸ · 2 · Σₜ |Uₜ| · (max − min of Vₜ over its 4 direction cells). The
-//! test computes that bound per point. Directions at cell centres and exactly between two
+//! weights are quantised to `subTexelPrecisionBits` fractional bits b (8 on lavapipe and the
+//! desktop GPUs; Vulkan's minimum is 4; read from the device): a weight may be off by up to
+//! 2⁻ᵇ, so a texel's value may be off by 2⁻ᵇ · 2 · Σₜ |Uₜ| · (max − min of Vₜ over its 4
+//! direction cells). The test computes that bound per point. Directions at cell centres and exactly between two
 //! cells have weights 0, ½ or 1, which every precision represents; there only the GPU's
 //! `atan`/`acos` moves the weights, by far less than 2⁻¹² (measured on lavapipe: ~2⁻¹⁴), so
 //! the bound uses 2⁻¹² — sixteen times tighter, which checks the layout (tiles, gutters, wrap,
@@ -33,8 +33,6 @@ use std::sync::Arc;
 
 /// Workgroup size of `parity.comp`.
 const LOCAL_SIZE: u32 = 64;
-/// The filtering-weight error assumed: 2⁻⁸ (8 sub-texel bits).
-const WEIGHT_ERROR: f32 = 1.0 / 256.0;
 /// The weight error at directions whose weights are 0, ½ or 1: what the GPU's `atan`/`acos`
 /// (a few ulp, more on lavapipe's approximations) moves the cell coordinate by, 2⁻¹².
 const EXACT_WEIGHT_ERROR: f32 = 1.0 / 4096.0;
@@ -329,6 +327,8 @@ fn check(device: &Arc<Device>, kernel: &Kernel, case: &Case, seed: u64) {
     let textures =
         ShapeTextures::upload(device, case.name, &layout, map_format(case.precision)).unwrap();
     let grid = info.settings.directions();
+    // The filtering-weight error the device allows: 2^−subTexelPrecisionBits.
+    let weight_error = 0.5f32.powi(device.adapter().sub_texel_precision_bits as i32);
     let mut rng = Rng(seed ^ 0x5eed);
     let points = points(grid, &mut rng);
     let gpu = gpu_reconstruct(device, kernel, &textures, case.terms, &points);
@@ -343,7 +343,7 @@ fn check(device: &Arc<Device>, kernel: &Kernel, case: &Case, seed: u64) {
         let weight_error = if exact {
             EXACT_WEIGHT_ERROR
         } else {
-            WEIGHT_ERROR
+            weight_error
         };
         let filtering = filtering_bound(&info, &data, uv, dir, case.terms as usize, weight_error);
         let tolerance = 2e-5 * (1.0 + want.abs().max_element()) + filtering;

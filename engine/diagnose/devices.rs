@@ -23,11 +23,13 @@ pub fn devices_report() -> Result<String> {
         writeln!(out, "    Vulkan:  {}", a.api_version)?;
         writeln!(
             out,
-            "    limits:  3D image {}, storage buffer {} MiB, shared memory {} KiB, push constants {} B",
+            "    limits:  3D image {}, storage buffer {} MiB, shared memory {} KiB, push constants {} B, \
+             sub-texel bits {}",
             a.max_image_dimension_3d,
             a.max_storage_buffer_range >> 20,
             a.max_compute_shared_memory_size >> 10,
-            a.max_push_constants_size
+            a.max_push_constants_size,
+            a.sub_texel_precision_bits
         )?;
         writeln!(
             out,

@@ -49,6 +49,9 @@ pub struct AdapterInfo {
     pub max_storage_buffer_range: u32,
     pub max_compute_shared_memory_size: u32,
     pub max_push_constants_size: u32,
+    /// Fractional bits of the filtering weights (`subTexelPrecisionBits`: 8 on lavapipe and
+    /// desktop GPUs, 4 at Vulkan's minimum): what a bilinear weight may be off by, 2^−bits.
+    pub sub_texel_precision_bits: u32,
     /// Nanoseconds per timestamp tick; `None` when the queue has no timestamps.
     pub timestamp_period_ns: Option<f32>,
     pub(crate) raw: vk::PhysicalDevice,
@@ -119,6 +122,7 @@ impl Instance {
             max_storage_buffer_range: props.limits.max_storage_buffer_range,
             max_compute_shared_memory_size: props.limits.max_compute_shared_memory_size,
             max_push_constants_size: props.limits.max_push_constants_size,
+            sub_texel_precision_bits: props.limits.sub_texel_precision_bits,
             timestamp_period_ns: timestamps.then_some(props.limits.timestamp_period),
             raw: pd,
             api: props.api_version,
@@ -246,6 +250,7 @@ mod tests {
             max_storage_buffer_range: 1 << 27,
             max_compute_shared_memory_size: 1 << 15,
             max_push_constants_size: 128,
+            sub_texel_precision_bits: 8,
             timestamp_period_ns: Some(1.0),
             raw: vk::PhysicalDevice::null(),
             api: vk::API_VERSION_1_3,
