@@ -87,6 +87,16 @@ pub fn find_or_build_slf_denoised(
         eprintln!("{looked}: baking at quality {} first", plan.quality.name());
         bake_for_cache(scene, plan, &raw, cancel)?;
     }
+    if let Some(params) = denoise {
+        let shapes = if params.view_dependent {
+            "every shape"
+        } else {
+            "the diffuse shapes"
+        };
+        eprintln!(
+            "denoising {shapes} in texture space before compression (--denoise off: as baked)"
+        );
+    }
     let denoise = denoise.map(|params| Denoise {
         scene: Arc::new(scene.clone()),
         params: *params,
