@@ -5,7 +5,7 @@
 mod common;
 
 use common::bake::bake_on_threads;
-use common::shapes::inward_sphere;
+use common::shapes::{floor_tile_panel, inward_sphere, quad};
 use glam::{Vec2, Vec3, Vec4};
 use slfvk::bake::adaptive::{
     batch_of, estimate_cell, estimates_per_batch, Adaptive, AdaptiveSummary, DEFAULT_MIN_BATCHES,
@@ -16,27 +16,13 @@ use slfvk::bake::run::{bake, bake_adaptive, raw_header, raw_header_with, BakeOpt
 use slfvk::bake::shard::{assign, Shard};
 use slfvk::math::hash_words;
 use slfvk::pipeline::inspect::{inspect, FileInfo};
-use slfvk::scene::{Material, Scene, Shape};
+use slfvk::scene::{Material, Scene};
 use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::integrator::Integrator;
 use slfvk::trace::sampler::Sampler;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-
-/// A quad with corners `origin`, `origin + a`, `origin + a + b`, `origin + b`, facing a × b.
-fn quad(name: &str, material: usize, origin: Vec3, a: Vec3, b: Vec3) -> Shape {
-    let n = a.cross(b).normalize();
-    Shape {
-        name: name.into(),
-        material,
-        positions: vec![origin, origin + a, origin + a + b, origin + b],
-        normals: vec![n; 4],
-        uv0: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
-        triangles: vec![[0, 1, 2], [0, 2, 3]],
-        ..Default::default()
-    }
-}
 
 fn material(albedo: f32, metallic: f32, roughness: f32, emissive: f32) -> Material {
     Material {
@@ -54,29 +40,7 @@ fn material(albedo: f32, metallic: f32, roughness: f32, emissive: f32) -> Materi
 fn small_scene() -> Scene {
     Scene {
         name: "small".into(),
-        shapes: vec![
-            quad(
-                "floor",
-                0,
-                Vec3::new(-1.0, 0.0, 1.0),
-                Vec3::X * 2.0,
-                Vec3::NEG_Z * 2.0,
-            ),
-            quad(
-                "tile",
-                1,
-                Vec3::new(-0.3, 0.01, 0.3),
-                Vec3::X * 0.6,
-                Vec3::NEG_Z * 0.6,
-            ),
-            quad(
-                "panel",
-                2,
-                Vec3::new(-0.2, 1.5, -0.2),
-                Vec3::X * 0.4,
-                Vec3::Z * 0.4,
-            ),
-        ],
+        shapes: floor_tile_panel(0.4),
         materials: vec![
             material(0.7, 0.0, 1.0, 0.0),
             material(0.8, 1.0, 0.4, 0.0),

@@ -4,28 +4,15 @@
 mod common;
 
 use common::bake::bake_on_threads;
-use glam::{Vec2, Vec3, Vec4};
+use common::shapes::floor_tile_panel;
+use glam::{Vec3, Vec4};
 use slfvk::bake::plan::{plan, Quality};
 use slfvk::bake::run::{bake, BakeOptions};
-use slfvk::scene::{Material, Scene, Shape};
+use slfvk::scene::{Material, Scene};
 use slfvk::slf::raw::RawReader;
 use slfvk::slf::settings::SettingsOverrides;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
-
-/// A quad with corners `origin`, `origin + a`, `origin + a + b`, `origin + b`, facing a × b.
-fn quad(name: &str, material: usize, origin: Vec3, a: Vec3, b: Vec3) -> Shape {
-    let n = a.cross(b).normalize();
-    Shape {
-        name: name.into(),
-        material,
-        positions: vec![origin, origin + a, origin + a + b, origin + b],
-        normals: vec![n; 4],
-        uv0: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
-        triangles: vec![[0, 1, 2], [0, 2, 3]],
-        ..Default::default()
-    }
-}
 
 /// A diffuse floor and a glossy tile under an emissive panel facing down.
 fn small_scene() -> Scene {
@@ -51,23 +38,7 @@ fn small_scene() -> Scene {
     };
     Scene {
         name: "small".into(),
-        shapes: vec![
-            quad(
-                "floor",
-                0,
-                Vec3::new(-1.0, 0.0, 1.0),
-                Vec3::X * 2.0,
-                Vec3::NEG_Z * 2.0,
-            ),
-            quad(
-                "tile",
-                1,
-                Vec3::new(-0.3, 0.01, 0.3),
-                Vec3::X * 0.6,
-                Vec3::NEG_Z * 0.6,
-            ),
-            quad("panel", 2, Vec3::new(-0.5, 1.5, -0.5), Vec3::X, Vec3::Z),
-        ],
+        shapes: floor_tile_panel(1.0),
         materials: vec![lambert, glossy, light],
         ..Default::default()
     }

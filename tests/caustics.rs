@@ -8,7 +8,8 @@
 //! Both evaluate wall cells exactly as the bake's fixed-spp estimate does (same seeds, same
 //! sample indices), on every `stride`-th covered texel of the five walls.
 //!
-//! The other tests: the planner turns the remedy on only where caustic paths exist (a glossy
+//! `the_observed_terms_of_a_wall_path_sum_to_its_radiance` checks in CI what both rest on (the
+//! observer's terms add up to each path's radiance). The other tests: the planner turns the remedy on only where caustic paths exist (a glossy
 //! surface that sees a light, a diffuse one), a diffuse-only scene bakes byte-identically with
 //! and without it, the clamp's bias on the furnace is bounded and exactly what it reports, and
 //! a bake with the remedy (fixed spp and adaptive) is deterministic for the thread count.
@@ -215,6 +216,42 @@ fn event_table_of_the_wall_cells_of_cornell_metal_at_preview() {
         .map(|(_, v)| v)
         .sum();
     assert!(glossy_variance > 0.0, "no path through a glossy vertex");
+}
+
+/// What the two measurements above rest on, checked in CI at a small size: the observer sees
+/// every term the integrator adds, so each path's signature terms sum to its radiance (what
+/// the event table splits), and wall paths through the metal spheres are seen as such.
+#[test]
+fn the_observed_terms_of_a_wall_path_sum_to_its_radiance() {
+    let scene = cornell_metal();
+    let mut p = plan(&scene, Quality::Draft, &SettingsOverrides::default(), 1).unwrap();
+    p.set_caustics(CausticsChoice::Off);
+    let integrator = p.integrator(&scene).unwrap();
+    let cells = wall_cells(&scene, &p, 29);
+    let spp = p.shapes[cells[0].shape].settings.sampling.spp;
+    let mut glossy_terms = 0;
+    for cell in &cells {
+        let mut sampler = Sampler::new(cell.seed);
+        for i in 0..spp {
+            sampler.start(i);
+            let mut terms = SampleTerms::default();
+            let dir = cell.hit.shading_normal;
+            let l = integrator.observed_radiance_from(&cell.hit, dir, &mut sampler, &mut terms);
+            let (total, sum) = (f64::from(luminance(l)), terms.0.values().sum::<f64>());
+            assert!(
+                (total - sum).abs() <= 1e-4 * total.max(1e-3),
+                "cell {:?}: radiance {total}, terms {sum}: {:?}",
+                cell.xy,
+                terms.0
+            );
+            glossy_terms += terms.0.keys().filter(|k| k.contains('G')).count();
+        }
+    }
+    assert!(
+        glossy_terms > 0,
+        "no wall path through a glossy vertex in {} cells",
+        cells.len()
+    );
 }
 
 /// A cell's estimate under `remedy` as the bake makes it (`spp` paths from the bake's seed;

@@ -87,3 +87,45 @@ pub fn lambertian_sphere_in_white(albedo: f32) -> Scene {
         ..Default::default()
     }
 }
+
+/// A quad with corners `origin`, `origin + a`, `origin + a + b`, `origin + b`, facing a × b.
+pub fn quad(name: &str, material: usize, origin: Vec3, a: Vec3, b: Vec3) -> Shape {
+    let n = a.cross(b).normalize();
+    Shape {
+        name: name.into(),
+        material,
+        positions: vec![origin, origin + a, origin + a + b, origin + b],
+        normals: vec![n; 4],
+        uv0: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
+    }
+}
+
+/// The small bake scene's shapes: a 2 m floor (material 0), a 0.6 m tile just above it
+/// (material 1) and a square panel of side `panel` 1.5 m up facing down (material 2).
+pub fn floor_tile_panel(panel: f32) -> Vec<Shape> {
+    vec![
+        quad(
+            "floor",
+            0,
+            Vec3::new(-1.0, 0.0, 1.0),
+            Vec3::X * 2.0,
+            Vec3::NEG_Z * 2.0,
+        ),
+        quad(
+            "tile",
+            1,
+            Vec3::new(-0.3, 0.01, 0.3),
+            Vec3::X * 0.6,
+            Vec3::NEG_Z * 0.6,
+        ),
+        quad(
+            "panel",
+            2,
+            Vec3::new(-0.5 * panel, 1.5, -0.5 * panel),
+            Vec3::X * panel,
+            Vec3::Z * panel,
+        ),
+    ]
+}
