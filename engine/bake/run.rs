@@ -13,7 +13,7 @@
 //!
 //! Direction (u, v) of a point averages `spp` paths in each of its s×s sub-directions (a box
 //! filter, seed §2.1); with [`bake_adaptive`] it takes such estimates in batches (of at least
-//! 16 paths) until its estimated error reaches a target ([`super::adaptive`]). Directions
+//! [`Adaptive::min_batch_paths`] paths) until its estimated error reaches a target ([`super::adaptive`]). Directions
 //! below the geometric surface of an opaque shape carry zero radiance (DESIGN §1). A 1×1 grid
 //! holds the radiance along the shading normal.
 
@@ -407,7 +407,7 @@ impl ShapeJob<'_, '_> {
         };
         let above = directions
             .iter()
-            .filter(|dir| self.plan.transmissive || dir.dot(hit.geometric_normal) > 0.0)
+            .filter(|&&dir| self.sends_into(hit, dir))
             .count() as u64;
         if above == 0 {
             out.stats.push(0, 0.0);
@@ -429,41 +429,50 @@ impl ShapeJob<'_, '_> {
     /// Box-filtered radiance over `directions` (the sub-directions of one cell), `spp` paths
     /// each, from one Sobol sequence; below-surface directions of opaque shapes count zero.
     fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
+        let count = directions.len() as f32 * self.plan.settings.sampling.spp as f32;
         if let Some(factor) = self.integrator.caustics.clamp {
-            return self.clamped_estimate(hit, directions, seed, factor);
+            // The caustic clamp (`trace::caustics`): the same paths, each sample's indirect
+            // part clamped at `factor` × the cell's trimmed mean.
+            let mut samples = Vec::new();
+            self.each_path(hit, directions, seed, |dir, sampler| {
+                let (total, indirect) = self.integrator.radiance_split_from(hit, dir, sampler);
+                samples.push(CellSample { total, indirect });
+            });
+            return clamped_sum(&samples, factor).0 / count;
         }
-        let mut sampler = Sampler::new(seed);
-        let spp = self.plan.settings.sampling.spp;
         let mut sum = Vec3::ZERO;
-        for (d, &dir) in directions.iter().enumerate() {
-            if !self.plan.transmissive && dir.dot(hit.geometric_normal) <= 0.0 {
-                continue;
-            }
-            for i in 0..spp {
-                sampler.start(d as u32 * spp + i);
-                sum += self.integrator.radiance_from(hit, dir, &mut sampler);
-            }
-        }
-        sum / (directions.len() as f32 * spp as f32)
+        self.each_path(hit, directions, seed, |dir, sampler| {
+            sum += self.integrator.radiance_from(hit, dir, sampler);
+        });
+        sum / count
     }
 
-    /// [`ShapeJob::estimate`] with the caustic clamp (`trace::caustics`): the same paths,
-    /// each sample's indirect part clamped at `factor` × the cell's trimmed mean.
-    fn clamped_estimate(&self, hit: &SurfaceHit, dirs: &[Vec3], seed: u64, factor: f32) -> Vec3 {
+    /// Calls `path(direction, sampler)` for each path of a cell estimate: `spp` per
+    /// sub-direction the surface can send light into, in order, from one Sobol sequence.
+    fn each_path(
+        &self,
+        hit: &SurfaceHit,
+        directions: &[Vec3],
+        seed: u64,
+        mut path: impl FnMut(Vec3, &mut Sampler),
+    ) {
         let mut sampler = Sampler::new(seed);
         let spp = self.plan.settings.sampling.spp;
-        let mut samples = Vec::with_capacity(dirs.len() * spp as usize);
-        for (d, &dir) in dirs.iter().enumerate() {
-            if !self.plan.transmissive && dir.dot(hit.geometric_normal) <= 0.0 {
+        for (d, &dir) in directions.iter().enumerate() {
+            if !self.sends_into(hit, dir) {
                 continue;
             }
             for i in 0..spp {
                 sampler.start(d as u32 * spp + i);
-                let (total, indirect) = self.integrator.radiance_split_from(hit, dir, &mut sampler);
-                samples.push(CellSample { total, indirect });
+                path(dir, &mut sampler);
             }
         }
-        clamped_sum(&samples, factor).0 / (dirs.len() as f32 * spp as f32)
+    }
+
+    /// Whether the surface at `hit` sends light into `dir`: above its geometric surface, or
+    /// either side of a transmissive shape.
+    fn sends_into(&self, hit: &SurfaceHit, dir: Vec3) -> bool {
+        self.plan.transmissive || dir.dot(hit.geometric_normal) > 0.0
     }
 }
 
