@@ -96,18 +96,15 @@ impl Strategies {
         specular: true,
     };
 
-    /// The strategies `scene` cannot do without (emitters and environment as
-    /// [`Lights::new`] finds them).
+    /// The strategies `scene` cannot do without.
     pub fn required(scene: &Scene) -> Strategies {
-        let area_light = scene.shapes.iter().any(|s| {
-            scene.materials[s.material].is_emissive()
-                && (0..s.triangles.len()).any(|t| {
-                    let [a, b, c] = s.triangle(t);
-                    (b - a).cross(c - a).length_squared() > 0.0
-                })
-        });
+        Strategies::required_with(scene, &Lights::new(scene))
+    }
+
+    /// [`Strategies::required`] with the scene's `lights` already found.
+    fn required_with(scene: &Scene, lights: &Lights) -> Strategies {
         Strategies {
-            emitters: area_light || scene.lights.iter().any(|l| l.intensity.max_element() > 0.0),
+            emitters: lights.has_emitters(),
             environment: scene.environment.is_some(),
             specular: scene
                 .shapes
@@ -224,7 +221,8 @@ impl<'s> Integrator<'s> {
         strategies: Strategies,
         params: PathParams,
     ) -> Result<Self> {
-        let need = Strategies::required(scene);
+        let mut integrator = Self::new(Tracer::new(scene), params);
+        let need = Strategies::required_with(scene, &integrator.lights);
         let missing: Vec<&str> = [
             (
                 need.emitters && !strategies.emitters,
@@ -250,7 +248,6 @@ impl<'s> Integrator<'s> {
                 missing.join(", ")
             );
         }
-        let mut integrator = Self::new(Tracer::new(scene), params);
         integrator.strategies = strategies;
         Ok(integrator)
     }

@@ -155,6 +155,16 @@ impl Lights {
         }
     }
 
+    /// Whether there is an emissive triangle (of positive area) or a punctual light of
+    /// positive intensity: what next-event estimation towards emitters can find.
+    pub fn has_emitters(&self) -> bool {
+        self.emitters.iter().any(|e| match e {
+            Emitter::Triangle { .. } => true,
+            Emitter::Punctual(i) => self.punctual[*i].intensity.max_element() > 0.0,
+            Emitter::Environment => false,
+        })
+    }
+
     /// Whether the scene has any light at all.
     pub fn is_empty(&self) -> bool {
         self.emitters.is_empty() || self.cdf.last().is_none_or(|&c| c <= 0.0)
