@@ -40,7 +40,7 @@ use super::brdf::{Bsdf, BsdfSample, Lambert};
 use super::caustics::{
     is_glossy_vertex, CausticRemedy, IndirectPart, PathEvent, PathObserver, Via,
 };
-use super::lights::Lights;
+use super::lights::{has_area_lights, has_punctual_lights, Lights};
 use super::sampler::Sampler;
 use super::shading::{shade, Shading};
 use super::tracer::{SurfaceHit, Tracer};
@@ -98,18 +98,10 @@ impl Strategies {
 
     /// The strategies `scene` cannot do without.
     pub fn required(scene: &Scene) -> Strategies {
-        Strategies::required_with(scene, &Lights::new(scene))
-    }
-
-    /// [`Strategies::required`] with the scene's `lights` already found.
-    fn required_with(scene: &Scene, lights: &Lights) -> Strategies {
         Strategies {
-            emitters: lights.has_emitters(),
+            emitters: has_area_lights(scene) || has_punctual_lights(scene),
             environment: scene.environment.is_some(),
-            specular: scene
-                .shapes
-                .iter()
-                .any(|s| !is_lambertian(&scene.materials[s.material])),
+            specular: needs_full_bsdf(scene),
         }
     }
 
@@ -141,6 +133,15 @@ impl fmt::Display for Strategies {
             write!(f, "off: {}", off.join("; "))
         }
     }
+}
+
+/// Whether some shape of `scene` is not Lambertian ([`is_lambertian`]), so the path tracer
+/// needs the full glTF BSDF.
+pub fn needs_full_bsdf(scene: &Scene) -> bool {
+    scene
+        .shapes
+        .iter()
+        .any(|s| !is_lambertian(&scene.materials[s.material]))
 }
 
 /// Whether `m` shades as a Lambertian surface everywhere: metallic, specular and transmission
@@ -221,8 +222,7 @@ impl<'s> Integrator<'s> {
         strategies: Strategies,
         params: PathParams,
     ) -> Result<Self> {
-        let mut integrator = Self::new(Tracer::new(scene), params);
-        let need = Strategies::required_with(scene, &integrator.lights);
+        let need = Strategies::required(scene);
         let missing: Vec<&str> = [
             (
                 need.emitters && !strategies.emitters,
@@ -248,6 +248,7 @@ impl<'s> Integrator<'s> {
                 missing.join(", ")
             );
         }
+        let mut integrator = Self::new(Tracer::new(scene), params);
         integrator.strategies = strategies;
         Ok(integrator)
     }

@@ -55,6 +55,26 @@ pub struct Lights {
     environment: Option<(EnvSampler, usize)>,
 }
 
+/// The area of triangle `t` of `shape` when it can emit: positive and finite.
+fn emitting_area(shape: &Shape, t: usize) -> Option<f32> {
+    let [a, b, c] = shape.triangle(t);
+    let area = 0.5 * (b - a).cross(c - a).length();
+    (area > 0.0 && area.is_finite()).then_some(area)
+}
+
+/// Whether `scene` has an emissive triangle that [`Lights::new`] makes an emitter.
+pub fn has_area_lights(scene: &Scene) -> bool {
+    scene.shapes.iter().any(|shape| {
+        scene.materials[shape.material].is_emissive()
+            && (0..shape.triangles.len()).any(|t| emitting_area(shape, t).is_some())
+    })
+}
+
+/// Whether `scene` has a punctual light of positive intensity.
+pub fn has_punctual_lights(scene: &Scene) -> bool {
+    scene.lights.iter().any(|l| l.intensity.max_element() > 0.0)
+}
+
 /// Adds the triangles of shape `s` with area as emitters (when its material emits) and
 /// returns each triangle's emitter index (`u32::MAX` for none).
 fn emissive_triangles(
@@ -69,9 +89,7 @@ fn emissive_triangles(
     if material.is_emissive() {
         let sides = if material.double_sided { 2.0 } else { 1.0 };
         for (t, id) in ids.iter_mut().enumerate() {
-            let [a, b, c] = shape.triangle(t);
-            let area = 0.5 * (b - a).cross(c - a).length();
-            if area > 0.0 && area.is_finite() {
+            if let Some(area) = emitting_area(shape, t) {
                 *id = emitters.len() as u32;
                 emitters.push(Emitter::Triangle {
                     shape: s as u32,
@@ -153,16 +171,6 @@ impl Lights {
             punctual: scene.lights.clone(),
             environment,
         }
-    }
-
-    /// Whether there is an emissive triangle (of positive area) or a punctual light of
-    /// positive intensity: what next-event estimation towards emitters can find.
-    pub fn has_emitters(&self) -> bool {
-        self.emitters.iter().any(|e| match e {
-            Emitter::Triangle { .. } => true,
-            Emitter::Punctual(i) => self.punctual[*i].intensity.max_element() > 0.0,
-            Emitter::Environment => false,
-        })
     }
 
     /// Whether the scene has any light at all.

@@ -23,7 +23,8 @@ use crate::trace::brdf::BsdfParams;
 use crate::trace::caustics::{
     is_glossy_vertex, CausticRemedy, DEFAULT_CLAMP_FACTOR, DEFAULT_REGULARIZE_ROUGHNESS,
 };
-use crate::trace::integrator::{is_lambertian, Strategies};
+use crate::trace::integrator::{needs_full_bsdf, Strategies};
+use crate::trace::lights::{has_area_lights, has_punctual_lights};
 use crate::trace::tracer::Tracer;
 use anyhow::{bail, Result};
 use glam::{Vec2, Vec3};
@@ -62,43 +63,31 @@ impl Effects {
     }
 }
 
-/// The effects of `scene`, whose materials as their textures have them are `effective`.
-pub(super) fn scene_effects(scene: &Scene, effective: &[(Material, Option<String>)]) -> Effects {
+/// The effects of `scene`, whose materials as their textures have them are `effective`;
+/// `caustic_surfaces`: whether [`caustic_paths`] found a glossy surface that sees a light and
+/// a diffuse one.
+pub(super) fn scene_effects(
+    scene: &Scene,
+    effective: &[(Material, Option<String>)],
+    caustic_surfaces: bool,
+) -> Effects {
     let used: Vec<&Material> = scene
         .shapes
         .iter()
         .map(|s| &effective[s.material].0)
         .collect();
-    let emitting = scene.shapes.iter().any(|s| {
-        scene.materials[s.material].is_emissive()
-            && (0..s.triangles.len()).any(|t| {
-                let [a, b, c] = s.triangle(t);
-                (b - a).cross(c - a).length_squared() > 0.0
-            })
-    });
+    let area_lights = has_area_lights(scene);
+    let punctual_lights = has_punctual_lights(scene);
+    let environment = scene.environment.is_some();
     Effects {
-        area_lights: emitting,
-        punctual_lights: scene.lights.iter().any(|l| l.intensity.max_element() > 0.0),
-        environment: scene.environment.is_some(),
+        area_lights,
+        punctual_lights,
+        environment,
         glossy: used.iter().any(|m| !super::view_independent(m).0),
         transmission: used.iter().any(|m| m.transmission > 0.0),
-        specular_layer: scene
-            .shapes
-            .iter()
-            .any(|s| !is_lambertian(&scene.materials[s.material])),
+        specular_layer: needs_full_bsdf(scene),
         textures: !scene.textures.is_empty(),
-        caustics: false,
-    }
-    .with_caustics(caustic_paths(scene, effective).is_ok())
-}
-
-impl Effects {
-    fn with_caustics(self, surfaces: bool) -> Effects {
-        let light = self.area_lights || self.punctual_lights || self.environment;
-        Effects {
-            caustics: surfaces && light,
-            ..self
-        }
+        caustics: caustic_surfaces && (area_lights || punctual_lights || environment),
     }
 }
 

@@ -197,7 +197,9 @@ pub fn plan(
         .iter()
         .map(|m| gloss::effective(scene, m))
         .collect();
-    let effects = scene_effects(scene, &effective);
+    // Built once: it may trace visibility rays (a BVH of the scene).
+    let caustic_paths = caustic_paths(scene, &effective);
+    let effects = scene_effects(scene, &effective, caustic_paths.is_ok());
     if !effects.area_lights && !effects.punctual_lights && !effects.environment {
         bail!(
             "scene {:?} has no light (no emissive material, no KHR_lights_punctual light and \
@@ -240,7 +242,7 @@ pub fn plan(
         seed,
         caustics: CausticRemedy::OFF,
         caustics_line: String::new(),
-        caustic_paths: caustic_paths(scene, &effective),
+        caustic_paths,
         adaptive: None,
     };
     plan.set_caustics(CausticsChoice::Auto);
