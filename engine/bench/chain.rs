@@ -29,14 +29,14 @@
 //! at equal bake time.
 #![forbid(unsafe_code)]
 
-use super::accuracy::measure::{answer, errors, load_maps};
+use super::accuracy::measure::{errors, field_image, load_maps};
 use super::accuracy::sweep::Lookup;
 use super::accuracy::truth::{ground_truth, Truth, TruthDesc};
 use crate::bake::adaptive::{luminance, Adaptive, AdaptiveSummary};
 use crate::bake::denoise::{denoise_raw_file, DenoiseParams};
 use crate::bake::plan::BakePlan;
 use crate::bake::run::{bake_adaptive, raw_header_with, BakeOptions, BakeReport};
-use crate::pipeline::{compress_file, Backend, CompressOptions, Denoise};
+use crate::pipeline::{compress_file, Backend, CompressOptions};
 use crate::render::image_file::Image;
 use crate::scene::Scene;
 use crate::slf::lookup::{interpolate, RawTable};
@@ -48,7 +48,6 @@ use rayon::prelude::*;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 
 /// A speckle is a diffuse-shape pixel brighter than its neighbourhood by more than this share.
 const SPECKLE_EXCESS: f32 = 0.5;
@@ -208,15 +207,15 @@ fn denoised_figures(
     let out = &params.out;
     let raw_denoised = out.join("chain-denoised.slfraw");
     let seconds = denoise_raw_file(scene, raw, &raw_denoised, denoise, cancel)?;
+    // The denoised bake compressed as it is: what `compress --denoise on` makes of `raw`,
+    // without filtering it a second time.
     let slf = out.join("chain-denoised.slf");
-    let options = CompressOptions {
-        denoise: Some(Denoise {
-            scene: Arc::new(scene.clone()),
-            params: *denoise,
-        }),
-        ..CompressOptions::new(Backend::Cpu)
-    };
-    compress_file(raw, &slf, &options, cancel)?;
+    compress_file(
+        &raw_denoised,
+        &slf,
+        &CompressOptions::new(Backend::Cpu),
+        cancel,
+    )?;
     let raw_image = raw_lookups(scene, &raw_denoised, truth)?;
     let chain_image = slf_lookups(scene, &slf, truth)?;
     write_png(&raw_image, params, &out.join("raw-denoised.png"))?;
@@ -231,15 +230,7 @@ fn denoised_figures(
 /// The truth image with its light-field pixels looked up in the `.slf` `slf`.
 fn slf_lookups(scene: &Scene, slf: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
     let maps = load_maps(scene, slf)?;
-    Ok(truth
-        .pixels
-        .par_iter()
-        .zip(&truth.image)
-        .map(|(q, t)| {
-            q.as_ref()
-                .map_or(*t, |q| answer(&maps, q, Lookup::Interpolated))
-        })
-        .collect())
+    Ok(field_image(&maps, truth, Lookup::Interpolated))
 }
 
 /// The ground truth for the plan's shapes (cached in the output folder) and its description.

@@ -235,8 +235,23 @@ pub fn load_maps(
         .collect()
 }
 
+/// The truth's image with its field pixels answered by `maps` with `lookup` (the other pixels
+/// copied from the truth).
+pub fn field_image(
+    maps: &[Option<(CompressedShapeInfo, Compressed)>],
+    truth: &Truth,
+    lookup: Lookup,
+) -> Vec<Vec3> {
+    truth
+        .pixels
+        .par_iter()
+        .zip(&truth.image)
+        .map(|(q, t)| q.as_ref().map_or(*t, |q| answer(maps, q, lookup)))
+        .collect()
+}
+
 /// The light field's answer to `query` with `lookup`.
-pub fn answer(
+fn answer(
     maps: &[Option<(CompressedShapeInfo, Compressed)>],
     q: &FieldQuery,
     lookup: Lookup,
@@ -292,12 +307,7 @@ pub fn measure_point(
     };
     let maps = load_maps(ctx.scene, &slf)?;
     let truth = ctx.truth;
-    let image: Vec<Vec3> = truth
-        .pixels
-        .par_iter()
-        .zip(&truth.image)
-        .map(|(q, t)| q.as_ref().map_or(*t, |q| answer(&maps, q, setting.lookup)))
-        .collect();
+    let image = field_image(&maps, truth, setting.lookup);
     let probes: Vec<Vec3> = truth
         .probes
         .par_iter()
