@@ -124,7 +124,7 @@ fn main() -> ExitCode {
         eprintln!("\nstopping after the current piece of work (Ctrl-C again to quit at once)");
     });
     let result = match &cli.command {
-        Command::Plan(args) => app::plan_command(args),
+        Command::Plan(args) => app::plan_command(args, &cancel),
         Command::Bake(args) => app::bake_command(args, cancel.clone()),
         Command::Merge(args) => app::merge_command(args, &cancel),
         Command::Compress(args) => app::compress_command(args, &cancel),

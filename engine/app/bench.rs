@@ -8,10 +8,10 @@
 //! the scenario's parameters and words its report. `bench fps --window` runs the viewer here,
 //! since the viewer sits above the benchmarks.
 
-use super::commands::{parse_percent, unless_interrupted, EnvArgs, PlanArgs};
+use super::commands::{unless_interrupted, EnvArgs, PlanArgs};
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
+use super::planned::{planned, TargetArgs};
 use super::values::FrameTiming;
-use crate::bake::adaptive::Adaptive;
 use crate::bake::plan::{fit_compression, Quality, MAX_MATRIX_BYTES};
 use crate::bench::accuracy::sweep::{Setting, SWEEPS};
 use crate::bench::accuracy::truth::TruthDesc;
@@ -473,9 +473,9 @@ pub struct ChainArgs {
     /// Paths per pixel of the ground truth.
     #[arg(long, default_value_t = 4096)]
     pub truth_spp: u32,
-    /// Adaptive sampling to this relative standard error per cell, as `slfvk bake`.
-    #[arg(long, value_name = "PCT")]
-    pub target_error: Option<String>,
+    /// `--target-error` (adaptive) or `--budget` (a time), as `slfvk bake`.
+    #[command(flatten)]
+    pub target: TargetArgs,
     /// Draw no progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -502,29 +502,26 @@ pub fn bench_chain_command(args: &ChainArgs, cancel: &AtomicBool) -> Result<Stri
             bail!("{flag} 0: must be at least 1");
         }
     }
-    let percent = args
-        .target_error
-        .as_deref()
-        .map(parse_percent)
-        .transpose()?;
     let scene = args.plan.load()?;
-    let plan = args.plan.plan(&scene)?;
-    let adaptive = percent
-        .map(|p| Adaptive::for_scene(&scene, p))
-        .transpose()?;
+    let planned = planned(&scene, &args.plan, &args.target, cancel)?;
+    let plan = &planned.plan;
     let params = ChainParams {
         width: args.width,
         height: args.height,
         truth_spp: args.truth_spp,
         seed: args.plan.seed,
-        adaptive,
+        adaptive: plan.adaptive,
         out: args.out.clone(),
         progress: !args.quiet,
         denoise: (args.denoise == DenoiseSwitch::On).then(|| args.denoise_flags.params()),
         reuse_bake: args.reuse_bake,
     };
+    let report = chain_benchmark(&scene, plan, &params, cancel)?;
+    let lines: String = planned.lines.iter().map(|l| format!("{l}\n")).collect();
     Ok(format!(
-        "{}\n",
-        chain_benchmark(&scene, &plan, &params, cancel)?
+        "{lines}predicted bake {:.1} s, {:.3} M paths, noise RMS over texels {:.2}%\n{report}\n",
+        planned.prediction.seconds,
+        planned.prediction.paths * 1e-6,
+        100.0 * planned.prediction.rms_error
     ))
 }

@@ -1,8 +1,10 @@
 //! `slfvk plan`, `bake`, `merge`, `probe` and `export-scene`, and the options every planned
 //! command shares.
 
+use super::planned::{planned, Planned, TargetArgs};
 use crate::bake::plan::{plan, BakePlan, CausticsChoice, Quality};
-use crate::bake::run::{bake, BakeOptions, BakeReport};
+use crate::bake::record::{record_path, write_record, BakeRecord};
+use crate::bake::run::{bake, raw_header, BakeOptions, BakeReport};
 use crate::bake::shard::Shard;
 use crate::pipeline::probe::{probe, ProbeSource};
 use crate::pipeline::{load_scene, EnvSpec, DEFAULT_SEED};
@@ -127,32 +129,6 @@ impl PlanArgs {
     }
 }
 
-/// `--target-error`: adaptive sampling, a setting of the plan (`slfvk plan` prints it,
-/// `slfvk bake` bakes with it).
-#[derive(Args, Clone, Debug)]
-pub struct TargetArgs {
-    /// Sample each direction cell adaptively, in batches of at least 32 paths (whole
-    /// estimates of the planned spp), until its estimated relative standard error is at most
-    /// PCT percent (`1` or `1%`) of its value (floored at 1% of the scene's brightest
-    /// emitter), after at least 8 batches and at most 128; the `.slfraw` then stores each
-    /// cell's batches and error (format version 2). Without it every cell takes spp paths per
-    /// sub-direction, as planned.
-    #[arg(long, value_name = "PCT")]
-    pub target_error: Option<String>,
-}
-
-impl TargetArgs {
-    /// `plan` with the adaptive sampling these flags ask for.
-    fn apply(&self, scene: &Scene, plan: BakePlan) -> Result<BakePlan> {
-        let percent = self
-            .target_error
-            .as_deref()
-            .map(parse_percent)
-            .transpose()?;
-        plan.with_target_error(scene, percent)
-    }
-}
-
 /// `slfvk plan` arguments.
 #[derive(Args, Clone, Debug)]
 pub struct PlanCommandArgs {
@@ -162,14 +138,15 @@ pub struct PlanCommandArgs {
     pub target: TargetArgs,
 }
 
-/// `slfvk plan`: the plan and why.
-pub fn plan_command(args: &PlanCommandArgs) -> Result<String> {
+/// `slfvk plan`: the plan and why, and what its pilot predicts.
+pub fn plan_command(args: &PlanCommandArgs, cancel: &AtomicBool) -> Result<String> {
     let scene = args.plan.load()?;
-    let plan = args.target.apply(&scene, args.plan.plan(&scene)?)?;
+    let planned = planned(&scene, &args.plan, &args.target, cancel)?;
     Ok(format!(
-        "scene {:?}: {} shapes\n{plan}",
+        "scene {:?}: {} shapes\n{}",
         scene.name,
-        scene.shapes.len()
+        scene.shapes.len(),
+        planned.describe()
     ))
 }
 
@@ -195,28 +172,28 @@ pub struct BakeArgs {
     pub target: TargetArgs,
 }
 
-/// The value of `--target-error`: a percentage, with or without a trailing `%`.
-pub(super) fn parse_percent(text: &str) -> Result<f32> {
-    let number = text.trim().trim_end_matches('%').trim();
-    number
-        .parse::<f32>()
-        .with_context(|| format!("--target-error {text:?} is not a percentage such as 1 or 1%"))
-}
-
 /// `slfvk bake`: plans, then bakes with progress; Ctrl-C stops after the current tile and
 /// keeps what is done for the next run to resume.
 pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> {
     let shard = args.shard.as_deref().map(str::parse::<Shard>).transpose()?;
+    if shard.is_some() && args.target.budget.is_some() {
+        bail!("--budget with --shard: each shard's pilot would time its own machine and plan differently; plan once with `slfvk plan --budget`, then pass its settings to every shard");
+    }
     let scene = args.plan.load()?;
-    let plan = args.target.apply(&scene, args.plan.plan(&scene)?)?;
+    let planned = with_threads(args.threads, || {
+        planned(&scene, &args.plan, &args.target, &cancel)
+    })??;
+    let plan = &planned.plan;
     let options = BakeOptions {
         output: args.output.clone(),
         fresh: args.fresh,
         progress: true,
         shard,
     };
-    let report = with_threads(args.threads, || bake(&scene, &plan, &options, &cancel))??;
-    let mut out = bake_lines(&plan, &report);
+    let report = with_threads(args.threads, || bake(&scene, plan, &options, &cancel))??;
+    let mut out: String = planned.lines.iter().map(|l| format!("{l}\n")).collect();
+    out += &bake_lines(plan, &report);
+    out += &predicted_line(&planned, &report);
     if report.cancelled || cancel.load(Ordering::SeqCst) {
         bail!("{out}interrupted: the finished rows are kept; run the same command to resume");
     }
@@ -226,9 +203,56 @@ pub fn bake_command(args: &BakeArgs, cancel: Arc<AtomicBool>) -> Result<String> 
             args.output.display(),
             shard.count
         )),
-        None => out.push_str(&format!("wrote {}\n", args.output.display())),
+        None => {
+            let mut record = BakeRecord::new(&raw_header(&scene, plan), &planned.prediction);
+            record.budget_seconds = planned.budget;
+            record.pilot_seconds = planned.pilot.seconds;
+            record.pilot_paths = planned.pilot.paths();
+            record.achieved_seconds = report.elapsed.as_secs_f64();
+            record.achieved_paths = report.paths;
+            record.rows_resumed = report.rows_resumed;
+            write_record(&args.output, &record)?;
+            out.push_str(&format!(
+                "wrote {} (and its record {})\n",
+                args.output.display(),
+                record_path(&args.output).display()
+            ));
+        }
     }
     Ok(out)
+}
+
+/// The prediction beside what the bake did: time, paths, and for an adaptive bake the error.
+fn predicted_line(planned: &Planned, report: &BakeReport) -> String {
+    let p = &planned.prediction;
+    let seconds = report.elapsed.as_secs_f64();
+    let mut out = format!(
+        "predicted {:.1} s, {:.3} M paths (pilot {:.2} s); achieved {seconds:.1} s ({:.2}× the \
+         prediction), {:.3} M paths\n",
+        p.seconds,
+        p.paths * 1e-6,
+        planned.pilot.seconds,
+        seconds / p.seconds.max(1e-9),
+        report.paths as f64 * 1e-6
+    );
+    if let Some(summary) = &report.adaptive {
+        out += &format!(
+            "error per cell: predicted median {:.2}%, 95th percentile {:.2}%; estimated by the \
+             bake median {:.2}%, 95th percentile {:.2}%\n",
+            100.0 * p.cell_error.median,
+            100.0 * p.cell_error.p95,
+            100.0 * summary.error_quantile(0.5),
+            100.0 * summary.error_quantile(0.95)
+        );
+    } else {
+        out += &format!(
+            "error per cell: predicted median {:.2}%, 95th percentile {:.2}% (a fixed-spp bake \
+             cannot estimate its own; `slfvk bench predict` measures it)\n",
+            100.0 * p.cell_error.median,
+            100.0 * p.cell_error.p95
+        );
+    }
+    out
 }
 
 /// A bake's warnings, its seconds per shape and its throughput, one line each.
@@ -390,19 +414,5 @@ fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -
             .build()
             .context("creating the worker threads")?
             .install(f)),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::parse_percent;
-
-    #[test]
-    fn target_error_takes_a_percentage_with_or_without_the_sign() {
-        assert_eq!(parse_percent("1%").unwrap(), 1.0);
-        assert_eq!(parse_percent(" 2.5 % ").unwrap(), 2.5);
-        assert_eq!(parse_percent("0.5").unwrap(), 0.5);
-        let err = parse_percent("one%").unwrap_err().to_string();
-        assert!(err.contains("--target-error \"one%\""), "{err}");
     }
 }

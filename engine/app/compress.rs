@@ -4,6 +4,7 @@
 use super::commands::EnvArgs;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::adaptive::AdaptiveSummary;
+use crate::bake::record::{read_record, BakeRecord};
 use crate::cpca::CpcaParams;
 use crate::gpu::Device;
 use crate::pipeline::inspect::{inspect, FileInfo, RawFileInfo};
@@ -131,6 +132,9 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
         h.settings_hash,
         h.seed
     )?;
+    // The record beside the file, when it is this bake's (a stale one is left unsaid).
+    let record = read_record(path)?;
+    let record = record.as_ref().filter(|r| r.matches(h));
     if let Some(a) = &h.adaptive {
         writeln!(
             out,
@@ -160,6 +164,16 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
             s.settings.compression.clusters,
             (rows * s.row_floats() * 4) as f64 / (1 << 20) as f64
         )?;
+        let predicted = record.and_then(|r| r.shapes.iter().find(|p| p.name == s.name));
+        if let Some(p) = predicted {
+            writeln!(
+                out,
+                "    predicted {:.1} s, error per cell median {:.2}%, 95th percentile {:.2}%",
+                p.seconds,
+                100.0 * p.error_median,
+                100.0 * p.error_p95
+            )?;
+        }
         if let Some(stats) = raw.stats.get(index) {
             writeln!(out, "    {}", stats_line(stats))?;
         }
@@ -169,6 +183,38 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
         raw.stats.iter().for_each(|stats| all.merge(stats));
         writeln!(out, "  all shapes: {}", stats_line(&all))?;
     }
+    if let Some(r) = record {
+        describe_record(out, r)?;
+    }
+    Ok(())
+}
+
+/// The bake record's totals: predicted against achieved.
+fn describe_record(out: &mut String, r: &BakeRecord) -> Result<()> {
+    let budget = match r.budget_seconds {
+        Some(b) => format!("budget {b:.0} s, "),
+        None => String::new(),
+    };
+    let resumed = if r.rows_resumed > 0 {
+        format!(" (this run only: {} rows were resumed)", r.rows_resumed)
+    } else {
+        String::new()
+    };
+    writeln!(
+        out,
+        "record: {budget}pilot {:.2} s; predicted {:.1} s, {:.3} M paths, RMS error over texels \
+         {:.2}%, raw {:.2} MiB, compressed {:.2} MiB; achieved {:.1} s ({:.2}× the prediction), \
+         {:.3} M paths{resumed}",
+        r.pilot_seconds,
+        r.predicted_seconds,
+        r.predicted_paths * 1e-6,
+        100.0 * r.predicted_rms_error,
+        r.predicted_raw_bytes as f64 / f64::from(1 << 20),
+        r.predicted_compressed_bytes as f64 / f64::from(1 << 20),
+        r.achieved_seconds,
+        r.achieved_seconds / r.predicted_seconds.max(1e-9),
+        r.achieved_paths as f64 * 1e-6
+    )?;
     Ok(())
 }
 

@@ -4,6 +4,7 @@
 
 use super::commands::EnvArgs;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
+use crate::bake::budget::parse_budget;
 use crate::bake::plan::Quality;
 use crate::pipeline::DEFAULT_SEED;
 use crate::viewer::{view_scene, SceneRequest, ViewerDesc};
@@ -19,10 +20,16 @@ pub struct RunArgs {
     pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub env: EnvArgs,
-    /// Bake quality when no up-to-date .slf exists. Default draft, so a first run bakes the
-    /// built-in scene in seconds, not minutes.
-    #[arg(long, value_enum, default_value = "draft")]
-    pub quality: Quality,
+    /// Bake this preset as planned when no up-to-date .slf exists; with --budget, the finest
+    /// preset the budget may choose (default final).
+    #[arg(long, value_enum)]
+    pub quality: Option<Quality>,
+    /// Bake in about this time when no up-to-date .slf exists (`60s`, `10m`, `2h`): the
+    /// finest preset whose predicted noise stays ≤ 3%, spp per shape where noise is high and
+    /// paths are cheap (`slfvk bake --budget`); the choice is remembered in the cache, so the
+    /// next run finds the .slf. Default 60s unless --quality is given.
+    #[arg(long, value_name = "TIME")]
+    pub budget: Option<String>,
     /// Render a camera path offscreen into PNG frames instead of opening a window.
     #[arg(long)]
     pub headless: bool,
@@ -57,6 +64,11 @@ pub struct RunArgs {
     pub screenshot_at: Option<usize>,
 }
 
+/// `slfvk run`'s bake budget when neither `--budget` nor `--quality` is given: with the
+/// compression and the first frame, a first run of the built-in scene stays within about 90 s
+/// on a 2-core machine (BENCHMARKS.md, "First run").
+pub const DEFAULT_BUDGET_SECONDS: f64 = 60.0;
+
 /// `slfvk run`'s `--denoise` when not given, chosen by measurement (BENCHMARKS.md,
 /// "Denoising").
 const DEFAULT_DENOISE: &str = "on";
@@ -90,10 +102,16 @@ fn check_view_args(args: &RunArgs) -> Result<()> {
 pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
     check_view_args(args)?;
     let env = args.env.spec()?;
+    let budget = match (&args.budget, args.quality) {
+        (Some(text), _) => Some(parse_budget(text)?),
+        (None, None) => Some(DEFAULT_BUDGET_SECONDS),
+        (None, Some(_)) => None,
+    };
     let request = SceneRequest {
         scene: args.scene.as_deref(),
         env: env.as_ref(),
-        quality: args.quality,
+        quality: args.quality.unwrap_or(Quality::Final),
+        budget,
         seed: args.seed,
         denoise: match args.denoise {
             DenoiseSwitch::On => Some(args.denoise_flags.params()),

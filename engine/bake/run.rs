@@ -57,7 +57,7 @@ pub struct BakeReport {
     /// Rows computed in this run, and rows found already done.
     pub rows_computed: usize,
     pub rows_resumed: usize,
-    /// Path samples (radiance estimates) computed in this run.
+    /// Paths traced in this run (none below an opaque surface or in an empty texel).
     pub paths: u64,
     pub elapsed: Duration,
     /// Per shape: name and seconds spent in this run.
@@ -262,8 +262,8 @@ impl Run<'_> {
             for row in rows {
                 tile.extend_from_slice(&row.values);
                 stats.extend(&row.stats);
+                self.report.paths += row.paths;
                 if let Some(total) = &mut self.report.adaptive {
-                    self.report.paths += row.summary.paths;
                     total.merge(&row.summary);
                 }
             }
@@ -274,9 +274,6 @@ impl Run<'_> {
                 self.writer.write_rows(index, next, &tile)?;
             }
             self.report.rows_computed += end - next;
-            if self.report.adaptive.is_none() {
-                self.report.paths += (end - next) as u64 * job.paths_per_row();
-            }
             self.bars.advance(&bar, (end - next) as u64);
             next = end;
         }
@@ -320,6 +317,8 @@ pub(crate) struct RowOut {
     pub summary: AdaptiveSummary,
     /// Per cell: batches and estimated relative error (empty when not adaptive).
     pub stats: CellStats,
+    /// Paths traced (directions below an opaque surface and empty texels trace none).
+    pub paths: u64,
 }
 
 /// One shape's bake: the plan, its points, the integrator.
@@ -339,7 +338,8 @@ impl ShapeJob<'_, '_> {
         self.plan.settings.directions()
     }
 
-    /// Paths one row costs (cells × sub-directions × spp; below-surface ones are skipped).
+    /// Paths one row is planned for (cells × sub-directions × spp), counting those below an
+    /// opaque surface, which the bake skips ([`RowOut::paths`] counts the traced ones).
     pub fn paths_per_row(&self) -> u64 {
         let grid = self.grid();
         grid.len() as u64 * u64::from(grid.s * grid.s * self.plan.settings.sampling.spp)
@@ -357,6 +357,7 @@ impl ShapeJob<'_, '_> {
             values: Vec::new(),
             summary: AdaptiveSummary::default(),
             stats: CellStats::default(),
+            paths: 0,
         };
         let radiance = self.point(row, &mut out);
         out.values = radiance.into_iter().flat_map(|c| c.to_array()).collect();
@@ -367,33 +368,57 @@ impl ShapeJob<'_, '_> {
     /// cells' statistics go to `out`.
     fn point(&self, texel: usize, out: &mut RowOut) -> Vec<Vec3> {
         let grid = self.grid();
-        let Some(sample) = self.map.samples[texel] else {
+        let Some(hit) = self.hit(texel) else {
             if self.adaptive.is_some() {
                 (0..grid.len()).for_each(|_| out.stats.push(0, 0.0));
             }
             return vec![Vec3::ZERO; grid.len()];
         };
+        (0..grid.len())
+            .map(|column| {
+                let directions = self.cell_directions(&hit, column);
+                self.cell(&hit, &directions, self.cell_seed(texel, column), out)
+            })
+            .collect()
+    }
+
+    /// The surface point of texel `texel` (`None`: an empty texel).
+    pub(crate) fn hit(&self, texel: usize) -> Option<SurfaceHit> {
+        let sample = self.map.samples[texel]?;
         let tracer = &self.integrator.tracer;
         let hit = tracer.surface(self.plan.shape as u32, sample.triangle, sample.barycentric);
-        let hit = SurfaceHit {
+        Some(SurfaceHit {
             position: sample.position,
             ..hit
-        };
-        let seed =
-            |column: usize| hash_words(&[self.seed, self.shape_index, texel as u64, column as u64]);
+        })
+    }
+
+    /// The sub-directions cell `column` box-filters (s×s of them; the shading normal alone
+    /// for a 1×1 grid).
+    pub(crate) fn cell_directions(&self, hit: &SurfaceHit, column: usize) -> Vec<Vec3> {
+        let grid = self.grid();
         if grid.len() == 1 {
-            return vec![self.cell(&hit, &[hit.shading_normal], seed(0), out)];
+            return vec![hit.shading_normal];
         }
-        let mut radiance = Vec::with_capacity(grid.len());
-        for v in 0..grid.w {
-            for u in 0..grid.z {
-                let subs: Vec<Vec3> = (0..grid.s * grid.s)
-                    .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
-                    .collect();
-                radiance.push(self.cell(&hit, &subs, seed(grid.column(u, v)), out));
-            }
-        }
-        radiance
+        let (u, v) = (column as u32 % grid.z, column as u32 / grid.z);
+        (0..grid.s * grid.s)
+            .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
+            .collect()
+    }
+
+    /// The seed of the cell (`texel`, `column`): of the plan, the shape and the cell alone.
+    pub(crate) fn cell_seed(&self, texel: usize, column: usize) -> u64 {
+        hash_words(&[self.seed, self.shape_index, texel as u64, column as u64])
+    }
+
+    /// Paths one estimate of a cell over `directions` traces: spp per sub-direction the
+    /// surface at `hit` sends light into.
+    pub(crate) fn paths_per_estimate(&self, hit: &SurfaceHit, directions: &[Vec3]) -> u64 {
+        let above = directions
+            .iter()
+            .filter(|&&dir| self.sends_into(hit, dir))
+            .count() as u64;
+        u64::from(self.plan.settings.sampling.spp) * above
     }
 
     /// One cell's radiance: [`ShapeJob::estimate`], or with adaptive sampling its batches
@@ -403,23 +428,21 @@ impl ShapeJob<'_, '_> {
     /// sample, and record 0 batches).
     fn cell(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64, out: &mut RowOut) -> Vec3 {
         let Some(adaptive) = &self.adaptive else {
+            out.paths += self.paths_per_estimate(hit, directions);
             return self.estimate(hit, directions, seed);
         };
-        let above = directions
-            .iter()
-            .filter(|&&dir| self.sends_into(hit, dir))
-            .count() as u64;
-        if above == 0 {
+        let paths_per_estimate = self.paths_per_estimate(hit, directions);
+        if paths_per_estimate == 0 {
             out.stats.push(0, 0.0);
             return Vec3::ZERO;
         }
-        let paths_per_estimate = u64::from(self.plan.settings.sampling.spp) * above;
         let per_batch = estimates_per_batch(adaptive, paths_per_estimate);
         let estimate = estimate_cell(adaptive, |k| {
             batch_of(seed, k, per_batch, |s| self.estimate(hit, directions, s))
         });
         let paths = u64::from(estimate.batches) * u64::from(per_batch) * paths_per_estimate;
         out.summary.add(adaptive, &estimate, paths);
+        out.paths += paths;
         // The cap is at most MAX_STORED_BATCHES (checked by the raw header).
         let batches = u16::try_from(estimate.batches).unwrap_or(u16::MAX);
         out.stats.push(batches, estimate.relative_error);
@@ -428,7 +451,7 @@ impl ShapeJob<'_, '_> {
 
     /// Box-filtered radiance over `directions` (the sub-directions of one cell), `spp` paths
     /// each, from one Sobol sequence; below-surface directions of opaque shapes count zero.
-    fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
+    pub(crate) fn estimate(&self, hit: &SurfaceHit, directions: &[Vec3], seed: u64) -> Vec3 {
         let count = directions.len() as f32 * self.plan.settings.sampling.spp as f32;
         if let Some(factor) = self.integrator.caustics.clamp {
             // The caustic clamp (`trace::caustics`): the same paths, each sample's indirect

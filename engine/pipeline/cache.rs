@@ -97,7 +97,7 @@ pub fn slf_candidates(scene_path: Option<&Path>, key: &SlfKey, cache: &Path) -> 
 }
 
 /// The scene file's stem, `builtin` for the built-in scene.
-fn scene_stem(scene_path: Option<&Path>) -> String {
+pub(super) fn scene_stem(scene_path: Option<&Path>) -> String {
     scene_path
         .and_then(|p| p.file_stem())
         .map(|s| s.to_string_lossy().into_owned())

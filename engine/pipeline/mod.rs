@@ -7,6 +7,8 @@
 //!   seed of every random number unless the caller picks another.
 //! - [`cache`]: the key that says whether a `.slf` is up to date ([`SlfKey`]), where one is
 //!   looked for ([`slf_candidates`], [`cache_dir`]) and the raw bake beside it.
+//! - [`budgeted`]: [`budgeted_plan`], the plan of a time budget, chosen by a pilot once and
+//!   remembered in the cache so later runs find the `.slf` it built.
 //! - [`build`]: [`find_or_build_slf`], the up-to-date `.slf` of a scene and plan, baked and
 //!   compressed into the cache when none exists.
 //! - [`compress`]: [`compress_file`], every shape of a `.slfraw` into a `.slf`, on the one
@@ -23,6 +25,7 @@
 //! `app`'s; this layer never imports `app`, the viewer or the benchmarks.
 #![forbid(unsafe_code)]
 
+pub mod budgeted;
 pub mod build;
 pub mod cache;
 pub mod compress;
@@ -30,6 +33,7 @@ pub mod image;
 pub mod inspect;
 pub mod probe;
 
+pub use budgeted::{budgeted_plan, BudgetedPlan};
 pub use build::{find_or_build_slf, find_or_build_slf_denoised, SlfSource};
 pub use cache::{cache_dir, raw_beside, slf_candidates, SlfKey};
 pub use compress::{

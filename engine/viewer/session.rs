@@ -7,8 +7,8 @@ use super::{run, ViewerDesc, ViewerInput};
 use crate::bake::denoise::DenoiseParams;
 use crate::bake::plan::{plan, Quality};
 use crate::pipeline::{
-    cache_dir, find_or_build_slf_denoised, load_scene, raw_beside, slf_candidates, EnvSpec, SlfKey,
-    SlfSource,
+    budgeted_plan, cache_dir, find_or_build_slf_denoised, load_scene, raw_beside, slf_candidates,
+    EnvSpec, SlfKey, SlfSource,
 };
 use crate::slf::compressed::SlfReader;
 use crate::slf::settings::SettingsOverrides;
@@ -23,8 +23,12 @@ pub struct SceneRequest<'a> {
     pub scene: Option<&'a Path>,
     /// `--env`; `None`: none, or white when the scene has no light.
     pub env: Option<&'a EnvSpec>,
-    /// The plan's quality preset (the planner's defaults otherwise).
+    /// The plan's quality preset (the planner's defaults otherwise); with a budget, the finest
+    /// preset it may choose.
     pub quality: Quality,
+    /// Bake in about this many seconds ([`crate::pipeline::budgeted_plan`]); `None`: the
+    /// preset as planned.
+    pub budget: Option<f64>,
     /// Seed of the bake's random numbers.
     pub seed: u64,
     /// Denoise the bake before compression with these settings (`None`: compress it as is).
@@ -36,13 +40,28 @@ pub struct SceneRequest<'a> {
 /// build after its current piece of work and the viewer after its current frame.
 pub fn view_scene(request: &SceneRequest, desc: &ViewerDesc, stop: &AtomicBool) -> Result<String> {
     let scene = load_scene(request.scene, request.env)?;
-    let plan = plan(
-        &scene,
-        request.quality,
-        &SettingsOverrides::default(),
-        request.seed,
-    )?;
     let cache = cache_dir()?;
+    let plan = match request.budget {
+        None => plan(
+            &scene,
+            request.quality,
+            &SettingsOverrides::default(),
+            request.seed,
+        )?,
+        Some(seconds) => {
+            let budgeted = budgeted_plan(
+                &scene,
+                request.scene,
+                seconds,
+                request.quality,
+                request.seed,
+                &cache,
+                stop,
+            )?;
+            budgeted.lines.iter().for_each(|line| eprintln!("{line}"));
+            budgeted.plan
+        }
+    };
     let denoise = request.denoise.as_ref();
     let source = find_or_build_slf_denoised(&scene, request.scene, &plan, &cache, denoise, stop)?;
     let reader = SlfReader::open(source.path())?;

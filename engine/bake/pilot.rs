@@ -1,0 +1,319 @@
+//! The pilot: a short bake of a sample of each shape's cells that measures what the whole bake
+//! will cost and how noisy it will be, so a plan can predict its time and error
+//! ([`super::predict`]) and a budget can choose its settings ([`super::budget`]).
+//!
+//! # What it measures
+//!
+//! Per shape it estimates [`PILOT_CELLS`] cells spread over the shape: covered texels at an even
+//! stride from a seeded offset, and for a direction grid a few seeded columns per texel. Each
+//! cell takes [`PILOT_BATCHES`] independent batches, built exactly as adaptive sampling builds
+//! them (`super::adaptive`: independent scrambles, at least 32 paths per batch), from seeds
+//! salted so the pilot never repeats the bake's own numbers. From the spread of the batch
+//! means it keeps, per cell, the variance of one path's luminance (the batch variance times the
+//! batch's paths) and the cell's brightness; per shape, the CPU seconds one path costs (each
+//! cell is timed on its worker thread, so the figure does not depend on how many cells ran in
+//! parallel) and the fraction of texels the shape's UV atlas covers.
+//!
+//! Why per path: a cell estimate of P paths then has variance σ²/P, whatever grid, super-
+//! sampling or spp produced the P, so one pilot predicts every plan of the scene (the budget
+//! compares presets with it). That is exact for independent paths and pessimistic for the
+//! stratified (Sobol) paths of one estimate, which converge faster; the predictions' benchmark
+//! (`slfvk bench predict`) measures how far off that leaves them.
+//!
+//! The pilot costs [`PILOT_CELLS`] × [`PILOT_BATCHES`] batches per shape: about 80 000 paths per
+//! shape, a second or two for a scene of ten shapes on two cores.
+#![forbid(unsafe_code)]
+
+use super::adaptive::{batch_of, estimates_per_batch, luminance, scene_brightness, Adaptive};
+use super::adaptive::{DEFAULT_MIN_BATCH_PATHS, FLOOR_FRACTION};
+use super::plan::BakePlan;
+use super::run::ShapeJob;
+use crate::math::hash_words;
+use crate::scene::Scene;
+use anyhow::{bail, Result};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Cells the pilot estimates per shape.
+pub const PILOT_CELLS: usize = 256;
+/// Direction cells per texel on a shape with a direction grid (so 64 texels of it).
+const COLUMNS_PER_TEXEL: usize = 4;
+/// Independent batches per pilot cell (as many as adaptive sampling's minimum).
+pub const PILOT_BATCHES: u32 = 8;
+/// Salt of the pilot's seeds, so it never traces the bake's own paths.
+const PILOT_SALT: u64 = 0x9110_7000_5eed;
+
+/// One pilot cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PilotCell {
+    /// max(mean luminance, the floor): what its error is relative to (as adaptive sampling's).
+    pub scale: f64,
+    /// Variance of one path's luminance (batch variance × paths per batch).
+    pub path_variance: f64,
+    /// Fraction of its sub-directions the surface sends light into (0: a cell below an opaque
+    /// surface, which costs nothing and is zero).
+    pub above: f64,
+}
+
+/// What the pilot measured on one shape.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShapePilot {
+    pub name: String,
+    /// Fraction of the X×Y texels the shape's UV atlas covers (at the pilot plan's X×Y).
+    pub covered: f64,
+    pub cells: Vec<PilotCell>,
+    /// Seconds one path costs one worker thread, as the pilot's busy machine ran it.
+    pub seconds_per_path: f64,
+    /// Paths the pilot traced on the shape.
+    pub paths: u64,
+}
+
+/// What the pilot measured on a scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pilot {
+    pub shapes: Vec<ShapePilot>,
+    /// Worker threads the bake will use (rayon's pool where the pilot ran).
+    pub threads: usize,
+    /// Cores the pilot's threads got (CPU time over wall time: fewer than `threads` while
+    /// other programs ran); the predicted time divides the paths' cost by these.
+    pub cores: f64,
+    /// Wall-clock seconds of the pilot itself.
+    pub seconds: f64,
+    /// The brightness floor relative errors are measured against (adaptive sampling's).
+    pub floor: f64,
+}
+
+impl Pilot {
+    /// The measurements of shape `name`.
+    pub fn shape(&self, name: &str) -> Option<&ShapePilot> {
+        self.shapes.iter().find(|s| s.name == name)
+    }
+
+    /// Paths the pilot traced.
+    pub fn paths(&self) -> u64 {
+        self.shapes.iter().map(|s| s.paths).sum()
+    }
+}
+
+/// One sampled cell to estimate: shape (index into the plan), texel, column.
+#[derive(Clone, Copy)]
+struct Pick {
+    shape: usize,
+    texel: usize,
+    column: usize,
+}
+
+/// What estimating one pick gave: the cell, its paths and CPU seconds.
+struct Measured {
+    cell: PilotCell,
+    paths: u64,
+    seconds: f64,
+}
+
+/// Runs the pilot of `plan` on `scene` (on rayon's current pool). Stops with an error when
+/// `cancel` becomes true.
+pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<Pilot> {
+    let started = Instant::now();
+    let integrator = plan.integrator(scene)?;
+    let floor = f64::from(FLOOR_FRACTION * scene_brightness(scene));
+    let rule = batch_rule(floor as f32);
+    let maps = plan
+        .shapes
+        .iter()
+        .map(|p| p.position_map(scene))
+        .collect::<Result<Vec<_>>>()?;
+    let jobs: Vec<ShapeJob> = plan
+        .shapes
+        .iter()
+        .zip(&maps)
+        .enumerate()
+        .map(|(index, (shape_plan, map))| ShapeJob {
+            integrator: &integrator,
+            plan: shape_plan,
+            map,
+            shape_index: index as u64,
+            seed: plan.seed,
+            adaptive: None,
+        })
+        .collect();
+    let picks: Vec<Pick> = jobs
+        .iter()
+        .enumerate()
+        .flat_map(|(shape, job)| picks_of(shape, job))
+        .collect();
+    let (cpu_before, wall_before) = (process_cpu_seconds(), Instant::now());
+    let measured: Vec<Option<Measured>> = picks
+        .par_iter()
+        .map(|pick| {
+            (!cancel.load(Ordering::Relaxed)).then(|| measure(&jobs[pick.shape], pick, &rule))
+        })
+        .collect();
+    if cancel.load(Ordering::SeqCst) {
+        bail!("the pilot was cancelled");
+    }
+    let threads = rayon::current_num_threads();
+    let wall = wall_before.elapsed().as_secs_f64();
+    let mut shapes: Vec<ShapePilot> = jobs
+        .iter()
+        .enumerate()
+        .map(|(shape, job)| shape_pilot(job, shape, &picks, &measured))
+        .collect();
+    // Cores the pilot had: CPU over wall time of its parallel part (at most the threads). The
+    // cells' own times include waiting for a core while other programs ran; scaled so that
+    // they sum to the wall time × those cores, the per-path cost is what the bake will see
+    // on a machine as busy as it was during the pilot.
+    let timed: f64 = measured.iter().flatten().map(|m| m.seconds).sum();
+    let cores = match (cpu_before, process_cpu_seconds()) {
+        (Some(before), Some(after)) if wall > 0.0 => {
+            ((after - before) / wall).clamp(0.5, threads as f64)
+        }
+        _ => threads as f64,
+    };
+    if timed > 0.0 {
+        let scale = wall * threads as f64 / timed;
+        shapes.iter_mut().for_each(|s| s.seconds_per_path *= scale);
+    }
+    Ok(Pilot {
+        shapes,
+        threads,
+        cores,
+        seconds: started.elapsed().as_secs_f64(),
+        floor,
+    })
+}
+
+/// CPU seconds this process has used (user + system, from `/proc/self/stat`; `None` where
+/// that file does not exist or cannot be read).
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which may hold spaces) in parentheses.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / CLOCK_TICKS_PER_SECOND)
+}
+
+/// Linux's `USER_HZ`, the unit of `/proc/self/stat`'s times (100 on every Linux ABI).
+const CLOCK_TICKS_PER_SECOND: f64 = 100.0;
+
+/// The batches of a pilot cell: adaptive sampling's (at least 32 paths each) with the floor.
+fn batch_rule(floor: f32) -> Adaptive {
+    Adaptive {
+        target: 0.0,
+        floor,
+        min_batches: PILOT_BATCHES,
+        max_batches: PILOT_BATCHES,
+        min_batch_paths: DEFAULT_MIN_BATCH_PATHS,
+    }
+}
+
+/// The cells the pilot estimates on shape `shape`: covered texels at an even stride from a
+/// seeded offset; for a direction grid [`COLUMNS_PER_TEXEL`] seeded columns each.
+fn picks_of(shape: usize, job: &ShapeJob) -> Vec<Pick> {
+    let covered: Vec<usize> = (job.map.samples.iter().enumerate())
+        .filter_map(|(texel, sample)| sample.map(|_| texel))
+        .collect();
+    let columns = job.plan.settings.grid.columns() as usize;
+    let per_texel = if columns == 1 { 1 } else { COLUMNS_PER_TEXEL };
+    let texels = (PILOT_CELLS / per_texel).min(covered.len());
+    if texels == 0 {
+        return Vec::new();
+    }
+    let salt = hash_words(&[job.seed, job.shape_index, PILOT_SALT]);
+    let stride = covered.len() as f64 / texels as f64;
+    let offset = (salt % 1024) as f64 / 1024.0 * stride;
+    (0..texels)
+        .flat_map(|i| {
+            let texel = covered[((offset + i as f64 * stride) as usize).min(covered.len() - 1)];
+            (0..per_texel).map(move |c| Pick {
+                shape,
+                texel,
+                column: if columns == 1 {
+                    0
+                } else {
+                    (hash_words(&[salt, texel as u64, c as u64]) % columns as u64) as usize
+                },
+            })
+        })
+        .collect()
+}
+
+/// Estimates one pick: [`PILOT_BATCHES`] batches, timed.
+fn measure(job: &ShapeJob, pick: &Pick, rule: &Adaptive) -> Measured {
+    let started = Instant::now();
+    let empty = |above| Measured {
+        cell: PilotCell {
+            scale: rule.floor.into(),
+            path_variance: 0.0,
+            above,
+        },
+        paths: 0,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    let Some(hit) = job.hit(pick.texel) else {
+        return empty(0.0);
+    };
+    let directions = job.cell_directions(&hit, pick.column);
+    let per_estimate = job.paths_per_estimate(&hit, &directions);
+    let spp = u64::from(job.plan.settings.sampling.spp);
+    let above = per_estimate as f64 / (spp * directions.len() as u64).max(1) as f64;
+    if per_estimate == 0 {
+        return empty(0.0);
+    }
+    let per_batch = estimates_per_batch(rule, per_estimate);
+    let seed = hash_words(&[job.cell_seed(pick.texel, pick.column), PILOT_SALT]);
+    let lums: Vec<f64> = (0..rule.min_batches)
+        .map(|k| {
+            let batch = batch_of(seed, k, per_batch, |s| job.estimate(&hit, &directions, s));
+            f64::from(luminance(batch))
+        })
+        .collect();
+    let n = lums.len() as f64;
+    let mean = lums.iter().sum::<f64>() / n;
+    let variance = lums.iter().map(|y| (y - mean) * (y - mean)).sum::<f64>() / (n - 1.0);
+    let batch_paths = u64::from(per_batch) * per_estimate;
+    Measured {
+        cell: PilotCell {
+            scale: mean.max(f64::from(rule.floor)),
+            path_variance: variance * batch_paths as f64,
+            above,
+        },
+        paths: batch_paths * u64::from(rule.min_batches),
+        seconds: started.elapsed().as_secs_f64(),
+    }
+}
+
+/// The measurements of shape `shape` from the picks' results.
+fn shape_pilot(
+    job: &ShapeJob,
+    shape: usize,
+    picks: &[Pick],
+    measured: &[Option<Measured>],
+) -> ShapePilot {
+    let mine = picks
+        .iter()
+        .zip(measured)
+        .filter(|(pick, _)| pick.shape == shape)
+        .filter_map(|(_, m)| m.as_ref());
+    let (mut cells, mut paths, mut seconds) = (Vec::new(), 0u64, 0.0f64);
+    for m in mine {
+        cells.push(m.cell);
+        paths += m.paths;
+        seconds += m.seconds;
+    }
+    let texels = job.map.samples.len().max(1);
+    let covered = job.map.samples.iter().filter(|s| s.is_some()).count();
+    ShapePilot {
+        name: job.plan.name.clone(),
+        covered: covered as f64 / texels as f64,
+        cells,
+        seconds_per_path: if paths > 0 {
+            seconds / paths as f64
+        } else {
+            0.0
+        },
+        paths,
+    }
+}
