@@ -312,6 +312,16 @@ fn compress_then_info_then_probe_the_compressed_file() {
         "1",
     ];
     assert!(slfvk(&bake).status.success());
+    // The bake's record: what its pilot predicted beside what it achieved.
+    let info = text(&slfvk(&["info", raw.to_str().unwrap()]));
+    for needle in [
+        "record: pilot",
+        "predicted",
+        "achieved",
+        "error per cell median",
+    ] {
+        assert!(info.contains(needle), "missing {needle:?}:\n{info}");
+    }
     let out = slfvk(&[
         "compress",
         raw.to_str().unwrap(),

@@ -83,6 +83,10 @@ enum BenchCommand {
     /// or adaptive), CPU compression, pixel-centre lookups through the scene camera; relative
     /// RMSE, PSNR and speckles of the raw bake and of the compressed file, and PNGs (--out).
     Chain(app::ChainArgs),
+    /// What plans predict (bake time, paths, noise per cell, from a pilot) against what their
+    /// bakes achieve, per scene for the preset's fixed spp, a budget and an error target;
+    /// writes results.csv and report.md into --out.
+    Predict(app::PredictArgs),
 }
 
 fn main() -> ExitCode {
@@ -110,7 +114,10 @@ fn main() -> ExitCode {
             | Command::Render(_)
             | Command::Run(_)
             | Command::Bench(
-                BenchCommand::Accuracy(_) | BenchCommand::Stages(_) | BenchCommand::Chain(_)
+                BenchCommand::Accuracy(_)
+                    | BenchCommand::Stages(_)
+                    | BenchCommand::Chain(_)
+                    | BenchCommand::Predict(_)
             )
     );
     let _ = ctrlc::set_handler(move || {
@@ -141,6 +148,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Accuracy(args)) => app::bench_accuracy_command(args, &cancel),
         Command::Bench(BenchCommand::Stages(args)) => app::bench_stages_command(args, &cancel),
         Command::Bench(BenchCommand::Chain(args)) => app::bench_chain_command(args, &cancel),
+        Command::Bench(BenchCommand::Predict(args)) => app::bench_predict_command(args, &cancel),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),
     };

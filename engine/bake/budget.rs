@@ -10,7 +10,7 @@
 //!    Σ cᵢ·sppᵢ = B, with wᵢ the shape's covered texels (a surface point counts once, as in
 //!    the prediction's RMS), gives sppᵢ = B·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ) (Lagrange): more samples
 //!    where noise is high and paths are cheap. Each is rounded down (at least 1), so the plan
-//!    fits the budget whenever its 1-spp plan does.
+//!    fits the budget whenever its 1-spp plan does ([`lagrange_spp`]).
 //! 2. **The preset.** Samples cannot remove what a coarse grid blurs (a highlight narrower
 //!    than a direction cell, texture detail finer than a texel), and noise above a few percent
 //!    is visible as grain. So the budget takes the finest preset, from `--quality` down to
@@ -160,16 +160,11 @@ fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<BakePlan> {
         .iter()
         .map(|s| (s.texels * s.error.rms.powi(2), s.seconds))
         .collect();
-    let denominator: f64 = terms.iter().map(|(we, c)| (we * c).sqrt()).sum();
-    let spp: Vec<u32> = terms
+    let ideal = lagrange_spp(&terms, seconds);
+    let spp: Vec<u32> = ideal
         .iter()
         .zip(&unit.shapes)
-        .map(|(&(we, c), shape)| {
-            let ideal = if denominator > 0.0 && c > 0.0 {
-                seconds * (we / c).sqrt() / denominator
-            } else {
-                1.0
-            };
+        .map(|(&ideal, shape)| {
             let s = u64::from(shape.settings.sampling.s.max(1));
             let cap = (MAX_SUB_SAMPLES / (s * s)).clamp(1, MAX_BUDGET_SPP);
             (ideal.floor() as u64).clamp(1, cap) as u32
@@ -187,9 +182,56 @@ fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<BakePlan> {
     Ok(plan)
 }
 
+/// The spp per shape that minimises Σ wᵢeᵢ²/sppᵢ under Σ cᵢ·sppᵢ = `seconds`, given per
+/// shape (wᵢeᵢ², cᵢ) at 1 spp: sppᵢ = B·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ). A shape that costs
+/// nothing or has no noise gets 1.
+pub fn lagrange_spp(terms: &[(f64, f64)], seconds: f64) -> Vec<f64> {
+    let denominator: f64 = terms.iter().map(|(we, c)| (we * c).sqrt()).sum();
+    terms
+        .iter()
+        .map(|&(we, c)| {
+            if denominator > 0.0 && c > 0.0 && we > 0.0 {
+                seconds * (we / c).sqrt() / denominator
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_allocation_spends_the_budget_where_it_lowers_the_error_most() {
+        // Shape 0 noisy and cheap, shape 1 quiet and dear, shape 2 noiseless.
+        let terms = [(4.0, 0.5), (1.0, 2.0), (0.0, 1.0)];
+        let spp = lagrange_spp(&terms, 100.0);
+        let cost = |spp: &[f64]| {
+            terms[..2]
+                .iter()
+                .zip(spp)
+                .map(|(t, n)| t.1 * n)
+                .sum::<f64>()
+        };
+        let error = |spp: &[f64]| {
+            terms[..2]
+                .iter()
+                .zip(spp)
+                .map(|(t, n)| t.0 / n)
+                .sum::<f64>()
+        };
+        assert!((cost(&spp) - 100.0).abs() < 1e-9, "{spp:?}");
+        assert!(spp[0] > spp[1], "{spp:?}");
+        assert_eq!(spp[2], 1.0);
+        // Moving a little budget from one shape to the other only raises the error.
+        for shift in [-1.0, 1.0] {
+            let moved = [spp[0] + shift / terms[0].1, spp[1] - shift / terms[1].1];
+            assert!((cost(&moved) - 100.0).abs() < 1e-9);
+            assert!(error(&moved) > error(&spp[..2]), "{moved:?} vs {spp:?}");
+        }
+    }
 
     #[test]
     fn budgets_parse_with_units_and_refuse_nonsense() {

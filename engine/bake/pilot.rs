@@ -9,19 +9,23 @@
 //! cell takes [`PILOT_BATCHES`] independent batches, built exactly as adaptive sampling builds
 //! them (`super::adaptive`: independent scrambles, at least 32 paths per batch), from seeds
 //! salted so the pilot never repeats the bake's own numbers. From the spread of the batch
-//! means it keeps, per cell, the variance of one path's luminance (the batch variance times the
-//! batch's paths) and the cell's brightness; per shape, the CPU seconds one path costs (each
-//! cell is timed on its worker thread, so the figure does not depend on how many cells ran in
-//! parallel) and the fraction of texels the shape's UV atlas covers.
+//! means it keeps, per cell, the variance of one estimate's luminance and the cell's
+//! brightness; per shape, the seconds one path costs (each cell is timed on its worker thread,
+//! scaled so the cells' times fill the pilot's wall time on every thread: what the bake will
+//! see on a machine as busy), the seconds its position map took per texel, and the fraction of
+//! texels the shape's UV atlas covers.
 //!
-//! Why per path: a cell estimate of P paths then has variance σ²/P, whatever grid, super-
-//! sampling or spp produced the P, so one pilot predicts every plan of the scene (the budget
-//! compares presets with it). That is exact for independent paths and pessimistic for the
-//! stratified (Sobol) paths of one estimate, which converge faster; the predictions' benchmark
-//! (`slfvk bench predict`) measures how far off that leaves them.
+//! An estimate's variance then predicts any other number of paths P as v·(P⁰/P)^γ, whatever
+//! grid, super-sampling or spp produced the P, so one pilot predicts every plan of the scene
+//! (the budget compares presets with it). γ is 1 for independent paths; the paths of one
+//! estimate are one stratified (Sobol) sequence, which converges faster, so the pilot measures
+//! γ per shape: on [`GAMMA_CELLS`] of its cells it repeats the estimates at [`GAMMA_FACTOR`]×
+//! the spp (without it, the glossy spheres of the built-in scene were predicted 1.7× noisier
+//! at 40 spp than they baked). The predictions' benchmark (`slfvk bench predict`) measures how
+//! far off the rest leaves them.
 //!
-//! The pilot costs [`PILOT_CELLS`] × [`PILOT_BATCHES`] batches per shape: about 80 000 paths per
-//! shape, a second or two for a scene of ten shapes on two cores.
+//! The pilot costs [`PILOT_CELLS`] × [`PILOT_BATCHES`] batches per shape and the γ estimates:
+//! about 100 000 paths per shape, two or three seconds for a scene of ten shapes on two cores.
 #![forbid(unsafe_code)]
 
 use super::adaptive::{batch_of, estimates_per_batch, luminance, scene_brightness, Adaptive};
@@ -41,6 +45,10 @@ pub const PILOT_CELLS: usize = 256;
 const COLUMNS_PER_TEXEL: usize = 4;
 /// Independent batches per pilot cell (as many as adaptive sampling's minimum).
 pub const PILOT_BATCHES: u32 = 8;
+/// Cells per shape whose estimates the pilot repeats at [`GAMMA_FACTOR`]× the spp.
+pub const GAMMA_CELLS: usize = 64;
+/// The spp factor of the γ estimates.
+pub const GAMMA_FACTOR: u32 = 4;
 /// Salt of the pilot's seeds, so it never traces the bake's own paths.
 const PILOT_SALT: u64 = 0x9110_7000_5eed;
 
@@ -49,8 +57,11 @@ const PILOT_SALT: u64 = 0x9110_7000_5eed;
 pub struct PilotCell {
     /// max(mean luminance, the floor): what its error is relative to (as adaptive sampling's).
     pub scale: f64,
-    /// Variance of one path's luminance (batch variance × paths per batch).
-    pub path_variance: f64,
+    /// Variance of the luminance of one estimate of the cell (batch variance × estimates per
+    /// batch: the estimates are independent scrambles) …
+    pub estimate_variance: f64,
+    /// … of this many paths (spp × its sub-directions above the surface).
+    pub estimate_paths: f64,
     /// Fraction of its sub-directions the surface sends light into (0: a cell below an opaque
     /// surface, which costs nothing and is zero).
     pub above: f64,
@@ -63,10 +74,16 @@ pub struct ShapePilot {
     /// Fraction of the X×Y texels the shape's UV atlas covers (at the pilot plan's X×Y).
     pub covered: f64,
     pub cells: Vec<PilotCell>,
+    /// Seconds its position map took per texel (the bake makes one too, at its own X×Y).
+    pub map_seconds_per_texel: f64,
     /// Seconds one path costs one worker thread, as the pilot's busy machine ran it.
     pub seconds_per_path: f64,
     /// Paths the pilot traced on the shape.
     pub paths: u64,
+    /// How fast one estimate's variance falls with its paths, as paths^-γ: 1 for independent
+    /// paths, more for the stratified (Sobol) paths of one estimate. Measured on
+    /// [`GAMMA_CELLS`] cells with estimates of [`GAMMA_FACTOR`]× the paths, clamped to 1..=2.
+    pub gamma: f64,
 }
 
 /// What the pilot measured on a scene.
@@ -82,6 +99,17 @@ pub struct Pilot {
     pub seconds: f64,
     /// The brightness floor relative errors are measured against (adaptive sampling's).
     pub floor: f64,
+}
+
+impl PilotCell {
+    /// The variance of one estimate of `paths` paths, for a shape whose estimates' variance
+    /// falls as paths^-`gamma` ([`ShapePilot::gamma`]).
+    pub fn variance_at(&self, paths: f64, gamma: f64) -> f64 {
+        if paths <= 0.0 || self.estimate_paths <= 0.0 {
+            return 0.0;
+        }
+        self.estimate_variance * (self.estimate_paths / paths).powf(gamma)
+    }
 }
 
 impl Pilot {
@@ -118,10 +146,16 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
     let integrator = plan.integrator(scene)?;
     let floor = f64::from(FLOOR_FRACTION * scene_brightness(scene));
     let rule = batch_rule(floor as f32);
+    let mut map_seconds = Vec::with_capacity(plan.shapes.len());
     let maps = plan
         .shapes
         .iter()
-        .map(|p| p.position_map(scene))
+        .map(|p| {
+            let started = Instant::now();
+            let map = p.position_map(scene);
+            map_seconds.push(started.elapsed().as_secs_f64());
+            map
+        })
         .collect::<Result<Vec<_>>>()?;
     let jobs: Vec<ShapeJob> = plan
         .shapes
@@ -140,7 +174,15 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
     let picks: Vec<Pick> = jobs
         .iter()
         .enumerate()
-        .flat_map(|(shape, job)| picks_of(shape, job))
+        .flat_map(|(shape, job)| {
+            sample_cells(job, PILOT_SALT)
+                .into_iter()
+                .map(move |(texel, column)| Pick {
+                    shape,
+                    texel,
+                    column,
+                })
+        })
         .collect();
     let (cpu_before, wall_before) = (process_cpu_seconds(), Instant::now());
     let measured: Vec<Option<Measured>> = picks
@@ -154,11 +196,13 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
     }
     let threads = rayon::current_num_threads();
     let wall = wall_before.elapsed().as_secs_f64();
+    let gammas = measure_gammas(plan, &jobs, &picks, &measured, &rule);
     let mut shapes: Vec<ShapePilot> = jobs
         .iter()
         .enumerate()
-        .map(|(shape, job)| shape_pilot(job, shape, &picks, &measured))
+        .map(|(shape, job)| shape_pilot(job, shape, &picks, &measured, map_seconds[shape]))
         .collect();
+    shapes.iter_mut().zip(gammas).for_each(|(s, g)| s.gamma = g);
     // Cores the pilot had: CPU over wall time of its parallel part (at most the threads). The
     // cells' own times include waiting for a core while other programs ran; scaled so that
     // they sum to the wall time × those cores, the per-path cost is what the bake will see
@@ -199,7 +243,7 @@ fn process_cpu_seconds() -> Option<f64> {
 const CLOCK_TICKS_PER_SECOND: f64 = 100.0;
 
 /// The batches of a pilot cell: adaptive sampling's (at least 32 paths each) with the floor.
-fn batch_rule(floor: f32) -> Adaptive {
+pub(crate) fn batch_rule(floor: f32) -> Adaptive {
     Adaptive {
         target: 0.0,
         floor,
@@ -209,9 +253,10 @@ fn batch_rule(floor: f32) -> Adaptive {
     }
 }
 
-/// The cells the pilot estimates on shape `shape`: covered texels at an even stride from a
-/// seeded offset; for a direction grid [`COLUMNS_PER_TEXEL`] seeded columns each.
-fn picks_of(shape: usize, job: &ShapeJob) -> Vec<Pick> {
+/// The cells a pilot (or a check of a bake) estimates on `job`'s shape, chosen by `salt`:
+/// up to [`PILOT_CELLS`], at covered texels at an even stride from a seeded offset, with a
+/// direction grid [`COLUMNS_PER_TEXEL`] seeded columns each. As (texel, column).
+pub(crate) fn sample_cells(job: &ShapeJob, salt: u64) -> Vec<(usize, usize)> {
     let covered: Vec<usize> = (job.map.samples.iter().enumerate())
         .filter_map(|(texel, sample)| sample.map(|_| texel))
         .collect();
@@ -221,68 +266,119 @@ fn picks_of(shape: usize, job: &ShapeJob) -> Vec<Pick> {
     if texels == 0 {
         return Vec::new();
     }
-    let salt = hash_words(&[job.seed, job.shape_index, PILOT_SALT]);
+    let salt = hash_words(&[job.seed, job.shape_index, salt]);
     let stride = covered.len() as f64 / texels as f64;
     let offset = (salt % 1024) as f64 / 1024.0 * stride;
     (0..texels)
         .flat_map(|i| {
             let texel = covered[((offset + i as f64 * stride) as usize).min(covered.len() - 1)];
-            (0..per_texel).map(move |c| Pick {
-                shape,
-                texel,
-                column: if columns == 1 {
+            (0..per_texel).map(move |c| {
+                let column = if columns == 1 {
                     0
                 } else {
                     (hash_words(&[salt, texel as u64, c as u64]) % columns as u64) as usize
-                },
+                };
+                (texel, column)
             })
         })
         .collect()
 }
 
-/// Estimates one pick: [`PILOT_BATCHES`] batches, timed.
-fn measure(job: &ShapeJob, pick: &Pick, rule: &Adaptive) -> Measured {
-    let started = Instant::now();
-    let empty = |above| Measured {
-        cell: PilotCell {
-            scale: rule.floor.into(),
-            path_variance: 0.0,
-            above,
-        },
-        paths: 0,
-        seconds: started.elapsed().as_secs_f64(),
-    };
-    let Some(hit) = job.hit(pick.texel) else {
-        return empty(0.0);
-    };
-    let directions = job.cell_directions(&hit, pick.column);
+/// What one estimate and one batch of the cell (`texel`, `column`) of `job` trace under
+/// `rule`: (paths per estimate, paths per batch); `None` for an empty texel or a cell below
+/// an opaque surface.
+pub(crate) fn cell_paths(
+    job: &ShapeJob,
+    (texel, column): (usize, usize),
+    rule: &Adaptive,
+) -> Option<(u64, u64)> {
+    let hit = job.hit(texel)?;
+    let per_estimate = job.paths_per_estimate(&hit, &job.cell_directions(&hit, column));
+    (per_estimate > 0).then(|| {
+        (
+            per_estimate,
+            u64::from(estimates_per_batch(rule, per_estimate)) * per_estimate,
+        )
+    })
+}
+
+/// `count` independent batches of the cell (`texel`, `column`) of `job` (each the mean of
+/// enough estimates for `rule`'s minimum paths), from seeds salted by `salt`: each batch's
+/// luminance, and the paths one batch traces; `None` for an empty texel or a cell below an
+/// opaque surface.
+pub(crate) fn salted_batches(
+    job: &ShapeJob,
+    (texel, column): (usize, usize),
+    count: u32,
+    rule: &Adaptive,
+    salt: u64,
+) -> Option<(Vec<f64>, u64)> {
+    let hit = job.hit(texel)?;
+    let directions = job.cell_directions(&hit, column);
     let per_estimate = job.paths_per_estimate(&hit, &directions);
-    let spp = u64::from(job.plan.settings.sampling.spp);
-    let above = per_estimate as f64 / (spp * directions.len() as u64).max(1) as f64;
     if per_estimate == 0 {
-        return empty(0.0);
+        return None;
     }
     let per_batch = estimates_per_batch(rule, per_estimate);
-    let seed = hash_words(&[job.cell_seed(pick.texel, pick.column), PILOT_SALT]);
-    let lums: Vec<f64> = (0..rule.min_batches)
+    let seed = hash_words(&[job.cell_seed(texel, column), salt]);
+    let lums = (0..count)
         .map(|k| {
             let batch = batch_of(seed, k, per_batch, |s| job.estimate(&hit, &directions, s));
             f64::from(luminance(batch))
         })
         .collect();
-    let n = lums.len() as f64;
-    let mean = lums.iter().sum::<f64>() / n;
-    let variance = lums.iter().map(|y| (y - mean) * (y - mean)).sum::<f64>() / (n - 1.0);
-    let batch_paths = u64::from(per_batch) * per_estimate;
+    Some((lums, u64::from(per_batch) * per_estimate))
+}
+
+/// Estimates one pick: [`PILOT_BATCHES`] batches, timed.
+fn measure(job: &ShapeJob, pick: &Pick, rule: &Adaptive) -> Measured {
+    let started = Instant::now();
+    let cell = (pick.texel, pick.column);
+    let Some((lums, batch_paths)) = salted_batches(job, cell, rule.min_batches, rule, PILOT_SALT)
+    else {
+        return Measured {
+            cell: PilotCell {
+                scale: rule.floor.into(),
+                estimate_variance: 0.0,
+                estimate_paths: 0.0,
+                above: 0.0,
+            },
+            paths: 0,
+            seconds: started.elapsed().as_secs_f64(),
+        };
+    };
+    let above = job.hit(pick.texel).map_or(0.0, |hit| {
+        let directions = job.cell_directions(&hit, pick.column);
+        let spp = u64::from(job.plan.settings.sampling.spp);
+        job.paths_per_estimate(&hit, &directions) as f64 / (spp * directions.len() as u64) as f64
+    });
+    let (mean, variance) = mean_and_variance(&lums);
+    let (per_estimate, _) = cell_paths(job, cell, rule).unwrap_or((1, 1));
+    let per_batch = batch_paths / per_estimate.max(1);
     Measured {
         cell: PilotCell {
             scale: mean.max(f64::from(rule.floor)),
-            path_variance: variance * batch_paths as f64,
+            estimate_variance: variance * per_batch as f64,
+            estimate_paths: per_estimate as f64,
             above,
         },
         paths: batch_paths * u64::from(rule.min_batches),
         seconds: started.elapsed().as_secs_f64(),
     }
+}
+
+/// Mean and sample variance (over n − 1; 0 for fewer than two values).
+pub(crate) fn mean_and_variance(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    if values.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return (mean, 0.0);
+    }
+    let variance = values.iter().map(|y| (y - mean) * (y - mean)).sum::<f64>() / (n - 1.0);
+    (mean, variance)
 }
 
 /// The measurements of shape `shape` from the picks' results.
@@ -291,6 +387,7 @@ fn shape_pilot(
     shape: usize,
     picks: &[Pick],
     measured: &[Option<Measured>],
+    map_seconds: f64,
 ) -> ShapePilot {
     let mine = picks
         .iter()
@@ -309,11 +406,72 @@ fn shape_pilot(
         name: job.plan.name.clone(),
         covered: covered as f64 / texels as f64,
         cells,
+        map_seconds_per_texel: map_seconds / texels as f64,
         seconds_per_path: if paths > 0 {
             seconds / paths as f64
         } else {
             0.0
         },
         paths,
+        gamma: 1.0,
     }
+}
+
+/// Per shape, γ of [`ShapePilot::gamma`]: on its first [`GAMMA_CELLS`] picks, 8 single
+/// estimates at [`GAMMA_FACTOR`]× the spp against the variance the batches measured.
+fn measure_gammas(
+    plan: &BakePlan,
+    jobs: &[ShapeJob],
+    picks: &[Pick],
+    measured: &[Option<Measured>],
+    rule: &Adaptive,
+) -> Vec<f64> {
+    let more: Vec<_> = (plan.shapes.iter())
+        .map(|p| {
+            let mut p = p.clone();
+            p.settings.sampling.spp = p.settings.sampling.spp.saturating_mul(GAMMA_FACTOR);
+            p
+        })
+        .collect();
+    let single = Adaptive {
+        min_batch_paths: 1,
+        ..*rule
+    };
+    let mut seen = vec![0usize; jobs.len()];
+    let chosen: Vec<(usize, f64)> = (picks.iter().zip(measured).enumerate())
+        .filter_map(|(i, (pick, m))| {
+            let m = m.as_ref()?;
+            (m.cell.estimate_variance > 0.0 && seen[pick.shape] < GAMMA_CELLS).then(|| {
+                seen[pick.shape] += 1;
+                (i, m.cell.estimate_variance)
+            })
+        })
+        .collect();
+    let pairs: Vec<Option<(usize, f64, f64)>> = chosen
+        .par_iter()
+        .map(|&(i, base)| {
+            let pick = picks[i];
+            let job = ShapeJob {
+                plan: &more[pick.shape],
+                ..jobs[pick.shape]
+            };
+            let cell = (pick.texel, pick.column);
+            let (lums, _) = salted_batches(&job, cell, PILOT_BATCHES, &single, PILOT_SALT + 1)?;
+            Some((pick.shape, base, mean_and_variance(&lums).1))
+        })
+        .collect();
+    let mut sums = vec![(0.0f64, 0.0f64); jobs.len()];
+    for (shape, base, more) in pairs.into_iter().flatten() {
+        sums[shape].0 += base;
+        sums[shape].1 += more;
+    }
+    sums.into_iter()
+        .map(|(base, more)| {
+            if base > 0.0 && more > 0.0 {
+                ((base / more).ln() / f64::from(GAMMA_FACTOR).ln()).clamp(1.0, 2.0)
+            } else {
+                1.0
+            }
+        })
+        .collect()
 }

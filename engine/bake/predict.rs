@@ -3,29 +3,35 @@
 //!
 //! # The model
 //!
-//! Each pilot cell j stands for the shape's cells like it. It knows σ²ⱼ, the variance of one
-//! path's luminance, its brightness scale sⱼ = max(mean, floor) and the fraction aⱼ of its
-//! sub-directions above the surface. Under a plan with super-sampling s and spp paths per
-//! sub-direction, one estimate of the cell traces Pⱼ = spp · max(1, round(aⱼ·s²)) paths, so:
+//! Each pilot cell j stands for the shape's cells like it. It knows vⱼ, the variance of the
+//! luminance of one estimate of P⁰ⱼ paths (the pilot plan's), its brightness scale
+//! sⱼ = max(mean, floor) and the fraction aⱼ of its sub-directions above the surface; the shape
+//! knows γ, how fast an estimate's variance falls with its paths (paths^-γ: 1 for independent
+//! paths, more for the stratified paths of one Sobol sequence; the pilot measures it). Under
+//! a plan with super-sampling s and spp paths per sub-direction, one estimate of the cell
+//! traces Pⱼ = spp · max(1, round(aⱼ·s²)) paths and has variance v'ⱼ = vⱼ·(P⁰ⱼ/Pⱼ)^γ, so:
 //!
-//! - **fixed sampling**: the cell's relative standard error is √(σ²ⱼ / Pⱼ) / sⱼ and it costs Pⱼ
-//!   paths;
-//! - **adaptive sampling** (`--target-error t`): batches of E estimates (E from the 32-path
-//!   minimum) have variance v = σ²ⱼ / (E·Pⱼ); the stop rule takes b = ⌈v / (t·sⱼ)²⌉ batches,
-//!   clamped to the rule's minimum and cap, leaving √(v / b) / sⱼ at a cost of b·E·Pⱼ paths.
+//! - **fixed sampling**: the cell's relative standard error is √v'ⱼ / sⱼ and it costs Pⱼ paths;
+//! - **adaptive sampling** (`--target-error t`): batches of E independent estimates (E from
+//!   the 32-path minimum) have variance v = v'ⱼ / E; the stop rule takes b = ⌈v / (t·sⱼ)²⌉
+//!   batches, clamped to the rule's minimum and cap, leaving √(v / b) / sⱼ at a cost of b·E·Pⱼ
+//!   paths.
 //!
 //! A shape's cells are its covered texels (the pilot's coverage × X·Y) times the columns of its
 //! grid above the surface (the pilot's fraction of cells with aⱼ > 0); its time is its paths ×
-//! the pilot's CPU seconds per path / the worker threads. The shape's error is the spread
+//! the pilot's seconds per path / the worker threads, plus its position map (the pilot's
+//! seconds per texel × X·Y). The shape's error is the spread
 //! (median, 95th percentile, RMS) of its pilot cells' errors; the scene's RMS weighs each shape
 //! by its covered texels, so a surface point counts once whatever its direction grid (a glossy
 //! sphere's 512 cells per texel would otherwise outweigh every wall).
 //!
 //! What it leaves out: the error of the grid itself (a highlight narrower than a cell), of the
 //! compression and of the denoiser, which `slfvk bench chain` and `bench accuracy` measure
-//! against a path-traced truth; and that the paths of one estimate are stratified, which makes
-//! a fixed bake's real error smaller than √(σ²/P). `slfvk bench predict` measures both
-//! predictions against what bakes achieve.
+//! against a path-traced truth; and the rare paths a pilot of 8 batches per cell misses (a
+//! floor lit through a 1 cm gap: the bake's errors then have a heavier tail than predicted).
+//! `slfvk bench predict` measures the predictions against what bakes achieve. Compare RMS
+//! errors: the predicted median is of standard errors, an achieved median of one error each,
+//! which for normal errors is 0.67× as large.
 #![forbid(unsafe_code)]
 
 use super::adaptive::{estimates_per_batch, Adaptive};
@@ -153,9 +159,11 @@ fn weighted_spread(mut errors: Vec<(f64, f64)>) -> ErrorSpread {
     }
 }
 
-/// One pilot cell under a plan: its error and the paths it costs.
+/// One pilot cell under a plan, on a shape whose estimates' variance falls as paths^-`gamma`:
+/// its error and the paths it costs; `None` for a cell below an opaque surface.
 pub fn cell_outcome(
     cell: &PilotCell,
+    gamma: f64,
     plan: &ShapePlan,
     adaptive: Option<&Adaptive>,
 ) -> Option<(f64, f64)> {
@@ -165,17 +173,20 @@ pub fn cell_outcome(
     let sampling = plan.settings.sampling;
     let subs = f64::from(sampling.s * sampling.s);
     let per_estimate = f64::from(sampling.spp) * (cell.above * subs).round().max(1.0);
+    let estimate_variance = cell.variance_at(per_estimate, gamma);
     let scale2 = cell.scale * cell.scale;
-    let Some(rule) = adaptive else {
-        let error = if scale2 > 0.0 {
-            (cell.path_variance / per_estimate / scale2).sqrt()
+    let relative = |variance: f64| {
+        if scale2 > 0.0 {
+            (variance / scale2).sqrt()
         } else {
             0.0
-        };
-        return Some((error, per_estimate));
+        }
+    };
+    let Some(rule) = adaptive else {
+        return Some((relative(estimate_variance), per_estimate));
     };
     let per_batch = f64::from(estimates_per_batch(rule, per_estimate as u64));
-    let batch_variance = cell.path_variance / (per_batch * per_estimate);
+    let batch_variance = estimate_variance / per_batch;
     let wanted = f64::from(rule.target).powi(2) * scale2;
     let batches = if wanted > 0.0 {
         (batch_variance / wanted).ceil()
@@ -186,12 +197,10 @@ pub fn cell_outcome(
         f64::from(rule.min_batches),
         f64::from(rule.max_batches.max(1)),
     );
-    let error = if scale2 > 0.0 {
-        (batch_variance / batches / scale2).sqrt()
-    } else {
-        0.0
-    };
-    Some((error, batches * per_batch * per_estimate))
+    Some((
+        relative(batch_variance / batches),
+        batches * per_batch * per_estimate,
+    ))
 }
 
 fn predict_shape(
@@ -204,7 +213,7 @@ fn predict_shape(
     let (rows, columns) = (grid.rows(), grid.columns());
     let texels = pilot.covered * rows as f64;
     let outcomes: Vec<(f64, f64)> = (pilot.cells.iter())
-        .filter_map(|c| cell_outcome(c, plan, adaptive))
+        .filter_map(|c| cell_outcome(c, pilot.gamma, plan, adaptive))
         .collect();
     let above = outcomes.len() as f64 / pilot.cells.len().max(1) as f64;
     let cells = texels * columns as f64 * above;
@@ -217,7 +226,8 @@ fn predict_shape(
         texels,
         cells,
         paths,
-        seconds: paths * pilot.seconds_per_path / threads as f64,
+        seconds: paths * pilot.seconds_per_path / threads as f64
+            + rows as f64 * pilot.map_seconds_per_texel,
         raw_bytes: rows * columns * (12 + stats_bytes),
         compressed_bytes: compressed_bytes(plan),
         error: spread(errors.clone()),
@@ -311,5 +321,21 @@ fn si(value: f64) -> String {
         v if v >= 1e6 => format!("{:.2}M", v / 1e6),
         v if v >= 1e3 => format!("{:.1}k", v / 1e3),
         v => format!("{v:.0}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spreads_take_nearest_ranks_and_weights() {
+        let e = spread(vec![0.04, 0.01, 0.03, 0.02]);
+        assert_eq!((e.median, e.p95), (0.02, 0.04));
+        assert!((e.rms - (0.0030f64 / 4.0).sqrt()).abs() < 1e-12);
+        // One error standing for three cells moves the median to it.
+        let w = weighted_spread(vec![(0.01, 1.0), (0.05, 3.0)]);
+        assert_eq!((w.median, w.p95), (0.05, 0.05));
+        assert_eq!(spread(Vec::new()), ErrorSpread::default());
     }
 }

@@ -15,5 +15,6 @@ pub mod chain;
 pub mod cpca;
 pub mod fps;
 pub mod paths;
+pub mod predict;
 pub mod rays;
 pub mod stages;

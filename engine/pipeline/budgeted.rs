@@ -20,7 +20,7 @@ use crate::scene::Scene;
 use crate::slf::settings::SettingsOverrides;
 use anyhow::{Context, Result};
 use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 /// The most spp a remembered plan may give a shape (the budget's own cap).
@@ -80,7 +80,7 @@ pub fn budgeted_plan(
 }
 
 /// Writes the preset and spp per shape of `plan` to `file`.
-fn remember(file: &PathBuf, plan: &BakePlan) -> Result<()> {
+fn remember(file: &Path, plan: &BakePlan) -> Result<()> {
     let spp: serde_json::Map<String, Value> = (plan.shapes.iter())
         .map(|s| (s.name.clone(), json!(s.settings.sampling.spp)))
         .collect();
