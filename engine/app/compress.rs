@@ -4,7 +4,7 @@
 use super::commands::EnvArgs;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::adaptive::AdaptiveSummary;
-use crate::bake::record::{read_record, BakeRecord};
+use crate::bake::record::{read_record, BakeRecord, ShapeRecord};
 use crate::cpca::CpcaParams;
 use crate::gpu::Device;
 use crate::pipeline::inspect::{inspect, FileInfo, RawFileInfo};
@@ -165,15 +165,7 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
             (rows * s.row_floats() * 4) as f64 / (1 << 20) as f64
         )?;
         let predicted = record.and_then(|r| r.shapes.iter().find(|p| p.name == s.name));
-        if let Some(p) = predicted {
-            writeln!(
-                out,
-                "    predicted {:.1} s, error per cell median {:.2}%, 95th percentile {:.2}%",
-                p.seconds,
-                100.0 * p.error_median,
-                100.0 * p.error_p95
-            )?;
-        }
+        out.extend(predicted.map(predicted_line));
         if let Some(stats) = raw.stats.get(index) {
             writeln!(out, "    {}", stats_line(stats))?;
         }
@@ -187,6 +179,16 @@ fn describe_raw(out: &mut String, path: &Path, raw: &RawFileInfo) -> Result<()> 
         describe_record(out, r)?;
     }
     Ok(())
+}
+
+/// A shape's line of the bake record: what its pilot predicted.
+fn predicted_line(p: &ShapeRecord) -> String {
+    format!(
+        "    predicted {:.1} s, error per cell median {:.2}%, 95th percentile {:.2}%\n",
+        p.seconds,
+        100.0 * p.error_median,
+        100.0 * p.error_p95
+    )
 }
 
 /// The bake record's totals: predicted against achieved.

@@ -56,42 +56,7 @@ pub fn bench_predict_command(args: &PredictArgs, cancel: &AtomicBool) -> Result<
     };
     let mut results: Vec<CaseResult> = Vec::new();
     for (i, name) in scenes.iter().enumerate() {
-        let plan_args = PlanArgs {
-            scene: (name != "builtin").then(|| PathBuf::from(name)),
-            env: args.env.clone(),
-            quality: args.quality,
-            overrides: SettingsOverrides::default(),
-            seed: args.seed,
-            caustics: CausticsChoice::Auto,
-        };
-        let scene = plan_args.load()?;
-        let label = scene_label(name);
-        for case in &args.cases {
-            let target = TargetArgs {
-                target_error: (case == "adaptive").then(|| args.target_error.clone()),
-                budget: (case == "budget").then(|| args.budget.clone()),
-            };
-            let planned = planned(&scene, &plan_args, &target, cancel)?;
-            let output = args.out.join(format!("{i}-{label}-{case}.slfraw"));
-            let check = Case {
-                scene_label: label.clone(),
-                label: case.clone(),
-                scene: &scene,
-                plan: &planned.plan,
-                prediction: &planned.prediction,
-                budget: planned.budget,
-                output,
-            };
-            let result = check_case(&check, cancel)?;
-            eprintln!(
-                "{}",
-                table(std::slice::from_ref(&result))
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            );
-            results.push(result);
-        }
+        results.extend(check_scene(args, i, name, cancel)?);
     }
     let mut csv = format!("{CSV_HEADER}\n");
     results
@@ -112,6 +77,47 @@ pub fn bench_predict_command(args: &PredictArgs, cancel: &AtomicBool) -> Result<
         "{report}\nwrote {}/results.csv and report.md\n",
         args.out.display()
     ))
+}
+
+/// Every case of the scene argument `name` (the `index`th).
+fn check_scene(
+    args: &PredictArgs,
+    index: usize,
+    name: &str,
+    cancel: &AtomicBool,
+) -> Result<Vec<CaseResult>> {
+    let plan_args = PlanArgs {
+        scene: (name != "builtin").then(|| PathBuf::from(name)),
+        env: args.env.clone(),
+        quality: args.quality,
+        overrides: SettingsOverrides::default(),
+        seed: args.seed,
+        caustics: CausticsChoice::Auto,
+    };
+    let scene = plan_args.load()?;
+    let label = scene_label(name);
+    let mut results = Vec::new();
+    for case in &args.cases {
+        let target = TargetArgs {
+            target_error: (case == "adaptive").then(|| args.target_error.clone()),
+            budget: (case == "budget").then(|| args.budget.clone()),
+        };
+        let planned = planned(&scene, &plan_args, &target, cancel)?;
+        let check = Case {
+            scene_label: label.clone(),
+            label: case.clone(),
+            scene: &scene,
+            plan: &planned.plan,
+            prediction: &planned.prediction,
+            budget: planned.budget,
+            output: args.out.join(format!("{index}-{label}-{case}.slfraw")),
+        };
+        let result = check_case(&check, cancel)?;
+        let row = table(std::slice::from_ref(&result));
+        eprintln!("{}", row.lines().last().unwrap_or(""));
+        results.push(result);
+    }
+    Ok(results)
 }
 
 /// A short label for a scene argument: its file stem, `builtin` for the built-in scene.

@@ -31,6 +31,7 @@
 use super::adaptive::{batch_of, estimates_per_batch, luminance, scene_brightness, Adaptive};
 use super::adaptive::{DEFAULT_MIN_BATCH_PATHS, FLOOR_FRACTION};
 use super::plan::BakePlan;
+use super::position_map::PositionMap;
 use super::run::ShapeJob;
 use crate::math::hash_words;
 use crate::scene::Scene;
@@ -146,17 +147,7 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
     let integrator = plan.integrator(scene)?;
     let floor = f64::from(FLOOR_FRACTION * scene_brightness(scene));
     let rule = batch_rule(floor as f32);
-    let mut map_seconds = Vec::with_capacity(plan.shapes.len());
-    let maps = plan
-        .shapes
-        .iter()
-        .map(|p| {
-            let started = Instant::now();
-            let map = p.position_map(scene);
-            map_seconds.push(started.elapsed().as_secs_f64());
-            map
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let (maps, map_seconds) = timed_maps(scene, plan)?;
     let jobs: Vec<ShapeJob> = plan
         .shapes
         .iter()
@@ -196,6 +187,7 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
     }
     let threads = rayon::current_num_threads();
     let wall = wall_before.elapsed().as_secs_f64();
+    let cpu = cpu_before.zip(process_cpu_seconds()).map(|(b, a)| a - b);
     let gammas = measure_gammas(plan, &jobs, &picks, &measured, &rule);
     let mut shapes: Vec<ShapePilot> = jobs
         .iter()
@@ -203,21 +195,7 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
         .map(|(shape, job)| shape_pilot(job, shape, &picks, &measured, map_seconds[shape]))
         .collect();
     shapes.iter_mut().zip(gammas).for_each(|(s, g)| s.gamma = g);
-    // Cores the pilot had: CPU over wall time of its parallel part (at most the threads). The
-    // cells' own times include waiting for a core while other programs ran; scaled so that
-    // they sum to the wall time × those cores, the per-path cost is what the bake will see
-    // on a machine as busy as it was during the pilot.
-    let timed: f64 = measured.iter().flatten().map(|m| m.seconds).sum();
-    let cores = match (cpu_before, process_cpu_seconds()) {
-        (Some(before), Some(after)) if wall > 0.0 => {
-            ((after - before) / wall).clamp(0.5, threads as f64)
-        }
-        _ => threads as f64,
-    };
-    if timed > 0.0 {
-        let scale = wall * threads as f64 / timed;
-        shapes.iter_mut().for_each(|s| s.seconds_per_path *= scale);
-    }
+    let cores = fit_times(&mut shapes, &measured, cpu, wall, threads);
     Ok(Pilot {
         shapes,
         threads,
@@ -225,6 +203,42 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
         seconds: started.elapsed().as_secs_f64(),
         floor,
     })
+}
+
+/// Every shape's position map, and the seconds each took.
+fn timed_maps(scene: &Scene, plan: &BakePlan) -> Result<(Vec<PositionMap>, Vec<f64>)> {
+    let mut seconds = Vec::with_capacity(plan.shapes.len());
+    let maps = (plan.shapes.iter())
+        .map(|p| {
+            let started = Instant::now();
+            let map = p.position_map(scene);
+            seconds.push(started.elapsed().as_secs_f64());
+            map
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((maps, seconds))
+}
+
+/// Scales the shapes' seconds per path so that the cells' own times (which include waiting for
+/// a core while other programs ran) fill the pilot's `wall` time on every thread: what the
+/// bake will see on a machine as busy as it was during the pilot. Returns the cores the pilot
+/// had: its `cpu` seconds over the `wall` time (at most the threads).
+fn fit_times(
+    shapes: &mut [ShapePilot],
+    measured: &[Option<Measured>],
+    cpu: Option<f64>,
+    wall: f64,
+    threads: usize,
+) -> f64 {
+    let timed: f64 = measured.iter().flatten().map(|m| m.seconds).sum();
+    if timed > 0.0 {
+        let scale = wall * threads as f64 / timed;
+        shapes.iter_mut().for_each(|s| s.seconds_per_path *= scale);
+    }
+    match cpu {
+        Some(cpu) if wall > 0.0 => (cpu / wall).clamp(0.5, threads as f64),
+        _ => threads as f64,
+    }
 }
 
 /// CPU seconds this process has used (user + system, from `/proc/self/stat`; `None` where

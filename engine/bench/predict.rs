@@ -2,7 +2,7 @@
 //! (a scene and a plan with its pilot's prediction, [`crate::bake::predict`]) it bakes the
 //! plan, times it, and measures the noise the bake left at check cells: cells chosen as the
 //! pilot chooses them but from another seed, each estimated again independently with about
-//! 16 times the paths the bake gave it ([`crate::bake::pilot::salted_batches`]). A cell's
+//! 16 times the paths the bake gave it (`bake::pilot`'s salted batches). A cell's
 //! squared error is (baked − reference)² minus the reference's own variance, relative to the
 //! cell's brightness as the prediction's is (max(value, floor)); a shape's achieved error is
 //! the median and RMS of those over its check cells, the scene's RMS weighs shapes by covered
