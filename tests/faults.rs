@@ -665,6 +665,8 @@ fn ctrl_c_stops_the_headless_viewer_keeping_whole_frames() {
     let frames = dir.join("frames");
     let mut command = slfvk(&[
         "run",
+        "--quality",
+        "draft",
         "--headless",
         "--frames",
         "100000",
@@ -707,6 +709,8 @@ fn ctrl_c_closes_the_viewer_window() {
     std::fs::create_dir_all(&shots).unwrap();
     let mut command = slfvk(&[
         "run",
+        "--quality",
+        "draft",
         "--frames",
         "100000",
         "--width",

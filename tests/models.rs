@@ -1,7 +1,9 @@
 //! Every model in the repository (`tests/data/models`) works as a new user runs it (issue 14):
 //! `slfvk plan MODEL` excludes no shape, and `slfvk run MODEL --headless --frames 3` with no
-//! other flag than a small frame size bakes it at draft (the run's default quality), lit by the
-//! white environment where it has no light, compresses it, writes three frames and exits 0,
+//! other flag than a small frame size and a short budget (`--budget 3s`: the run's default is
+//! 60 s, too long for a suite that runs ten models; the budget's pilot and choice run on each)
+//! bakes it, lit by the white environment where it has no light, compresses it, writes three
+//! frames and exits 0,
 //! with zero validation messages; each frame shows the model (its pixels are not all one
 //! colour).
 //!
@@ -68,6 +70,8 @@ fn run_headless(model: &Path, dir: &common::TempDir) -> Result<String, String> {
         .arg(model)
         .args([
             "--headless",
+            "--budget",
+            "3s",
             "--frames",
             "3",
             "--width",

@@ -148,7 +148,11 @@ fn a_pilot_predicts_paths_and_noise_and_a_budget_is_kept() {
         .unwrap()
         .unwrap()
         .path();
-    std::fs::write(&file, "{\"quality\": \"draft\", \"spp\": {\"floor\": 0}}").unwrap();
+    std::fs::write(
+        &file,
+        "{\"diffuse\": \"draft\", \"glossy\": \"draft\", \"spp\": {\"floor\": 0}}",
+    )
+    .unwrap();
     let fresh = budgeted_plan(&scene, None, budget, Quality::Final, 7, &cache, &cancel).unwrap();
     assert!(!fresh.lines[0].contains("remembered"), "{:?}", fresh.lines);
 }

@@ -345,7 +345,9 @@ fn prepared_cache(name: &str) -> PathBuf {
 
 fn run_slfvk(args: &[&str], cache: &Path, display: Option<&str>) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_slfvk"));
+    // The prepared caches hold the draft plan's `.slf` (`run`'s default is a 60 s budget).
     cmd.arg("run")
+        .args(["--quality", "draft"])
         .args(args)
         .env("XDG_CACHE_HOME", cache)
         .env("SLFVK_VALIDATION", common::child_validation())

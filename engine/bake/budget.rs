@@ -11,11 +11,14 @@
 //!    the prediction's RMS), gives sppᵢ = B·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ) (Lagrange): more samples
 //!    where noise is high and paths are cheap. Each is rounded down (at least 1), so the plan
 //!    fits the budget whenever its 1-spp plan does ([`lagrange_spp`]).
-//! 2. **The preset.** Samples cannot remove what a coarse grid blurs (a highlight narrower
-//!    than a direction cell, texture detail finer than a texel), and noise above a few percent
-//!    is visible as grain. So the budget takes the finest preset, from `--quality` down to
-//!    draft, whose allocation leaves at most [`VISIBLE_NOISE`] RMS over texels; when none
-//!    does, the one that leaves the least. The plan's lines say why.
+//! 2. **The presets.** Samples cannot remove what a coarse grid blurs (a highlight narrower
+//!    than a direction cell, a shadow edge or texture detail finer than a texel), and noise
+//!    above a few percent is visible as grain. So the budget takes the finest presets, from
+//!    `--quality` down to draft, whose allocation leaves at most [`VISIBLE_NOISE`] RMS over
+//!    texels; when none does, the pair that leaves the least. Diffuse and glossy shapes may get
+//!    different presets ([`candidates`], [`mixed_plan`]): a glossy cell costs hundreds of a
+//!    wall texel's paths, so a 60 s budget that can afford only draft spheres still affords
+//!    final walls. The plan's lines say why.
 //!
 //! Adaptive sampling is not used by a budget: its minimum (8 batches of 32 paths per cell) is
 //! more than a budgeted glossy cell gets at preview (36 paths); `--target-error` is the way to
@@ -62,18 +65,106 @@ pub fn parse_budget(text: &str) -> Result<f64> {
 /// What a budget chose: the plan, its prediction and why.
 #[derive(Clone, Debug)]
 pub struct BudgetChoice {
+    pub presets: Presets,
     pub plan: BakePlan,
     pub prediction: Prediction,
     pub seconds: f64,
     pub lines: Vec<String>,
 }
 
-/// The presets a budget may choose, finest first, from `finest` down to draft (the paper
-/// preset is the seed's fixed table, never a budget's choice).
-fn candidates(finest: Quality) -> Vec<Quality> {
+/// The presets of a budget's plan: one for the view-independent (diffuse) shapes, one for the
+/// view-dependent (glossy) ones.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Presets {
+    pub diffuse: Quality,
+    pub glossy: Quality,
+}
+
+impl std::fmt::Display for Presets {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.diffuse == self.glossy {
+            write!(f, "{}", self.diffuse.name())
+        } else {
+            write!(
+                f,
+                "{} (diffuse shapes) + {} (glossy shapes)",
+                self.diffuse.name(),
+                self.glossy.name()
+            )
+        }
+    }
+}
+
+/// The presets a budget may choose, in the order it tries them: from `finest` down to draft
+/// (the paper preset is the seed's fixed table, never a budget's choice), the glossy shapes'
+/// preset first (a glossy grid costs most and samples cannot sharpen it), then the diffuse
+/// shapes' at that preset or finer.
+pub fn candidates(finest: Quality) -> Vec<Presets> {
     let ladder = [Quality::Final, Quality::Preview, Quality::Draft];
     let start = ladder.iter().position(|&q| q == finest).unwrap_or(0);
-    ladder[start..].to_vec()
+    let ladder = &ladder[start..];
+    let mut out = Vec::new();
+    for (g, &glossy) in ladder.iter().enumerate() {
+        for &diffuse in &ladder[..=g] {
+            out.push(Presets { diffuse, glossy });
+        }
+    }
+    out
+}
+
+/// The plan of `presets`: `plan_at(diffuse)` with its view-dependent shapes planned as
+/// `plan_at(glossy)` plans them (both plans have the same shapes in the same order).
+pub fn mixed_plan(
+    presets: Presets,
+    plan_at: &dyn Fn(Quality) -> Result<BakePlan>,
+) -> Result<BakePlan> {
+    let mut plan = plan_at(presets.diffuse)?;
+    if presets.glossy == presets.diffuse {
+        return Ok(plan);
+    }
+    let glossy = plan_at(presets.glossy)?;
+    for (shape, other) in plan.shapes.iter_mut().zip(glossy.shapes) {
+        if shape.view_dependent {
+            *shape = other;
+        }
+    }
+    Ok(plan)
+}
+
+/// PCA terms of a budget plan's glossy shapes (the final preset's and the seed's).
+pub const BUDGET_TERMS: u32 = 8;
+/// Most clusters of a budget plan's glossy shapes (the final preset's) …
+pub const BUDGET_CLUSTERS: u32 = 128;
+/// … with at least this many points each.
+const POINTS_PER_CLUSTER: u64 = 16;
+
+/// A budget plan's compression: its glossy shapes get [`BUDGET_TERMS`] terms and up to
+/// [`BUDGET_CLUSTERS`] clusters of at least 16 points (never fewer than their preset's). k and η
+/// cost no bake time, and a coarse preset's small maps cost little memory at k 8: measured on
+/// the built-in scene at a 60 s budget (draft spheres), k 8 and η 64 leave the glossy pixels
+/// 0.53 relative RMSE against the path-traced truth where the draft's k 4 and η 16 left 0.84
+/// (BENCHMARKS.md, "First run"). A larger `--k`/`--clusters` (or preset value) is kept.
+pub fn budget_compression(plan: &mut BakePlan) {
+    for shape in plan.shapes.iter_mut().filter(|s| s.view_dependent) {
+        let c = &mut shape.settings.compression;
+        let rows = shape.settings.grid.rows();
+        let clusters = (rows / POINTS_PER_CLUSTER).clamp(1, u64::from(BUDGET_CLUSTERS)) as u32;
+        let (k, eta) = (c.k.max(BUDGET_TERMS), c.clusters.max(clusters));
+        if (k, eta) != (c.k, c.clusters) {
+            shape.reasons.push(format!(
+                "budget: k={k}, η={eta} (they cost no bake time; at least 16 points per cluster)"
+            ));
+        }
+        (c.k, c.clusters) = (k, eta);
+    }
+}
+
+/// One preset pair tried: its allocated plan, prediction and the time of its 1-spp plan.
+struct Tried {
+    presets: Presets,
+    plan: BakePlan,
+    prediction: Prediction,
+    floor_seconds: f64,
 }
 
 /// The plan for a bake of `seconds`: `plan_at(q)` plans preset `q` (with the command line's
@@ -84,61 +175,67 @@ pub fn plan_for_budget(
     plan_at: impl Fn(Quality) -> Result<BakePlan>,
     pilot: &Pilot,
 ) -> Result<BudgetChoice> {
-    let mut tried: Vec<(Quality, BakePlan, Prediction, f64)> = Vec::new();
-    for quality in candidates(finest) {
-        let plan = allocate(plan_at(quality)?, seconds, pilot)?;
+    let mut tried: Vec<Tried> = Vec::new();
+    for presets in candidates(finest) {
+        let mut plan = allocate(mixed_plan(presets, &plan_at)?, seconds, pilot)?;
+        budget_compression(&mut plan);
         let prediction = predict(&plan, pilot)?;
-        let floor = predict(&with_spp(plan.clone(), |_| 1), pilot)?.seconds;
-        let fits = floor <= seconds;
-        tried.push((quality, plan, prediction, floor));
-        if fits && tried.last().is_some_and(|t| t.2.rms_error <= VISIBLE_NOISE) {
+        let floor_seconds = predict(&with_spp(plan.clone(), |_| 1), pilot)?.seconds;
+        let done = floor_seconds <= seconds && prediction.rms_error <= VISIBLE_NOISE;
+        tried.push(Tried {
+            presets,
+            plan,
+            prediction,
+            floor_seconds,
+        });
+        if done {
             break;
         }
     }
-    let fitting = tried.iter().filter(|t| t.3 <= seconds);
+    let fitting = tried.iter().filter(|t| t.floor_seconds <= seconds);
     let best_fit = fitting
         .clone()
-        .find(|t| t.2.rms_error <= VISIBLE_NOISE)
-        .or_else(|| fitting.min_by(|a, b| a.2.rms_error.total_cmp(&b.2.rms_error)));
+        .find(|t| t.prediction.rms_error <= VISIBLE_NOISE)
+        .or_else(|| {
+            fitting.min_by(|a, b| a.prediction.rms_error.total_cmp(&b.prediction.rms_error))
+        });
     let chosen = best_fit
         .or(tried.last())
         .context("no preset to choose from")?;
-    let lines = why(seconds, &tried, chosen.0);
+    let lines = why(seconds, &tried, chosen.presets);
     Ok(BudgetChoice {
-        plan: chosen.1.clone(),
-        prediction: chosen.2.clone(),
+        presets: chosen.presets,
+        plan: chosen.plan.clone(),
+        prediction: chosen.prediction.clone(),
         seconds,
         lines,
     })
 }
 
-/// The lines that say why: each preset tried with its predicted error and time.
-fn why(
-    seconds: f64,
-    tried: &[(Quality, BakePlan, Prediction, f64)],
-    chosen: Quality,
-) -> Vec<String> {
+/// The lines that say why: each preset pair tried with its predicted error and time.
+fn why(seconds: f64, tried: &[Tried], chosen: Presets) -> Vec<String> {
     let mut lines = vec![format!(
-        "budget {seconds:.0} s: the finest preset whose samples fit and leave ≤ {:.0}% RMS noise \
-         over texels; spp per shape where noise is high and paths are cheap (Lagrange)",
+        "budget {seconds:.0} s: the finest presets (glossy shapes first, then diffuse) whose \
+         samples fit and leave ≤ {:.0}% RMS noise over texels; spp per shape where noise is \
+         high and paths are cheap (Lagrange)",
         100.0 * VISIBLE_NOISE
     )];
-    for (quality, _, prediction, floor) in tried {
-        let verdict = if *floor > seconds {
-            format!("its 1-spp plan alone takes {floor:.0} s")
+    for t in tried {
+        let verdict = if t.floor_seconds > seconds {
+            format!("its 1-spp plan alone takes {:.0} s", t.floor_seconds)
         } else {
             format!(
                 "{:.2}% RMS in {:.0} s",
-                100.0 * prediction.rms_error,
-                prediction.seconds
+                100.0 * t.prediction.rms_error,
+                t.prediction.seconds
             )
         };
-        let mark = if *quality == chosen {
+        let mark = if t.presets == chosen {
             "chosen"
         } else {
             "tried"
         };
-        lines.push(format!("  {mark} {}: {verdict}", quality.name()));
+        lines.push(format!("  {mark} {}: {verdict}", t.presets));
     }
     lines
 }
@@ -182,21 +279,43 @@ fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<BakePlan> {
     Ok(plan)
 }
 
-/// The spp per shape that minimises Σ wᵢeᵢ²/sppᵢ under Σ cᵢ·sppᵢ = `seconds`, given per
-/// shape (wᵢeᵢ², cᵢ) at 1 spp: sppᵢ = B·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ). A shape that costs
-/// nothing or has no noise gets 1.
+/// The spp per shape that minimises Σ wᵢeᵢ²/sppᵢ under Σ cᵢ·sppᵢ = `seconds` and sppᵢ ≥ 1,
+/// given per shape (wᵢeᵢ², cᵢ) at 1 spp: sppᵢ = B'·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ) over the shapes
+/// not held at 1, B' the budget they leave (a shape whose share would fall below 1 spp is held
+/// at 1 and the rest shared again, until none falls below). A shape that costs nothing or has
+/// no noise gets 1.
 pub fn lagrange_spp(terms: &[(f64, f64)], seconds: f64) -> Vec<f64> {
-    let denominator: f64 = terms.iter().map(|(we, c)| (we * c).sqrt()).sum();
-    terms
-        .iter()
-        .map(|&(we, c)| {
-            if denominator > 0.0 && c > 0.0 && we > 0.0 {
-                seconds * (we / c).sqrt() / denominator
-            } else {
-                1.0
+    let mut held: Vec<bool> = terms.iter().map(|&(we, c)| we <= 0.0 || c <= 0.0).collect();
+    loop {
+        let fixed: f64 = (terms.iter().zip(&held))
+            .filter(|(_, &h)| h)
+            .map(|(t, _)| t.1.max(0.0))
+            .sum();
+        let left = (seconds - fixed).max(0.0);
+        let denominator: f64 = (terms.iter().zip(&held))
+            .filter(|(_, &h)| !h)
+            .map(|((we, c), _)| (we * c).sqrt())
+            .sum();
+        let spp: Vec<f64> = (terms.iter().zip(&held))
+            .map(|(&(we, c), &h)| {
+                if h || denominator <= 0.0 {
+                    1.0
+                } else {
+                    left * (we / c).sqrt() / denominator
+                }
+            })
+            .collect();
+        let mut changed = false;
+        for (h, &n) in held.iter_mut().zip(&spp) {
+            if !*h && n < 1.0 {
+                *h = true;
+                changed = true;
             }
-        })
-        .collect()
+        }
+        if !changed {
+            return spp.into_iter().map(|n| n.max(1.0)).collect();
+        }
+    }
 }
 
 #[cfg(test)]
@@ -205,32 +324,28 @@ mod tests {
 
     #[test]
     fn the_allocation_spends_the_budget_where_it_lowers_the_error_most() {
-        // Shape 0 noisy and cheap, shape 1 quiet and dear, shape 2 noiseless.
+        // Shape 0 noisy and cheap, shape 1 quiet and dear, shape 2 noiseless (held at 1).
         let terms = [(4.0, 0.5), (1.0, 2.0), (0.0, 1.0)];
         let spp = lagrange_spp(&terms, 100.0);
-        let cost = |spp: &[f64]| {
-            terms[..2]
-                .iter()
-                .zip(spp)
-                .map(|(t, n)| t.1 * n)
-                .sum::<f64>()
-        };
-        let error = |spp: &[f64]| {
-            terms[..2]
-                .iter()
-                .zip(spp)
-                .map(|(t, n)| t.0 / n)
-                .sum::<f64>()
-        };
+        let cost = |spp: &[f64]| terms.iter().zip(spp).map(|(t, n)| t.1 * n).sum::<f64>();
+        let error = |spp: &[f64]| terms.iter().zip(spp).map(|(t, n)| t.0 / n).sum::<f64>();
         assert!((cost(&spp) - 100.0).abs() < 1e-9, "{spp:?}");
         assert!(spp[0] > spp[1], "{spp:?}");
         assert_eq!(spp[2], 1.0);
         // Moving a little budget from one shape to the other only raises the error.
         for shift in [-1.0, 1.0] {
-            let moved = [spp[0] + shift / terms[0].1, spp[1] - shift / terms[1].1];
+            let moved = [
+                spp[0] + shift / terms[0].1,
+                spp[1] - shift / terms[1].1,
+                1.0,
+            ];
             assert!((cost(&moved) - 100.0).abs() < 1e-9);
-            assert!(error(&moved) > error(&spp[..2]), "{moved:?} vs {spp:?}");
+            assert!(error(&moved) > error(&spp), "{moved:?} vs {spp:?}");
         }
+        // A dear shape whose share would fall below 1 spp is held at 1 and paid first.
+        let tight = lagrange_spp(&[(1.0, 1.0), (1.0, 50.0)], 60.0);
+        assert_eq!(tight[1], 1.0);
+        assert!((tight[0] - 10.0).abs() < 1e-9, "{tight:?}");
     }
 
     #[test]
@@ -247,11 +362,17 @@ mod tests {
     }
 
     #[test]
-    fn candidates_run_from_the_finest_preset_down_to_draft() {
-        assert_eq!(
-            candidates(Quality::Final),
-            [Quality::Final, Quality::Preview, Quality::Draft]
-        );
-        assert_eq!(candidates(Quality::Draft), [Quality::Draft]);
+    fn candidates_run_from_the_finest_presets_down_to_draft_glossy_first() {
+        use Quality::{Draft as D, Final as F, Preview as P};
+        let pairs: Vec<(Quality, Quality)> = (candidates(F).iter())
+            .map(|p| (p.glossy, p.diffuse))
+            .collect();
+        assert_eq!(pairs, [(F, F), (P, F), (P, P), (D, F), (D, P), (D, D)]);
+        let draft = Presets {
+            diffuse: D,
+            glossy: D,
+        };
+        assert_eq!(candidates(D), [draft]);
+        assert_eq!(candidates(Quality::Paper).len(), 6);
     }
 }

@@ -4,15 +4,15 @@
 //! little on every run: planned afresh each time, the spp it chooses would drift by a sample
 //! now and then, the plan's settings hash with it, and a second `slfvk run` would miss the
 //! `.slf` the first one built and bake again. So the first run remembers its choice in the
-//! cache, `<scene>-<scene hash>-budget-<seconds>s-<preset>-<seed>.plan.json` (the preset and
-//! spp per shape), and later runs with the same scene, budget, finest preset and seed rebuild
+//! cache, `<scene>-<scene hash>-budget-<seconds>s-<preset>-<seed>.plan.json` (the presets of
+//! the diffuse and the glossy shapes and the spp per shape), and later runs with the same scene, budget, finest preset and seed rebuild
 //! the same plan from it without a pilot. The file is this machine's answer: delete it (or
 //! the cache) to plan again, e.g. on a faster machine. A damaged file or one whose shapes are
 //! not the scene's is planned afresh and rewritten.
 #![forbid(unsafe_code)]
 
 use super::cache::scene_stem;
-use crate::bake::budget::plan_for_budget;
+use crate::bake::budget::{budget_compression, mixed_plan, plan_for_budget, Presets};
 use crate::bake::pilot::run_pilot;
 use crate::bake::plan::{plan, BakePlan, Quality};
 use crate::files::write_bytes_atomically;
@@ -65,7 +65,7 @@ pub fn budgeted_plan(
     let left = (seconds - pilot.seconds).max(1.0);
     let choice = plan_for_budget(left, finest, plan_at, &pilot)?;
     std::fs::create_dir_all(cache).with_context(|| format!("creating {}", cache.display()))?;
-    remember(&file, &choice.plan)?;
+    remember(&file, choice.presets, &choice.plan)?;
     let mut lines = choice.lines;
     lines.push(format!(
         "predicted bake {:.1} s, RMS noise over texels {:.2}% (remembered in {})",
@@ -79,26 +79,36 @@ pub fn budgeted_plan(
     })
 }
 
-/// Writes the preset and spp per shape of `plan` to `file`.
-fn remember(file: &Path, plan: &BakePlan) -> Result<()> {
+/// Writes the presets and spp per shape of `plan` to `file`.
+fn remember(file: &Path, presets: Presets, plan: &BakePlan) -> Result<()> {
     let spp: serde_json::Map<String, Value> = (plan.shapes.iter())
         .map(|s| (s.name.clone(), json!(s.settings.sampling.spp)))
         .collect();
-    let text = json!({"quality": plan.quality.name(), "spp": spp}).to_string();
+    let text = json!({"diffuse": presets.diffuse.name(), "glossy": presets.glossy.name(),
+                      "spp": spp})
+    .to_string();
     write_bytes_atomically(file, text.as_bytes())
+}
+
+/// The preset named `name` among those a budget chooses.
+fn preset(name: Option<&str>) -> Option<Quality> {
+    match name? {
+        "draft" => Some(Quality::Draft),
+        "preview" => Some(Quality::Preview),
+        "final" => Some(Quality::Final),
+        _ => None,
+    }
 }
 
 /// The plan remembered in `file`, when it is readable and names exactly the plan's shapes.
 fn remembered(file: &Path, plan_at: &dyn Fn(Quality) -> Result<BakePlan>) -> Option<BakePlan> {
     let value: Value = serde_json::from_str(&std::fs::read_to_string(file).ok()?).ok()?;
-    let quality = match value["quality"].as_str()? {
-        "draft" => Quality::Draft,
-        "preview" => Quality::Preview,
-        "final" => Quality::Final,
-        _ => return None,
+    let presets = Presets {
+        diffuse: preset(value["diffuse"].as_str())?,
+        glossy: preset(value["glossy"].as_str())?,
     };
     let spp = value["spp"].as_object()?;
-    let mut plan = plan_at(quality).ok()?;
+    let mut plan = mixed_plan(presets, plan_at).ok()?;
     if spp.len() != plan.shapes.len() {
         return None;
     }
@@ -110,5 +120,6 @@ fn remembered(file: &Path, plan_at: &dyn Fn(Quality) -> Result<BakePlan>) -> Opt
         shape.settings.sampling.spp = n;
         shape.reasons.push(format!("budget: spp {n} (remembered)"));
     }
+    budget_compression(&mut plan);
     Some(plan)
 }
