@@ -343,9 +343,10 @@ mod tests {
             assert!(error(&moved) > error(&spp), "{moved:?} vs {spp:?}");
         }
         // A dear shape whose share would fall below 1 spp is held at 1 and paid first.
-        let tight = lagrange_spp(&[(1.0, 1.0), (1.0, 50.0)], 60.0);
+        // (Unheld, its share would be 55·√(1/50)/(1 + √50) ≈ 0.96.)
+        let tight = lagrange_spp(&[(1.0, 1.0), (1.0, 50.0)], 55.0);
         assert_eq!(tight[1], 1.0);
-        assert!((tight[0] - 10.0).abs() < 1e-9, "{tight:?}");
+        assert!((tight[0] - 5.0).abs() < 1e-9, "{tight:?}");
     }
 
     #[test]
