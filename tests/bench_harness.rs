@@ -10,10 +10,14 @@ mod common;
 
 use common::shapes::lambertian_sphere_in_white;
 use slfvk::bake::plan::{plan, Quality};
-use slfvk::bench::accuracy::measure::PointResult;
-use slfvk::bench::accuracy::outputs::{tradeoffs, CSV_COLUMNS};
+use slfvk::bench::accuracy::ladder::{LadderCaps, MIN_STEP};
+use slfvk::bench::accuracy::measure::{plan_for, plan_paths, PointResult};
+use slfvk::bench::accuracy::outputs::{tradeoffs, write_csv, CSV_COLUMNS};
 use slfvk::bench::accuracy::ranking::{pareto_front, rank_steps, Candidate, Step, Tradeoff};
 use slfvk::bench::accuracy::report::ranked_steps;
+use slfvk::bench::accuracy::report::{report_markdown, ReportContext};
+use slfvk::bench::accuracy::reread::{read_csv, report_only, write_context, CONTEXT_FILE};
+use slfvk::bench::accuracy::study::ladder_of;
 use slfvk::bench::accuracy::sweep::{fit_budget, sweep_points, Setting};
 use slfvk::bench::accuracy::truth::TruthDesc;
 use slfvk::bench::accuracy::{estimate_costs, run_accuracy, AccuracyParams};
@@ -62,6 +66,7 @@ fn tiny_params(sweeps: &[&str], budget_seconds: Option<f64>) -> AccuracyParams {
         frame_size: [32, 24],
         seed: 7,
         progress: false,
+        denoise: true,
     }
 }
 
@@ -342,4 +347,214 @@ fn the_chain_bench_finds_a_lambertian_sphere_in_white_light_right_and_reuses_its
         again.raw, report.raw,
         "the same bake and truth measure the same"
     );
+}
+
+/// The ladder on the built-in scene's plans: it starts at the draft setting, every rung
+/// predicts at least 1.5× the bake paths of the one before (and at most 4.5×: one move at a
+/// time), and the last rung is the floor rung (paths per cell at the truth's, X×Y and Z×W at
+/// their caps), the only one.
+#[test]
+fn the_ladder_climbs_in_predicted_cost_to_the_floor_rung() {
+    let scene = builtin_scene();
+    let base = Setting::draft();
+    let rungs = ladder_of(&scene, base, 256, DEFAULT_SEED).unwrap();
+    assert_eq!(rungs[0], base);
+    let cost = |s: &Setting| plan_paths(&plan_for(&scene, s, DEFAULT_SEED).unwrap()) as f64;
+    for pair in rungs.windows(2) {
+        let ratio = cost(&pair[1]) / cost(&pair[0]);
+        assert!(
+            (MIN_STEP..=4.5).contains(&ratio),
+            "{} → {}: ×{ratio:.2}",
+            pair[0],
+            pair[1]
+        );
+    }
+    let diffuse_spp = plan_for(&scene, &base, DEFAULT_SEED)
+        .unwrap()
+        .shapes
+        .iter()
+        .find(|p| !p.view_dependent)
+        .unwrap()
+        .settings
+        .sampling
+        .spp;
+    let caps = LadderCaps::new(256, diffuse_spp);
+    let last = rungs.last().unwrap();
+    assert!(caps.at_floor(last), "the last rung {last} is not the floor");
+    assert!(rungs[..rungs.len() - 1].iter().all(|r| !caps.at_floor(r)));
+    assert!(last.spp * last.s * last.s >= 256 && diffuse_spp * last.diffuse_scale >= 256);
+    assert!(rungs.len() >= 10, "{} rungs", rungs.len());
+}
+
+/// `again` (written from the CSV) is `expected` line for line.
+fn assert_same_report(again: &str, expected: &str) {
+    for (n, (a, e)) in again.lines().zip(expected.lines()).enumerate() {
+        assert_eq!(a, e, "line {} of the report written again differs", n + 1);
+    }
+    assert_eq!(again, expected);
+}
+
+/// A point of a synthetic CSV: every figure distinct, so a row mixed up shows.
+fn synthetic_point(i: usize, sweep: &'static str, setting: Setting) -> PointResult {
+    let x = i as f64 + 1.0;
+    PointResult {
+        sweep,
+        setting,
+        bake_paths: 1000 * i as u64 + 7,
+        bake_seconds: 0.5 * x * x,
+        bake_reused: i % 2 == 1,
+        compress_seconds: 0.01 * x,
+        frame_ms: 3.0 + 0.1 * x,
+        frame_backend: "cpu offline".into(),
+        memory_bytes: 4096 * i as u64,
+        matrix_rel_rmse: 0.01 / x,
+        image_rel_rmse: 0.3 / x.sqrt() + 0.001 * (i as f64).sin().abs(),
+        image_psnr_db: 20.0 + x.ln() * 3.0,
+        probe_rel_rmse: 0.2 / x,
+        probe_psnr_db: 22.0 + x,
+        extrapolated: false,
+        image: Vec::new(),
+    }
+}
+
+/// The report written again from a CSV: a small CSV in, the same tables out; a damaged CSV
+/// is refused with its file, line and column.
+#[test]
+fn the_report_is_written_again_from_results_csv_and_a_damaged_csv_is_named() {
+    let dir = scratch("report-only");
+    let base = Setting::draft();
+    let rung = |spp: u32, denoise: bool| Setting {
+        spp,
+        denoise,
+        ..base
+    };
+    let mut results = Vec::new();
+    for (i, spp) in [4, 8, 16].into_iter().enumerate() {
+        results.push(synthetic_point(2 * i, "ladder", rung(spp, false)));
+        results.push(synthetic_point(2 * i + 1, "ladder", rung(spp, true)));
+    }
+    let adaptive = Setting {
+        adaptive_pct: 16,
+        ..base
+    };
+    results.push(synthetic_point(6, "adaptive", adaptive));
+    results.push(synthetic_point(7, "frame", Setting { k: 9, ..base }));
+    let mut predicted = synthetic_point(8, "ladder", rung(64, false));
+    predicted.extrapolated = true;
+    predicted.frame_ms = f64::NAN;
+    predicted.image_psnr_db = f64::NAN;
+    let extrapolated = vec![predicted];
+    let ctx = ReportContext {
+        scene: "synthetic".into(),
+        base,
+        truth_line: "a 4×3 image".into(),
+        frame_backend: "cpu offline".into(),
+        dropped: vec!["spp 64: skipped".into()],
+        cancelled: false,
+        grids: vec![("grid_k.png".into(), vec!["k = 1".into(), "truth".into()])],
+        elapsed_seconds: 12.5,
+        budget_seconds: Some(60.0),
+        floor: 0.01,
+    };
+    write_csv(&dir.join("results.csv"), &results, &extrapolated).unwrap();
+    write_context(&dir.join(CONTEXT_FILE), &ctx).unwrap();
+    let expected = report_markdown(&results, &extrapolated, &ctx).unwrap();
+    let again = report_only(&dir).unwrap();
+    assert_same_report(&again, &expected);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("report.md")).unwrap(),
+        expected
+    );
+    let (read, read_extrapolated) = read_csv(&dir.join("results.csv")).unwrap();
+    assert_eq!(read.len(), results.len());
+    assert_eq!(read_extrapolated.len(), 1);
+    for (a, b) in read.iter().zip(&results) {
+        assert_eq!(
+            (a.sweep, a.setting, a.bake_paths),
+            (b.sweep, b.setting, b.bake_paths)
+        );
+        assert_eq!(
+            a.image_rel_rmse, b.image_rel_rmse,
+            "figures are written in full"
+        );
+    }
+    let ladder_table: Vec<&str> = expected
+        .lines()
+        .skip_while(|l| !l.starts_with("| rung"))
+        .skip(2)
+        .take_while(|l| l.starts_with("| "))
+        .collect();
+    assert_eq!(ladder_table.len(), 4, "{expected}");
+    assert!(ladder_table[3].contains("| yes |"), "{expected}");
+    assert!(expected.contains("**extrapolated**"), "{expected}");
+    for file in [
+        "error_vs_time.png",
+        "time_to_error.png",
+        "error_vs_frame.png",
+    ] {
+        assert_eq!(png_size(&dir.join(file)), (800, 600), "{file}");
+    }
+
+    // Damage: a number that is not one, at line 3 (the second row), column 17 (bake_s).
+    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    let mut fields: Vec<String> = lines[2].split(',').map(String::from).collect();
+    fields[16] = "fast".into();
+    lines[2] = fields.join(",");
+    std::fs::write(dir.join("results.csv"), lines.join("\n")).unwrap();
+    let err = format!("{:#}", report_only(&dir).unwrap_err());
+    assert!(
+        err.contains("results.csv") && err.contains("line 3") && err.contains("column 17 (bake_s)"),
+        "{err}"
+    );
+    lines[2] = "1,ladder,4".into();
+    std::fs::write(dir.join("results.csv"), lines.join("\n")).unwrap();
+    let err = format!("{:#}", report_only(&dir).unwrap_err());
+    assert!(err.contains("results.csv: line 3 has 3 columns"), "{err}");
+}
+
+/// The whole study, tiny: ladder rungs with their denoised twins, the predicted rest of the
+/// ladder, adaptive points, the k × η frame points, and a report that `--report-only` writes
+/// again byte for byte.
+#[test]
+fn the_study_runs_the_ladder_adaptive_and_frame_phases_and_its_report_is_reproducible() {
+    let scene = builtin_scene();
+    let out = scratch("study");
+    let mut params = tiny_params(&[], Some(40.0));
+    params.sweeps = None;
+    let report = run_accuracy(&scene, &params, &out, &AtomicBool::new(false)).unwrap();
+    let sweeps = |name: &str| report.results.iter().filter(|r| r.sweep == name).count();
+    let rungs = ladder_of(&scene, params.base, params.truth.spp, params.seed).unwrap();
+    let measured = report
+        .results
+        .iter()
+        .filter(|r| r.sweep == "ladder" && !r.setting.denoise)
+        .count();
+    assert!(measured >= 1, "{}", report.report_md);
+    assert!(
+        report
+            .results
+            .iter()
+            .any(|r| r.sweep == "ladder" && r.setting.denoise),
+        "no denoised twin: {}",
+        report.report_md
+    );
+    if measured >= 2 {
+        assert_eq!(
+            measured + report.extrapolated.len(),
+            rungs.len(),
+            "{}",
+            report.report_md
+        );
+    }
+    assert!(report.extrapolated.iter().all(|r| r.extrapolated));
+    eprintln!(
+        "{measured} rungs, {} extrapolated, {} adaptive, {} frame points",
+        report.extrapolated.len(),
+        sweeps("adaptive"),
+        sweeps("frame")
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("The truth's noise floor"), "{md}");
+    assert_same_report(&report_only(&out).unwrap(), &md);
 }

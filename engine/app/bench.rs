@@ -13,6 +13,7 @@ use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use super::values::FrameTiming;
 use crate::bake::adaptive::Adaptive;
 use crate::bake::plan::{fit_compression, Quality, MAX_MATRIX_BYTES};
+use crate::bench::accuracy::reread::report_only;
 use crate::bench::accuracy::sweep::{Setting, SWEEPS};
 use crate::bench::accuracy::truth::TruthDesc;
 use crate::bench::accuracy::{run_accuracy, AccuracyParams};
@@ -256,9 +257,13 @@ pub struct AccuracyArgs {
     #[command(flatten)]
     pub env: EnvArgs,
     /// Output folder (created).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Plan the sweep to fit this many minutes (estimated; the base point always runs).
+    #[arg(long, required_unless_present = "report_only")]
+    pub out: Option<PathBuf>,
+    /// Measure nothing: write `report.md` and the plots of DIR again from its `results.csv`
+    /// (and `report-context.txt`), so a committed table can be checked against its CSV.
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    pub report_only: Option<PathBuf>,
+    /// Plan the study to fit this many minutes (estimated; the base point always runs).
     #[arg(long)]
     pub budget_minutes: Option<f64>,
     /// Reference image size (also the size of the grids' tiles).
@@ -295,6 +300,9 @@ pub struct AccuracyArgs {
     pub base_spp: Option<u32>,
     #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
+    /// Leave out the denoised twins of the ladder's rungs and the adaptive points.
+    #[arg(long)]
+    pub no_denoise: bool,
     /// Draw no progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -303,10 +311,20 @@ pub struct AccuracyArgs {
 /// `slfvk bench accuracy`: the sweep into `--out`, and its report; Ctrl-C keeps the points
 /// done and exits as interrupted.
 pub fn bench_accuracy_command(args: &AccuracyArgs, cancel: &AtomicBool) -> Result<String> {
+    if let Some(dir) = &args.report_only {
+        let md = report_only(dir)?;
+        return Ok(format!(
+            "wrote {}/report.md and the plots again from results.csv\n{md}",
+            dir.display()
+        ));
+    }
+    let Some(out) = &args.out else {
+        bail!("bench accuracy needs --out DIR (or --report-only DIR)");
+    };
     check_accuracy_args(args)?;
     let scene = args.env.load(args.scene.as_deref())?;
     let params = accuracy_params(args)?;
-    let report = run_accuracy(&scene, &params, &args.out, cancel)?;
+    let report = run_accuracy(&scene, &params, out, cancel)?;
     unless_interrupted(report.to_string(), report.cancelled)
 }
 
@@ -375,6 +393,7 @@ fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
         frame_size: [args.frame_width, args.frame_height],
         seed: args.seed,
         progress: !args.quiet,
+        denoise: !args.no_denoise,
     })
 }
 

@@ -10,12 +10,15 @@
 
 use super::sweep::{Lookup, Setting};
 use super::truth::{FieldQuery, Truth};
+use crate::bake::denoise::DenoiseParams;
 use crate::bake::plan::{plan, BakePlan, Quality};
 use crate::bake::run::{bake, raw_header, BakeOptions};
 use crate::bench::fps::{fps_benchmark, FpsParams};
 use crate::gpu::Device;
 use crate::math::{psnr, relative_rmse};
-use crate::pipeline::{compress_file, device_or_default, Backend, CompressOptions, TermsOverride};
+use crate::pipeline::{
+    compress_file, device_or_default, Backend, CompressOptions, Denoise, TermsOverride,
+};
 use crate::render::image_file::tone_map;
 use crate::render::offline::{render_offline, FieldFormat, LightField, OfflineParams};
 use crate::render::raster::GpuScene;
@@ -59,6 +62,8 @@ pub struct PointContext<'a> {
     /// Size of the timed frame.
     pub frame_size: [u32; 2],
     pub cancel: &'a AtomicBool,
+    /// The scene the denoiser is guided by (`scene`, shared with the compression options).
+    pub denoise_scene: Arc<Scene>,
 }
 
 /// The figures of one point (the CSV row; see the module docs of `accuracy`).
@@ -81,19 +86,29 @@ pub struct PointResult {
     pub image_psnr_db: f64,
     pub probe_rel_rmse: f64,
     pub probe_psnr_db: f64,
+    /// A rung of the ladder predicted by the power law, not measured: its bake seconds come
+    /// from its path count, its image error from the fit; the other figures are NaN.
+    pub extrapolated: bool,
     /// The light-field image (field pixels looked up, the rest copied from the truth).
     pub image: Vec<Vec3>,
 }
 
 impl PointResult {
-    /// Bake plus compression plus one frame, in seconds: the time the point costs.
+    /// Bake plus compression plus one frame, in seconds: the time the point costs (an
+    /// extrapolated rung has no frame time: bake and compression).
     pub fn total_seconds(&self) -> f64 {
-        self.bake_seconds + self.compress_seconds + self.frame_ms * 1e-3
+        let frame = if self.frame_ms.is_finite() {
+            self.frame_ms * 1e-3
+        } else {
+            0.0
+        };
+        self.bake_seconds + self.compress_seconds + frame
     }
 }
 
-/// The bake plan of `setting`: the draft plan with X×Y on every shape and the other knobs on
-/// the view-dependent ones.
+/// The bake plan of `setting`: the draft plan with X×Y on every shape, the planner's diffuse
+/// samples times `diffuse_scale` on the view-independent ones, the other knobs on the
+/// view-dependent ones, and adaptive sampling to `adaptive_pct` when it is not 0.
 pub fn plan_for(scene: &Scene, setting: &Setting, seed: u64) -> Result<BakePlan> {
     let overrides = SettingsOverrides {
         x: Some(setting.xy),
@@ -110,10 +125,37 @@ pub fn plan_for(scene: &Scene, setting: &Setting, seed: u64) -> Result<BakePlan>
         clusters: Some(setting.clusters),
         ..SettingsOverrides::default()
     };
-    for p in plan.shapes.iter_mut().filter(|p| p.view_dependent) {
-        p.settings.apply(&glossy);
+    for p in plan.shapes.iter_mut() {
+        if p.view_dependent {
+            p.settings.apply(&glossy);
+        } else {
+            p.settings.sampling.spp *= setting.diffuse_scale.max(1);
+        }
     }
-    Ok(plan)
+    let percent = (setting.adaptive_pct > 0).then_some(setting.adaptive_pct as f32);
+    plan.with_target_error(scene, percent)
+}
+
+/// The fewest paths an adaptive bake of `plan` can trace: every cell's minimum batches, each
+/// of whole estimates of at least the batch's paths ([`crate::bake::adaptive`]); the fixed
+/// path count ([`plan_paths`]) without adaptive sampling.
+pub fn plan_min_paths(plan: &BakePlan) -> u64 {
+    let Some(adaptive) = plan.adaptive else {
+        return plan_paths(plan);
+    };
+    plan.shapes
+        .iter()
+        .map(|p| {
+            let sampling = p.settings.sampling;
+            let estimate = u64::from(sampling.s * sampling.s * sampling.spp).max(1);
+            let per_batch = crate::bake::adaptive::estimates_per_batch(&adaptive, estimate);
+            p.settings.grid.rows()
+                * p.settings.grid.columns()
+                * u64::from(adaptive.min_batches)
+                * u64::from(per_batch)
+                * estimate
+        })
+        .sum()
 }
 
 /// Paths a bake of `plan` traces (below-surface directions counted too: an upper bound).
@@ -142,19 +184,36 @@ pub fn compress_units(plan: &BakePlan) -> f64 {
         .sum()
 }
 
-/// The raw bake of `plan`, baked now or found complete in `dir/bakes`, and its bake seconds.
-fn bake_once(ctx: &PointContext, plan: &BakePlan) -> Result<Option<(PathBuf, f64, bool)>> {
+/// A bake of a point: the file, its seconds and paths (when it ran), whether it was found.
+struct Baked {
+    raw: PathBuf,
+    seconds: f64,
+    paths: u64,
+    reused: bool,
+}
+
+/// The raw bake of `plan`, baked now or found complete in `dir/bakes` (its seconds and paths
+/// recorded beside it in `.seconds`).
+fn bake_once(ctx: &PointContext, plan: &BakePlan) -> Result<Option<Baked>> {
     let key = raw_header(ctx.scene, plan).settings_hash;
     let bakes = ctx.dir.join("bakes");
     std::fs::create_dir_all(&bakes).with_context(|| format!("creating {}", bakes.display()))?;
     let raw = bakes.join(format!("bake-{key:016x}.slfraw"));
     let seconds_file = raw.with_extension("seconds");
-    let recorded = std::fs::read_to_string(&seconds_file)
-        .ok()
-        .and_then(|t| t.trim().parse::<f64>().ok());
-    if let (Some(seconds), Ok(reader)) = (recorded, RawReader::open(&raw)) {
+    let recorded = std::fs::read_to_string(&seconds_file).ok().and_then(|t| {
+        let mut words = t.split_whitespace();
+        let seconds = words.next()?.parse::<f64>().ok()?;
+        let paths = words.next().and_then(|w| w.parse::<u64>().ok());
+        Some((seconds, paths.unwrap_or_else(|| plan_paths(plan))))
+    });
+    if let (Some((seconds, paths)), Ok(reader)) = (recorded, RawReader::open(&raw)) {
         if reader.header().settings_hash == key {
-            return Ok(Some((raw, seconds, true)));
+            return Ok(Some(Baked {
+                raw,
+                seconds,
+                paths,
+                reused: true,
+            }));
         }
     }
     let options = BakeOptions {
@@ -168,13 +227,21 @@ fn bake_once(ctx: &PointContext, plan: &BakePlan) -> Result<Option<(PathBuf, f64
         return Ok(None);
     }
     let seconds = report.elapsed.as_secs_f64();
-    crate::files::write_bytes_atomically(&seconds_file, format!("{seconds}\n").as_bytes())?;
-    Ok(Some((raw, seconds, false)))
+    let paths = report.paths;
+    let record = format!("{seconds} {paths}\n");
+    crate::files::write_bytes_atomically(&seconds_file, record.as_bytes())?;
+    Ok(Some(Baked {
+        raw,
+        seconds,
+        paths,
+        reused: false,
+    }))
 }
 
 /// Compresses every shape of `raw` into `slf` with the k and η of `plan` (the setting's on
-/// the glossy shapes) at the setting's precision; returns the compression seconds (the
-/// backend's stage times summed), `None` when cancelled. The errors are measured by the
+/// the glossy shapes) at the setting's precision, denoised first when the setting says so
+/// (the filter's default settings, as `compress --denoise on`); returns the compression
+/// seconds (the backend's stage times summed, filtering included), `None` when cancelled. The errors are measured by the
 /// point itself, against the ground truth, so the file's own error figures are left out.
 fn compress_into(
     ctx: &PointContext,
@@ -198,6 +265,10 @@ fn compress_into(
         seed: ctx.seed,
         overrides,
         error_figures: false,
+        denoise: setting.denoise.then(|| Denoise {
+            scene: ctx.denoise_scene.clone(),
+            params: DenoiseParams::default(),
+        }),
         ..CompressOptions::new(ctx.compress)
     };
     let report = compress_file(raw, slf, &options, ctx.cancel);
@@ -296,9 +367,10 @@ pub fn measure_point(
     index: usize,
 ) -> Result<Option<PointResult>> {
     let plan = plan_for(ctx.scene, setting, ctx.seed)?;
-    let Some((raw, bake_seconds, bake_reused)) = bake_once(ctx, &plan)? else {
+    let Some(baked) = bake_once(ctx, &plan)? else {
         return Ok(None);
     };
+    let raw = baked.raw;
     let slf_dir = ctx.dir.join("slf");
     std::fs::create_dir_all(&slf_dir).with_context(|| format!("creating {}", slf_dir.display()))?;
     let slf = slf_dir.join(format!("point-{index:03}.slf"));
@@ -323,9 +395,9 @@ pub fn measure_point(
     Ok(Some(PointResult {
         sweep,
         setting: *setting,
-        bake_paths: plan_paths(&plan),
-        bake_seconds,
-        bake_reused,
+        bake_paths: baked.paths,
+        bake_seconds: baked.seconds,
+        bake_reused: baked.reused,
         compress_seconds,
         frame_ms: frame_ms(ctx, &slf, setting)?,
         frame_backend: frame_backend_name(ctx.frame, ctx.device.as_ref()),
@@ -335,6 +407,7 @@ pub fn measure_point(
         image_psnr_db,
         probe_rel_rmse,
         probe_psnr_db,
+        extrapolated: false,
         image,
     }))
 }

@@ -29,15 +29,18 @@
 //! the points done.
 #![forbid(unsafe_code)]
 
+pub mod ladder;
 pub mod measure;
 pub mod outputs;
 pub mod ranking;
 pub mod report;
+pub mod reread;
+pub mod study;
 pub mod sweep;
+pub mod tables;
 pub mod truth;
 
 use crate::bake::plan::BakePlan;
-use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
 use crate::pipeline::{device_or_default, Backend};
 use crate::scene::Scene;
@@ -45,19 +48,24 @@ use crate::trace::integrator::{Integrator, PathParams, Strategies};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use measure::{
-    compress_units, frame_backend_name, measure_point, plan_for, plan_paths, PointContext,
-    PointResult,
+    compress_units, frame_backend_name, plan_for, plan_paths, PointContext, PointResult,
 };
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
+use study::{
+    ladder_of, phase_deadlines, run_adaptive, run_k_eta, run_ladder, Outcome, Runner, StudyRun,
+    PHASES,
+};
 use sweep::{fit_budget, sweep_points, PointCost, Setting, SweepPoint};
 use truth::{ground_truth, Truth, TruthDesc};
 
 /// What a sweep did.
 pub struct AccuracyReport {
     pub results: Vec<PointResult>,
+    /// Rungs of the ladder predicted by the power law (not measured).
+    pub extrapolated: Vec<PointResult>,
     pub dropped: Vec<(Setting, String)>,
     pub cancelled: bool,
     pub out: PathBuf,
@@ -100,6 +108,8 @@ pub struct AccuracyParams {
     pub frame_size: [u32; 2],
     pub seed: u64,
     pub progress: bool,
+    /// Also measure every ladder rung and adaptive point denoised before compression.
+    pub denoise: bool,
 }
 
 /// The estimated costs of `points`: bakes from their path counts at `paths_per_second`,
@@ -125,8 +135,9 @@ pub fn estimate_costs(
         .collect()
 }
 
-/// Runs the sweep of `params` on `scene` into `out`: the ground truth, the points that fit the
-/// budget, each measured, then the CSV, plots, grids and `report.md`.
+/// Runs the study of `params` on `scene` into `out`: the ground truth, the one-at-a-time
+/// sweeps named in `params.sweeps` that fit the budget, the phases of [`study`] (all of them
+/// without `params.sweeps`), each point measured, then the CSV, plots, grids and `report.md`.
 pub fn run_accuracy(
     scene: &Scene,
     params: &AccuracyParams,
@@ -144,8 +155,6 @@ pub fn run_accuracy(
     };
     let (truth, truth_line) = measure_truth(scene, params, out)?;
     let throughput = truth.paths_per_second();
-    let points = sweep_points(params.base, params.sweeps.as_deref());
-    let SweepPlan { queue, mut dropped } = plan_sweep(scene, params, &points, throughput, &budget)?;
     let frame_backend = frame_backend_name(params.frame, device.as_ref());
     let ctx = PointContext {
         scene,
@@ -157,19 +166,33 @@ pub fn run_accuracy(
         device,
         frame_size: params.frame_size,
         cancel,
+        denoise_scene: Arc::new(scene.clone()),
     };
-    let run = run_points(&ctx, params.progress, &queue, throughput, &budget)?;
-    dropped.extend(run.skipped);
+    let mut runner = Runner {
+        ctx: &ctx,
+        budget: &budget,
+        throughput,
+        model: CostModel::PRIOR,
+        run: StudyRun::default(),
+        bar: progress_bar(params.progress),
+    };
+    let mut dropped = run_sweeps(&mut runner, scene, params, throughput)?;
+    run_phases(&mut runner, params)?;
+    runner.bar.finish_and_clear();
+    let run = runner.run;
+    dropped.extend(run.skipped.iter().cloned());
     let info = OutputsInfo {
         truth_line,
         frame_backend,
         dropped: &dropped,
         cancelled: run.cancelled || cancel.load(Ordering::SeqCst),
         elapsed_seconds: budget.started.elapsed().as_secs_f64(),
+        floor: truth.image_floor(),
     };
-    let report_md = write_outputs(scene, params, out, &run.results, &truth, &info)?;
+    let report_md = write_outputs(params, out, &run, &truth, &scene.name, &info)?;
     Ok(AccuracyReport {
         results: run.results,
+        extrapolated: run.extrapolated,
         cancelled: info.cancelled,
         dropped,
         out: out.to_path_buf(),
@@ -177,16 +200,68 @@ pub fn run_accuracy(
     })
 }
 
+/// The one-at-a-time sweeps of `params.sweeps` (none without it), planned to fit the budget
+/// and measured; returns the points planned out.
+fn run_sweeps(
+    runner: &mut Runner,
+    scene: &Scene,
+    params: &AccuracyParams,
+    throughput: f64,
+) -> Result<Vec<(Setting, String)>> {
+    let Some(names) = &params.sweeps else {
+        return Ok(Vec::new());
+    };
+    let old: Vec<String> = names
+        .iter()
+        .filter(|n| !PHASES.iter().any(|p| p.0 == n.as_str()))
+        .cloned()
+        .collect();
+    if old.is_empty() {
+        return Ok(Vec::new());
+    }
+    let points = sweep_points(params.base, Some(&old));
+    let SweepPlan { queue, dropped } =
+        plan_sweep(scene, params, &points, throughput, runner.budget)?;
+    for point in queue {
+        if runner.try_point(point, runner.budget.seconds)? == Outcome::Cancelled {
+            break;
+        }
+    }
+    Ok(dropped)
+}
+
+/// The phases of [`study`] that `params.sweeps` names (all without it), each to its deadline.
+fn run_phases(runner: &mut Runner, params: &AccuracyParams) -> Result<()> {
+    let only = params.sweeps.as_deref();
+    let (now, left) = (runner.budget.elapsed(), runner.budget.seconds);
+    let left = left - now;
+    for (phase, deadline) in phase_deadlines(only, now, left) {
+        if runner.run.cancelled {
+            break;
+        }
+        match phase {
+            "ladder" => {
+                let rungs =
+                    ladder_of(runner.ctx.scene, params.base, params.truth.spp, params.seed)?;
+                run_ladder(runner, &rungs, params.denoise, deadline)?;
+            }
+            "adaptive" => run_adaptive(runner, &params.base, params.denoise, deadline)?,
+            _ => run_k_eta(runner, &params.base, deadline)?,
+        }
+    }
+    Ok(())
+}
+
 /// The time budget of a run, from its start.
-struct Budget {
-    started: Instant,
+pub struct Budget {
+    pub(crate) started: Instant,
     /// Seconds; infinite without a budget.
-    seconds: f64,
+    pub(crate) seconds: f64,
 }
 
 impl Budget {
     /// Seconds since the start.
-    fn elapsed(&self) -> f64 {
+    pub(crate) fn elapsed(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
     }
 }
@@ -284,30 +359,20 @@ struct SweepPlan {
 /// What a point costs besides its bake: seconds per unit of [`compress_units`] and a fixed
 /// part (frame and error evaluation). A prior until the first point measures it.
 #[derive(Clone, Copy)]
-struct CostModel {
-    seconds_per_unit: f64,
-    fixed: f64,
+pub struct CostModel {
+    pub(crate) seconds_per_unit: f64,
+    pub(crate) fixed: f64,
 }
 
 impl CostModel {
     /// The prior: 2e-8 s per unit of m·n·(k + η), 1 s for the frame and the errors.
-    const PRIOR: CostModel = CostModel {
+    pub(crate) const PRIOR: CostModel = CostModel {
         seconds_per_unit: 2e-8,
         fixed: 1.0,
     };
 
-    /// The estimated seconds of a point of `plan` (its bake free when `baked` already).
-    fn estimate(&self, plan: &BakePlan, baked: bool, throughput: f64) -> f64 {
-        let bake = if baked {
-            0.0
-        } else {
-            plan_paths(plan) as f64 / throughput.max(1.0)
-        };
-        bake + compress_units(plan) * self.seconds_per_unit + self.fixed
-    }
-
     /// The model fitted to `result`, a point of `plan` that took `point_seconds` in all.
-    fn fitted(result: &PointResult, plan: &BakePlan, point_seconds: f64) -> CostModel {
+    pub(crate) fn fitted(result: &PointResult, plan: &BakePlan, point_seconds: f64) -> CostModel {
         let bake = if result.bake_reused {
             0.0
         } else {
@@ -320,71 +385,15 @@ impl CostModel {
     }
 }
 
-/// What measuring the queued points gave.
-#[derive(Default)]
-struct PointsRun {
-    results: Vec<PointResult>,
-    /// Points skipped because their estimate no longer fitted, and why.
-    skipped: Vec<(Setting, String)>,
-    cancelled: bool,
-}
-
-/// Measures the `queue` in order (the CSV rewritten after each point), skipping a point whose
-/// estimate no longer fits the budget; stops on `ctx.cancel`.
-fn run_points(
-    ctx: &PointContext,
-    progress: bool,
-    queue: &[SweepPoint],
-    throughput: f64,
-    budget: &Budget,
-) -> Result<PointsRun> {
-    let bar = progress_bar(progress, queue.len());
-    let mut model = CostModel::PRIOR;
-    let mut run = PointsRun::default();
-    for (index, point) in queue.iter().enumerate() {
-        if ctx.cancel.load(Ordering::SeqCst) {
-            run.cancelled = true;
-            break;
-        }
-        let plan = plan_for(ctx.scene, &point.setting, ctx.seed)?;
-        let key = point.setting.bake_key();
-        let baked = run.results.iter().any(|r| r.setting.bake_key() == key);
-        let estimate = model.estimate(&plan, baked, throughput);
-        let elapsed = budget.elapsed();
-        if index > 0 && elapsed + estimate > budget.seconds {
-            let left = budget.seconds - elapsed;
-            let why =
-                format!("skipped: estimated {estimate:.1} s with {left:.1} s of the budget left");
-            run.skipped.push((point.setting, why));
-            bar.inc(1);
-            continue;
-        }
-        bar.set_message(format!("{} ({})", point.setting, point.sweep));
-        let point_started = Instant::now();
-        let Some(result) = measure_point(ctx, point.sweep, &point.setting, index)? else {
-            run.cancelled = true;
-            break;
-        };
-        if index == 0 {
-            model = CostModel::fitted(&result, &plan, point_started.elapsed().as_secs_f64());
-        }
-        run.results.push(result);
-        outputs::write_csv(&ctx.dir.join("results.csv"), &run.results)?;
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    Ok(run)
-}
-
-/// The progress bar over `len` points (hidden without `progress`).
-fn progress_bar(progress: bool, len: usize) -> ProgressBar {
+/// The progress bar of the points measured (hidden without `progress`).
+fn progress_bar(progress: bool) -> ProgressBar {
     let bar = if progress {
-        ProgressBar::new(len as u64)
+        ProgressBar::new_spinner()
     } else {
         ProgressBar::hidden()
     };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} points, ETA {eta} · {msg}")
+        ProgressStyle::with_template("{spinner} {pos} points measured, {elapsed} · {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar
@@ -397,42 +406,45 @@ struct OutputsInfo<'a> {
     dropped: &'a [(Setting, String)],
     cancelled: bool,
     elapsed_seconds: f64,
+    floor: f64,
 }
 
-/// CSV, plots, grids and `report.md`; returns the report's text.
+/// CSV, plots, grids, `report-context.txt` and `report.md`; returns the report's text.
 fn write_outputs(
-    scene: &Scene,
     params: &AccuracyParams,
     out: &Path,
-    results: &[PointResult],
+    run: &StudyRun,
     truth: &Truth,
+    scene: &str,
     info: &OutputsInfo,
 ) -> Result<String> {
-    outputs::write_csv(&out.join("results.csv"), results)?;
+    let results = &run.results;
+    outputs::write_csv(&out.join("results.csv"), results, &run.extrapolated)?;
     let mut grids = Vec::new();
     if !results.is_empty() {
-        outputs::write_plots(out, results, &params.base)?;
         for (knob, file) in [("k", "grid_k.png"), ("s", "grid_s.png")] {
             let order = write_grid(params, out.join(file), results, truth, knob)?;
             grids.push((file.to_string(), order));
         }
     }
-    let md = report::report_markdown(
-        results,
-        &report::ReportContext {
-            scene: &scene.name,
-            base: &params.base,
-            truth_line: info.truth_line.clone(),
-            frame_backend: info.frame_backend.clone(),
-            dropped: info.dropped,
-            cancelled: info.cancelled,
-            grids,
-            elapsed_seconds: info.elapsed_seconds,
-            budget_seconds: params.budget_seconds,
-        },
-    )?;
-    write_bytes_atomically(&out.join("report.md"), md.as_bytes())?;
-    Ok(md)
+    let ctx = report::ReportContext {
+        scene: scene.to_string(),
+        base: params.base,
+        truth_line: info.truth_line.clone(),
+        frame_backend: info.frame_backend.clone(),
+        dropped: info
+            .dropped
+            .iter()
+            .map(|(setting, why)| format!("{setting}: {why}"))
+            .collect(),
+        cancelled: info.cancelled,
+        grids,
+        elapsed_seconds: info.elapsed_seconds,
+        budget_seconds: params.budget_seconds,
+        floor: info.floor,
+    };
+    reread::write_context(&out.join(reread::CONTEXT_FILE), &ctx)?;
+    report::write_report(out, results, &run.extrapolated, &ctx)
 }
 
 /// The image grid of the sweep of `knob` (`k` or `s`, in increasing order, the truth last)

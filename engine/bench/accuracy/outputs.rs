@@ -20,7 +20,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 /// The header of `results.csv` (documented in the `accuracy` module docs).
-pub const CSV_COLUMNS: [&str; 23] = [
+pub const CSV_COLUMNS: [&str; 27] = [
     "index",
     "sweep",
     "spp",
@@ -32,6 +32,10 @@ pub const CSV_COLUMNS: [&str; 23] = [
     "clusters",
     "precision",
     "lookup",
+    "diffuse_scale",
+    "adaptive_pct",
+    "denoise",
+    "extrapolated",
     "bake_paths",
     "bake_s",
     "bake_reused",
@@ -46,25 +50,37 @@ pub const CSV_COLUMNS: [&str; 23] = [
     "probe_psnr_db",
 ];
 
-/// Writes `results.csv` (atomically).
-pub fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
+/// The CSV fields of a setting, in the order of [`CSV_COLUMNS`] from `spp` to `denoise`.
+pub fn setting_fields(s: &Setting) -> [String; 12] {
+    [
+        s.spp.to_string(),
+        s.s.to_string(),
+        s.xy.to_string(),
+        s.z.to_string(),
+        s.w.to_string(),
+        s.k.to_string(),
+        s.clusters.to_string(),
+        if s.f16 { "f16" } else { "f32" }.to_string(),
+        s.lookup.name().to_string(),
+        s.diffuse_scale.to_string(),
+        s.adaptive_pct.to_string(),
+        s.denoise.to_string(),
+    ]
+}
+
+/// Writes `results.csv` (atomically): the measured points, then the extrapolated rungs.
+/// Figures are written in full (Rust's shortest exact form), so the report regenerated from
+/// the file ([`super::reread`]) is the report of the run.
+pub fn write_csv(path: &Path, results: &[PointResult], extrapolated: &[PointResult]) -> Result<()> {
     write_atomically(path, |out| {
         writeln!(out, "{}", CSV_COLUMNS.join(","))?;
-        for (i, r) in results.iter().enumerate() {
-            let s = &r.setting;
+        for (i, r) in results.iter().chain(extrapolated).enumerate() {
             writeln!(
                 out,
-                "{i},{},{},{},{},{},{},{},{},{},{},{},{:.4},{},{:.4},{:.3},{},{},{:.6e},{:.6e},{:.3},{:.6e},{:.3}",
+                "{i},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.sweep,
-                s.spp,
-                s.s,
-                s.xy,
-                s.z,
-                s.w,
-                s.k,
-                s.clusters,
-                if s.f16 { "f16" } else { "f32" },
-                s.lookup.name(),
+                setting_fields(&r.setting).join(","),
+                r.extrapolated,
                 r.bake_paths,
                 r.bake_seconds,
                 r.bake_reused,
@@ -103,15 +119,50 @@ pub(super) fn font_available() -> bool {
     })
 }
 
-/// A scatter of (x, y) (x on a log axis when `log_x`), the `front` points joined and drawn in red.
-struct Scatter<'a> {
+/// One series of a plot: points (joined by a line when `line`), in one colour.
+struct Series {
+    label: String,
+    points: Vec<(f64, f64)>,
+    color: RGBColor,
+    line: bool,
+}
+
+impl Series {
+    fn dots(label: &str, points: Vec<(f64, f64)>, color: RGBColor) -> Self {
+        Series {
+            label: label.into(),
+            points,
+            color,
+            line: false,
+        }
+    }
+
+    fn joined(label: &str, mut points: Vec<(f64, f64)>, color: RGBColor) -> Self {
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Series {
+            label: label.into(),
+            points,
+            color,
+            line: true,
+        }
+    }
+}
+
+/// A plot of series over (x, y), each axis linear or logarithmic, with an optional
+/// horizontal line (the truth's noise floor).
+struct Plot<'a> {
     title: &'a str,
     x_label: &'a str,
     y_label: &'a str,
-    points: Vec<(f64, f64)>,
-    front: Vec<(f64, f64)>,
+    series: Vec<Series>,
     log_x: bool,
+    log_y: bool,
+    level: Option<(f64, String)>,
 }
+
+const GREY: RGBColor = RGBColor(140, 140, 140);
+const ORANGE: RGBColor = RGBColor(230, 140, 0);
+const PURPLE: RGBColor = RGBColor(140, 60, 200);
 
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -131,43 +182,54 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
 }
 
 /// Draws `plot` into the PNG `path` (800×600).
-fn draw_scatter(path: &Path, plot: &Scatter) -> Result<()> {
+fn draw_plot(path: &Path, plot: &Plot) -> Result<()> {
     let text = font_available();
     let mut pixels = vec![0u8; 800 * 600 * 3];
     {
         let root = BitMapBackend::with_buffer(&mut pixels, (800, 600)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let points = plot.points.iter().chain(&plot.front);
-        let (x0, x1) = range(points.clone().map(|p| p.0), plot.log_x);
-        let (y0, y1) = range(points.map(|p| p.1), false);
+        let all = || plot.series.iter().flat_map(|s| s.points.iter().copied());
+        let level = plot.level.iter().map(|l| l.0);
+        let (x0, x1) = range(all().map(|p| p.0), plot.log_x);
+        let (y0, y1) = range(all().map(|p| p.1).chain(level), plot.log_y);
         let mut builder = ChartBuilder::on(&root);
         builder
             .margin(20)
             .x_label_area_size(50)
             .y_label_area_size(80);
         if text {
-            builder.caption(plot.title, ("sans-serif", 24));
+            builder.caption(plot.title, ("sans-serif", 22));
         }
-        if plot.log_x {
-            let mut chart = builder
-                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            mesh_and_series(&mut chart, plot, text)?;
-        } else {
-            let mut chart = builder
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            mesh_and_series(&mut chart, plot, text)?;
+        let err = |e: DrawingAreaErrorKind<_>| anyhow::anyhow!("drawing a plot: {e}");
+        match (plot.log_x, plot.log_y) {
+            (true, true) => {
+                let c = builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale());
+                draw_series(&mut c.map_err(err)?, plot, text, (x0, x1))?;
+            }
+            (true, false) => {
+                let c = builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1);
+                draw_series(&mut c.map_err(err)?, plot, text, (x0, x1))?;
+            }
+            (false, true) => {
+                let c = builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale());
+                draw_series(&mut c.map_err(err)?, plot, text, (x0, x1))?;
+            }
+            (false, false) => {
+                let c = builder.build_cartesian_2d(x0..x1, y0..y1);
+                draw_series(&mut c.map_err(err)?, plot, text, (x0, x1))?;
+            }
         }
         root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
     }
     write_png(path, 800, 600, &pixels)
 }
 
-fn mesh_and_series<X, Y>(
-    chart: &mut ChartContext<'_, BitMapBackend<'_>, Cartesian2d<X, Y>>,
-    plot: &Scatter,
+/// The mesh, every series, the level line and (with text) the legend of `plot`.
+fn draw_series<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    plot: &Plot,
     text: bool,
+    (x0, x1): (f64, f64),
 ) -> Result<()>
 where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
@@ -186,22 +248,43 @@ where
         mesh.x_labels(0).y_labels(0);
     }
     mesh.draw().map_err(err)?;
-    chart
-        .draw_series(
-            plot.points
-                .iter()
-                .map(|&p| Circle::new(p, 4, BLUE.mix(0.6).filled())),
-        )
-        .map_err(err)?;
-    if !plot.front.is_empty() {
-        chart
-            .draw_series(LineSeries::new(
-                plot.front.iter().copied(),
-                RED.stroke_width(2),
-            ))
+    for series in &plot.series {
+        let color = series.color;
+        let finite: Vec<(f64, f64)> = series
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        if series.line {
+            chart
+                .draw_series(LineSeries::new(finite.clone(), color.stroke_width(2)))
+                .map_err(err)?;
+        }
+        let dots = chart
+            .draw_series(finite.iter().map(|&p| Circle::new(p, 5, color.filled())))
             .map_err(err)?;
+        if text {
+            dots.label(series.label.clone())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+        }
+    }
+    if let Some((y, label)) = &plot.level {
+        let line = chart
+            .draw_series(LineSeries::new([(x0, *y), (x1, *y)], BLACK.stroke_width(1)))
+            .map_err(err)?;
+        if text {
+            line.label(label.clone())
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+        }
+    }
+    if text {
         chart
-            .draw_series(plot.front.iter().map(|&p| Circle::new(p, 6, RED.filled())))
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
             .map_err(err)?;
     }
     Ok(())
@@ -231,48 +314,147 @@ fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     write_bytes_atomically(path, &bytes)
 }
 
-/// The three plots: error vs time (Pareto front in red), error vs memory, FPS vs k.
-pub fn write_plots(dir: &Path, results: &[PointResult], base: &Setting) -> Result<()> {
+/// The plots (module docs of `accuracy`): error and PSNR against time with the Pareto front,
+/// time to error of fixed and adaptive sampling with and without denoising, error against
+/// frame time, error against memory, FPS against k. `floor` is the truth's noise floor.
+pub fn write_plots(
+    dir: &Path,
+    results: &[PointResult],
+    extrapolated: &[PointResult],
+    base: &Setting,
+    floor: f64,
+) -> Result<()> {
     let front = pareto_front(&tradeoffs(results));
-    let at = |i: usize| (results[i].total_seconds(), results[i].image_rel_rmse);
-    draw_scatter(
+    let at = |r: &PointResult| (r.total_seconds(), r.image_rel_rmse);
+    let level = (floor > 0.0).then(|| (floor, format!("truth's noise floor {floor:.4}")));
+    let predicted = Series::joined(
+        "ladder, extrapolated (power law)",
+        extrapolated.iter().map(at).collect(),
+        GREY,
+    );
+    draw_plot(
         &dir.join("error_vs_time.png"),
-        &Scatter {
+        &Plot {
             title: "image error vs bake + compression + frame time (Pareto front red)",
             x_label: "seconds",
             y_label: "relative RMSE",
-            points: (0..results.len()).map(at).collect(),
-            front: front.iter().map(|&i| at(i)).collect(),
+            series: vec![
+                Series::dots("measured points", results.iter().map(at).collect(), BLUE),
+                Series::joined(
+                    "Pareto front",
+                    front.iter().map(|&i| at(&results[i])).collect(),
+                    RED,
+                ),
+                Series::dots(
+                    "extrapolated rungs",
+                    extrapolated.iter().map(at).collect(),
+                    GREY,
+                ),
+            ],
             log_x: true,
+            log_y: true,
+            level: level.clone(),
         },
     )?;
-    draw_scatter(
+    let psnr = |r: &PointResult| (r.total_seconds(), r.image_psnr_db);
+    draw_plot(
+        &dir.join("psnr_vs_time.png"),
+        &Plot {
+            title: "PSNR of the tone-mapped image vs time (Pareto front red)",
+            x_label: "seconds",
+            y_label: "PSNR dB",
+            series: vec![
+                Series::dots("measured points", results.iter().map(psnr).collect(), BLUE),
+                Series::joined(
+                    "Pareto front",
+                    front.iter().map(|&i| psnr(&results[i])).collect(),
+                    RED,
+                ),
+            ],
+            log_x: true,
+            log_y: false,
+            level: None,
+        },
+    )?;
+    let curve = |sweep: &str, denoise: bool| -> Vec<(f64, f64)> {
+        results
+            .iter()
+            .filter(|r| r.sweep == sweep && r.setting.denoise == denoise)
+            .map(at)
+            .collect()
+    };
+    draw_plot(
+        &dir.join("time_to_error.png"),
+        &Plot {
+            title: "time to error: fixed (ladder) vs adaptive sampling, raw vs denoised",
+            x_label: "seconds",
+            y_label: "relative RMSE",
+            series: vec![
+                Series::joined("fixed", curve("ladder", false), BLUE),
+                Series::joined("fixed, denoised", curve("ladder", true), GREEN),
+                Series::joined("adaptive", curve("adaptive", false), ORANGE),
+                Series::joined("adaptive, denoised", curve("adaptive", true), PURPLE),
+                predicted,
+            ],
+            log_x: true,
+            log_y: true,
+            level,
+        },
+    )?;
+    write_frame_plots(dir, results, base)
+}
+
+/// Error against frame time (the k × η points), error against memory, FPS against k.
+fn write_frame_plots(dir: &Path, results: &[PointResult], base: &Setting) -> Result<()> {
+    let frame: Vec<(f64, f64)> = results
+        .iter()
+        .filter(|r| r.sweep == "frame" || r.sweep == "k×eta")
+        .map(|r| (r.frame_ms, r.image_rel_rmse))
+        .collect();
+    draw_plot(
+        &dir.join("error_vs_frame.png"),
+        &Plot {
+            title: "image error vs frame time (k × η points)",
+            x_label: "frame ms",
+            y_label: "relative RMSE",
+            series: vec![Series::dots("k × η", frame, BLUE)],
+            log_x: false,
+            log_y: false,
+            level: None,
+        },
+    )?;
+    draw_plot(
         &dir.join("error_vs_memory.png"),
-        &Scatter {
+        &Plot {
             title: "image error vs memory (seed Eq. 2.5)",
             x_label: "KiB",
             y_label: "relative RMSE",
-            points: results
-                .iter()
-                .map(|r| (r.memory_bytes as f64 / 1024.0, r.image_rel_rmse))
-                .collect(),
-            front: Vec::new(),
+            series: vec![Series::dots(
+                "measured points",
+                results
+                    .iter()
+                    .map(|r| (r.memory_bytes as f64 / 1024.0, r.image_rel_rmse))
+                    .collect(),
+                BLUE,
+            )],
             log_x: true,
+            log_y: false,
+            level: None,
         },
     )?;
-    let mut fps: Vec<(f64, f64)> = sweep_of(results, base, "k")
+    let fps: Vec<(f64, f64)> = sweep_of(results, base, "k")
         .map(|r| (f64::from(r.setting.k), 1e3 / r.frame_ms))
         .collect();
-    fps.sort_by(|a, b| a.0.total_cmp(&b.0));
-    draw_scatter(
+    draw_plot(
         &dir.join("fps_vs_k.png"),
-        &Scatter {
+        &Plot {
             title: "frames per second vs PCA terms k",
             x_label: "k",
             y_label: "FPS",
-            points: fps.clone(),
-            front: fps,
+            series: vec![Series::joined("k sweep", fps, RED)],
             log_x: false,
+            log_y: false,
+            level: None,
         },
     )
 }

@@ -4,24 +4,50 @@
 #![forbid(unsafe_code)]
 
 use super::measure::PointResult;
-use super::outputs::{font_available, tradeoffs};
+use super::outputs::{font_available, tradeoffs, write_plots};
 use super::ranking::{pareto_front, rank_steps, Candidate, Step, FREE_FRACTION, MIN_GAIN_DB};
 use super::sweep::Setting;
+use super::tables::{write_adaptive, write_frames, write_ladder};
+use crate::files::write_bytes_atomically;
 use anyhow::Result;
 use std::fmt::Write as _;
+use std::path::Path;
 
-/// What `report.md` is computed from besides the points.
-pub struct ReportContext<'a> {
-    pub scene: &'a str,
-    pub base: &'a Setting,
+/// The sweeps that move one knob away from the base (the ranking is about them).
+const ONE_AT_A_TIME: [&str; 8] = ["k", "eta", "precision", "lookup", "spp", "s", "xy", "zw"];
+
+/// What `report.md` is computed from besides the points (kept in `report-context.txt` so
+/// that `--report-only` can write the same report again, [`super::reread`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReportContext {
+    pub scene: String,
+    pub base: Setting,
     pub truth_line: String,
     pub frame_backend: String,
-    pub dropped: &'a [(Setting, String)],
+    /// The points left out, each as "setting: why".
+    pub dropped: Vec<String>,
     pub cancelled: bool,
     /// Each grid file and the order of its tiles.
     pub grids: Vec<(String, Vec<String>)>,
     pub elapsed_seconds: f64,
     pub budget_seconds: Option<f64>,
+    /// The truth's noise floor ([`super::truth::Truth::image_floor`]).
+    pub floor: f64,
+}
+
+/// Writes the plots and `report.md` into `dir` from the rows; returns the report's text.
+pub fn write_report(
+    dir: &Path,
+    results: &[PointResult],
+    extrapolated: &[PointResult],
+    ctx: &ReportContext,
+) -> Result<String> {
+    if !results.is_empty() {
+        write_plots(dir, results, extrapolated, &ctx.base, ctx.floor)?;
+    }
+    let md = report_markdown(results, extrapolated, ctx)?;
+    write_bytes_atomically(&dir.join("report.md"), md.as_bytes())?;
+    Ok(md)
 }
 
 /// The knobs whose moves are ranked, in the order ties are broken.
@@ -53,24 +79,36 @@ pub fn ranked_steps(
     Some((base_index, paid, free))
 }
 
-/// `report.md`: the conclusions in plain words, computed from `results`.
-pub fn report_markdown(results: &[PointResult], ctx: &ReportContext) -> Result<String> {
+/// `report.md`: the conclusions in plain words, computed from `results` (measured) and
+/// `extrapolated` (the ladder's predicted rungs).
+pub fn report_markdown(
+    results: &[PointResult],
+    extrapolated: &[PointResult],
+    ctx: &ReportContext,
+) -> Result<String> {
     let mut md = String::new();
     write_intro(&mut md, results, ctx)?;
-    let (base, paid, free) = ranked_steps(results, ctx.base).unwrap_or_default();
-    write_ranking(&mut md, results, base, &paid, &free)?;
+    write_ladder(&mut md, results, extrapolated, ctx.floor)?;
+    write_adaptive(&mut md, results)?;
+    write_frames(&mut md, results)?;
+    if results.iter().any(|r| ONE_AT_A_TIME.contains(&r.sweep)) {
+        let (base, paid, free) = ranked_steps(results, &ctx.base).unwrap_or_default();
+        write_ranking(&mut md, results, base, &paid, &free)?;
+    }
     write_pareto(&mut md, results)?;
     if !ctx.dropped.is_empty() {
         writeln!(md, "\n## Points left out to fit the budget\n")?;
-        for (setting, why) in ctx.dropped {
-            writeln!(md, "- {setting}: {why}")?;
+        for line in &ctx.dropped {
+            writeln!(md, "- {line}")?;
         }
     }
     writeln!(md, "\n## Files\n")?;
     writeln!(
         md,
-        "`results.csv` (one row per point, columns in the `slfvk::bench::accuracy` docs), \
-         `error_vs_time.png`, `error_vs_memory.png`, `fps_vs_k.png`."
+        "`results.csv` (one row per point, columns in the `slfvk::bench::accuracy` docs; \
+         `slfvk bench accuracy --report-only DIR` writes this report and the plots again from \
+         it), `error_vs_time.png` (the Pareto front), `psnr_vs_time.png`, \
+         `time_to_error.png`, `error_vs_frame.png`, `error_vs_memory.png`, `fps_vs_k.png`."
     )?;
     for (file, order) in &ctx.grids {
         writeln!(md, "`{file}`: left to right {}.", order.join(", "))?;
@@ -97,6 +135,13 @@ fn write_intro(md: &mut String, results: &[PointResult], ctx: &ReportContext) ->
     )?;
     writeln!(md, "Base setting: {}.", ctx.base)?;
     writeln!(md, "Ground truth: {}.", ctx.truth_line)?;
+    writeln!(
+        md,
+        "The truth's noise floor: image relative RMSE {:.4}, what a perfect light field would \
+         still measure against it (each pixel's paths summed in two halves; the squared \
+         difference of the half means over 4 estimates its noise).",
+        ctx.floor
+    )?;
     writeln!(
         md,
         "Frame times: {}. Error: image PSNR in dB of the tone-mapped image (higher is \

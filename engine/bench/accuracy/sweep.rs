@@ -34,6 +34,9 @@ impl Lookup {
     }
 }
 
+/// The bake knobs of a [`Setting`]: points with equal keys share one bake.
+pub type BakeKey = [u32; 7];
+
 /// Every knob of one point of the sweep.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Setting {
@@ -52,6 +55,13 @@ pub struct Setting {
     /// Maps stored in f16 (else f32).
     pub f16: bool,
     pub lookup: Lookup,
+    /// The planner's samples per point of view-independent shapes, times this (1: the plan's).
+    pub diffuse_scale: u32,
+    /// Adaptive sampling to this relative error per cell, in percent (`--target-error`);
+    /// 0: the fixed samples of `spp`.
+    pub adaptive_pct: u32,
+    /// The raw bake denoised before compression (`compress --denoise on`).
+    pub denoise: bool,
 }
 
 impl Setting {
@@ -68,17 +78,34 @@ impl Setting {
             clusters: 16,
             f16: false,
             lookup: Lookup::Interpolated,
+            diffuse_scale: 1,
+            adaptive_pct: 0,
+            denoise: false,
         }
     }
 
     /// What the bake depends on: points with equal keys share one bake.
-    pub fn bake_key(&self) -> [u32; 5] {
-        [self.spp, self.s, self.xy, self.z, self.w]
+    pub fn bake_key(&self) -> BakeKey {
+        [
+            self.spp,
+            self.s,
+            self.xy,
+            self.z,
+            self.w,
+            self.diffuse_scale,
+            self.adaptive_pct,
+        ]
     }
 
     /// What the compressed file depends on.
-    pub fn compress_key(&self) -> ([u32; 5], u32, u32, bool) {
-        (self.bake_key(), self.k, self.clusters, self.f16)
+    pub fn compress_key(&self) -> (BakeKey, u32, u32, bool, bool) {
+        (
+            self.bake_key(),
+            self.k,
+            self.clusters,
+            self.f16,
+            self.denoise,
+        )
     }
 
     /// Bytes per stored map value.
@@ -102,6 +129,9 @@ impl Setting {
             ("eta", self.clusters != base.clusters),
             ("precision", self.f16 != base.f16),
             ("lookup", self.lookup != base.lookup),
+            ("diffuse_spp", self.diffuse_scale != base.diffuse_scale),
+            ("adaptive", self.adaptive_pct != base.adaptive_pct),
+            ("denoise", self.denoise != base.denoise),
         ];
         for (name, differs) in pairs {
             if differs {
@@ -126,7 +156,17 @@ impl fmt::Display for Setting {
             self.clusters,
             if self.f16 { "f16" } else { "f32" },
             self.lookup.name()
-        )
+        )?;
+        if self.diffuse_scale != 1 {
+            write!(f, " diffuse spp ×{}", self.diffuse_scale)?;
+        }
+        if self.adaptive_pct != 0 {
+            write!(f, " adaptive {}%", self.adaptive_pct)?;
+        }
+        if self.denoise {
+            write!(f, " denoised")?;
+        }
+        Ok(())
     }
 }
 
@@ -134,12 +174,13 @@ impl fmt::Display for Setting {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SweepPoint {
     pub setting: Setting,
-    /// `base`, `k`, `eta`, `precision`, `lookup`, `spp`, `s`, `xy`, `zw` or `k×eta`.
+    /// `base` or a name of [`SWEEPS`].
     pub sweep: &'static str,
 }
 
-/// The names [`sweep_points`] accepts in `only`.
-pub const SWEEPS: [&str; 9] = [
+/// The names `--sweeps` accepts: the one-at-a-time sweeps around the base ([`sweep_points`])
+/// and the phases of the study (`ladder`, `adaptive`, `frame`: [`super::study`]).
+pub const SWEEPS: [&str; 12] = [
     "k",
     "eta",
     "precision",
@@ -149,6 +190,9 @@ pub const SWEEPS: [&str; 9] = [
     "xy",
     "zw",
     "k×eta",
+    "ladder",
+    "adaptive",
+    "frame",
 ];
 
 /// PCA terms of the k sweep (seed Fig. 3.4).
@@ -217,7 +261,7 @@ fn sweeps_around(base: Setting) -> Vec<(&'static str, Vec<Setting>)> {
 /// The estimated cost of one point: its bake (paid once per bake key) and the rest.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PointCost {
-    pub bake_key: [u32; 5],
+    pub bake_key: BakeKey,
     pub bake_seconds: f64,
     /// Compression, the frame and the error evaluation.
     pub other_seconds: f64,
@@ -226,7 +270,7 @@ pub struct PointCost {
 /// Which points fit `budget_seconds` (walked in order; the first point is always kept, since
 /// every other point is measured against it), and the total estimated cost of those kept.
 pub fn fit_budget(costs: &[PointCost], budget_seconds: f64) -> (Vec<bool>, f64) {
-    let mut baked: Vec<[u32; 5]> = Vec::new();
+    let mut baked: Vec<BakeKey> = Vec::new();
     let mut total = 0.0;
     let mut keep = Vec::with_capacity(costs.len());
     for (i, cost) in costs.iter().enumerate() {
@@ -266,7 +310,7 @@ mod tests {
     #[test]
     fn a_shared_bake_is_paid_once_and_a_small_budget_keeps_fewer_points() {
         let cost = |key: u32, bake: f64| PointCost {
-            bake_key: [key, 0, 0, 0, 0],
+            bake_key: [key, 0, 0, 0, 0, 0, 0],
             bake_seconds: bake,
             other_seconds: 1.0,
         };

@@ -12,6 +12,12 @@
 //!   outgoing direction drawn uniformly over the hemisphere of its geometric normal (the
 //!   directions a camera can see, not only the ones this camera sees).
 //!
+//! - **Noise floor.** Each value's paths are also summed in two halves (the first ⌊spp/2⌋
+//!   and the rest); the difference d of the two half means has four times the variance of the
+//!   whole mean (for even spp), so |d|²/4 estimates each pixel's squared noise, and
+//!   [`Truth::image_floor`] = √(Σ_field |d|²/4 / Σ_all |L|²) is the image relative RMSE a
+//!   perfect light field would still measure against this truth: the error floor of the study.
+//!
 //! Every random number is a function of the seed and the pixel or probe index. The cache file
 //! `truth-<key>.bin` carries the key (scene hash, sizes, samples, seed, bounces) and is used
 //! only when the key matches.
@@ -30,7 +36,7 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-const MAGIC: &[u8; 8] = b"SLFVKGT1";
+const MAGIC: &[u8; 8] = b"SLFVKGT2";
 const PROBE_STREAM: u64 = 0x9b0e;
 const TRUTH_STREAM: u64 = 0x7a17;
 /// The shape of a camera hit the light field does not answer.
@@ -66,6 +72,9 @@ pub struct Truth {
     /// Per pixel (row-major, top first): the query when it is a field pixel.
     pub pixels: Vec<Option<FieldQuery>>,
     pub image: Vec<Vec3>,
+    /// Per pixel: the mean of the first half of its paths minus the mean of the second half
+    /// (zero with one path).
+    pub image_half_difference: Vec<Vec3>,
     pub probes: Vec<FieldQuery>,
     pub probe_radiance: Vec<Vec3>,
     /// Paths traced to make it and the seconds it took (when first computed).
@@ -79,6 +88,28 @@ impl Truth {
     /// Paths per second of the path tracer on this scene, as measured by the truth.
     pub fn paths_per_second(&self) -> f64 {
         self.paths as f64 / self.seconds.max(1e-9)
+    }
+
+    /// The image relative RMSE of a perfect light field against this truth (module docs,
+    /// "Noise floor"); 0 with one path per pixel (no estimate).
+    pub fn image_floor(&self) -> f64 {
+        let energy: f64 = self
+            .image
+            .iter()
+            .map(|v| f64::from(v.length_squared()))
+            .sum();
+        let noise: f64 = self
+            .pixels
+            .iter()
+            .zip(&self.image_half_difference)
+            .filter(|(q, _)| q.is_some())
+            .map(|(_, d)| f64::from(d.length_squared()) / 4.0)
+            .sum();
+        if energy > 0.0 {
+            (noise / energy).sqrt()
+        } else {
+            0.0
+        }
     }
 }
 
@@ -122,7 +153,7 @@ pub fn ground_truth(
     let key = cache_key(scene, desc);
     let path = cache_path(dir, key);
     let count = pixel_hits.len() + probe_hits.len();
-    let (values, paths, seconds, cached) = match read_cache(&path, key, count) {
+    let (values, paths, seconds, cached) = match read_cache(&path, key, 2 * count) {
         Some((values, paths, seconds)) => (values, paths, seconds, true),
         None => {
             let (values, paths) = trace_truth(integrator, desc, &pixel_hits, &probe_hits);
@@ -131,10 +162,12 @@ pub fn ground_truth(
             (values, paths, seconds, false)
         }
     };
-    let (image, probe_radiance) = values.split_at(pixel_hits.len());
+    let (means, halves) = values.split_at(count);
+    let (image, probe_radiance) = means.split_at(pixel_hits.len());
     Ok(Truth {
         pixels: pixel_hits.iter().map(field_query).collect(),
         image: image.to_vec(),
+        image_half_difference: halves[..pixel_hits.len()].to_vec(),
         probes: probe_hits.iter().map(|(q, _)| *q).collect(),
         probe_radiance: probe_radiance.to_vec(),
         paths,
@@ -144,7 +177,8 @@ pub fn ground_truth(
 }
 
 /// `desc.spp` paths of L(x→ω) at every camera hit (pixels first, then the probes; a miss is
-/// black), and the paths traced. Sample sequences are seeded by the value's index.
+/// black), then every value's half difference (module docs), and the paths traced. Sample
+/// sequences are seeded by the value's index.
 fn trace_truth(
     integrator: &Integrator<'_>,
     desc: &TruthDesc,
@@ -153,23 +187,33 @@ fn trace_truth(
 ) -> (Vec<Vec3>, u64) {
     let estimate = |index: usize, hit: &SurfaceHit, wo: Vec3| {
         let mut sampler = Sampler::new(hash_words(&[desc.seed, TRUTH_STREAM, index as u64]));
-        let mut sum = Vec3::ZERO;
+        let (mut sum, mut first) = (Vec3::ZERO, Vec3::ZERO);
+        let half = desc.spp / 2;
         for s in 0..desc.spp {
+            if s == half {
+                first = sum;
+            }
             sampler.start(s);
             sum += integrator.radiance_from(hit, wo, &mut sampler);
         }
-        sum / desc.spp as f32
+        let difference = if half == 0 {
+            Vec3::ZERO
+        } else {
+            first / half as f32 - (sum - first) / (desc.spp - half) as f32
+        };
+        (sum / desc.spp as f32, difference)
     };
     let all: Vec<Option<(FieldQuery, SurfaceHit)>> = pixel_hits
         .iter()
         .copied()
         .chain(probe_hits.iter().map(|&h| Some(h)))
         .collect();
-    let values: Vec<Vec3> = all
+    let (mut values, halves): (Vec<Vec3>, Vec<Vec3>) = all
         .par_iter()
         .enumerate()
-        .map(|(i, h)| h.map_or(Vec3::ZERO, |(q, hit)| estimate(i, &hit, q.wo)))
-        .collect();
+        .map(|(i, h)| h.map_or((Vec3::ZERO, Vec3::ZERO), |(q, hit)| estimate(i, &hit, q.wo)))
+        .unzip();
+    values.extend(halves);
     let traced = all.iter().filter(|h| h.is_some()).count() as u64;
     (values, traced * u64::from(desc.spp))
 }
