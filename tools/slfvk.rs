@@ -72,9 +72,11 @@ enum BenchCommand {
     /// Raster renderer FPS offscreen on a camera orbit, per term count (default 1920×1080,
     /// terms 1,2,4,8): frame-time mean/median/p1/p99 and GPU time per pass.
     Fps(app::FpsArgs),
-    /// Accuracy versus time: sweeps bake samples, s, X×Y, Z×W, k, η, f16/f32 and the lookup
-    /// around a base setting, measures each point against a path-traced ground truth and
-    /// writes results.csv, plots, image grids and report.md into --out (--budget-minutes).
+    /// Accuracy versus time: a ladder of settings from draft toward the ground truth's noise
+    /// floor (≈2× bake time per rung, extrapolated past the budget), adaptive vs fixed and raw
+    /// vs denoised, k × η against frame time (or, with --sweeps, one knob at a time around a
+    /// base); writes results.csv, plots, image grids and report.md into --out
+    /// (--budget-minutes); --report-only DIR writes the report again from DIR/results.csv.
     Accuracy(app::AccuracyArgs),
     /// The seed's Table 3.2 for this build: per shape bake and compression time (CPU and
     /// GPU backends); per frame CPU offline render time, GPU FPS, reference render time.

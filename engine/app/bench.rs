@@ -277,7 +277,8 @@ pub struct AccuracyArgs {
     /// Probes of the ground truth.
     #[arg(long, default_value_t = 1024)]
     pub probes: u32,
-    /// Sweeps to run (comma-separated); all when absent.
+    /// What to run (comma-separated): the study's phases `ladder`, `adaptive`, `frame`
+    /// and/or the one-at-a-time sweeps around the base; the three phases when absent.
     #[arg(long, value_delimiter = ',', value_parser = PossibleValuesParser::new(SWEEPS))]
     pub sweeps: Option<Vec<String>>,
     /// Compression backend.

@@ -1,29 +1,43 @@
-//! `slfvk bench accuracy`: what accuracy costs in time. Sweeps the knobs of every stage one at
-//! a time around a base setting (and k × η as a grid), and per point measures the error
-//! against a path-traced ground truth, the time of the bake, the compression and one frame,
-//! and the memory; then writes, in the output folder:
+//! `slfvk bench accuracy`: what accuracy costs in time. By default a *study* ([`study`])
+//! along a log time axis: a ladder of settings from the draft base to the error floor of the
+//! ground truth, each rung about twice the predicted bake time of the one before ([`ladder`]),
+//! extrapolated by a fitted power law where the budget ends first; adaptive sampling at
+//! 16/8/4/2% against the fixed rungs; every rung and adaptive point also denoised before
+//! compression; and a k × η grid on the finest rung for error against frame time. The
+//! one-at-a-time sweeps around the base of earlier versions run when `--sweeps` names them.
+//! Per point it measures the error against a path-traced ground truth, the time of the bake,
+//! the compression and one frame, and the memory; then writes, in the output folder:
 //!
 //! - `results.csv`, one row per point, columns [`outputs::CSV_COLUMNS`]: `index`; `sweep`
-//!   (the sweep that added the point: `base`, `k`, `eta`, `precision`, `lookup`, `spp`, `s`,
-//!   `xy`, `zw`, `k×eta`); the setting (`spp` samples per sub-direction, `s`, `xy` = X = Y,
-//!   `z`, `w`, `k`, `clusters` η, `precision` f32|f16, `lookup` bilinear|nearest); `bake_paths`
-//!   (paths the bake traces), `bake_s`, `bake_reused` (the bake of an earlier point or run
-//!   with the same bake settings; `bake_s` is the time it took then), `compress_s` (the
-//!   backend's stage times), `frame_ms` and `frame_backend` (GPU raster when a device exists,
-//!   else the CPU offline renderer), `memory_bytes` (seed Eq. 2.5 of every shape at the
-//!   precision), `matrix_rel_rmse` (reconstruction vs the bake, glossy shapes),
-//!   `image_rel_rmse`/`image_psnr_db` (reference image: linear relative RMSE, PSNR of the
-//!   tone-mapped image) and `probe_rel_rmse`/`probe_psnr_db` (the probes, alike);
-//! - `error_vs_time.png` (Pareto front marked), `error_vs_memory.png`, `fps_vs_k.png`;
+//!   (what added the point: `ladder`, `adaptive`, `frame` (the study's k × η), or `base`,
+//!   `k`, `eta`, `precision`, `lookup`, `spp`, `s`, `xy`, `zw`, `k×eta`); the setting (`spp`
+//!   samples per sub-direction, `s`, `xy` = X = Y, `z`, `w`, `k`, `clusters` η, `precision`
+//!   f32|f16, `lookup` bilinear|nearest, `diffuse_scale` (the planner's diffuse samples times
+//!   this), `adaptive_pct` (0: fixed samples), `denoise`); `extrapolated` (a ladder rung
+//!   predicted, not measured: time from its path count, error from the fit; other figures
+//!   NaN); `bake_paths` (paths the bake traced), `bake_s`, `bake_reused` (the bake of an
+//!   earlier point or run with the same bake settings; `bake_s` is the time it took then),
+//!   `compress_s` (the backend's stage times, the denoiser's included), `frame_ms` and
+//!   `frame_backend` (GPU raster when a device exists, else the CPU offline renderer),
+//!   `memory_bytes` (seed Eq. 2.5 of every shape at the precision), `matrix_rel_rmse`
+//!   (reconstruction vs the bake, glossy shapes), `image_rel_rmse`/`image_psnr_db` (reference
+//!   image: linear relative RMSE, PSNR of the tone-mapped image) and
+//!   `probe_rel_rmse`/`probe_psnr_db` (the probes, alike);
+//! - `error_vs_time.png` (every point, the Pareto front marked, the extrapolated rungs and the
+//!   truth's floor), `psnr_vs_time.png`, `time_to_error.png` (fixed and adaptive, raw and
+//!   denoised), `error_vs_frame.png` (k × η), `error_vs_memory.png`, `fps_vs_k.png`;
 //! - `grid_k.png` (renders across k, seed Fig. 3.4) and `grid_s.png` (across s, Fig. 3.5);
-//! - `report.md` ([`report`]): which settings buy the most accuracy per second and the Pareto
-//!   front, judged by the pure functions of [`ranking`] from the rows.
+//! - `report.md` ([`report`], [`tables`]): the ladder and its fit, adaptive against fixed,
+//!   error against frame time, the Pareto front, and with the one-at-a-time sweeps which
+//!   settings buy the most accuracy per second ([`ranking`]); and `report-context.txt`, what
+//!   the report needs besides the rows, so `--report-only DIR` ([`reread`]) writes the same
+//!   report and plots again from `results.csv`.
 //!
 //! The ground truth ([`truth`]) is cached in the folder by scene hash and settings, bakes in
 //! `bakes/` by their settings hash, so a second run re-measures compression and frames only.
-//! `--budget-minutes` plans the sweep to fit: each point's cost is estimated from its plan's
+//! `--budget-minutes` plans the run to fit: each point's cost is estimated from its plan's
 //! path count and the path throughput the truth measured, compression from a cost model
-//! fitted on the base point; points that do not fit are left out and listed. Every point is
+//! fitted on the first point; points that do not fit are left out and listed. Every point is
 //! compressed by [`crate::pipeline::compress_file`] (the crate's one compression loop). Ctrl-C
 //! stops after the current point (or inside its bake or compression) and writes everything for
 //! the points done.
@@ -55,8 +69,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 use study::{
-    ladder_of, phase_deadlines, run_adaptive, run_k_eta, run_ladder, Outcome, Runner, StudyRun,
-    PHASES,
+    chosen_phases, ladder_of, phase_deadline, run_adaptive, run_k_eta, run_ladder, Outcome, Runner,
+    StudyRun, PHASES,
 };
 use sweep::{fit_budget, sweep_points, PointCost, Setting, SweepPoint};
 use truth::{ground_truth, Truth, TruthDesc};
@@ -149,12 +163,11 @@ pub fn run_accuracy(
         seconds: params.budget_seconds.unwrap_or(f64::INFINITY),
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let device = match (params.compress, params.frame) {
-        (Backend::Cpu, Backend::Cpu) => None,
-        _ => Some(device_or_default(params.device.as_ref())?),
-    };
+    let device = (params.compress, params.frame) != (Backend::Cpu, Backend::Cpu);
+    let device = device
+        .then(|| device_or_default(params.device.as_ref()))
+        .transpose()?;
     let (truth, truth_line) = measure_truth(scene, params, out)?;
-    let throughput = truth.paths_per_second();
     let frame_backend = frame_backend_name(params.frame, device.as_ref());
     let ctx = PointContext {
         scene,
@@ -171,12 +184,12 @@ pub fn run_accuracy(
     let mut runner = Runner {
         ctx: &ctx,
         budget: &budget,
-        throughput,
+        throughput: truth.paths_per_second(),
         model: CostModel::PRIOR,
         run: StudyRun::default(),
         bar: progress_bar(params.progress),
     };
-    let mut dropped = run_sweeps(&mut runner, scene, params, throughput)?;
+    let mut dropped = run_sweeps(&mut runner, scene, params)?;
     run_phases(&mut runner, params)?;
     runner.bar.finish_and_clear();
     let run = runner.run;
@@ -206,7 +219,6 @@ fn run_sweeps(
     runner: &mut Runner,
     scene: &Scene,
     params: &AccuracyParams,
-    throughput: f64,
 ) -> Result<Vec<(Setting, String)>> {
     let Some(names) = &params.sweeps else {
         return Ok(Vec::new());
@@ -221,7 +233,7 @@ fn run_sweeps(
     }
     let points = sweep_points(params.base, Some(&old));
     let SweepPlan { queue, dropped } =
-        plan_sweep(scene, params, &points, throughput, runner.budget)?;
+        plan_sweep(scene, params, &points, runner.throughput, runner.budget)?;
     for point in queue {
         if runner.try_point(point, runner.budget.seconds)? == Outcome::Cancelled {
             break;
@@ -232,13 +244,14 @@ fn run_sweeps(
 
 /// The phases of [`study`] that `params.sweeps` names (all without it), each to its deadline.
 fn run_phases(runner: &mut Runner, params: &AccuracyParams) -> Result<()> {
-    let only = params.sweeps.as_deref();
-    let (now, left) = (runner.budget.elapsed(), runner.budget.seconds);
-    let left = left - now;
-    for (phase, deadline) in phase_deadlines(only, now, left) {
+    let phases = chosen_phases(params.sweeps.as_deref());
+    for (i, &(phase, share)) in phases.iter().enumerate() {
         if runner.run.cancelled {
             break;
         }
+        let now = runner.budget.elapsed();
+        let shares_left: f64 = phases[i..].iter().map(|p| p.1).sum();
+        let deadline = phase_deadline(now, runner.budget.seconds - now, share, shares_left);
         match phase {
             "ladder" => {
                 let rungs =

@@ -279,15 +279,26 @@ where
         }
     }
     if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(err)?;
+        draw_legend(chart)?;
     }
     Ok(())
+}
+
+/// The legend of the labelled series, top right.
+fn draw_legend<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("drawing a legend: {e}"))
 }
 
 /// Each point's time and image error, in order: what the front and the ranking compare.
@@ -324,14 +335,50 @@ pub fn write_plots(
     base: &Setting,
     floor: f64,
 ) -> Result<()> {
+    let level = (floor > 0.0).then(|| (floor, format!("truth's noise floor {floor:.4}")));
+    write_front_plots(dir, results, extrapolated, level.clone())?;
+    let at = |r: &PointResult| (r.total_seconds(), r.image_rel_rmse);
+    let curve = |sweep: &str, denoise: bool| -> Vec<(f64, f64)> {
+        results
+            .iter()
+            .filter(|r| r.sweep == sweep && r.setting.denoise == denoise)
+            .map(at)
+            .collect()
+    };
+    draw_plot(
+        &dir.join("time_to_error.png"),
+        &Plot {
+            title: "time to error: fixed (ladder) vs adaptive sampling, raw vs denoised",
+            x_label: "seconds",
+            y_label: "relative RMSE",
+            series: vec![
+                Series::joined("fixed", curve("ladder", false), BLUE),
+                Series::joined("fixed, denoised", curve("ladder", true), GREEN),
+                Series::joined("adaptive", curve("adaptive", false), ORANGE),
+                Series::joined("adaptive, denoised", curve("adaptive", true), PURPLE),
+                Series::joined(
+                    "ladder, extrapolated (power law)",
+                    extrapolated.iter().map(at).collect(),
+                    GREY,
+                ),
+            ],
+            log_x: true,
+            log_y: true,
+            level,
+        },
+    )?;
+    write_frame_plots(dir, results, base)
+}
+
+/// Error and PSNR against time, the Pareto front (by error) marked.
+fn write_front_plots(
+    dir: &Path,
+    results: &[PointResult],
+    extrapolated: &[PointResult],
+    level: Option<(f64, String)>,
+) -> Result<()> {
     let front = pareto_front(&tradeoffs(results));
     let at = |r: &PointResult| (r.total_seconds(), r.image_rel_rmse);
-    let level = (floor > 0.0).then(|| (floor, format!("truth's noise floor {floor:.4}")));
-    let predicted = Series::joined(
-        "ladder, extrapolated (power law)",
-        extrapolated.iter().map(at).collect(),
-        GREY,
-    );
     draw_plot(
         &dir.join("error_vs_time.png"),
         &Plot {
@@ -353,7 +400,7 @@ pub fn write_plots(
             ],
             log_x: true,
             log_y: true,
-            level: level.clone(),
+            level,
         },
     )?;
     let psnr = |r: &PointResult| (r.total_seconds(), r.image_psnr_db);
@@ -375,33 +422,7 @@ pub fn write_plots(
             log_y: false,
             level: None,
         },
-    )?;
-    let curve = |sweep: &str, denoise: bool| -> Vec<(f64, f64)> {
-        results
-            .iter()
-            .filter(|r| r.sweep == sweep && r.setting.denoise == denoise)
-            .map(at)
-            .collect()
-    };
-    draw_plot(
-        &dir.join("time_to_error.png"),
-        &Plot {
-            title: "time to error: fixed (ladder) vs adaptive sampling, raw vs denoised",
-            x_label: "seconds",
-            y_label: "relative RMSE",
-            series: vec![
-                Series::joined("fixed", curve("ladder", false), BLUE),
-                Series::joined("fixed, denoised", curve("ladder", true), GREEN),
-                Series::joined("adaptive", curve("adaptive", false), ORANGE),
-                Series::joined("adaptive, denoised", curve("adaptive", true), PURPLE),
-                predicted,
-            ],
-            log_x: true,
-            log_y: true,
-            level,
-        },
-    )?;
-    write_frame_plots(dir, results, base)
+    )
 }
 
 /// Error against frame time (the k × η points), error against memory, FPS against k.

@@ -1,21 +1,22 @@
 //! The study that spans from draft to converged ([`super::ladder`]): its three phases, each
 //! given a share of the budget left after the ground truth, run in order:
 //!
-//! 1. **ladder** (60%): the rungs from the base setting toward the floor rung, each measured
+//! 1. **ladder** (50%): the rungs from the base setting toward the floor rung, each measured
 //!    as baked and, with `denoise`, denoised before compression (the same bake). The ladder
 //!    stops at the first rung whose estimate does not fit its share; the rungs from there to
 //!    the floor rung are *extrapolated*: their time from their path count at the bake
 //!    throughput the measured rungs achieved, their error from the power law fitted on the
 //!    measured rungs ([`super::ladder::fit_power_law`]), flagged in the CSV and the report.
-//! 2. **adaptive** (25%): `--target-error`-style bakes at 16%, 8%, 4% and 2% on the grid of
-//!    the finest measured rung whose least adaptive cost fits a quarter of the share (else the
-//!    base's), with the draft's samples per estimate; each also denoised. Their cost is
+//! 2. **adaptive** (35%): `--target-error`-style bakes at 16%, 8%, 4% and 2% on the finest
+//!    grid (of the measured rungs', the base's, and two coarser) whose least adaptive cost
+//!    fits a quarter of the share, with the base's samples per estimate; each also denoised. Their cost is
 //!    estimated from the minimum batches, then from the paths the previous target took
 //!    (×(previous / next target)², the error of a mean falling as 1/√paths).
 //! 3. **frame** (15%): k ∈ {1, 3, 9} × η ∈ {1, 4, 64} on the finest measured rung's bake
 //!    (compression and a timed frame each): error against frame time.
 //!
-//! A phase left out by `--sweeps` gives its share to the others. The first point always runs.
+//! A phase left out by `--sweeps` gives its share to the others, and the time a phase leaves
+//! unused passes on to the phases after it. The first point always runs.
 #![forbid(unsafe_code)]
 
 use super::ladder::{fit_power_law, ladder, LadderCaps, PowerLaw};
@@ -31,7 +32,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 /// The phases of the study, in order, and their shares of the budget.
-pub const PHASES: [(&str, f64); 3] = [("ladder", 0.6), ("adaptive", 0.25), ("frame", 0.15)];
+pub const PHASES: [(&str, f64); 3] = [("ladder", 0.5), ("adaptive", 0.35), ("frame", 0.15)];
 /// Targets of the adaptive phase, in percent.
 pub const TARGETS: [u32; 4] = [16, 8, 4, 2];
 
@@ -59,7 +60,8 @@ pub struct StudyRun {
     pub law: Option<PowerLaw>,
 }
 
-/// Measures points against the budget, fitting the cost model on the first.
+/// Measures points against the budget, fitting the cost model on the first; bakes are
+/// estimated at the throughput the bakes so far achieved (the truth's before the first).
 pub struct Runner<'a> {
     pub ctx: &'a PointContext<'a>,
     pub budget: &'a Budget,
@@ -84,10 +86,11 @@ impl Runner<'_> {
         let plan = plan_for(self.ctx.scene, setting, self.ctx.seed)?;
         let key = setting.bake_key();
         let baked = self.run.results.iter().any(|r| r.setting.bake_key() == key);
+        let throughput = bake_throughput(&self.run.results).unwrap_or(self.throughput);
         let bake = if baked {
             0.0
         } else {
-            self.predicted_paths(setting, &plan) / self.throughput.max(1.0)
+            self.predicted_paths(setting, &plan) / throughput.max(1.0)
         };
         let other = compress_units(&plan) * self.model.seconds_per_unit + self.model.fixed;
         Ok(bake + if setting.denoise { 2.0 * other } else { other })
@@ -182,23 +185,20 @@ impl Runner<'_> {
     }
 }
 
-/// The phases named in `only` (all when `None`) with their deadlines: cumulative shares of
-/// the `left` seconds from `now`.
-pub fn phase_deadlines(only: Option<&[String]>, now: f64, left: f64) -> Vec<(&'static str, f64)> {
-    let chosen: Vec<(&str, f64)> = PHASES
+/// The phases named in `only` (all when `None`), in order, each with its share of the budget.
+pub fn chosen_phases(only: Option<&[String]>) -> Vec<(&'static str, f64)> {
+    PHASES
         .iter()
         .copied()
         .filter(|(name, _)| only.is_none_or(|o| o.iter().any(|n| n == name)))
-        .collect();
-    let total: f64 = chosen.iter().map(|p| p.1).sum();
-    let mut at = now;
-    chosen
-        .into_iter()
-        .map(|(name, share)| {
-            at += left * share / total;
-            (name, at)
-        })
         .collect()
+}
+
+/// The deadline (seconds since the start) of a phase of `share` that starts at `now` with
+/// `left` seconds of the budget and `shares_left` the shares of it and the phases after it:
+/// what an earlier phase did not use passes on to the later ones.
+pub fn phase_deadline(now: f64, left: f64, share: f64, shares_left: f64) -> f64 {
+    now + left.max(0.0) * share / shares_left.max(f64::MIN_POSITIVE)
 }
 
 /// Runs the ladder phase: rungs until one does not fit `deadline`, then the rest predicted.
@@ -286,28 +286,42 @@ fn predicted(
     })
 }
 
-/// The grid the adaptive phase samples: the finest measured rung whose least adaptive cost
-/// (at 16%, the draft's samples per estimate) fits a quarter of `seconds`; the first rung
-/// when none does.
+/// The grid the adaptive phase samples: the finest of the measured rungs' grids and two
+/// coarser than the base (X×Y and Z×W halved once and twice) whose least adaptive cost (at
+/// 16%, the base's samples per estimate) fits a quarter of `seconds`; the coarsest when
+/// none does. (The stop rule's minimum is 8 batches of 32 paths per cell, 64× a draft glossy
+/// cell's 4: on the draft grid itself the first target costs minutes here.)
 fn adaptive_grid(runner: &Runner, base: &Setting, seconds: f64) -> Result<Setting> {
-    let mut chosen = None;
-    for r in ladder_rows(&runner.run.results) {
-        let candidate = Setting {
-            spp: base.spp,
-            s: base.s,
-            diffuse_scale: 1,
-            adaptive_pct: TARGETS[0],
-            denoise: false,
-            ..r.setting
-        };
-        if chosen.is_none() || runner.estimate(&candidate)? <= 0.25 * seconds {
-            chosen = Some(candidate);
+    let start = Setting {
+        adaptive_pct: TARGETS[0],
+        denoise: false,
+        diffuse_scale: 1,
+        ..*base
+    };
+    let halved = |s: Setting| Setting {
+        xy: (s.xy / 2).max(8),
+        z: (s.z / 2).max(4),
+        w: (s.w / 2).max(2),
+        ..s
+    };
+    let mut candidates = vec![halved(halved(start)), halved(start), start];
+    for r in ladder_rows(&runner.run.results).skip(1) {
+        candidates.push(Setting {
+            xy: r.setting.xy,
+            z: r.setting.z,
+            w: r.setting.w,
+            k: r.setting.k,
+            clusters: r.setting.clusters,
+            ..start
+        });
+    }
+    let mut chosen = candidates[0];
+    for candidate in candidates {
+        if runner.estimate(&candidate)? <= 0.25 * seconds {
+            chosen = candidate;
         }
     }
-    Ok(chosen.unwrap_or(Setting {
-        adaptive_pct: TARGETS[0],
-        ..*base
-    }))
+    Ok(chosen)
 }
 
 /// Runs the adaptive phase from `start` to `deadline` (seconds since the start).

@@ -47,7 +47,8 @@ pub fn write_ladder(
         md,
         "Each rung doubles the predicted bake time (paths, X×Y, Z×W in turn; k and η grow \
          with the grid). Time: bake + compression + one frame. Denoised: the same bake, \
-         filtered before compression (its time includes the filter).\n"
+         filtered before compression with the denoiser's defaults (diffuse shapes only; its \
+         time includes the filter).\n"
     )?;
     writeln!(
         md,
