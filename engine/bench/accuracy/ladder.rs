@@ -9,9 +9,15 @@
 //!    s becomes 2 with half the samples instead: the same ×2 paths, spread over sub-directions
 //!    against aliasing of the direction cells), and the diffuse shapes' samples double while
 //!    they are below the truth's;
-//! 2. **X×Y**: the side grows by √2 (twice the texels), and η doubles with it (as many rows
-//!    per cluster);
-//! 3. **Z×W**: W, then Z, doubles (twice the directions), and k grows by one term.
+//! 2. **X×Y**: the side grows by √2 (twice the texels);
+//! 3. **Z×W**: W, then Z, doubles (twice the directions).
+//!
+//! With every move the compression grows too: η doubles (at most [`LadderCaps::clusters`] and
+//! a quarter of the rows, X·Y/4) and k gains a term (at most [`LadderCaps::k`]). Compression
+//! costs little next to the bake (a fraction of a second at the draft's size), and measured
+//! on the built-in scene it, not the bake, limited the error of rungs that scaled η only with
+//! X×Y and k only with Z×W (k = 9, η = 64 on one bake: relative RMSE 0.025 against 0.031 at
+//! k = 5, η = 32).
 //!
 //! Every move about doubles the predicted bake time; a move that raises it by less than
 //! [`MIN_STEP`] (a knob that no shape of the scene uses, e.g. Z×W without glossy shapes) is
@@ -57,8 +63,8 @@ pub struct LadderCaps {
 }
 
 impl LadderCaps {
-    /// The `final` preset's resolution (X×Y 128², Z×W 64×32, k 8 from the draft's 4 after four
-    /// Z×W moves, η 256) and the truth's `truth_spp`.
+    /// The `final` preset's resolution (X×Y 128², Z×W 64×32), k up to 16 and η up to 256,
+    /// and the truth's `truth_spp`.
     pub fn new(truth_spp: u32, diffuse_spp: u32) -> Self {
         Self {
             truth_spp,
@@ -85,8 +91,23 @@ impl LadderCaps {
     }
 }
 
-/// One move of the ladder applied to `s`; `false` when the knob is at its cap already.
+/// One move of the ladder applied to `s` (and the compression grown with it); `false` when
+/// the knob is at its cap already (then nothing changes).
 fn apply_move(which: usize, s: &mut Setting, caps: &LadderCaps) -> bool {
+    let moved = move_knob(which, s, caps);
+    if moved {
+        let rows_cap = (s.xy * s.xy / 4).max(1);
+        s.clusters = (s.clusters * 2)
+            .min(caps.clusters)
+            .min(rows_cap)
+            .max(s.clusters);
+        s.k = (s.k + 1).min(caps.k);
+    }
+    moved
+}
+
+/// The bake knob of move `which` ([`apply_move`]).
+fn move_knob(which: usize, s: &mut Setting, caps: &LadderCaps) -> bool {
     match which {
         0 => {
             if caps.paths_done(s) {
@@ -111,7 +132,6 @@ fn apply_move(which: usize, s: &mut Setting, caps: &LadderCaps) -> bool {
             }
             let grown = (f64::from(s.xy) * std::f64::consts::SQRT_2).round() as u32;
             s.xy = grown.clamp(s.xy + 1, caps.xy);
-            s.clusters = (s.clusters * 2).min(caps.clusters);
             true
         }
         _ => {
@@ -125,7 +145,6 @@ fn apply_move(which: usize, s: &mut Setting, caps: &LadderCaps) -> bool {
             } else {
                 s.w = (s.w * 2).min(caps.w);
             }
-            s.k = (s.k + 1).min(caps.k);
             true
         }
     }

@@ -45,8 +45,8 @@ pub fn write_ladder(
     )?;
     writeln!(
         md,
-        "Each rung doubles the predicted bake time (paths, X×Y, Z×W in turn; k and η grow \
-         with the grid). Time: bake + compression + one frame. Denoised: the same bake, \
+        "Each rung doubles the predicted bake time (paths, X×Y, Z×W in turn; k gains a term and \
+         η doubles with every rung). Time: bake + compression + one frame. Denoised: the same bake, \
          filtered before compression with the denoiser's defaults (diffuse shapes only; its \
          time includes the filter).\n"
     )?;
