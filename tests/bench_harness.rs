@@ -548,6 +548,13 @@ fn the_study_runs_the_ladder_adaptive_and_frame_phases_and_its_report_is_reprodu
         );
     }
     assert!(report.extrapolated.iter().all(|r| r.extrapolated));
+    let adaptive = |fixed: bool| {
+        report
+            .results
+            .iter()
+            .any(|r| r.sweep == "adaptive" && (r.setting.adaptive_pct == 0) == fixed)
+    };
+    assert!(adaptive(true) && adaptive(false), "{}", report.report_md);
     eprintln!(
         "{measured} rungs, {} extrapolated, {} adaptive, {} frame points",
         report.extrapolated.len(),

@@ -90,13 +90,15 @@ impl std::fmt::Display for AccuracyReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "{} points measured{}, {} left out; wrote {}/results.csv, plots, grids and report.md",
+            "{} points measured{}, {} rungs extrapolated, {} left out; wrote {}/results.csv, \
+             plots, grids and report.md",
             self.results.len(),
             if self.cancelled {
                 " (stopped by Ctrl-C)"
             } else {
                 ""
             },
+            self.extrapolated.len(),
             self.dropped.len(),
             self.out.display()
         )?;
@@ -245,6 +247,7 @@ fn run_sweeps(
 /// The phases of [`study`] that `params.sweeps` names (all without it), each to its deadline.
 fn run_phases(runner: &mut Runner, params: &AccuracyParams) -> Result<()> {
     let phases = chosen_phases(params.sweeps.as_deref());
+    let rungs = ladder_of(runner.ctx.scene, params.base, params.truth.spp, params.seed)?;
     for (i, &(phase, share)) in phases.iter().enumerate() {
         if runner.run.cancelled {
             break;
@@ -253,15 +256,20 @@ fn run_phases(runner: &mut Runner, params: &AccuracyParams) -> Result<()> {
         let shares_left: f64 = phases[i..].iter().map(|p| p.1).sum();
         let deadline = phase_deadline(now, runner.budget.seconds - now, share, shares_left);
         match phase {
-            "ladder" => {
-                let rungs =
-                    ladder_of(runner.ctx.scene, params.base, params.truth.spp, params.seed)?;
-                run_ladder(runner, &rungs, params.denoise, deadline)?;
-            }
+            "ladder" => run_ladder(runner, &rungs, params.denoise, deadline)?,
             "adaptive" => run_adaptive(runner, &params.base, params.denoise, deadline)?,
             _ => run_k_eta(runner, &params.base, deadline)?,
         }
     }
+    if phases.iter().any(|p| p.0 == "ladder") && !runner.run.cancelled {
+        let whole = runner.budget.seconds;
+        run_ladder(runner, &rungs, params.denoise, whole)?;
+    }
+    let measured = &runner.run.results;
+    runner
+        .run
+        .skipped
+        .retain(|(s, _)| !measured.iter().any(|r| r.setting == *s));
     Ok(())
 }
 

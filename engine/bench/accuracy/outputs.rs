@@ -163,6 +163,7 @@ struct Plot<'a> {
 const GREY: RGBColor = RGBColor(140, 140, 140);
 const ORANGE: RGBColor = RGBColor(230, 140, 0);
 const PURPLE: RGBColor = RGBColor(140, 60, 200);
+const BROWN: RGBColor = RGBColor(140, 80, 20);
 
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -338,10 +339,13 @@ pub fn write_plots(
     let level = (floor > 0.0).then(|| (floor, format!("truth's noise floor {floor:.4}")));
     write_front_plots(dir, results, extrapolated, level.clone())?;
     let at = |r: &PointResult| (r.total_seconds(), r.image_rel_rmse);
-    let curve = |sweep: &str, denoise: bool| -> Vec<(f64, f64)> {
+    // (sweep, adaptive, denoised): the ladder's rungs, and the adaptive phase's fixed and
+    // adaptive points.
+    let curve = |sweep: &str, adaptive: bool, denoise: bool| -> Vec<(f64, f64)> {
         results
             .iter()
             .filter(|r| r.sweep == sweep && r.setting.denoise == denoise)
+            .filter(|r| (r.setting.adaptive_pct > 0) == adaptive)
             .map(at)
             .collect()
     };
@@ -352,10 +356,24 @@ pub fn write_plots(
             x_label: "seconds",
             y_label: "relative RMSE",
             series: vec![
-                Series::joined("fixed", curve("ladder", false), BLUE),
-                Series::joined("fixed, denoised", curve("ladder", true), GREEN),
-                Series::joined("adaptive", curve("adaptive", false), ORANGE),
-                Series::joined("adaptive, denoised", curve("adaptive", true), PURPLE),
+                Series::joined("fixed, ladder", curve("ladder", false, false), BLUE),
+                Series::joined(
+                    "fixed, ladder, denoised",
+                    curve("ladder", false, true),
+                    GREEN,
+                ),
+                Series::joined(
+                    "fixed, adaptive's grid",
+                    curve("adaptive", false, false),
+                    RED,
+                ),
+                Series::joined(
+                    "fixed, adaptive's grid, denoised",
+                    curve("adaptive", false, true),
+                    BROWN,
+                ),
+                Series::joined("adaptive", curve("adaptive", true, false), ORANGE),
+                Series::joined("adaptive, denoised", curve("adaptive", true, true), PURPLE),
                 Series::joined(
                     "ladder, extrapolated (power law)",
                     extrapolated.iter().map(at).collect(),

@@ -39,14 +39,25 @@ pub fn report_only(dir: &Path) -> Result<String> {
     write_report(dir, &results, &extrapolated, &ctx)
 }
 
-/// A field of `path` at `line`, column `column`, parsed, or an error naming all three.
+/// A field of `path` at `line`, column `column` (from 0) of `results.csv`'s columns, parsed,
+/// or an error naming all three.
 fn field<T: std::str::FromStr>(path: &Path, line: usize, column: usize, text: &str) -> Result<T> {
+    named_field(path, line, column, CSV_COLUMNS[column], text)
+}
+
+/// [`field`] for a column named `name`, at `column` (from 0) of its line.
+fn named_field<T: std::str::FromStr>(
+    path: &Path,
+    line: usize,
+    column: usize,
+    name: &str,
+    text: &str,
+) -> Result<T> {
     text.parse().ok().with_context(|| {
         format!(
-            "{}: line {line}, column {} ({}): {text:?} is not a valid value",
+            "{}: line {line}, column {} ({name}): {text:?} is not a valid value",
             path.display(),
             column + 1,
-            CSV_COLUMNS.get(column).copied().unwrap_or("?")
         )
     })
 }
@@ -54,7 +65,8 @@ fn field<T: std::str::FromStr>(path: &Path, line: usize, column: usize, text: &s
 /// The setting in `fields[first..first + 12]` (the columns `spp` to `denoise`).
 fn parse_setting(path: &Path, line: usize, fields: &[&str], first: usize) -> Result<Setting> {
     let at = |i: usize| fields[first + i];
-    let number = |i: usize| field::<u32>(path, line, first + i, at(i));
+    let number =
+        |i: usize| -> Result<u32> { named_field(path, line, first + i, CSV_COLUMNS[2 + i], at(i)) };
     let f16 = match at(7) {
         "f16" => true,
         "f32" => false,
@@ -85,7 +97,7 @@ fn parse_setting(path: &Path, line: usize, fields: &[&str], first: usize) -> Res
         lookup,
         diffuse_scale: number(9)?,
         adaptive_pct: number(10)?,
-        denoise: field(path, line, first + 11, at(11))?,
+        denoise: named_field(path, line, first + 11, "denoise", at(11))?,
     })
 }
 
@@ -222,8 +234,7 @@ pub fn read_context(path: &Path) -> Result<ReportContext> {
                         path.display()
                     );
                 }
-                ctx.base = parse_setting(path, n, &fields, 0)
-                    .with_context(|| format!("{}: line {n} (base)", path.display()))?;
+                ctx.base = parse_setting(path, n, &fields, 0)?;
             }
             "truth_line" => ctx.truth_line = value.into(),
             "frame_backend" => ctx.frame_backend = value.into(),

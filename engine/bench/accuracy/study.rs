@@ -9,14 +9,18 @@
 //!    measured rungs ([`super::ladder::fit_power_law`]), flagged in the CSV and the report.
 //! 2. **adaptive** (35%): `--target-error`-style bakes at 16%, 8%, 4% and 2% on the finest
 //!    grid (of the measured rungs', the base's, and two coarser) whose least adaptive cost
-//!    fits a quarter of the share, with the base's samples per estimate; each also denoised. Their cost is
+//!    fits a quarter of the share, with the base's samples per estimate; each also denoised.
+//!    Before them, fixed bakes on the same grid at 1, 4, 16 and 64 times the base's samples
+//!    ([`FIXED_SCALES`], `adaptive_pct` 0): fixed against adaptive at equal grid. Their cost is
 //!    estimated from the minimum batches, then from the paths the previous target took
 //!    (×(previous / next target)², the error of a mean falling as 1/√paths).
 //! 3. **frame** (15%): k ∈ {1, 3, 9} × η ∈ {1, 4, 64} on the finest measured rung's bake
 //!    (compression and a timed frame each): error against frame time.
 //!
 //! A phase left out by `--sweeps` gives its share to the others, and the time a phase leaves
-//! unused passes on to the phases after it. The first point always runs.
+//! unused passes on to the phases after it; what the last phase leaves goes back to the
+//! ladder, which goes on with its next rungs against the whole budget. The first point always
+//! runs.
 #![forbid(unsafe_code)]
 
 use super::ladder::{fit_power_law, ladder, LadderCaps, PowerLaw};
@@ -35,6 +39,10 @@ use std::time::Instant;
 pub const PHASES: [(&str, f64); 3] = [("ladder", 0.5), ("adaptive", 0.35), ("frame", 0.15)];
 /// Targets of the adaptive phase, in percent.
 pub const TARGETS: [u32; 4] = [16, 8, 4, 2];
+/// The fixed points the adaptive phase compares against on its grid: the base's samples
+/// (glossy and diffuse) times these; ×64 is a glossy draft cell's 256 paths, the stop rule's
+/// minimum.
+pub const FIXED_SCALES: [u32; 4] = [1, 4, 16, 64];
 
 /// The ladder of `base` on `scene` (costs by path count) toward the floor of a truth of
 /// `truth_spp` paths.
@@ -202,6 +210,8 @@ pub fn phase_deadline(now: f64, left: f64, share: f64, shares_left: f64) -> f64 
 }
 
 /// Runs the ladder phase: rungs until one does not fit `deadline`, then the rest predicted.
+/// Called again with a later deadline it goes on from the first rung not measured (and
+/// predicts the rest again).
 pub fn run_ladder(
     runner: &mut Runner,
     rungs: &[Setting],
@@ -210,11 +220,13 @@ pub fn run_ladder(
 ) -> Result<()> {
     let mut measured = 0;
     for &rung in rungs {
-        if !runner.point_and_twin("ladder", rung, denoise, deadline)? {
+        let done = runner.run.results.iter().any(|r| r.setting == rung);
+        if !done && !runner.point_and_twin("ladder", rung, denoise, deadline)? {
             break;
         }
         measured += 1;
     }
+    runner.run.extrapolated.clear();
     if runner.run.cancelled || measured == rungs.len() {
         return Ok(());
     }
@@ -332,6 +344,17 @@ pub fn run_adaptive(
     deadline: f64,
 ) -> Result<()> {
     let grid = adaptive_grid(runner, base, deadline - runner.budget.elapsed())?;
+    for scale in FIXED_SCALES {
+        let fixed = Setting {
+            adaptive_pct: 0,
+            spp: grid.spp * scale,
+            diffuse_scale: scale,
+            ..grid
+        };
+        if !runner.point_and_twin("adaptive", fixed, denoise, deadline)? {
+            break;
+        }
+    }
     for target in TARGETS {
         let setting = Setting {
             adaptive_pct: target,

@@ -140,6 +140,10 @@ pub fn write_adaptive(md: &mut String, results: &[PointResult]) -> Result<()> {
         .iter()
         .filter(|r| r.sweep == "adaptive" && !r.setting.denoise)
         .collect();
+    let target = |r: &PointResult| match r.setting.adaptive_pct {
+        0 => "fixed".to_string(),
+        pct => format!("{pct}%"),
+    };
     if adaptive.is_empty() {
         return Ok(());
     }
@@ -149,8 +153,8 @@ pub fn write_adaptive(md: &mut String, results: &[PointResult]) -> Result<()> {
     )?;
     writeln!(
         md,
-        "`--target-error` bakes on one grid of the ladder (`time_to_error.png` draws them \
-         against the fixed rungs above).\n"
+        "`--target-error` bakes and fixed bakes (1, 4, 16, 64 × the base's samples) on one \
+         grid (`time_to_error.png` draws both against the ladder's rungs).\n"
     )?;
     writeln!(
         md,
@@ -160,8 +164,8 @@ pub fn write_adaptive(md: &mut String, results: &[PointResult]) -> Result<()> {
     for r in adaptive {
         writeln!(
             md,
-            "| {}% | {:.2} | {} | {:.2} | {:.4} | {} | {} |",
-            r.setting.adaptive_pct,
+            "| {} | {:.2} | {} | {:.2} | {:.4} | {} | {} |",
+            target(r),
             r.total_seconds(),
             r.bake_paths,
             r.image_psnr_db,
@@ -177,13 +181,14 @@ pub fn write_adaptive(md: &mut String, results: &[PointResult]) -> Result<()> {
             .min_by(|a, b| a.image_rel_rmse.total_cmp(&b.image_rel_rmse))
             .map(|r| (r.image_rel_rmse, r.total_seconds()))
     };
-    let fixed = best(&|r| r.sweep == "ladder");
-    let adapt = best(&|r| r.sweep == "adaptive");
-    if let (Some(f), Some(a)) = (fixed, adapt) {
+    let on_grid = |adaptive: bool| {
+        move |r: &PointResult| r.sweep == "adaptive" && (r.setting.adaptive_pct > 0) == adaptive
+    };
+    if let (Some(f), Some(a)) = (best(&on_grid(false)), best(&on_grid(true))) {
         writeln!(
             md,
-            "\nBest fixed point: relative RMSE {:.4} in {:.1} s; best adaptive point: {:.4} in \
-             {:.1} s.",
+            "\nOn this grid: best fixed point relative RMSE {:.4} in {:.1} s; best adaptive \
+             point {:.4} in {:.1} s.",
             f.0, f.1, a.0, a.1
         )?;
     }
