@@ -243,7 +243,7 @@ where
             .y_desc(plot.y_label)
             .x_labels(8)
             .y_labels(8)
-            .x_label_formatter(&|v| format!("{v:.3}"))
+            .x_label_formatter(&|v| short_number(*v))
             .y_label_formatter(&|v| format!("{v:.4}"));
     } else {
         mesh.x_labels(0).y_labels(0);
@@ -285,7 +285,16 @@ where
     Ok(())
 }
 
-/// The legend of the labelled series, top right.
+/// An axis label: whole numbers from 10 up, three significant digits below.
+fn short_number(v: f64) -> String {
+    if v.abs() >= 10.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+/// The legend of the labelled series, lower left (the curves fall to the right).
 fn draw_legend<'a, X, Y>(
     chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
 ) -> Result<()>
@@ -295,6 +304,7 @@ where
 {
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))

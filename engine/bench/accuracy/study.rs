@@ -143,6 +143,8 @@ impl Runner<'_> {
                 "skipped ({}): estimated {estimate:.1} s with {left:.1} s of its share left",
                 point.sweep
             );
+            // A point tried again (the ladder's second pass) is listed once, with its last reason.
+            self.run.skipped.retain(|(s, _)| *s != point.setting);
             self.run.skipped.push((point.setting, why));
             return Ok(Outcome::Skipped);
         }
