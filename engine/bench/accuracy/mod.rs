@@ -112,7 +112,8 @@ pub struct AccuracyParams {
     pub base: Setting,
     pub truth: TruthDesc,
     pub budget_seconds: Option<f64>,
-    /// Sweeps to run (see [`sweep::SWEEPS`]); `None`: all.
+    /// What to run (names of [`sweep::SWEEPS`]: one-at-a-time sweeps and the study's phases);
+    /// `None`: the study's three phases.
     pub sweeps: Option<Vec<String>>,
     /// Where compression runs.
     pub compress: Backend,

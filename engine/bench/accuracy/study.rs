@@ -11,11 +11,11 @@
 //!    grid (of the measured rungs', the base's, and two coarser) whose least adaptive cost
 //!    fits a quarter of the share, with the base's samples per estimate; each also denoised.
 //!    Before them, fixed bakes on the same grid at 1, 4, 16 and 64 times the base's samples
-//!    ([`FIXED_SCALES`], `adaptive_pct` 0): fixed against adaptive at equal grid. Their cost is
-//!    estimated from the minimum batches, then from the paths the previous target took
-//!    (×(previous / next target)², the error of a mean falling as 1/√paths).
-//! 3. **frame** (15%): k ∈ {1, 3, 9} × η ∈ {1, 4, 64} on the finest measured rung's bake
-//!    (compression and a timed frame each): error against frame time.
+//!    ([`FIXED_SCALES`], `adaptive_pct` 0): fixed against adaptive at equal grid. An adaptive
+//!    bake's cost is estimated from the minimum batches, then from the paths the previous
+//!    target took (×(previous / next target)², the error of a mean falling as 1/√paths).
+//! 3. **frame** (15%): k ∈ {1, 3, 9} × η ∈ {1, 4, 64} on the bake of the finest rung measured
+//!    so far (compression and a timed frame each): error against frame time.
 //!
 //! A phase left out by `--sweeps` gives its share to the others, and the time a phase leaves
 //! unused passes on to the phases after it; what the last phase leaves goes back to the
