@@ -1,43 +1,60 @@
-//! `slfvk bench accuracy`: what accuracy costs in time. Sweeps the knobs of every stage one at
-//! a time around a base setting (and k × η as a grid), and per point measures the error
-//! against a path-traced ground truth, the time of the bake, the compression and one frame,
-//! and the memory; then writes, in the output folder:
+//! `slfvk bench accuracy`: what accuracy costs in time. By default a *study* ([`study`])
+//! along a log time axis: a ladder of settings from the draft base to the error floor of the
+//! ground truth, each rung about twice the predicted bake time of the one before ([`ladder`]),
+//! extrapolated by a fitted power law where the budget ends first; adaptive sampling at
+//! 16/8/4/2% against the fixed rungs; every rung and adaptive point also denoised before
+//! compression; and a k × η grid on the finest rung for error against frame time. The
+//! one-at-a-time sweeps around the base of earlier versions run when `--sweeps` names them.
+//! Per point it measures the error against a path-traced ground truth, the time of the bake,
+//! the compression and one frame, and the memory; then writes, in the output folder:
 //!
 //! - `results.csv`, one row per point, columns [`outputs::CSV_COLUMNS`]: `index`; `sweep`
-//!   (the sweep that added the point: `base`, `k`, `eta`, `precision`, `lookup`, `spp`, `s`,
-//!   `xy`, `zw`, `k×eta`); the setting (`spp` samples per sub-direction, `s`, `xy` = X = Y,
-//!   `z`, `w`, `k`, `clusters` η, `precision` f32|f16, `lookup` bilinear|nearest); `bake_paths`
-//!   (paths the bake traces), `bake_s`, `bake_reused` (the bake of an earlier point or run
-//!   with the same bake settings; `bake_s` is the time it took then), `compress_s` (the
-//!   backend's stage times), `frame_ms` and `frame_backend` (GPU raster when a device exists,
-//!   else the CPU offline renderer), `memory_bytes` (seed Eq. 2.5 of every shape at the
-//!   precision), `matrix_rel_rmse` (reconstruction vs the bake, glossy shapes),
-//!   `image_rel_rmse`/`image_psnr_db` (reference image: linear relative RMSE, PSNR of the
-//!   tone-mapped image) and `probe_rel_rmse`/`probe_psnr_db` (the probes, alike);
-//! - `error_vs_time.png` (Pareto front marked), `error_vs_memory.png`, `fps_vs_k.png`;
+//!   (what added the point: `ladder`, `adaptive`, `frame` (the study's k × η), or `base`,
+//!   `k`, `eta`, `precision`, `lookup`, `spp`, `s`, `xy`, `zw`, `k×eta`); the setting (`spp`
+//!   samples per sub-direction, `s`, `xy` = X = Y, `z`, `w`, `k`, `clusters` η, `precision`
+//!   f32|f16, `lookup` bilinear|nearest, `diffuse_scale` (the planner's diffuse samples times
+//!   this), `adaptive_pct` (0: fixed samples), `denoise`); `extrapolated` (a ladder rung
+//!   predicted, not measured: time from its path count, error from the fit; other figures
+//!   NaN); `bake_paths` (paths the bake traced), `bake_s`, `bake_reused` (the bake of an
+//!   earlier point or run with the same bake settings; `bake_s` is the time it took then),
+//!   `compress_s` (the backend's stage times, the denoiser's included), `frame_ms` and
+//!   `frame_backend` (GPU raster when a device exists, else the CPU offline renderer),
+//!   `memory_bytes` (seed Eq. 2.5 of every shape at the precision), `matrix_rel_rmse`
+//!   (reconstruction vs the bake, glossy shapes), `image_rel_rmse`/`image_psnr_db` (reference
+//!   image: linear relative RMSE, PSNR of the tone-mapped image) and
+//!   `probe_rel_rmse`/`probe_psnr_db` (the probes, alike);
+//! - `error_vs_time.png` (every point, the Pareto front marked, the extrapolated rungs and the
+//!   truth's floor), `psnr_vs_time.png`, `time_to_error.png` (fixed and adaptive, raw and
+//!   denoised), `error_vs_frame.png` (k × η), `error_vs_memory.png`, `fps_vs_k.png`;
 //! - `grid_k.png` (renders across k, seed Fig. 3.4) and `grid_s.png` (across s, Fig. 3.5);
-//! - `report.md` ([`report`]): which settings buy the most accuracy per second and the Pareto
-//!   front, judged by the pure functions of [`ranking`] from the rows.
+//! - `report.md` ([`report`], [`tables`]): the ladder and its fit, adaptive against fixed,
+//!   error against frame time, the Pareto front, and with the one-at-a-time sweeps which
+//!   settings buy the most accuracy per second ([`ranking`]); and `report-context.txt`, what
+//!   the report needs besides the rows, so `--report-only DIR` ([`reread`]) writes the same
+//!   report and plots again from `results.csv`.
 //!
 //! The ground truth ([`truth`]) is cached in the folder by scene hash and settings, bakes in
 //! `bakes/` by their settings hash, so a second run re-measures compression and frames only.
-//! `--budget-minutes` plans the sweep to fit: each point's cost is estimated from its plan's
+//! `--budget-minutes` plans the run to fit: each point's cost is estimated from its plan's
 //! path count and the path throughput the truth measured, compression from a cost model
-//! fitted on the base point; points that do not fit are left out and listed. Every point is
+//! fitted on the first point; points that do not fit are left out and listed. Every point is
 //! compressed by [`crate::pipeline::compress_file`] (the crate's one compression loop). Ctrl-C
 //! stops after the current point (or inside its bake or compression) and writes everything for
 //! the points done.
 #![forbid(unsafe_code)]
 
+pub mod ladder;
 pub mod measure;
 pub mod outputs;
 pub mod ranking;
 pub mod report;
+pub mod reread;
+pub mod study;
 pub mod sweep;
+pub mod tables;
 pub mod truth;
 
 use crate::bake::plan::BakePlan;
-use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
 use crate::pipeline::{device_or_default, Backend};
 use crate::scene::Scene;
@@ -45,19 +62,24 @@ use crate::trace::integrator::{Integrator, PathParams, Strategies};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use measure::{
-    compress_units, frame_backend_name, measure_point, plan_for, plan_paths, PointContext,
-    PointResult,
+    compress_units, frame_backend_name, plan_for, plan_paths, PointContext, PointResult,
 };
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
+use study::{
+    chosen_phases, ladder_of, phase_deadline, run_adaptive, run_k_eta, run_ladder, Outcome, Runner,
+    StudyRun, PHASES,
+};
 use sweep::{fit_budget, sweep_points, PointCost, Setting, SweepPoint};
 use truth::{ground_truth, Truth, TruthDesc};
 
 /// What a sweep did.
 pub struct AccuracyReport {
     pub results: Vec<PointResult>,
+    /// Rungs of the ladder predicted by the power law (not measured).
+    pub extrapolated: Vec<PointResult>,
     pub dropped: Vec<(Setting, String)>,
     pub cancelled: bool,
     pub out: PathBuf,
@@ -68,13 +90,15 @@ impl std::fmt::Display for AccuracyReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "{} points measured{}, {} left out; wrote {}/results.csv, plots, grids and report.md",
+            "{} points measured{}, {} rungs extrapolated, {} left out; wrote {}/results.csv, \
+             plots, grids and report.md",
             self.results.len(),
             if self.cancelled {
                 " (stopped by Ctrl-C)"
             } else {
                 ""
             },
+            self.extrapolated.len(),
             self.dropped.len(),
             self.out.display()
         )?;
@@ -88,7 +112,8 @@ pub struct AccuracyParams {
     pub base: Setting,
     pub truth: TruthDesc,
     pub budget_seconds: Option<f64>,
-    /// Sweeps to run (see [`sweep::SWEEPS`]); `None`: all.
+    /// What to run (names of [`sweep::SWEEPS`]: one-at-a-time sweeps and the study's phases);
+    /// `None`: the study's three phases.
     pub sweeps: Option<Vec<String>>,
     /// Where compression runs.
     pub compress: Backend,
@@ -100,6 +125,8 @@ pub struct AccuracyParams {
     pub frame_size: [u32; 2],
     pub seed: u64,
     pub progress: bool,
+    /// Also measure every ladder rung and adaptive point denoised before compression.
+    pub denoise: bool,
 }
 
 /// The estimated costs of `points`: bakes from their path counts at `paths_per_second`,
@@ -125,8 +152,9 @@ pub fn estimate_costs(
         .collect()
 }
 
-/// Runs the sweep of `params` on `scene` into `out`: the ground truth, the points that fit the
-/// budget, each measured, then the CSV, plots, grids and `report.md`.
+/// Runs the study of `params` on `scene` into `out`: the ground truth, the one-at-a-time
+/// sweeps named in `params.sweeps` that fit the budget, the phases of [`study`] (all of them
+/// without `params.sweeps`), each point measured, then the CSV, plots, grids and `report.md`.
 pub fn run_accuracy(
     scene: &Scene,
     params: &AccuracyParams,
@@ -138,14 +166,11 @@ pub fn run_accuracy(
         seconds: params.budget_seconds.unwrap_or(f64::INFINITY),
     };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let device = match (params.compress, params.frame) {
-        (Backend::Cpu, Backend::Cpu) => None,
-        _ => Some(device_or_default(params.device.as_ref())?),
-    };
+    let device = (params.compress, params.frame) != (Backend::Cpu, Backend::Cpu);
+    let device = device
+        .then(|| device_or_default(params.device.as_ref()))
+        .transpose()?;
     let (truth, truth_line) = measure_truth(scene, params, out)?;
-    let throughput = truth.paths_per_second();
-    let points = sweep_points(params.base, params.sweeps.as_deref());
-    let SweepPlan { queue, mut dropped } = plan_sweep(scene, params, &points, throughput, &budget)?;
     let frame_backend = frame_backend_name(params.frame, device.as_ref());
     let ctx = PointContext {
         scene,
@@ -157,19 +182,33 @@ pub fn run_accuracy(
         device,
         frame_size: params.frame_size,
         cancel,
+        denoise_scene: Arc::new(scene.clone()),
     };
-    let run = run_points(&ctx, params.progress, &queue, throughput, &budget)?;
-    dropped.extend(run.skipped);
+    let mut runner = Runner {
+        ctx: &ctx,
+        budget: &budget,
+        throughput: truth.paths_per_second(),
+        model: CostModel::PRIOR,
+        run: StudyRun::default(),
+        bar: progress_bar(params.progress),
+    };
+    let mut dropped = run_sweeps(&mut runner, scene, params)?;
+    run_phases(&mut runner, params)?;
+    runner.bar.finish_and_clear();
+    let run = runner.run;
+    dropped.extend(run.skipped.iter().cloned());
     let info = OutputsInfo {
         truth_line,
         frame_backend,
         dropped: &dropped,
         cancelled: run.cancelled || cancel.load(Ordering::SeqCst),
         elapsed_seconds: budget.started.elapsed().as_secs_f64(),
+        floor: truth.image_floor(),
     };
-    let report_md = write_outputs(scene, params, out, &run.results, &truth, &info)?;
+    let report_md = write_outputs(params, out, &run, &truth, &scene.name, &info)?;
     Ok(AccuracyReport {
         results: run.results,
+        extrapolated: run.extrapolated,
         cancelled: info.cancelled,
         dropped,
         out: out.to_path_buf(),
@@ -177,16 +216,74 @@ pub fn run_accuracy(
     })
 }
 
+/// The one-at-a-time sweeps of `params.sweeps` (none without it), planned to fit the budget
+/// and measured; returns the points planned out.
+fn run_sweeps(
+    runner: &mut Runner,
+    scene: &Scene,
+    params: &AccuracyParams,
+) -> Result<Vec<(Setting, String)>> {
+    let Some(names) = &params.sweeps else {
+        return Ok(Vec::new());
+    };
+    let old: Vec<String> = names
+        .iter()
+        .filter(|n| !PHASES.iter().any(|p| p.0 == n.as_str()))
+        .cloned()
+        .collect();
+    if old.is_empty() {
+        return Ok(Vec::new());
+    }
+    let points = sweep_points(params.base, Some(&old));
+    let SweepPlan { queue, dropped } =
+        plan_sweep(scene, params, &points, runner.throughput, runner.budget)?;
+    for point in queue {
+        if runner.try_point(point, runner.budget.seconds)? == Outcome::Cancelled {
+            break;
+        }
+    }
+    Ok(dropped)
+}
+
+/// The phases of [`study`] that `params.sweeps` names (all without it), each to its deadline.
+fn run_phases(runner: &mut Runner, params: &AccuracyParams) -> Result<()> {
+    let phases = chosen_phases(params.sweeps.as_deref());
+    let rungs = ladder_of(runner.ctx.scene, params.base, params.truth.spp, params.seed)?;
+    for (i, &(phase, share)) in phases.iter().enumerate() {
+        if runner.run.cancelled {
+            break;
+        }
+        let now = runner.budget.elapsed();
+        let shares_left: f64 = phases[i..].iter().map(|p| p.1).sum();
+        let deadline = phase_deadline(now, runner.budget.seconds - now, share, shares_left);
+        match phase {
+            "ladder" => run_ladder(runner, &rungs, params.denoise, deadline)?,
+            "adaptive" => run_adaptive(runner, &params.base, params.denoise, deadline)?,
+            _ => run_k_eta(runner, &params.base, deadline)?,
+        }
+    }
+    if phases.iter().any(|p| p.0 == "ladder") && !runner.run.cancelled {
+        let whole = runner.budget.seconds;
+        run_ladder(runner, &rungs, params.denoise, whole)?;
+    }
+    let measured = &runner.run.results;
+    runner
+        .run
+        .skipped
+        .retain(|(s, _)| !measured.iter().any(|r| r.setting == *s));
+    Ok(())
+}
+
 /// The time budget of a run, from its start.
-struct Budget {
-    started: Instant,
+pub struct Budget {
+    pub(crate) started: Instant,
     /// Seconds; infinite without a budget.
-    seconds: f64,
+    pub(crate) seconds: f64,
 }
 
 impl Budget {
     /// Seconds since the start.
-    fn elapsed(&self) -> f64 {
+    pub(crate) fn elapsed(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
     }
 }
@@ -284,30 +381,20 @@ struct SweepPlan {
 /// What a point costs besides its bake: seconds per unit of [`compress_units`] and a fixed
 /// part (frame and error evaluation). A prior until the first point measures it.
 #[derive(Clone, Copy)]
-struct CostModel {
-    seconds_per_unit: f64,
-    fixed: f64,
+pub struct CostModel {
+    pub(crate) seconds_per_unit: f64,
+    pub(crate) fixed: f64,
 }
 
 impl CostModel {
     /// The prior: 2e-8 s per unit of m·n·(k + η), 1 s for the frame and the errors.
-    const PRIOR: CostModel = CostModel {
+    pub(crate) const PRIOR: CostModel = CostModel {
         seconds_per_unit: 2e-8,
         fixed: 1.0,
     };
 
-    /// The estimated seconds of a point of `plan` (its bake free when `baked` already).
-    fn estimate(&self, plan: &BakePlan, baked: bool, throughput: f64) -> f64 {
-        let bake = if baked {
-            0.0
-        } else {
-            plan_paths(plan) as f64 / throughput.max(1.0)
-        };
-        bake + compress_units(plan) * self.seconds_per_unit + self.fixed
-    }
-
     /// The model fitted to `result`, a point of `plan` that took `point_seconds` in all.
-    fn fitted(result: &PointResult, plan: &BakePlan, point_seconds: f64) -> CostModel {
+    pub(crate) fn fitted(result: &PointResult, plan: &BakePlan, point_seconds: f64) -> CostModel {
         let bake = if result.bake_reused {
             0.0
         } else {
@@ -320,71 +407,15 @@ impl CostModel {
     }
 }
 
-/// What measuring the queued points gave.
-#[derive(Default)]
-struct PointsRun {
-    results: Vec<PointResult>,
-    /// Points skipped because their estimate no longer fitted, and why.
-    skipped: Vec<(Setting, String)>,
-    cancelled: bool,
-}
-
-/// Measures the `queue` in order (the CSV rewritten after each point), skipping a point whose
-/// estimate no longer fits the budget; stops on `ctx.cancel`.
-fn run_points(
-    ctx: &PointContext,
-    progress: bool,
-    queue: &[SweepPoint],
-    throughput: f64,
-    budget: &Budget,
-) -> Result<PointsRun> {
-    let bar = progress_bar(progress, queue.len());
-    let mut model = CostModel::PRIOR;
-    let mut run = PointsRun::default();
-    for (index, point) in queue.iter().enumerate() {
-        if ctx.cancel.load(Ordering::SeqCst) {
-            run.cancelled = true;
-            break;
-        }
-        let plan = plan_for(ctx.scene, &point.setting, ctx.seed)?;
-        let key = point.setting.bake_key();
-        let baked = run.results.iter().any(|r| r.setting.bake_key() == key);
-        let estimate = model.estimate(&plan, baked, throughput);
-        let elapsed = budget.elapsed();
-        if index > 0 && elapsed + estimate > budget.seconds {
-            let left = budget.seconds - elapsed;
-            let why =
-                format!("skipped: estimated {estimate:.1} s with {left:.1} s of the budget left");
-            run.skipped.push((point.setting, why));
-            bar.inc(1);
-            continue;
-        }
-        bar.set_message(format!("{} ({})", point.setting, point.sweep));
-        let point_started = Instant::now();
-        let Some(result) = measure_point(ctx, point.sweep, &point.setting, index)? else {
-            run.cancelled = true;
-            break;
-        };
-        if index == 0 {
-            model = CostModel::fitted(&result, &plan, point_started.elapsed().as_secs_f64());
-        }
-        run.results.push(result);
-        outputs::write_csv(&ctx.dir.join("results.csv"), &run.results)?;
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    Ok(run)
-}
-
-/// The progress bar over `len` points (hidden without `progress`).
-fn progress_bar(progress: bool, len: usize) -> ProgressBar {
+/// The progress bar of the points measured (hidden without `progress`).
+fn progress_bar(progress: bool) -> ProgressBar {
     let bar = if progress {
-        ProgressBar::new(len as u64)
+        ProgressBar::new_spinner()
     } else {
         ProgressBar::hidden()
     };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} points, ETA {eta} · {msg}")
+        ProgressStyle::with_template("{spinner} {pos} points measured, {elapsed} · {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar
@@ -397,42 +428,45 @@ struct OutputsInfo<'a> {
     dropped: &'a [(Setting, String)],
     cancelled: bool,
     elapsed_seconds: f64,
+    floor: f64,
 }
 
-/// CSV, plots, grids and `report.md`; returns the report's text.
+/// CSV, plots, grids, `report-context.txt` and `report.md`; returns the report's text.
 fn write_outputs(
-    scene: &Scene,
     params: &AccuracyParams,
     out: &Path,
-    results: &[PointResult],
+    run: &StudyRun,
     truth: &Truth,
+    scene: &str,
     info: &OutputsInfo,
 ) -> Result<String> {
-    outputs::write_csv(&out.join("results.csv"), results)?;
+    let results = &run.results;
+    outputs::write_csv(&out.join("results.csv"), results, &run.extrapolated)?;
     let mut grids = Vec::new();
     if !results.is_empty() {
-        outputs::write_plots(out, results, &params.base)?;
         for (knob, file) in [("k", "grid_k.png"), ("s", "grid_s.png")] {
             let order = write_grid(params, out.join(file), results, truth, knob)?;
             grids.push((file.to_string(), order));
         }
     }
-    let md = report::report_markdown(
-        results,
-        &report::ReportContext {
-            scene: &scene.name,
-            base: &params.base,
-            truth_line: info.truth_line.clone(),
-            frame_backend: info.frame_backend.clone(),
-            dropped: info.dropped,
-            cancelled: info.cancelled,
-            grids,
-            elapsed_seconds: info.elapsed_seconds,
-            budget_seconds: params.budget_seconds,
-        },
-    )?;
-    write_bytes_atomically(&out.join("report.md"), md.as_bytes())?;
-    Ok(md)
+    let ctx = report::ReportContext {
+        scene: scene.to_string(),
+        base: params.base,
+        truth_line: info.truth_line.clone(),
+        frame_backend: info.frame_backend.clone(),
+        dropped: info
+            .dropped
+            .iter()
+            .map(|(setting, why)| format!("{setting}: {why}"))
+            .collect(),
+        cancelled: info.cancelled,
+        grids,
+        elapsed_seconds: info.elapsed_seconds,
+        budget_seconds: params.budget_seconds,
+        floor: info.floor,
+    };
+    reread::write_context(&out.join(reread::CONTEXT_FILE), &ctx)?;
+    report::write_report(out, results, &run.extrapolated, &ctx)
 }
 
 /// The image grid of the sweep of `knob` (`k` or `s`, in increasing order, the truth last)
