@@ -24,8 +24,9 @@ pub struct TargetArgs {
     #[arg(long, value_name = "PCT", conflicts_with = "budget")]
     pub target_error: Option<String>,
     /// Bake in about this time (`90s`, `10m`, `2h`; the pilot's second or two included): the
-    /// finest preset from --quality down to draft whose predicted noise stays ≤ 3% RMS over
-    /// texels, with spp per shape where noise is high and paths are cheap. The plan says why.
+    /// finest presets from --quality down to draft (glossy shapes first, then diffuse) whose
+    /// predicted noise stays ≤ 5% RMS over texels, with spp per shape where noise is high and
+    /// paths are cheap, glossy shapes at k 8. The plan says why.
     #[arg(long, value_name = "TIME")]
     pub budget: Option<String>,
 }

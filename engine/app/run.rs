@@ -25,7 +25,7 @@ pub struct RunArgs {
     #[arg(long, value_enum)]
     pub quality: Option<Quality>,
     /// Bake in about this time when no up-to-date .slf exists (`60s`, `10m`, `2h`): the
-    /// finest preset whose predicted noise stays ≤ 3%, spp per shape where noise is high and
+    /// finest presets whose predicted noise stays ≤ 5%, spp per shape where noise is high and
     /// paths are cheap (`slfvk bake --budget`); the choice is remembered in the cache, so the
     /// next run finds the .slf. Default 60s unless --quality is given.
     #[arg(long, value_name = "TIME")]

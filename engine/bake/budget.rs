@@ -30,9 +30,12 @@ use super::plan::{BakePlan, Quality, MAX_SUB_SAMPLES};
 use super::predict::{predict, Prediction};
 use anyhow::{ensure, Context, Result};
 
-/// The RMS noise over texels above which a budget takes a coarser preset (3%: about where
-/// grain shows on a flat wall before denoising).
-pub const VISIBLE_NOISE: f64 = 0.03;
+/// The RMS noise over texels above which a budget takes a coarser preset. 5%, by measurement
+/// (BENCHMARKS.md, "First run"): on the built-in scene at 60 s, 3% took the draft spheres
+/// (final walls, 1.8% noise) and left the whole image 0.24 relative RMSE against the
+/// path-traced truth; 5% took preview spheres (4.0% noise, which the denoiser and the
+/// compression average away) and left 0.14. A coarse grid's blur costs more than noise does.
+pub const VISIBLE_NOISE: f64 = 0.05;
 /// The most samples per sub-direction a budget gives one shape.
 const MAX_BUDGET_SPP: u64 = 1 << 16;
 
