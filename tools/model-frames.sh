@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's gallery: one headless frame of every model in tests/data/models, as a new user
-# gets it with no flag (`slfvk run MODEL --headless`: draft quality, lit by the white
+# gets it with no flag (`slfvk run MODEL --headless`: a 60 s budget, lit by the white
 # environment where the model has no light), and one of the built-in scene. Each model bakes
 # from a cold cache (a temporary XDG_CACHE_HOME), so the log beside each frame
 # (docs/models/NAME.log) records the whole first run: plan notices, bake, compression, frame.

@@ -104,12 +104,18 @@ pub struct Pilot {
 
 impl PilotCell {
     /// The variance of one estimate of `paths` paths, for a shape whose estimates' variance
-    /// falls as paths^-`gamma` ([`ShapePilot::gamma`]).
+    /// falls as paths^-`gamma` ([`ShapePilot::gamma`]) over the range the pilot measured it
+    /// (up to [`GAMMA_FACTOR`]× its paths) and as paths^-1, Monte Carlo's rate, beyond: a
+    /// stratified sequence's advantage does not keep growing at its measured rate (with γ
+    /// extrapolated, a 30 s budget on CompareMetallic baked 2× the predicted error).
     pub fn variance_at(&self, paths: f64, gamma: f64) -> f64 {
         if paths <= 0.0 || self.estimate_paths <= 0.0 {
             return 0.0;
         }
-        self.estimate_variance * (self.estimate_paths / paths).powf(gamma)
+        let ratio = paths / self.estimate_paths;
+        let measured = ratio.min(f64::from(GAMMA_FACTOR));
+        let beyond = (ratio / measured).max(1.0);
+        self.estimate_variance / (measured.powf(gamma) * beyond)
     }
 }
 
@@ -175,6 +181,14 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
                 })
         })
         .collect();
+    // One cell of each shape before the clock starts: a process-wide BSDF table is built on
+    // first use (≈ 0.1 s); timed, it made the paths of a small scene look 4× dearer than it
+    // baked (Box.gltf: 2.5 s predicted, 0.5 s baked).
+    for (shape, job) in jobs.iter().enumerate() {
+        if let Some(pick) = picks.iter().find(|p| p.shape == shape) {
+            measure(job, pick, &rule);
+        }
+    }
     let (cpu_before, wall_before) = (process_cpu_seconds(), Instant::now());
     let measured: Vec<Option<Measured>> = picks
         .par_iter()

@@ -390,7 +390,14 @@ pub fn measure_point(
         .flatten()
         .map(|(_, d)| d.memory_bytes(setting.bytes_per_value()) as u64)
         .sum();
-    let (image_rel_rmse, image_psnr_db) = errors(&image, &truth.image);
+    let measured = truth.measured(ctx.scene);
+    let keep = |v: &[Vec3]| -> Vec<Vec3> {
+        (v.iter().zip(&measured))
+            .filter(|(_, &m)| m)
+            .map(|(c, _)| *c)
+            .collect()
+    };
+    let (image_rel_rmse, image_psnr_db) = errors(&keep(&image), &keep(&truth.image));
     let (probe_rel_rmse, probe_psnr_db) = errors(&probes, &truth.probe_radiance);
     Ok(Some(PointResult {
         sweep,

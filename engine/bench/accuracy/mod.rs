@@ -21,7 +21,8 @@
 //!   `frame_backend` (GPU raster when a device exists, else the CPU offline renderer),
 //!   `memory_bytes` (seed Eq. 2.5 of every shape at the precision), `matrix_rel_rmse`
 //!   (reconstruction vs the bake, glossy shapes), `image_rel_rmse`/`image_psnr_db` (reference
-//!   image: linear relative RMSE, PSNR of the tone-mapped image) and
+//!   image over its light-field pixels that do not emit, as `bench chain` measures: linear
+//!   relative RMSE, PSNR of the tone-mapped image) and
 //!   `probe_rel_rmse`/`probe_psnr_db` (the probes, alike);
 //! - `error_vs_time.png` (every point, the Pareto front marked, the extrapolated rungs and the
 //!   truth's floor), `psnr_vs_time.png`, `time_to_error.png` (fixed and adaptive, raw and
@@ -203,7 +204,7 @@ pub fn run_accuracy(
         dropped: &dropped,
         cancelled: run.cancelled || cancel.load(Ordering::SeqCst),
         elapsed_seconds: budget.started.elapsed().as_secs_f64(),
-        floor: truth.image_floor(),
+        floor: truth.image_floor(scene),
     };
     let report_md = write_outputs(params, out, &run, &truth, &scene.name, &info)?;
     Ok(AccuracyReport {

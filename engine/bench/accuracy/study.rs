@@ -235,7 +235,7 @@ pub fn run_ladder(
     let points: Vec<(f64, f64)> = ladder_rows(&runner.run.results)
         .map(|r| (r.total_seconds(), r.image_rel_rmse))
         .collect();
-    let floor = runner.ctx.truth.image_floor();
+    let floor = runner.ctx.truth.image_floor(runner.ctx.scene);
     runner.run.law = fit_power_law(&points, floor);
     let Some(law) = runner.run.law else {
         return Ok(());

@@ -15,7 +15,8 @@
 //! - **Noise floor.** Each value's paths are also summed in two halves (the first ⌊spp/2⌋
 //!   and the rest); the difference d of the two half means has four times the variance of the
 //!   whole mean (for even spp), so |d|²/4 estimates each pixel's squared noise, and
-//!   [`Truth::image_floor`] = √(Σ_field |d|²/4 / Σ_all |L|²) is the image relative RMSE a
+//!   [`Truth::image_floor`] = √(Σ |d|²/4 / Σ |L|²) over the measured pixels
+//!   ([`Truth::measured`]: light-field pixels that do not emit) is the image relative RMSE a
 //!   perfect light field would still measure against this truth: the error floor of the study.
 //!
 //! Every random number is a function of the seed and the pixel or probe index. The cache file
@@ -90,21 +91,36 @@ impl Truth {
         self.paths as f64 / self.seconds.max(1e-9)
     }
 
-    /// The image relative RMSE of a perfect light field against this truth (module docs,
-    /// "Noise floor"); 0 with one path per pixel (no estimate).
-    pub fn image_floor(&self) -> f64 {
-        let energy: f64 = self
+    /// Per pixel, whether the study measures it: a light-field pixel whose shape does not emit
+    /// (an emitter's radiance is its own, not the light field's, and the light's brightness
+    /// would swamp every other pixel's error), as `bench chain` measures.
+    pub fn measured(&self, scene: &Scene) -> Vec<bool> {
+        (self.pixels.iter())
+            .map(|q| {
+                q.is_some_and(|q| {
+                    let material = scene.shapes[q.shape].material;
+                    scene.materials[material].emissive.max_element() <= 0.0
+                })
+            })
+            .collect()
+    }
+
+    /// The image relative RMSE of a perfect light field against this truth over the measured
+    /// pixels (module docs, "Noise floor"); 0 with one path per pixel (no estimate).
+    pub fn image_floor(&self, scene: &Scene) -> f64 {
+        let measured = self.measured(scene);
+        let (mut energy, mut noise) = (0.0f64, 0.0f64);
+        for ((v, d), &m) in self
             .image
             .iter()
-            .map(|v| f64::from(v.length_squared()))
-            .sum();
-        let noise: f64 = self
-            .pixels
-            .iter()
             .zip(&self.image_half_difference)
-            .filter(|(q, _)| q.is_some())
-            .map(|(_, d)| f64::from(d.length_squared()) / 4.0)
-            .sum();
+            .zip(&measured)
+        {
+            if m {
+                energy += f64::from(v.length_squared());
+                noise += f64::from(d.length_squared()) / 4.0;
+            }
+        }
         if energy > 0.0 {
             (noise / energy).sqrt()
         } else {
