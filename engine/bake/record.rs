@@ -236,10 +236,7 @@ mod tests {
         assert_eq!(read_record(&raw).unwrap(), Some(record()));
         std::fs::write(record_path(&raw), "{\"version\": 1}").unwrap();
         let e = format!("{:#}", read_record(&raw).unwrap_err());
-        assert!(
-            e.contains("bake.slfraw.json") && e.contains("scene_hash"),
-            "{e}"
-        );
+        assert!(e.contains("bake.slfraw.json: not a bake record: no"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
