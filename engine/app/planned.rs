@@ -52,7 +52,7 @@ impl Planned {
             "pilot: {} cells per shape, {} paths in {:.2} s on {:.1} of {} cores; predicted \
              noise per cell is its relative standard error (grid, compression and denoising \
              not included)\n",
-            crate::bake::pilot::PILOT_CELLS,
+            crate::bake::pilot::cells_per_shape(self.plan.shapes.len()),
             self.pilot.paths(),
             self.pilot.seconds,
             self.pilot.cores,

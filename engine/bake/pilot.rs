@@ -4,7 +4,8 @@
 //!
 //! # What it measures
 //!
-//! Per shape it estimates [`PILOT_CELLS`] cells spread over the shape: covered texels at an even
+//! Per shape it estimates [`PILOT_CELLS`] cells (fewer in a scene of more than 16 shapes:
+//! [`cells_per_shape`]) spread over the shape: covered texels at an even
 //! stride from a seeded offset, and for a direction grid a few seeded columns per texel. Each
 //! cell takes [`PILOT_BATCHES`] independent batches, built exactly as adaptive sampling builds
 //! them (`super::adaptive`: independent scrambles, at least 32 paths per batch), from seeds
@@ -40,8 +41,17 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// Cells the pilot estimates per shape.
+/// Cells the pilot estimates per shape at most …
 pub const PILOT_CELLS: usize = 256;
+/// … and over the whole scene at most (a scene of 5000 small shapes gets one cell each: the
+/// pilot must stay a short look, not cost more than the bake it predicts).
+pub const PILOT_SCENE_CELLS: usize = 4096;
+
+/// Cells per shape for a plan of `shapes` shapes: [`PILOT_SCENE_CELLS`] shared out, between 1
+/// and [`PILOT_CELLS`].
+pub fn cells_per_shape(shapes: usize) -> usize {
+    (PILOT_SCENE_CELLS / shapes.max(1)).clamp(1, PILOT_CELLS)
+}
 /// Direction cells per texel on a shape with a direction grid (so 64 texels of it).
 const COLUMNS_PER_TEXEL: usize = 4;
 /// Independent batches per pilot cell (as many as adaptive sampling's minimum).
@@ -50,6 +60,8 @@ pub const PILOT_BATCHES: u32 = 8;
 pub const GAMMA_CELLS: usize = 64;
 /// The spp factor of the γ estimates.
 pub const GAMMA_FACTOR: u32 = 4;
+/// Shapes whose first cell is estimated untimed before the pilot's clock starts.
+const WARM_SHAPES: usize = 16;
 /// Salt of the pilot's seeds, so it never traces the bake's own paths.
 const PILOT_SALT: u64 = 0x9110_7000_5eed;
 
@@ -172,7 +184,7 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
         .iter()
         .enumerate()
         .flat_map(|(shape, job)| {
-            sample_cells(job, PILOT_SALT)
+            sample_cells(job, PILOT_SALT, cells_per_shape(plan.shapes.len()))
                 .into_iter()
                 .map(move |(texel, column)| Pick {
                     shape,
@@ -181,10 +193,10 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
                 })
         })
         .collect();
-    // One cell of each shape before the clock starts: a process-wide BSDF table is built on
+    // One cell of each of the first shapes before the clock starts: a process-wide BSDF table is built on
     // first use (≈ 0.1 s); timed, it made the paths of a small scene look 4× dearer than it
     // baked (Box.gltf: 2.5 s predicted, 0.5 s baked).
-    for (shape, job) in jobs.iter().enumerate() {
+    for (shape, job) in jobs.iter().enumerate().take(WARM_SHAPES) {
         if let Some(pick) = picks.iter().find(|p| p.shape == shape) {
             measure(job, pick, &rule);
         }
@@ -282,15 +294,15 @@ pub(crate) fn batch_rule(floor: f32) -> Adaptive {
 }
 
 /// The cells a pilot (or a check of a bake) estimates on `job`'s shape, chosen by `salt`:
-/// up to [`PILOT_CELLS`], at covered texels at an even stride from a seeded offset, with a
+/// up to `cells`, at covered texels at an even stride from a seeded offset, with a
 /// direction grid [`COLUMNS_PER_TEXEL`] seeded columns each. As (texel, column).
-pub(crate) fn sample_cells(job: &ShapeJob, salt: u64) -> Vec<(usize, usize)> {
+pub(crate) fn sample_cells(job: &ShapeJob, salt: u64, cells: usize) -> Vec<(usize, usize)> {
     let covered: Vec<usize> = (job.map.samples.iter().enumerate())
         .filter_map(|(texel, sample)| sample.map(|_| texel))
         .collect();
     let columns = job.plan.settings.grid.columns() as usize;
     let per_texel = if columns == 1 { 1 } else { COLUMNS_PER_TEXEL };
-    let texels = (PILOT_CELLS / per_texel).min(covered.len());
+    let texels = cells.div_ceil(per_texel).min(covered.len());
     if texels == 0 {
         return Vec::new();
     }
@@ -469,7 +481,8 @@ fn measure_gammas(
     let chosen: Vec<(usize, f64)> = (picks.iter().zip(measured).enumerate())
         .filter_map(|(i, (pick, m))| {
             let m = m.as_ref()?;
-            (m.cell.estimate_variance > 0.0 && seen[pick.shape] < GAMMA_CELLS).then(|| {
+            let limit = GAMMA_CELLS.min(cells_per_shape(jobs.len()).div_ceil(4));
+            (m.cell.estimate_variance > 0.0 && seen[pick.shape] < limit).then(|| {
                 seen[pick.shape] += 1;
                 (i, m.cell.estimate_variance)
             })

@@ -11,7 +11,9 @@
 #![forbid(unsafe_code)]
 
 use crate::bake::adaptive::{luminance, scene_brightness, FLOOR_FRACTION};
-use crate::bake::pilot::{batch_rule, cell_paths, mean_and_variance, salted_batches, sample_cells};
+use crate::bake::pilot::{
+    batch_rule, cell_paths, mean_and_variance, salted_batches, sample_cells, PILOT_CELLS,
+};
 use crate::bake::plan::BakePlan;
 use crate::bake::predict::{spread, Prediction};
 use crate::bake::run::{bake, BakeOptions, ShapeJob};
@@ -145,7 +147,7 @@ fn check_shapes(case: &Case, cancel: &AtomicBool) -> Result<Vec<ShapeCheck>> {
         let values = reader.read_shape(index)?;
         let stats = reader.cell_stats(index)?;
         let columns = shape_plan.settings.grid.columns() as usize;
-        let cells = sample_cells(&job, CHECK_SALT);
+        let cells = sample_cells(&job, CHECK_SALT, PILOT_CELLS);
         let errors: Vec<f64> = cells
             .par_iter()
             .filter_map(|&(texel, column)| {
