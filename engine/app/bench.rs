@@ -8,7 +8,8 @@
 //! the scenario's parameters and words its report. `bench fps --window` runs the viewer here,
 //! since the viewer sits above the benchmarks.
 
-use super::commands::{unless_interrupted, EnvArgs, PlanArgs};
+use super::args::{EnvArgs, PlanArgs};
+use super::commands::unless_interrupted;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use super::planned::{planned, TargetArgs};
 use super::values::FrameTiming;

@@ -1,7 +1,7 @@
 //! `slfvk compress` and `slfvk info`: the arguments, one call into [`crate::pipeline`] each,
 //! and the words.
 
-use super::commands::EnvArgs;
+use super::args::EnvArgs;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::adaptive::AdaptiveSummary;
 use crate::bake::record::{read_record, BakeRecord, ShapeRecord};

@@ -3,7 +3,7 @@
 //! value `compress` and `run` share.
 #![forbid(unsafe_code)]
 
-use super::commands::EnvArgs;
+use super::args::EnvArgs;
 use crate::bake::denoise::{denoise_raw_file, DenoiseParams};
 use anyhow::Result;
 use clap::{Args, ValueEnum};

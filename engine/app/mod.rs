@@ -9,6 +9,7 @@
 //! `--quality`; errors exit with code 1.
 #![forbid(unsafe_code)]
 
+mod args;
 mod bench;
 mod commands;
 mod compress;
@@ -19,6 +20,7 @@ mod render;
 mod run;
 mod values;
 
+pub use args::{EnvArgs, PlanArgs};
 pub use bench::*;
 pub use commands::*;
 pub use compress::{compress_command, info_command, CompressArgs, InfoArgs};

@@ -2,7 +2,7 @@
 //! `--budget` (a time), and the pilot that predicts what the plan costs and leaves
 //! ([`crate::bake::pilot`], [`crate::bake::predict`], [`crate::bake::budget`]).
 
-use super::commands::PlanArgs;
+use super::args::PlanArgs;
 use crate::bake::budget::{parse_budget, plan_for_budget};
 use crate::bake::pilot::{run_pilot, Pilot};
 use crate::bake::plan::{BakePlan, Quality};

@@ -1,7 +1,7 @@
 //! `slfvk bench predict`: the plans' predictions against what their bakes achieve, on several
 //! scenes and three ways of sampling (the preset's fixed spp, a budget, an error target).
 
-use super::commands::{EnvArgs, PlanArgs};
+use super::args::{EnvArgs, PlanArgs};
 use super::planned::{planned, TargetArgs};
 use crate::bake::plan::{CausticsChoice, Quality};
 use crate::bench::predict::{check_case, csv_rows, table, Case, CaseResult, CSV_HEADER};

@@ -11,7 +11,7 @@
 //! short offscreen frame and finishes it); either way nothing is written and the exit code
 //! says "interrupted".
 
-use super::commands::EnvArgs;
+use super::args::EnvArgs;
 use crate::pipeline::image::{render_image, ImageRequest, Made};
 use crate::pipeline::DEFAULT_SEED;
 use crate::render::image_file::Image;

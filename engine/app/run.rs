@@ -2,7 +2,7 @@
 //! scene (or plans, bakes and compresses one first, see [`crate::pipeline::cache`]), then opens
 //! the viewer. Sizes and frame counts no viewer can use are refused before anything is baked.
 
-use super::commands::EnvArgs;
+use super::args::EnvArgs;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::budget::parse_budget;
 use crate::bake::plan::Quality;
