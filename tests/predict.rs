@@ -35,7 +35,7 @@ fn scratch(name: &str) -> PathBuf {
 /// A floor and a light panel above it, and (when `glossy`) a metal sphere of roughness 0.3 on
 /// the floor. (Not the tile of `floor_tile_panel`: the floor under it sees the light only
 /// through a 1 cm gap, whose rare paths are the heavy tail a pilot of 8 batches per cell
-/// underestimates; BENCHMARKS.md, "Predictions", has the figures.)
+/// underestimates; BENCHMARKS.md, "Plans that predict", has the figures.)
 fn room(glossy: bool) -> Scene {
     let mut shapes = floor_tile_panel(0.6);
     shapes.retain(|s| s.name != "tile");
@@ -100,7 +100,7 @@ fn a_pilot_predicts_paths_and_noise_and_a_budget_is_kept() {
     // The sphere's error is heavy-tailed (a few cells where a rare path finds the light hold
     // most of the mean square), so its RMS over ~130 check cells is itself uncertain by tens
     // of percent: measured 0.54 of the prediction here, 0.59 and 1.05 on the built-in
-    // scene's spheres (BENCHMARKS.md, "Predictions"). The band says the model is not off by
+    // scene's spheres (BENCHMARKS.md, "Plans that predict"). The band says the model is not off by
     // more than 2× either way.
     let sphere = result.shapes.last().unwrap();
     let ratio = sphere.achieved_rms / sphere.predicted_rms;
