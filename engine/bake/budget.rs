@@ -180,10 +180,9 @@ pub fn plan_for_budget(
 ) -> Result<BudgetChoice> {
     let mut tried: Vec<Tried> = Vec::new();
     for presets in candidates(finest) {
-        let mut plan = allocate(mixed_plan(presets, &plan_at)?, seconds, pilot)?;
+        let (mut plan, floor_seconds) = allocate(mixed_plan(presets, &plan_at)?, seconds, pilot)?;
         budget_compression(&mut plan);
         let prediction = predict(&plan, pilot)?;
-        let floor_seconds = predict(&with_spp(plan.clone(), |_| 1), pilot)?.seconds;
         let done = floor_seconds <= seconds && prediction.rms_error <= VISIBLE_NOISE;
         tried.push(Tried {
             presets,
@@ -251,8 +250,9 @@ fn with_spp(mut plan: BakePlan, spp: impl Fn(usize) -> u32) -> BakePlan {
     plan
 }
 
-/// `plan` with its spp per shape allocated to `seconds` (module docs, step 1).
-fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<BakePlan> {
+/// `plan` with its spp per shape allocated to `seconds` (module docs, step 1), and the
+/// predicted seconds of its 1-spp plan (the least it can cost).
+fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<(BakePlan, f64)> {
     let unit = with_spp(plan.clone(), |_| 1);
     let at_one = predict(&unit, pilot)?;
     let terms: Vec<(f64, f64)> = at_one
@@ -279,7 +279,7 @@ fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<BakePlan> {
             p.seconds
         ));
     }
-    Ok(plan)
+    Ok((plan, at_one.seconds))
 }
 
 /// The spp per shape that minimises Σ wᵢeᵢ²/sppᵢ under Σ cᵢ·sppᵢ = `seconds` and sppᵢ ≥ 1,

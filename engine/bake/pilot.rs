@@ -342,17 +342,28 @@ pub(crate) fn cell_paths(
     })
 }
 
+/// What [`salted_batches`] measured on one cell.
+pub(crate) struct Batches {
+    /// Each batch's luminance.
+    pub lums: Vec<f64>,
+    /// Paths one estimate traces (spp per sub-direction above the surface) …
+    pub per_estimate: u64,
+    /// … and estimates one batch averages.
+    pub per_batch: u64,
+    /// Fraction of the cell's sub-directions above the surface.
+    pub above: f64,
+}
+
 /// `count` independent batches of the cell (`texel`, `column`) of `job` (each the mean of
-/// enough estimates for `rule`'s minimum paths), from seeds salted by `salt`: each batch's
-/// luminance, and the paths one batch traces; `None` for an empty texel or a cell below an
-/// opaque surface.
+/// enough estimates for `rule`'s minimum paths), from seeds salted by `salt`; `None` for an
+/// empty texel or a cell below an opaque surface.
 pub(crate) fn salted_batches(
     job: &ShapeJob,
     (texel, column): (usize, usize),
     count: u32,
     rule: &Adaptive,
     salt: u64,
-) -> Option<(Vec<f64>, u64)> {
+) -> Option<Batches> {
     let hit = job.hit(texel)?;
     let directions = job.cell_directions(&hit, column);
     let per_estimate = job.paths_per_estimate(&hit, &directions);
@@ -367,15 +378,20 @@ pub(crate) fn salted_batches(
             f64::from(luminance(batch))
         })
         .collect();
-    Some((lums, u64::from(per_batch) * per_estimate))
+    let spp = u64::from(job.plan.settings.sampling.spp);
+    Some(Batches {
+        lums,
+        per_estimate,
+        per_batch: u64::from(per_batch),
+        above: per_estimate as f64 / (spp * directions.len() as u64).max(1) as f64,
+    })
 }
 
 /// Estimates one pick: [`PILOT_BATCHES`] batches, timed.
 fn measure(job: &ShapeJob, pick: &Pick, rule: &Adaptive) -> Measured {
     let started = Instant::now();
     let cell = (pick.texel, pick.column);
-    let Some((lums, batch_paths)) = salted_batches(job, cell, rule.min_batches, rule, PILOT_SALT)
-    else {
+    let Some(b) = salted_batches(job, cell, rule.min_batches, rule, PILOT_SALT) else {
         return Measured {
             cell: PilotCell {
                 scale: rule.floor.into(),
@@ -387,22 +403,15 @@ fn measure(job: &ShapeJob, pick: &Pick, rule: &Adaptive) -> Measured {
             seconds: started.elapsed().as_secs_f64(),
         };
     };
-    let above = job.hit(pick.texel).map_or(0.0, |hit| {
-        let directions = job.cell_directions(&hit, pick.column);
-        let spp = u64::from(job.plan.settings.sampling.spp);
-        job.paths_per_estimate(&hit, &directions) as f64 / (spp * directions.len() as u64) as f64
-    });
-    let (mean, variance) = mean_and_variance(&lums);
-    let (per_estimate, _) = cell_paths(job, cell, rule).unwrap_or((1, 1));
-    let per_batch = batch_paths / per_estimate.max(1);
+    let (mean, variance) = mean_and_variance(&b.lums);
     Measured {
         cell: PilotCell {
             scale: mean.max(f64::from(rule.floor)),
-            estimate_variance: variance * per_batch as f64,
-            estimate_paths: per_estimate as f64,
-            above,
+            estimate_variance: variance * b.per_batch as f64,
+            estimate_paths: b.per_estimate as f64,
+            above: b.above,
         },
-        paths: batch_paths * u64::from(rule.min_batches),
+        paths: b.per_batch * b.per_estimate * u64::from(rule.min_batches),
         seconds: started.elapsed().as_secs_f64(),
     }
 }
@@ -497,8 +506,8 @@ fn measure_gammas(
                 ..jobs[pick.shape]
             };
             let cell = (pick.texel, pick.column);
-            let (lums, _) = salted_batches(&job, cell, PILOT_BATCHES, &single, PILOT_SALT + 1)?;
-            Some((pick.shape, base, mean_and_variance(&lums).1))
+            let b = salted_batches(&job, cell, PILOT_BATCHES, &single, PILOT_SALT + 1)?;
+            Some((pick.shape, base, mean_and_variance(&b.lums).1))
         })
         .collect();
     let mut sums = vec![(0.0f64, 0.0f64); jobs.len()];

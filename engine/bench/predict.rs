@@ -162,8 +162,8 @@ fn check_shapes(case: &Case, cancel: &AtomicBool) -> Result<Vec<ShapeCheck>> {
                 };
                 let wanted = (REFERENCE_FACTOR * bake_paths / batch_paths as f64).ceil() as u32;
                 let count = wanted.clamp(REFERENCE_BATCHES.0, REFERENCE_BATCHES.1);
-                let (lums, _) = salted_batches(&job, (texel, column), count, &rule, CHECK_SALT)?;
-                let (reference, variance) = mean_and_variance(&lums);
+                let b = salted_batches(&job, (texel, column), count, &rule, CHECK_SALT)?;
+                let (reference, variance) = mean_and_variance(&b.lums);
                 let scale = reference.max(floor);
                 let square = (baked - reference).powi(2) - variance / f64::from(count);
                 Some(square / (scale * scale))

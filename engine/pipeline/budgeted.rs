@@ -90,14 +90,9 @@ fn remember(file: &Path, presets: Presets, plan: &BakePlan) -> Result<()> {
     write_bytes_atomically(file, text.as_bytes())
 }
 
-/// The preset named `name` among those a budget chooses.
+/// The preset named `name` (as `--quality` spells it).
 fn preset(name: Option<&str>) -> Option<Quality> {
-    match name? {
-        "draft" => Some(Quality::Draft),
-        "preview" => Some(Quality::Preview),
-        "final" => Some(Quality::Final),
-        _ => None,
-    }
+    clap::ValueEnum::from_str(name?, false).ok()
 }
 
 /// The plan remembered in `file`, when it is readable and names exactly the plan's shapes.
