@@ -50,6 +50,13 @@ shader_constants! {
     RASTER_MODE_CLUSTERS: u32 = 1;
     /// Geometry-pass mode: the relative error against the attached raw bake, as a heat map.
     RASTER_MODE_ERROR: u32 = 2;
+    /// Direction map of a shape (`math::DirectionMap::id`, both file formats, and bits 8..16
+    /// of `SurfacePush::params.z`): the seed's world lat-long map.
+    SLF_MAP_LATLONG: u32 = 0;
+    /// Direction map: the octahedral hemisphere in the point's tangent frame.
+    SLF_MAP_HEMISPHERE: u32 = 1;
+    /// Direction map: the world octahedral sphere of the mirror direction about the normal.
+    SLF_MAP_REFLECTED: u32 = 2;
     /// Geometry-pass shape kind (`SurfacePush::params.z`): a shape drawn from its SLF maps.
     RASTER_KIND_SLF: u32 = 0;
     /// Geometry-pass shape kind: a shape without SLF maps, drawn in one colour.

@@ -114,13 +114,18 @@ fn a_lambertian_shape_has_the_same_radiance_in_every_direction_above_it() {
     );
     let one = RawReader::open(&single).unwrap().read_shape(0).unwrap();
     let all = RawReader::open(&many).unwrap().read_shape(0).unwrap();
-    let grid = slfvk::math::DirectionGrid { z: 8, w: 4, s: 1 };
+    let grid = slfvk::math::DirectionGrid {
+        z: 8,
+        w: 4,
+        s: 1,
+        map: slfvk::math::DirectionMap::LatLong,
+    };
     let mut compared = 0;
     for point in 0..16 {
         let reference = one[point * 3];
         for v in 0..grid.w {
             for u in 0..grid.z {
-                if grid.direction(u, v).y <= 0.05 {
+                if grid.direction(u, v, Vec3::Y).y <= 0.05 {
                     continue; // below (or grazing) the floor, which faces +Y
                 }
                 let c = grid.column(u, v);

@@ -15,7 +15,7 @@ use slfvk::bake::denoise::{
 use slfvk::bake::plan::{plan, BakePlan, Quality};
 use slfvk::bake::position_map::{rasterize, PositionMap, PositionMapParams, TexelKind};
 use slfvk::bake::run::{bake, BakeOptions};
-use slfvk::math::DirectionGrid;
+use slfvk::math::{DirectionGrid, DirectionMap};
 use slfvk::pipeline::{
     compress_file, find_or_build_slf, find_or_build_slf_denoised, Backend, CompressOptions,
     Denoise, SlfKey, SlfSource,
@@ -74,7 +74,12 @@ fn map_of(scene: &Scene, x: u32, y: u32) -> PositionMap {
 }
 
 fn one_direction() -> DirectionGrid {
-    DirectionGrid { z: 1, w: 1, s: 1 }
+    DirectionGrid {
+        z: 1,
+        w: 1,
+        s: 1,
+        map: DirectionMap::LatLong,
+    }
 }
 
 /// Unit-variance noise: uniform in [−√3, √3].
@@ -279,7 +284,11 @@ fn coverage_of(grid: DirectionGrid, column: usize) -> f32 {
         (column / grid.z as usize) as u32,
     );
     let above = (0..grid.s * grid.s)
-        .filter(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s).z > 0.0)
+        .filter(|i| {
+            grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s, Vec3::Z)
+                .z
+                > 0.0
+        })
         .count();
     above as f32 / (grid.s * grid.s) as f32
 }
@@ -293,7 +302,12 @@ fn directional_case() -> (Scene, PositionMap, DirectionGrid, Vec<f32>) {
         Vec::new(),
     );
     let map = map_of(&scene, 24, 24);
-    let grid = DirectionGrid { z: 8, w: 4, s: 2 };
+    let grid = DirectionGrid {
+        z: 8,
+        w: 4,
+        s: 2,
+        map: DirectionMap::LatLong,
+    };
     let mut rng = Rng(9);
     let data = (0..24 * 24 * grid.len())
         .flat_map(|i| {

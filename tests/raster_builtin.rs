@@ -39,7 +39,7 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
     let options = CompressOptions {
         precision: Precision::F16,
         seed: 1,
-        ..CompressOptions::new(Backend::Cpu)
+        ..CompressOptions::new(Backend::Cpu).with_scene(std::sync::Arc::new(scene.clone()))
     };
     compress_file(&raw, &slf, &options, &AtomicBool::new(false)).unwrap();
 

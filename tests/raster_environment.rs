@@ -114,6 +114,7 @@ fn write_slf_file(dir: &common::TempDir) -> PathBuf {
                 y: 1,
                 z: 1,
                 w: 1,
+                map: slfvk::math::DirectionMap::LatLong,
             },
             sampling: Sampling { s: 1, spp: 1 },
             compression: Compression { k: 1, clusters: 1 },

@@ -2,7 +2,9 @@
 //! fragment shader uses, evaluated here by `parity.comp`) with the Rust specification
 //! `slf::lookup::interpolate` over a `CompressedTable`, on small compressed shapes: several
 //! clusters with unused atlas tiles, f32 and f16 maps, fewer terms than k, all k, 1×1 grids
-//! with and without U·V products, a 1-texel-wide shape.
+//! with and without U·V products, a 1-texel-wide shape, and every direction map (lat-long,
+//! hemisphere, reflected: their borders wrap, clamp and fold through the atlas gutters)
+//! placed by a normal per point.
 //!
 //! Tolerance, and why: everything but the direction filtering is f32 arithmetic on the same
 //! values (f16 maps hold exactly the f16-rounded values the CPU reconstructs from), so it
@@ -23,7 +25,7 @@ use slfvk::gpu::{
     Binding, BindingKind, Buffer, BufferDesc, ComputePipeline, ComputePipelineDesc, Device, Filter,
     Format, Image, ImageDesc, Recorder, Sampler, SamplerDesc,
 };
-use slfvk::math::{latlong_direction, DirectionGrid};
+use slfvk::math::{DirectionGrid, DirectionMap};
 use slfvk::render::raster::textures::{map_format, ShapeLayout, ShapeTextures};
 use slfvk::slf::compressed::{quantize_f16, CompressedShapeInfo, Precision};
 use slfvk::slf::lookup::{interpolate, CompressedTable};
@@ -59,6 +61,7 @@ struct Case {
     name: &'static str,
     spatial: [u32; 2],
     grid: [u32; 2],
+    map: DirectionMap,
     k: usize,
     clusters: usize,
     terms: u32,
@@ -109,6 +112,7 @@ fn compressed(case: &Case, seed: u64) -> (CompressedShapeInfo, Compressed) {
                 y: case.spatial[1],
                 z: case.grid[0],
                 w: case.grid[1],
+                map: case.map,
             },
             sampling: Sampling { s: 1, spp: 1 },
             compression: Compression {
@@ -120,9 +124,13 @@ fn compressed(case: &Case, seed: u64) -> (CompressedShapeInfo, Compressed) {
     (info, data)
 }
 
+/// A query: uv, direction, normal, and whether its direction weights are exactly 0, ½ or 1.
+type Point = (Vec2, Vec3, Vec3, bool);
+
 /// Query points: uv on a grid that includes the borders and beyond, times directions at cell
-/// centres and cell boundaries (`exact` = true) and pseudo-random directions.
-fn points(grid: DirectionGrid, rng: &mut Rng) -> Vec<(Vec2, Vec3, bool)> {
+/// centres and cell boundaries (`exact` = true) and pseudo-random directions, each with a
+/// pseudo-random normal (away from the hemisphere frame's pole −Z) the map places it by.
+fn points(grid: DirectionGrid, rng: &mut Rng) -> Vec<Point> {
     let uvs: Vec<f32> = vec![-0.1, 0.0, 0.13, 0.37, 0.5, 0.71, 0.94, 1.0, 1.2];
     let mut directions = Vec::new();
     let (z, w) = (grid.z as f32, grid.w as f32);
@@ -143,27 +151,33 @@ fn points(grid: DirectionGrid, rng: &mut Rng) -> Vec<(Vec2, Vec3, bool)> {
     }
     let mut out = Vec::new();
     for (i, &((f1, f2), exact)) in directions.iter().enumerate() {
-        let dir = latlong_direction(2.0 * f1, f2);
+        let normal = loop {
+            let n = Vec3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            );
+            if (0.1..1.0).contains(&n.length()) && n.normalize().z > -0.9 {
+                break n.normalize();
+            }
+        };
+        let dir = grid.map.direction(Vec2::new(f1, f2), normal);
         // Each direction with a few uvs (all uvs for some), to keep the point count small.
         for (j, &a) in uvs.iter().enumerate() {
             let b = uvs[(j * 5 + i) % uvs.len()];
             if (i + j) % 3 == 0 || directions.len() < 12 {
-                out.push((Vec2::new(a, b), dir, exact));
+                out.push((Vec2::new(a, b), dir, normal, exact));
             }
         }
     }
     out
 }
 
-/// Bilinear neighbours on `size` cells (as `slf::lookup`).
-fn neighbours(c: f32, size: u32, wrap: bool) -> [u32; 2] {
+/// Bilinear neighbours on `size` texels, clamped (as `slf::lookup`).
+fn neighbours(c: f32, size: u32) -> [u32; 2] {
     let i = (c - 0.5).floor() as i64;
     let n = i64::from(size);
-    if wrap {
-        [i.rem_euclid(n) as u32, (i + 1).rem_euclid(n) as u32]
-    } else {
-        [i.clamp(0, n - 1) as u32, (i + 1).clamp(0, n - 1) as u32]
-    }
+    [i.clamp(0, n - 1) as u32, (i + 1).clamp(0, n - 1) as u32]
 }
 
 /// The bound of the module docs for one point.
@@ -172,6 +186,7 @@ fn filtering_bound(
     data: &Compressed,
     uv: Vec2,
     dir: Vec3,
+    normal: Vec3,
     terms: usize,
     weight_error: f32,
 ) -> f32 {
@@ -180,12 +195,16 @@ fn filtering_bound(
         return 0.0;
     }
     let uv = uv.clamp(Vec2::ZERO, Vec2::ONE);
-    let (cu, cv) = grid.cell_coords(dir);
-    let us = neighbours(cu, grid.z, true);
-    let vs = neighbours(cv, grid.w, false);
+    let (cu, cv) = grid.cell_coords(dir, normal);
+    let (i, j) = ((cu - 0.5).floor() as i64, (cv - 0.5).floor() as i64);
+    // The 4 direction cells by the map's border rule.
+    let cells: Vec<(u32, u32)> = [(0, 0), (1, 0), (0, 1), (1, 1)]
+        .iter()
+        .map(|&(di, dj)| grid.cell(i + di, j + dj))
+        .collect();
     let (width, height) = (info.settings.grid.x, info.settings.grid.y);
-    let xs = neighbours(uv.x * width as f32, width, false);
-    let ys = neighbours(uv.y * height as f32, height, false);
+    let xs = neighbours(uv.x * width as f32, width);
+    let ys = neighbours(uv.y * height as f32, height);
     let k = data.terms;
     let mut bound: f32 = 0.0;
     for &y in &ys {
@@ -195,11 +214,9 @@ fn filtering_bound(
             let mut texel = 0.0;
             for t in 0..terms.min(k) {
                 for c in 0..3 {
-                    let values = vs.iter().flat_map(|&v| {
-                        us.iter().map(move |&u| {
-                            let column = grid.column(u, v);
-                            data.view[((cluster * data.columns + column) * k + t) * 3 + c]
-                        })
+                    let values = cells.iter().map(|&(u, v)| {
+                        let column = grid.column(u, v);
+                        data.view[((cluster * data.columns + column) * k + t) * 3 + c]
                     });
                     let (lo, hi) =
                         values.fold((f32::MAX, f32::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
@@ -227,7 +244,7 @@ fn kernel(device: &Arc<Device>) -> Kernel {
         &ComputePipelineDesc {
             shader: &slfvk::shaders::raster::PARITY_COMP,
             bindings: &bindings,
-            push_constant_bytes: 24,
+            push_constant_bytes: 28,
         },
         "raster parity",
     )
@@ -253,11 +270,17 @@ fn gpu_reconstruct(
     kernel: &Kernel,
     textures: &ShapeTextures,
     terms: u32,
-    points: &[(Vec2, Vec3, bool)],
+    points: &[Point],
 ) -> Vec<Vec3> {
     let packed: Vec<[f32; 4]> = points
         .iter()
-        .flat_map(|(uv, d, _)| [[uv.x, uv.y, 0.0, 0.0], [d.x, d.y, d.z, 0.0]])
+        .flat_map(|(uv, d, n, _)| {
+            [
+                [uv.x, uv.y, 0.0, 0.0],
+                [d.x, d.y, d.z, 0.0],
+                [n.x, n.y, n.z, 0.0],
+            ]
+        })
         .collect();
     let input = Buffer::new(
         device,
@@ -280,13 +303,14 @@ fn gpu_reconstruct(
     } else {
         terms.min(info.terms)
     };
-    let push: [u32; 6] = [
+    let push: [u32; 7] = [
         info.spatial[0],
         info.spatial[1],
         info.grid[0],
         info.grid[1],
         terms,
         points.len() as u32,
+        info.map.id(),
     ];
     let volume = &kernel.placeholder;
     let mut rec = Recorder::new(device, "parity").unwrap();
@@ -338,14 +362,22 @@ fn check(device: &Arc<Device>, kernel: &Kernel, case: &Case, seed: u64) {
         terms: case.terms as usize,
     };
     let mut worst: (f32, usize) = (0.0, 0);
-    for (i, (&(uv, dir, exact), got)) in points.iter().zip(&gpu).enumerate() {
-        let want = interpolate(&table, uv, dir);
+    for (i, (&(uv, dir, normal, exact), got)) in points.iter().zip(&gpu).enumerate() {
+        let want = interpolate(&table, uv, dir, normal);
         let weight_error = if exact {
             EXACT_WEIGHT_ERROR
         } else {
             weight_error
         };
-        let filtering = filtering_bound(&info, &data, uv, dir, case.terms as usize, weight_error);
+        let filtering = filtering_bound(
+            &info,
+            &data,
+            uv,
+            dir,
+            normal,
+            case.terms as usize,
+            weight_error,
+        );
         let tolerance = 2e-5 * (1.0 + want.abs().max_element()) + filtering;
         let error = (*got - want).abs().max_element();
         assert!(
@@ -378,6 +410,7 @@ fn glsl_reconstruction_equals_the_rust_lookup_on_compressed_shapes() {
         name,
         spatial: [5, 4],
         grid: [8, 4],
+        map: DirectionMap::LatLong,
         k: 4,
         clusters: 5,
         terms,
@@ -393,6 +426,7 @@ fn glsl_reconstruction_equals_the_rust_lookup_on_compressed_shapes() {
             name: "1-texel-wide strip, 3×2 grid, 1 cluster",
             spatial: [1, 6],
             grid: [3, 2],
+            map: DirectionMap::LatLong,
             k: 2,
             clusters: 1,
             terms: 1,
@@ -403,6 +437,7 @@ fn glsl_reconstruction_equals_the_rust_lookup_on_compressed_shapes() {
             name: "1×1 grid with U·V products",
             spatial: [4, 4],
             grid: [1, 1],
+            map: DirectionMap::LatLong,
             k: 2,
             clusters: 3,
             terms: 1,
@@ -413,11 +448,45 @@ fn glsl_reconstruction_equals_the_rust_lookup_on_compressed_shapes() {
             name: "1×1 grid, mean only",
             spatial: [6, 3],
             grid: [1, 1],
+            map: DirectionMap::LatLong,
             k: 1,
             clusters: 1,
             terms: 1,
             precision: Precision::F16,
             products: false,
+        },
+        Case {
+            name: "hemisphere map, 6×6, f32",
+            spatial: [4, 3],
+            grid: [6, 6],
+            map: DirectionMap::Hemisphere,
+            k: 3,
+            clusters: 4,
+            terms: 3,
+            precision: Precision::F32,
+            products: true,
+        },
+        Case {
+            name: "reflected map, 7×7, f16",
+            spatial: [3, 4],
+            grid: [7, 7],
+            map: DirectionMap::Reflected,
+            k: 3,
+            clusters: 5,
+            terms: 2,
+            precision: Precision::F16,
+            products: true,
+        },
+        Case {
+            name: "reflected map, 6×4, f32",
+            spatial: [2, 2],
+            grid: [6, 4],
+            map: DirectionMap::Reflected,
+            k: 2,
+            clusters: 2,
+            terms: 2,
+            precision: Precision::F32,
+            products: true,
         },
     ];
     for (i, case) in cases.iter().enumerate() {

@@ -110,6 +110,7 @@ fn info(name: &str, spatial: [u32; 2], grid: [u32; 2], c: &Compressed) -> Compre
                 y: spatial[1],
                 z: grid[0],
                 w: grid[1],
+                map: slfvk::math::DirectionMap::LatLong,
             },
             sampling: Sampling { s: 1, spp: 1 },
             compression: Compression {
@@ -229,7 +230,7 @@ fn check_against_lookup(gpu: &common::GpuTest, path: &Path, terms: u32) -> usize
             let Some((uv, dir)) = hit(&camera, px, py) else {
                 continue;
             };
-            let want = interpolate(&table, uv, dir);
+            let want = interpolate(&table, uv, dir, Vec3::Z);
             // The HDR target is f16 (2⁻¹¹ relative); rasterised uvs differ from the ray's by
             // ~1e-5, times a gradient ≤ ~10 per unit uv.
             let tolerance = 2e-3 * want.abs().max_element() + 2e-4;

@@ -78,8 +78,15 @@ fn bake_plan(scene: &Scene, plan: &BakePlan, name: &str) -> PathBuf {
     path
 }
 
-/// Compresses `raw` on the CPU (the plan's k and η unless given) into `name.slf`.
-fn compress_into(raw: &Path, name: &str, terms: Option<u32>, clusters: Option<u32>) -> PathBuf {
+/// Compresses `raw`, a bake of `scene`, on the CPU (the plan's k and η unless given) into
+/// `name.slf`.
+fn compress_into(
+    scene: &Scene,
+    raw: &Path,
+    name: &str,
+    terms: Option<u32>,
+    clusters: Option<u32>,
+) -> PathBuf {
     let path = scratch().join(format!("{name}.slf"));
     let options = CompressOptions {
         overrides: vec![TermsOverride {
@@ -87,7 +94,7 @@ fn compress_into(raw: &Path, name: &str, terms: Option<u32>, clusters: Option<u3
             terms,
             clusters,
         }],
-        ..CompressOptions::new(Backend::Cpu)
+        ..CompressOptions::new(Backend::Cpu).with_scene(std::sync::Arc::new(scene.clone()))
     };
     let report = compress_file(raw, &path, &options, &AtomicBool::new(false)).unwrap();
     println!("{report}");
@@ -113,7 +120,7 @@ fn chain() -> &'static Chain {
             "draft",
         );
         let baked = started.elapsed().as_secs_f64();
-        let slf = compress_into(&raw, "draft", None, None);
+        let slf = compress_into(&scene, &raw, "draft", None, None);
         println!(
             "draft chain: bake {baked:.1} s, compress {:.1} s",
             started.elapsed().as_secs_f64() - baked
@@ -228,12 +235,15 @@ fn full_rank_reconstruction_and_raw_mode_match_probe_slfraw_at_probe_points() {
     let mut plan = plan(&scene, Quality::Draft, &overrides, DEFAULT_SEED).unwrap();
     for shape in plan.shapes.iter_mut().filter(|s| s.view_dependent) {
         let settings = &mut shape.settings;
+        // The lat-long map, whose compression input is the bake as it is: on the reflected
+        // map compression fills the cells below each texel (`bake::horizon`, tested there).
+        settings.grid.map = slfvk::math::DirectionMap::LatLong;
         (settings.grid.z, settings.grid.w) = (8, 4);
         settings.sampling.s = 1;
         (settings.compression.k, settings.compression.clusters) = (32, 1);
     }
     let raw = bake_plan(&scene, &plan, "full-rank");
-    let slf = compress_into(&raw, "full-rank", None, None);
+    let slf = compress_into(&scene, &raw, "full-rank", None, None);
     let rays = camera_probes(&scene, 12);
     assert!(rays.len() > 100, "{} probes", rays.len());
     let probed = probe_slfraw(&scene, &raw, &rays);
@@ -368,7 +378,12 @@ fn no_seam_where_two_charts_meet_and_the_measure_sees_an_empty_gutter() {
     }
     assert_eq!(
         info.settings.directions(),
-        DirectionGrid { z: 1, w: 1, s: 1 }
+        DirectionGrid {
+            z: 1,
+            w: 1,
+            s: 1,
+            map: slfvk::math::DirectionMap::LatLong,
+        }
     );
     let table = RawTable {
         settings: info.settings,
@@ -377,7 +392,7 @@ fn no_seam_where_two_charts_meet_and_the_measure_sees_an_empty_gutter() {
     let tracer = Tracer::new(&scene);
     let no_gutter = |x: f32, z: f32| {
         let hit = tracer.intersect(&down(x, z), f32::INFINITY).unwrap();
-        interpolate(&table, hit.lightmap_uv(&scene.shapes[0]), Vec3::Y)
+        interpolate(&table, hit.lightmap_uv(&scene.shapes[0]), Vec3::Y, Vec3::Y)
     };
     let (broken_seam, _) = chart_seam(&no_gutter, texel);
     println!("without the gutter: rms seam {broken_seam:.3e}");
@@ -423,8 +438,17 @@ impl RadianceTable for OneCluster<'_> {
 #[test]
 fn no_seam_across_clusters_and_the_measure_sees_one_cluster_per_lookup() {
     let chain = chain();
+    // The dielectric sphere on the lat-long map, the metal one on the reflected map.
+    for name in ["blue_sphere", "pink_sphere"] {
+        seams_of(chain, name);
+    }
+}
+
+/// Every border between neighbouring texels of different clusters on shape `name`: the
+/// reconstruction is continuous across it, and the measure sees a one-cluster lookup jump.
+fn seams_of(chain: &Chain, name: &str) {
     let scene = &chain.scene;
-    let index = shape_index(scene, "blue_sphere");
+    let index = shape_index(scene, name);
     let reader = SlfReader::open(&chain.slf).unwrap();
     let shape = reader
         .read_shape(reader.find(&scene.shapes[index].name).unwrap())
@@ -444,7 +468,7 @@ fn no_seam_across_clusters_and_the_measure_sees_one_cluster_per_lookup() {
         let t = (uv * size).floor().clamp(Vec2::ZERO, size - 1.0);
         data.cluster_of[(t.y as u32 * x + t.x as u32) as usize] as usize
     };
-    let one_cluster = |uv: Vec2, dir: Vec3| {
+    let one_cluster = |uv: Vec2, dir: Vec3, normal: Vec3| {
         let broken = OneCluster {
             x,
             y,
@@ -452,7 +476,7 @@ fn no_seam_across_clusters_and_the_measure_sees_one_cluster_per_lookup() {
             data,
             cluster: nearest_cluster(uv),
         };
-        interpolate(&broken, uv, dir)
+        interpolate(&broken, uv, dir, normal)
     };
     // Every pair of covered neighbours (along u and along v) in different clusters: the
     // border between them is halfway between their centres. Look along the first one's normal.
@@ -472,17 +496,19 @@ fn no_seam_across_clusters_and_the_measure_sees_one_cluster_per_lookup() {
                 {
                     continue;
                 }
-                let dir = map.samples[a].unwrap().normal;
+                let sample = map.samples[a].unwrap();
+                let (dir, normal) = (sample.normal, sample.frame_normal());
                 let centre_a = (Vec2::new(tx as f32, ty as f32) + 0.5) / size;
                 let centre_b = (Vec2::new(ux as f32, uy as f32) + 0.5) / size;
                 let step = (centre_b - centre_a) * (epsilon / 2.0);
                 let middle = (centre_a + centre_b) * 0.5;
-                let measure = |lookup: &dyn Fn(Vec2, Vec3) -> Vec3| {
-                    let jump = (lookup(middle + step, dir) - lookup(middle - step, dir)).length();
-                    let variation = (lookup(centre_b, dir) - lookup(centre_a, dir)).length();
+                let measure = |lookup: &dyn Fn(Vec2, Vec3, Vec3) -> Vec3| {
+                    let at = |uv| lookup(uv, dir, normal);
+                    let jump = (at(middle + step) - at(middle - step)).length();
+                    let variation = (at(centre_b) - at(centre_a)).length();
                     (jump, variation)
                 };
-                let (jump, variation) = measure(&|uv, d| interpolate(&table, uv, d));
+                let (jump, variation) = measure(&|uv, d, n| interpolate(&table, uv, d, n));
                 // Bilinear blending moves by `epsilon` of the texel-to-texel variation over a
                 // step of `epsilon` texels; allow 5× that plus f32 rounding.
                 let bound = 5.0 * epsilon * variation + 1e-5;

@@ -37,11 +37,11 @@ fn displayed(image: &Image) -> Vec<f32> {
         .collect()
 }
 
-fn compress(raw: &Path, slf: &Path, precision: Precision) {
+fn compress(scene: &Scene, raw: &Path, slf: &Path, precision: Precision) {
     let options = CompressOptions {
         precision,
         seed: 1,
-        ..CompressOptions::new(Backend::Cpu)
+        ..CompressOptions::new(Backend::Cpu).with_scene(std::sync::Arc::new(scene.clone()))
     };
     compress_file(raw, slf, &options, &AtomicBool::new(false)).unwrap();
 }
@@ -100,7 +100,7 @@ fn raster_and_offline_renders_of_one_slf_agree_within_40_db() {
     );
     for precision in [Precision::F32, Precision::F16] {
         let slf = dir.join(format!("scene-{precision}.slf"));
-        compress(&raw, &slf, precision);
+        compress(&scene, &raw, &slf, precision);
         let field = LightField::open(&slf, FieldFormat::Compressed, &scene, false).unwrap();
         let gpu_scene =
             GpuScene::upload(&gpu.device, &scene, &SlfReader::open(&slf).unwrap()).unwrap();

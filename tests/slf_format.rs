@@ -40,7 +40,13 @@ fn shape(name: &str, grid: [u32; 4], terms: u32, clusters: u32, seed: u64) -> Sl
         info: CompressedShapeInfo {
             name: name.to_string(),
             settings: ShapeSettings {
-                grid: Grid { x, y, z, w },
+                grid: Grid {
+                    x,
+                    y,
+                    z,
+                    w,
+                    map: slfvk::math::DirectionMap::LatLong,
+                },
                 sampling: Sampling {
                     s: if n == 1 { 1 } else { 3 },
                     spp: 64,

@@ -311,6 +311,7 @@ fn cache_a_missing_slf_is_baked_and_compressed_then_reused() {
         k: Some(1),
         clusters: Some(1),
         spp: Some(1),
+        map: None,
     };
     let plan = plan(&scene, Quality::Draft, &tiny, DEFAULT_SEED).unwrap();
     let cancel = AtomicBool::new(false);

@@ -7,11 +7,13 @@ use crate::bake::adaptive::AdaptiveSummary;
 use crate::bake::record::{read_record, BakeRecord, ShapeRecord};
 use crate::cpca::CpcaParams;
 use crate::gpu::Device;
+use crate::math::DirectionMap;
 use crate::pipeline::inspect::{inspect, FileInfo, RawFileInfo};
 use crate::pipeline::{
     compress_file, Backend, CompressOptions, Denoise, ShapeSummary, TermsOverride,
 };
 use crate::slf::compressed::{CompressedShapeInfo, Precision, ShapeFigures, SlfHeader};
+use crate::slf::raw::RawReader;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
@@ -50,7 +52,9 @@ pub struct CompressArgs {
     /// absent). The .slf's settings hash then differs from the bake's.
     #[arg(long, value_enum, default_value = "off")]
     pub denoise: DenoiseSwitch,
-    /// With --denoise on: the glTF scene the bake was made from; the built-in scene when absent.
+    /// The glTF scene the bake was made from, which --denoise on and shapes on the reflected
+    /// direction map (their cells below each texel's surface are filled from its geometry)
+    /// need; the built-in scene when absent.
     #[arg(long)]
     pub scene: Option<PathBuf>,
     #[command(flatten)]
@@ -74,16 +78,28 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
                 .context("--backend gpu needs a Vulkan device (or use --backend cpu)")?,
         ),
     };
-    let denoise = match args.denoise {
-        DenoiseSwitch::Off => None,
-        DenoiseSwitch::On => Some(Denoise {
-            scene: Arc::new(args.env.load(args.scene.as_deref())?),
+    let on_reflected_map = RawReader::open(&args.input)?
+        .header()
+        .shapes
+        .iter()
+        .any(|s| s.settings.grid.map == DirectionMap::Reflected && s.columns() > 1);
+    let needs_scene = args.denoise == DenoiseSwitch::On || on_reflected_map;
+    let scene = if needs_scene || args.scene.is_some() {
+        Some(Arc::new(args.env.load(args.scene.as_deref())?))
+    } else {
+        None
+    };
+    let denoise = match (args.denoise, &scene) {
+        (DenoiseSwitch::On, Some(scene)) => Some(Denoise {
+            scene: scene.clone(),
             params: args.denoise_flags.params(),
         }),
+        _ => None,
     };
     let options = CompressOptions {
         device,
         denoise,
+        scene,
         precision: args.precision,
         seed: args.seed,
         overrides: vec![TermsOverride {

@@ -112,6 +112,20 @@ pub struct SurfaceSample {
     pub uv1: Vec2,
 }
 
+impl SurfaceSample {
+    /// The normal the shape's direction map is placed by at this point (`math::direction`):
+    /// the shading normal turned to the geometric normal's side, as the path tracer's
+    /// `SurfaceHit::shading_normal` is, so the bake and everything that recomputes its cells
+    /// agree.
+    pub fn frame_normal(&self) -> Vec3 {
+        if self.normal.dot(self.geometric_normal) < 0.0 {
+            -self.normal
+        } else {
+            self.normal
+        }
+    }
+}
+
 /// A shape's lightmap UV space rasterised at `width × height` texels (module docs: texel
 /// conventions, fill rule, gutter).
 #[derive(Clone, Debug)]

@@ -393,8 +393,8 @@ impl ShapeJob<'_, '_> {
         })
     }
 
-    /// The sub-directions cell `column` box-filters (s×s of them; the shading normal alone
-    /// for a 1×1 grid).
+    /// The sub-directions cell `column` box-filters (s×s of them, on the shape's map placed by
+    /// the shading normal; the shading normal alone for a 1×1 grid).
     pub(crate) fn cell_directions(&self, hit: &SurfaceHit, column: usize) -> Vec<Vec3> {
         let grid = self.grid();
         if grid.len() == 1 {
@@ -402,7 +402,7 @@ impl ShapeJob<'_, '_> {
         }
         let (u, v) = (column as u32 % grid.z, column as u32 / grid.z);
         (0..grid.s * grid.s)
-            .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
+            .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s, hit.shading_normal))
             .collect()
     }
 

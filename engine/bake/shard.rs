@@ -267,7 +267,13 @@ mod tests {
             shape: 0,
             name: "shape".into(),
             settings: ShapeSettings {
-                grid: Grid { x: 8, y: 8, z, w },
+                grid: Grid {
+                    x: 8,
+                    y: 8,
+                    z,
+                    w,
+                    map: crate::math::DirectionMap::LatLong,
+                },
                 sampling: Sampling { s, spp },
                 compression: Compression { k: 1, clusters: 1 },
             },

@@ -48,6 +48,7 @@ use rayon::prelude::*;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 /// A speckle is a diffuse-shape pixel brighter than its neighbourhood by more than this share.
 const SPECKLE_EXCESS: f32 = 0.5;
@@ -156,7 +157,8 @@ pub fn chain_benchmark(
         bail!("interrupted during the bake");
     }
     let slf = out.join("chain.slf");
-    let compress = compress_file(&raw, &slf, &CompressOptions::new(Backend::Cpu), cancel)?;
+    let options = CompressOptions::new(Backend::Cpu).with_scene(Arc::new(scene.clone()));
+    let compress = compress_file(&raw, &slf, &options, cancel)?;
     let raw_image = raw_lookups(scene, &raw, &truth)?;
     let chain_image = slf_lookups(scene, &slf, &truth)?;
     write_png(&truth.image, params, &out.join("truth.png"))?;
@@ -210,12 +212,8 @@ fn denoised_figures(
     // The denoised bake compressed as it is: what `compress --denoise on` makes of `raw`,
     // without filtering it a second time.
     let slf = out.join("chain-denoised.slf");
-    compress_file(
-        &raw_denoised,
-        &slf,
-        &CompressOptions::new(Backend::Cpu),
-        cancel,
-    )?;
+    let options = CompressOptions::new(Backend::Cpu).with_scene(Arc::new(scene.clone()));
+    compress_file(&raw_denoised, &slf, &options, cancel)?;
     let raw_image = raw_lookups(scene, &raw_denoised, truth)?;
     let chain_image = slf_lookups(scene, &slf, truth)?;
     write_png(&raw_image, params, &out.join("raw-denoised.png"))?;
@@ -317,7 +315,7 @@ fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
                 settings: header.shapes[*index].settings,
                 data,
             };
-            interpolate(&table, q.uv, q.wo)
+            interpolate(&table, q.uv, q.wo, q.normal)
         })
         .collect())
 }

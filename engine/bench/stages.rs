@@ -168,7 +168,8 @@ pub fn stages_benchmark(
     let raw = dir.join("stages.slfraw");
     let baked = bake_fresh(scene, &plan, &raw, cancel)?;
     let cpu_slf = dir.join("stages-cpu.slf");
-    let cpu_seconds = compress_seconds(&raw, &cpu_slf, Backend::Cpu, None, cancel)?;
+    let shared = Arc::new(scene.clone());
+    let cpu_seconds = compress_seconds(&raw, &cpu_slf, &shared, Backend::Cpu, None, cancel)?;
     let device = match Device::open_default() {
         Ok(d) => Some(d),
         Err(e) => {
@@ -179,7 +180,8 @@ pub fn stages_benchmark(
     let gpu_seconds = match &device {
         Some(device) => {
             let gpu_slf = dir.join("stages-gpu.slf");
-            let seconds = compress_seconds(&raw, &gpu_slf, Backend::Gpu, Some(device), cancel)?;
+            let seconds =
+                compress_seconds(&raw, &gpu_slf, &shared, Backend::Gpu, Some(device), cancel)?;
             Some(seconds)
         }
         None => None,
@@ -241,13 +243,14 @@ fn bake_fresh(
 fn compress_seconds(
     raw: &Path,
     slf: &Path,
+    scene: &Arc<Scene>,
     backend: Backend,
     device: Option<&Arc<Device>>,
     cancel: &AtomicBool,
 ) -> Result<Vec<f64>> {
     let options = CompressOptions {
         device: device.cloned(),
-        ..CompressOptions::new(backend)
+        ..CompressOptions::new(backend).with_scene(scene.clone())
     };
     Ok(compress_file(raw, slf, &options, cancel)?.shape_seconds())
 }

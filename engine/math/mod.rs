@@ -8,7 +8,9 @@ mod frame;
 mod hash;
 mod stats;
 
-pub use direction::{latlong_coords, latlong_direction, DirectionGrid};
+pub use direction::{
+    latlong_coords, latlong_direction, reflect, tangent_frame, DirectionGrid, DirectionMap,
+};
 pub use frame::Frame;
 pub use hash::{hash_u64, hash_words, unit_f32};
 pub use stats::{psnr, relative_rmse, rmse};

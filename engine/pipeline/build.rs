@@ -97,11 +97,12 @@ pub fn find_or_build_slf_denoised(
             "denoising {shapes} in texture space before compression (--denoise off: as baked)"
         );
     }
+    let scene = Arc::new(scene.clone());
     let denoise = denoise.map(|params| Denoise {
-        scene: Arc::new(scene.clone()),
+        scene: scene.clone(),
         params: *params,
     });
-    let report = compress_any_backend(&raw, &target, denoise, cancel)?;
+    let report = compress_any_backend(&raw, &target, &scene, denoise, cancel)?;
     eprint!("{report}");
     if !key.matches(&target) {
         bail!(
@@ -154,12 +155,13 @@ fn bake_for_cache(scene: &Scene, plan: &BakePlan, raw: &Path, cancel: &AtomicBoo
 fn compress_any_backend(
     raw: &Path,
     slf: &Path,
+    scene: &Arc<Scene>,
     denoise: Option<Denoise>,
     cancel: &AtomicBool,
 ) -> Result<CompressReport> {
     let cpu = CompressOptions {
         denoise: denoise.clone(),
-        ..CompressOptions::new(Backend::Cpu)
+        ..CompressOptions::new(Backend::Cpu).with_scene(scene.clone())
     };
     let device = match Device::open_default() {
         Ok(device) => device,
@@ -180,7 +182,7 @@ fn compress_any_backend(
     let gpu = CompressOptions {
         device: Some(device),
         denoise,
-        ..CompressOptions::new(Backend::Gpu)
+        ..CompressOptions::new(Backend::Gpu).with_scene(scene.clone())
     };
     compress_file(raw, slf, &gpu, cancel)
 }

@@ -9,6 +9,11 @@
 //! then: a `.slf` holds every shape of its bake or none. A lost GPU device is reported by what
 //! was being compressed when it went.
 //!
+//! A shape on the reflected direction map has the cells below each texel's surface filled
+//! before it is compressed ([`crate::bake::horizon`]: what the other texels say about the same
+//! mirror direction), which needs the scene it was baked from ([`CompressOptions::scene`]); the
+//! error figures are then measured against the filled matrix, the compression's input.
+//!
 //! With [`CompressOptions::denoise`] every shape is denoised in memory before it is compressed
 //! ([`crate::bake::denoise`]: why there, and not in the bake), the `.slf`'s settings hash is
 //! [`denoised_settings_hash`] of the bake's (so the cache tells the two apart), and the error
@@ -18,9 +23,12 @@
 use crate::bake::denoise::{
     bake_guides, denoise_shape, denoised_settings_hash, DenoiseParams, ShapeGuide,
 };
+use crate::bake::horizon::{fill_below, needs_fill, transmits};
 use crate::bake::plan::{fit_compression, CompressionFit};
+use crate::bake::position_map::{rasterize, PositionMap, PositionMapParams};
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
 use crate::gpu::{explain_device_lost, Device};
+use crate::math::DirectionMap;
 use crate::scene::Scene;
 use crate::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfShape,
@@ -84,6 +92,9 @@ pub struct CompressOptions {
     /// Denoise each shape before compressing it, guided by the scene it was baked from.
     /// Default `None`: compress the bake as it is.
     pub denoise: Option<Denoise>,
+    /// The scene the bake was made from, whose geometry a shape on the reflected map needs
+    /// (module docs; the denoiser's scene serves too). Default `None`: such a shape is refused.
+    pub scene: Option<Arc<Scene>>,
 }
 
 /// What denoising before compression needs: the scene the bake was made from (its position
@@ -105,7 +116,21 @@ impl CompressOptions {
             overrides: Vec::new(),
             error_figures: true,
             denoise: None,
+            scene: None,
         }
+    }
+
+    /// These options with the scene the bake was made from ([`CompressOptions::scene`]).
+    pub fn with_scene(mut self, scene: Arc<Scene>) -> Self {
+        self.scene = Some(scene);
+        self
+    }
+
+    /// The scene whose geometry the fill and the denoiser read.
+    fn geometry(&self) -> Option<&Arc<Scene>> {
+        self.scene
+            .as_ref()
+            .or(self.denoise.as_ref().map(|d| &d.scene))
     }
 }
 
@@ -209,11 +234,13 @@ pub fn compress_file(
     check_override_shapes(raw, &header, &options.overrides)?;
     let fits = fit_shapes(raw, &header, &options.overrides)?;
     let guides = denoise_guides(raw, &header, options.denoise.as_ref())?;
+    let horizons = horizon_maps(raw, &header, options.geometry().map(|s| &**s))?;
     let job = Job {
         reader: &reader,
         device: device.as_ref(),
         options,
         guides: guides.as_deref(),
+        horizons: &horizons,
         output,
         cancel,
     };
@@ -265,6 +292,60 @@ fn denoise_guides(
     let guides = bake_guides(scene, header, &denoise.params)
         .with_context(|| format!("denoising {}", raw.display()))?;
     Ok(Some(guides))
+}
+
+/// Per shape, the position map whose texels [`fill_below`] reads, for the shapes that need the
+/// fill ([`needs_fill`]); an error naming the shape when one does and no scene (or another
+/// scene) is given.
+fn horizon_maps(
+    raw: &Path,
+    header: &RawHeader,
+    scene: Option<&Scene>,
+) -> Result<Vec<Option<PositionMap>>> {
+    header
+        .shapes
+        .iter()
+        .map(|info| {
+            let grid = info.settings.directions();
+            if grid.map != DirectionMap::Reflected || grid.len() == 1 {
+                return Ok(None);
+            }
+            let Some(scene) = scene else {
+                bail!(
+                    "{}: shape {:?} lies on the reflected direction map, whose cells below each \
+                     texel's surface are filled from the scene's geometry before compression: \
+                     give the scene it was baked from (--scene)",
+                    raw.display(),
+                    info.name
+                );
+            };
+            if header.scene_hash != scene.content_hash() {
+                bail!(
+                    "{} was baked from another scene (scene hash {:016x}; scene {:?} has \
+                     {:016x}): compress it with the scene it was baked from",
+                    raw.display(),
+                    header.scene_hash,
+                    scene.name,
+                    scene.content_hash()
+                );
+            }
+            let Some(shape) = scene.shapes.iter().find(|s| s.name == info.name) else {
+                bail!(
+                    "{}: shape {:?} is not in scene {:?}",
+                    raw.display(),
+                    info.name,
+                    scene.name
+                );
+            };
+            if !needs_fill(grid, transmits(scene, shape)) {
+                return Ok(None);
+            }
+            let g = info.settings.grid;
+            rasterize(shape, g.x, g.y, &PositionMapParams::default())
+                .with_context(|| format!("position map of shape {:?}", shape.name))
+                .map(Some)
+        })
+        .collect()
 }
 
 /// Refuses an override naming a shape the bake does not hold, listing the ones it does.
@@ -320,6 +401,8 @@ struct Job<'a> {
     options: &'a CompressOptions,
     /// Per shape, the denoising guides when the options ask for denoising.
     guides: Option<&'a [ShapeGuide]>,
+    /// Per shape, the position map of its below-surface fill, if it needs one.
+    horizons: &'a [Option<PositionMap>],
     output: &'a Path,
     cancel: &'a AtomicBool,
 }
@@ -372,6 +455,9 @@ impl Job<'_> {
             let stats = self.reader.cell_stats(index)?;
             let errors = stats.as_ref().map(|s| s.relative_error.as_slice());
             data = denoise_shape(&guides[index], &data, errors, &denoise.params)?;
+        }
+        if let Some(map) = &self.horizons[index] {
+            fill_below(&mut data, map, info.settings.directions());
         }
         let matrix = ShapeMatrix {
             name: &info.name,

@@ -62,8 +62,9 @@ enum ShapeTable {
 }
 
 impl ShapeTable {
-    /// The interpolated radiance at lightmap `uv` towards `dir`.
-    fn lookup(&self, uv: Vec2, dir: Vec3) -> Vec3 {
+    /// The interpolated radiance at lightmap `uv` towards `dir`, at a point of shading normal
+    /// `normal`.
+    fn lookup(&self, uv: Vec2, dir: Vec3, normal: Vec3) -> Vec3 {
         match self {
             ShapeTable::Raw { info, data } => interpolate(
                 &RawTable {
@@ -72,6 +73,7 @@ impl ShapeTable {
                 },
                 uv,
                 dir,
+                normal,
             ),
             ShapeTable::Compressed { info, data } => {
                 let table = CompressedTable {
@@ -79,7 +81,7 @@ impl ShapeTable {
                     data,
                     terms: data.terms,
                 };
-                interpolate(&table as &dyn RadianceTable, uv, dir)
+                interpolate(&table as &dyn RadianceTable, uv, dir, normal)
             }
         }
     }
@@ -148,7 +150,7 @@ fn probe_file(
             } else {
                 hit.uv1
             };
-            Ok(table.lookup(uv, probe.direction))
+            Ok(table.lookup(uv, probe.direction, hit.shading_normal))
         })
         .collect()
 }

@@ -83,8 +83,9 @@ enum ShapeField {
 }
 
 impl ShapeField {
-    /// Radiance at lightmap `uv` towards `wo` (unit), with `terms` terms when compressed.
-    fn radiance(&self, uv: Vec2, wo: Vec3, terms: usize) -> Vec3 {
+    /// Radiance at lightmap `uv` towards `wo` (unit) from a point of shading normal `normal`,
+    /// with `terms` terms when compressed.
+    fn radiance(&self, uv: Vec2, wo: Vec3, normal: Vec3, terms: usize) -> Vec3 {
         match self {
             ShapeField::Compressed { info, data } => {
                 let table = CompressedTable {
@@ -92,14 +93,14 @@ impl ShapeField {
                     data,
                     terms: terms.min(data.terms),
                 };
-                interpolate(&table, uv, wo)
+                interpolate(&table, uv, wo, normal)
             }
             ShapeField::Raw { info, data } => {
                 let table = RawTable {
                     settings: info.settings,
                     data,
                 };
-                interpolate(&table, uv, wo)
+                interpolate(&table, uv, wo, normal)
             }
         }
     }
@@ -208,15 +209,23 @@ impl LightField {
     }
 
     /// The radiance leaving scene shape `shape` at lightmap coordinate `uv` towards `wo`
-    /// (unit, away from the surface), with `terms` terms (clamped to each shape's k; ignored
-    /// for a raw bake); `None` when the shape is not in the file. The first call for a shape
-    /// reads its maps.
-    pub fn radiance(&self, shape: usize, uv: Vec2, wo: Vec3, terms: usize) -> Result<Option<Vec3>> {
+    /// (unit, away from the surface) from a point of unit shading normal `normal` (the
+    /// tracer's `SurfaceHit::shading_normal`: the direction maps are placed by it), with `terms`
+    /// terms (clamped to each shape's k; ignored for a raw bake); `None` when the shape is not
+    /// in the file. The first call for a shape reads its maps.
+    pub fn radiance(
+        &self,
+        shape: usize,
+        uv: Vec2,
+        wo: Vec3,
+        normal: Vec3,
+        terms: usize,
+    ) -> Result<Option<Vec3>> {
         let Some(index) = self.file_shape.get(shape).copied().flatten() else {
             return Ok(None);
         };
         match self.loaded[index].get_or_init(|| self.read(index).map_err(|e| format!("{e:#}"))) {
-            Ok(field) => Ok(Some(field.radiance(uv, wo, terms))),
+            Ok(field) => Ok(Some(field.radiance(uv, wo, normal, terms))),
             Err(message) => bail!("{message}"),
         }
     }
@@ -346,7 +355,8 @@ impl<'s> OfflineRenderer<'s> {
         let front = wo.dot(hit.geometric_normal) > 0.0;
         if front || self.transmissive[shape] {
             let uv = hit.lightmap_uv(&self.integrator.tracer.scene.shapes[shape]);
-            if let Some(radiance) = self.field.radiance(shape, uv, wo, self.terms)? {
+            let normal = hit.shading_normal;
+            if let Some(radiance) = self.field.radiance(shape, uv, wo, normal, self.terms)? {
                 return Ok((radiance, Answer::LightField));
             }
         }

@@ -488,6 +488,7 @@ fn slf_json(slf: &SettingsOverrides) -> Option<Value> {
         .into_iter()
         .filter(|(key, _)| EXTRAS_KEYS.contains(key))
         .filter_map(|(key, value)| value.map(|v| (key.to_string(), json!(v))))
+        .chain(slf.map.map(|m| ("map".to_string(), json!(m.name()))))
         .collect();
     (!object.is_empty()).then_some(Value::Object(object))
 }

@@ -347,7 +347,13 @@ mod tests {
         let shape = |name: &str, x, z| RawShapeInfo {
             name: name.to_string(),
             settings: ShapeSettings {
-                grid: Grid { x, y: 3, z, w: 2 },
+                grid: Grid {
+                    x,
+                    y: 3,
+                    z,
+                    w: 2,
+                    map: crate::math::DirectionMap::LatLong,
+                },
                 sampling: Sampling { s: 1, spp: 1 },
                 compression: Compression { k: 1, clusters: 1 },
             },

@@ -1,7 +1,8 @@
 //! The settings vocabulary of a surface light field (DESIGN §1): one name for each of the
-//! eight numbers every stage speaks of, from the planner through both files to the renderers.
+//! eight numbers every stage speaks of, and the direction map the Z×W grid lies on, from the
+//! planner through both files to the renderers.
 //!
-//! - [`Grid`]: X×Y points (the rows of F) and Z×W directions (its columns).
+//! - [`Grid`]: X×Y points (the rows of F) and Z×W directions (its columns) on a map.
 //! - [`Sampling`]: s×s sub-directions per direction, spp paths per sub-direction.
 //! - [`Compression`]: k PCA terms, η clusters.
 //! - [`ShapeSettings`]: the three together, what a plan, a raw bake and a compressed file
@@ -15,10 +16,11 @@
 //! choice of whoever runs it, not a property of the asset.
 //!
 //! The field order x, y, z, w, s, k, clusters, spp is the one every listing uses (the plan's
-//! reasons, error messages); each file format keeps its own order on disk.
+//! reasons, error messages); each file format keeps its own order on disk. The map is not a
+//! number: it is `map` beside them (`--map`, `extras.slf.map`, a name of [`DirectionMap`]).
 #![forbid(unsafe_code)]
 
-use crate::math::DirectionGrid;
+use crate::math::{DirectionGrid, DirectionMap};
 
 /// The sampling grid of one shape: X×Y points in texture space, Z×W directions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,10 +29,12 @@ pub struct Grid {
     pub x: u32,
     /// Spatial samples along texture v.
     pub y: u32,
-    /// Direction samples along ξ1 (azimuth).
+    /// Direction samples along the map's first coordinate (lat-long: azimuth).
     pub z: u32,
-    /// Direction samples along ξ2 (polar angle).
+    /// Direction samples along its second (lat-long: polar angle).
     pub w: u32,
+    /// The direction map the Z×W grid lies on.
+    pub map: DirectionMap,
 }
 
 impl Grid {
@@ -50,18 +54,24 @@ impl Grid {
             z: self.z,
             w: self.w,
             s,
+            map: self.map,
         }
     }
 }
 
-/// `X×Y points, Z×W directions`, as `info`, `compress` and the plan print a grid.
+/// `X×Y points, Z×W directions` (`… directions on the reflected map` for a map other than the
+/// seed's), as `info`, `compress` and the plan print a grid.
 impl std::fmt::Display for Grid {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
             "{}×{} points, {}×{} directions",
             self.x, self.y, self.z, self.w
-        )
+        )?;
+        if self.map != DirectionMap::LatLong {
+            write!(f, " on the {} map", self.map)?;
+        }
+        Ok(())
     }
 }
 
@@ -138,11 +148,16 @@ impl ShapeSettings {
                 set.push(format!("{name}={value}"));
             }
         }
+        if let Some(map) = overrides.map {
+            self.grid.map = map;
+            set.push(format!("map={map}"));
+        }
         set
     }
 }
 
-/// The keys glTF `extras.slf` may set: every setting but `spp` (module docs).
+/// The numeric keys glTF `extras.slf` may set: every number but `spp` (module docs); `map`
+/// takes a map's name.
 pub const EXTRAS_KEYS: [&str; 7] = ["x", "y", "z", "w", "s", "k", "clusters"];
 
 /// Settings fixed by the scene (`extras.slf`) or the command line; `None` leaves the choice to
@@ -162,12 +177,26 @@ pub struct SettingsOverrides {
     /// Y: spatial samples along texture v.
     #[arg(long, help = "Override Y (spatial samples along V)")]
     pub y: Option<u32>,
-    /// Z: direction samples along ξ1 (azimuth).
-    #[arg(long, help = "Override Z (direction samples in azimuth)")]
+    /// Z: direction samples along the map's first coordinate.
+    #[arg(
+        long,
+        help = "Override Z (direction samples along the map's first axis)"
+    )]
     pub z: Option<u32>,
-    /// W: direction samples along ξ2 (polar angle).
-    #[arg(long, help = "Override W (direction samples in polar angle)")]
+    /// W: direction samples along its second.
+    #[arg(
+        long,
+        help = "Override W (direction samples along the map's second axis)"
+    )]
     pub w: Option<u32>,
+    /// The direction map of view-dependent shapes.
+    #[arg(
+        long,
+        value_parser = parse_map,
+        help = "Direction map of view-dependent shapes: latlong (the seed's), hemisphere \
+                (opaque shapes), reflected (opaque shapes; about the mirror direction)"
+    )]
+    pub map: Option<DirectionMap>,
     /// s: s×s super-sampling per direction.
     #[arg(long, help = "Override s (s×s super-sampling per direction)")]
     pub s: Option<u32>,
@@ -216,8 +245,20 @@ impl SettingsOverrides {
                 *slot = slot.or(value);
             }
         }
+        self.map = self.map.or(fallback.map);
         self
     }
+}
+
+/// A direction map by name, for `--map` (and `extras.slf.map`): the error lists the names.
+pub fn parse_map(name: &str) -> Result<DirectionMap, String> {
+    DirectionMap::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = DirectionMap::ALL.iter().map(|m| m.name()).collect();
+        format!(
+            "unknown direction map {name:?} (one of {})",
+            names.join(", ")
+        )
+    })
 }
 
 #[cfg(test)]
@@ -231,6 +272,7 @@ mod tests {
                 y: 2,
                 z: 3,
                 w: 4,
+                map: DirectionMap::LatLong,
             },
             sampling: Sampling { s: 5, spp: 8 },
             compression: Compression { k: 6, clusters: 7 },
@@ -284,8 +326,20 @@ mod tests {
             y: 1 << 16,
             z: 8,
             w: 4,
+            map: DirectionMap::Reflected,
         };
         assert_eq!((g.rows(), g.columns()), (1 << 32, 32));
-        assert_eq!(settings().directions(), DirectionGrid { z: 3, w: 4, s: 5 });
+        assert_eq!(
+            settings().directions(),
+            DirectionGrid {
+                z: 3,
+                w: 4,
+                s: 5,
+                map: DirectionMap::LatLong
+            }
+        );
+        assert!(g
+            .to_string()
+            .ends_with("8×4 directions on the reflected map"));
     }
 }

@@ -5,7 +5,9 @@
 // including this file; the layouts are those `render::raster::textures` uploads:
 //   slf_surface  X×Y×k          U: RGB of term t of texel (x, y) at (x, y, t)
 //   slf_atlas    t(Z+2)×t(W+2)×k V: cluster i's Z×W tile at its corner + (1, 1), slice = term;
-//                               a 1-texel gutter around every tile (azimuth wraps, polar clamps)
+//                               a 1-texel gutter around every tile holding the cells the
+//                               map's border rule names (lat-long: azimuth wraps, polar clamps;
+//                               hemisphere: clamps; reflected: folds)
 //   slf_mean     X×Y            μ: RGB
 //   slf_ids      X×Y            χ: cluster id
 //   slf_tiles    t×t            tile corner of cluster i at (i mod t, i div t): x | y << 16
@@ -28,15 +30,55 @@ layout(set = 0, binding = SLF_BINDING + 4) uniform usampler2D slf_tiles;
 struct SlfShape {
     uvec2 spatial;  // X, Y
     uvec2 grid;     // Z, W
+    uint map;       // SLF_MAP_LATLONG, SLF_MAP_HEMISPHERE or SLF_MAP_REFLECTED
     uint terms;     // terms used, ≤ k (0: the mean alone)
 };
 
-// The continuous cell coordinates of unit direction `d` on a Z×W lat-long grid
-// (`DirectionGrid::cell_coords`): cell centres at half-integers.
-vec2 slf_cell_coords(uvec2 grid, vec3 d) {
+// −1 for negative values, +1 otherwise (`math::direction`'s `side`: GLSL's sign(0) is 0).
+float slf_side(float v) {
+    return v < 0.0 ? -1.0 : 1.0;
+}
+
+// The tangent frame (t, b) of unit n, continuous but at n = −Z (`math::tangent_frame`).
+void slf_tangent_frame(vec3 n, out vec3 t, out vec3 b) {
+    if (n.z < -0.9999999) {
+        t = vec3(0.0, -1.0, 0.0);
+        b = vec3(-1.0, 0.0, 0.0);
+        return;
+    }
+    float a = 1.0 / (1.0 + n.z);
+    float c = -n.x * n.y * a;
+    t = vec3(1.0 - n.x * n.x * a, c, -n.x);
+    b = vec3(c, 1.0 - n.y * n.y * a, -n.y);
+}
+
+// The point of the unit square where unit direction `d` leaves a point of unit normal `n` on
+// `map` (`DirectionMap::coords`).
+vec2 slf_map_coords(uint map, vec3 d, vec3 n) {
+    if (map == SLF_MAP_HEMISPHERE) {
+        vec3 t, b;
+        slf_tangent_frame(n, t, b);
+        vec3 l = vec3(dot(d, t), dot(d, b), max(dot(d, n), 0.0));
+        vec2 p = l.xy / (abs(l.x) + abs(l.y) + l.z);
+        return vec2(p.x + p.y, p.x - p.y) * 0.5 + 0.5;
+    }
+    if (map == SLF_MAP_REFLECTED) {
+        vec3 r = 2.0 * dot(d, n) * n - d;
+        vec2 p = r.xz / (abs(r.x) + abs(r.y) + abs(r.z));
+        if (r.y < 0.0) {
+            p = vec2((1.0 - abs(p.y)) * slf_side(p.x), (1.0 - abs(p.x)) * slf_side(p.y));
+        }
+        return p * 0.5 + 0.5;
+    }
     float xi1 = 1.0 + atan(d.x, -d.z) / SLF_PI;
     float xi2 = acos(clamp(d.y, -1.0, 1.0)) / SLF_PI;
-    return vec2(0.5 * xi1 * float(grid.x), xi2 * float(grid.y));
+    return vec2(0.5 * xi1, xi2);
+}
+
+// The continuous cell coordinates of unit direction `d` leaving a point of unit normal `n` on
+// a Z×W grid of `map` (`DirectionGrid::cell_coords`): cell centres at half-integers.
+vec2 slf_cell_coords(uint map, uvec2 grid, vec3 d, vec3 n) {
+    return slf_map_coords(map, d, n) * vec2(grid);
 }
 
 // One spatial neighbour's radiance in direction cell coordinates `cell`.
@@ -72,14 +114,15 @@ ivec2 slf_neighbours(float c, uint size, out float weight) {
 }
 
 // The interpolated radiance at lightmap coordinate `uv` in world direction `dir` (unit,
-// outgoing: from the surface towards the viewer).
-vec3 slf_reconstruct(SlfShape s, vec2 uv, vec3 dir) {
+// outgoing: from the surface towards the viewer) at a point of unit shading normal `normal`
+// (the direction maps other than lat-long place `dir` by it).
+vec3 slf_reconstruct(SlfShape s, vec2 uv, vec3 dir, vec3 normal) {
     uv = clamp(uv, vec2(0.0), vec2(1.0));
     float tx, ty;
     ivec2 xs = slf_neighbours(uv.x * float(s.spatial.x), s.spatial.x, tx);
     ivec2 ys = slf_neighbours(uv.y * float(s.spatial.y), s.spatial.y, ty);
     // A 1×1 grid is view independent: its one cell, at its centre.
-    vec2 cell = s.grid.x * s.grid.y == 1u ? vec2(0.5) : slf_cell_coords(s.grid, dir);
+    vec2 cell = s.grid.x * s.grid.y == 1u ? vec2(0.5) : slf_cell_coords(s.map, s.grid, dir, normal);
     vec3 a = slf_texel(s, ivec2(xs.x, ys.x), cell);
     vec3 b = slf_texel(s, ivec2(xs.y, ys.x), cell);
     vec3 c = slf_texel(s, ivec2(xs.x, ys.y), cell);

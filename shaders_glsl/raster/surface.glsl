@@ -3,7 +3,7 @@ layout(push_constant) uniform SurfacePush {
     mat4 view_proj;
     vec4 eye;            // xyz: the camera position
     uvec4 spatial_grid;  // X, Y, Z, W
-    uvec4 params;        // terms, mode, kind, has raw data (RASTER_MODE_ERROR)
+    uvec4 params;        // terms, mode, kind | direction map << 8, has raw data (RASTER_MODE_ERROR)
     vec4 color;          // a shape without SLF maps: rgb its colour; a = 1 emitted (drawn as
                          // is), a = 0 a base colour (shaded by a headlight)
 } push;

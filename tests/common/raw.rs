@@ -2,6 +2,7 @@
 //! writing every remaining row in random tiles (the order a bake and a resume write in).
 
 use super::Rng;
+use slfvk::math::DirectionMap;
 use slfvk::slf::raw::{RawHeader, RawShapeInfo, RawWriter};
 use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 
@@ -9,7 +10,13 @@ pub fn shape(name: &str, x: u32, y: u32, z: u32, w: u32) -> RawShapeInfo {
     RawShapeInfo {
         name: name.to_string(),
         settings: ShapeSettings {
-            grid: Grid { x, y, z, w },
+            grid: Grid {
+                x,
+                y,
+                z,
+                w,
+                map: DirectionMap::LatLong,
+            },
             sampling: Sampling { s: 3, spp: 16 },
             compression: Compression { k: 4, clusters: 8 },
         },

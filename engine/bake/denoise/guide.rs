@@ -11,7 +11,8 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::DenoiseParams;
-use crate::bake::position_map::{PositionMap, TexelKind};
+use crate::bake::horizon::covered_sub_directions;
+use crate::bake::position_map::{PositionMap, SurfaceSample, TexelKind};
 use crate::math::DirectionGrid;
 use crate::scene::{Scene, Shape};
 
@@ -35,8 +36,8 @@ pub struct ShapeGuide {
     /// Per texel, its UV chart (a connected component of triangles in UV), [`NONE`] if empty.
     pub(super) charts: Vec<u32>,
     pub(super) albedo: Vec<Vec3>,
-    /// Per texel, its geometric normal (for the below-surface coverage of each cell).
-    geometric_normals: Vec<Vec3>,
+    /// Per texel, its surface point (for the below-surface coverage of each cell).
+    samples: Vec<Option<SurfaceSample>>,
     /// Per gutter texel, the covered texel of its own chart it is refilled from, else [`NONE`].
     pub(super) refill: Vec<u32>,
     /// World positions and shading normals, for the weights.
@@ -87,7 +88,7 @@ impl ShapeGuide {
             kinds: map.kinds.clone(),
             charts,
             albedo,
-            geometric_normals: field(|s| s.geometric_normal),
+            samples: map.samples.clone(),
             refill: Vec::new(),
             positions: field(|s| s.position),
             normals: field(|s| s.normal),
@@ -127,18 +128,12 @@ impl ShapeGuide {
         if self.transmissive || grid.len() == 1 {
             return vec![1.0; self.texels()];
         }
-        let (u, v) = (
-            (column % grid.z as usize) as u32,
-            (column / grid.z as usize) as u32,
-        );
-        let subs: Vec<Vec3> = (0..grid.s * grid.s)
-            .map(|i| grid.sub_direction(u, v, i % grid.s, i / grid.s, grid.s))
-            .collect();
-        self.geometric_normals
+        let full = (grid.s * grid.s) as f32;
+        self.samples
             .iter()
-            .map(|n| {
-                let above = subs.iter().filter(|d| d.dot(*n) > 0.0).count();
-                above as f32 / subs.len() as f32
+            .map(|sample| match sample {
+                Some(sample) => covered_sub_directions(grid, sample, column) as f32 / full,
+                None => 0.0,
             })
             .collect()
     }

@@ -15,9 +15,11 @@
 //! - Metallic and roughness are the material's as its metallic-roughness texture has them
 //!   (`gloss`: a high quantile of the metalness, a low one of the specular texels' roughness),
 //!   so an asset whose roughness map is glossy does not bake as diffuse.
-//! - A glossy shape gets W from its GGX width α = roughness²: about π/(2α) cells over the polar
-//!   range so a lobe spans ≥ 2 cells, rounded up to a multiple of 4 and capped by the preset;
-//!   Z = 2W (azimuth spans twice the angle).
+//! - A glossy shape gets a direction map and its Z×W, s and spp from its GGX width
+//!   α = roughness² (`directions`): transmissive shapes the seed's lat-long map (W ≈ π/(2α),
+//!   capped by the preset, Z = 2W), flat opaque ones the hemisphere map, curved opaque ones the
+//!   reflected map, N×N with two cells across the lobe under the preset's budget of directions,
+//!   trading up to half of X (and Y) for N where the lobe needs more.
 //! - X = Y by area (`density`): one scene-wide density ρ texels/m from the preset's texel budget
 //!   over the baked shapes' areas, each side ρ·sqrt(A_world / A_uv), rounded (a room's wall gets
 //!   more texels than a vase); the paper preset fixes 256². Raised for a textured material up
@@ -56,6 +58,7 @@
 
 use super::adaptive::Adaptive;
 use super::position_map::{check_lightmap_uvs, rasterize, PositionMap, PositionMapParams};
+use crate::math::DirectionMap;
 use crate::scene::{Material, Scene, Shape};
 use crate::slf::settings::{Compression, Grid, Sampling, SettingsOverrides, ShapeSettings};
 use crate::trace::integrator::{Integrator, PathParams, SAFETY_MAX_BOUNCES};
@@ -63,6 +66,7 @@ use anyhow::{bail, Context, Result};
 use std::fmt;
 
 mod density;
+mod directions;
 mod effects;
 mod gloss;
 mod limits;
@@ -177,13 +181,6 @@ fn view_independent(m: &Material) -> (bool, String) {
     )
 }
 
-/// W for a GGX lobe of `roughness`: ~π/(2α) cells so a lobe spans ≥ 2, multiple of 4.
-fn glossy_w(roughness: f32, max_w: u32) -> u32 {
-    let alpha = (roughness * roughness).max(1e-3);
-    let w = (std::f32::consts::PI / (2.0 * alpha)).ceil() as u32;
-    (w.div_ceil(4) * 4).clamp(4, max_w)
-}
-
 /// Plans the bake of `scene`.
 pub fn plan(
     scene: &Scene,
@@ -225,8 +222,26 @@ pub fn plan(
     let mut shapes = Vec::new();
     for i in bakeable {
         let shape = &scene.shapes[i];
-        let mut p = shape_plan(scene, i, &effective[shape.material], preset, texel_density);
+        let forced_map = overrides.map.or(shape.slf.map);
+        let mut p = shape_plan(
+            scene,
+            i,
+            &effective[shape.material],
+            preset,
+            texel_density,
+            forced_map,
+        );
         apply_all_overrides(&mut p, shape, overrides);
+        if p.transmissive && !p.settings.grid.map.full_sphere() && p.view_dependent {
+            bail!(
+                "planning scene {:?}: shape {:?} transmits light, which leaves it below its \
+                 surface too; the {} map holds only the directions above it (use latlong or \
+                 reflected)",
+                scene.name,
+                p.name,
+                p.settings.grid.map
+            );
+        }
         let notes = limits::validate(&p.name, &mut p.settings)
             .map_err(|e| e.context(format!("planning scene {:?}", scene.name)))?;
         p.reasons.extend(notes);
@@ -264,6 +279,7 @@ fn shape_plan(
     (m, gloss_note): &(Material, Option<String>),
     preset: Preset,
     texel_density: Option<f64>,
+    forced_map: Option<DirectionMap>,
 ) -> ShapePlan {
     let (diffuse, why) = view_independent(m);
     let shape = &scene.shapes[index];
@@ -272,14 +288,20 @@ fn shape_plan(
         .chain(gloss_note.iter().cloned())
         .collect();
     let xy = spatial_resolution(scene, shape, m, preset, texel_density, &mut reasons);
-    let xy = gutter_floor(shape, xy, &mut reasons);
-    let grid = |z, w| Grid { x: xy, y: xy, z, w };
+    let transmissive = m.transmission > 0.0;
     let settings = if diffuse {
         reasons.push(format!(
             "{why}: one direction per point (Z=W=1, s=1, k=1, η=1)"
         ));
+        let xy = gutter_floor(shape, xy, &mut reasons);
         ShapeSettings {
-            grid: grid(1, 1),
+            grid: Grid {
+                x: xy,
+                y: xy,
+                z: 1,
+                w: 1,
+                map: DirectionMap::LatLong,
+            },
             sampling: Sampling {
                 s: 1,
                 spp: preset.diffuse_spp,
@@ -287,21 +309,26 @@ fn shape_plan(
             compression: Compression { k: 1, clusters: 1 },
         }
     } else {
-        let w = glossy_w(m.roughness, preset.max_w);
+        let (map, map_why) = directions::choose_map(shape, transmissive, forced_map, &preset);
+        let alpha = (m.roughness * m.roughness).max(1e-3);
+        let choice = directions::choose_grid(map, alpha, xy, &preset);
         reasons.push(format!(
-            "{why}: Z×W {}×{w} for a GGX lobe of α={:.3} (preset cap W={}), s={}, k={}, η={}",
-            2 * w,
-            (m.roughness * m.roughness).max(1e-3),
-            preset.max_w,
-            preset.s,
-            preset.k,
-            preset.clusters
+            "{why}: {map_why}; k={}, η={}",
+            preset.k, preset.clusters
         ));
+        reasons.extend(choice.reasons);
+        let xy = gutter_floor(shape, choice.xy, &mut reasons);
         ShapeSettings {
-            grid: grid(2 * w, w),
+            grid: Grid {
+                x: xy,
+                y: xy,
+                z: choice.z,
+                w: choice.w,
+                map,
+            },
             sampling: Sampling {
-                s: preset.s,
-                spp: preset.spp,
+                s: choice.s,
+                spp: choice.spp,
             },
             compression: Compression {
                 k: preset.k,
@@ -314,7 +341,7 @@ fn shape_plan(
         name: scene.shapes[index].name.clone(),
         settings,
         view_dependent: !diffuse,
-        transmissive: m.transmission > 0.0,
+        transmissive,
         reasons,
     }
 }
@@ -555,7 +582,9 @@ mod tests {
             (1, 1, 1, 1, 1)
         );
         assert!(!diffuse.view_dependent);
-        assert!(rough.settings.grid.w > 1 && rough.settings.grid.z == 2 * rough.settings.grid.w);
+        // Flat (the test's shapes are quads) and opaque: the hemisphere map, N×N.
+        assert_eq!(rough.settings.grid.map, DirectionMap::Hemisphere);
+        assert!(rough.settings.grid.w > 1 && rough.settings.grid.z == rough.settings.grid.w);
         assert!(
             sharp.settings.grid.w > rough.settings.grid.w,
             "sharper lobe → more directions: {} vs {}",
@@ -772,7 +801,7 @@ mod tests {
         assert!(shape.view_dependent && shape.settings.grid.w > 1, "{p}");
         assert!(p.effects.glossy);
         assert!(shape.reasons[0].contains("roughness 0.150"), "{p}");
-        assert_eq!(shape.settings.grid.w, glossy_w(0.15, 8));
+        assert!(shape.reasons.iter().any(|r| r.contains("α=0.023")), "{p}");
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //! planner's per-shape rules and the overrides apply.
 #![forbid(unsafe_code)]
 
-/// Quality presets. `Paper` is the seed's Table 3.1 (X×Y 256², glossy Z×W 64×32, k 8, η 256,
-/// s 5), except that view-independent shapes bake one direction, where the seed used 32×16;
+/// Quality presets. `Paper` is the seed's Table 3.1 (X×Y 256², glossy Z×W 64×32 on the seed's
+/// lat-long map, k 8, η 256, s 5), except that view-independent shapes bake one direction,
+/// where the seed used 32×16;
 /// like the seed, it gives every shape X×Y 256². The other presets share a scene-wide texel
 /// budget (draft 2¹⁴, preview 2¹⁶, final 2¹⁷ texels) by area (the planner's density rule).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -37,6 +38,7 @@ impl Quality {
                 clusters: 16,
                 spp: 4,
                 diffuse_spp: 16,
+                choose_maps: true,
             },
             Quality::Preview => Preset {
                 xy: 64,
@@ -47,6 +49,7 @@ impl Quality {
                 clusters: 64,
                 spp: 4,
                 diffuse_spp: 64,
+                choose_maps: true,
             },
             Quality::Final => Preset {
                 xy: 128,
@@ -57,6 +60,7 @@ impl Quality {
                 clusters: 128,
                 spp: 8,
                 diffuse_spp: 256,
+                choose_maps: true,
             },
             Quality::Paper => Preset {
                 xy: 256,
@@ -67,6 +71,7 @@ impl Quality {
                 clusters: 256,
                 spp: 4,
                 diffuse_spp: 256,
+                choose_maps: false,
             },
         }
     }
@@ -93,4 +98,7 @@ pub(super) struct Preset {
     pub spp: u32,
     /// Samples per point of a view-independent shape.
     pub diffuse_spp: u32,
+    /// Whether the planner chooses each shape's direction map (`directions`); the paper preset
+    /// keeps the seed's lat-long map.
+    pub choose_maps: bool,
 }

@@ -269,6 +269,7 @@ fn compress_into(
             scene: ctx.denoise_scene.clone(),
             params: DenoiseParams::default(),
         }),
+        scene: Some(ctx.denoise_scene.clone()),
         ..CompressOptions::new(ctx.compress)
     };
     let report = compress_file(raw, slf, &options, ctx.cancel);
@@ -336,13 +337,14 @@ fn answer(
         terms: data.terms,
     };
     match lookup {
-        Lookup::Interpolated => interpolate(&table, q.uv, q.wo),
-        Lookup::Nearest => nearest(&table, q.uv, q.wo),
+        Lookup::Interpolated => interpolate(&table, q.uv, q.wo, q.normal),
+        Lookup::Nearest => nearest(&table, q.uv, q.wo, q.normal),
     }
 }
 
-/// The value of the texel nearest to `uv` in the direction cell nearest to `dir`.
-pub fn nearest<T: RadianceTable + ?Sized>(table: &T, uv: Vec2, dir: Vec3) -> Vec3 {
+/// The value of the texel nearest to `uv` in the direction cell nearest to `dir` (placed on
+/// the map by `normal`).
+pub fn nearest<T: RadianceTable + ?Sized>(table: &T, uv: Vec2, dir: Vec3, normal: Vec3) -> Vec3 {
     let (x, y) = table.spatial();
     let uv = uv.clamp(Vec2::ZERO, Vec2::ONE);
     let px = ((uv.x * x as f32) as u32).min(x - 1);
@@ -351,9 +353,8 @@ pub fn nearest<T: RadianceTable + ?Sized>(table: &T, uv: Vec2, dir: Vec3) -> Vec
     let column = if grid.len() == 1 {
         0
     } else {
-        let (cu, cv) = grid.cell_coords(dir);
-        let u = (cu.floor() as i64).rem_euclid(i64::from(grid.z)) as u32;
-        let v = (cv.floor() as i64).clamp(0, i64::from(grid.w) - 1) as u32;
+        let (cu, cv) = grid.cell_coords(dir, normal);
+        let (u, v) = grid.cell(cu.floor() as i64, cv.floor() as i64);
         grid.column(u, v)
     };
     table.value((py * x + px) as usize, column)

@@ -60,12 +60,14 @@ pub struct TruthDesc {
     pub max_bounces: u32,
 }
 
-/// A surface point a light field answers: the shape, its lightmap UV, the outgoing direction.
+/// A surface point a light field answers: the shape, its lightmap UV, the outgoing direction
+/// and the shading normal the direction maps are placed by.
 #[derive(Clone, Copy, Debug)]
 pub struct FieldQuery {
     pub shape: usize,
     pub uv: Vec2,
     pub wo: Vec3,
+    pub normal: Vec3,
 }
 
 /// The ground truth of a scene.
@@ -267,7 +269,12 @@ fn camera_hits(
             let material = &scene.materials[scene.shapes[shape].material];
             let front = wo.dot(hit.geometric_normal) > 0.0 || material.transmission > 0.0;
             let uv = hit.lightmap_uv(&scene.shapes[shape]);
-            let query = FieldQuery { shape, uv, wo };
+            let query = FieldQuery {
+                shape,
+                uv,
+                wo,
+                normal: hit.shading_normal,
+            };
             let field = front && field_shapes.contains(&shape);
             Some((
                 FieldQuery {
@@ -324,7 +331,15 @@ fn probe_points(
             let hit = tracer.surface(shape as u32, triangle as u32, barycentric);
             let wo = hemisphere(hit.geometric_normal, draw(i, 3), draw(i, 4));
             let uv = hit.lightmap_uv(&scene.shapes[shape]);
-            (FieldQuery { shape, uv, wo }, hit)
+            (
+                FieldQuery {
+                    shape,
+                    uv,
+                    wo,
+                    normal: hit.shading_normal,
+                },
+                hit,
+            )
         })
         .collect())
 }

@@ -60,7 +60,8 @@ struct SurfacePush {
     view_proj: [f32; 16],
     eye: [f32; 4],
     spatial_grid: [u32; 4],
-    /// terms, mode (`Mode::code`), kind (`RASTER_KIND_*`), has raw data.
+    /// terms, mode (`Mode::code`), kind (`RASTER_KIND_*`) | direction map
+    /// (`math::DirectionMap::id`) << 8, has raw data.
     params: [u32; 4],
     color: [f32; 4],
 }
@@ -319,6 +320,7 @@ fn surface_push(shape: &GpuShape, view: &ObjectView) -> SurfacePush {
         ShapeLook::Slf(t) => {
             let info = t.layout_info;
             push.spatial_grid = [info.spatial[0], info.spatial[1], info.grid[0], info.grid[1]];
+            push.params[2] = RASTER_KIND_SLF | info.map.id() << 8;
             push.params[0] = if info.mean_only {
                 0
             } else {

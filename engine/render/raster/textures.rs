@@ -5,9 +5,12 @@
 //! - **view atlas** V: 3D (t·(Z+2))×(t·(W+2))×k with t = ⌈√η⌉ tiles per side; cluster i's Z×W
 //!   tile has its corner at ((i mod t)·(Z+2), (i div t)·(W+2)) and its cell (u, v) at corner +
 //!   (1 + u, 1 + v); slice = term. The 1-texel gutter around every tile keeps hardware
-//!   bilinear filtering inside the tile: gutter columns copy the opposite edge column (the
-//!   azimuth wraps), gutter rows copy the edge row (the polar angle clamps), and the four gutter
-//!   corners do both. Tiles of unused clusters (η < t²) stay zero.
+//!   bilinear filtering inside the tile and makes it cross the map's borders as the CPU lookup
+//!   does: each gutter texel copies the cell the map's border rule names
+//!   (`DirectionGrid::cell`: on the lat-long map gutter columns copy the opposite edge column,
+//!   the azimuth wrapping, and gutter rows the edge row, the polar angle clamping; the
+//!   hemisphere clamps both; the reflected map folds both, as the octahedron's edges do).
+//!   Tiles of unused clusters (η < t²) stay zero.
 //! - **mean map** μ: 2D X×Y, RGB (alpha 1).
 //! - **cluster ids** χ: 2D X×Y, R32UI.
 //! - **cluster map**: 2D t×t, R32UI; entry (i mod t, i div t) is cluster i's tile corner as
@@ -20,6 +23,7 @@
 #![forbid(unsafe_code)]
 
 use crate::gpu::{Device, Format, Image, ImageDesc};
+use crate::math::{DirectionGrid, DirectionMap};
 use crate::slf::compressed::{CompressedShapeInfo, Precision};
 use crate::slf::settings::Grid;
 use crate::slf::Compressed;
@@ -37,6 +41,8 @@ pub struct ShapeLayout {
     pub spatial: [u32; 2],
     /// Z, W.
     pub grid: [u32; 2],
+    /// The direction map Z×W lies on (the reconstruction places the view direction by it).
+    pub map: DirectionMap,
     /// k.
     pub terms: u32,
     /// Tiles per side of the atlas, ⌈√η⌉.
@@ -69,7 +75,7 @@ impl ShapeLayout {
     /// The layouts of `data`, a shape of grid `info`; errors name the shape.
     pub fn new(info: &CompressedShapeInfo, data: &Compressed) -> Result<Self> {
         let name = &info.name;
-        let Grid { x, y, z, w } = info.settings.grid;
+        let Grid { x, y, z, w, map } = info.settings.grid;
         check_maps(info, data)?;
         let (rows, k) = (data.rows, data.terms);
         let clusters = u32::try_from(data.clusters.max(1))
@@ -87,11 +93,13 @@ impl ShapeLayout {
         let (surface, atlas) = if mean_only || k == 0 {
             (Vec::new(), Vec::new())
         } else {
-            (surface_texels(data, rows), atlas_texels(data, [z, w], t))
+            let grid = info.settings.grid.directions(1);
+            (surface_texels(data, rows), atlas_texels(data, grid, t))
         };
         Ok(Self {
             spatial: [x, y],
             grid: [z, w],
+            map,
             terms: k32,
             tiles_per_side: t,
             mean_only: mean_only || k == 0,
@@ -122,7 +130,7 @@ impl ShapeLayout {
 /// The maps of `data` have the sizes `info`'s grid gives, and every cluster id is in range.
 fn check_maps(info: &CompressedShapeInfo, data: &Compressed) -> Result<()> {
     let name = &info.name;
-    let Grid { x, y, z, w } = info.settings.grid;
+    let Grid { x, y, z, w, .. } = info.settings.grid;
     let (rows, columns, k) = (data.rows, data.columns, data.terms);
     if rows as u64 != info.rows() || columns as u64 != info.columns() || rows == 0 {
         bail!(
@@ -208,22 +216,24 @@ fn surface_texels(data: &Compressed, rows: usize) -> Vec<[f32; 4]> {
 }
 
 /// V of every cluster tiled into the atlas, gutters filled.
-fn atlas_texels(data: &Compressed, [z, w]: [u32; 2], t: u32) -> Vec<[f32; 4]> {
+fn atlas_texels(data: &Compressed, grid: DirectionGrid, t: u32) -> Vec<[f32; 4]> {
     let k = data.terms;
-    let (stride_x, stride_y) = ((z + 2 * GUTTER) as usize, (w + 2 * GUTTER) as usize);
+    let (stride_x, stride_y) = (
+        (grid.z + 2 * GUTTER) as usize,
+        (grid.w + 2 * GUTTER) as usize,
+    );
     let (width, height) = (t as usize * stride_x, t as usize * stride_y);
     let mut texels = vec![[0.0; 4]; width * height * k];
-    let (z, w) = (z as i64, w as i64);
     for cluster in 0..data.clusters {
         let corner_x = (cluster % t as usize) * stride_x;
         let corner_y = (cluster / t as usize) * stride_y;
         for gy in 0..stride_y as i64 {
-            // The polar angle clamps: gutter rows repeat the edge row.
-            let v = (gy - 1).clamp(0, w - 1);
             for gx in 0..stride_x as i64 {
-                // The azimuth wraps: gutter columns repeat the opposite edge.
-                let u = (gx - 1).rem_euclid(z);
-                let column = (v * z + u) as usize;
+                // Gutter texels hold the cells the map's border rule names (lat-long: the
+                // azimuth wraps and the polar angle clamps; hemisphere: clamps; reflected:
+                // folds), so hardware filtering across a border is the CPU's.
+                let (u, v) = grid.cell(gx - 1, gy - 1);
+                let column = grid.column(u, v);
                 for term in 0..k {
                     let at = ((cluster * data.columns + column) * k + term) * 3;
                     let value = &data.view[at..at + 3];
@@ -275,6 +285,7 @@ pub struct ShapeTextures {
 pub struct LayoutInfo {
     pub spatial: [u32; 2],
     pub grid: [u32; 2],
+    pub map: DirectionMap,
     pub terms: u32,
     pub mean_only: bool,
 }
@@ -326,6 +337,7 @@ impl ShapeTextures {
             layout_info: LayoutInfo {
                 spatial: layout.spatial,
                 grid: layout.grid,
+                map: layout.map,
                 terms: layout.terms,
                 mean_only: layout.mean_only,
             },
@@ -409,7 +421,13 @@ mod tests {
         let info = CompressedShapeInfo {
             name: "tagged".into(),
             settings: ShapeSettings {
-                grid: Grid { x: 2, y: 1, z, w },
+                grid: Grid {
+                    x: 2,
+                    y: 1,
+                    z,
+                    w,
+                    map: DirectionMap::LatLong,
+                },
                 sampling: Sampling { s: 1, spp: 1 },
                 compression: Compression {
                     k: k as u32,

@@ -2,7 +2,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 
-use crate::slf::settings::{SettingsOverrides, EXTRAS_KEYS};
+use crate::slf::settings::{parse_map, SettingsOverrides, EXTRAS_KEYS};
 
 /// Node keys override mesh keys.
 pub(super) fn merge_slf(mesh: SettingsOverrides, node: SettingsOverrides) -> SettingsOverrides {
@@ -10,7 +10,8 @@ pub(super) fn merge_slf(mesh: SettingsOverrides, node: SettingsOverrides) -> Set
 }
 
 /// Reads `extras.slf` (DESIGN §1): every key one of [`EXTRAS_KEYS`] (x, y, z, w, s, k,
-/// clusters) with a positive integer value; `owner` names the node or mesh in errors.
+/// clusters) with a positive integer value, and `map` with a direction map's name; `owner`
+/// names the node or mesh in errors.
 pub(super) fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<SettingsOverrides> {
     let mut slf = SettingsOverrides::default();
     let Some(raw) = extras else {
@@ -25,6 +26,13 @@ pub(super) fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<Sett
         .as_object()
         .ok_or_else(|| anyhow!("{owner}: extras.slf is not an object"))?;
     for (key, v) in object {
+        if key == "map" {
+            let name = v
+                .as_str()
+                .ok_or_else(|| anyhow!("{owner}: extras.slf.map = {v} is not a map's name"))?;
+            slf.map = Some(parse_map(name).map_err(|e| anyhow!("{owner}: extras.slf.map: {e}"))?);
+            continue;
+        }
         let n = v
             .as_u64()
             .filter(|&n| n > 0)
@@ -34,7 +42,7 @@ pub(super) fn parse_slf(extras: &gltf::json::Extras, owner: &str) -> Result<Sett
             .filter(|key| EXTRAS_KEYS.contains(key))
             .and_then(|key| slf.field_mut(key));
         let Some(field) = field else {
-            bail!("{owner}: unknown key extras.slf.{key} (x, y, z, w, s, k, clusters)");
+            bail!("{owner}: unknown key extras.slf.{key} (x, y, z, w, s, k, clusters, map)");
         };
         *field = Some(n);
     }

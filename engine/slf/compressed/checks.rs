@@ -188,7 +188,13 @@ mod tests {
         CompressedShapeInfo {
             name: "shape".to_string(),
             settings: ShapeSettings {
-                grid: Grid { x, y, z, w },
+                grid: Grid {
+                    x,
+                    y,
+                    z,
+                    w,
+                    map: crate::math::DirectionMap::LatLong,
+                },
                 sampling: Sampling { s: 1, spp: 1 },
                 compression: Compression { k, clusters },
             },

@@ -13,8 +13,11 @@ use crate::slf::Compressed;
 
 /// The first 8 bytes of every compressed SLF file.
 pub const MAGIC: [u8; 8] = *b"SLFCPCA\0";
-/// The format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The newest format version this build reads and writes: 2, the version of files with a
+/// shape on a direction map other than lat-long (others are written as version 1).
+pub const FORMAT_VERSION: u32 = 2;
+/// The version that stores each shape's direction map.
+pub const MAPS_VERSION: u32 = 2;
 
 /// How the compressed format names its parts.
 pub(super) const FRAMING: Framing = Framing {

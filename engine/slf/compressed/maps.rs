@@ -121,6 +121,7 @@ mod tests {
                     y: 4,
                     z: 3,
                     w: 2,
+                    map: crate::math::DirectionMap::LatLong,
                 },
                 sampling: Sampling { s: 1, spp: 1 },
                 compression: Compression { k: 7, clusters: 6 },

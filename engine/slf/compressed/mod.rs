@@ -24,6 +24,9 @@
 //!     backend: string (≤ 64 bytes)
 //!     stage_count u32 (≤ 64), per stage: name: string (≤ 64 bytes), seconds f64
 //!     4 block entries (mean, cluster ids, surface, view): offset u64, length u64, crc u32
+//!   version 2 only, after the last shape: per shape map u32 (the direction map: 0 lat-long,
+//!     1 hemisphere, 2 reflected; version 1 is lat-long throughout, and a file whose shapes
+//!     are all lat-long is written as version 1, byte for byte as before)
 //!   string = byte length u32 + UTF-8 bytes
 //!
 //! map blocks (m = x·y points, n = z·w directions, k = terms, η = clusters,
@@ -81,6 +84,7 @@ mod writer;
 
 pub use info::{
     CompressedShapeInfo, Precision, ShapeFigures, SlfHeader, SlfShape, FORMAT_VERSION, MAGIC,
+    MAPS_VERSION,
 };
 pub use reader::SlfReader;
 pub use writer::{quantize_f16, write_slf};

@@ -11,9 +11,10 @@ use super::checks::{
     validate_figures, validate_info, MAX_BACKEND_BYTES, MAX_STAGES, MAX_STAGE_NAME_BYTES,
 };
 use super::info::{
-    CompressedShapeInfo, Precision, ShapeFigures, SlfHeader, FORMAT_VERSION, FRAMING, MAGIC,
+    CompressedShapeInfo, Precision, ShapeFigures, SlfHeader, FRAMING, MAGIC, MAPS_VERSION,
 };
 use super::maps::{BlockEntry, MAPS};
+use crate::math::DirectionMap;
 use crate::slf::codec::{put_string, put_u32, put_u64, Cursor, MAX_NAME_BYTES, MAX_SHAPES};
 use crate::slf::container::{frame, payload_start, MAX_HEADER_BYTES};
 use crate::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
@@ -43,7 +44,18 @@ impl Table {
     /// Preamble, table and table CRC: the first bytes of the file.
     pub fn encode(&self) -> Vec<u8> {
         // Bounded by MAX_HEADER_BYTES in `validate_table_len`.
-        frame(&MAGIC, FORMAT_VERSION, &self.encode_body())
+        frame(&MAGIC, self.version(), &self.encode_body())
+    }
+
+    /// The file's format version: 2 with a shape on a direction map other than lat-long,
+    /// else 1 (so lat-long files keep their bytes).
+    pub fn version(&self) -> u32 {
+        let maps = self.entries.iter().map(|e| e.info.settings.grid.map);
+        if maps.into_iter().any(|m| m != DirectionMap::LatLong) {
+            MAPS_VERSION
+        } else {
+            1
+        }
     }
 
     pub fn encode_body(&self) -> Vec<u8> {
@@ -55,6 +67,11 @@ impl Table {
         put_u32(&mut out, header.shape_count);
         for entry in &self.entries {
             encode_entry(&mut out, entry);
+        }
+        if self.version() >= MAPS_VERSION {
+            for entry in &self.entries {
+                put_u32(&mut out, entry.info.settings.grid.map.id());
+            }
         }
         out
     }
@@ -161,7 +178,7 @@ pub(super) fn validate_table_len(body_len: usize) -> Result<()> {
 /// the blocks it places fill the rest of the file exactly.
 pub(super) fn read_table(file: &mut File, len: u64) -> Result<Table> {
     let framed = FRAMING.read(file, len)?;
-    let table = decode_body(framed.body()).context("corrupt shape table")?;
+    let table = decode_body(framed.body(), framed.version).context("corrupt shape table")?;
     table.validate().context("corrupt shape table")?;
     check_placement(table, framed.end(), len)
 }
@@ -195,7 +212,8 @@ fn check_placement(table: Table, blocks_start: u64, len: u64) -> Result<Table> {
     Ok(table)
 }
 
-fn decode_body(body: &[u8]) -> Result<Table> {
+/// The table of format `version` (2: each shape's direction map after the entries).
+fn decode_body(body: &[u8], version: u32) -> Result<Table> {
     let mut cursor = Cursor::new(body, "the table");
     let scene_hash = cursor.u64("scene_hash")?;
     let settings_hash = cursor.u64("settings_hash")?;
@@ -211,6 +229,14 @@ fn decode_body(body: &[u8]) -> Result<Table> {
     for index in 0..count {
         let entry = decode_entry(&mut cursor).with_context(|| format!("shape {index}"))?;
         entries.push(entry);
+    }
+    if version >= MAPS_VERSION {
+        for (index, entry) in entries.iter_mut().enumerate() {
+            let name = &entry.info.name;
+            let id = cursor.u32(&format!("shape {index} '{name}' map"))?;
+            entry.info.settings.grid.map = DirectionMap::from_id(id)
+                .with_context(|| format!("shape {index} '{name}': unknown direction map {id}"))?;
+        }
     }
     ensure!(
         cursor.remaining() == 0,
@@ -253,7 +279,13 @@ fn decode_info(cursor: &mut Cursor<'_>) -> Result<CompressedShapeInfo> {
     }
     let [x, y, z, w, s, spp, k, clusters] = dimensions;
     let settings = ShapeSettings {
-        grid: Grid { x, y, z, w },
+        grid: Grid {
+            x,
+            y,
+            z,
+            w,
+            map: DirectionMap::LatLong,
+        },
         sampling: Sampling { s, spp },
         compression: Compression { k, clusters },
     };
@@ -314,6 +346,7 @@ mod tests {
                         y: 1,
                         z: 1,
                         w: 1,
+                        map: DirectionMap::LatLong,
                     },
                     sampling: Sampling { s: 1, spp: 1 },
                     compression: Compression { k: 1, clusters: 1 },

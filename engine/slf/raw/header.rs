@@ -4,8 +4,9 @@
 
 use std::ops::Range;
 
-use anyhow::{ensure, Context, Result};
+use anyhow::{bail, ensure, Context, Result};
 
+use crate::math::DirectionMap;
 use crate::slf::codec::{
     check_grid_axes, put_string, put_u32, Cursor, MAX_COLUMNS, MAX_NAME_BYTES, MAX_PARAM,
     MAX_SHAPES,
@@ -17,14 +18,19 @@ use crate::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 pub const MAGIC: [u8; 8] = *b"SLFRAW\0\0";
 /// The first 8 bytes of a shard of a bake (see the module docs).
 pub const PART_MAGIC: [u8; 8] = *b"SLFPART\0";
-/// The newest format version this build reads: 2, the version adaptive bakes are written in.
-pub const FORMAT_VERSION: u32 = 2;
+/// The newest format version this build reads: 3, the version of bakes on a direction map other
+/// than the seed's.
+pub const FORMAT_VERSION: u32 = 3;
 /// The version of a bake without per-cell statistics (every non-adaptive bake): its bytes are
 /// those of the first format, so older readers keep reading it.
 pub const PLAIN_VERSION: u32 = 1;
 /// The version of an adaptive bake: its header records the stop rule and every chunk carries
 /// its cells' statistics (see the module docs).
 pub const STATS_VERSION: u32 = 2;
+/// The version of a bake with a shape on a direction map other than lat-long: after the shapes
+/// a flag (1: the adaptive stop rule follows, and the chunks carry statistics as in version 2),
+/// then each shape's map id (see the module docs).
+pub const MAPS_VERSION: u32 = 3;
 /// Most shards one bake may be cut into.
 pub const MAX_SHARDS: u32 = 1 << 16;
 
@@ -112,9 +118,16 @@ pub struct RawHeader {
 }
 
 impl RawHeader {
-    /// The format version a file with this header has: 2 with statistics, else 1.
+    /// The format version a file with this header has: 3 with a shape on a map other than
+    /// lat-long, else 2 with statistics, else 1 (so lat-long bakes keep their bytes).
     pub fn version(&self) -> u32 {
-        if self.adaptive.is_some() {
+        if self
+            .shapes
+            .iter()
+            .any(|s| s.settings.grid.map != DirectionMap::LatLong)
+        {
+            MAPS_VERSION
+        } else if self.adaptive.is_some() {
             STATS_VERSION
         } else {
             PLAIN_VERSION
@@ -308,12 +321,21 @@ pub(super) fn encode_body(
             put_u32(&mut out, value);
         }
     }
+    let version = header.version();
+    if version >= MAPS_VERSION {
+        put_u32(&mut out, u32::from(header.adaptive.is_some()));
+    }
     if let Some(a) = &header.adaptive {
         for value in [a.target.to_bits(), a.floor.to_bits()] {
             put_u32(&mut out, value);
         }
         for value in [a.min_batches, a.max_batches, a.min_batch_paths] {
             put_u32(&mut out, value);
+        }
+    }
+    if version >= MAPS_VERSION {
+        for info in &header.shapes {
+            put_u32(&mut out, info.settings.grid.map.id());
         }
     }
     if let Some(part) = part {
@@ -334,7 +356,8 @@ pub(super) fn encode_body(
 /// A decoded header body: the header, a shard's rows, each shape's chunk height.
 pub(super) type DecodedBody = (RawHeader, Option<RawPart>, Vec<u32>);
 
-/// Decodes a header body of format `version` (2: with the adaptive stop rule after the shapes).
+/// Decodes a header body of format `version` (2: with the adaptive stop rule after the shapes;
+/// 3: a flag saying whether it follows, then the shapes' maps).
 pub(super) fn decode_body(body: &[u8], is_part: bool, version: u32) -> Result<DecodedBody> {
     let mut cursor = Cursor::new(body, "header body");
     let scene_hash = cursor.u64("scene_hash")?;
@@ -354,11 +377,28 @@ pub(super) fn decode_body(body: &[u8], is_part: bool, version: u32) -> Result<De
         shapes.push(info);
         chunk_rows.push(rows);
     }
-    let adaptive = if version >= STATS_VERSION {
+    let adaptive_follows = match version {
+        PLAIN_VERSION => false,
+        STATS_VERSION => true,
+        _ => match cursor.u32("adaptive flag")? {
+            0 => false,
+            1 => true,
+            flag => bail!("adaptive flag {flag} is neither 0 nor 1"),
+        },
+    };
+    let adaptive = if adaptive_follows {
         Some(decode_adaptive(&mut cursor)?)
     } else {
         None
     };
+    if version >= MAPS_VERSION {
+        for (index, info) in shapes.iter_mut().enumerate() {
+            let id = cursor.u32(&format!("shape {index} '{}' map", info.name))?;
+            info.settings.grid.map = DirectionMap::from_id(id).with_context(|| {
+                format!("shape {index} '{}': unknown direction map {id}", info.name)
+            })?;
+        }
+    }
     let part = if is_part {
         Some(decode_part(&mut cursor, count)?)
     } else {
@@ -402,7 +442,13 @@ fn decode_shape(cursor: &mut Cursor, index: usize) -> Result<(RawShapeInfo, u32)
     }
     let [x, y, z, w, s, k, clusters, spp, rows] = fields;
     let settings = ShapeSettings {
-        grid: Grid { x, y, z, w },
+        grid: Grid {
+            x,
+            y,
+            z,
+            w,
+            map: DirectionMap::LatLong,
+        },
         sampling: Sampling { s, spp },
         compression: Compression { k, clusters },
     };

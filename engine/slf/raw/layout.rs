@@ -315,7 +315,13 @@ mod tests {
         RawShapeInfo {
             name: "shape".to_string(),
             settings: ShapeSettings {
-                grid: Grid { x, y, z, w },
+                grid: Grid {
+                    x,
+                    y,
+                    z,
+                    w,
+                    map: crate::math::DirectionMap::LatLong,
+                },
                 sampling: Sampling { s: 1, spp: 1 },
                 compression: Compression { k: 1, clusters: 1 },
             },

@@ -53,6 +53,17 @@
 //! within the chunk, so reading rows costs no more. [`RawReader::cell_stats`] reads them back,
 //! in the order of the values. Cost: 4 bytes per cell against the 12 of its radiance.
 //!
+//! # Direction maps (format version 3)
+//!
+//! A bake with a shape on a direction map other than the seed's lat-long
+//! (`math::DirectionMap`) has version 3; lat-long bakes keep version 1 or 2 and their bytes.
+//! Its header body differs from version 2's after the last shape:
+//!
+//! ```text
+//!   adaptive u32 (0 or 1); if 1, the stop rule as in version 2 (and chunks carry statistics)
+//!   per shape: map u32 (0 lat-long, 1 hemisphere, 2 reflected)
+//! ```
+//!
 //! # Why fixed chunk slots
 //!
 //! Each shape is cut into chunks of `chunk_rows` rows (the last one shorter), where
@@ -118,7 +129,7 @@ mod stats;
 mod writer;
 
 pub use header::{
-    RawAdaptive, RawHeader, RawPart, RawShapeInfo, FORMAT_VERSION, MAGIC, MAX_SHARDS,
+    RawAdaptive, RawHeader, RawPart, RawShapeInfo, FORMAT_VERSION, MAGIC, MAPS_VERSION, MAX_SHARDS,
     MAX_STORED_BATCHES, PART_MAGIC, PLAIN_VERSION, STATS_VERSION,
 };
 pub use layout::CHUNK_TARGET_BYTES;
