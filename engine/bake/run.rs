@@ -21,7 +21,7 @@ use super::adaptive::{batch_of, estimate_cell, estimates_per_batch, Adaptive, Ad
 use super::plan::{BakePlan, ShapePlan};
 use super::position_map::PositionMap;
 use super::shard::{assign, Shard, TILE_ROWS};
-use crate::math::{hash_words, DirectionGrid};
+use crate::math::{hash_words, DirectionGrid, DirectionMap};
 use crate::scene::Scene;
 use crate::slf::raw::{CellStats, RawHeader, RawShapeInfo, RawWriter};
 use crate::trace::caustics::{clamped_sum, CellSample};
@@ -74,6 +74,9 @@ pub fn raw_header(scene: &Scene, plan: &BakePlan) -> RawHeader {
     raw_header_with(scene, plan, plan.adaptive.as_ref())
 }
 
+/// Marks a direction map's id in the settings hash.
+const MAP_TAG: u64 = 0x4d41_5000_0000_0000;
+
 /// The `.slfraw` header of a bake of `plan`, adaptive under `adaptive`: its stop rule is part
 /// of the settings hash (a non-adaptive bake's hash is unchanged), so a partial bake is resumed
 /// only under the same rule.
@@ -86,13 +89,18 @@ pub fn raw_header_with(scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptiv
             settings: p.settings,
         })
         .collect();
-    // What the radiance depends on: each shape's grid and sampling, the seed, the bounces,
-    // the caustic remedy (none when off, so a bake without one keeps its key).
+    // What the radiance depends on: each shape's grid (its map unless lat-long, so a lat-long
+    // bake keeps its key) and sampling, the seed, the bounces, the caustic remedy (none when
+    // off, so a bake without one keeps its key).
     let settings: Vec<u64> = shapes
         .iter()
         .flat_map(|info| {
             let (g, s) = (info.settings.grid, info.settings.sampling);
-            [g.x, g.y, g.z, g.w, s.s, s.spp].map(u64::from)
+            let map = (g.map != DirectionMap::LatLong).then_some(MAP_TAG | u64::from(g.map.id()));
+            [g.x, g.y, g.z, g.w, s.s, s.spp]
+                .map(u64::from)
+                .into_iter()
+                .chain(map)
         })
         .chain([plan.seed, u64::from(plan.max_bounces)])
         .chain(plan.caustics.hash_words())
