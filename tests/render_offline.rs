@@ -438,7 +438,8 @@ impl RadianceTable for OneCluster<'_> {
 #[test]
 fn no_seam_across_clusters_and_the_measure_sees_one_cluster_per_lookup() {
     let chain = chain();
-    // The dielectric sphere on the lat-long map, the metal one on the reflected map.
+    // Both glossy spheres, on the planner's reflected map (the lat-long map's filtering across
+    // its own borders is `slf::lookup`'s unit tests'), the pink one distorted.
     for name in ["blue_sphere", "pink_sphere"] {
         seams_of(chain, name);
     }
@@ -745,4 +746,24 @@ fn render_refuses_bad_inputs_with_clear_errors_and_exit_code_1() {
         .concat(),
     );
     assert!(out.status.success(), "{}", text(&out));
+}
+
+#[test]
+fn compressing_a_reflected_map_needs_the_scene_it_was_baked_from() {
+    let chain = chain();
+    let out = scratch().join("no-scene.slf");
+    let cancel = AtomicBool::new(false);
+    let refused = compress_file(&chain.raw, &out, &CompressOptions::new(Backend::Cpu), &cancel);
+    let message = format!("{:#}", refused.unwrap_err());
+    assert!(
+        message.contains("reflected direction map") && message.contains("blue_sphere"),
+        "{message}"
+    );
+    let mut other = chain.scene.clone();
+    other.materials[0].base_color = glam::Vec4::new(0.3, 0.3, 0.3, 1.0);
+    let options = CompressOptions::new(Backend::Cpu).with_scene(std::sync::Arc::new(other));
+    let refused = compress_file(&chain.raw, &out, &options, &cancel);
+    let message = format!("{:#}", refused.unwrap_err());
+    assert!(message.contains("baked from another scene"), "{message}");
+    assert!(!out.exists(), "nothing written");
 }

@@ -11,6 +11,7 @@ use slfvk::cpca::Compressed;
 use slfvk::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
+use slfvk::math::DirectionMap;
 use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use std::path::Path;
 
@@ -45,7 +46,7 @@ fn shape(name: &str, grid: [u32; 4], terms: u32, clusters: u32, seed: u64) -> Sl
                     y,
                     z,
                     w,
-                    map: slfvk::math::DirectionMap::LatLong,
+                    map: DirectionMap::LatLong,
                 },
                 sampling: Sampling {
                     s: if n == 1 { 1 } else { 3 },
@@ -372,12 +373,12 @@ fn wrong_magic_and_newer_versions_are_refused() {
     assert!(error_of(&bad).contains("not a slfvk compressed SLF"));
 
     let mut newer = original.clone();
-    newer[8..12].copy_from_slice(&2u32.to_le_bytes());
+    newer[8..12].copy_from_slice(&3u32.to_le_bytes());
     fix_table_crc(&mut newer);
     std::fs::write(&bad, &newer).expect("write");
     let message = error_of(&bad);
     assert!(
-        message.contains("newer") && message.contains("version 2"),
+        message.contains("newer") && message.contains("version 3"),
         "{message}"
     );
 
@@ -559,4 +560,35 @@ fn a_mean_only_shape_stores_the_mean_alone() {
     std::fs::write(&bad, &bytes).expect("write");
     let message = error_of(&bad);
     assert!(!message.is_empty());
+}
+
+#[test]
+fn direction_maps_round_trip_in_version_2_and_lat_long_files_keep_version_1() {
+    let dir = TempDir::new("maps");
+    let plain = dir.file("plain.slf");
+    write(&plain, Precision::F32, &shapes());
+    assert_eq!(le_u32(&std::fs::read(&plain).expect("read"), 8), 1);
+    let mut mapped = shapes();
+    mapped[1].info.settings.grid.map = DirectionMap::Reflected;
+    mapped[2].info.settings.grid.map = DirectionMap::Hemisphere;
+    let path = dir.file("maps.slf");
+    write(&path, Precision::F16, &mapped);
+    let mut bytes = std::fs::read(&path).expect("read");
+    assert_eq!(le_u32(&bytes, 8), 2);
+    let read = open_and_read_all(&path).expect("open");
+    let maps: Vec<DirectionMap> = read.iter().map(|s| s.info.settings.grid.map).collect();
+    assert_eq!(
+        maps,
+        [DirectionMap::LatLong, DirectionMap::Reflected, DirectionMap::Hemisphere]
+    );
+    // An unknown map id (the last u32 of the table) is refused with the shape's name.
+    let end = 16 + table_len(&bytes);
+    bytes[end - 4..end].copy_from_slice(&9u32.to_le_bytes());
+    fix_table_crc(&mut bytes);
+    std::fs::write(&path, &bytes).expect("write");
+    let message = error_of(&path);
+    assert!(
+        message.contains("unknown direction map 9") && message.contains("ring"),
+        "{message}"
+    );
 }

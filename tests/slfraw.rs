@@ -8,6 +8,7 @@ mod common;
 use common::raw::{self, header, rows_data, shape};
 use common::{Rng, TempDir};
 use slfvk::slf::raw::{partial_path, RawHeader, RawPart, RawReader, RawShapeInfo, RawWriter};
+use slfvk::math::DirectionMap;
 use std::path::Path;
 
 /// A small header for the many-iteration fuzz loops.
@@ -456,14 +457,14 @@ fn reader_names_foreign_and_newer_files() {
     );
 
     let mut newer = bytes.clone();
-    newer[8..12].copy_from_slice(&3u32.to_le_bytes());
+    newer[8..12].copy_from_slice(&4u32.to_le_bytes());
     std::fs::write(&path, &newer).expect("write");
     let message = format!(
         "{:#}",
         RawReader::open(&path).err().expect("newer accepted")
     );
     assert!(
-        message.contains("newer") && message.contains("version 3"),
+        message.contains("newer") && message.contains("version 4"),
         "{message}"
     );
 
@@ -729,4 +730,30 @@ fn invalid_shard_ranges_are_refused_naming_the_shape() {
         format!("{error:#}").contains("not below the shard count"),
         "{error:#}"
     );
+}
+
+#[test]
+fn direction_maps_round_trip_in_version_3_and_lat_long_bakes_keep_version_1() {
+    let dir = TempDir::new("maps");
+    let plain = dir.file("plain.slfraw");
+    let header = header(42);
+    bake(&plain, &header, 1);
+    assert_eq!(header.version(), 1);
+    assert_eq!(le_u32(&std::fs::read(&plain).expect("read"), 8), 1);
+    let mut mapped = header.clone();
+    mapped.shapes[1].settings.grid.map = DirectionMap::Hemisphere;
+    mapped.shapes[2].settings.grid.map = DirectionMap::Reflected;
+    let path = dir.file("maps.slfraw");
+    bake(&path, &mapped, 1);
+    assert_eq!(le_u32(&std::fs::read(&path).expect("read"), 8), 3);
+    let reader = RawReader::open(&path).expect("open");
+    assert_eq!(reader.header(), &mapped);
+    for (s, info) in mapped.shapes.iter().enumerate() {
+        let matrix = reader.read_shape(s).expect("read shape");
+        assert_eq!(matrix, rows_data(&mapped, s, 0, info.rows()), "shape {s}");
+    }
+}
+
+fn le_u32(bytes: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes"))
 }

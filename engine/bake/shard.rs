@@ -77,7 +77,7 @@ impl std::fmt::Display for Shard {
 
 /// What one row of `plan` costs when its texel is covered, in paths; sampled adaptively
 /// under `adaptive`, what its cells' minimum batches cost. An opaque shape's directions below
-/// the surface (about half of them) cost nothing.
+/// the surface (about half of them on a full-sphere map, none on the hemisphere) cost nothing.
 fn covered_row_cost(plan: &ShapePlan, adaptive: Option<&Adaptive>) -> u64 {
     let sampling = plan.settings.sampling;
     let spp = u64::from(sampling.spp);
@@ -86,7 +86,7 @@ fn covered_row_cost(plan: &ShapePlan, adaptive: Option<&Adaptive>) -> u64 {
         (1, spp)
     } else {
         let paths = u64::from(sampling.s) * u64::from(sampling.s) * spp;
-        if plan.transmissive {
+        if plan.transmissive || !plan.settings.grid.map.full_sphere() {
             (cells, paths)
         } else if adaptive.is_none() {
             return (cells * paths).div_ceil(2);
