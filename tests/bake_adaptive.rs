@@ -56,11 +56,14 @@ fn temp(name: &str) -> PathBuf {
     dir.join("out.slfraw")
 }
 
+/// The plan of these tests, on the seed's lat-long map (half of each glossy row below the
+/// surface: the shard test's costs rely on it).
 fn small_plan(scene: &Scene, x: u32) -> BakePlan {
     let overrides = SettingsOverrides {
         x: Some(x),
         y: Some(x),
         spp: Some(2),
+        map: Some(slfvk::math::DirectionMap::LatLong),
         ..Default::default()
     };
     plan(scene, Quality::Draft, &overrides, 7).unwrap()

@@ -350,7 +350,9 @@ fn compress_then_info_then_probe_the_compressed_file() {
         assert!(report.contains(needle), "missing {needle:?}:\n{report}");
     }
     assert!(
-        report.contains("blue_sphere/blue_sphere#0 (6×6 points, 16×8 directions, k=2, η=3"),
+        report.contains(
+            "blue_sphere/blue_sphere#0 (6×6 points, 22×22 directions on the reflected map, k=2, η=3"
+        ),
         "{report}"
     );
     let out = slfvk(&["info", slf.to_str().unwrap()]);

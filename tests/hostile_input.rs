@@ -1348,7 +1348,8 @@ fn damaged_light_field_files_are_refused_by_the_commands_with_exit_code_1() {
         "draft",
     ];
     bake.extend(["--x", "2", "--y", "2", "--z", "2", "--w", "2", "--spp", "1"]);
-    bake.extend(["--s", "1", "--target-error", "20"]);
+    // On the lat-long map: format version 2 (the default maps make it 3, as `tiny_files`'s).
+    bake.extend(["--s", "1", "--target-error", "20", "--map", "latlong"]);
     assert_success(&slfvk(&bake, &dir));
     let info = slfvk(&["info", adaptive.to_str().unwrap()], &dir);
     assert_success(&info);

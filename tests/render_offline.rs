@@ -753,7 +753,12 @@ fn compressing_a_reflected_map_needs_the_scene_it_was_baked_from() {
     let chain = chain();
     let out = scratch().join("no-scene.slf");
     let cancel = AtomicBool::new(false);
-    let refused = compress_file(&chain.raw, &out, &CompressOptions::new(Backend::Cpu), &cancel);
+    let refused = compress_file(
+        &chain.raw,
+        &out,
+        &CompressOptions::new(Backend::Cpu),
+        &cancel,
+    );
     let message = format!("{:#}", refused.unwrap_err());
     assert!(
         message.contains("reflected direction map") && message.contains("blue_sphere"),

@@ -8,10 +8,10 @@ mod common;
 
 use common::{Rng, TempDir};
 use slfvk::cpca::Compressed;
+use slfvk::math::DirectionMap;
 use slfvk::slf::compressed::{
     quantize_f16, write_slf, CompressedShapeInfo, Precision, ShapeFigures, SlfReader, SlfShape,
 };
-use slfvk::math::DirectionMap;
 use slfvk::slf::settings::{Compression, Grid, Sampling, ShapeSettings};
 use std::path::Path;
 
@@ -579,7 +579,11 @@ fn direction_maps_round_trip_in_version_2_and_lat_long_files_keep_version_1() {
     let maps: Vec<DirectionMap> = read.iter().map(|s| s.info.settings.grid.map).collect();
     assert_eq!(
         maps,
-        [DirectionMap::LatLong, DirectionMap::Reflected, DirectionMap::Hemisphere]
+        [
+            DirectionMap::LatLong,
+            DirectionMap::Reflected,
+            DirectionMap::Hemisphere
+        ]
     );
     // An unknown map id (the last u32 of the table) is refused with the shape's name.
     let end = 16 + table_len(&bytes);

@@ -7,8 +7,8 @@ mod common;
 
 use common::raw::{self, header, rows_data, shape};
 use common::{Rng, TempDir};
-use slfvk::slf::raw::{partial_path, RawHeader, RawPart, RawReader, RawShapeInfo, RawWriter};
 use slfvk::math::DirectionMap;
+use slfvk::slf::raw::{partial_path, RawHeader, RawPart, RawReader, RawShapeInfo, RawWriter};
 use std::path::Path;
 
 /// A small header for the many-iteration fuzz loops.

@@ -209,7 +209,7 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
         })
         .collect();
     if cancel.load(Ordering::SeqCst) {
-        bail!("the pilot was cancelled");
+        bail!("interrupted during the pilot: nothing was baked");
     }
     let threads = rayon::current_num_threads();
     let wall = wall_before.elapsed().as_secs_f64();

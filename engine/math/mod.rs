@@ -1,6 +1,6 @@
-//! Small numeric building blocks shared by every stage: the seed's lat-long direction map and
-//! the Z×W direction grid, orthonormal frames, deterministic hashing for seeds, and error
-//! statistics (RMSE, PSNR).
+//! Small numeric building blocks shared by every stage: the direction maps (the seed's
+//! lat-long, the octahedral hemisphere, the reflected map) and the Z×W direction grid,
+//! orthonormal frames, deterministic hashing for seeds, and error statistics (RMSE, PSNR).
 #![forbid(unsafe_code)]
 
 mod direction;
