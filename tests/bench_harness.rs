@@ -539,7 +539,14 @@ fn the_study_runs_the_ladder_adaptive_and_frame_phases_and_its_report_is_reprodu
         "no denoised twin: {}",
         report.report_md
     );
-    if measured >= 2 {
+    // The rungs the budget left are extrapolated, unless the measured ones sit too near the
+    // tiny truth's noise floor for a power law (then the report says so and predicts none).
+    let no_law = report
+        .report_md
+        .contains("Too few rungs above the floor to fit a power law");
+    if measured >= 2 && no_law {
+        assert!(report.extrapolated.is_empty(), "{}", report.report_md);
+    } else if measured >= 2 {
         assert_eq!(
             measured + report.extrapolated.len(),
             rungs.len(),
