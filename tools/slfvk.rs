@@ -85,6 +85,10 @@ enum BenchCommand {
     /// or adaptive), CPU compression, pixel-centre lookups through the scene camera; relative
     /// RMSE, PSNR and speckles of the raw bake and of the compressed file, and PNGs (--out).
     Chain(app::ChainArgs),
+    /// Glossy highlights against a path-traced reference: bake at a quality, CPU compression,
+    /// probes on every glossy shape in the mirror direction of the brightest light and away
+    /// from it; energy ratios raw and compressed, writes highlight.json and probes.csv.
+    Highlight(app::HighlightArgs),
     /// What plans predict (bake time, paths, noise per cell, from a pilot) against what their
     /// bakes achieve, per scene for the preset's fixed spp, a budget and an error target;
     /// writes results.csv and report.md into --out.
@@ -119,6 +123,7 @@ fn main() -> ExitCode {
                 BenchCommand::Accuracy(_)
                     | BenchCommand::Stages(_)
                     | BenchCommand::Chain(_)
+                    | BenchCommand::Highlight(_)
                     | BenchCommand::Predict(_)
             )
     );
@@ -150,6 +155,9 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Accuracy(args)) => app::bench_accuracy_command(args, &cancel),
         Command::Bench(BenchCommand::Stages(args)) => app::bench_stages_command(args, &cancel),
         Command::Bench(BenchCommand::Chain(args)) => app::bench_chain_command(args, &cancel),
+        Command::Bench(BenchCommand::Highlight(args)) => {
+            app::bench_highlight_command(args, &cancel)
+        }
         Command::Bench(BenchCommand::Predict(args)) => app::bench_predict_command(args, &cancel),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),

@@ -21,12 +21,13 @@ use crate::bench::accuracy::{run_accuracy, AccuracyParams};
 use crate::bench::chain::{chain_benchmark, ChainParams};
 use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
 use crate::bench::fps::{fps_of_slf, FpsParams};
+use crate::bench::highlight::{highlight_benchmark, FieldFiles, HighlightParams};
 use crate::bench::paths::paths_benchmark;
 use crate::bench::rays::{rays_benchmark, RaysBenchParams};
 use crate::bench::stages::{stages_benchmark, StagesParams};
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
-use crate::pipeline::{Backend, DEFAULT_SEED};
+use crate::pipeline::{Backend, SlfKey, DEFAULT_SEED};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
 use crate::viewer::{self, ViewerDesc, ViewerInput};
@@ -544,5 +545,84 @@ pub fn bench_chain_command(args: &ChainArgs, cancel: &AtomicBool) -> Result<Stri
         planned.prediction.seconds,
         planned.prediction.paths * 1e-6,
         100.0 * planned.prediction.rms_error
+    ))
+}
+
+/// `slfvk bench highlight` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct HighlightArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    /// The scene as a flag, for the positional SCENE.
+    #[arg(long = "scene", value_name = "FILE", conflicts_with = "scene")]
+    pub scene_file: Option<PathBuf>,
+    /// Output folder (created): the bake, the `.slf`, highlight.json and probes.csv. Default
+    /// a folder under the system temp dir named by the scene and plan hashes.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Measure the bake already in the output folder (highlight.slfraw) when it is one of this
+    /// scene and plan, instead of baking again.
+    #[arg(long, conflicts_with = "raw")]
+    pub reuse_bake: bool,
+    /// Points per glossy shape (each gets a probe in the light's mirror direction and 2 away
+    /// from it).
+    #[arg(long, default_value_t = HighlightParams::new(PathBuf::new()).points)]
+    pub probes: usize,
+    /// Paths per probe of the path-traced reference (rounded up to 8 whole batches).
+    #[arg(long, default_value_t = HighlightParams::new(PathBuf::new()).reference_spp)]
+    pub reference_spp: u32,
+    /// Measure this raw bake of the scene instead of baking one.
+    #[arg(long, value_name = "FILE.slfraw")]
+    pub raw: Option<PathBuf>,
+    /// The compressed file of the --raw bake (default: compressed into the output folder).
+    #[arg(long, value_name = "FILE.slf", requires = "raw")]
+    pub slf: Option<PathBuf>,
+    /// Say nothing on stderr while working.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `slfvk bench highlight`: the energy of glossy highlights, raw and compressed, against a
+/// path-traced reference at probes.
+pub fn bench_highlight_command(args: &HighlightArgs, cancel: &AtomicBool) -> Result<String> {
+    if args.probes == 0 {
+        bail!("--probes 0: at least one point per glossy shape");
+    }
+    if args.reference_spp == 0 {
+        bail!("--reference-spp 0: at least one path per probe");
+    }
+    let mut plan_args = args.plan.clone();
+    if let Some(scene) = &args.scene_file {
+        plan_args.scene = Some(scene.clone());
+    }
+    let scene = plan_args.load()?;
+    let plan = plan_args.plan(&scene)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let key = SlfKey::new(&scene, &plan);
+        std::env::temp_dir().join(format!(
+            "slfvk-highlight-{:016x}-{:016x}",
+            key.scene_hash, key.settings_hash
+        ))
+    });
+    let files = match &args.raw {
+        Some(raw) => FieldFiles::Given {
+            raw: raw.clone(),
+            slf: args.slf.clone(),
+        },
+        None => FieldFiles::Bake {
+            reuse: args.reuse_bake,
+        },
+    };
+    let params = HighlightParams {
+        points: args.probes,
+        reference_spp: args.reference_spp,
+        seed: plan_args.seed,
+        out,
+        files,
+        progress: !args.quiet,
+    };
+    Ok(format!(
+        "{}\n",
+        highlight_benchmark(&scene, &plan, &params, cancel)?
     ))
 }

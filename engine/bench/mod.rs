@@ -14,6 +14,7 @@ pub mod accuracy;
 pub mod chain;
 pub mod cpca;
 pub mod fps;
+pub mod highlight;
 pub mod paths;
 pub mod predict;
 pub mod rays;
