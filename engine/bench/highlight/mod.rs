@@ -220,7 +220,7 @@ fn check_hash(path: &Path, hash: u64, scene: &Scene) -> Result<()> {
     if hash != scene.content_hash() {
         bail!(
             "{} was baked from another scene (scene hash {hash:016x}; scene {:?} has {:016x}, \
-             with the --env it was loaded with): give the files of this scene",
+             its environment included): give the files of this scene",
             path.display(),
             scene.name,
             scene.content_hash()
@@ -570,7 +570,8 @@ impl fmt::Display for HighlightReport {
                     percent(c.raw.median),
                     percent(c.compressed.energy),
                     percent(c.compressed.median),
-                    percent(c.reference_rel_se)
+                    c.reference_rel_se
+                        .map_or("–".to_string(), |se| format!("{:.2}%", 100.0 * se))
                 )?;
             }
         }

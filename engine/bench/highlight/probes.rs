@@ -229,7 +229,12 @@ fn shape_probes(
         covered: covered.len(),
         eligible: eligible_count,
         points: drawn.len(),
-        roughness: 0.0,
+        // The material's factor until points are drawn (their mean replaces it).
+        roughness: if drawn.is_empty() {
+            tracer.scene.materials[tracer.scene.shapes[shape_plan.shape].material].roughness
+        } else {
+            0.0
+        },
         highlight_radius: 0.0,
         mirror_missing: 0,
         off_missing: 0,
