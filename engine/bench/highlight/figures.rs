@@ -186,8 +186,10 @@ pub struct ProbeRows<'a> {
     pub compressed: &'a [Vec3],
 }
 
-/// The columns of `probes.csv`.
-pub const CSV_COLUMNS: &str = "shape,class,point,texel,x,y,z,dx,dy,dz,\
+/// The columns of `probes.csv`: the probe (its point's index among its shape's points, its
+/// texel, the point, the direction and the shading normal), then the reference's radiance
+/// and the standard error of its luminance, the raw bake's and the compressed file's.
+pub const CSV_COLUMNS: &str = "shape,class,point,texel,x,y,z,dx,dy,dz,nx,ny,nz,\
     reference_r,reference_g,reference_b,reference_luminance_se,\
     raw_r,raw_g,raw_b,compressed_r,compressed_g,compressed_b";
 
@@ -205,7 +207,7 @@ pub fn write_probe_csv(path: &Path, rows: &ProbeRows) -> Result<()> {
                 .map_or(String::new(), |v| v[i].sqrt().to_string());
             writeln!(
                 out,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 csv_field(&rows.scene.shapes[p.shape].name),
                 p.class.name(),
                 p.point,
@@ -216,6 +218,7 @@ pub fn write_probe_csv(path: &Path, rows: &ProbeRows) -> Result<()> {
                 d.x,
                 d.y,
                 d.z,
+                rgb(p.normal),
                 rgb(rows.reference.radiance[i]),
                 se,
                 rgb(rows.raw[i]),
