@@ -36,7 +36,7 @@ impl ShapeReport {
             format!("k {}, η {}", c.k, c.clusters)
         });
         format!(
-            "{}: {} points of {} covered texels that see the light ({} covered); {grid}; \
+            "{}: {} points drawn from the {} of its {} covered texels that see the light; {grid}; \
              {terms}; roughness {:.2}, highlight radius {:.3} rad (off probes ≥ {:.3} rad from \
              the mirror direction); {} mirror and {} off probes ({} mirror, {} off not possible, \
              {} on another shape)",
