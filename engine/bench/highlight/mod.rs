@@ -255,7 +255,10 @@ fn light_field(
             if params.progress {
                 eprintln!("compressing {} on the CPU", raw.display());
             }
-            let report = compress_file(&raw, &slf, &CompressOptions::new(Backend::Cpu), cancel)?;
+            // The reflected map's fill reads the scene's geometry.
+            let options =
+                CompressOptions::new(Backend::Cpu).with_scene(std::sync::Arc::new(scene.clone()));
+            let report = compress_file(&raw, &slf, &options, cancel)?;
             (slf, Some(report.shape_seconds().iter().sum()))
         }
     };

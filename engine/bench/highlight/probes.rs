@@ -42,6 +42,10 @@ use std::f32::consts::PI;
 
 /// Least n·l at a point: the light is at least ≈ 11.5° above its horizon.
 pub const MIN_COS_LIGHT: f32 = 0.2;
+/// Least cosine between a probe's direction and the geometric normal (≈ 5.7° above the
+/// surface): at grazing directions `slfvk probe`'s surface search (a ray back along the
+/// direction from just off the point) can miss the point it left.
+pub const MIN_COS_VIEW: f32 = 0.1;
 /// Off probes per point.
 pub const OFF_PER_POINT: usize = 2;
 /// Off probes lie at least this many highlight radii from the mirror direction.
@@ -262,7 +266,7 @@ fn shape_probes(
             mirror,
             highlight_radius: radius,
         };
-        if mirror.dot(e.hit.geometric_normal) > 0.0 {
+        if mirror.dot(e.hit.geometric_normal) > MIN_COS_VIEW {
             probes.push(probe(ProbeClass::Mirror, mirror));
         } else {
             draw.mirror_missing += 1;
@@ -335,7 +339,7 @@ fn off_direction(hit: &SurfaceHit, mirror: Vec3, min_angle: f32, words: &[u64]) 
         let (r, phi) = (u1.sqrt(), 2.0 * PI * u2);
         let z = (1.0 - u1).max(0.0).sqrt();
         let d = frame.to_world(Vec3::new(r * phi.cos(), r * phi.sin(), z));
-        let ok = z > 0.0 && d.dot(hit.geometric_normal) > 0.0 && d.dot(mirror) <= max_cos;
+        let ok = z > 0.0 && d.dot(hit.geometric_normal) > MIN_COS_VIEW && d.dot(mirror) <= max_cos;
         ok.then_some(d)
     })
 }
