@@ -12,14 +12,16 @@
 //! - **Lobe.** A GGX lobe of width α (= roughness²) falls to half its peak about 1.29·α from the
 //!   mirror direction, so its full width at half maximum in mirror directions is ≈ 2.57·α. N is
 //!   chosen so [`CELLS_PER_LOBE`] cells span it: cells of the octahedral sphere are ≈ √(4π)/N
-//!   wide, of the hemisphere ≈ √(2π)/N.
+//!   wide, of the hemisphere ≈ √(2π)/N. Three, not two: the box filter and the bilinear
+//!   filtering between cells blur a peak by about a cell, and at two cells per lobe the pink
+//!   sphere (roughness 0.35) kept 86% of its highlight's peak at preview (`bench highlight`).
 //! - **Trade.** Where the lobe needs more than the budget gives, the reflected and hemisphere
 //!   maps take up to a factor [`MAX_TRADE`] of X (and Y) and spend it on N at the same number of
 //!   cells X·Y·Z·W (same bake time and memory): on these maps a texel's row varies little
 //!   from its neighbours', so fewer texels cost less than coarser cells.
-//! - **s and spp.** s sub-directions across a cell so [`CELLS_PER_LOBE`] of them span the
-//!   lobe where a cell is wider than that (the box filter then sees the highlight instead of
-//!   missing it between two sub-directions), else 1 (the lobe is the filter); spp so a cell
+//! - **s and spp.** s sub-directions across a cell so [`SUBS_PER_LOBE`] of them span the
+//!   lobe where a cell is wider than half of it (the box filter then sees the highlight instead
+//!   of missing it between two sub-directions), else 1 (the lobe is the filter); spp so a cell
 //!   keeps the preset's paths, s²·spp.
 //! - **Lat-long** keeps the seed's rule: W ≈ π/(2α) rounded up to a multiple of 4, capped by
 //!   the preset, Z = 2W, the preset's s and spp.
@@ -31,8 +33,10 @@ use crate::scene::Shape;
 
 /// The cosine within which every normal of a flat shape lies of its first one (≈ 1.8°).
 pub const FLAT_COS: f32 = 0.9995;
-/// Cells (and sub-directions) across a lobe's full width at half maximum.
-pub const CELLS_PER_LOBE: f32 = 2.0;
+/// Cells across a lobe's full width at half maximum.
+pub const CELLS_PER_LOBE: f32 = 3.0;
+/// Sub-directions across it where cells are wider than half of it.
+pub const SUBS_PER_LOBE: f32 = 2.0;
 /// The most X (and Y) may shrink by to let N grow.
 pub const MAX_TRADE: u32 = 2;
 /// The fewest cells along an octahedral map's side.
@@ -151,7 +155,7 @@ pub fn choose_grid(map: DirectionMap, alpha: f32, xy: u32, preset: &Preset) -> D
         (traded, n)
     };
     let cell = span / n as f32;
-    let s = ((CELLS_PER_LOBE * cell / width).ceil() as u32).clamp(1, preset.s.max(1));
+    let s = ((SUBS_PER_LOBE * cell / width).ceil() as u32).clamp(1, preset.s.max(1));
     let paths = preset.s * preset.s * preset.spp;
     let spp = paths.div_ceil(s * s);
     reasons.push(format!(
@@ -159,7 +163,7 @@ pub fn choose_grid(map: DirectionMap, alpha: f32, xy: u32, preset: &Preset) -> D
          preset's s={}, spp={}",
         cell.to_degrees(),
         if s == 1 {
-            "a cell is narrower than the lobe: the lobe filters"
+            "a cell is at most half the lobe: the lobe filters"
         } else {
             "sub-directions across the lobe"
         },
@@ -203,11 +207,9 @@ mod tests {
         assert!(cells(&sharp) <= 48 * 48 * 32 * 16);
         assert!(sharp.s > 1 && sharp.s * sharp.s * sharp.spp >= 9 * 4);
         let broad = choose_grid(DirectionMap::Reflected, 0.35f32.powi(2), 48, &preview);
-        assert_eq!((broad.xy, broad.z), (48, 22), "{broad:?}");
-        assert!(
-            broad.s < 3 && broad.s * broad.s * broad.spp >= 36,
-            "the preset's paths"
-        );
+        assert_eq!((broad.xy, broad.z, broad.s), (32, 33, 1), "{broad:?}");
+        assert!(cells(&broad) <= 48 * 48 * 32 * 16);
+        assert_eq!(broad.spp, 36, "the preset's paths per cell");
     }
 
     #[test]
@@ -221,6 +223,6 @@ mod tests {
     fn broad_lobes_take_fewer_directions_than_the_budget() {
         let paper = Quality::Paper.settings();
         let c = choose_grid(DirectionMap::Hemisphere, 0.5f32.powi(2), 256, &paper);
-        assert_eq!((c.xy, c.z, c.s), (256, 8, 1), "{c:?}");
+        assert_eq!((c.xy, c.z, c.s), (256, 12, 1), "{c:?}");
     }
 }
