@@ -80,6 +80,8 @@ fn small_plan(scene: &Scene) -> BakePlan {
         spp: Some(8),
         k: Some(4),
         clusters: Some(16),
+        // A Lambertian shape keeps the lat-long map when its grid is forced.
+        map: None,
     };
     plan(scene, Quality::Draft, &overrides, DEFAULT_SEED).unwrap()
 }
