@@ -282,13 +282,15 @@ fn ctrl_c_stops_a_bake_keeping_a_resumable_partial_file() {
         output.display()
     );
     assert!(partial.exists());
-    // Resumable: the next run picks up the rows on disk (and is interrupted again at once).
+    // Resumable: the next run picks up the rows on disk (and is interrupted again once it
+    // writes its first chunk: past its pilot, whose length depends on the machine's load).
     let command = bake_spp(&output, "8");
-    let (status, text) = interrupt(
-        command,
-        &dir.join("resume.log"),
-        after(Duration::from_millis(1500)),
-    );
+    let before = std::fs::metadata(&partial).unwrap().modified().unwrap();
+    let (status, text) = interrupt(command, &dir.join("resume.log"), || {
+        std::fs::metadata(&partial)
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t > before)
+    });
     assert_interrupted(status, &text);
     let resumed = text.lines().find_map(|l| {
         l.split(" resumed)")
