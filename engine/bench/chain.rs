@@ -120,10 +120,11 @@ pub struct Denoised {
 }
 
 /// A measured pixel and whether its shape is view-dependent.
-struct Measured {
-    pixel: usize,
-    shape: usize,
-    glossy: bool,
+#[derive(Clone, Copy)]
+pub(crate) struct Measured {
+    pub(crate) pixel: usize,
+    pub(crate) shape: usize,
+    pub(crate) glossy: bool,
 }
 
 /// Bakes `plan`, compresses it and measures both against the ground truth.
@@ -188,7 +189,12 @@ pub fn chain_benchmark(
 }
 
 /// Whether `raw` is a whole bake of `scene` and `plan` (sampled under `adaptive`).
-fn is_bake_of(raw: &Path, scene: &Scene, plan: &BakePlan, adaptive: Option<&Adaptive>) -> bool {
+pub(crate) fn is_bake_of(
+    raw: &Path,
+    scene: &Scene,
+    plan: &BakePlan,
+    adaptive: Option<&Adaptive>,
+) -> bool {
     let expected = raw_header_with(scene, plan, adaptive);
     RawReader::open(raw).is_ok_and(|reader| {
         let header = reader.header();
@@ -226,13 +232,17 @@ fn denoised_figures(
 }
 
 /// The truth image with its light-field pixels looked up in the `.slf` `slf`.
-fn slf_lookups(scene: &Scene, slf: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
+pub(crate) fn slf_lookups(scene: &Scene, slf: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
     let maps = load_maps(scene, slf)?;
     Ok(field_image(&maps, truth, Lookup::Interpolated))
 }
 
 /// The ground truth for the plan's shapes (cached in the output folder) and its description.
-fn chain_truth(scene: &Scene, plan: &BakePlan, params: &ChainParams) -> Result<(Truth, String)> {
+pub(crate) fn chain_truth(
+    scene: &Scene,
+    plan: &BakePlan,
+    params: &ChainParams,
+) -> Result<(Truth, String)> {
     let max_bounces = PathParams::default().max_bounces;
     let desc = TruthDesc {
         width: params.width,
@@ -268,7 +278,7 @@ fn chain_truth(scene: &Scene, plan: &BakePlan, params: &ChainParams) -> Result<(
 }
 
 /// The light-field pixels that are not emitters, with whether their shape is view-dependent.
-fn measured_pixels(scene: &Scene, plan: &BakePlan, truth: &Truth) -> Vec<Measured> {
+pub(crate) fn measured_pixels(scene: &Scene, plan: &BakePlan, truth: &Truth) -> Vec<Measured> {
     truth
         .pixels
         .iter()
@@ -288,7 +298,7 @@ fn measured_pixels(scene: &Scene, plan: &BakePlan, truth: &Truth) -> Vec<Measure
 }
 
 /// The truth image with its light-field pixels looked up in the raw bake `raw`.
-fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
+pub(crate) fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
     let reader = RawReader::open(raw)?;
     let header = reader.header().clone();
     let mut shapes: Vec<Option<(usize, Vec<f32>)>> = vec![None; scene.shapes.len()];
@@ -321,7 +331,12 @@ fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Vec<Vec3>> {
 }
 
 /// The errors of `image` against `truth` over the measured pixels.
-fn image_errors(measured: &[Measured], image: &[Vec3], truth: &[Vec3], width: u32) -> ImageErrors {
+pub(crate) fn image_errors(
+    measured: &[Measured],
+    image: &[Vec3],
+    truth: &[Vec3],
+    width: u32,
+) -> ImageErrors {
     let pick = |glossy: Option<bool>| -> (Vec<Vec3>, Vec<Vec3>) {
         measured
             .iter()

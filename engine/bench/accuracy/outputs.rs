@@ -100,7 +100,7 @@ pub fn write_csv(path: &Path, results: &[PointResult], extrapolated: &[PointResu
 }
 
 /// Registers a system TrueType font with plotters once; whether text can be drawn.
-pub(super) fn font_available() -> bool {
+pub(crate) fn font_available() -> bool {
     static FONT: OnceLock<bool> = OnceLock::new();
     *FONT.get_or_init(|| {
         const CANDIDATES: [&str; 4] = [
