@@ -85,6 +85,12 @@ enum BenchCommand {
     /// or adaptive), CPU compression, pixel-centre lookups through the scene camera; relative
     /// RMSE, PSNR and speckles of the raw bake and of the compressed file, and PNGs (--out).
     Chain(app::ChainArgs),
+    /// Rate–distortion of the direction maps and the map precision: the scene baked with the
+    /// planner's maps and with lat-long, each compressed on the CPU at k × η × {f32, f16};
+    /// bytes on the GPU, fetches per pixel, Eq. 2.4 and the image error of the glossy shapes
+    /// against a path-traced truth; writes results.csv, rd.png and rd.md into --out
+    /// (--report-only DIR writes the plot and the report again from DIR/results.csv).
+    Rd(app::RdArgs),
     /// What plans predict (bake time, paths, noise per cell, from a pilot) against what their
     /// bakes achieve, per scene for the preset's fixed spp, a budget and an error target;
     /// writes results.csv and report.md into --out.
@@ -119,6 +125,7 @@ fn main() -> ExitCode {
                 BenchCommand::Accuracy(_)
                     | BenchCommand::Stages(_)
                     | BenchCommand::Chain(_)
+                    | BenchCommand::Rd(_)
                     | BenchCommand::Predict(_)
             )
     );
@@ -150,6 +157,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Accuracy(args)) => app::bench_accuracy_command(args, &cancel),
         Command::Bench(BenchCommand::Stages(args)) => app::bench_stages_command(args, &cancel),
         Command::Bench(BenchCommand::Chain(args)) => app::bench_chain_command(args, &cancel),
+        Command::Bench(BenchCommand::Rd(args)) => app::bench_rd_command(args, &cancel),
         Command::Bench(BenchCommand::Predict(args)) => app::bench_predict_command(args, &cancel),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),

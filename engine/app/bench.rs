@@ -23,6 +23,7 @@ use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
 use crate::bench::fps::{fps_of_slf, FpsParams};
 use crate::bench::paths::paths_benchmark;
 use crate::bench::rays::{rays_benchmark, RaysBenchParams};
+use crate::bench::rd::{rd_benchmark, report_only as rd_report_only, RdParams};
 use crate::bench::stages::{stages_benchmark, StagesParams};
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
@@ -545,4 +546,81 @@ pub fn bench_chain_command(args: &ChainArgs, cancel: &AtomicBool) -> Result<Stri
         planned.prediction.paths * 1e-6,
         100.0 * planned.prediction.rms_error
     ))
+}
+
+/// `slfvk bench rd` arguments.
+#[derive(Args, Clone, Debug)]
+pub struct RdArgs {
+    /// glTF 2.0 scene; the built-in scene when absent.
+    pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Quality both bakes are planned at: draft or preview.
+    #[arg(long, value_enum, default_value = "draft")]
+    pub quality: Quality,
+    /// Output folder (created): the cached ground truth, the two bakes, results.csv, rd.png,
+    /// rd.md.
+    #[arg(long, required_unless_present = "report_only")]
+    pub out: Option<PathBuf>,
+    /// Measure nothing: write rd.png and rd.md of DIR again from its results.csv.
+    #[arg(long, value_name = "DIR", conflicts_with = "out")]
+    pub report_only: Option<PathBuf>,
+    /// Reuse the bakes in --out (planner.slfraw, latlong.slfraw) when they are of this scene
+    /// and these settings, instead of baking again.
+    #[arg(long)]
+    pub reuse_bake: bool,
+    /// The glossy shapes to measure, comma-separated (default: every view-dependent shape).
+    #[arg(long, value_delimiter = ',', value_name = "NAME,…")]
+    pub shapes: Option<Vec<String>>,
+    /// PCA terms k of the ladder, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,6,8")]
+    pub terms: Vec<u32>,
+    /// Clusters η of the ladder, comma-separated (clamped to the shape's points).
+    #[arg(long, value_delimiter = ',', default_value = "4,16,64,256")]
+    pub clusters: Vec<u32>,
+    /// Size of the ground truth's pixel-centre image.
+    #[arg(long, default_value_t = 128)]
+    pub width: u32,
+    #[arg(long, default_value_t = 128)]
+    pub height: u32,
+    /// Paths per pixel of the ground truth.
+    #[arg(long, default_value_t = 4096)]
+    pub truth_spp: u32,
+    /// Seed of every random number.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    /// Draw no progress.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `slfvk bench rd`: rate–distortion of the direction maps and the map precision.
+pub fn bench_rd_command(args: &RdArgs, cancel: &AtomicBool) -> Result<String> {
+    if let Some(dir) = &args.report_only {
+        let md = rd_report_only(dir)?;
+        return Ok(format!(
+            "wrote {}/rd.md and rd.png again from results.csv\n{md}",
+            dir.display()
+        ));
+    }
+    let Some(out) = &args.out else {
+        bail!("bench rd needs --out DIR (or --report-only DIR)");
+    };
+    let params = RdParams {
+        quality: args.quality,
+        seed: args.seed,
+        terms: args.terms.clone(),
+        clusters: args.clusters.clone(),
+        shapes: args.shapes.clone(),
+        width: args.width,
+        height: args.height,
+        truth_spp: args.truth_spp,
+        reuse_bake: args.reuse_bake,
+        progress: !args.quiet,
+        ..RdParams::new(out.clone())
+    };
+    // Checked before the scene is loaded and anything baked, naming the flag's value.
+    params.check().context("bench rd")?;
+    let scene = args.env.load(args.scene.as_deref())?;
+    Ok(format!("{}\n", rd_benchmark(&scene, &params, cancel)?))
 }

@@ -17,4 +17,5 @@ pub mod fps;
 pub mod paths;
 pub mod predict;
 pub mod rays;
+pub mod rd;
 pub mod stages;
