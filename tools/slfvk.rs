@@ -89,6 +89,12 @@ enum BenchCommand {
     /// probes on every glossy shape in the mirror direction of the brightest light and away
     /// from it; energy ratios raw and compressed, writes highlight.json and probes.csv.
     Highlight(app::HighlightArgs),
+    /// Rate–distortion of the direction maps and the map precision: the scene baked with the
+    /// planner's maps and with lat-long, each compressed on the CPU at k × η × {f32, f16};
+    /// bytes on the GPU, fetches per pixel, Eq. 2.4 and the image error of the glossy shapes
+    /// against a path-traced truth; writes results.csv, rd.png and rd.md into --out
+    /// (--report-only DIR writes the plot and the report again from DIR/results.csv).
+    Rd(app::RdArgs),
     /// What plans predict (bake time, paths, noise per cell, from a pilot) against what their
     /// bakes achieve, per scene for the preset's fixed spp, a budget and an error target;
     /// writes results.csv and report.md into --out.
@@ -124,6 +130,7 @@ fn main() -> ExitCode {
                     | BenchCommand::Stages(_)
                     | BenchCommand::Chain(_)
                     | BenchCommand::Highlight(_)
+                    | BenchCommand::Rd(_)
                     | BenchCommand::Predict(_)
             )
     );
@@ -158,6 +165,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Highlight(args)) => {
             app::bench_highlight_command(args, &cancel)
         }
+        Command::Bench(BenchCommand::Rd(args)) => app::bench_rd_command(args, &cancel),
         Command::Bench(BenchCommand::Predict(args)) => app::bench_predict_command(args, &cancel),
         Command::Devices => slfvk::diagnose::devices_report(),
         Command::Selfcheck => slfvk::diagnose::selfcheck_report(),

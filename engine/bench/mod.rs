@@ -18,4 +18,5 @@ pub mod highlight;
 pub mod paths;
 pub mod predict;
 pub mod rays;
+pub mod rd;
 pub mod stages;
