@@ -37,11 +37,11 @@ pub struct ProbedLight {
     /// The shape's or light's name.
     pub name: String,
     pub place: LightPlace,
-    /// Area-weighted centroid (area light) or position (point, spot) [m].
+    /// Area-weighted centroid (area light) or position (point, spot) \[m\].
     pub centre: Vec3,
-    /// Bounding radius about `centre` [m]; 0 for punctual lights.
+    /// Bounding radius about `centre` \[m\]; 0 for punctual lights.
     pub radius: f32,
-    /// Emitted power estimate (luminance) [W], what "brightest" compares.
+    /// Emitted power estimate (luminance) \[W\], what "brightest" compares.
     pub power: f32,
 }
 
@@ -71,7 +71,7 @@ impl ProbedLight {
         }
     }
 
-    /// The angular radius [rad] of the light seen from distance `distance`: asin(r/d), π/2
+    /// The angular radius \[rad\] of the light seen from distance `distance`: asin(r/d), π/2
     /// from inside its bounding sphere.
     pub fn angular_radius(&self, distance: f32) -> f32 {
         if self.radius <= 0.0 || !distance.is_finite() {

@@ -94,7 +94,7 @@ pub struct HighlightProbe {
     pub geometric_normal: Vec3,
     /// The point's mirror direction of the light.
     pub mirror: Vec3,
-    /// The highlight's angular radius at the point [rad] (light + lobe).
+    /// The highlight's angular radius at the point \[rad\] (light + lobe).
     pub highlight_radius: f32,
 }
 
@@ -109,7 +109,7 @@ pub struct ShapeDraw {
     pub eligible: usize,
     /// Points drawn (at most the asked number).
     pub points: usize,
-    /// Mean roughness and highlight radius [rad] over the drawn points.
+    /// Mean roughness and highlight radius \[rad\] over the drawn points.
     pub roughness: f32,
     pub highlight_radius: f32,
     /// Probes not made: mirror directions below the geometric surface, off directions that

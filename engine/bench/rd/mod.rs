@@ -11,14 +11,14 @@
 //! compressed on the CPU at every k × η of the ladder ([`TERMS`] × [`CLUSTERS`], clamped as
 //! compression clamps) at f32 and f16, the measured glossy shapes overridden and every other
 //! shape at its plan's. Every point is measured per glossy shape and for the glossy shapes
-//! together ([`measure`]): bytes of the shape's textures on the GPU and fetches per pixel
-//! ([`cost`]), Eq. 2.4 and the matrix error against the compression input, and the image
+//! together (`measure`): bytes of the shape's textures on the GPU and fetches per pixel
+//! (`cost`), Eq. 2.4 and the matrix error against the compression input, and the image
 //! error against `bench chain`'s path-traced truth over the shape's light-field pixels (the
 //! compressed file looked up at the pixel centres as the renderers do). The raw bake itself is
 //! measured the same way (rows with k = η = 0): the error left before compression.
 //!
-//! The output folder gets `results.csv` ([`rows`]), `rd.png` ([`plot`]) and `rd.md`
-//! ([`report`]: the Pareto fronts and the comparison at equal fetches and bytes); the plot and
+//! The output folder gets `results.csv` (`rows`), `rd.png` (`plot`) and `rd.md`
+//! (`report`: the Pareto fronts and the comparison at equal fetches and bytes); the plot and
 //! the report are written *from the CSV as read back* ([`report_only`]), so `--report-only`
 //! reproduces them byte for byte. The truth (`truth-*.bin`, the expensive part: 4096 paths per
 //! pixel) and the two bakes (`planner.slfraw`, `latlong.slfraw`) stay in the folder for the
