@@ -10,7 +10,7 @@
 //! system font ([`font_available`]); without a font the plot has no text.
 #![forbid(unsafe_code)]
 
-use super::rows::RdRow;
+use super::rows::{bakes, RdRow};
 use crate::bench::accuracy::outputs::font_available;
 use crate::files::write_bytes_atomically;
 use crate::slf::compressed::Precision;
@@ -59,17 +59,6 @@ struct Curve {
     label: String,
     color: RGBColor,
     points: Vec<(f64, f64, String)>,
-}
-
-/// The bakes of `rows` in order of appearance.
-fn bakes(rows: &[RdRow]) -> Vec<&str> {
-    let mut bakes: Vec<&str> = Vec::new();
-    for r in rows {
-        if !bakes.contains(&r.bake.as_str()) {
-            bakes.push(&r.bake);
-        }
-    }
-    bakes
 }
 
 /// The colours of bake number `b`: [f32, f16].

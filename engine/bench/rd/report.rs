@@ -14,7 +14,7 @@
 //!   minus it), their least and their greatest.
 #![forbid(unsafe_code)]
 
-use super::rows::{RdRow, ALL_GLOSSY};
+use super::rows::{bakes, RdRow, ALL_GLOSSY};
 use crate::bench::accuracy::ranking::{pareto_front, Tradeoff};
 use crate::slf::compressed::Precision;
 use std::fmt::Write as _;
@@ -158,17 +158,6 @@ pub fn front(rows: &[RdRow], bake: &str) -> Vec<usize> {
         .into_iter()
         .map(|j| picked[j])
         .collect()
-}
-
-/// The bakes in the rows, in order of first appearance.
-fn bakes(rows: &[RdRow]) -> Vec<&str> {
-    let mut bakes: Vec<&str> = Vec::new();
-    for r in rows {
-        if !bakes.contains(&r.bake.as_str()) {
-            bakes.push(&r.bake);
-        }
-    }
-    bakes
 }
 
 /// A figure with 4 significant digits (`—` when not finite).

@@ -10,6 +10,7 @@
 
 use crate::files::write_atomically;
 use crate::slf::compressed::Precision;
+use crate::slf::settings::ShapeSettings;
 use anyhow::{bail, Context, Result};
 use std::io::Write as _;
 use std::path::Path;
@@ -53,6 +54,32 @@ pub struct ShapeGrid {
     pub w: u32,
     pub s: u32,
     pub spp: u32,
+}
+
+impl ShapeGrid {
+    /// The grid and sampling of `settings`.
+    pub fn of(settings: &ShapeSettings) -> Self {
+        let (g, s) = (settings.grid, settings.sampling);
+        Self {
+            x: g.x,
+            y: g.y,
+            z: g.z,
+            w: g.w,
+            s: s.s,
+            spp: s.spp,
+        }
+    }
+}
+
+/// The bakes of `rows`, in order of first appearance.
+pub fn bakes(rows: &[RdRow]) -> Vec<&str> {
+    let mut bakes: Vec<&str> = Vec::new();
+    for r in rows {
+        if !bakes.contains(&r.bake.as_str()) {
+            bakes.push(&r.bake);
+        }
+    }
+    bakes
 }
 
 /// One measured point of one shape (or of [`ALL_GLOSSY`]).
