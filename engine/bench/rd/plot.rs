@@ -46,6 +46,15 @@ impl Panel {
         }
     }
 
+    /// Where the legend covers no point: between the two bakes' curves in the image panel,
+    /// below the curves in the Eq. 2.4 panel.
+    fn legend_position(self) -> SeriesLabelPosition {
+        match self {
+            Panel::ImageError => SeriesLabelPosition::MiddleRight,
+            Panel::Eq24 => SeriesLabelPosition::LowerLeft,
+        }
+    }
+
     fn y_label(self) -> &'static str {
         match self {
             Panel::ImageError => "relative RMSE against the path-traced truth",
@@ -139,15 +148,22 @@ fn envelope(points: &[(f64, f64, String)]) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// A log axis range around `values` (1..10 without any).
+/// A log axis range around `values` (1..10 without any), reaching down to a power of ten
+/// when it would hold fewer than two (plotters labels such an axis at its one power alone).
 fn log_range(values: impl Iterator<Item = f64>, pad_high: f64) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
         (lo.min(v), hi.max(v))
     });
-    if lo.is_finite() {
-        (lo / 1.5, hi * pad_high)
+    if !lo.is_finite() {
+        return (1.0, 10.0);
+    }
+    let (lo, hi) = (lo / 1.5, hi * pad_high);
+    let powers = hi.log10().floor() - lo.log10().ceil() + 1.0;
+    if powers < 2.0 {
+        // Just below the power: plotters finds its first tick by rounding the log up.
+        (0.99 * 10f64.powf(lo.log10().floor()), hi)
     } else {
-        (1.0, 10.0)
+        (lo, hi)
     }
 }
 
@@ -198,6 +214,8 @@ fn draw_panel(
     if text {
         mesh.x_desc("MiB on the GPU, glossy shapes together")
             .y_desc(panel.y_label())
+            .x_labels(12)
+            .y_labels(12)
             .x_label_formatter(&|v| axis_number(*v))
             .y_label_formatter(&|v| axis_number(*v));
     } else {
@@ -243,7 +261,7 @@ fn draw_panel(
     if text {
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(panel.legend_position())
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .label_font(("sans-serif", 14))

@@ -171,13 +171,16 @@ fn bakes(rows: &[RdRow]) -> Vec<&str> {
     bakes
 }
 
-/// A figure with 4 significant digits (`—` when not finite).
+/// A figure with 4 significant digits, in powers of ten below 0.001 (`—` when not finite).
 fn sig(v: f64) -> String {
     if !v.is_finite() {
         return "—".into();
     }
     if v == 0.0 {
         return "0".into();
+    }
+    if v.abs() < 1e-3 {
+        return format!("{v:.3e}");
     }
     let digits = (3 - v.abs().log10().floor() as i32).max(0) as usize;
     format!("{v:.digits$}")
@@ -396,6 +399,7 @@ mod tests {
         assert_eq!(sig(0.012346), "0.01235");
         assert_eq!(sig(12.346), "12.35");
         assert_eq!(sig(12345.6), "12346");
+        assert_eq!(sig(0.000_001_206_4), "1.206e-6");
         assert_eq!(sig(f64::NAN), "—");
     }
 }
