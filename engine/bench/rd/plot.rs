@@ -46,12 +46,21 @@ impl Panel {
         }
     }
 
-    /// Where the legend covers no point: between the two bakes' curves in the image panel,
-    /// below the curves in the Eq. 2.4 panel.
+    /// Where the legend covers no point: above every point in the image panel (its axis
+    /// reaches [`Panel::headroom`] above the highest), below the curves in the Eq. 2.4 panel
+    /// (they fall from upper left to lower right).
     fn legend_position(self) -> SeriesLabelPosition {
         match self {
-            Panel::ImageError => SeriesLabelPosition::MiddleRight,
+            Panel::ImageError => SeriesLabelPosition::UpperRight,
             Panel::Eq24 => SeriesLabelPosition::LowerLeft,
+        }
+    }
+
+    /// The factor the value axis reaches above the highest value.
+    fn headroom(self) -> f64 {
+        match self {
+            Panel::ImageError => 4.0,
+            Panel::Eq24 => 1.5,
         }
     }
 
@@ -198,7 +207,8 @@ fn draw_panel(
     let all = || curves.iter().flat_map(|c| c.points.iter());
     // Room on the right for the labels of the biggest points.
     let (x0, x1) = log_range(all().map(|p| p.0), 2.0);
-    let (y0, y1) = log_range(all().map(|p| p.1).chain(floors.iter().map(|f| f.1)), 1.5);
+    let values = all().map(|p| p.1).chain(floors.iter().map(|f| f.1));
+    let (y0, y1) = log_range(values, panel.headroom());
     let mut builder = ChartBuilder::on(area);
     builder
         .margin(20)
