@@ -156,3 +156,41 @@ fn a_pilot_predicts_paths_and_noise_and_a_budget_is_kept() {
     let fresh = budgeted_plan(&scene, None, budget, Quality::Final, 7, &cache, &cancel).unwrap();
     assert!(!fresh.lines[0].contains("remembered"), "{:?}", fresh.lines);
 }
+
+/// The first view's image energy (`bake::view`) counts what the camera sees: a camera close to
+/// the sphere puts most of the energy on it, none on the emitter (left out, as the first-run
+/// check leaves it out), and the shares sum to 1; the budget's weights are half texels, half
+/// these shares.
+#[test]
+fn the_first_view_weighs_the_shapes_it_sees() {
+    let mut scene = room(true);
+    let centre = Vec3::new(0.5, 0.25, 0.4);
+    scene.cameras.push(slfvk::scene::Camera {
+        name: "close".into(),
+        world_from_camera: glam::Mat4::from_translation(centre + Vec3::new(0.0, 0.0, 0.6)),
+        yfov: 20f32.to_radians(),
+        aspect: None,
+        znear: 0.01,
+        zfar: None,
+    });
+    let plan = draft(&scene);
+    let integrator = plan.integrator(&scene).unwrap();
+    let shares = slfvk::bake::view::view_shares(&scene, &plan, &integrator).unwrap();
+    let named = |name: &str| {
+        let i = plan.shapes.iter().position(|s| s.name.contains(name)).unwrap();
+        shares[i]
+    };
+    assert!((shares.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{shares:?}");
+    assert!(named("sphere") > 0.9, "{shares:?}");
+    assert_eq!(named("panel"), 0.0, "{shares:?}");
+
+    let cancel = AtomicBool::new(false);
+    let pilot = run_pilot(&scene, &plan, &cancel).unwrap();
+    let prediction = predict(&plan, &pilot).unwrap();
+    let weights = slfvk::bake::budget::noise_weights(&prediction, &pilot);
+    let texels: f64 = prediction.shapes.iter().map(|s| s.texels).sum();
+    for ((w, s), p) in weights.iter().zip(&prediction.shapes).zip(&pilot.shapes) {
+        let expected = 0.5 * s.texels / texels + 0.5 * p.view_share;
+        assert!((w - expected).abs() < 1e-9, "{} {w} {expected}", s.name);
+    }
+}

@@ -25,8 +25,9 @@ pub struct TargetArgs {
     pub target_error: Option<String>,
     /// Bake in about this time (`90s`, `10m`, `2h`; the pilot's second or two included): the
     /// finest presets from --quality down to draft (glossy shapes first, then diffuse) whose
-    /// predicted noise stays ≤ 5% RMS over texels, with spp per shape where noise is high and
-    /// paths are cheap, glossy shapes at k 8. The plan says why.
+    /// predicted noise stays ≤ 5% RMS (each shape's weighed half by its texels, half by the
+    /// first view's image energy on it), with spp per shape where noise is high, counts most
+    /// and paths are cheap, glossy shapes at k 8. The plan says why.
     #[arg(long, value_name = "TIME")]
     pub budget: Option<String>,
 }

@@ -7,15 +7,19 @@
 //! 1. **Samples per shape.** Under fixed sampling a shape's predicted time grows as its spp and
 //!    its mean squared error falls as 1/spp, so at spp = 1 each shape i has a cost cᵢ (seconds)
 //!    and an error eᵢ² (mean square over its cells). Minimising Σ wᵢ·eᵢ²/sppᵢ under
-//!    Σ cᵢ·sppᵢ = B, with wᵢ the shape's covered texels (a surface point counts once, as in
-//!    the prediction's RMS), gives sppᵢ = B·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ) (Lagrange): more samples
-//!    where noise is high and paths are cheap. Each is rounded down (at least 1), so the plan
-//!    fits the budget whenever its 1-spp plan does ([`lagrange_spp`]).
+//!    Σ cᵢ·sppᵢ = B gives sppᵢ = B·√(wᵢeᵢ²/cᵢ) / Σₖ √(wₖeₖ²cₖ) (Lagrange): more samples where
+//!    noise is high, counts most and paths are cheap. Each is rounded down (at least 1), so
+//!    the plan fits the budget whenever its 1-spp plan does ([`lagrange_spp`]). The weight wᵢ
+//!    ([`noise_weights`]) is half the shape's share of the covered texels (every surface a
+//!    user may turn to counts by its size) and half its share of the first view's image
+//!    energy ([`super::view`]: what the first frame's error counts). Weighed by texels alone,
+//!    the built-in scene's glossy spheres, a quarter of the first view's energy on 1% of
+//!    its texels, got one or two paths per sub-direction at 60 s.
 //! 2. **The presets.** Samples cannot remove what a coarse grid blurs (a highlight narrower
 //!    than a direction cell, a shadow edge or texture detail finer than a texel), and noise
 //!    above a few percent is visible as grain. So the budget takes the finest presets, from
-//!    `--quality` down to draft, whose allocation leaves at most [`VISIBLE_NOISE`] RMS over
-//!    texels; when none does, the pair that leaves the least. Diffuse and glossy shapes may get
+//!    `--quality` down to draft, whose allocation leaves at most [`VISIBLE_NOISE`] RMS noise
+//!    under the same weights; when none does, the pair that leaves the least. Diffuse and glossy shapes may get
 //!    different presets ([`candidates`], [`mixed_plan`]): a glossy cell costs hundreds of a
 //!    wall texel's paths, so a 60 s budget that can afford only draft spheres still affords
 //!    final walls. The plan's lines say why.
@@ -30,7 +34,7 @@ use super::plan::{BakePlan, Quality, MAX_SUB_SAMPLES};
 use super::predict::{predict, Prediction};
 use anyhow::{ensure, Context, Result};
 
-/// The RMS noise over texels above which a budget takes a coarser preset. 5%, by measurement
+/// The weighted RMS noise ([`noise_weights`]) above which a budget takes a coarser preset. 5%, by measurement
 /// (BENCHMARKS.md, "First run"): on the built-in scene at 60 s, 3% took the draft spheres
 /// (final walls, 1.8% noise) and left the whole image 0.24 relative RMSE against the
 /// path-traced truth; 5% took preview spheres (4.0% noise, which the denoiser and the
@@ -71,6 +75,8 @@ pub struct BudgetChoice {
     pub presets: Presets,
     pub plan: BakePlan,
     pub prediction: Prediction,
+    /// The predicted RMS noise under the budget's weights ([`noise_weights`]).
+    pub noise: f64,
     pub seconds: f64,
     pub lines: Vec<String>,
 }
@@ -167,6 +173,8 @@ struct Tried {
     presets: Presets,
     plan: BakePlan,
     prediction: Prediction,
+    /// The predicted RMS noise under the budget's weights.
+    noise: f64,
     floor_seconds: f64,
 }
 
@@ -183,11 +191,13 @@ pub fn plan_for_budget(
         let (mut plan, floor_seconds) = allocate(mixed_plan(presets, &plan_at)?, seconds, pilot)?;
         budget_compression(&mut plan);
         let prediction = predict(&plan, pilot)?;
-        let done = floor_seconds <= seconds && prediction.rms_error <= VISIBLE_NOISE;
+        let noise = weighted_noise(&prediction, &noise_weights(&prediction, pilot));
+        let done = floor_seconds <= seconds && noise <= VISIBLE_NOISE;
         tried.push(Tried {
             presets,
             plan,
             prediction,
+            noise,
             floor_seconds,
         });
         if done {
@@ -197,10 +207,8 @@ pub fn plan_for_budget(
     let fitting = tried.iter().filter(|t| t.floor_seconds <= seconds);
     let best_fit = fitting
         .clone()
-        .find(|t| t.prediction.rms_error <= VISIBLE_NOISE)
-        .or_else(|| {
-            fitting.min_by(|a, b| a.prediction.rms_error.total_cmp(&b.prediction.rms_error))
-        });
+        .find(|t| t.noise <= VISIBLE_NOISE)
+        .or_else(|| fitting.min_by(|a, b| a.noise.total_cmp(&b.noise)));
     let chosen = best_fit
         .or(tried.last())
         .context("no preset to choose from")?;
@@ -209,6 +217,7 @@ pub fn plan_for_budget(
         presets: chosen.presets,
         plan: chosen.plan.clone(),
         prediction: chosen.prediction.clone(),
+        noise: chosen.noise,
         seconds,
         lines,
     })
@@ -218,8 +227,9 @@ pub fn plan_for_budget(
 fn why(seconds: f64, tried: &[Tried], chosen: Presets) -> Vec<String> {
     let mut lines = vec![format!(
         "budget {seconds:.0} s: the finest presets (glossy shapes first, then diffuse) whose \
-         samples fit and leave ≤ {:.0}% RMS noise over texels; spp per shape where noise is \
-         high and paths are cheap (Lagrange)",
+         samples fit and leave ≤ {:.0}% RMS noise (each shape's weighed half by its texels, \
+         half by the first view's image energy on it); spp per shape where noise is high, \
+         counts most and paths are cheap (Lagrange)",
         100.0 * VISIBLE_NOISE
     )];
     for t in tried {
@@ -228,7 +238,7 @@ fn why(seconds: f64, tried: &[Tried], chosen: Presets) -> Vec<String> {
         } else {
             format!(
                 "{:.2}% RMS in {:.0} s",
-                100.0 * t.prediction.rms_error,
+                100.0 * t.noise,
                 t.prediction.seconds
             )
         };
@@ -255,10 +265,9 @@ fn with_spp(mut plan: BakePlan, spp: impl Fn(usize) -> u32) -> BakePlan {
 fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<(BakePlan, f64)> {
     let unit = with_spp(plan.clone(), |_| 1);
     let at_one = predict(&unit, pilot)?;
-    let terms: Vec<(f64, f64)> = at_one
-        .shapes
-        .iter()
-        .map(|s| (s.texels * s.error.rms.powi(2), s.seconds))
+    let weights = noise_weights(&at_one, pilot);
+    let terms: Vec<(f64, f64)> = (at_one.shapes.iter().zip(&weights))
+        .map(|(s, w)| (w * s.error.rms.powi(2), s.seconds))
         .collect();
     let ideal = lagrange_spp(&terms, seconds);
     let spp: Vec<u32> = ideal
@@ -271,15 +280,50 @@ fn allocate(plan: BakePlan, seconds: f64, pilot: &Pilot) -> Result<(BakePlan, f6
         })
         .collect();
     let mut plan = with_spp(plan, |i| spp[i]);
-    for (shape, p) in plan.shapes.iter_mut().zip(&at_one.shapes) {
+    for ((shape, p), w) in plan.shapes.iter_mut().zip(&at_one.shapes).zip(&weights) {
         shape.reasons.push(format!(
-            "budget: spp {} (at 1 spp: {:.2}% RMS noise, {:.2} s)",
+            "budget: spp {} (at 1 spp: {:.2}% RMS noise, {:.2} s; weight {:.1}% of the noise)",
             shape.settings.sampling.spp,
             100.0 * p.error.rms,
-            p.seconds
+            p.seconds,
+            100.0 * w
         ));
     }
     Ok((plan, at_one.seconds))
+}
+
+/// How much each shape's noise counts (summing to 1): half its share of the covered texels,
+/// half its share of the first view's image energy (`ShapePilot::view_share`); texels alone
+/// when the first view sees nothing lit.
+pub fn noise_weights(prediction: &Prediction, pilot: &Pilot) -> Vec<f64> {
+    let texels: f64 = prediction.shapes.iter().map(|s| s.texels).sum();
+    let view: Vec<f64> = (prediction.shapes.iter())
+        .map(|s| pilot.shape(&s.name).map_or(0.0, |p| p.view_share))
+        .collect();
+    let seen: f64 = view.iter().sum();
+    (prediction.shapes.iter().zip(&view))
+        .map(|(s, v)| {
+            let t = if texels > 0.0 { s.texels / texels } else { 0.0 };
+            if seen > 0.0 {
+                0.5 * t + 0.5 * v / seen
+            } else {
+                t
+            }
+        })
+        .collect()
+}
+
+/// The RMS of the shapes' noise under `weights`.
+pub fn weighted_noise(prediction: &Prediction, weights: &[f64]) -> f64 {
+    let total: f64 = weights.iter().sum();
+    let square: f64 = (prediction.shapes.iter().zip(weights))
+        .map(|(s, w)| w * s.error.rms.powi(2))
+        .sum();
+    if total > 0.0 {
+        (square / total).sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// The spp per shape that minimises Σ wᵢeᵢ²/sppᵢ under Σ cᵢ·sppᵢ = `seconds` and sppᵢ ≥ 1,

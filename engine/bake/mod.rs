@@ -15,3 +15,4 @@ pub mod predict;
 pub mod record;
 pub mod run;
 pub mod shard;
+pub mod view;

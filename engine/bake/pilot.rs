@@ -14,7 +14,8 @@
 //! brightness; per shape, the seconds one path costs (each cell is timed on its worker thread,
 //! scaled so the cells' times fill the pilot's wall time on every thread: what the bake will
 //! see on a machine as busy), the seconds its position map took per texel, and the fraction of
-//! texels the shape's UV atlas covers.
+//! texels the shape's UV atlas covers; and, from a small image of the scene's camera, the share
+//! of the first view's image energy on each shape ([`super::view`]).
 //!
 //! An estimate's variance then predicts any other number of paths P as v·(P⁰/P)^γ, whatever
 //! grid, super-sampling or spp produced the P, so one pilot predicts every plan of the scene
@@ -34,6 +35,7 @@ use super::adaptive::{DEFAULT_MIN_BATCH_PATHS, FLOOR_FRACTION};
 use super::plan::BakePlan;
 use super::position_map::PositionMap;
 use super::run::ShapeJob;
+use super::view::view_shares;
 use crate::math::hash_words;
 use crate::scene::Scene;
 use anyhow::{bail, Result};
@@ -97,6 +99,8 @@ pub struct ShapePilot {
     /// paths, more for the stratified (Sobol) paths of one estimate. Measured on
     /// [`GAMMA_CELLS`] cells with estimates of [`GAMMA_FACTOR`]× the paths, clamped to 1..=2.
     pub gamma: f64,
+    /// Share of the first view's image energy on the shape ([`super::view`]).
+    pub view_share: f64,
 }
 
 /// What the pilot measured on a scene.
@@ -166,6 +170,7 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
     let floor = f64::from(FLOOR_FRACTION * scene_brightness(scene));
     let rule = batch_rule(floor as f32);
     let (maps, map_seconds) = timed_maps(scene, plan)?;
+    let view = view_shares(scene, plan, &integrator)?;
     let jobs: Vec<ShapeJob> = plan
         .shapes
         .iter()
@@ -220,7 +225,9 @@ pub fn run_pilot(scene: &Scene, plan: &BakePlan, cancel: &AtomicBool) -> Result<
         .enumerate()
         .map(|(shape, job)| shape_pilot(job, shape, &picks, &measured, map_seconds[shape]))
         .collect();
-    shapes.iter_mut().zip(gammas).for_each(|(s, g)| s.gamma = g);
+    for ((s, g), v) in shapes.iter_mut().zip(gammas).zip(view) {
+        (s.gamma, s.view_share) = (g, v);
+    }
     let cores = fit_times(&mut shapes, &measured, cpu, wall, threads);
     Ok(Pilot {
         shapes,
@@ -463,6 +470,7 @@ fn shape_pilot(
         },
         paths,
         gamma: 1.0,
+        view_share: 0.0,
     }
 }
 

@@ -21,6 +21,11 @@
 //!   of a path tracer's rare paths (the truth's own rare bright pixels are no dots of the
 //!   image, so they make none).
 //!
+//! Beside them, the truth's own noise over the same pixels (all, diffuse, view-dependent):
+//! √(Σ‖d‖²/4 / Σ‖L̃‖²), d the difference of its two halves' means, the relative RMSE a perfect
+//! light field would still show against it. An error near it is converged as far as this truth
+//! can tell.
+//!
 //! The output folder gets `truth.png`, `raw.png` and `chain.png` (light-field pixels looked up,
 //! the others copied from the truth), the bake and the `.slf`.
 //!
@@ -102,6 +107,8 @@ pub struct ChainReport {
     pub bake_reused: bool,
     pub adaptive: Option<AdaptiveSummary>,
     pub compress_seconds: f64,
+    /// The truth's own noise (module docs): all, diffuse and view-dependent pixels.
+    pub truth_floor: [f64; 3],
     /// The raw bake and the compressed file, looked up.
     pub raw: ImageErrors,
     pub compressed: ImageErrors,
@@ -181,6 +188,7 @@ pub fn chain_benchmark(
         bake_reused: reused,
         adaptive: bake.adaptive,
         compress_seconds: compress.shape_seconds().iter().sum(),
+        truth_floor: truth_floor(&measured, &truth),
         raw: image_errors(&measured, &raw_image, &truth.image, params.width),
         compressed: image_errors(&measured, &chain_image, &truth.image, params.width),
         denoised,
@@ -330,6 +338,23 @@ pub(crate) fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Ve
         .collect())
 }
 
+/// The truth's own noise (module docs) over the measured pixels: all, diffuse, view-dependent.
+fn truth_floor(measured: &[Measured], truth: &Truth) -> [f64; 3] {
+    let floor = |glossy: Option<bool>| {
+        let (mut energy, mut noise) = (0.0f64, 0.0f64);
+        for m in measured.iter().filter(|m| glossy.is_none_or(|g| m.glossy == g)) {
+            energy += f64::from(truth.image[m.pixel].length_squared());
+            noise += f64::from(truth.image_half_difference[m.pixel].length_squared()) / 4.0;
+        }
+        if energy > 0.0 {
+            (noise / energy).sqrt()
+        } else {
+            0.0
+        }
+    };
+    [floor(None), floor(Some(false)), floor(Some(true))]
+}
+
 /// The errors of `image` against `truth` over the measured pixels.
 pub(crate) fn image_errors(
     measured: &[Measured],
@@ -455,6 +480,11 @@ impl fmt::Display for ChainReport {
         if let Some(summary) = &self.adaptive {
             writeln!(f, "{}", summary.line(""))?;
         }
+        let [all, diffuse, glossy] = self.truth_floor;
+        writeln!(
+            f,
+            "truth's own noise: relative RMSE {all:.4} (diffuse {diffuse:.4}, glossy {glossy:.4})"
+        )?;
         writeln!(f, "raw bake:   {}", self.raw)?;
         writeln!(f, "compressed: {}", self.compressed)?;
         if let Some(d) = &self.denoised {

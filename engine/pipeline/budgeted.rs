@@ -68,9 +68,10 @@ pub fn budgeted_plan(
     remember(&file, choice.presets, &choice.plan)?;
     let mut lines = choice.lines;
     lines.push(format!(
-        "predicted bake {:.1} s, RMS noise over texels {:.2}% (remembered in {})",
+        "predicted bake {:.1} s, RMS noise {:.2}% (weighed by texels and the first view) \
+         (remembered in {})",
         choice.prediction.seconds,
-        100.0 * choice.prediction.rms_error,
+        100.0 * choice.noise,
         file.display()
     ));
     Ok(BudgetedPlan {
