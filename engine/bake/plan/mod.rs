@@ -18,7 +18,7 @@
 //! - A glossy shape gets a direction map and its Z×W, s and spp from its GGX width
 //!   α = roughness² (`directions`): transmissive shapes the seed's lat-long map (W ≈ π/(2α),
 //!   capped by the preset, Z = 2W), flat opaque ones the hemisphere map, curved opaque ones the
-//!   reflected map, N×N with two cells across the lobe under the preset's budget of directions,
+//!   reflected map, N×N with three cells across the lobe under the preset's budget of directions,
 //!   trading up to half of X (and Y) for N where the lobe needs more.
 //! - X = Y by area (`density`): one scene-wide density ρ texels/m from the preset's texel budget
 //!   over the baked shapes' areas, each side ρ·sqrt(A_world / A_uv), rounded (a room's wall gets
