@@ -177,10 +177,17 @@ fn the_first_view_weighs_the_shapes_it_sees() {
     let integrator = plan.integrator(&scene).unwrap();
     let shares = slfvk::bake::view::view_shares(&scene, &plan, &integrator).unwrap();
     let named = |name: &str| {
-        let i = plan.shapes.iter().position(|s| s.name.contains(name)).unwrap();
+        let i = plan
+            .shapes
+            .iter()
+            .position(|s| s.name.contains(name))
+            .unwrap();
         shares[i]
     };
-    assert!((shares.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{shares:?}");
+    assert!(
+        (shares.iter().sum::<f64>() - 1.0).abs() < 1e-9,
+        "{shares:?}"
+    );
     assert!(named("sphere") > 0.9, "{shares:?}");
     assert_eq!(named("panel"), 0.0, "{shares:?}");
 

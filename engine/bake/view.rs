@@ -70,9 +70,11 @@ pub fn view_shares(scene: &Scene, plan: &BakePlan, integrator: &Integrator) -> R
                 let estimate = |k: u64| {
                     let mut sampler = Sampler::new(hash_words(&[seed, u64::from(j), k]));
                     sampler.start(0);
-                    f64::from(luminance(
-                        integrator.radiance_from(&hit, -ray.dir, &mut sampler),
-                    ))
+                    f64::from(luminance(integrator.radiance_from(
+                        &hit,
+                        -ray.dir,
+                        &mut sampler,
+                    )))
                 };
                 let energy = (estimate(1) * estimate(2)).max(0.0);
                 Some((hit.shape, energy))
@@ -81,7 +83,11 @@ pub fn view_shares(scene: &Scene, plan: &BakePlan, integrator: &Integrator) -> R
         .collect();
     let mut energy = vec![0.0f64; plan.shapes.len()];
     for (scene_shape, e) in hits {
-        if let Some(i) = plan.shapes.iter().position(|s| s.shape == scene_shape as usize) {
+        if let Some(i) = plan
+            .shapes
+            .iter()
+            .position(|s| s.shape == scene_shape as usize)
+        {
             energy[i] += e;
         }
     }

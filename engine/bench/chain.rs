@@ -342,7 +342,10 @@ pub(crate) fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Ve
 fn truth_floor(measured: &[Measured], truth: &Truth) -> [f64; 3] {
     let floor = |glossy: Option<bool>| {
         let (mut energy, mut noise) = (0.0f64, 0.0f64);
-        for m in measured.iter().filter(|m| glossy.is_none_or(|g| m.glossy == g)) {
+        for m in measured
+            .iter()
+            .filter(|m| glossy.is_none_or(|g| m.glossy == g))
+        {
             energy += f64::from(truth.image[m.pixel].length_squared());
             noise += f64::from(truth.image_half_difference[m.pixel].length_squared()) / 4.0;
         }
