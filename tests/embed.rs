@@ -139,10 +139,7 @@ fn draw_public(
     .unwrap();
     let mut rec = Recorder::new(device, "transform test").unwrap();
     rec.begin_rendering(&RenderingDesc {
-        color: &[ColorAttachment {
-            image: &color,
-            clear: Some([0.0, 0.0, 0.0, 1.0]),
-        }],
+        color: &[ColorAttachment::new(&color, Some([0.0, 0.0, 0.0, 1.0]))],
         depth: Some((&depth, 0.0)),
         reads: &[],
         vertex_buffers: &[],
@@ -243,10 +240,7 @@ fn a_renderer_for_other_attachments_than_the_scope_is_an_error_not_a_validation_
     let params = DrawParams::from_view(&View::from_camera(&camera, 1.0, 8, 0.0));
     let mut rec = Recorder::new(device, "mismatched scope").unwrap();
     rec.begin_rendering(&RenderingDesc {
-        color: &[ColorAttachment {
-            image: &color,
-            clear: Some([0.0; 4]),
-        }],
+        color: &[ColorAttachment::new(&color, Some([0.0; 4]))],
         depth: Some((&depth, 0.0)),
         reads: &[],
         vertex_buffers: &[],

@@ -4,15 +4,18 @@
 //! through each pixel centre; the cluster view's colours; the tone-mapping pass against
 //! `image_file::tone_map` (shader-encoded for UNORM, hardware-encoded for sRGB outputs); a shape
 //! outside the `.slf` drawn with its emission; a map larger than the device allows is an error
-//! naming the shape.
+//! naming the shape; MSAA: the quad's edge pixels against the CPU ray caster's 8 jittered rays,
+//! one sample per pixel against four.
 
 mod common;
 
 use glam::{Mat4, Vec2, Vec3, Vec4};
 use slfvk::gpu::{Format, Image, ImageDesc, ImageUsage, Recorder};
 use slfvk::render::image_file::tone_map;
+use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
 use slfvk::render::raster::{
-    cluster_color, render_offscreen, render_offscreen_frame, GpuScene, Mode, Renderer, View,
+    cluster_color, msaa_samples, render_offscreen, render_offscreen_frame, render_offscreen_msaa,
+    GpuScene, Mode, Renderer, View,
 };
 use slfvk::scene::{Camera, Material, Scene, Shape};
 use slfvk::slf::compressed::{
@@ -277,6 +280,124 @@ fn an_analytic_quad_renders_the_cpu_lookup_pixel_by_pixel() {
     check_against_lookup(&gpu, &clusters, 1);
     // terms = 0: the mean alone.
     check_against_lookup(&gpu, &clusters, 0);
+    gpu.finish();
+}
+
+/// The fraction of a 4×4 grid of film points in pixel (px, py) whose rays hit the SLF quad,
+/// or `None` when one of them comes near the lamp (its edges are not the quad's).
+fn quad_coverage(camera: &Camera, px: u32, py: u32) -> Option<f32> {
+    let aspect = SIZE[0] as f32 / SIZE[1] as f32;
+    let mut hits = 0;
+    for sy in 0..4 {
+        for sx in 0..4 {
+            let film = Vec2::new(
+                (px as f32 + (sx as f32 + 0.5) / 4.0) / SIZE[0] as f32,
+                (py as f32 + (sy as f32 + 0.5) / 4.0) / SIZE[1] as f32,
+            );
+            let ray = camera.ray(film, aspect);
+            let p = ray.origin + ray.dir * (-ray.origin.z / ray.dir.z);
+            if p.x > 1.15 && p.y.abs() < 0.35 {
+                return None;
+            }
+            hits += u32::from(p.x.abs() <= 1.0 && p.y.abs() <= 1.0);
+        }
+    }
+    Some(hits as f32 / 16.0)
+}
+
+/// Mean |a − b| (averaged over RGB) over `pixels`.
+fn mean_difference(a: &[Vec3], b: &[Vec3], pixels: &[usize]) -> f32 {
+    let sum: f32 = pixels
+        .iter()
+        .map(|&i| (a[i] - b[i]).abs().element_sum() / 3.0)
+        .sum();
+    sum / pixels.len() as f32
+}
+
+#[test]
+fn msaa_brings_the_quads_edges_to_the_cpu_renders_jittered_rays() {
+    let Some(gpu) = common::gpu("msaa_brings_the_quads_edges_to_the_cpu_renders_jittered_rays")
+    else {
+        return;
+    };
+    let (samples, note) = msaa_samples(&gpu.device, 4);
+    if samples < 4 {
+        common::skip("msaa edges", &format!("{note:?}"), false);
+        gpu.finish();
+        return;
+    }
+    let path = write("edges.slf", Precision::F32, linear_in_u());
+    let mut scene = scene();
+    let camera = camera();
+    scene.cameras = vec![camera.clone()];
+    let reader = SlfReader::open(&path).unwrap();
+    let gpu_scene = GpuScene::upload(&gpu.device, &scene, &reader).unwrap();
+    let view = View::from_camera(&camera, SIZE[0] as f32 / SIZE[1] as f32, 1, 0.0);
+    let render = |samples| {
+        render_offscreen_msaa(&gpu.device, &gpu_scene, SIZE, &view, samples)
+            .unwrap()
+            .hdr
+            .pixels
+    };
+    let (one, four) = (render(1), render(4));
+    // The CPU ray caster: 8 rays per pixel jittered by a Sobol sequence (its default).
+    // The test writes its `.slf` without the scene's hash: match its shape by name.
+    let field = LightField::open(&path, FieldFormat::Compressed, &scene, true).unwrap();
+    let cpu = OfflineRenderer::new(&scene, &field, None, 1)
+        .unwrap()
+        .render(&OfflineParams {
+            width: SIZE[0],
+            height: SIZE[1],
+            spp: 8,
+            camera: None,
+            seed: 1,
+            terms: None,
+            max_bounces: 1,
+            jitter: true,
+        })
+        .unwrap()
+        .image
+        .pixels;
+    let (mut edges, mut inside) = (Vec::new(), Vec::new());
+    for py in 0..SIZE[1] {
+        for px in 0..SIZE[0] {
+            let i = (py * SIZE[0] + px) as usize;
+            match quad_coverage(&camera, px, py) {
+                Some(c) if c > 0.0 && c < 1.0 => edges.push(i),
+                Some(c) if c == 1.0 => inside.push(i),
+                _ => {}
+            }
+        }
+    }
+    assert!(edges.len() > 60, "only {} edge pixels", edges.len());
+    // Inside, MSAA changes nothing: every sample of a pixel has the pixel's one shade.
+    let interior = mean_difference(&one, &four, &inside);
+    assert!(interior < 1e-4, "MSAA changed the interior by {interior}");
+    let level = inside
+        .iter()
+        .map(|&i| cpu[i].element_sum() / 3.0)
+        .sum::<f32>()
+        / inside.len() as f32;
+    let before = mean_difference(&one, &cpu, &edges) / level;
+    let after = mean_difference(&four, &cpu, &edges) / level;
+    eprintln!(
+        "{} edge pixels, mean |GPU − CPU| / interior radiance: {before:.3} at 1× MSAA, \
+         {after:.3} at 4×",
+        edges.len()
+    );
+    // One sample per pixel is off by the pixel's uncovered share, ~¼ of the radiance on
+    // average; four samples against the CPU's eight stratified rays leave a coverage
+    // quantisation of ±⅛ at worst. Measured on lavapipe: 0.295 → 0.067. The bound: under 40%
+    // of the one-sample difference, and under 10% of the radiance.
+    assert!(
+        before > 0.1,
+        "at 1× MSAA the edges already agree ({before:.3})"
+    );
+    assert!(
+        after < 0.4 * before && after < 0.1,
+        "4× MSAA edges: {after:.3} of the interior radiance against {before:.3} at 1×"
+    );
+    drop(gpu_scene);
     gpu.finish();
 }
 

@@ -449,6 +449,63 @@ fn headless_when_the_display_cannot_be_opened() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn run_opens_borderless_fullscreen_at_the_screens_size_by_default() {
+    let Some(gpu) = common::gpu("run_opens_fullscreen") else {
+        return;
+    };
+    gpu.finish();
+    let Some(xvfb) = common::Xvfb::start() else {
+        common::skip("run_opens_fullscreen", common::NO_XVFB, true);
+        return;
+    };
+    let dir = prepared_cache("fullscreen");
+    // --width/--height are the windowed size only: the fullscreen window ignores them.
+    let out = run_slfvk(
+        &["--frames", "3", "--width", "160", "--height", "120"],
+        &dir,
+        Some(&xvfb.display),
+    );
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(!log.contains("headless"), "{log}");
+    assert!(log.contains("window: 3 frames presented"), "{log}");
+    // Xvfb's screen (tests/common) is 1280×720, and it has no window manager: the window
+    // covers it by its own size and position, not by a manager honouring the request.
+    assert!(log.contains("swapchain extents: 1280×720\n"), "{log}");
+    assert!(
+        log.contains("window opened fullscreen (borderless) on"),
+        "{log}"
+    );
+    assert!(log.contains("(1280×720)"), "{log}");
+    assert!(log.contains("validation: 0 message(s), 0 leaked"), "{log}");
+    drop(xvfb);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn run_help_documents_fullscreen_windowed_and_msaa() {
+    let out = Command::new(env!("CARGO_BIN_EXE_slfvk"))
+        .args(["run", "--help"])
+        .output()
+        .unwrap();
+    let help = text(&out);
+    assert!(out.status.success(), "{help}");
+    for wanted in [
+        "fullscreen",
+        "--windowed [<WxH>]",
+        "F11",
+        "--msaa",
+        "Wayland",
+        "headless",
+    ] {
+        assert!(
+            help.contains(wanted),
+            "`slfvk run --help` lacks {wanted:?}:\n{help}"
+        );
+    }
+}
+
 /// Channel differences between two RGBA8 images of one size: (largest, fraction above 2).
 fn rgb_difference(a: &[u8], b: &[u8]) -> (u8, f64) {
     assert_eq!(a.len(), b.len());
@@ -484,6 +541,8 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
         &[
             &[
                 "--headless",
+                "--msaa",
+                "1",
                 "--frames",
                 "1",
                 "--out",
@@ -506,6 +565,9 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
     // screenshot from the swapchain image and exits after 12 frames.
     let out = run_slfvk(
         &[
+            "--windowed",
+            "--msaa",
+            "1",
             "--frames",
             "12",
             "--width",
@@ -531,10 +593,12 @@ fn window_under_xvfb_presents_resizes_and_its_screenshot_equals_the_offscreen_re
     assert!(log.contains("using "), "{log}");
     assert!(log.contains("window: 12 frames presented"), "{log}");
     assert!(log.contains("swapchain extents: 160×120, 200×100"), "{log}");
+    assert!(log.contains("window opened windowed at 160×120"), "{log}");
     assert!(log.contains("validation: 0 message(s), 0 leaked"), "{log}");
     drop(xvfb);
 
     let (w, h, screenshot) = read_png(&shots.join("slfvk-screenshot-0000.png"));
+    // (The screenshot and both renders below are of one sample per pixel, `--msaa 1`.)
     assert_eq!((w, h), (200, 100));
     // The headless frame of the same (start) camera went through the same renderer.
     let (_, _, headless) = read_png(&frames.join("frame-0000.png"));

@@ -10,6 +10,28 @@ use anyhow::{bail, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 
+/// `--msaa`: the raster renderer's anti-aliasing, for every command that draws with it.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct MsaaArgs {
+    /// Samples per pixel of the GPU raster renderer (MSAA: 1, 2, 4 or 8), resolved before
+    /// tone mapping; clamped to what the device supports for a colour + depth target, with a
+    /// message. 1 turns anti-aliasing off.
+    #[arg(long, default_value_t = DEFAULT_MSAA, value_parser = parse_msaa, value_name = "1|2|4|8")]
+    pub msaa: u32,
+}
+
+/// `--msaa` when not given: 4× smooths edges to within a few percent of the CPU renderer's 8
+/// jittered rays (tests/raster_render.rs) and every desktop GPU supports it.
+pub const DEFAULT_MSAA: u32 = 4;
+
+/// `1|2|4|8` → the sample count.
+fn parse_msaa(text: &str) -> Result<u32, String> {
+    match text.parse::<u32>() {
+        Ok(n @ (1 | 2 | 4 | 8)) => Ok(n),
+        _ => Err(format!("{text:?}: samples per pixel are 1, 2, 4 or 8")),
+    }
+}
+
 /// `--env` and `--env-scale`: what lights a scene from far away; every command that takes a
 /// scene has them.
 #[derive(Args, Clone, Debug)]

@@ -8,7 +8,7 @@
 //! the scenario's parameters and words its report. `bench fps --window` runs the viewer here,
 //! since the viewer sits above the benchmarks.
 
-use super::args::{EnvArgs, PlanArgs};
+use super::args::{EnvArgs, MsaaArgs, PlanArgs};
 use super::commands::unless_interrupted;
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use super::planned::{planned, TargetArgs};
@@ -20,7 +20,9 @@ use crate::bench::accuracy::truth::TruthDesc;
 use crate::bench::accuracy::{run_accuracy, AccuracyParams};
 use crate::bench::chain::{chain_benchmark, ChainParams};
 use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
-use crate::bench::fps::{fps_of_slf, FpsParams};
+use crate::bench::fps::{
+    fps_of_slf, write_synthetic_slf, FpsParams, SyntheticMaps, DEFAULT_COPY_MIB, DEFAULT_IN_FLIGHT,
+};
 use crate::bench::highlight::{highlight_benchmark, FieldFiles, HighlightParams};
 use crate::bench::paths::paths_benchmark;
 use crate::bench::rays::{rays_benchmark, RaysBenchParams};
@@ -30,12 +32,12 @@ use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
 use crate::pipeline::{Backend, SlfKey, DEFAULT_SEED};
 use crate::scene::Scene;
-use crate::slf::compressed::SlfReader;
+use crate::slf::compressed::{Precision, SlfReader};
 use crate::viewer::{self, ViewerDesc, ViewerInput};
 use anyhow::{bail, Context, Result};
 use clap::builder::PossibleValuesParser;
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 /// `slfvk bench rays` arguments.
@@ -172,8 +174,16 @@ pub struct FpsArgs {
     #[command(flatten)]
     pub env: EnvArgs,
     /// The compressed light field of the scene.
-    #[arg(long)]
-    pub slf: PathBuf,
+    #[arg(long, required_unless_present = "synthetic")]
+    pub slf: Option<PathBuf>,
+    /// Time synthetic maps instead of a `.slf`: every shape of the scene gets maps of this
+    /// size filled with noise (`paper`: the seed's X×Y 256², Z×W 64×32, k 8, η 256; `small`:
+    /// 32², 16×8, k 8, η 16), written to a temporary `.slf` and removed after.
+    #[arg(long, value_enum, conflicts_with = "slf")]
+    pub synthetic: Option<SyntheticSize>,
+    /// The synthetic maps' storage.
+    #[arg(long, value_enum, default_value = "f16", requires = "synthetic")]
+    pub precision: Precision,
     #[arg(long, default_value_t = 1920)]
     pub width: u32,
     #[arg(long, default_value_t = 1080)]
@@ -193,9 +203,32 @@ pub struct FpsArgs {
     /// Also render the frames in a window (the viewer's swapchain, no vsync).
     #[arg(long)]
     pub window: bool,
+    #[command(flatten)]
+    pub msaa: MsaaArgs,
+    /// Frames in flight of the throughput run (1–3; the viewer keeps 2).
+    #[arg(long, default_value_t = DEFAULT_IN_FLIGHT,
+          value_parser = clap::value_parser!(u32).range(1..=3))]
+    pub in_flight: u32,
+    /// MiB the device-bandwidth copy moves (0: skip the bandwidth figures).
+    #[arg(long, default_value_t = DEFAULT_COPY_MIB)]
+    pub copy_mib: u32,
     /// Write the figures as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+}
+
+/// A fresh directory for the synthetic maps, removed by the caller.
+fn tempfile_dir() -> Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("slfvk-fps-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// The sizes of `bench fps --synthetic`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SyntheticSize {
+    Paper,
+    Small,
 }
 
 /// `slfvk bench fps`: the raster renderer's frame times offscreen (and in a window).
@@ -206,13 +239,51 @@ pub fn bench_fps_command(args: &FpsArgs) -> Result<String> {
         frames: args.frames,
         warmup: args.warmup,
         terms: args.terms.clone(),
+        msaa: args.msaa.msaa,
+        in_flight: args.in_flight,
+        copy_mib: args.copy_mib,
     };
     params.check()?;
     let scene = args.env.load(args.scene.as_deref())?;
-    let mut report = fps_of_slf(&scene, &args.slf, args.camera, &params)?;
-    if args.window {
-        report.window = Some(window_run(args, &scene)?);
+    let synthetic = match args.synthetic {
+        Some(size) => {
+            let maps = match size {
+                SyntheticSize::Paper => SyntheticMaps::PAPER,
+                SyntheticSize::Small => SyntheticMaps::SMALL,
+            };
+            let dir = tempfile_dir()?;
+            let path = dir.join(format!("synthetic-{}.slf", args.precision));
+            write_synthetic_slf(&scene, &path, maps, args.precision)?;
+            Some((dir, path, maps))
+        }
+        None => None,
+    };
+    let slf = match (&synthetic, &args.slf) {
+        (Some((_, path, _)), _) => path.clone(),
+        (None, Some(path)) => path.clone(),
+        (None, None) => bail!("bench fps needs --slf FILE.slf or --synthetic paper|small"),
+    };
+    let measured = fps_of_slf(&scene, &slf, args.camera, &params).and_then(|mut report| {
+        if args.window {
+            report.window = Some(window_run(args, &scene, &slf)?);
+        }
+        Ok(report)
+    });
+    if let Some((dir, _, maps)) = &synthetic {
+        std::fs::remove_dir_all(dir).ok();
+        eprintln!(
+            "synthetic {} maps: X×Y {}×{}, Z×W {}×{}, k {}, η {} for each of {} shapes",
+            args.precision,
+            maps.spatial[0],
+            maps.spatial[1],
+            maps.directions[0],
+            maps.directions[1],
+            maps.terms,
+            maps.clusters,
+            scene.shapes.len()
+        );
     }
+    let report = measured?;
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;
         write_bytes_atomically(path, text.as_bytes())?;
@@ -222,12 +293,12 @@ pub fn bench_fps_command(args: &FpsArgs) -> Result<String> {
 
 /// The viewer's window loop for `warmup + frames` frames without vsync, at the largest term
 /// count; its report (frames, FPS), or why no window could be opened.
-fn window_run(args: &FpsArgs, scene: &Scene) -> Result<String> {
+fn window_run(args: &FpsArgs, scene: &Scene, slf: &Path) -> Result<String> {
     if let Some(reason) = viewer::display_missing() {
         eprintln!("SKIP bench fps --window: {reason}; the offscreen figures stand alone");
         return Ok(format!("skipped: {reason}"));
     }
-    let slf = SlfReader::open(&args.slf)?;
+    let slf = SlfReader::open(slf)?;
     let max_terms = slf
         .shapes()
         .iter()
@@ -246,6 +317,7 @@ fn window_run(args: &FpsArgs, scene: &Scene) -> Result<String> {
         width: args.width,
         height: args.height,
         frames: Some((args.warmup + args.frames) as usize),
+        msaa: args.msaa.msaa,
         vsync: false,
         ..Default::default()
     };

@@ -11,7 +11,7 @@
 //! short offscreen frame and finishes it); either way nothing is written and the exit code
 //! says "interrupted".
 
-use super::args::EnvArgs;
+use super::args::{EnvArgs, MsaaArgs};
 use crate::pipeline::image::{render_image, ImageRequest, Made};
 use crate::pipeline::DEFAULT_SEED;
 use crate::render::image_file::Image;
@@ -43,10 +43,12 @@ pub struct RenderArgs {
     /// alone); default all.
     #[arg(long)]
     pub terms: Option<u32>,
-    /// Render the `.slf` with the GPU raster renderer offscreen (one sample at each pixel
-    /// centre) instead of the CPU ray caster.
+    /// Render the `.slf` with the GPU raster renderer offscreen instead of the CPU ray caster
+    /// (shaded once per pixel, anti-aliased by --msaa).
     #[arg(long, requires = "slf")]
     pub gpu: bool,
+    #[command(flatten)]
+    pub msaa: MsaaArgs,
     /// Use a `.slf`/`.slfraw` baked from another scene, matching shapes by name.
     #[arg(long)]
     pub force: bool,
@@ -86,7 +88,7 @@ pub fn render_command(args: &RenderArgs, cancel: &AtomicBool) -> Result<String> 
         bail!("--terms applies to --slf renders only");
     }
     if args.gpu && args.spp.is_some() {
-        bail!("--spp does not apply to --gpu: the raster renderer samples each pixel centre once");
+        bail!("--spp does not apply to --gpu: the raster renderer's samples are --msaa");
     }
     check_image_type(&args.output)?;
     if !args.exposure.is_finite() {
@@ -126,6 +128,7 @@ fn request<'a>(args: &'a RenderArgs, field: Option<(&'a Path, FieldFormat)>) -> 
         field,
         force: args.force,
         gpu: args.gpu,
+        msaa: args.msaa.msaa,
         width: args.width,
         height: args.height,
         spp: args.spp,
@@ -157,9 +160,11 @@ fn how(made: &Made, shapes: usize) -> String {
             device,
             covered,
             terms,
+            samples,
         } => format!(
-            "from {} on {device} ({covered} of {shapes} shapes, {terms} terms; the rest drawn \
-             with the fallback: emission, or base colour lit by the environment)",
+            "from {} on {device} at {samples}× MSAA ({covered} of {shapes} shapes, {terms} \
+             terms; the rest drawn with the fallback: emission, or base colour lit by the \
+             environment)",
             path.display()
         ),
     }

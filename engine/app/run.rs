@@ -2,7 +2,7 @@
 //! scene (or plans, bakes and compresses one first, see [`crate::pipeline::cache`]), then opens
 //! the viewer. Sizes and frame counts no viewer can use are refused before anything is baked.
 
-use super::args::EnvArgs;
+use super::args::{EnvArgs, MsaaArgs};
 use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::budget::parse_budget;
 use crate::bake::plan::Quality;
@@ -13,7 +13,8 @@ use clap::Args;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
-/// `slfvk run` arguments.
+/// `slfvk run` arguments: borderless fullscreen on the primary monitor unless `--windowed`
+/// (F11 toggles), on X11 or Wayland; headless PNG frames where neither display exists.
 #[derive(Args, Clone, Debug)]
 pub struct RunArgs {
     /// glTF 2.0 scene (.gltf or .glb); the built-in scene when absent.
@@ -30,17 +31,26 @@ pub struct RunArgs {
     /// next run finds the .slf. Default 60s unless --quality is given.
     #[arg(long, value_name = "TIME")]
     pub budget: Option<String>,
-    /// Render a camera path offscreen into PNG frames instead of opening a window.
+    /// Open a window of WxH pixels (default --width × --height) instead of the default
+    /// borderless fullscreen on the primary monitor; F11 toggles between the two.
+    #[arg(long, value_name = "WxH", num_args = 0..=1, value_parser = parse_size)]
+    pub windowed: Option<Option<[u32; 2]>>,
+    /// Render a camera path offscreen into PNG frames instead of opening a window (also what
+    /// happens, with the reason printed, where no X11 or Wayland display can be reached).
     #[arg(long)]
     pub headless: bool,
+    #[command(flatten)]
+    pub msaa: MsaaArgs,
     /// Stop after N frames (default: headless 60, windowed until closed).
     #[arg(long)]
     pub frames: Option<usize>,
     /// Directory of headless frames (default slfvk-frames) and screenshots (default .).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Width of the window with --windowed, and of --headless frames.
     #[arg(long, default_value_t = 1280)]
     pub width: u32,
+    /// Height of the window with --windowed, and of --headless frames.
     #[arg(long, default_value_t = 720)]
     pub height: u32,
     /// Present without waiting for vertical blank (to measure frame rates).
@@ -81,13 +91,22 @@ fn parse_size(text: &str) -> Result<[u32; 2], String> {
     parsed.ok_or_else(|| format!("{text:?} is not WIDTHxHEIGHT"))
 }
 
+/// The windowed size (`--windowed WxH`, else `--width × --height`), also the headless frames'.
+fn view_size(args: &RunArgs) -> [u32; 2] {
+    match args.windowed {
+        Some(Some(size)) => size,
+        _ => [args.width, args.height],
+    }
+}
+
 /// The largest window or frame side `slfvk run` accepts before it bakes anything; the device's
 /// own `maxImageDimension2D` is checked again when the targets are created.
 pub const MAX_VIEW_SIDE: u32 = 16384;
 
 /// Refuses view sizes and frame counts no viewer can use, before a bake is started for them.
 fn check_view_args(args: &RunArgs) -> Result<()> {
-    for (flag, value) in [("--width", args.width), ("--height", args.height)] {
+    let [width, height] = view_size(args);
+    for (flag, value) in [("--width", width), ("--height", height)] {
         if !(1..=MAX_VIEW_SIDE).contains(&value) {
             bail!("{flag} {value}: must be between 1 and {MAX_VIEW_SIDE}");
         }
@@ -118,9 +137,12 @@ pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
             DenoiseSwitch::Off => None,
         },
     };
+    let [width, height] = view_size(args);
     let desc = ViewerDesc {
-        width: args.width,
-        height: args.height,
+        width,
+        height,
+        fullscreen: args.windowed.is_none(),
+        msaa: args.msaa.msaa,
         headless: args.headless,
         frames: args.frames,
         out: args.out.clone(),

@@ -320,13 +320,13 @@ fn gpu_fps(
         .map(|p| p.settings.compression.k)
         .max()
         .unwrap_or(1);
-    let fps = FpsParams {
-        width: params.width,
-        height: params.height,
-        frames: params.frames.max(1),
-        warmup: 2,
-        terms: vec![max_k],
-    };
+    let fps = FpsParams::latency(
+        params.width,
+        params.height,
+        params.frames.max(1),
+        2,
+        vec![max_k],
+    );
     let report = fps_benchmark(device, scene, &gpu_scene, &camera, &fps)?;
     Ok(report.rows.first().map(|r| 1e3 / r.mean_ms))
 }

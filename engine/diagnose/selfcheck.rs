@@ -438,10 +438,7 @@ pub fn check_raster(device: &Arc<Device>, [width, height]: [u32; 2]) -> Result<C
     rec.reset_timestamps(&queries)?;
     rec.timestamp(&queries, 0)?;
     rec.begin_rendering(&RenderingDesc {
-        color: &[ColorAttachment {
-            image: &color,
-            clear: Some([0.0; 4]),
-        }],
+        color: &[ColorAttachment::new(&color, Some([0.0; 4]))],
         depth: Some((&depth, 1.0)),
         reads: &[],
         vertex_buffers: &[&vertex_buffer],

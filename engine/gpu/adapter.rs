@@ -54,12 +54,29 @@ pub struct AdapterInfo {
     pub sub_texel_precision_bits: u32,
     /// Nanoseconds per timestamp tick; `None` when the queue has no timestamps.
     pub timestamp_period_ns: Option<f32>,
+    /// Samples per pixel a colour and depth attachment pair may have, as a bit set (the value
+    /// k stands for k samples, as in `VkSampleCountFlags`; `framebufferColorSampleCounts & framebufferDepthSampleCounts`).
+    pub framebuffer_sample_counts: u32,
     pub(crate) raw: vk::PhysicalDevice,
     pub(crate) api: u32,
     pub(crate) queue_family: u32,
 }
 
 impl AdapterInfo {
+    /// The most samples per pixel up to `wanted` (at least 1) that a colour + depth target
+    /// of this device may have: `wanted` itself when supported, else the next lower count.
+    pub fn msaa_samples(&self, wanted: u32) -> u32 {
+        let wanted = wanted.max(1);
+        let mut samples = wanted.next_power_of_two();
+        if samples > wanted {
+            samples /= 2;
+        }
+        while samples > 1 && self.framebuffer_sample_counts & samples == 0 {
+            samples /= 2;
+        }
+        samples
+    }
+
     /// Whether the device uses the core 1.3 entry points (else the KHR extensions).
     pub(crate) fn is_vulkan_1_3(&self) -> bool {
         self.api >= vk::API_VERSION_1_3
@@ -124,6 +141,9 @@ impl Instance {
             max_push_constants_size: props.limits.max_push_constants_size,
             sub_texel_precision_bits: props.limits.sub_texel_precision_bits,
             timestamp_period_ns: timestamps.then_some(props.limits.timestamp_period),
+            framebuffer_sample_counts: (props.limits.framebuffer_color_sample_counts
+                & props.limits.framebuffer_depth_sample_counts)
+                .as_raw(),
             raw: pd,
             api: props.api_version,
             queue_family: family.unwrap_or(0) as u32,
@@ -252,10 +272,21 @@ mod tests {
             max_push_constants_size: 128,
             sub_texel_precision_bits: 8,
             timestamp_period_ns: Some(1.0),
+            framebuffer_sample_counts: 0b1111,
             raw: vk::PhysicalDevice::null(),
             api: vk::API_VERSION_1_3,
             queue_family: 0,
         }
+    }
+
+    #[test]
+    fn msaa_samples_clamp_to_the_supported_counts() {
+        let mut a = adapter("a", DeviceType::Discrete, None);
+        a.framebuffer_sample_counts = 0b0101; // 1 and 4
+        assert_eq!(
+            [0, 1, 2, 3, 4, 8].map(|n| a.msaa_samples(n)),
+            [1, 1, 1, 1, 4, 4]
+        );
     }
 
     #[test]

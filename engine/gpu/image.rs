@@ -105,7 +105,7 @@ impl std::ops::BitOr for ImageUsage {
     }
 }
 
-/// How to create an [`Image`] (one mip level, one layer, one sample).
+/// How to create an [`Image`] (one mip level, one layer).
 #[derive(Clone, Copy, Debug)]
 pub struct ImageDesc {
     pub dimension: ImageDimension,
@@ -113,6 +113,9 @@ pub struct ImageDesc {
     /// Width, height, depth in texels (depth 1 for 2D).
     pub extent: [u32; 3],
     pub usage: ImageUsage,
+    /// Samples per texel: 1, or 2, 4, 8 … for a multisampled 2D attachment (MSAA), which is
+    /// resolved into a one-sample image (`ColorAttachment::resolve`) and never copied.
+    pub samples: u32,
 }
 
 impl ImageDesc {
@@ -123,6 +126,7 @@ impl ImageDesc {
             format,
             extent: [width, height, 1],
             usage: ImageUsage::SAMPLED,
+            samples: 1,
         }
     }
 
@@ -133,12 +137,18 @@ impl ImageDesc {
             format,
             extent,
             usage: ImageUsage::SAMPLED,
+            samples: 1,
         }
     }
 
     /// The same image with `usage` instead.
     pub fn usage(self, usage: ImageUsage) -> Self {
         Self { usage, ..self }
+    }
+
+    /// The same image with `samples` samples per texel (MSAA attachments).
+    pub fn samples(self, samples: u32) -> Self {
+        Self { samples, ..self }
     }
 
     /// Texels in the image.
@@ -276,13 +286,15 @@ fn create_raw_image(
     usage: vk::ImageUsageFlags,
     name: &str,
 ) -> Result<vk::Image> {
+    let samples = sample_count_flag(desc.samples)
+        .with_context(|| format!("image {name:?}: {} samples", desc.samples))?;
     let info = vk::ImageCreateInfo::default()
         .image_type(image_type)
         .format(desc.format.raw())
         .extent(desc.raw_extent())
         .mip_levels(1)
         .array_layers(1)
-        .samples(vk::SampleCountFlags::TYPE_1)
+        .samples(samples)
         .tiling(vk::ImageTiling::OPTIMAL)
         .usage(usage)
         .sharing_mode(vk::SharingMode::EXCLUSIVE)
@@ -291,6 +303,20 @@ fn create_raw_image(
     unsafe { device.raw.create_image(&info, None) }
         .map_err(vk_error)
         .with_context(|| format!("creating image {name:?} {:?}", desc.extent))
+}
+
+/// The sample count flag for `samples` per texel (a power of two up to 64).
+pub(crate) fn sample_count_flag(samples: u32) -> Result<vk::SampleCountFlags> {
+    Ok(match samples {
+        1 => vk::SampleCountFlags::TYPE_1,
+        2 => vk::SampleCountFlags::TYPE_2,
+        4 => vk::SampleCountFlags::TYPE_4,
+        8 => vk::SampleCountFlags::TYPE_8,
+        16 => vk::SampleCountFlags::TYPE_16,
+        32 => vk::SampleCountFlags::TYPE_32,
+        64 => vk::SampleCountFlags::TYPE_64,
+        other => bail!("{other} samples per pixel is not a power of two ≤ 64"),
+    })
 }
 
 /// Device-local memory for `raw`; on failure `raw` is destroyed (it was never used).
@@ -425,6 +451,18 @@ fn check_format_limits(
             desc.byte_size(),
             properties.max_resource_size,
             device.adapter.name
+        );
+    }
+    let samples = sample_count_flag(desc.samples)
+        .with_context(|| format!("image {name:?}: {} samples", desc.samples))?;
+    if !properties.sample_counts.contains(samples) {
+        bail!(
+            "image {name:?}: {} samples per texel of {:?} are not supported by {:?} \
+             (sampleCounts {:?})",
+            desc.samples,
+            desc.format,
+            device.adapter.name,
+            properties.sample_counts
         );
     }
     Ok(())

@@ -187,7 +187,8 @@ impl GraphicsPipeline {
         samples: u32,
         name: &str,
     ) -> Result<Self> {
-        let sample_count = sample_count(samples, name)?;
+        let sample_count = super::image::sample_count_flag(samples)
+            .with_context(|| format!("pipeline {name:?}"))?;
         expect_stage(desc.vertex, ShaderStage::Vertex)?;
         expect_stage(desc.fragment, ShaderStage::Fragment)?;
         let mut core = PipelineCore::layouts(
@@ -264,22 +265,6 @@ fn create_graphics_pipeline(
         )
     })?[0];
     Ok(pipeline)
-}
-
-/// The sample count flag for `samples` per pixel (a power of two up to 64).
-fn sample_count(samples: u32, name: &str) -> Result<vk::SampleCountFlags> {
-    Ok(match samples {
-        1 => vk::SampleCountFlags::TYPE_1,
-        2 => vk::SampleCountFlags::TYPE_2,
-        4 => vk::SampleCountFlags::TYPE_4,
-        8 => vk::SampleCountFlags::TYPE_8,
-        16 => vk::SampleCountFlags::TYPE_16,
-        32 => vk::SampleCountFlags::TYPE_32,
-        64 => vk::SampleCountFlags::TYPE_64,
-        other => {
-            bail!("pipeline {name:?}: {other} samples per pixel is not a power of two ≤ 64")
-        }
-    })
 }
 
 /// The shader stage `stage` running `main` of `module`.

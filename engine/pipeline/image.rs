@@ -10,7 +10,7 @@
 use crate::gpu::{explain_device_lost, Device};
 use crate::render::image_file::Image;
 use crate::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
-use crate::render::raster::{render_offscreen, GpuScene, View};
+use crate::render::raster::{msaa_samples, render_offscreen_msaa, GpuScene, View};
 use crate::render::reference::{render_reference_until, ReferenceParams};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
@@ -32,8 +32,11 @@ pub struct ImageRequest<'a> {
     pub field: Option<(&'a Path, FieldFormat)>,
     /// Use a light field baked from another scene, matching shapes by name.
     pub force: bool,
-    /// Draw a `.slf` with the GPU raster renderer (one sample at each pixel centre).
+    /// Draw a `.slf` with the GPU raster renderer.
     pub gpu: bool,
+    /// The GPU renderer's samples per pixel (MSAA, resolved before tone mapping; clamped to
+    /// the device's with a message on stderr); 1 samples each pixel centre once.
+    pub msaa: u32,
     pub width: u32,
     pub height: u32,
     /// Samples per pixel; `None`: [`REFERENCE_SPP`] paths, or [`FIELD_SPP`] primary rays.
@@ -68,6 +71,8 @@ pub enum Made {
         device: String,
         covered: usize,
         terms: u32,
+        /// Samples per pixel (MSAA).
+        samples: u32,
     },
 }
 
@@ -175,7 +180,11 @@ fn render_gpu(scene: &Scene, field: &LightField, request: &ImageRequest) -> Resu
         terms,
         request.exposure,
     );
-    let image = render_offscreen(&device, &gpu_scene, width, height, &view)?;
+    let (samples, note) = msaa_samples(&device, request.msaa);
+    if let Some(note) = note {
+        eprintln!("{note}");
+    }
+    let image = render_offscreen_msaa(&device, &gpu_scene, [width, height], &view, samples)?.hdr;
     Ok(RenderedImage {
         image,
         spp: 1,
@@ -184,6 +193,7 @@ fn render_gpu(scene: &Scene, field: &LightField, request: &ImageRequest) -> Resu
             device: device.adapter().name.clone(),
             covered: field.covered_shapes(),
             terms,
+            samples,
         },
     })
 }

@@ -39,6 +39,7 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
         device: &device,
         size: [width, height],
         frames,
+        msaa: desc.msaa,
         out: &out,
     }
     .render()?;
@@ -48,8 +49,9 @@ pub(super) fn run(input: &ViewerInput<'_>, desc: &ViewerDesc, reason: &str) -> R
     let mut report = String::new();
     writeln!(
         report,
-        "headless: {} frames of {width}×{height} → {}",
+        "headless: {} frames of {width}×{height} at {}× MSAA → {}",
         run.written,
+        run.samples,
         out.display()
     )?;
     writeln!(
@@ -68,6 +70,8 @@ struct FramePath<'a> {
     device: &'a Arc<Device>,
     size: [u32; 2],
     frames: usize,
+    /// Samples per pixel asked for (clamped to the device's).
+    msaa: u32,
     out: &'a Path,
 }
 
@@ -75,6 +79,8 @@ struct FramePath<'a> {
 struct Rendered {
     /// Frames written.
     written: usize,
+    /// Samples per pixel drawn with.
+    samples: u32,
     /// Time spent rendering and reading back (PNG writing excluded).
     render_time: Duration,
 }
@@ -88,10 +94,12 @@ impl FramePath<'_> {
         let start = start_view(self.input)?;
         let mut done = Rendered {
             written: 0,
+            samples: 1,
             render_time: Duration::ZERO,
         };
         // The same format as an sRGB swapchain, so headless frames equal screenshots.
-        let mut painter = Painter::new(device, self.input, Format::Rgba8Srgb)?;
+        let mut painter = Painter::new(device, self.input, Format::Rgba8Srgb, self.msaa)?;
+        done.samples = painter.samples();
         painter.prepare(self.size)?;
         let target = Image::new(
             device,

@@ -19,7 +19,13 @@
 //! cycles radiance / clusters / error (error needs the raw bake beside the `.slf`), `[`/`]`
 //! exposure by half a stop, F11 fullscreen, P or F12 a screenshot (PNG, written atomically),
 //! Esc or Ctrl-C quits.
-//! The title shows the frame rate, the terms, the mode and the exposure.
+//! The title shows the frame rate and frame time, the terms, the mode and the exposure.
+//!
+//! `slfvk run` opens borderless fullscreen on the primary monitor by default (what a viewer
+//! of a scene is for); the window is also sized to the monitor, so a display without a window
+//! manager to honour the fullscreen request (Xvfb) is covered all the same. winit is built
+//! with X11 and Wayland (the Wayland client library loaded at run time, so nothing is needed
+//! to build); with neither display the viewer runs headless and says why.
 #![forbid(unsafe_code)]
 
 pub mod camera;
@@ -94,9 +100,17 @@ impl ViewState {
 /// How to run the viewer.
 #[derive(Clone, Debug)]
 pub struct ViewerDesc {
-    /// Initial window size, or the headless frame size, in pixels.
+    /// The window's size when windowed (also after F11 leaves fullscreen), or the headless
+    /// frame size, in pixels.
     pub width: u32,
     pub height: u32,
+    /// Open borderless fullscreen on the primary monitor (the current one where the window
+    /// system names no primary, as Wayland does). Default `false`; `slfvk run` sets it
+    /// unless `--windowed` is given. F11 toggles either way.
+    pub fullscreen: bool,
+    /// Samples per pixel of the raster renderer's targets (1, 2, 4, 8; clamped to the
+    /// device's). Default 1.
+    pub msaa: u32,
     /// Render offscreen even when a display exists.
     pub headless: bool,
     /// Stop after this many frames (presented, or written when headless). Headless default:
@@ -118,6 +132,8 @@ impl Default for ViewerDesc {
         Self {
             width: 1280,
             height: 720,
+            fullscreen: false,
+            msaa: 1,
             headless: false,
             frames: None,
             out: None,

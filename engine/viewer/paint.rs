@@ -3,7 +3,7 @@
 
 use super::{ViewState, ViewerInput};
 use crate::gpu::{Device, Format, Image, Recorder};
-use crate::render::raster::{GpuScene, Renderer, View};
+use crate::render::raster::{msaa_samples, GpuScene, Renderer, View};
 use crate::slf::compressed::SlfReader;
 use crate::slf::raw::RawReader;
 use anyhow::{Context, Result};
@@ -17,12 +17,18 @@ pub(super) struct Painter {
 
 impl Painter {
     /// Uploads `input`'s scene and light field (and its raw bake, for the error view, when
-    /// there is one) and makes a renderer for targets of `format`.
+    /// there is one) and makes a renderer for targets of `format` at `msaa` samples per pixel
+    /// (clamped to the device's, saying so on stderr).
     pub(super) fn new(
         device: &Arc<Device>,
         input: &ViewerInput<'_>,
         format: Format,
+        msaa: u32,
     ) -> Result<Self> {
+        let (samples, note) = msaa_samples(device, msaa);
+        if let Some(note) = note {
+            eprintln!("{note}");
+        }
         let slf = SlfReader::open(input.slf)?;
         let mut scene = GpuScene::upload(device, input.scene, &slf)
             .with_context(|| format!("uploading {}", input.slf.display()))?;
@@ -33,9 +39,14 @@ impl Painter {
                 .with_context(|| format!("uploading {}", raw.path().display()))?;
         }
         Ok(Self {
-            renderer: Renderer::new(device, format)?,
+            renderer: Renderer::with_msaa(device, format, samples)?,
             scene,
         })
+    }
+
+    /// Samples per pixel the renderer draws with.
+    pub(super) fn samples(&self) -> u32 {
+        self.renderer.samples()
     }
 
     /// The targets' format.

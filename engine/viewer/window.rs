@@ -32,6 +32,7 @@ use winit::event::{
 };
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{KeyCode, PhysicalKey};
+use winit::monitor::MonitorHandle;
 use winit::window::{Fullscreen, Window, WindowId};
 
 /// How often the title's frame rate is refreshed.
@@ -138,6 +139,8 @@ struct App<'v, 'i> {
     screenshots: Vec<PathBuf>,
     error: Option<anyhow::Error>,
     no_window: Option<String>,
+    /// How the window opened, for the report: fullscreen on which monitor, or windowed.
+    opened_as: String,
 }
 
 impl ApplicationHandler for App<'_, '_> {
@@ -215,7 +218,7 @@ impl<'v, 'i> App<'v, 'i> {
             held: HashSet::new(),
             shift: false,
             looking: false,
-            fullscreen: false,
+            fullscreen: desc.fullscreen,
             screenshot_requested: false,
             frames: 0,
             elapsed: Duration::ZERO,
@@ -228,6 +231,7 @@ impl<'v, 'i> App<'v, 'i> {
             screenshots: Vec::new(),
             error: None,
             no_window: None,
+            opened_as: String::new(),
         })
     }
 
@@ -244,6 +248,7 @@ impl<'v, 'i> App<'v, 'i> {
             error,
             no_window,
             device,
+            opened_as,
             ..
         } = self;
         // `exiting` closed the window already; this covers a loop that ended without it.
@@ -264,6 +269,7 @@ impl<'v, 'i> App<'v, 'i> {
         )?;
         let extents: Vec<String> = extents.iter().map(|[w, h]| format!("{w}×{h}")).collect();
         writeln!(report, "swapchain extents: {}", extents.join(", "))?;
+        writeln!(report, "window opened {opened_as}")?;
         for path in &screenshots {
             writeln!(report, "screenshot {}", path.display())?;
         }
@@ -273,10 +279,25 @@ impl<'v, 'i> App<'v, 'i> {
 }
 
 impl App<'_, '_> {
-    fn open_window(&self, event_loop: &ActiveEventLoop) -> Result<Open> {
-        let attributes = Window::default_attributes()
+    fn open_window(&mut self, event_loop: &ActiveEventLoop) -> Result<Open> {
+        let windowed = PhysicalSize::new(self.desc.width, self.desc.height);
+        let mut attributes = Window::default_attributes()
             .with_title("slfvk")
-            .with_inner_size(PhysicalSize::new(self.desc.width, self.desc.height));
+            .with_inner_size(windowed);
+        self.opened_as = format!("windowed at {}×{}", windowed.width, windowed.height);
+        if self.fullscreen {
+            let monitor = primary_monitor(event_loop);
+            // The size and position as well as the request: without a window manager (Xvfb)
+            // nothing acts on a fullscreen request, and the window still covers the screen.
+            if let Some(monitor) = &monitor {
+                let size = monitor.size();
+                attributes = attributes
+                    .with_inner_size(size)
+                    .with_position(monitor.position());
+            }
+            self.opened_as = format!("fullscreen (borderless) on {}", describe(monitor.as_ref()));
+            attributes = attributes.with_fullscreen(Some(Fullscreen::Borderless(monitor)));
+        }
         let window = Arc::new(event_loop.create_window(attributes)?);
         let size = window.inner_size();
         let swapchain = Swapchain::new(
@@ -287,12 +308,34 @@ impl App<'_, '_> {
                 ..SwapchainDesc::new([size.width, size.height])
             },
         )?;
-        let painter = Painter::new(&self.device, self.input, swapchain.format())?;
+        let painter = Painter::new(&self.device, self.input, swapchain.format(), self.desc.msaa)?;
+        self.opened_as = format!("{}, {}× MSAA", self.opened_as, painter.samples());
         Ok(Open {
             swapchain,
             painter,
             window,
         })
+    }
+
+    /// F11: borderless fullscreen on the window's monitor, or back to the windowed size.
+    fn toggle_fullscreen(&mut self) {
+        self.fullscreen = !self.fullscreen;
+        let Some(open) = &self.open else {
+            return;
+        };
+        if self.fullscreen {
+            let monitor = open.window.current_monitor();
+            if let Some(monitor) = &monitor {
+                // As at opening: a display without a window manager gets the size too.
+                let _ = open.window.request_inner_size(monitor.size());
+            }
+            open.window
+                .set_fullscreen(Some(Fullscreen::Borderless(monitor)));
+        } else {
+            open.window.set_fullscreen(None);
+            let windowed = PhysicalSize::new(self.desc.width, self.desc.height);
+            let _ = open.window.request_inner_size(windowed);
+        }
     }
 
     fn handle(&mut self, event_loop: &ActiveEventLoop, event: WindowEvent) -> Result<()> {
@@ -349,13 +392,7 @@ impl App<'_, '_> {
                 }
             }
             KeyAction::Exposure(stops) => self.view.exposure += stops,
-            KeyAction::ToggleFullscreen => {
-                self.fullscreen = !self.fullscreen;
-                if let Some(open) = &self.open {
-                    open.window
-                        .set_fullscreen(self.fullscreen.then_some(Fullscreen::Borderless(None)));
-                }
-            }
+            KeyAction::ToggleFullscreen => self.toggle_fullscreen(),
             KeyAction::Screenshot => self.screenshot_requested = true,
         }
     }
@@ -473,15 +510,36 @@ impl App<'_, '_> {
         if let Some(open) = &self.open {
             let v = &self.view;
             open.window.set_title(&format!(
-                "slfvk — {} — {:.1} FPS — {}/{} terms — {} — {:+.1} EV",
+                "slfvk — {} — {:.1} FPS, {:.2} ms — {}/{} terms — {} — {:+.1} EV",
                 self.input.scene.name,
                 self.fps,
+                1e3 / self.fps.max(1e-9),
                 v.terms,
                 v.max_terms,
                 mode_name(v.mode),
                 v.exposure
             ));
         }
+    }
+}
+
+/// The primary monitor, else the first one the window system lists (Wayland names no
+/// primary), else `None` (the window system's choice).
+fn primary_monitor(event_loop: &ActiveEventLoop) -> Option<MonitorHandle> {
+    event_loop
+        .primary_monitor()
+        .or_else(|| event_loop.available_monitors().next())
+}
+
+/// A monitor's name and size for the report.
+fn describe(monitor: Option<&MonitorHandle>) -> String {
+    match monitor {
+        Some(m) => {
+            let size = m.size();
+            let name = m.name().unwrap_or_else(|| "an unnamed monitor".into());
+            format!("{name} ({}×{})", size.width, size.height)
+        }
+        None => "the window system's monitor".into(),
     }
 }
 

@@ -491,13 +491,7 @@ fn frame_ms(ctx: &PointContext, slf: &Path, setting: &Setting) -> Result<f64> {
             let reader = SlfReader::open(slf)?;
             let gpu_scene = GpuScene::upload(&device, ctx.scene, &reader)?;
             let camera = ctx.scene.camera_or_default(None)?;
-            let params = FpsParams {
-                width,
-                height,
-                frames: 3,
-                warmup: 1,
-                terms: vec![setting.k],
-            };
+            let params = FpsParams::latency(width, height, 3, 1, vec![setting.k]);
             let report = fps_benchmark(&device, ctx.scene, &gpu_scene, &camera, &params)?;
             Ok(report.rows.first().map_or(f64::NAN, |r| r.mean_ms))
         }

@@ -14,11 +14,33 @@ use crate::gpu::image::Format;
 use crate::gpu::sync::Access;
 use crate::gpu::{Buffer, DescriptorSet, GraphicsPipeline, Image};
 
-/// A colour attachment: cleared to `clear`, or loaded when `None`; always stored.
+/// A colour attachment: cleared to `clear`, or loaded when `None`; always stored. A
+/// multisampled `image` may be averaged into `resolve` (one sample, same format and extent)
+/// at the end of the scope.
 #[derive(Clone, Copy)]
 pub struct ColorAttachment<'a> {
     pub image: &'a Image,
     pub clear: Option<[f32; 4]>,
+    pub resolve: Option<&'a Image>,
+}
+
+impl<'a> ColorAttachment<'a> {
+    /// `image`, cleared to `clear` (or loaded when `None`), not resolved.
+    pub fn new(image: &'a Image, clear: Option<[f32; 4]>) -> Self {
+        Self {
+            image,
+            clear,
+            resolve: None,
+        }
+    }
+
+    /// The same, resolved into `target` at the end of the scope.
+    pub fn resolved_into(self, target: &'a Image) -> Self {
+        Self {
+            resolve: Some(target),
+            ..self
+        }
+    }
 }
 
 /// What a rendering scope draws into and what its draws read. Reads and vertex buffers are
@@ -206,6 +228,7 @@ impl<'a> Recorder<'a> {
             bail!("{:?}: rendering scope already open", self.name);
         }
         let [width, height, _] = self.attachment_extent(desc)?;
+        let samples = self.attachment_samples(desc)?;
         self.transition_for_rendering(desc)?;
         let colors: Vec<vk::RenderingAttachmentInfo> =
             desc.color.iter().map(color_attachment_info).collect();
@@ -233,7 +256,7 @@ impl<'a> Recorder<'a> {
         self.rendering = Some(OpenRendering {
             color_formats: desc.color.iter().map(|c| c.image.desc().format).collect(),
             depth_format: desc.depth.map(|d| d.0.desc().format),
-            samples: 1,
+            samples,
         });
         Ok(())
     }
@@ -250,7 +273,7 @@ impl<'a> Recorder<'a> {
         let attachments = desc
             .color
             .iter()
-            .map(|c| c.image)
+            .flat_map(|c| std::iter::once(c.image).chain(c.resolve))
             .chain(desc.depth.map(|d| d.0));
         for image in attachments {
             if image.desc().extent != first.desc().extent {
@@ -267,6 +290,44 @@ impl<'a> Recorder<'a> {
         Ok(first.desc().extent)
     }
 
+    /// The samples per pixel every attachment of `desc` shares; each resolve target has one
+    /// sample and its attachment's format (an error naming them otherwise).
+    fn attachment_samples(&self, desc: &RenderingDesc<'_, 'a>) -> Result<u32> {
+        let mut images = desc
+            .color
+            .iter()
+            .map(|c| c.image)
+            .chain(desc.depth.map(|d| d.0));
+        let samples = images.next().map_or(1, |i| i.desc().samples);
+        for image in images {
+            if image.desc().samples != samples {
+                bail!(
+                    "{:?}: attachment {:?} has {} samples, the others {samples}",
+                    self.name,
+                    image.name(),
+                    image.desc().samples
+                );
+            }
+        }
+        for c in desc.color {
+            let Some(target) = c.resolve else { continue };
+            let (from, to) = (c.image.desc(), target.desc());
+            if samples == 1 || to.samples != 1 || from.format != to.format {
+                bail!(
+                    "{:?}: {:?} ({:?}, {samples} samples) cannot resolve into {:?} ({:?}, {} \
+                     samples): a multisampled attachment resolves into one sample of its format",
+                    self.name,
+                    c.image.name(),
+                    from.format,
+                    target.name(),
+                    to.format,
+                    to.samples
+                );
+            }
+        }
+        Ok(samples)
+    }
+
     /// One barrier batch before the scope: the reads to the graphics read states, the
     /// attachments to their attachment states, the vertex buffers to vertex input.
     fn transition_for_rendering(&mut self, desc: &RenderingDesc<'_, 'a>) -> Result<()> {
@@ -275,10 +336,12 @@ impl<'a> Recorder<'a> {
             .iter()
             .map(|b| Ok((*b, b.access(true)?)))
             .collect::<Result<Vec<_>>>()?;
+        // A resolve target is written as a colour attachment (same stage, access and layout).
         let mut targets: Vec<(&Image, Access)> = desc
             .color
             .iter()
-            .map(|c| (c.image, Access::ColorAttachment))
+            .flat_map(|c| std::iter::once(c.image).chain(c.resolve))
+            .map(|image| (image, Access::ColorAttachment))
             .collect();
         if let Some((depth, _)) = desc.depth {
             targets.push((depth, Access::DepthAttachment));
@@ -337,14 +400,18 @@ impl<'a> Recorder<'a> {
         };
         if open.color_formats != pipeline.color_formats
             || open.depth_format != pipeline.depth_format
+            || open.samples != pipeline.samples
         {
             bail!(
-                "{:?}: pipeline {name:?} renders to {:?}/{:?}, the scope has {:?}/{:?}",
+                "{:?}: pipeline {name:?} renders to {:?}/{:?} at {} sample(s), the scope has \
+                 {:?}/{:?} at {}",
                 self.name,
                 pipeline.color_formats,
                 pipeline.depth_format,
+                pipeline.samples,
                 open.color_formats,
-                open.depth_format
+                open.depth_format,
+                open.samples
             );
         }
         if pipeline.has_vertex_buffer != vertex_buffer.is_some() {
@@ -450,8 +517,16 @@ impl<'a> DrawTarget<'a> for Recorder<'a> {
 
 /// A colour attachment cleared to its clear value, or loaded; always stored.
 fn color_attachment_info(c: &ColorAttachment<'_>) -> vk::RenderingAttachmentInfo<'static> {
-    vk::RenderingAttachmentInfo::default()
-        .image_view(c.image.view)
+    let info = match c.resolve {
+        // The average of the samples: what a box filter over the pixel gives (float targets
+        // support it by the spec).
+        Some(target) => vk::RenderingAttachmentInfo::default()
+            .resolve_mode(vk::ResolveModeFlags::AVERAGE)
+            .resolve_image_view(target.view)
+            .resolve_image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL),
+        None => vk::RenderingAttachmentInfo::default(),
+    };
+    info.image_view(c.image.view)
         .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
         .load_op(if c.clear.is_some() {
             vk::AttachmentLoadOp::CLEAR

@@ -96,14 +96,14 @@ struct BackgroundPush {
 const _: () = assert!(std::mem::size_of::<BackgroundPush>() == 96);
 
 /// The pipeline drawing an environment map behind the scene, into colour attachments of one
-/// format without depth.
+/// format and sample count without depth.
 pub(crate) struct BackgroundPass {
     pipeline: GraphicsPipeline,
 }
 
 impl BackgroundPass {
-    pub fn new(device: &Arc<Device>, color_format: Format) -> Result<Self> {
-        let pipeline = GraphicsPipeline::new(
+    pub fn new(device: &Arc<Device>, color_format: Format, samples: u32) -> Result<Self> {
+        let pipeline = GraphicsPipeline::multisampled(
             device,
             &GraphicsPipelineDesc {
                 vertex: &shaders::TONEMAP_VERT,
@@ -115,6 +115,7 @@ impl BackgroundPass {
                 depth_format: None,
                 depth_compare: DepthCompare::Greater,
             },
+            samples,
             "raster background",
         )?;
         Ok(Self { pipeline })

@@ -31,8 +31,10 @@ pub mod textures;
 mod view;
 
 pub use fallback::{fallback_irradiance, irradiance_coefficients};
-pub use offscreen::{render_offscreen, render_offscreen_frame, OffscreenFrame};
-pub use renderer::{PassTimes, Renderer, HDR_FORMAT};
+pub use offscreen::{
+    render_offscreen, render_offscreen_frame, render_offscreen_msaa, OffscreenFrame,
+};
+pub use renderer::{msaa_samples, PassTimes, Renderer, HDR_FORMAT};
 pub use scene::GpuScene;
 pub use slf_renderer::{DrawParams, SlfRenderer, SlfRendererDesc};
 pub use view::{reversed_z_perspective, Mode, View};

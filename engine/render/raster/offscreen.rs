@@ -34,7 +34,7 @@ pub fn render_offscreen(
 }
 
 /// Renders `view` of `scene` at `width × height` into an RGBA8 UNORM output and returns both
-/// the HDR target and the output.
+/// the HDR target and the output (one sample per pixel).
 pub fn render_offscreen_frame(
     device: &Arc<Device>,
     scene: &GpuScene,
@@ -42,10 +42,22 @@ pub fn render_offscreen_frame(
     height: u32,
     view: &View,
 ) -> Result<OffscreenFrame> {
+    render_offscreen_msaa(device, scene, [width, height], view, 1)
+}
+
+/// [`render_offscreen_frame`] with `samples` samples per pixel (MSAA, resolved before the tone
+/// mapping; a count the device supports, see [`msaa_samples`](super::msaa_samples)).
+pub fn render_offscreen_msaa(
+    device: &Arc<Device>,
+    scene: &GpuScene,
+    [width, height]: [u32; 2],
+    view: &View,
+    samples: u32,
+) -> Result<OffscreenFrame> {
     if width == 0 || height == 0 {
         bail!("offscreen render of {width}×{height}: both sides must be at least 1");
     }
-    let mut renderer = Renderer::new(device, Format::Rgba8Unorm)?;
+    let mut renderer = Renderer::with_msaa(device, Format::Rgba8Unorm, samples)?;
     renderer.prepare([width, height])?;
     let output = Image::new(
         device,

@@ -1,8 +1,16 @@
 //! The raster renderer: the background (the scene's environment, see [`super::background`]),
 //! a geometry pass (the public [`SlfRenderer`], one draw per shape, depth-tested) into an
 //! RGBA16F HDR target, then a fullscreen tone-mapping pass into the output image; GPU
-//! timestamps around the background and geometry passes together and the tone-mapping pass. The viewer, `slfvk render --gpu` and the
-//! benchmarks draw through it, so they record the same geometry commands an embedding host does.
+//! timestamps around the background and geometry passes together and the tone-mapping pass.
+//! The viewer, `slfvk render --gpu` and the benchmarks draw through it, so they record the
+//! same geometry commands an embedding host does.
+//!
+//! Anti-aliasing is MSAA ([`Renderer::with_msaa`]): the HDR and depth targets have n samples
+//! per pixel, the geometry pass's scope resolves (averages) the HDR samples into a one-sample
+//! HDR image, and the tone mapping reads that. Resolving *before* the tone curve averages
+//! linear radiance, as the CPU renderer's jittered rays do, so the two agree at edges; the
+//! shading runs once per pixel and covered sample (no sample shading), so MSAA smooths
+//! geometric edges, not texture detail.
 #![forbid(unsafe_code)]
 
 use super::background::{Background, BackgroundPass};
@@ -44,8 +52,19 @@ pub struct PassTimes {
 /// The size-dependent targets.
 struct Targets {
     extent: [u32; 2],
+    /// The resolved (one-sample) HDR image the tone mapping reads; the draws' own target
+    /// without MSAA.
     hdr: Image,
+    /// The multisampled HDR target the draws write, `None` at one sample.
+    hdr_samples: Option<Image>,
     depth: Image,
+}
+
+impl Targets {
+    /// The HDR attachment the draws write.
+    fn drawn(&self) -> &Image {
+        self.hdr_samples.as_ref().unwrap_or(&self.hdr)
+    }
 }
 
 /// The raster renderer for one output format.
@@ -56,6 +75,8 @@ pub struct Renderer {
     background: BackgroundPass,
     tonemap: GraphicsPipeline,
     targets: Option<Targets>,
+    /// Samples per pixel of the HDR and depth targets (1: no MSAA).
+    samples: u32,
     /// Start, after the geometry pass, after the tone-mapping pass.
     timestamps: Option<TimestampQueries>,
 }
@@ -65,12 +86,30 @@ impl Renderer {
     /// `Rgba8Unorm` outputs get sRGB-encoded values from the shader, `Rgba8Srgb` outputs from
     /// the hardware; float outputs get the tone-mapped linear values.
     pub fn new(device: &Arc<Device>, output_format: Format) -> Result<Renderer> {
+        Self::with_msaa(device, output_format, 1)
+    }
+
+    /// [`Self::new`] with `samples` samples per pixel (MSAA), which must be a count the
+    /// device supports for a colour + depth pair ([`msaa_samples`] clamps a wish to one).
+    pub fn with_msaa(
+        device: &Arc<Device>,
+        output_format: Format,
+        samples: u32,
+    ) -> Result<Renderer> {
+        let supported = device.adapter().msaa_samples(samples);
+        if supported != samples {
+            bail!(
+                "{samples}× MSAA is not supported by {:?} (the most it has up to {samples} is \
+                 {supported}×)",
+                device.adapter().name
+            );
+        }
         if matches!(output_format, Format::Depth32Float | Format::R32Uint) {
             bail!("the raster renderer draws colour; {output_format:?} is not an output format");
         }
         let geometry = SlfRenderer::new(
             device,
-            &SlfRendererDesc::new(HDR_FORMAT, Some(DEPTH_FORMAT)),
+            &SlfRendererDesc::new(HDR_FORMAT, Some(DEPTH_FORMAT)).samples(samples),
         )?;
         let tonemap = GraphicsPipeline::new(
             device,
@@ -92,9 +131,10 @@ impl Renderer {
             device: device.clone(),
             output_format,
             geometry,
-            background: BackgroundPass::new(device, HDR_FORMAT)?,
+            background: BackgroundPass::new(device, HDR_FORMAT, samples)?,
             tonemap,
             targets: None,
+            samples,
             timestamps,
         })
     }
@@ -112,13 +152,33 @@ impl Renderer {
             "raster HDR target",
         )
         .with_context(|| format!("the {extent:?} HDR target"))?;
+        let hdr_samples = match self.samples {
+            1 => None,
+            samples => Some(
+                Image::new(
+                    &self.device,
+                    ImageDesc::new_2d(HDR_FORMAT, extent)
+                        .usage(ImageUsage::COLOR_ATTACHMENT)
+                        .samples(samples),
+                    "raster HDR samples",
+                )
+                .with_context(|| format!("the {extent:?} HDR target at {samples}× MSAA"))?,
+            ),
+        };
         let depth = Image::new(
             &self.device,
-            ImageDesc::new_2d(DEPTH_FORMAT, extent).usage(ImageUsage::DEPTH_ATTACHMENT),
+            ImageDesc::new_2d(DEPTH_FORMAT, extent)
+                .usage(ImageUsage::DEPTH_ATTACHMENT)
+                .samples(self.samples),
             "raster depth",
         )
         .with_context(|| format!("the {extent:?} depth target"))?;
-        self.targets = Some(Targets { extent, hdr, depth });
+        self.targets = Some(Targets {
+            extent,
+            hdr,
+            hdr_samples,
+            depth,
+        });
         Ok(())
     }
 
@@ -127,7 +187,13 @@ impl Renderer {
         self.output_format
     }
 
-    /// The HDR target of the last [`prepare`](Self::prepare) (linear radiance, RGBA16F).
+    /// Samples per pixel of the HDR and depth targets (1: no MSAA).
+    pub fn samples(&self) -> u32 {
+        self.samples
+    }
+
+    /// The HDR target of the last [`prepare`](Self::prepare) (linear radiance, RGBA16F; the
+    /// resolved image under MSAA).
     pub fn hdr_target(&self) -> Option<&Image> {
         self.targets.as_ref().map(|t| &t.hdr)
     }
@@ -166,10 +232,7 @@ impl Renderer {
         };
         let reads = [Binding::sampled(&targets.hdr, &scene.nearest)];
         rec.begin_rendering(&RenderingDesc {
-            color: &[ColorAttachment {
-                image: output,
-                clear: None,
-            }],
+            color: &[ColorAttachment::new(output, None)],
             depth: None,
             reads: &reads,
             vertex_buffers: &[],
@@ -237,10 +300,10 @@ impl Renderer {
         let clear = match (&scene.background, view.mode) {
             (Background::Map { set, size }, Mode::Radiance) => {
                 rec.begin_rendering(&RenderingDesc {
-                    color: &[ColorAttachment {
-                        image: &targets.hdr,
-                        clear: Some([0.0, 0.0, 0.0, 1.0]),
-                    }],
+                    color: &[ColorAttachment::new(
+                        targets.drawn(),
+                        Some([0.0, 0.0, 0.0, 1.0]),
+                    )],
                     depth: None,
                     reads: &[],
                     vertex_buffers: &[],
@@ -253,11 +316,13 @@ impl Renderer {
             (Background::Clear(colour), Mode::Radiance) => Some(*colour),
             _ => Some([0.0, 0.0, 0.0, 1.0]),
         };
+        // The last scope of the HDR target resolves its samples (before any tone mapping).
+        let color = match &targets.hdr_samples {
+            Some(samples) => ColorAttachment::new(samples, clear).resolved_into(&targets.hdr),
+            None => ColorAttachment::new(&targets.hdr, clear),
+        };
         rec.begin_rendering(&RenderingDesc {
-            color: &[ColorAttachment {
-                image: &targets.hdr,
-                clear,
-            }],
+            color: &[color],
             depth: Some((&targets.depth, 0.0)),
             reads: &[],
             vertex_buffers: &[],
@@ -266,6 +331,20 @@ impl Renderer {
             .draw(rec, scene, &DrawParams::from_view(view))?;
         rec.end_rendering()
     }
+}
+
+/// The most samples per pixel up to `wanted` that `device` supports for the raster
+/// renderer's targets, with a message when that is fewer than asked (the caller prints it).
+pub fn msaa_samples(device: &Device, wanted: u32) -> (u32, Option<String>) {
+    let samples = device.adapter().msaa_samples(wanted);
+    let note = (samples != wanted).then(|| {
+        format!(
+            "--msaa {wanted}: {:?} supports at most {samples}× for a colour + depth target \
+             (framebufferColorSampleCounts & framebufferDepthSampleCounts); using {samples}×",
+            device.adapter().name
+        )
+    });
+    (samples, note)
 }
 
 /// Whether the tone-mapping shader must sRGB-encode for `format`: UNORM colour outputs want

@@ -49,6 +49,24 @@ pub(crate) struct GpuShape {
     pub set: DescriptorSet,
 }
 
+/// [`GpuScene::bytes_per_fragment`] of one shape's maps.
+fn fragment_bytes(t: &ShapeTextures, terms: u32) -> u64 {
+    let texel = |image: &Image| image.desc().format.texel_bytes();
+    let terms = if t.layout_info.mean_only {
+        0
+    } else {
+        u64::from(terms.min(t.layout_info.terms))
+    };
+    let mut neighbour = texel(&t.mean);
+    if terms > 0 {
+        neighbour += texel(&t.cluster_ids) + texel(&t.tile_corners);
+        let surface = t.surface.as_deref().map_or(0, texel);
+        let atlas = t.atlas.as_deref().map_or(0, texel);
+        neighbour += terms * (surface + 4 * atlas);
+    }
+    4 * neighbour
+}
+
 /// The scene's shapes on the GPU, with the samplers and placeholders their draws bind.
 pub struct GpuScene {
     pub(crate) device: Arc<Device>,
@@ -185,6 +203,24 @@ impl GpuScene {
             )?;
         }
         Ok(())
+    }
+
+    /// Bytes one fragment of the costliest SLF shape fetches from its maps at `terms` terms,
+    /// counted from the formats of the images its draw binds, as `reconstruct.glsl` fetches
+    /// them: for each of the 4 spatial neighbours, its mean texel, and unless the shape is
+    /// mean-only its cluster id, its cluster's tile corner and per term one surface-map texel
+    /// and the 4 atlas texels of the bilinear view lookup. Fetched bytes, not DRAM traffic:
+    /// neighbouring pixels share texels, so a texture cache serves part of them. 0 for a
+    /// scene without SLF shapes.
+    pub fn bytes_per_fragment(&self, terms: u32) -> u64 {
+        self.shapes
+            .iter()
+            .filter_map(|shape| match &shape.look {
+                ShapeLook::Slf(t) => Some(fragment_bytes(t, terms)),
+                ShapeLook::Plain { .. } => None,
+            })
+            .max()
+            .unwrap_or(0)
     }
 
     /// The names of the shapes drawn from SLF maps.
