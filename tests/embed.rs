@@ -120,9 +120,21 @@ fn draw_public(
     gpu_scene: &GpuScene,
     params: &slfvk::embed::DrawParams,
 ) -> Vec<f32> {
+    draw_public_msaa(device, gpu_scene, params, 1)
+}
+
+/// [`draw_public`] into attachments of `samples` samples per pixel, resolved (as a host
+/// would) into a one-sample image that is read back.
+fn draw_public_msaa(
+    device: &std::sync::Arc<slfvk::gpu::Device>,
+    gpu_scene: &GpuScene,
+    params: &slfvk::embed::DrawParams,
+    samples: u32,
+) -> Vec<f32> {
     use slfvk::embed::{Format, SlfRenderer, SlfRendererDesc};
     use slfvk::gpu::{ColorAttachment, Image, ImageDesc, ImageUsage, Recorder, RenderingDesc};
-    let desc = SlfRendererDesc::new(Format::Rgba16Float, Some(Format::Depth32Float));
+    let desc =
+        SlfRendererDesc::new(Format::Rgba16Float, Some(Format::Depth32Float)).samples(samples);
     let renderer = SlfRenderer::new(device, &desc).unwrap();
     let color = Image::new(
         device,
@@ -130,16 +142,32 @@ fn draw_public(
         "transform test colour",
     )
     .unwrap();
+    let color_samples = (samples > 1).then(|| {
+        Image::new(
+            device,
+            ImageDesc::new_2d(Format::Rgba16Float, [WIDTH, HEIGHT])
+                .usage(ImageUsage::COLOR_ATTACHMENT)
+                .samples(samples),
+            "host MSAA colour",
+        )
+        .unwrap()
+    });
     let depth = Image::new(
         device,
         ImageDesc::new_2d(Format::Depth32Float, [WIDTH, HEIGHT])
-            .usage(ImageUsage::DEPTH_ATTACHMENT),
+            .usage(ImageUsage::DEPTH_ATTACHMENT)
+            .samples(samples),
         "transform test depth",
     )
     .unwrap();
+    let clear = Some([0.0, 0.0, 0.0, 1.0]);
+    let attachment = match &color_samples {
+        Some(ms) => ColorAttachment::new(ms, clear).resolved_into(&color),
+        None => ColorAttachment::new(&color, clear),
+    };
     let mut rec = Recorder::new(device, "transform test").unwrap();
     rec.begin_rendering(&RenderingDesc {
-        color: &[ColorAttachment::new(&color, Some([0.0, 0.0, 0.0, 1.0]))],
+        color: &[attachment],
         depth: Some((&depth, 0.0)),
         reads: &[],
         vertex_buffers: &[],
@@ -202,6 +230,36 @@ fn an_object_moved_together_with_its_camera_renders_the_same_image() {
         different < 30.0,
         "moving the camera alone changed little ({different:.1} dB)"
     );
+}
+
+#[test]
+fn a_host_chooses_msaa_and_resolves_the_same_image_with_smoother_edges() {
+    use slfvk::embed::{msaa_samples, DrawParams};
+    let Some(gpu) = common::gpu("a_host_chooses_msaa_and_resolves_the_same_image") else {
+        return;
+    };
+    let (samples, note) = msaa_samples(&gpu.device, 4);
+    assert!((1..=4).contains(&samples), "{note:?}");
+    let scene = builtin_scene();
+    let reader = SlfReader::open(&slf()).unwrap();
+    let gpu_scene = GpuScene::upload(&gpu.device, &scene, &reader).unwrap();
+    let camera = scene.camera_or_default(None).unwrap();
+    let params = DrawParams::from_view(&View::from_camera(
+        &camera,
+        WIDTH as f32 / HEIGHT as f32,
+        8,
+        0.0,
+    ));
+    let one = draw_public(&gpu.device, &gpu_scene, &params);
+    let resolved = draw_public_msaa(&gpu.device, &gpu_scene, &params, samples);
+    drop(gpu_scene);
+    gpu.finish();
+    let peak = f64::from(one.iter().fold(0f32, |m, &v| m.max(v)));
+    let agreement = psnr(&resolved, &one, peak);
+    eprintln!("{samples}× MSAA resolved against 1 sample: {agreement:.1} dB");
+    // The same image up to its edges: close, and (with MSAA) not identical.
+    assert!(agreement >= 25.0, "PSNR {agreement:.1} dB < 25 dB");
+    assert!(samples == 1 || resolved != one, "MSAA changed no pixel");
 }
 
 #[test]

@@ -364,7 +364,7 @@ fn msaa_brings_the_quads_edges_to_the_cpu_renders_jittered_rays() {
             let i = (py * SIZE[0] + px) as usize;
             match quad_coverage(&camera, px, py) {
                 Some(c) if c > 0.0 && c < 1.0 => edges.push(i),
-                Some(c) if c == 1.0 => inside.push(i),
+                Some(1.0) => inside.push(i),
                 _ => {}
             }
         }

@@ -13,7 +13,12 @@
 //!    maps with the scene's triangles, staging through the queue named in
 //!    [`HostDeviceDesc::queue`] and waiting for it there.
 //! 3. [`SlfRenderer::new`] makes the pipeline for the host's colour and depth formats and
-//!    sample count (dynamic rendering; no render pass of slfvk's).
+//!    sample count (dynamic rendering; no render pass of slfvk's). **Anti-aliasing is the
+//!    host's choice:** a host drawing into multisampled attachments sets
+//!    [`SlfRendererDesc::samples`] to their count (and [`HostScope::samples`] alike) and
+//!    resolves them itself, before its tone mapping if it wants slfvk's result (linear
+//!    radiance averaged, as `slfvk run` and `render --gpu` do at 4×); [`msaa_samples`] clamps
+//!    a wish to what the device supports for a colour + depth pair.
 //! 4. Each frame the host opens its rendering scope, wraps its command buffer in a
 //!    [`HostPass`] and calls [`SlfRenderer::draw`] with its view/projection, per-object
 //!    transforms and a runtime number of terms ([`DrawParams`]).
@@ -97,7 +102,8 @@ pub use crate::gpu::{
 };
 pub use crate::pipeline::{cache_dir, find_or_build_slf, SlfSource, DEFAULT_SEED};
 pub use crate::render::raster::{
-    reversed_z_perspective, DrawParams, GpuScene, Mode, SlfRenderer, SlfRendererDesc, View,
+    msaa_samples, reversed_z_perspective, DrawParams, GpuScene, Mode, SlfRenderer, SlfRendererDesc,
+    View,
 };
 
 use crate::scene::Scene;
