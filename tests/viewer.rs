@@ -484,6 +484,43 @@ fn run_opens_borderless_fullscreen_at_the_screens_size_by_default() {
 }
 
 #[test]
+fn f11_toggles_a_window_to_fullscreen_at_the_screens_size() {
+    let Some(gpu) = common::gpu("f11_toggles_fullscreen") else {
+        return;
+    };
+    gpu.finish();
+    let Some(xvfb) = common::Xvfb::start() else {
+        common::skip("f11_toggles_fullscreen", common::NO_XVFB, true);
+        return;
+    };
+    let dir = prepared_cache("toggle");
+    // A 160×120 window, F11 (the test hook presses it) before frame 2: the swapchain follows
+    // the window to the screen's 1280×720.
+    let out = run_slfvk(
+        &[
+            "--windowed",
+            "160x120",
+            "--frames",
+            "6",
+            "--test-toggle-fullscreen",
+            "2",
+        ],
+        &dir,
+        Some(&xvfb.display),
+    );
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("window opened windowed at 160×120"), "{log}");
+    assert!(
+        log.contains("swapchain extents: 160×120, 1280×720"),
+        "{log}"
+    );
+    assert!(log.contains("validation: 0 message(s), 0 leaked"), "{log}");
+    drop(xvfb);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn run_help_documents_fullscreen_windowed_and_msaa() {
     let out = Command::new(env!("CARGO_BIN_EXE_slfvk"))
         .args(["run", "--help"])

@@ -72,6 +72,9 @@ pub struct RunArgs {
     /// Test hook: take a screenshot at this frame.
     #[arg(long, hide = true)]
     pub screenshot_at: Option<usize>,
+    /// Test hook: toggle fullscreen (as F11 does) at this frame.
+    #[arg(long, hide = true)]
+    pub test_toggle_fullscreen: Option<usize>,
 }
 
 /// `slfvk run`'s bake budget when neither `--budget` nor `--quality` is given: with the
@@ -149,6 +152,7 @@ pub fn run_command(args: &RunArgs, cancel: &AtomicBool) -> Result<String> {
         vsync: !args.no_vsync,
         resize_to: args.test_resize,
         screenshot_at: args.screenshot_at,
+        toggle_fullscreen_at: args.test_toggle_fullscreen,
     };
     view_scene(&request, &desc, cancel)
 }

@@ -125,6 +125,8 @@ pub struct ViewerDesc {
     /// take a screenshot at this frame.
     pub resize_to: Option<[u32; 2]>,
     pub screenshot_at: Option<usize>,
+    /// Test hook: press F11 (toggle fullscreen) before drawing this frame.
+    pub toggle_fullscreen_at: Option<usize>,
 }
 
 impl Default for ViewerDesc {
@@ -140,6 +142,7 @@ impl Default for ViewerDesc {
             vsync: true,
             resize_to: None,
             screenshot_at: None,
+            toggle_fullscreen_at: None,
         }
     }
 }

@@ -141,6 +141,8 @@ struct App<'v, 'i> {
     no_window: Option<String>,
     /// How the window opened, for the report: fullscreen on which monitor, or windowed.
     opened_as: String,
+    /// The toggle test hook has fired.
+    toggled: bool,
 }
 
 impl ApplicationHandler for App<'_, '_> {
@@ -232,6 +234,7 @@ impl<'v, 'i> App<'v, 'i> {
             error: None,
             no_window: None,
             opened_as: String::new(),
+            toggled: false,
         })
     }
 
@@ -409,6 +412,10 @@ impl App<'_, '_> {
         let movement = movement(&self.held);
         self.view.camera.advance(movement, step);
         self.resize_hook()?;
+        if self.desc.toggle_fullscreen_at == Some(self.frames) && !self.toggled {
+            self.toggled = true;
+            self.toggle_fullscreen();
+        }
         // Read now, cleared only once a frame was drawn (a skipped frame keeps the request).
         let screenshot = self.screenshot_requested || self.desc.screenshot_at == Some(self.frames);
         let Drawn::Presented(shot) = self.present(screenshot)? else {
