@@ -498,8 +498,7 @@ fn f11_toggles_a_window_to_fullscreen_at_the_screens_size() {
     // the window to the screen's 1280×720.
     let out = run_slfvk(
         &[
-            "--windowed",
-            "160x120",
+            "--windowed=160x120",
             "--frames",
             "6",
             "--test-toggle-fullscreen",
@@ -530,7 +529,7 @@ fn run_help_documents_fullscreen_windowed_and_msaa() {
     assert!(out.status.success(), "{help}");
     for wanted in [
         "fullscreen",
-        "--windowed [<WxH>]",
+        "--windowed[=<WxH>]",
         "F11",
         "--msaa",
         "Wayland",

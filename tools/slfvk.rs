@@ -41,7 +41,7 @@ enum Command {
     /// --slfraw file.slfraw uncompressed; other shapes path-traced) or path-traced
     /// (--reference, the ground truth).
     Render(app::RenderArgs),
-    /// View a scene borderless fullscreen on the primary monitor (--windowed [WxH] for a
+    /// View a scene borderless fullscreen on the primary monitor (--windowed[=WxH] for a
     /// window; F11 toggles) on X11 or Wayland, baking and compressing it first when no
     /// up-to-date .slf exists beside it or in the cache; headless PNG frames, saying why,
     /// when no display can be reached. The title shows FPS, frame time, terms, mode and

@@ -31,9 +31,12 @@ pub struct RunArgs {
     /// next run finds the .slf. Default 60s unless --quality is given.
     #[arg(long, value_name = "TIME")]
     pub budget: Option<String>,
-    /// Open a window of WxH pixels (default --width × --height) instead of the default
-    /// borderless fullscreen on the primary monitor; F11 toggles between the two.
-    #[arg(long, value_name = "WxH", num_args = 0..=1, value_parser = parse_size)]
+    /// Open a window of WxH pixels (`--windowed=1600x900`; bare `--windowed`: --width ×
+    /// --height) instead of the default borderless fullscreen on the primary monitor; F11
+    /// toggles between the two. The size needs the `=`, so a bare flag never takes the scene
+    /// after it for a size.
+    #[arg(long, value_name = "WxH", num_args = 0..=1, require_equals = true,
+          value_parser = parse_size)]
     pub windowed: Option<Option<[u32; 2]>>,
     /// Render a camera path offscreen into PNG frames instead of opening a window (also what
     /// happens, with the reason printed, where no X11 or Wayland display can be reached).

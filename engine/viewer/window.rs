@@ -1,5 +1,10 @@
 //! The window: a winit event loop drawing one frame per redraw into the swapchain.
 //!
+//! It opens borderless fullscreen on the primary monitor when `ViewerDesc::fullscreen` says so
+//! (else windowed at the desc's size), F11 toggling between the two; fullscreen also sizes and
+//! places the window on the monitor, since without a window manager (Xvfb, a bare X server)
+//! no one acts on the fullscreen request itself.
+//!
 //! The instance is created for the event loop's display (surface extensions only then), the
 //! window and its swapchain in `resumed`. Errors inside event handlers are kept and end the
 //! loop; a window or surface that cannot be made ends it with [`Outcome::NoWindow`], and the
