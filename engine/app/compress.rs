@@ -6,15 +6,15 @@ use super::denoise::{DenoiseFlags, DenoiseSwitch};
 use crate::bake::adaptive::AdaptiveSummary;
 use crate::bake::record::{read_record, BakeRecord, ShapeRecord};
 use crate::cpca::CpcaParams;
-use crate::gpu::Device;
 use crate::math::DirectionMap;
 use crate::pipeline::inspect::{inspect, FileInfo, RawFileInfo};
 use crate::pipeline::{
-    compress_file, Backend, CompressOptions, Denoise, ShapeSummary, TermsOverride,
+    choose_backend, compress_file, BackendRequest, CompressOptions, Denoise, ShapeSummary,
+    TermsOverride,
 };
 use crate::slf::compressed::{CompressedShapeInfo, Precision, ShapeFigures, SlfHeader};
 use crate::slf::raw::RawReader;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -29,9 +29,10 @@ pub struct CompressArgs {
     /// Output `.slf`.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Where the compression runs.
-    #[arg(long, value_enum, default_value = "gpu")]
-    pub backend: Backend,
+    /// Where the compression runs: `auto` is Vulkan compute on a GPU and the CPU backend on a
+    /// CPU device such as lavapipe (it prints which and why).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendRequest,
     /// PCA terms k (overrides the plan carried in the bake).
     #[arg(long)]
     pub terms: Option<u32>,
@@ -71,13 +72,8 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
             bail!("{flag} 0: compression needs at least one");
         }
     }
-    let device = match args.backend {
-        Backend::Cpu => None,
-        Backend::Gpu => Some(
-            Device::open_default()
-                .context("--backend gpu needs a Vulkan device (or use --backend cpu)")?,
-        ),
-    };
+    let choice = choose_backend(args.backend)?;
+    eprintln!("{}", choice.line("compress"));
     let on_reflected_map = RawReader::open(&args.input)?
         .header()
         .shapes
@@ -97,7 +93,6 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
         _ => None,
     };
     let options = CompressOptions {
-        device,
         denoise,
         scene,
         precision: args.precision,
@@ -107,7 +102,7 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
             terms: args.terms,
             clusters: args.clusters,
         }],
-        ..CompressOptions::new(args.backend)
+        ..choice.options()
     };
     let report = compress_file(&args.input, &args.output, &options, cancel)?;
     Ok(report.to_string())

@@ -9,7 +9,7 @@
 //! `Display`, `Backend::name`), and a test keeps them the same.
 
 use crate::bake::plan::Quality;
-use crate::pipeline::Backend;
+use crate::pipeline::{Backend, BackendRequest};
 use crate::slf::compressed::Precision;
 use clap::builder::PossibleValue;
 use clap::ValueEnum;
@@ -59,6 +59,26 @@ impl ValueEnum for Backend {
     }
 }
 
+impl ValueEnum for BackendRequest {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            BackendRequest::Auto,
+            BackendRequest::Cpu,
+            BackendRequest::Gpu,
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.name()).help(match self {
+            BackendRequest::Auto => {
+                "Vulkan compute on a GPU, the CPU reference on a CPU device (lavapipe) or without one"
+            }
+            BackendRequest::Gpu => "Vulkan compute, on any device",
+            BackendRequest::Cpu => "the CPU reference",
+        }))
+    }
+}
+
 /// Where `bench accuracy` times its frames: a backend, or the GPU when a device opens.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum FrameTiming {
@@ -91,6 +111,9 @@ mod tests {
         }
         for backend in Backend::value_variants() {
             assert_eq!(Backend::from_str(backend.name(), false), Ok(*backend));
+        }
+        for request in BackendRequest::value_variants() {
+            assert_eq!(name(request), request.name());
         }
     }
 }

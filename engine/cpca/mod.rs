@@ -21,14 +21,12 @@
 //!    (at least one assignment runs). The objective never increases.
 //! 4. **Per cluster i and channel c**, the rank-k approximation of G_i^c (m_i × n) by the seed's
 //!    modified power iteration: on A = G Gᵀ when m_i < n, else on A = Gᵀ G (accumulated in
-//!    f64). [`cpu`] iterates on a block of all k terms at once (subspace iteration, with a
-//!    **Rayleigh–Ritz** step after every product); [`gpu`] finds one term after the other
-//!    by power iteration with projection deflation (each iterate made orthogonal to the
-//!    terms found, a round stopped when the Rayleigh quotient changes by less than
-//!    max(`power_tolerance`, [`gpu::F32_POWER_TOLERANCE`])), each round followed by the
-//!    same Rayleigh–Ritz step on the host in f64. Both use one Rayleigh–Ritz step and one
-//!    convergence rule (the CPU's `subspace.rs`): the small matrix BᵀAB is diagonalised
-//!    (faer's self-adjoint eigensolver) and B rotated by its eigenvectors, eigenvalues
+//!    f64 on the CPU, f32 on the GPU). Both iterate on a block of k_i + max(k_i, 4)
+//!    vectors at once (subspace iteration, with a **Rayleigh–Ritz** step after every
+//!    product; [`gpu`] forms the products A·X on the device and runs the small steps on the
+//!    host with the CPU's code), with one Rayleigh–Ritz step and one
+//!    convergence rule (the CPU's `subspace.rs`): the small matrix XᵀAX is diagonalised
+//!    (faer's self-adjoint eigensolver) and X rotated by its eigenvectors, eigenvalues
 //!    descending, so nearly equal values still give the best subspace found and the terms
 //!    come out in decreasing energy; the iteration stops when the captured energy Σθ_t has
 //!    converged relative to the error (`power_tolerance`), so the converged subspaces
@@ -61,15 +59,15 @@ pub struct CpcaParams {
     pub max_iterations: usize,
     /// Relative objective decrease below which Lloyd stops. Default 1e-6.
     pub tolerance: f64,
-    /// Power iterations at most: per cluster and channel on the CPU (block iteration), per
-    /// term on the GPU. Default 500.
+    /// Block power iterations at most, per cluster and channel (both backends; the GPU
+    /// warns when a cluster reaches it). Default 500.
     pub max_power_iterations: usize,
-    /// Convergence tolerance of the power iteration. CPU: the captured energy grew by at
-    /// most this fraction of the remaining error in one step; GPU: the relative change of
-    /// each term's Rayleigh quotient (at least [`gpu::F32_POWER_TOLERANCE`]). Default 1e-6:
-    /// on the CPU the error is then within about 1e-6/(1 − ρ) of converged for a convergence
-    /// rate ρ (measured: 3e-7 relative above the 1e-9 result on the bench matrix, with 40% fewer
-    /// iterations), and the GPU's f32 iteration cannot resolve less.
+    /// Convergence tolerance of the block power iteration (both backends): the captured
+    /// energy grew by at most this fraction of the remaining error in one step (plus the
+    /// rounding floor of the Gram matrix: f64 on the CPU, f32 on the GPU). Default 1e-6: the
+    /// error is then within about 1e-6/(1 − ρ) of converged for a convergence rate ρ
+    /// (measured on the CPU: 3e-7 relative above the 1e-9 result on the bench matrix, with
+    /// 40% fewer iterations).
     pub power_tolerance: f64,
     /// Seed of the k-means++ draws.
     pub seed: u64,

@@ -11,11 +11,12 @@
 #![forbid(unsafe_code)]
 
 use super::cache::{raw_beside, slf_candidates, SlfKey};
-use super::compress::{compress_file, Backend, CompressOptions, CompressReport, Denoise};
+use super::compress::{
+    choose_backend, compress_file, BackendRequest, CompressOptions, CompressReport, Denoise,
+};
 use crate::bake::denoise::DenoiseParams;
 use crate::bake::plan::BakePlan;
 use crate::bake::run::{bake, BakeOptions};
-use crate::gpu::{Device, DeviceType};
 use crate::scene::Scene;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -148,10 +149,9 @@ fn bake_for_cache(scene: &Scene, plan: &BakePlan, raw: &Path, cancel: &AtomicBoo
     Ok(())
 }
 
-/// [`compress_file`] of `raw` into `slf` with the plan's settings: on the GPU when the default
-/// device is one, on the CPU when no Vulkan device exists or the device is a CPU implementation
-/// (lavapipe): there the GPU backend runs the same arithmetic about 79× slower than the CPU
-/// backend (BENCHMARKS.md, "CPCA"), so a first `slfvk run` would wait minutes for nothing.
+/// [`compress_file`] of `raw` into `slf` with the plan's settings, on the backend
+/// [`choose_backend`] picks for `auto` (the GPU backend on a GPU, the CPU backend on lavapipe
+/// or without a device), saying which and why.
 fn compress_any_backend(
     raw: &Path,
     slf: &Path,
@@ -159,30 +159,11 @@ fn compress_any_backend(
     denoise: Option<Denoise>,
     cancel: &AtomicBool,
 ) -> Result<CompressReport> {
-    let cpu = CompressOptions {
-        denoise: denoise.clone(),
-        ..CompressOptions::new(Backend::Cpu).with_scene(scene.clone())
-    };
-    let device = match Device::open_default() {
-        Ok(device) => device,
-        Err(e) if crate::gpu::is_no_device(&e) => {
-            eprintln!("no Vulkan device for compression ({e:#}); compressing on the CPU");
-            return compress_file(raw, slf, &cpu, cancel);
-        }
-        Err(e) => return Err(e.context("opening the Vulkan device for compression")),
-    };
-    if device.adapter().device_type == DeviceType::Cpu {
-        eprintln!(
-            "the Vulkan device {:?} runs on the CPU; compressing with the CPU backend, which is \
-             faster there",
-            device.adapter().name
-        );
-        return compress_file(raw, slf, &cpu, cancel);
-    }
-    let gpu = CompressOptions {
-        device: Some(device),
+    let choice = choose_backend(BackendRequest::Auto)?;
+    eprintln!("{}", choice.line("compress"));
+    let options = CompressOptions {
         denoise,
-        ..CompressOptions::new(Backend::Gpu).with_scene(scene.clone())
+        ..choice.options().with_scene(scene.clone())
     };
-    compress_file(raw, slf, &gpu, cancel)
+    compress_file(raw, slf, &options, cancel)
 }

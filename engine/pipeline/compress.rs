@@ -27,7 +27,7 @@ use crate::bake::horizon::{fill_below, needs_fill, transmits};
 use crate::bake::plan::{fit_compression, CompressionFit};
 use crate::bake::position_map::{rasterize, PositionMap, PositionMapParams};
 use crate::cpca::{self, CpcaParams, ShapeMatrix};
-use crate::gpu::{explain_device_lost, Device};
+use crate::gpu::{explain_device_lost, Device, DeviceType};
 use crate::math::DirectionMap;
 use crate::scene::Scene;
 use crate::slf::compressed::{
@@ -58,6 +58,100 @@ impl Backend {
             Backend::Cpu => "cpu",
             Backend::Gpu => "gpu",
         }
+    }
+}
+
+/// The backend a command was asked for: one of the two, or `auto`, which the device decides
+/// ([`choose_backend`]). `app` parses it from `auto` / `cpu` / `gpu`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BackendRequest {
+    /// The GPU backend on a discrete, integrated or virtual GPU; the CPU backend on a CPU
+    /// implementation of Vulkan (lavapipe), where the same arithmetic runs about 79× slower
+    /// than the CPU backend (BENCHMARKS.md, "CPCA"), or when no Vulkan device exists.
+    #[default]
+    Auto,
+    /// The CPU backend, whatever the device.
+    Cpu,
+    /// The GPU backend on the default device (`SLFVK_DEVICE` picks another), even a CPU one.
+    Gpu,
+}
+
+impl BackendRequest {
+    /// `auto`, `cpu` or `gpu`, as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendRequest::Auto => "auto",
+            BackendRequest::Cpu => Backend::Cpu.name(),
+            BackendRequest::Gpu => Backend::Gpu.name(),
+        }
+    }
+}
+
+/// The backend chosen for a request, its device (for the GPU backend), and why.
+#[derive(Clone)]
+pub struct BackendChoice {
+    pub backend: Backend,
+    /// The opened device when `backend` is the GPU.
+    pub device: Option<Arc<Device>>,
+    /// Why, in a few words: `asked for`, `auto: llvmpipe is a CPU device`, ….
+    pub reason: String,
+}
+
+impl BackendChoice {
+    /// The one line a command prints about its choice, e.g. `compress: CPU backend (auto:
+    /// llvmpipe (LLVM 15.0.6, 256 bits) is a CPU device)`.
+    pub fn line(&self, command: &str) -> String {
+        let backend = match (&self.backend, &self.device) {
+            (Backend::Cpu, _) => "CPU backend".to_string(),
+            (Backend::Gpu, Some(d)) => format!("GPU backend on {}", d.adapter().name),
+            (Backend::Gpu, None) => "GPU backend".to_string(),
+        };
+        format!("{command}: {backend} ({})", self.reason)
+    }
+
+    /// Options on the chosen backend and its device, the rest [`CompressOptions::new`]'s.
+    pub fn options(&self) -> CompressOptions {
+        CompressOptions {
+            device: self.device.clone(),
+            ..CompressOptions::new(self.backend)
+        }
+    }
+}
+
+/// The backend for `request` ([`BackendRequest`]): `cpu` as asked; `gpu` on the default
+/// device (an error when none opens); `auto` by the default device's type, the CPU backend
+/// when no Vulkan device exists (any other failure to open one is an error).
+pub fn choose_backend(request: BackendRequest) -> Result<BackendChoice> {
+    let choice = |backend, device, reason: &str| BackendChoice {
+        backend,
+        device,
+        reason: reason.to_string(),
+    };
+    match request {
+        BackendRequest::Cpu => Ok(choice(Backend::Cpu, None, "asked for")),
+        BackendRequest::Gpu => {
+            let device = Device::open_default()
+                .context("--backend gpu needs a Vulkan device (or use --backend cpu or auto)")?;
+            Ok(choice(Backend::Gpu, Some(device), "asked for"))
+        }
+        BackendRequest::Auto => match Device::open_default() {
+            Ok(device) => {
+                let adapter = device.adapter();
+                let kind = adapter.device_type;
+                if kind == DeviceType::Cpu {
+                    let why = format!("auto: {} is a CPU device", adapter.name);
+                    Ok(choice(Backend::Cpu, None, &why))
+                } else {
+                    let why = format!("auto: {} is a {kind}", adapter.name);
+                    Ok(choice(Backend::Gpu, Some(device), &why))
+                }
+            }
+            Err(e) if crate::gpu::is_no_device(&e) => {
+                let why = format!("auto: no Vulkan device ({e:#})");
+                Ok(choice(Backend::Cpu, None, &why))
+            }
+            Err(e) => Err(e.context("opening the Vulkan device to choose the backend")),
+        },
     }
 }
 
@@ -140,7 +234,8 @@ pub struct CompressReport {
     /// The `.slf` written.
     pub output: PathBuf,
     pub precision: Precision,
-    /// Notes of fitting k and η to each matrix (a clamp), as (shape name, note).
+    /// Notes of fitting k and η to each matrix (a clamp) and the backend's warnings (a
+    /// cluster's power iteration at its step cap), as (shape name, note).
     pub notes: Vec<(String, String)>,
     /// Every shape's grid and figures, in the bake's order.
     pub shapes: Vec<(CompressedShapeInfo, ShapeFigures)>,
@@ -244,7 +339,7 @@ pub fn compress_file(
         output,
         cancel,
     };
-    let shapes = job.compress_all(&fits)?;
+    let (shapes, warnings) = job.compress_all(&fits)?;
     if cancel.load(Ordering::SeqCst) {
         bail!("interrupted: {} was not written", output.display());
     }
@@ -259,6 +354,7 @@ pub fn compress_file(
         .iter()
         .zip(&fits)
         .flat_map(|(info, fit)| fit.notes.iter().map(|n| (info.name.clone(), n.clone())))
+        .chain(warnings)
         .collect();
     Ok(CompressReport {
         output: output.to_path_buf(),
@@ -408,11 +504,16 @@ struct Job<'a> {
 }
 
 impl Job<'_> {
-    /// Every shape with its fitted k and η, in order; an error once `cancel` is set.
-    fn compress_all(&self, fits: &[CompressionFit]) -> Result<Vec<SlfShape>> {
+    /// Every shape with its fitted k and η, in order, and the backend's warnings as (shape
+    /// name, warning); an error once `cancel` is set.
+    fn compress_all(
+        &self,
+        fits: &[CompressionFit],
+    ) -> Result<(Vec<SlfShape>, Vec<(String, String)>)> {
         let header = self.reader.header();
         let count = header.shapes.len();
         let mut shapes = Vec::with_capacity(count);
+        let mut warnings = Vec::new();
         for ((index, info), fit) in header.shapes.iter().enumerate().zip(fits) {
             if self.cancel.load(Ordering::SeqCst) {
                 bail!(
@@ -437,18 +538,21 @@ impl Job<'_> {
                     )
                 })
                 .map_err(explain_device_lost)?;
+            let (shape, shape_warnings) = shape;
+            warnings.extend(shape_warnings.into_iter().map(|w| (info.name.clone(), w)));
             shapes.push(shape);
         }
-        Ok(shapes)
+        Ok((shapes, warnings))
     }
 
-    /// Shape `index` of the bake, compressed with `fit`, and its figures.
+    /// Shape `index` of the bake, compressed with `fit`, and its figures; the backend's
+    /// warnings.
     fn compress_one(
         &self,
         index: usize,
         info: &RawShapeInfo,
         fit: &CompressionFit,
-    ) -> Result<SlfShape> {
+    ) -> Result<(SlfShape, Vec<String>)> {
         let mut data = self.reader.read_shape(index)?;
         if let (Some(guides), Some(denoise)) = (self.guides, &self.options.denoise) {
             // An adaptive bake's own error estimate steers the filter (`None` for fixed spp).
@@ -472,30 +576,31 @@ impl Job<'_> {
                 fit.compression.clusters as usize,
             )
         };
-        let (compressed, stage_seconds) = self.run_backend(&matrix, &params)?;
-        Ok(SlfShape {
+        let (compressed, stage_seconds, warnings) = self.run_backend(&matrix, &params)?;
+        let shape = SlfShape {
             info: CompressedShapeInfo::of(info, &compressed),
             figures: self.figures(&matrix, &compressed, stage_seconds),
             data: compressed,
-        })
+        };
+        Ok((shape, warnings))
     }
 
-    /// The CPCA of `matrix` on the chosen backend, with its stage times.
+    /// The CPCA of `matrix` on the chosen backend, with its stage times and warnings.
     fn run_backend(
         &self,
         matrix: &ShapeMatrix,
         params: &CpcaParams,
-    ) -> Result<(Compressed, Vec<(String, f64)>)> {
+    ) -> Result<(Compressed, Vec<(String, f64)>, Vec<String>)> {
         let named =
             |stages: &[(&str, f64)]| stages.iter().map(|(s, t)| (s.to_string(), *t)).collect();
         match self.device {
             None => {
                 let (c, report) = cpca::cpu::compress_until(matrix, params, self.cancel)?;
-                Ok((c, named(&report.stage_seconds)))
+                Ok((c, named(&report.stage_seconds), Vec::new()))
             }
             Some(device) => {
                 let (c, report) = cpca::gpu::compress_until(device, matrix, params, self.cancel)?;
-                Ok((c, named(&report.stage_seconds)))
+                Ok((c, named(&report.stage_seconds), report.warnings))
             }
         }
     }

@@ -37,7 +37,8 @@ pub use budgeted::{budgeted_plan, BudgetedPlan};
 pub use build::{find_or_build_slf, find_or_build_slf_denoised, SlfSource};
 pub use cache::{cache_dir, raw_beside, slf_candidates, SlfKey};
 pub use compress::{
-    compress_file, Backend, CompressOptions, CompressReport, Denoise, ShapeSummary, TermsOverride,
+    choose_backend, compress_file, Backend, BackendChoice, BackendRequest, CompressOptions,
+    CompressReport, Denoise, ShapeSummary, TermsOverride,
 };
 
 use crate::gpu::Device;

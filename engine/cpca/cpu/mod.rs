@@ -28,7 +28,7 @@ mod balance;
 mod error;
 pub mod kmeans;
 mod mean;
-mod pca;
+pub(crate) mod pca;
 pub(crate) mod subspace;
 mod sums;
 

@@ -203,12 +203,12 @@ fn gram(gt: MatRef<'_, f64>, wide: bool, par: Par) -> Mat<f64> {
 /// Extra block columns beyond the k terms: the captured energy of term t converges like
 /// (λ_{p+1}/λ_t)^{2j} after j iterations with a block of p columns, so a few more columns
 /// than terms speed up the last terms far more than they cost.
-fn block_columns(terms: usize, dim: usize) -> usize {
+pub(crate) fn block_columns(terms: usize, dim: usize) -> usize {
     (terms + terms.max(4)).min(dim)
 }
 
 /// The deterministic start block X₀[j][t] = u(hash(t, j)) − ½ (s × p), orthonormalised.
-fn start_block(s: usize, p: usize) -> Vec<Vec<f64>> {
+pub(crate) fn start_block(s: usize, p: usize) -> Vec<Vec<f64>> {
     let start = (0..p)
         .map(|t| {
             (0..s)

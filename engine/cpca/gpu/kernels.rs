@@ -62,19 +62,14 @@ pub struct GramPush {
 }
 const _: () = assert!(size_of::<GramPush>() == 16);
 
-/// `power.comp`.
+/// `block_product.comp`: Y = A X, one step of the block power iteration.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
-pub struct PowerPush {
+pub struct BlockPush {
     pub dim: u32,
-    pub terms: u32,
-    pub active_terms: u32,
-    pub max_iterations: u32,
-    pub tolerance: f32,
-    /// 1: start from the vectors in the buffer (a later round), 0: from hashed vectors.
-    pub warm: u32,
+    pub columns: u32,
 }
-const _: () = assert!(size_of::<PowerPush>() == 24);
+const _: () = assert!(size_of::<BlockPush>() == 8);
 
 /// `project.comp`: mode 0 is U = A E, mode 1 is V = Aᵀ E.
 #[repr(C)]
@@ -106,7 +101,7 @@ pub struct Kernels {
     pub update_centres: ComputePipeline,
     pub gather: ComputePipeline,
     pub gram: ComputePipeline,
-    pub power: ComputePipeline,
+    pub block_product: ComputePipeline,
     pub project: ComputePipeline,
     pub balance: ComputePipeline,
 }
@@ -126,7 +121,12 @@ impl Kernels {
             )?,
             gather: pipeline::<GatherPush>(device, &shaders::GATHER_COMP, 3, "cpca gather")?,
             gram: pipeline::<GramPush>(device, &shaders::GRAM_COMP, 2, "cpca gram")?,
-            power: pipeline::<PowerPush>(device, &shaders::POWER_COMP, 3, "cpca power iteration")?,
+            block_product: pipeline::<BlockPush>(
+                device,
+                &shaders::BLOCK_PRODUCT_COMP,
+                3,
+                "cpca block product",
+            )?,
             project: pipeline::<ProjectPush>(device, &shaders::PROJECT_COMP, 3, "cpca project")?,
             balance: pipeline::<BalancePush>(device, &shaders::BALANCE_COMP, 2, "cpca balance")?,
         })

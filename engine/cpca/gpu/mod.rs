@@ -9,8 +9,8 @@
 //! | centre update | `update_centres.comp` | per-cluster sums over a row list sorted by cluster, Kahan in f32, no atomics |
 //! | cluster matrix | `gather.comp` | one channel of a cluster's rows into a dense chunk |
 //! | Gram | `gram.comp` | GᵀG (m_i ≥ n, summed over chunks) or GGᵀ (m_i < n), tiled |
-//! | power iteration | `power.comp` | rank-k basis with projection deflation (Gram–Schmidt twice per step), one workgroup per (cluster, channel) |
-//! | Rayleigh–Ritz | host, f64 | the CPU's step on the read-back Gram matrix and basis: BᵀAB diagonalised, basis rotated, terms by energy |
+//! | block power iteration | `block_product.comp` | Y = A X for the block of k_i + max(k_i, 4) vectors, one invocation per element, sums in index order |
+//! | Rayleigh–Ritz, orthonormalisation, convergence | host, f64 | the CPU's code (`cpca::cpu::subspace`) on X and the read-back Y: XᵀY diagonalised, Y Q orthonormalised, the CPU's stopping rule |
 //! | U and V | `project.comp` | the other factor: U = G E or V = Gᵀ E |
 //! | κ balancing | `balance.comp` | max\|u\| = max\|v\| per term |
 //!
@@ -34,18 +34,21 @@
 //! **Differences from the f64 CPU specification.** Everything on the GPU is f32: the mean is
 //! a tree sum in f32, distances are f32 direct sums, so rows whose two nearest centres are
 //! within f32 rounding of each other may be assigned differently from the CPU; centre sums
-//! use Kahan summation (close to f64); Gram matrices use blocked f32 sums. The power
-//! iteration stops at a relative Rayleigh-quotient change of max(`power_tolerance`,
-//! [`F32_POWER_TOLERANCE`]), since f32 cannot resolve less; it runs in rounds, each followed
-//! by the host's Rayleigh–Ritz step and restarted warm from its basis, until the captured
-//! energy converges by the CPU's rule, with the noise floor of an f32 Gram matrix (on a flat
-//! spectrum one round stalled 9% above the CPU's error on a preview bake; the rounds bring it
-//! within 1%). The method is the CPU's: the basis is re-orthonormalised in f64 on the host and
-//! rotated by the same Rayleigh–Ritz step (`cpca::cpu::subspace`, on the f32 Gram matrix,
-//! whose Ritz values also give the captured energy), so the terms come out in decreasing
-//! energy and UVᵀ is an orthogonal projection of G up to f32 rounding. The eigenvector
-//! signs are those the iteration converged to. At least one assignment is made even with
-//! `max_iterations` = 0.
+//! use Kahan summation (close to f64); Gram matrices and the products A X use blocked f32
+//! sums. The PCA is the CPU's method step for step (`pca.rs`): the same start block, the same
+//! k_i + max(k_i, 4) vectors, the same Rayleigh–Ritz step and Gram–Schmidt in f64 on the host,
+//! the same stopping rule with the noise floor of an f32 Gram matrix (√s·ε₃₂·trace A) and the
+//! same step cap (`max_power_iterations`), which, when reached, is a warning naming the shape,
+//! cluster and channel ([`GpuReport::warnings`]). So UVᵀ is an orthogonal projection of G up
+//! to f32 rounding, the terms come out in decreasing energy, and the Eq. 2.4 errors agree with
+//! the CPU's to the f32 rounding of the Gram matrix (the `cpca_parity` and `cpca_backends`
+//! tests). At least one assignment is made even with `max_iterations` = 0.
+//!
+//! **Determinism.** The same input gives the same output, bit for bit, on the same device and
+//! driver: every sum runs in a fixed order (tree reductions of fixed shape, per-element loops
+//! in index order, centre sums in row order over a row list sorted on the host), no shader
+//! uses atomics, every start vector and seed comes from the host, and the host's steps are
+//! sequential (faer with `Par::Seq`).
 #![forbid(unsafe_code)]
 
 mod kernels;
@@ -58,14 +61,11 @@ use crate::gpu::{Binding, Buffer, BufferDesc, Device, Recorder};
 use crate::shader_constants::{CPCA_LOCAL_SIZE_1D, CPCA_TILE};
 use anyhow::{bail, Context, Result};
 use kernels::{Kernels, RowPush};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 use timing::{Marks, StageTimes};
-
-/// The smallest relative Rayleigh-quotient change the f32 power iteration stops at.
-pub const F32_POWER_TOLERANCE: f64 = 1e-6;
 
 /// Most workgroups along one dispatch dimension that every Vulkan device supports.
 const MAX_GROUPS: usize = 65535;
@@ -97,6 +97,11 @@ pub struct GpuReport {
     pub iterations: usize,
     /// k-means objective Σ min-distance² after each assignment.
     pub objective_history: Vec<f64>,
+    /// Block power iterations (one product A·X each) over all clusters and channels.
+    pub power_iterations: usize,
+    /// What the caller should tell the user: a cluster's iteration that reached its step cap
+    /// (naming the shape, cluster and channel).
+    pub warnings: Vec<String>,
 }
 
 /// Compresses `matrix` with `params` on `device` ([`GpuLimits::default`]).
@@ -140,6 +145,10 @@ pub(crate) struct Job<'m> {
     /// Rows per gathered cluster chunk (a multiple of `CPCA_TILE`).
     pub chunk_rows: usize,
     pub times: RefCell<StageTimes>,
+    /// Block power iterations run so far.
+    pub power_steps: Cell<usize>,
+    /// Warnings for [`GpuReport::warnings`].
+    pub warnings: RefCell<Vec<String>>,
     /// Set by Ctrl-C: the stages stop at their next iteration or cluster.
     pub cancel: &'m AtomicBool,
 }
@@ -219,6 +228,8 @@ fn compress_job(
         rows_per_piece,
         chunk_rows: (rows_per_piece / tile).max(1) * tile,
         times: RefCell::new(StageTimes::default()),
+        power_steps: Cell::new(0),
+        warnings: RefCell::new(Vec::new()),
         cancel,
     };
     let mean = mean_and_residual(&mut ctx).context("CPCA mean and residual")?;
@@ -247,6 +258,8 @@ fn compress_job(
         gpu_ms: times.gpu_ms,
         iterations: clustering.objective_history.len(),
         objective_history: clustering.objective_history,
+        power_iterations: ctx.power_steps.get(),
+        warnings: ctx.warnings.into_inner(),
     };
     Ok((compressed, report))
 }

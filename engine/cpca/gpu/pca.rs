@@ -1,16 +1,22 @@
 //! Per-cluster, per-channel rank-k factors on the GPU: gather the cluster's channel matrix
 //! chunk by chunk, Gram matrix (GᵀG summed over chunks when m_i ≥ n, else GGᵀ of the one
-//! chunk), power iteration with projection deflation; the host reads the Gram matrix and the
-//! basis back, re-orthonormalises the basis in f64 and applies the CPU's Rayleigh–Ritz step
-//! (terms in decreasing energy), uploads it; then the other factor by projection, κ
-//! balancing, and the host scatters U and V into the layouts of
-//! [`Compressed`](crate::cpca::Compressed). Two submissions per channel.
+//! chunk), then the CPU's **block power (subspace) iteration** (`cpca::cpu::pca`): a block of
+//! k_i + max(k_i, 4) vectors from the CPU's deterministic start block, each step's product
+//! Y = A X on the GPU (`block_product.comp`), the small steps on the host in f64 with the
+//! CPU's own code (`cpca::cpu::subspace`: the Rayleigh–Ritz step on XᵀY, Gram–Schmidt twice of
+//! Y Q in the Ritz order) until the CPU's convergence rule holds (with the noise floor of an
+//! f32 Gram matrix); a step cap that is reached is a warning naming the shape, cluster and
+//! channel ([`super::GpuReport::warnings`]), never silent. The basis X Q of the top k_i
+//! positive Ritz values is uploaded; then the other factor by projection, κ balancing, and
+//! the host scatters U and V into the layouts of [`Compressed`](crate::cpca::Compressed).
+//! One submission for the Gram matrix, one per step, one for the factors.
 
-use super::kernels::{BalancePush, GatherPush, GramPush, PowerPush, ProjectPush};
+use super::kernels::{BalancePush, BlockPush, GatherPush, GramPush, ProjectPush};
 use super::kmeans::RowLists;
 use super::timing::Marks;
-use super::{groups_1d, Job, F32_POWER_TOLERANCE, MAX_GROUPS};
-use crate::cpca::cpu::subspace::{matrix_of, orthonormalise, product, Convergence, Ritz};
+use super::{groups_1d, Job, MAX_GROUPS};
+use crate::cpca::cpu::pca::{block_columns, start_block};
+use crate::cpca::cpu::subspace::{columns_of, orthonormalise, product, Convergence, Ritz};
 use crate::gpu::{Binding, Buffer, Recorder};
 use crate::shader_constants::CPCA_TILE;
 use anyhow::{Context as _, Result};
@@ -73,6 +79,10 @@ struct Layout {
     chunk_rows: usize,
     /// Spans of cluster-list positions, one per chunk.
     chunks: Vec<(usize, usize)>,
+    /// k_i = min(k, s): the terms the cluster can have.
+    terms: usize,
+    /// Columns of the power iteration's block: the CPU's k_i + max(k_i, 4), at most s.
+    block: usize,
 }
 
 impl Layout {
@@ -84,10 +94,14 @@ impl Layout {
         } else {
             rows.min(ctx.chunk_rows)
         };
+        let dim = if by_rows { rows } else { n };
+        let terms = ctx.params.terms.min(dim);
         Self {
             rows,
             by_rows,
-            dim: if by_rows { rows } else { n },
+            dim,
+            terms,
+            block: block_columns(terms, dim),
             chunk_rows,
             chunks: (0..rows)
                 .step_by(chunk_rows)
@@ -107,9 +121,12 @@ struct ClusterBuffers {
     /// A chunk of the cluster's channel matrix: chunk rows × n.
     chunk: Buffer,
     gram: Buffer,
-    /// Eigenvectors, p × k: V (GᵀG) or U (GGᵀ).
+    /// The basis, dim × k: V (GᵀG) or U (GGᵀ).
     vectors: Buffer,
-    scratch: Buffer,
+    /// The block X of the power iteration, dim × (k_i + p).
+    block: Buffer,
+    /// Y = A X, dim × (k_i + p).
+    product: Buffer,
     /// The projected factor: U (m_i × k, GᵀG) or V (n × k, GGᵀ).
     projected: Buffer,
 }
@@ -123,7 +140,8 @@ impl ClusterBuffers {
             chunk: ctx.storage(layout.chunk_rows * n, &format!("{name} chunk"))?,
             gram: ctx.storage(dim * dim, &format!("{name} gram"))?,
             vectors: ctx.storage(dim * k, &format!("{name} eigenvectors"))?,
-            scratch: ctx.storage(dim, &format!("{name} power scratch"))?,
+            block: ctx.storage(dim * layout.block, &format!("{name} power block"))?,
+            product: ctx.storage(dim * layout.block, &format!("{name} power product"))?,
             projected: ctx.storage(projected_rows * k, &format!("{name} projected"))?,
         })
     }
@@ -238,48 +256,118 @@ struct ChannelStep<'s> {
 }
 
 impl ChannelStep<'_> {
-    /// The channel's rank-k basis (dim × k, zero columns after the terms found): rounds of
-    /// GPU power iteration, each followed by the host's Rayleigh–Ritz step and restarted warm
-    /// from its basis, until the captured energy converges by the CPU's rule (module docs of
-    /// `cpca::cpu::subspace`): single-vector iteration alone stops on each term's Rayleigh
-    /// quotient, which on a flat spectrum stalls far from the best subspace. The first round
-    /// shares its submission with the gather and the Gram matrix, which it reads back.
+    /// The channel's rank-k basis (dim × k, row-major, zero columns after the terms found)
+    /// by the CPU's block power iteration (module docs): the Gram matrix in one submission
+    /// (read back for its trace), then one submission per step, Y = A X.
     fn basis(&self) -> Result<Vec<f32>> {
-        let (ctx, buffers) = (self.ctx, self.buffers);
+        let (ctx, layout) = (self.ctx, self.layout);
         let marks = Marks::new(&ctx.device, "cpca pca")?;
         let mut rec = Recorder::new(&ctx.device, &self.name)?;
         marks.begin(&mut rec)?;
         self.record_gram(&mut rec)?;
         marks.stage(&mut rec, "gather + gram")?;
-        self.record_power(&mut rec, false)?;
-        marks.stage(&mut rec, "power iteration")?;
-        let gram_back = rec.readback_buffer(&buffers.gram)?;
-        let basis_back = rec.readback_buffer(&buffers.vectors)?;
+        let gram_back = rec.readback_buffer(&self.buffers.gram)?;
         marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
-        let gram = HostGram::new(
-            &bytemuck::pod_collect_to_vec(&gram_back.bytes()?),
-            self.layout.dim,
-        );
-        let k = ctx.params.terms;
-        let mut rotated = gram.rotated(&bytemuck::pod_collect_to_vec(&basis_back.bytes()?), k)?;
-        let mut convergence = Convergence::f32_gram(
-            ctx.params.power_tolerance,
-            gram.trace,
-            self.layout.dim,
-            MAX_POWER_ROUNDS,
-        );
-        while !convergence.stop(rotated.energy) {
-            let round = convergence.steps();
-            let mut rec = Recorder::new(&ctx.device, &format!("{} round {round}", self.name))?;
-            marks.begin(&mut rec)?;
-            rec.upload_buffer(&buffers.vectors, bytemuck::cast_slice(&rotated.basis))?;
-            self.record_power(&mut rec, true)?;
-            marks.stage(&mut rec, "power iteration")?;
-            let basis_back = rec.readback_buffer(&buffers.vectors)?;
-            marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
-            rotated = gram.rotated(&bytemuck::pod_collect_to_vec(&basis_back.bytes()?), k)?;
+        let gram: Vec<f32> = bytemuck::pod_collect_to_vec(&gram_back.bytes()?);
+        let (s, k) = (layout.dim, ctx.params.terms);
+        let trace: f64 = (0..s).map(|i| f64::from(gram[i * s + i])).sum();
+        let mut out = vec![0f32; s * k];
+        if layout.terms == 0 || trace <= 0.0 {
+            return Ok(out);
         }
-        Ok(rotated.basis)
+        let cap = ctx.params.max_power_iterations.max(1);
+        // The cap is ours, so that reaching it can be told from converging.
+        let mut convergence =
+            Convergence::f32_gram(ctx.params.power_tolerance, trace, s, usize::MAX);
+        let mut basis = start_block(s, layout.block);
+        loop {
+            let (x, ax) = self.product_step(&marks, &basis)?;
+            let ritz = Ritz::new(x.as_ref(), ax.as_ref(), Par::Seq)?;
+            let kept = layout.terms.min(ritz.values.len());
+            let converged = convergence.stop(ritz.values[..kept].iter().sum());
+            if converged || convergence.steps() >= cap {
+                if !converged {
+                    self.warn_cap(cap);
+                }
+                let found = ritz.values[..kept].iter().take_while(|&&v| v > 0.0).count();
+                let b = product(x.as_ref(), ritz.rotation.subcols(0, found), Par::Seq);
+                for t in 0..found {
+                    for i in 0..s {
+                        out[i * k + t] = b[(i, t)] as f32;
+                    }
+                }
+                ctx.power_steps
+                    .set(ctx.power_steps.get() + convergence.steps());
+                return Ok(out);
+            }
+            // The next block: A·X in the Ritz order (A·X·Q), as the CPU does.
+            basis = orthonormalise(columns_of(
+                product(ax.as_ref(), ritz.rotation.as_ref(), Par::Seq).as_ref(),
+            ));
+            if basis.is_empty() {
+                ctx.power_steps
+                    .set(ctx.power_steps.get() + convergence.steps());
+                return Ok(out);
+            }
+        }
+    }
+
+    /// One step's product on the GPU: uploads the block (`basis`, rounded to f32), returns X
+    /// as uploaded and Y = A X, both in f64 (dim × columns).
+    fn product_step(&self, marks: &Marks, basis: &[Vec<f64>]) -> Result<(Mat<f64>, Mat<f64>)> {
+        let (ctx, buffers) = (self.ctx, self.buffers);
+        let (s, p) = (self.layout.dim, basis.len());
+        // The buffers hold the full block; a block that lost columns (A's range exhausted)
+        // uses their start, dim × p.
+        let mut x32 = vec![0f32; s * self.layout.block];
+        for (t, column) in basis.iter().enumerate() {
+            for (i, &v) in column.iter().enumerate() {
+                x32[i * p + t] = v as f32;
+            }
+        }
+        let mut rec = Recorder::new(&ctx.device, &format!("{} power step", self.name))?;
+        marks.begin(&mut rec)?;
+        rec.upload_buffer(&buffers.block, bytemuck::cast_slice(&x32))?;
+        let push = BlockPush {
+            dim: s as u32,
+            columns: p as u32,
+        };
+        rec.dispatch(
+            &ctx.kernels.block_product,
+            &[
+                Binding::storage_read(&buffers.gram),
+                Binding::storage_read(&buffers.block),
+                Binding::storage_write(&buffers.product),
+            ],
+            bytemuck::bytes_of(&push),
+            [groups_1d(s), p as u32, 1],
+        )?;
+        marks.stage(&mut rec, "power iteration (A X)")?;
+        let y_back = rec.readback_buffer(&buffers.product)?;
+        marks.submit(&ctx.device, rec, "pca", &ctx.times)?;
+        let y_bytes = y_back.bytes()?;
+        let y_bytes = y_bytes
+            .get(..s * p * 4)
+            .context("the power product's read-back is shorter than its block")?;
+        let y32: Vec<f32> = bytemuck::pod_collect_to_vec(y_bytes);
+        let x = Mat::<f64>::from_fn(s, p, |i, t| f64::from(x32[i * p + t]));
+        let y = Mat::<f64>::from_fn(s, p, |i, t| f64::from(y32[i * p + t]));
+        Ok((x, y))
+    }
+
+    /// Records that this channel's iteration stopped at its step cap before converging.
+    fn warn_cap(&self, cap: usize) {
+        let ctx = self.ctx;
+        ctx.warnings.borrow_mut().push(format!(
+            "shape {:?}, cluster {}, channel {}: the block power iteration reached its cap of {cap}              steps before converging ({} × {} Gram matrix, {} vectors for {} terms); its error may              exceed the CPU backend's",
+            ctx.matrix.name,
+            self.job.cluster,
+            self.channel,
+            self.layout.dim,
+            self.layout.dim,
+            self.layout.block,
+            self.layout.terms
+        ));
     }
 
     /// U and V from the channel's `basis`: the other factor by projection, κ balancing, read
@@ -329,31 +417,6 @@ impl ChannelStep<'_> {
             )?;
         }
         Ok(())
-    }
-
-    /// One round of power iteration with projection deflation on the Gram matrix, from
-    /// hashed vectors or (`warm`) from the basis in `vectors`.
-    fn record_power<'a>(&'a self, rec: &mut Recorder<'a>, warm: bool) -> Result<()> {
-        let (ctx, buffers) = (self.ctx, self.buffers);
-        let (n, k) = (ctx.matrix.columns, ctx.params.terms);
-        let push = PowerPush {
-            dim: self.layout.dim as u32,
-            terms: k as u32,
-            active_terms: k.min(self.layout.rows).min(n) as u32,
-            max_iterations: ctx.params.max_power_iterations as u32,
-            tolerance: ctx.params.power_tolerance.max(F32_POWER_TOLERANCE) as f32,
-            warm: u32::from(warm),
-        };
-        rec.dispatch(
-            &ctx.kernels.power,
-            &[
-                Binding::storage_read(&buffers.gram),
-                Binding::storage_read_write(&buffers.vectors),
-                Binding::storage_read_write(&buffers.scratch),
-            ],
-            bytemuck::bytes_of(&push),
-            [1, 1, 1],
-        )
     }
 
     /// The other factor, U = G E or V = Gᵀ E, chunk by chunk (a single chunk is still in
@@ -415,55 +478,4 @@ impl ChannelStep<'_> {
 struct Factors {
     u: Vec<f32>,
     v: Vec<f32>,
-}
-
-/// Rounds of GPU power iteration + host Rayleigh–Ritz per cluster and channel at most.
-const MAX_POWER_ROUNDS: usize = 64;
-
-/// The read-back f32 Gram matrix of one channel, in f64 on the host.
-struct HostGram {
-    a: Mat<f64>,
-    /// trace(A): the channel's error with no terms.
-    trace: f64,
-}
-
-/// A basis after the host's Rayleigh–Ritz step and the energy it captures.
-struct Rotated {
-    /// dim × k (row-major, zero columns after the terms found), as `vectors` holds it.
-    basis: Vec<f32>,
-    /// E = Σ θ_t: trace − E is the channel's Eq. 2.4 error.
-    energy: f64,
-}
-
-impl HostGram {
-    fn new(gram: &[f32], dim: usize) -> Self {
-        let a = Mat::<f64>::from_fn(dim, dim, |i, j| f64::from(gram[i * dim + j]));
-        let trace = (0..dim).map(|i| a[(i, i)]).sum();
-        Self { a, trace }
-    }
-
-    /// The power iteration's basis (`vectors`, dim × k, zero columns after the terms found)
-    /// after the CPU's Rayleigh–Ritz step, in f64: the columns found are re-orthonormalised
-    /// by Gram–Schmidt, twice (columns that vanish are dropped), then rotated by the
-    /// eigenvectors of BᵀAB, eigenvalues descending. Same layout; missing terms stay zero.
-    fn rotated(&self, vectors: &[f32], k: usize) -> Result<Rotated> {
-        let dim = self.a.nrows();
-        let columns = (0..k)
-            .map(|t| (0..dim).map(|i| f64::from(vectors[i * k + t])).collect())
-            .collect();
-        let x = matrix_of(&orthonormalise(columns), dim);
-        let ax = product(self.a.as_ref(), x.as_ref(), Par::Seq);
-        let ritz = Ritz::new(x.as_ref(), ax.as_ref(), Par::Seq)?;
-        let b = product(x.as_ref(), ritz.rotation.as_ref(), Par::Seq);
-        let mut basis = vec![0f32; dim * k];
-        for t in 0..b.ncols() {
-            for i in 0..dim {
-                basis[i * k + t] = b[(i, t)] as f32;
-            }
-        }
-        Ok(Rotated {
-            basis,
-            energy: ritz.values.iter().sum(),
-        })
-    }
 }
