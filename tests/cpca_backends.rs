@@ -31,7 +31,7 @@ fn low_rank(m: usize, n: usize, rank: usize, seed: u64) -> Vec<f32> {
             .map(|t| rng.float(-1.0, 1.0) / ((t + 1) * (t + 1)) as f32)
             .collect();
         for i in 0..n * 3 {
-            let v: f32 = (0..rank).map(|t| weights[t] * patterns[t][i]).sum();
+            let v: f32 = weights.iter().zip(&patterns).map(|(w, p)| w * p[i]).sum();
             data.push(offset + v + 1e-3 * rng.float(-1.0, 1.0));
         }
     }

@@ -489,6 +489,17 @@ fn fit_shapes(
         .collect()
 }
 
+/// Notes or warnings as (shape name, text).
+type Notes = Vec<(String, String)>;
+
+/// One shape's compression on a backend: the maps, the stage times and the backend's
+/// warnings.
+struct BackendRun {
+    compressed: Compressed,
+    stage_seconds: Vec<(String, f64)>,
+    warnings: Vec<String>,
+}
+
 /// What compressing the shapes of one file shares.
 struct Job<'a> {
     reader: &'a RawReader,
@@ -506,10 +517,7 @@ struct Job<'a> {
 impl Job<'_> {
     /// Every shape with its fitted k and η, in order, and the backend's warnings as (shape
     /// name, warning); an error once `cancel` is set.
-    fn compress_all(
-        &self,
-        fits: &[CompressionFit],
-    ) -> Result<(Vec<SlfShape>, Vec<(String, String)>)> {
+    fn compress_all(&self, fits: &[CompressionFit]) -> Result<(Vec<SlfShape>, Notes)> {
         let header = self.reader.header();
         let count = header.shapes.len();
         let mut shapes = Vec::with_capacity(count);
@@ -576,31 +584,35 @@ impl Job<'_> {
                 fit.compression.clusters as usize,
             )
         };
-        let (compressed, stage_seconds, warnings) = self.run_backend(&matrix, &params)?;
+        let run = self.run_backend(&matrix, &params)?;
         let shape = SlfShape {
-            info: CompressedShapeInfo::of(info, &compressed),
-            figures: self.figures(&matrix, &compressed, stage_seconds),
-            data: compressed,
+            info: CompressedShapeInfo::of(info, &run.compressed),
+            figures: self.figures(&matrix, &run.compressed, run.stage_seconds),
+            data: run.compressed,
         };
-        Ok((shape, warnings))
+        Ok((shape, run.warnings))
     }
 
     /// The CPCA of `matrix` on the chosen backend, with its stage times and warnings.
-    fn run_backend(
-        &self,
-        matrix: &ShapeMatrix,
-        params: &CpcaParams,
-    ) -> Result<(Compressed, Vec<(String, f64)>, Vec<String>)> {
+    fn run_backend(&self, matrix: &ShapeMatrix, params: &CpcaParams) -> Result<BackendRun> {
         let named =
             |stages: &[(&str, f64)]| stages.iter().map(|(s, t)| (s.to_string(), *t)).collect();
         match self.device {
             None => {
                 let (c, report) = cpca::cpu::compress_until(matrix, params, self.cancel)?;
-                Ok((c, named(&report.stage_seconds), Vec::new()))
+                Ok(BackendRun {
+                    compressed: c,
+                    stage_seconds: named(&report.stage_seconds),
+                    warnings: Vec::new(),
+                })
             }
             Some(device) => {
                 let (c, report) = cpca::gpu::compress_until(device, matrix, params, self.cancel)?;
-                Ok((c, named(&report.stage_seconds), report.warnings))
+                Ok(BackendRun {
+                    compressed: c,
+                    stage_seconds: named(&report.stage_seconds),
+                    warnings: report.warnings,
+                })
             }
         }
     }
