@@ -1,8 +1,8 @@
 //! The Vulkan compute CPCA against the CPU specification on the same input (lavapipe in CI):
 //! the same cluster ids except on exact ties, reconstructions within 1e-4 relative, and a
 //! non-increasing k-means objective on the GPU; on poorly separated data with close singular
-//! values, the same Eq. 2.4 error and the same truncated errors (same method: projection
-//! deflation and Rayleigh–Ritz).
+//! values, the same Eq. 2.4 error and the same truncated errors (same method: the block power
+//! iteration of k + max(k, 4) vectors with Rayleigh–Ritz; `cpca_backends` compares real bakes).
 
 mod common;
 

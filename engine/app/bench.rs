@@ -28,7 +28,7 @@ use crate::bench::rd::{rd_benchmark, report_only as rd_report_only, RdParams};
 use crate::bench::stages::{stages_benchmark, StagesParams};
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
-use crate::pipeline::{Backend, SlfKey, DEFAULT_SEED};
+use crate::pipeline::{choose_backend, Backend, BackendRequest, SlfKey, DEFAULT_SEED};
 use crate::scene::Scene;
 use crate::slf::compressed::SlfReader;
 use crate::viewer::{self, ViewerDesc, ViewerInput};
@@ -284,9 +284,10 @@ pub struct AccuracyArgs {
     /// and/or the one-at-a-time sweeps around the base; the three phases when absent.
     #[arg(long, value_delimiter = ',', value_parser = PossibleValuesParser::new(SWEEPS))]
     pub sweeps: Option<Vec<String>>,
-    /// Compression backend.
-    #[arg(long, value_enum, default_value = "cpu")]
-    pub compress: Backend,
+    /// Compression backend: `auto` is Vulkan compute on a GPU and the CPU backend on a CPU
+    /// device such as lavapipe (it prints which and why).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub compress: BackendRequest,
     /// Frame timing.
     #[arg(long, value_enum, default_value = "auto")]
     pub frame: FrameTiming,
@@ -357,12 +358,9 @@ fn check_accuracy_args(args: &AccuracyArgs) -> Result<()> {
 /// The sweep's parameters: the base setting, the truth, the backends (the GPU's device opened
 /// once for both, the frame timing falling back to the CPU under `auto`).
 fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
-    let compress_device = match args.compress {
-        Backend::Cpu => None,
-        Backend::Gpu => {
-            Some(Device::open_default().context("--compress gpu needs a Vulkan device")?)
-        }
-    };
+    let compress = choose_backend(args.compress).context("bench accuracy --compress")?;
+    eprintln!("{}", compress.line("bench accuracy: compress"));
+    let compress_device = compress.device.clone();
     let (frame, device) = match (args.frame, compress_device) {
         (FrameTiming::Cpu, device) => (Backend::Cpu, device),
         (_, Some(device)) => (Backend::Gpu, Some(device)),
@@ -391,7 +389,7 @@ fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
         },
         budget_seconds: args.budget_minutes.map(|m| m * 60.0),
         sweeps: args.sweeps.clone(),
-        compress: args.compress,
+        compress: compress.backend,
         frame,
         device,
         frame_size: [args.frame_width, args.frame_height],
