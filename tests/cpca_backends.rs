@@ -223,3 +223,38 @@ fn slfvk_compress_chooses_its_backend_by_the_device() {
     let cpu = run(Some("cpu"), "cpu.slf");
     assert!(cpu.contains("compress: CPU backend (asked for)"), "{cpu}");
 }
+
+#[test]
+fn bench_cpca_on_the_gpu_backend_prints_each_stages_gpu_time() {
+    let test = "bench_cpca_on_the_gpu_backend_prints_each_stages_gpu_time";
+    let Some(gpu) = common::gpu(test) else {
+        return;
+    };
+    let cpu_device = gpu.device.adapter().device_type == DeviceType::Cpu;
+    let timestamps = gpu.device.adapter().timestamp_period_ns.is_some();
+    gpu.finish();
+    let output = Command::new(env!("CARGO_BIN_EXE_slfvk"))
+        .args(["bench", "cpca", "--backend", "gpu", "--rows", "512"])
+        .args(["--columns", "48", "--terms", "3", "--clusters", "4"])
+        .env("SLFVK_VALIDATION", common::child_validation())
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr),
+    );
+    assert!(output.status.success(), "{stdout}\n{stderr}");
+    for needle in [
+        "k-means assignment",
+        "pca",
+        "block power iterations",
+        "Eq. 2.4 error",
+    ] {
+        assert!(stdout.contains(needle), "missing {needle:?}:\n{stdout}");
+    }
+    if timestamps {
+        assert!(stdout.contains("GPU ms per stage (timestamps)"), "{stdout}");
+        assert!(stdout.contains("power iteration (A X)"), "{stdout}");
+    }
+    assert_eq!(stdout.contains("is a CPU device"), cpu_device, "{stdout}");
+}

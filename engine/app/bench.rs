@@ -20,6 +20,7 @@ use crate::bench::accuracy::truth::TruthDesc;
 use crate::bench::accuracy::{run_accuracy, AccuracyParams};
 use crate::bench::chain::{chain_benchmark, ChainParams};
 use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
+use crate::bench::cpca_gpu::gpu_cpca_benchmark;
 use crate::bench::fps::{fps_of_slf, FpsParams};
 use crate::bench::highlight::{highlight_benchmark, FieldFiles, HighlightParams};
 use crate::bench::paths::paths_benchmark;
@@ -110,9 +111,14 @@ pub struct CpcaBenchArgs {
     /// Clusters η (default 256).
     #[arg(long)]
     pub clusters: Option<usize>,
+    /// `cpu`: the CPU stages beside their anchors; `gpu`: the GPU backend's stages with their
+    /// GPU times (on lavapipe they measure the CPU).
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub backend: Backend,
 }
 
-/// `slfvk bench cpca`: the CPU compression stages on a synthetic glossy SLF matrix.
+/// `slfvk bench cpca`: the compression stages on a synthetic glossy SLF matrix, on the CPU
+/// (beside their anchors) or the GPU backend (with GPU times).
 pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
     let mut params = CpcaBenchParams::default();
     params.rows = args.rows.unwrap_or(params.rows);
@@ -134,7 +140,15 @@ pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
         .iter()
         .map(|n| format!("warning: {n}\n"))
         .collect();
-    Ok(format!("{warnings}{}\n", cpca_benchmark(&params)?))
+    let report = match args.backend {
+        Backend::Cpu => cpca_benchmark(&params)?.to_string(),
+        Backend::Gpu => {
+            let device =
+                Device::open_default().context("bench cpca --backend gpu needs a Vulkan device")?;
+            gpu_cpca_benchmark(&params, &device)?.to_string()
+        }
+    };
+    Ok(format!("{warnings}{report}\n"))
 }
 
 /// Refuses sizes no matrix can have, or one too large for memory, naming the flags.

@@ -13,6 +13,7 @@
 pub mod accuracy;
 pub mod chain;
 pub mod cpca;
+pub mod cpca_gpu;
 pub mod fps;
 pub mod highlight;
 pub mod paths;
