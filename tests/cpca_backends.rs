@@ -258,3 +258,32 @@ fn bench_cpca_on_the_gpu_backend_prints_each_stages_gpu_time() {
     }
     assert_eq!(stdout.contains("is a CPU device"), cpu_device, "{stdout}");
 }
+
+#[test]
+fn a_power_iteration_stopped_by_its_cap_is_a_warning_naming_the_cluster() {
+    let Some(gpu) = common::gpu("a_power_iteration_stopped_by_its_cap_is_a_warning") else {
+        return;
+    };
+    let data = low_rank(64, 24, 8, 5);
+    let matrix = ShapeMatrix {
+        name: "capped",
+        rows: 64,
+        columns: 24,
+        data: &data,
+    };
+    let params = CpcaParams {
+        max_power_iterations: 1,
+        ..CpcaParams::new(3, 2)
+    };
+    let (_, report) = cpca::gpu::compress(&gpu.device, &matrix, &params).unwrap();
+    assert!(!report.warnings.is_empty(), "no warning at a cap of 1 step");
+    for warning in &report.warnings {
+        assert!(
+            warning.contains("shape \"capped\", cluster ")
+                && warning.contains(", channel ")
+                && warning.contains("cap of 1 steps"),
+            "{warning}"
+        );
+    }
+    gpu.finish();
+}

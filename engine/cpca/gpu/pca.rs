@@ -359,7 +359,9 @@ impl ChannelStep<'_> {
     fn warn_cap(&self, cap: usize) {
         let ctx = self.ctx;
         ctx.warnings.borrow_mut().push(format!(
-            "shape {:?}, cluster {}, channel {}: the block power iteration reached its cap of {cap}              steps before converging ({} × {} Gram matrix, {} vectors for {} terms); its error may              exceed the CPU backend's",
+            "shape {:?}, cluster {}, channel {}: the block power iteration reached its cap of {cap} \
+             steps before converging ({} × {} Gram matrix, {} vectors for {} terms); its error \
+             may exceed the CPU backend's",
             ctx.matrix.name,
             self.job.cluster,
             self.channel,
