@@ -20,6 +20,7 @@ use crate::bench::accuracy::truth::TruthDesc;
 use crate::bench::accuracy::{run_accuracy, AccuracyParams};
 use crate::bench::chain::{chain_benchmark, ChainParams};
 use crate::bench::cpca::{cpca_benchmark, CpcaBenchParams};
+use crate::bench::cpca_gpu::gpu_cpca_benchmark;
 use crate::bench::fps::{
     fps_of_slf, write_synthetic_slf, FpsParams, SyntheticMaps, DEFAULT_COPY_MIB, DEFAULT_IN_FLIGHT,
 };
@@ -30,7 +31,7 @@ use crate::bench::rd::{rd_benchmark, report_only as rd_report_only, RdParams};
 use crate::bench::stages::{stages_benchmark, StagesParams};
 use crate::files::write_bytes_atomically;
 use crate::gpu::Device;
-use crate::pipeline::{Backend, SlfKey, DEFAULT_SEED};
+use crate::pipeline::{choose_backend, Backend, BackendRequest, SlfKey, DEFAULT_SEED};
 use crate::scene::Scene;
 use crate::slf::compressed::{Precision, SlfReader};
 use crate::viewer::{self, ViewerDesc, ViewerInput};
@@ -112,9 +113,14 @@ pub struct CpcaBenchArgs {
     /// Clusters η (default 256).
     #[arg(long)]
     pub clusters: Option<usize>,
+    /// `cpu`: the CPU stages beside their anchors; `gpu`: the GPU backend's stages with their
+    /// GPU times (on lavapipe they measure the CPU).
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub backend: Backend,
 }
 
-/// `slfvk bench cpca`: the CPU compression stages on a synthetic glossy SLF matrix.
+/// `slfvk bench cpca`: the compression stages on a synthetic glossy SLF matrix, on the CPU
+/// (beside their anchors) or the GPU backend (with GPU times).
 pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
     let mut params = CpcaBenchParams::default();
     params.rows = args.rows.unwrap_or(params.rows);
@@ -136,7 +142,15 @@ pub fn bench_cpca_command(args: &CpcaBenchArgs) -> Result<String> {
         .iter()
         .map(|n| format!("warning: {n}\n"))
         .collect();
-    Ok(format!("{warnings}{}\n", cpca_benchmark(&params)?))
+    let report = match args.backend {
+        Backend::Cpu => cpca_benchmark(&params)?.to_string(),
+        Backend::Gpu => {
+            let device =
+                Device::open_default().context("bench cpca --backend gpu needs a Vulkan device")?;
+            gpu_cpca_benchmark(&params, &device)?.to_string()
+        }
+    };
+    Ok(format!("{warnings}{report}\n"))
 }
 
 /// Refuses sizes no matrix can have, or one too large for memory, naming the flags.
@@ -356,9 +370,10 @@ pub struct AccuracyArgs {
     /// and/or the one-at-a-time sweeps around the base; the three phases when absent.
     #[arg(long, value_delimiter = ',', value_parser = PossibleValuesParser::new(SWEEPS))]
     pub sweeps: Option<Vec<String>>,
-    /// Compression backend.
-    #[arg(long, value_enum, default_value = "cpu")]
-    pub compress: Backend,
+    /// Compression backend: `auto` is Vulkan compute on a GPU and the CPU backend on a CPU
+    /// device such as lavapipe (it prints which and why).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub compress: BackendRequest,
     /// Frame timing.
     #[arg(long, value_enum, default_value = "auto")]
     pub frame: FrameTiming,
@@ -429,12 +444,9 @@ fn check_accuracy_args(args: &AccuracyArgs) -> Result<()> {
 /// The sweep's parameters: the base setting, the truth, the backends (the GPU's device opened
 /// once for both, the frame timing falling back to the CPU under `auto`).
 fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
-    let compress_device = match args.compress {
-        Backend::Cpu => None,
-        Backend::Gpu => {
-            Some(Device::open_default().context("--compress gpu needs a Vulkan device")?)
-        }
-    };
+    let compress = choose_backend(args.compress).context("bench accuracy --compress")?;
+    eprintln!("{}", compress.line("bench accuracy: compress"));
+    let compress_device = compress.device.clone();
     let (frame, device) = match (args.frame, compress_device) {
         (FrameTiming::Cpu, device) => (Backend::Cpu, device),
         (_, Some(device)) => (Backend::Gpu, Some(device)),
@@ -463,7 +475,7 @@ fn accuracy_params(args: &AccuracyArgs) -> Result<AccuracyParams> {
         },
         budget_seconds: args.budget_minutes.map(|m| m * 60.0),
         sweeps: args.sweeps.clone(),
-        compress: args.compress,
+        compress: compress.backend,
         frame,
         device,
         frame_size: [args.frame_width, args.frame_height],
