@@ -8,6 +8,7 @@
 #![allow(dead_code)] // each test target uses a different part of the harness
 
 pub mod bake;
+pub mod oracle;
 pub mod raw;
 pub mod seams;
 pub mod shapes;
