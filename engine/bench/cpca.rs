@@ -10,13 +10,16 @@
 //! uniform noise. Every value is a pure function of (seed, point, direction), so two runs
 //! measure the same work. Timings are printed, never asserted.
 //!
-//! Each stage is printed beside its anchor from issue 4, scaled to the size measured (the
-//! anchors were measured for 65536 × 2048 on this machine's 2 threads): the mean beside
-//! reading F once at 27 GB/s; a Lloyd step beside the faer Lloyd baseline (0.34 s per step
-//! for 65536 × 2048 single-channel rows and η = 256, so ≈ 1.0 s for RGB rows), scaled by
-//! m·3n·η; the PCA beside block power iteration for the top 8 of a whole 65536 × 2048 matrix
-//! (1.0 s), once per channel and scaled by m·n·k/8; k-means++ beside the issue's target of a
-//! few seconds. The aim is within 2× of each. Each stage's CPU time (all threads, from
+//! Each stage is printed beside its anchor: the mean beside reading F once at 27 GB/s; a
+//! Lloyd step beside the faer Lloyd baseline of issue 4 (0.34 s per step for 65536 × 2048
+//! single-channel rows and η = 256, so ≈ 1.0 s for RGB rows), scaled by m·3n·η; k-means++
+//! beside issue 18's target of 2 s. The PCA's anchor is **measured in the same run**, after
+//! the compression (so under the same load): faer block power iteration for the top k of the
+//! whole m × n matrix of each channel ([`block_power_anchor`]: [`ANCHOR_STEPS`] steps of
+//! X ← orth(Aᵀ(A X)), f32, faer's QR), the work issue 4 measured at ≈ 1.0 s per channel for
+//! 65536 × 2048 on this machine (it measures slower here: faer's products with k columns
+//! re-read A; that fixed figure, scaled by m·n·k, is printed beside it); the aim is the PCA
+//! within 2× of it. Each stage's CPU time (all threads, from
 //! `/proc`, 10 ms resolution) is printed beside its wall time, since the machine is shared:
 //! with t threads, wall ≈ CPU/t on a quiet machine.
 
@@ -24,9 +27,11 @@ use std::fmt;
 use std::time::Instant;
 
 use anyhow::Result;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 
-use crate::cpca::cpu::{compress, error_stats, CpuReport, ErrorStats};
+use crate::cpca::cpu::{compress, error_stats, process_cpu_seconds, CpuReport, ErrorStats};
 use crate::cpca::{CpcaParams, ShapeMatrix};
 use crate::math::{hash_words, unit_f32};
 
@@ -79,6 +84,75 @@ pub struct CpcaBenchReport {
     pub error_seconds: f64,
     /// Raw f32 bytes / seed Eq. 2.5 bytes in f32.
     pub compression_ratio: f64,
+    /// The PCA's anchor measured in this run ([`block_power_anchor`] on all three channels).
+    pub pca_anchor: Timed,
+}
+
+/// Wall and CPU seconds of one measured piece of work.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Timed {
+    pub seconds: f64,
+    /// `None` without `/proc`.
+    pub cpu_seconds: Option<f64>,
+}
+
+/// Steps of the PCA anchor's block power iteration.
+pub const ANCHOR_STEPS: usize = 10;
+
+/// The PCA's anchor (module docs): per channel of `data` (m × n × RGB), [`ANCHOR_STEPS`]
+/// steps of faer block power iteration X ← orth(Aᵀ(A X)) for the top `terms` directions of
+/// the whole channel A (m × n, f32; copying the channel out of the RGB rows is not timed).
+pub fn block_power_anchor(data: &[f32], rows: usize, columns: usize, terms: usize) -> Timed {
+    let mut total = Timed {
+        seconds: 0.0,
+        cpu_seconds: Some(0.0),
+    };
+    let terms = terms.min(columns).min(rows).max(1);
+    let mut channel = vec![0f32; rows * columns];
+    for c in 0..3 {
+        channel
+            .par_chunks_mut(columns)
+            .zip(data.par_chunks(columns * 3))
+            .for_each(|(out, row)| {
+                for (o, v) in out.iter_mut().zip(row.chunks_exact(3)) {
+                    *o = v[c];
+                }
+            });
+        let a = MatRef::from_row_major_slice(&channel, rows, columns);
+        let clock = Instant::now();
+        let cpu = process_cpu_seconds();
+        let mut x = Mat::<f32>::from_fn(columns, terms, |j, t| {
+            unit(&[0xA4C4_0B10, j as u64, t as u64]) - 0.5
+        });
+        let mut y = Mat::<f32>::zeros(rows, terms);
+        for _ in 0..ANCHOR_STEPS {
+            matmul(
+                y.as_mut(),
+                Accum::Replace,
+                a,
+                x.as_ref(),
+                1.0,
+                Par::rayon(0),
+            );
+            let mut z = Mat::<f32>::zeros(columns, terms);
+            matmul(
+                z.as_mut(),
+                Accum::Replace,
+                a.transpose(),
+                y.as_ref(),
+                1.0,
+                Par::rayon(0),
+            );
+            x = z.qr().compute_thin_Q();
+        }
+        std::hint::black_box(&x);
+        total.seconds += clock.elapsed().as_secs_f64();
+        total.cpu_seconds = total
+            .cpu_seconds
+            .zip(process_cpu_seconds().zip(cpu))
+            .map(|(sum, (now, then))| sum + now - then);
+    }
+    total
 }
 
 /// A glossy-SLF-like matrix (module docs), m × n × RGB row-major.
@@ -232,14 +306,18 @@ pub fn cpca_benchmark(params: &CpcaBenchParams) -> Result<CpcaBenchReport> {
             data: &data,
         };
         let (compressed, cpu) = compress(&matrix, &params.cpca)?;
+        let compression_ratio = (data.len() * 4) as f64 / compressed.memory_bytes(4) as f64;
         let clock = Instant::now();
         let error = error_stats(&matrix, &compressed);
         let error_seconds = clock.elapsed().as_secs_f64();
+        drop(compressed);
+        let pca_anchor = block_power_anchor(&data, params.rows, params.columns, params.cpca.terms);
         Ok(CpcaBenchReport {
+            pca_anchor,
             params: params.clone(),
             threads: rayon::current_num_threads(),
             generate_seconds,
-            compression_ratio: (data.len() * 4) as f64 / compressed.memory_bytes(4) as f64,
+            compression_ratio,
             cpu,
             error,
             error_seconds,
@@ -295,10 +373,13 @@ impl CpcaBenchReport {
                 let lloyd = (cpu.seconds("kmeans") - cpu.kmeans_init_seconds).max(0.0);
                 write!(
                     f,
-                    "  (k-means++ {:.3} s {} CPU-s, anchor a few s; {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
+                    "  (k-means++ {:.3} s {} CPU-s, anchor 2 s, {:.1} exact distances per row over its {} passes; \
+                     {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
                      screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
                     cpu.kmeans_init_seconds,
                     cpu_figure(cpu.kmeans_init_cpu_seconds),
+                    cpu.kmeans_init_exact_distances as f64 / p.rows.max(1) as f64,
+                    cpu.clusters,
                     cpu.iterations,
                     lloyd / cpu.iterations.max(1) as f64,
                     anchors.lloyd_step,
@@ -306,14 +387,27 @@ impl CpcaBenchReport {
                     cpu.exact_distances as f64 / (p.rows * cpu.iterations.max(1)) as f64
                 )
             }
-            "pca" => write!(
-                f,
-                "  (anchor {:.3} s; f64 Gram {:.1} GFLOP/s over the stage; {} block power iterations, {:.1} per cluster and channel)",
-                anchors.pca,
-                cpu.gram_flops / seconds.max(1e-12) / 1e9,
-                cpu.power_iterations,
-                cpu.power_iterations as f64 / (3 * cpu.clusters).max(1) as f64
-            ),
+            "pca" => {
+                let anchor = &self.pca_anchor;
+                write!(
+                    f,
+                    "  (anchor, this run: faer block power, top {} of each whole channel, {ANCHOR_STEPS} steps, \
+                     {:.3} s {} CPU-s, PCA / anchor {:.2}; issue 4's fixed anchor {:.3} s; f64 Gram {:.1} GFLOP/s over the stage; \
+                     {} block power iterations, {:.1} per cluster and channel; thread-seconds",
+                    p.cpca.terms,
+                    anchor.seconds,
+                    cpu_figure(anchor.cpu_seconds),
+                    seconds / anchor.seconds.max(1e-12),
+                    anchors.pca_fixed,
+                    cpu.gram_flops / seconds.max(1e-12) / 1e9,
+                    cpu.power_iterations,
+                    cpu.power_iterations as f64 / (3 * cpu.clusters).max(1) as f64
+                )?;
+                for (step, s) in &cpu.pca_step_seconds {
+                    write!(f, " {step} {s:.2}")?;
+                }
+                write!(f, ")")
+            }
             _ => Ok(()),
         }
     }
@@ -350,11 +444,14 @@ impl CpcaBenchReport {
     }
 }
 
-/// The issue's anchors (module docs), scaled to the size of one run.
+/// The fixed anchors (module docs), scaled to the size of one run.
 struct Anchors {
     read_once: f64,
     lloyd_step: f64,
-    pca: f64,
+    /// Issue 4's fixed PCA anchor (1.0 s per channel for 65536 × 2048, k = 8), scaled by
+    /// m·n·k: printed beside the one measured in the run, which is slower here (faer's skinny
+    /// products re-read A).
+    pca_fixed: f64,
 }
 
 impl Anchors {
@@ -364,7 +461,7 @@ impl Anchors {
         Anchors {
             read_once: m * n * 3.0 * 4.0 / 27e9,
             lloyd_step: 0.34 * (m * 3.0 * n * p.cpca.clusters as f64) / (full * 256.0),
-            pca: 3.0 * 1.0 * (m * n / full) * (p.cpca.terms as f64 / 8.0),
+            pca_fixed: 3.0 * (m * n / full) * (p.cpca.terms as f64 / 8.0),
         }
     }
 }

@@ -51,7 +51,7 @@ use crate::math::{hash_words, unit_f32};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Rows per block of the screening matrix product (block × η f32 distances in memory).
 const BLOCK_ROWS: usize = 4096;
@@ -65,6 +65,8 @@ pub(super) struct Clustering {
     pub init_seconds: f64,
     /// CPU seconds of the k-means++ initialisation (`None` without `/proc`).
     pub init_cpu_seconds: Option<f64>,
+    /// Exact distances the k-means++ passes evaluated (rows the bounds did not rule out).
+    pub init_exact_distances: usize,
     /// Lloyd assignment steps run (≥ 1).
     pub iterations: usize,
     /// J after each assignment step.
@@ -182,10 +184,22 @@ fn orthonormal_columns(z: &Mat<f32>) -> Vec<Vec<f64>> {
 /// centres. Rows the bounds of the module docs rule out are skipped, which does not change
 /// the result.
 pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64) -> Vec<usize> {
+    initial_centres_counted(values, width, clusters, seed).0
+}
+
+/// [`initial_centres`] and the number of exact distances its passes evaluated (the rows that
+/// neither bound ruled out, summed over the passes): what the seeding costs beyond the sketch.
+fn initial_centres_counted(
+    values: &[f32],
+    width: usize,
+    clusters: usize,
+    seed: u64,
+) -> (Vec<usize>, usize) {
     let rows = values.len() / width;
     if rows == 0 || clusters == 0 {
-        return Vec::new();
+        return (Vec::new(), 0);
     }
+    let evaluated = AtomicUsize::new(0);
     let row = |r: usize| &values[r * width..(r + 1) * width];
     let norms2: Vec<f64> = (0..rows)
         .into_par_iter()
@@ -194,7 +208,7 @@ pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64)
     let sketch = Sketch::new(values, width, &norms2);
     let mut chosen: Vec<usize> = Vec::new();
     let mut owner = vec![0u32; rows];
-    kmeans_plus_plus_batched(rows, clusters.min(rows), seed, |b, nearest| {
+    let centres = kmeans_plus_plus_batched(rows, clusters.min(rows), seed, |b, nearest| {
         let to_centres: Vec<f64> = chosen
             .par_iter()
             .map(|&q| distance2_f32(row(q), row(b)))
@@ -205,6 +219,7 @@ pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64)
             .zip(owner.par_chunks_mut(PASS_CHUNK))
             .enumerate()
             .for_each(|(chunk, (nearest, owner))| {
+                let mut exact = 0;
                 for (i, (d, o)) in nearest.iter_mut().zip(owner).enumerate() {
                     let r = chunk * PASS_CHUNK + i;
                     if d.is_finite() {
@@ -215,15 +230,18 @@ pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64)
                             continue;
                         }
                     }
+                    exact += 1;
                     let e = distance2_f32(row(r), row(b));
                     if e < *d {
                         *d = e;
                         *o = index;
                     }
                 }
+                evaluated.fetch_add(exact, Ordering::Relaxed);
             });
         chosen.push(b);
-    })
+    });
+    (centres, evaluated.into_inner())
 }
 
 /// Rows per parallel task of a k-means++ pass.
@@ -294,7 +312,8 @@ pub(super) fn cluster(
 ) -> Clustering {
     let clock = std::time::Instant::now();
     let cpu_clock = super::process_cpu_seconds();
-    let seeds = initial_centres(&residual.values, width, params.clusters, params.seed);
+    let (seeds, init_exact_distances) =
+        initial_centres_counted(&residual.values, width, params.clusters, params.seed);
     let init_seconds = clock.elapsed().as_secs_f64();
     let init_cpu_seconds = super::process_cpu_seconds()
         .zip(cpu_clock)
@@ -320,6 +339,7 @@ pub(super) fn cluster(
         clusters: lloyd.eta,
         init_seconds,
         init_cpu_seconds,
+        init_exact_distances,
         iterations: lloyd.iterations,
         objective_history: lloyd.history,
         distance_flops: lloyd.distance_flops,

@@ -53,6 +53,9 @@ pub struct CpuReport {
     pub kmeans_init_seconds: f64,
     /// CPU seconds of the k-means++ initialisation (`None` without `/proc`).
     pub kmeans_init_cpu_seconds: Option<f64>,
+    /// Exact distances the k-means++ passes evaluated: the rows that neither of its bounds
+    /// ruled out, summed over the η passes (at most m·η).
+    pub kmeans_init_exact_distances: usize,
     /// Lloyd assignment steps run (0 for a mean-only shape).
     pub iterations: usize,
     /// k-means objective Σ_r min_q ‖G_r − c_q‖² after each assignment step (non-increasing).
@@ -67,6 +70,10 @@ pub struct CpuReport {
     pub exact_distances: usize,
     /// Floating-point operations of the f64 Gram products.
     pub gram_flops: f64,
+    /// Thread-seconds of the PCA's steps per (cluster, channel) task, summed over the tasks:
+    /// "copy" (the f64 copy of the channel), "gram", "iteration" (block iteration with
+    /// Rayleigh–Ritz), "other side" (the product for U or V). Empty for a mean-only shape.
+    pub pca_step_seconds: Vec<(&'static str, f64)>,
 }
 
 impl CpuReport {
@@ -119,12 +126,15 @@ pub fn compress_until(
     let members = kmeans::members_of(&clustering.cluster_of, clustering.clusters);
     clock.stage("kmeans");
 
-    let factors = pca::factorise(&residual, matrix.columns, &members, params, cancel)
+    let mut factors = pca::factorise(&residual, matrix.columns, &members, params, cancel)
         .with_context(|| format!("shape {:?}: PCA", matrix.name))?;
     clock.stage("pca");
     interrupted(matrix, cancel, "PCA")?;
 
-    let (mut surface, mut view) = (factors.surface, factors.view);
+    let (mut surface, mut view) = (
+        std::mem::take(&mut factors.surface),
+        std::mem::take(&mut factors.view),
+    );
     let cluster_of = std::mem::take(&mut clustering.cluster_of);
     balance::balance(
         &mut surface,
@@ -146,12 +156,7 @@ pub fn compress_until(
         surface,
         view,
     };
-    let report = CpuReport::new(
-        clock,
-        clustering,
-        factors.power_iterations,
-        factors.gram_flops,
-    );
+    let report = CpuReport::new(clock, clustering, &factors);
     Ok((compressed, report))
 }
 
@@ -181,6 +186,7 @@ impl CpuReport {
             stage_cpu_seconds: clock.cpu_seconds,
             kmeans_init_seconds: 0.0,
             kmeans_init_cpu_seconds: Some(0.0),
+            kmeans_init_exact_distances: 0,
             iterations: 0,
             objective_history: Vec::new(),
             clusters: 1,
@@ -188,29 +194,31 @@ impl CpuReport {
             distance_flops: 0.0,
             exact_distances: 0,
             gram_flops: 0.0,
+            pca_step_seconds: Vec::new(),
         }
     }
 
     /// The report of a full compression from its stages' clock, its clustering and the PCA's
     /// counts.
-    fn new(
-        clock: StageClock,
-        clustering: kmeans::Clustering,
-        power_iterations: usize,
-        gram_flops: f64,
-    ) -> Self {
+    fn new(clock: StageClock, clustering: kmeans::Clustering, factors: &pca::Factors) -> Self {
         Self {
             stage_seconds: clock.seconds,
             stage_cpu_seconds: clock.cpu_seconds,
             kmeans_init_seconds: clustering.init_seconds,
             kmeans_init_cpu_seconds: clustering.init_cpu_seconds,
+            kmeans_init_exact_distances: clustering.init_exact_distances,
             iterations: clustering.iterations,
             objective_history: clustering.objective_history,
             clusters: clustering.clusters,
-            power_iterations,
+            power_iterations: factors.power_iterations,
             distance_flops: clustering.distance_flops,
             exact_distances: clustering.exact_distances,
-            gram_flops,
+            gram_flops: factors.gram_flops,
+            pca_step_seconds: pca::STEPS
+                .iter()
+                .copied()
+                .zip(factors.step_seconds)
+                .collect(),
         }
     }
 }
@@ -263,7 +271,7 @@ const PROC_TICKS_PER_S: f64 = 100.0;
 
 /// CPU seconds (user + system) of every thread of the process so far, from `/proc/self/stat`
 /// (fields 14 and 15, counted after the parenthesised command name, which may hold spaces).
-pub(super) fn process_cpu_seconds() -> Option<f64> {
+pub fn process_cpu_seconds() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     let after_name = &stat[stat.rfind(')')? + 1..];
     let mut fields = after_name.split_whitespace().skip(11);

@@ -29,6 +29,7 @@ use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 /// U (m × k × 3) and V (η × n × k × 3) before balancing.
 pub(super) struct Factors {
@@ -39,13 +40,20 @@ pub(super) struct Factors {
     /// Floating-point operations of the Gram products counted as full products: Σ 2·m_i·n·s
     /// (the lower triangle alone is about half).
     pub gram_flops: f64,
+    /// Thread-seconds of each step of [`STEPS`], summed over the tasks (with several tasks in
+    /// parallel they add up to more than the stage's wall time).
+    pub step_seconds: [f64; 4],
 }
+
+/// The steps of one task that [`Factors::step_seconds`] times.
+pub(super) const STEPS: [&str; 4] = ["copy", "gram", "iteration", "other side"];
 
 /// One cluster and channel: u (m_i × k_i, column-major), v (n × k_i, column-major).
 struct Task {
     u: Mat<f64>,
     v: Mat<f64>,
     iterations: usize,
+    seconds: [f64; 4],
 }
 
 impl Task {
@@ -55,6 +63,7 @@ impl Task {
             u: Mat::zeros(0, 0),
             v: Mat::zeros(columns, 0),
             iterations: 0,
+            seconds: [0.0; 4],
         }
     }
 }
@@ -111,8 +120,12 @@ fn assemble(
     let mut view = vec![0f32; members.len() * columns * k * 3];
     let mut power_iterations = 0;
     let mut gram_flops = 0f64;
+    let mut step_seconds = [0f64; 4];
     for (&(q, c), task) in tasks.iter().zip(results) {
         power_iterations += task.iterations;
+        for (total, s) in step_seconds.iter_mut().zip(task.seconds) {
+            *total += s;
+        }
         let mi = members[q].len();
         gram_flops += 2.0 * (mi * columns * mi.min(columns)) as f64;
         for t in 0..task.u.ncols() {
@@ -129,6 +142,7 @@ fn assemble(
         view,
         power_iterations,
         gram_flops,
+        step_seconds,
     }
 }
 
@@ -145,10 +159,14 @@ fn factorise_one(
     if members.is_empty() {
         return Ok(Task::empty(columns));
     }
+    let mut clock = StepClock::default();
     let gt = transposed_channel(residual, columns, members, channel);
+    clock.step(0);
     let wide = members.len() < columns;
     let gram = gram(gt.as_ref(), wide, par);
+    clock.step(1);
     let (b, iterations) = subspace_iteration(&gram, params.terms.min(gram.nrows()), params, par)?;
+    clock.step(2);
     // The other side: V = Gᵀ U when A = G Gᵀ, else U = G V.
     let (u, v) = if wide {
         let v = product(gt.as_ref(), b.as_ref(), par);
@@ -156,7 +174,36 @@ fn factorise_one(
     } else {
         (product(gt.transpose(), b.as_ref(), par), b)
     };
-    Ok(Task { u, v, iterations })
+    clock.step(3);
+    Ok(Task {
+        u,
+        v,
+        iterations,
+        seconds: clock.seconds,
+    })
+}
+
+/// Seconds of consecutive steps of one task.
+struct StepClock {
+    since: Instant,
+    seconds: [f64; 4],
+}
+
+impl Default for StepClock {
+    fn default() -> Self {
+        Self {
+            since: Instant::now(),
+            seconds: [0.0; 4],
+        }
+    }
+}
+
+impl StepClock {
+    /// Ends step `index` (begun at the previous step's end).
+    fn step(&mut self, index: usize) {
+        self.seconds[index] += self.since.elapsed().as_secs_f64();
+        self.since = Instant::now();
+    }
 }
 
 /// Gᵀ (n × m_i, column-major) of one cluster's channel in f64: each column is one member
