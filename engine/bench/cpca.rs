@@ -373,13 +373,14 @@ impl CpcaBenchReport {
                 let lloyd = (cpu.seconds("kmeans") - cpu.kmeans_init_seconds).max(0.0);
                 write!(
                     f,
-                    "  (k-means++ {:.3} s {} CPU-s, anchor 2 s, {:.1} exact distances per row over its {} passes; \
+                    "  (k-means++ {:.3} s {} CPU-s, anchor 2 s, {:.1} exact distances per row over its {} passes, {:.1} of them lowering D²; \
                      {} Lloyd steps, {:.3} s each, anchor {:.3} s; \
                      screening product {:.1} GFLOP/s over Lloyd; {:.2} exact distances per row and step)",
                     cpu.kmeans_init_seconds,
                     cpu_figure(cpu.kmeans_init_cpu_seconds),
                     cpu.kmeans_init_exact_distances as f64 / p.rows.max(1) as f64,
                     cpu.clusters,
+                    cpu.kmeans_init_lowered as f64 / p.rows.max(1) as f64,
                     cpu.iterations,
                     lloyd / cpu.iterations.max(1) as f64,
                     anchors.lloyd_step,

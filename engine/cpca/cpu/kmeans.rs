@@ -67,6 +67,8 @@ pub(super) struct Clustering {
     pub init_cpu_seconds: Option<f64>,
     /// Exact distances the k-means++ passes evaluated (rows the bounds did not rule out).
     pub init_exact_distances: usize,
+    /// Of those, the ones that lowered a row's D².
+    pub init_lowered: usize,
     /// Lloyd assignment steps run (≥ 1).
     pub iterations: usize,
     /// J after each assignment step.
@@ -187,19 +189,21 @@ pub fn initial_centres(values: &[f32], width: usize, clusters: usize, seed: u64)
     initial_centres_counted(values, width, clusters, seed).0
 }
 
-/// [`initial_centres`] and the number of exact distances its passes evaluated (the rows that
-/// neither bound ruled out, summed over the passes): what the seeding costs beyond the sketch.
+/// [`initial_centres`], the number of exact distances its passes evaluated (the rows that
+/// neither bound ruled out, summed over the passes: what the seeding costs beyond the
+/// sketch) and how many of them lowered D² (the evaluations no bound could have saved).
 fn initial_centres_counted(
     values: &[f32],
     width: usize,
     clusters: usize,
     seed: u64,
-) -> (Vec<usize>, usize) {
+) -> (Vec<usize>, usize, usize) {
     let rows = values.len() / width;
     if rows == 0 || clusters == 0 {
-        return (Vec::new(), 0);
+        return (Vec::new(), 0, 0);
     }
     let evaluated = AtomicUsize::new(0);
+    let lowered = AtomicUsize::new(0);
     let row = |r: usize| &values[r * width..(r + 1) * width];
     let norms2: Vec<f64> = (0..rows)
         .into_par_iter()
@@ -219,7 +223,7 @@ fn initial_centres_counted(
             .zip(owner.par_chunks_mut(PASS_CHUNK))
             .enumerate()
             .for_each(|(chunk, (nearest, owner))| {
-                let mut exact = 0;
+                let (mut exact, mut lower) = (0, 0);
                 for (i, (d, o)) in nearest.iter_mut().zip(owner).enumerate() {
                     let r = chunk * PASS_CHUNK + i;
                     if d.is_finite() {
@@ -235,13 +239,15 @@ fn initial_centres_counted(
                     if e < *d {
                         *d = e;
                         *o = index;
+                        lower += 1;
                     }
                 }
                 evaluated.fetch_add(exact, Ordering::Relaxed);
+                lowered.fetch_add(lower, Ordering::Relaxed);
             });
         chosen.push(b);
     });
-    (centres, evaluated.into_inner())
+    (centres, evaluated.into_inner(), lowered.into_inner())
 }
 
 /// Rows per parallel task of a k-means++ pass.
@@ -312,7 +318,7 @@ pub(super) fn cluster(
 ) -> Clustering {
     let clock = std::time::Instant::now();
     let cpu_clock = super::process_cpu_seconds();
-    let (seeds, init_exact_distances) =
+    let (seeds, init_exact_distances, init_lowered) =
         initial_centres_counted(&residual.values, width, params.clusters, params.seed);
     let init_seconds = clock.elapsed().as_secs_f64();
     let init_cpu_seconds = super::process_cpu_seconds()
@@ -340,6 +346,7 @@ pub(super) fn cluster(
         init_seconds,
         init_cpu_seconds,
         init_exact_distances,
+        init_lowered,
         iterations: lloyd.iterations,
         objective_history: lloyd.history,
         distance_flops: lloyd.distance_flops,

@@ -56,6 +56,9 @@ pub struct CpuReport {
     /// Exact distances the k-means++ passes evaluated: the rows that neither of its bounds
     /// ruled out, summed over the η passes (at most m·η).
     pub kmeans_init_exact_distances: usize,
+    /// Of those, the ones that lowered a row's D² (which no bound could have saved: the rest
+    /// are what a tighter bound could skip).
+    pub kmeans_init_lowered: usize,
     /// Lloyd assignment steps run (0 for a mean-only shape).
     pub iterations: usize,
     /// k-means objective Σ_r min_q ‖G_r − c_q‖² after each assignment step (non-increasing).
@@ -187,6 +190,7 @@ impl CpuReport {
             kmeans_init_seconds: 0.0,
             kmeans_init_cpu_seconds: Some(0.0),
             kmeans_init_exact_distances: 0,
+            kmeans_init_lowered: 0,
             iterations: 0,
             objective_history: Vec::new(),
             clusters: 1,
@@ -207,6 +211,7 @@ impl CpuReport {
             kmeans_init_seconds: clustering.init_seconds,
             kmeans_init_cpu_seconds: clustering.init_cpu_seconds,
             kmeans_init_exact_distances: clustering.init_exact_distances,
+            kmeans_init_lowered: clustering.init_lowered,
             iterations: clustering.iterations,
             objective_history: clustering.objective_history,
             clusters: clustering.clusters,
