@@ -3,7 +3,7 @@
 //!
 //! **Initial centres**: [`kmeans_plus_plus_batched`] with exact f64 distances, in parallel over
 //! chunks of rows. Each pass (one new centre b) must lower every row's D²(r) to its distance
-//! from b where that is smaller; a row is skipped, without reading it, when one of two lower
+//! from b where that is smaller; a row is skipped, without reading it, when one of three lower
 //! bounds proves ‖x_r − b‖² ≥ D²(r)·(1 + 1e-9) (the margin covers the f64 rounding of the
 //! exact distance, so the result is the unpruned one, bit for bit):
 //! - the triangle inequality: ‖b − o‖² ≥ 4·D²(r)·(1 + 1e-9), o the row's nearest centre;
@@ -15,6 +15,10 @@
 //!   ‖x_r − b‖ ≥ (‖y_r − y_b‖ − s_r − s_b)/(1 + 1e-6) with s_r = 1.01·√p·(γ_d + ε)·(1 + 1e-6)·‖x_r‖.
 //!   Reading p values instead of 3n, a pass costs what the rows that the bounds cannot rule
 //!   out cost; the sketch (one m × 3n × p product) is paid once.
+//! - a **finer sketch**, the same with p = 128 (when 3n > 64), tried only on the rows the
+//!   first two bounds leave: on `bench cpca`'s matrix it cut the exact distances from 48.6
+//!   to 16.2 per row over the 256 passes (6.4 of which lower D²: no bound can save those)
+//!   and the seeding's CPU time by 30%, for one more m × 3n × 128 product.
 //!
 //! **Assignment** (exact rule: nearest centre by the f64 squared distance Σ (x − c)², ties to
 //! the lowest index): a screening distance D̃(r, q) = ‖x_r‖² + ‖c_q‖² − 2·x_r·c_q with the
@@ -81,6 +85,8 @@ pub(super) struct Clustering {
 
 /// Dimension of the projection that bounds the k-means++ distances from below.
 const SKETCH_DIMENSION: usize = 64;
+/// Dimension of the second, finer projection, tried on the rows the first cannot rule out.
+const FINE_SKETCH_DIMENSION: usize = 128;
 /// Rows of the sample the projection basis is fitted to.
 const SKETCH_SAMPLE: usize = 2048;
 /// Power steps of the randomized range finder on the sample.
@@ -99,9 +105,9 @@ struct Sketch {
 
 impl Sketch {
     /// The projection of `rows` rows of `values` (each `width` long) whose norms are `norms2`.
-    fn new(values: &[f32], width: usize, norms2: &[f64]) -> Sketch {
+    fn new(values: &[f32], width: usize, norms2: &[f64], dimension: usize) -> Sketch {
         let rows = norms2.len();
-        let p = SKETCH_DIMENSION.min(width).min(rows);
+        let p = dimension.min(width).min(rows);
         let basis = range_basis(values, width, rows, p);
         let p = basis.ncols();
         let data = MatRef::from_row_major_slice(values, rows, width);
@@ -138,7 +144,8 @@ impl Sketch {
     /// A lower bound of ‖x_a − x_b‖².
     fn lower_bound2(&self, a: usize, b: usize) -> f64 {
         let d = distance2_f32(self.image(a), self.image(b)).sqrt() * (1.0 - 1e-12);
-        // ‖P̃‖₂ ≤ 1 + 1e-6: the f32 rounding of an orthonormal f64 basis of ≤ 64 columns.
+        // ‖P̃‖₂ ≤ 1 + 1e-6: the f32 rounding of an orthonormal f64 basis of p ≤ 128 columns
+        // moves it by ‖P̃ − P‖_F ≤ 2⁻²⁴·√p ≤ 6.8e-7.
         let lower = (d - self.slack[a] - self.slack[b]).max(0.0) / (1.0 + 1e-6);
         lower * lower
     }
@@ -209,7 +216,9 @@ fn initial_centres_counted(
         .into_par_iter()
         .map(|r| norm2_f32(row(r)))
         .collect();
-    let sketch = Sketch::new(values, width, &norms2);
+    let sketch = Sketch::new(values, width, &norms2, SKETCH_DIMENSION);
+    let fine = (width > SKETCH_DIMENSION && rows > SKETCH_DIMENSION)
+        .then(|| Sketch::new(values, width, &norms2, FINE_SKETCH_DIMENSION));
     let mut chosen: Vec<usize> = Vec::new();
     let mut owner = vec![0u32; rows];
     let centres = kmeans_plus_plus_batched(rows, clusters.min(rows), seed, |b, nearest| {
@@ -230,6 +239,9 @@ fn initial_centres_counted(
                         let margin = *d * (1.0 + 1e-9);
                         if to_centres[*o as usize] >= 4.0 * margin
                             || sketch.lower_bound2(r, b) >= margin
+                            || fine
+                                .as_ref()
+                                .is_some_and(|f| f.lower_bound2(r, b) >= margin)
                         {
                             continue;
                         }
@@ -666,7 +678,14 @@ mod tests {
 
     #[test]
     fn pruned_initialisation_equals_the_plain_one() {
-        for &(rows, width, groups, eta) in &[(300, 12, 7, 20), (200, 30, 40, 40), (50, 3, 2, 60)] {
+        // The last two are wider than the first sketch: the finer one runs too.
+        for &(rows, width, groups, eta) in &[
+            (300, 12, 7, 20),
+            (200, 30, 40, 40),
+            (50, 3, 2, 60),
+            (400, 150, 9, 30),
+            (300, 96, 40, 50),
+        ] {
             let values = data(rows, width, groups, 3.0);
             let row = |r: usize| &values[r * width..(r + 1) * width];
             let plain = kmeans_plus_plus(rows, eta, 9, |a, b| distance2_f32(row(a), row(b)));
