@@ -48,8 +48,7 @@ struct Backend<'a> {
     name: &'static str,
     /// Allowed relative excess of the error over the oracle's optimum.
     relative: f64,
-    /// Allowed excess as a fraction of the residual's energy (the precision floor: f64 on
-    /// the CPU, f32 on the GPU).
+    /// Allowed excess as a fraction of the residual's energy (the precision floor).
     floor: f64,
     run: Run<'a>,
 }
@@ -71,7 +70,10 @@ fn gpu(test: &common::GpuTest) -> Backend<'_> {
     Backend {
         name: "gpu",
         relative: 1e-2,
-        floor: 1e-5,
+        // Far below f32's worst case (ε₃₂·‖G‖² for an f32 Gram), but what the GPU reaches on
+        // these matrices (its largest excess in energy terms is ≈ 1e-11), so that the
+        // dynamic-range groups, whose optimum is ≈ 2e-7 of their energy, are judged to 1%.
+        floor: 1e-9,
         run: Box::new(move |m, p| {
             slfvk::cpca::gpu::compress(&test.device, m, p)
                 .map(|(c, _)| c)
@@ -96,11 +98,13 @@ impl Backend<'_> {
     }
 
     /// Asserts optimum − slack ≤ error ≤ optimum·(1 + relative) + slack (no backend beats
-    /// Eckart–Young), slack = floor·energy + 4(√(energy·R) + R) with R = Σ (2⁻²⁴F)² over the
-    /// rows judged: the f32 rounding of the reconstruction F̂ and of the stored mean moves
-    /// each value by about 2⁻²⁴|F|, which changes Σ (F − F̂)² by at most 2√(E·R) + R.
+    /// Eckart–Young), slack = floor·energy + 4(√(e·R) + R), e = max(error, optimum), with
+    /// R = Σ (2⁻²⁴F)² over the rows judged: rounding moves each value of F̂ (and, for the
+    /// factored oracle, of F) by at most about 2⁻²⁴|F|, which changes a squared error e by at
+    /// most 2√(e·R) + R (Cauchy–Schwarz), once for F̂ and once for F.
     fn assert_near(&self, what: &str, error: f64, optimum: f64, energy: f64, rounding: f64) {
-        let slack = self.floor * energy + 4.0 * ((energy * rounding).sqrt() + rounding);
+        let e = error.max(optimum);
+        let slack = self.floor * energy + 4.0 * ((e * rounding).sqrt() + rounding);
         println!(
             "{} {what}: error {error:.9e}, optimum {optimum:.9e}, excess {:.2e} of the optimum \
              (allowed {:.0e} + slack {:.1e}), energy {energy:.3e}",
