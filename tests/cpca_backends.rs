@@ -147,9 +147,21 @@ fn a_real_bake_gives_the_same_errors_on_both_backends_and_the_same_file_twice_on
     }
     assert!(compared > 0, "no shape of the bake has PCA terms");
 
-    // The same bake again: the same maps and figures, bit for bit (the file differs only in
-    // the stage times it records).
+    // The same bake again: the same maps and figures, bit for bit, and without the stage
+    // times (the only bytes two runs differ in) the same file byte for byte.
     compress(&raw, &second, &gpu_options);
+    let reproducible = CompressOptions {
+        stage_times: false,
+        ..gpu_options.clone()
+    };
+    let (third, fourth) = (dir.file("gpu3.slf"), dir.file("gpu4.slf"));
+    compress(&raw, &third, &reproducible);
+    compress(&raw, &fourth, &reproducible);
+    assert!(
+        std::fs::read(&third).unwrap() == std::fs::read(&fourth).unwrap(),
+        "two reproducible GPU compressions of one bake differ"
+    );
+    drop(reproducible);
     let (a, b) = (
         SlfReader::open(&first).unwrap(),
         SlfReader::open(&second).unwrap(),

@@ -58,6 +58,10 @@ pub struct CompressArgs {
     /// need; the built-in scene when absent.
     #[arg(long)]
     pub scene: Option<PathBuf>,
+    /// Record no stage times in the file, so that compressing one bake twice with the same
+    /// options on the same device writes the same bytes (on either backend).
+    #[arg(long)]
+    pub reproducible: bool,
     #[command(flatten)]
     pub env: EnvArgs,
     #[command(flatten)]
@@ -97,6 +101,7 @@ pub fn compress_command(args: &CompressArgs, cancel: &AtomicBool) -> Result<Stri
         scene,
         precision: args.precision,
         seed: args.seed,
+        stage_times: !args.reproducible,
         overrides: vec![TermsOverride {
             shape: args.shape.clone(),
             terms: args.terms,

@@ -189,6 +189,10 @@ pub struct CompressOptions {
     /// The scene the bake was made from, whose geometry a shape on the reflected map needs
     /// (module docs; the denoiser's scene serves too). Default `None`: such a shape is refused.
     pub scene: Option<Arc<Scene>>,
+    /// Record each shape's stage times in the file (`slfvk info` shows them). Default `true`;
+    /// `false` leaves them out, so two compressions of one bake with the same options on the
+    /// same device give the same bytes (the times are the only bytes they differ in).
+    pub stage_times: bool,
 }
 
 /// What denoising before compression needs: the scene the bake was made from (its position
@@ -209,6 +213,7 @@ impl CompressOptions {
             seed: CpcaParams::new(1, 1).seed,
             overrides: Vec::new(),
             error_figures: true,
+            stage_times: true,
             denoise: None,
             scene: None,
         }
@@ -587,7 +592,15 @@ impl Job<'_> {
         let run = self.run_backend(&matrix, &params)?;
         let shape = SlfShape {
             info: CompressedShapeInfo::of(info, &run.compressed),
-            figures: self.figures(&matrix, &run.compressed, run.stage_seconds),
+            figures: self.figures(
+                &matrix,
+                &run.compressed,
+                if self.options.stage_times {
+                    run.stage_seconds
+                } else {
+                    Vec::new()
+                },
+            ),
             data: run.compressed,
         };
         Ok((shape, run.warnings))
