@@ -6,14 +6,11 @@
 
 mod common;
 
-use slfvk::bake::plan::{plan, Quality};
-use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::cpca::{self, CpcaParams, ShapeMatrix};
 use slfvk::gpu::DeviceType;
 use slfvk::pipeline::{compress_file, Backend, CompressOptions, CompressReport, TermsOverride};
 use slfvk::scene::builtin::builtin_scene;
 use slfvk::slf::compressed::SlfReader;
-use slfvk::slf::settings::SettingsOverrides;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
@@ -71,21 +68,7 @@ fn gram_dimensions_above_the_reduce_width_match_the_cpu() {
 /// The built-in scene baked at draft with 16 × 16 texels per shape and 1 spp (seconds).
 fn small_bake(dir: &Path) -> PathBuf {
     let raw = dir.join("scene.slfraw");
-    let scene = builtin_scene();
-    let overrides = SettingsOverrides {
-        x: Some(16),
-        y: Some(16),
-        spp: Some(1),
-        ..Default::default()
-    };
-    let plan = plan(&scene, Quality::Draft, &overrides, 7).unwrap();
-    let options = BakeOptions {
-        output: raw.clone(),
-        fresh: true,
-        progress: false,
-        shard: None,
-    };
-    bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
+    common::bake::small_builtin_bake(&raw, 16);
     raw
 }
 

@@ -3,6 +3,9 @@
 //! values, degenerate clusters, dynamic range, input errors, the k-means objective,
 //! determinism across thread counts and κ balancing.
 
+mod common;
+
+use common::oracle::orthonormal;
 use faer::Mat;
 use slfvk::cpca::cpu::{compress, error_stats, CpuReport};
 use slfvk::cpca::{Compressed, CpcaParams, ShapeMatrix};
@@ -185,31 +188,11 @@ fn exact_clusters_reconstruct_exactly() {
 /// F = U diag(σ) Vᵀ (+ row offset) with orthonormal U, V (V ⟂ 1, so G = U diag(σ) Vᵀ).
 fn with_spectrum(rows: usize, columns: usize, sigma: &[f64], seed: u64) -> Vec<f32> {
     let mut rng = Rng(seed);
-    let orthonormal = |rng: &mut Rng, len: usize, count: usize, against_ones: bool| {
-        let mut basis: Vec<Vec<f64>> = Vec::new();
-        if against_ones {
-            basis.push(vec![1.0 / (len as f64).sqrt(); len]);
-        }
-        while basis.len() < count + usize::from(against_ones) {
-            let mut x: Vec<f64> = (0..len).map(|_| rng.symmetric()).collect();
-            for _ in 0..2 {
-                for b in &basis {
-                    let p: f64 = b.iter().zip(&x).map(|(a, b)| a * b).sum();
-                    x.iter_mut().zip(b).for_each(|(x, b)| *x -= p * b);
-                }
-            }
-            let n = x.iter().map(|v| v * v).sum::<f64>().sqrt();
-            basis.push(x.iter().map(|v| v / n).collect());
-        }
-        if against_ones {
-            basis.remove(0);
-        }
-        basis
-    };
+
     let mut data = vec![0f32; rows * columns * 3];
     for c in 0..3 {
-        let u = orthonormal(&mut rng, rows, sigma.len(), false);
-        let v = orthonormal(&mut rng, columns, sigma.len(), true);
+        let u = orthonormal(&mut || rng.symmetric(), rows, sigma.len(), false);
+        let v = orthonormal(&mut || rng.symmetric(), columns, sigma.len(), true);
         for r in 0..rows {
             for j in 0..columns {
                 let g: f64 = (0..sigma.len()).map(|t| sigma[t] * u[t][r] * v[t][j]).sum();

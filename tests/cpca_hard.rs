@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::oracle::{optimal_error, residual, svd, svd_of_product};
+use common::oracle::{optimal_error, orthonormal, residual, svd, svd_of_product};
 use slfvk::cpca::{Compressed, CpcaParams, ShapeMatrix};
 
 /// splitmix64: the tests' deterministic random numbers.
@@ -165,37 +165,13 @@ fn energy(data: &[f32], columns: usize, rows: &[usize]) -> f64 {
         .sum()
 }
 
-/// `count` orthonormal vectors of length `len`, orthogonal to the constant vector when
-/// `centred` (so that the row mean removes nothing of them), by Gram–Schmidt twice.
-fn orthonormal(rng: &mut Rng, len: usize, count: usize, centred: bool) -> Vec<Vec<f64>> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    if centred {
-        basis.push(vec![1.0 / (len as f64).sqrt(); len]);
-    }
-    while basis.len() < count + usize::from(centred) {
-        let mut x: Vec<f64> = (0..len).map(|_| rng.signed()).collect();
-        for _ in 0..2 {
-            for b in &basis {
-                let p: f64 = b.iter().zip(&x).map(|(a, b)| a * b).sum();
-                x.iter_mut().zip(b).for_each(|(x, b)| *x -= p * b);
-            }
-        }
-        let n = x.iter().map(|v| v * v).sum::<f64>().sqrt();
-        basis.push(x.iter().map(|v| v / n).collect());
-    }
-    if centred {
-        basis.remove(0);
-    }
-    basis
-}
-
 /// 1 + Σ_t σ_t u_t v_tᵀ per channel (u, v orthonormal, v centred), plus `noise`·U(−1, 1).
 fn with_spectrum(rows: usize, columns: usize, sigma: &[f64], noise: f64, seed: u64) -> Vec<f32> {
     let mut rng = Rng(seed);
     let mut data = vec![0f32; rows * columns * 3];
     for c in 0..3 {
-        let u = orthonormal(&mut rng, rows, sigma.len(), false);
-        let v = orthonormal(&mut rng, columns, sigma.len(), true);
+        let u = orthonormal(&mut || rng.signed(), rows, sigma.len(), false);
+        let v = orthonormal(&mut || rng.signed(), columns, sigma.len(), true);
         for r in 0..rows {
             for j in 0..columns {
                 let g: f64 = (0..sigma.len()).map(|t| sigma[t] * u[t][r] * v[t][j]).sum();
@@ -248,7 +224,7 @@ fn dynamic_range_per_group(backend: &Backend, sizes: &[(usize, usize)]) {
     let rank = 3;
     for &(rows, columns) in sizes {
         let mut rng = Rng(77 + rows as u64);
-        let patterns = orthonormal(&mut rng, columns * 3, rank, false);
+        let patterns = orthonormal(&mut || rng.signed(), columns * 3, rank, false);
         // Centre every pattern per channel (orthonormality is not needed, only the span).
         let patterns: Vec<Vec<f64>> = patterns
             .into_iter()
@@ -411,8 +387,8 @@ fn oracle_recovers_a_constructed_spectrum() {
     let sigma = [9.0, 9.0, 4.0, 4.0 * (1.0 + 1e-9), 1e-6, 1e-6];
     let mut rng = Rng(1);
     for &(rows, columns) in &[(40, 12), (12, 40)] {
-        let u = orthonormal(&mut rng, rows, sigma.len(), false);
-        let v = orthonormal(&mut rng, columns, sigma.len(), false);
+        let u = orthonormal(&mut || rng.signed(), rows, sigma.len(), false);
+        let v = orthonormal(&mut || rng.signed(), columns, sigma.len(), false);
         let g: Vec<f64> = (0..rows * columns)
             .map(|i| {
                 (0..sigma.len())
@@ -513,8 +489,8 @@ fn cpu_4096_by_512_low_rank_with_repeated_sigma() {
     let mut data = vec![0f32; rows * columns * 3];
     let mut optimum = 0.0;
     for c in 0..3 {
-        let u = orthonormal(&mut rng, rows, r, false);
-        let v = orthonormal(&mut rng, columns, r, true);
+        let u = orthonormal(&mut || rng.signed(), rows, r, false);
+        let v = orthonormal(&mut || rng.signed(), columns, r, true);
         let a: Vec<f64> = (0..rows * r)
             .map(|i| sigma[i % r] * u[i % r][i / r])
             .collect();

@@ -4,13 +4,9 @@
 
 mod common;
 
-use slfvk::bake::plan::{plan, Quality};
-use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::pipeline::{compress_file, Backend, CompressOptions};
 use slfvk::render::raster::{render_offscreen, GpuScene, Mode, View};
-use slfvk::scene::builtin::builtin_scene;
 use slfvk::slf::compressed::{Precision, SlfReader};
-use slfvk::slf::settings::SettingsOverrides;
 use std::sync::atomic::AtomicBool;
 
 #[test]
@@ -21,21 +17,7 @@ fn the_built_in_scene_bakes_compresses_and_renders_lit_without_validation_messag
     let dir = std::env::temp_dir().join(format!("slfvk-raster-builtin-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (raw, slf) = (dir.join("scene.slfraw"), dir.join("scene.slf"));
-    let scene = builtin_scene();
-    let overrides = SettingsOverrides {
-        x: Some(8),
-        y: Some(8),
-        spp: Some(1),
-        ..Default::default()
-    };
-    let plan = plan(&scene, Quality::Draft, &overrides, 7).unwrap();
-    let options = BakeOptions {
-        output: raw.clone(),
-        fresh: true,
-        progress: false,
-        shard: None,
-    };
-    bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
+    let scene = common::bake::small_builtin_bake(&raw, 8);
     let options = CompressOptions {
         precision: Precision::F16,
         seed: 1,

@@ -10,17 +10,13 @@
 mod common;
 
 use glam::Vec2;
-use slfvk::bake::plan::{plan, Quality};
-use slfvk::bake::run::{bake, BakeOptions};
 use slfvk::math::psnr;
 use slfvk::pipeline::{compress_file, Backend, CompressOptions};
 use slfvk::render::image_file::{tone_map, Image};
 use slfvk::render::offline::{FieldFormat, LightField, OfflineParams, OfflineRenderer};
 use slfvk::render::raster::{render_offscreen, GpuScene, View};
-use slfvk::scene::builtin::builtin_scene;
 use slfvk::scene::{Camera, Scene};
 use slfvk::slf::compressed::{Precision, SlfReader};
-use slfvk::slf::settings::SettingsOverrides;
 use slfvk::trace::integrator::PathParams;
 use slfvk::trace::tracer::Tracer;
 use std::path::Path;
@@ -76,21 +72,7 @@ fn raster_and_offline_renders_of_one_slf_agree_within_40_db() {
     let dir = std::env::temp_dir().join(format!("slfvk-render-paths-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let raw = dir.join("scene.slfraw");
-    let scene = builtin_scene();
-    let overrides = SettingsOverrides {
-        x: Some(8),
-        y: Some(8),
-        spp: Some(1),
-        ..Default::default()
-    };
-    let plan = plan(&scene, Quality::Draft, &overrides, 7).unwrap();
-    let options = BakeOptions {
-        output: raw.clone(),
-        fresh: true,
-        progress: false,
-        shard: None,
-    };
-    bake(&scene, &plan, &options, &AtomicBool::new(false)).unwrap();
+    let scene = common::bake::small_builtin_bake(&raw, 8);
     let camera = scene.camera_or_default(None).unwrap();
     let (width, height) = (80, 60);
     let ties = tie_pixels(&scene, &camera, width, height);

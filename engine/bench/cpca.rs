@@ -71,6 +71,32 @@ impl Default for CpcaBenchParams {
     }
 }
 
+impl CpcaBenchParams {
+    /// The synthetic matrix of these parameters ([`synthetic_slf`]) and the seconds it took.
+    pub(crate) fn matrix(&self) -> (Vec<f32>, f64) {
+        let clock = Instant::now();
+        let data = synthetic_slf(
+            self.rows,
+            self.columns,
+            self.groups,
+            self.rank,
+            self.noise,
+            self.seed,
+        );
+        (data, clock.elapsed().as_secs_f64())
+    }
+
+    /// `data` (from [`CpcaBenchParams::matrix`]) as the matrix of the benchmark's one shape.
+    pub(crate) fn shape<'a>(&self, data: &'a [f32]) -> ShapeMatrix<'a> {
+        ShapeMatrix {
+            name: "bench",
+            rows: self.rows,
+            columns: self.columns,
+            data,
+        }
+    }
+}
+
 /// What one benchmark run measured.
 #[derive(Clone, Debug)]
 pub struct CpcaBenchReport {
@@ -289,22 +315,8 @@ pub fn cpca_benchmark(params: &CpcaBenchParams) -> Result<CpcaBenchReport> {
         .num_threads(params.threads.unwrap_or(0))
         .build()?;
     pool.install(|| {
-        let clock = Instant::now();
-        let data = synthetic_slf(
-            params.rows,
-            params.columns,
-            params.groups,
-            params.rank,
-            params.noise,
-            params.seed,
-        );
-        let generate_seconds = clock.elapsed().as_secs_f64();
-        let matrix = ShapeMatrix {
-            name: "bench",
-            rows: params.rows,
-            columns: params.columns,
-            data: &data,
-        };
+        let (data, generate_seconds) = params.matrix();
+        let matrix = params.shape(&data);
         let (compressed, cpu) = compress(&matrix, &params.cpca)?;
         let compression_ratio = (data.len() * 4) as f64 / compressed.memory_bytes(4) as f64;
         let clock = Instant::now();

@@ -11,10 +11,9 @@
 //! reach (Vulkan does not report the bandwidth; it needs a table per device or a copy test).
 #![forbid(unsafe_code)]
 
-use super::cpca::{synthetic_slf, CpcaBenchParams};
+use super::cpca::CpcaBenchParams;
 use crate::cpca::cpu::{error_stats, ErrorStats};
 use crate::cpca::gpu::{compress, GpuReport};
-use crate::cpca::ShapeMatrix;
 use crate::gpu::{Device, DeviceType};
 use anyhow::Result;
 use std::fmt;
@@ -41,22 +40,8 @@ pub fn gpu_cpca_benchmark(
     params: &CpcaBenchParams,
     device: &Arc<Device>,
 ) -> Result<GpuCpcaBenchReport> {
-    let clock = Instant::now();
-    let data = synthetic_slf(
-        params.rows,
-        params.columns,
-        params.groups,
-        params.rank,
-        params.noise,
-        params.seed,
-    );
-    let generate_seconds = clock.elapsed().as_secs_f64();
-    let matrix = ShapeMatrix {
-        name: "bench",
-        rows: params.rows,
-        columns: params.columns,
-        data: &data,
-    };
+    let (data, generate_seconds) = params.matrix();
+    let matrix = params.shape(&data);
     let clock = Instant::now();
     let (compressed, gpu) = compress(device, &matrix, &params.cpca)?;
     let total_seconds = clock.elapsed().as_secs_f64();

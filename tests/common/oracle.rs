@@ -148,3 +148,33 @@ pub fn optimal_error(data: &[f32], columns: usize, rows: &[usize], k: usize) -> 
         .map(|c| svd(rows.len(), columns, &residual(data, columns, rows, c)).tail(k))
         .sum()
 }
+
+/// `count` orthonormal vectors of length `len` from the random values `draw` gives, orthogonal
+/// to the constant vector when `centred` (so that a row mean removes nothing of them), by
+/// Gram–Schmidt twice: the test matrices of known spectrum U diag(σ) Vᵀ are built from them.
+pub fn orthonormal(
+    draw: &mut dyn FnMut() -> f64,
+    len: usize,
+    count: usize,
+    centred: bool,
+) -> Vec<Vec<f64>> {
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    if centred {
+        basis.push(vec![1.0 / (len as f64).sqrt(); len]);
+    }
+    while basis.len() < count + usize::from(centred) {
+        let mut x: Vec<f64> = (0..len).map(|_| draw()).collect();
+        for _ in 0..2 {
+            for b in &basis {
+                let p = dot(b, &x);
+                x.iter_mut().zip(b).for_each(|(x, b)| *x -= p * b);
+            }
+        }
+        let n = dot(&x, &x).sqrt();
+        basis.push(x.iter().map(|v| v / n).collect());
+    }
+    if centred {
+        basis.remove(0);
+    }
+    basis
+}
