@@ -6,26 +6,10 @@
 mod common;
 
 use common::oracle::orthonormal;
+use common::Rng;
 use faer::Mat;
 use slfvk::cpca::cpu::{compress, error_stats, CpuReport};
 use slfvk::cpca::{Compressed, CpcaParams, ShapeMatrix};
-
-/// splitmix64: the tests' own seeded generator.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [−1, 1).
-    fn symmetric(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
 
 fn shape<'a>(rows: usize, columns: usize, data: &'a [f32]) -> ShapeMatrix<'a> {
     ShapeMatrix {
@@ -108,18 +92,18 @@ fn low_rank_plus_noise(
     seed: u64,
 ) -> Vec<f32> {
     let mut rng = Rng(seed);
-    let a: Vec<f64> = (0..rows * rank).map(|_| rng.symmetric()).collect();
-    let b: Vec<f64> = (0..rank * columns * 3).map(|_| rng.symmetric()).collect();
+    let a: Vec<f64> = (0..rows * rank).map(|_| rng.signed()).collect();
+    let b: Vec<f64> = (0..rank * columns * 3).map(|_| rng.signed()).collect();
     let mut data = Vec::with_capacity(rows * columns * 3);
     for r in 0..rows {
-        let offset = 2.0 + rng.symmetric();
+        let offset = 2.0 + rng.signed();
         for j in 0..columns {
             for c in 0..3 {
                 let mut v = offset;
                 for l in 0..rank {
                     v += 0.6f64.powi(l as i32) * a[r * rank + l] * b[(l * columns + j) * 3 + c];
                 }
-                data.push((v + noise * rng.symmetric()) as f32);
+                data.push((v + noise * rng.signed()) as f32);
             }
         }
     }
@@ -147,7 +131,7 @@ fn pure_pca_error_is_optimal() {
 fn exact_clusters(rows: usize, columns: usize, groups: usize, rank: usize, seed: u64) -> Vec<f32> {
     let mut rng = Rng(seed);
     let basis: Vec<f64> = (0..groups * rank * columns * 3)
-        .map(|_| rng.symmetric())
+        .map(|_| rng.signed())
         .collect();
     let mut data = Vec::with_capacity(rows * columns * 3);
     for r in 0..rows {
@@ -155,9 +139,9 @@ fn exact_clusters(rows: usize, columns: usize, groups: usize, rank: usize, seed:
         let a: Vec<f64> = (0..rank)
             .map(|l| {
                 if l == 0 {
-                    4.5 + 0.5 * rng.symmetric()
+                    4.5 + 0.5 * rng.signed()
                 } else {
-                    rng.symmetric()
+                    rng.signed()
                 }
             })
             .collect();
@@ -191,8 +175,8 @@ fn with_spectrum(rows: usize, columns: usize, sigma: &[f64], seed: u64) -> Vec<f
 
     let mut data = vec![0f32; rows * columns * 3];
     for c in 0..3 {
-        let u = orthonormal(&mut || rng.symmetric(), rows, sigma.len(), false);
-        let v = orthonormal(&mut || rng.symmetric(), columns, sigma.len(), true);
+        let u = orthonormal(&mut || rng.signed(), rows, sigma.len(), false);
+        let v = orthonormal(&mut || rng.signed(), columns, sigma.len(), true);
         for r in 0..rows {
             for j in 0..columns {
                 let g: f64 = (0..sigma.len()).map(|t| sigma[t] * u[t][r] * v[t][j]).sum();
@@ -289,7 +273,7 @@ fn dynamic_range_in_one_cluster() {
         let mut data = low_rank_plus_noise(rows, columns, 6, 1e-3, 9);
         let mut rng = Rng(99);
         for r in 0..rows {
-            let scale = 10f64.powf(6.0 * rng.symmetric());
+            let scale = 10f64.powf(6.0 * rng.signed());
             for v in &mut data[r * columns * 3..(r + 1) * columns * 3] {
                 *v = (f64::from(*v) * scale) as f32;
             }
@@ -334,7 +318,7 @@ fn objective_never_increases_and_threads_agree() {
         let mut data = exact_clusters(rows, columns, 12, 2, 17);
         let mut rng = Rng(5);
         data.iter_mut()
-            .for_each(|v| *v += (3.0 * rng.symmetric()) as f32);
+            .for_each(|v| *v += (3.0 * rng.signed()) as f32);
         let p = params(3, eta);
         let in_pool = |threads: usize| {
             rayon::ThreadPoolBuilder::new()
@@ -391,9 +375,7 @@ fn a_diffuse_shape_is_its_mean_alone() {
     // One direction per point (the planner's Lambertian shapes): the residual is exactly 0.
     let (rows, columns) = (50, 1);
     let mut rng = Rng(8);
-    let data: Vec<f32> = (0..rows * 3)
-        .map(|_| (2.0 + rng.symmetric()) as f32)
-        .collect();
+    let data: Vec<f32> = (0..rows * 3).map(|_| (2.0 + rng.signed()) as f32).collect();
     let (c, report) = run(rows, columns, &data, &params(1, 1));
     assert_eq!((c.terms, c.clusters, report.iterations), (0, 1, 0));
     assert_eq!(c.mean, data, "the mean of one direction is that direction");
@@ -425,7 +407,7 @@ fn terms_beyond_the_rank_add_nothing() {
     let half_zero: Vec<f32> = (0..rows * columns * 3)
         .map(|i| {
             if (i / 3) % columns < 16 {
-                (rng.symmetric() + 1.0) as f32
+                (rng.signed() + 1.0) as f32
             } else {
                 0.0
             }

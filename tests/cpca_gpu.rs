@@ -4,26 +4,9 @@
 
 mod common;
 
+use common::Rng;
 use slfvk::cpca::gpu::{compress, compress_with_limits, GpuLimits};
 use slfvk::cpca::{Compressed, CpcaParams, ShapeMatrix};
-
-/// splitmix64: the tests' deterministic random numbers.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [−1, 1).
-    fn signed(&mut self) -> f64 {
-        2.0 * self.next() - 1.0
-    }
-}
 
 fn matrix<'a>(rows: usize, columns: usize, data: &'a [f32]) -> ShapeMatrix<'a> {
     ShapeMatrix {
@@ -55,7 +38,7 @@ fn clustered(clusters: usize, rank: usize, per_cluster: usize, n: usize, seed: u
     let mut data = Vec::new();
     for row in 0..clusters * per_cluster {
         let c = row % clusters;
-        let offset: Vec<f64> = (0..3).map(|_| 2.0 + rng.next()).collect();
+        let offset: Vec<f64> = (0..3).map(|_| 2.0 + rng.unit()).collect();
         let a: Vec<f64> = (0..rank)
             .map(|t| {
                 if t == 0 {

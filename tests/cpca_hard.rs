@@ -11,25 +11,8 @@
 mod common;
 
 use common::oracle::{optimal_error, orthonormal, residual, svd, svd_of_product};
+use common::Rng;
 use slfvk::cpca::{Compressed, CpcaParams, ShapeMatrix};
-
-/// splitmix64: the tests' deterministic random numbers.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [−1, 1).
-    fn signed(&mut self) -> f64 {
-        2.0 * self.next() - 1.0
-    }
-}
 
 fn shape(rows: usize, columns: usize, data: &[f32]) -> ShapeMatrix<'_> {
     ShapeMatrix {
@@ -243,7 +226,7 @@ fn dynamic_range_per_group(backend: &Backend, sizes: &[(usize, usize)]) {
             let scale = scales[r % 3];
             let offset: Vec<f64> = (0..3).map(|_| 2.0 + rng.signed()).collect();
             let a: Vec<f64> = (0..rank)
-                .map(|t| 0.7f64.powi(t as i32) * (1.0 + rng.next()))
+                .map(|t| 0.7f64.powi(t as i32) * (1.0 + rng.unit()))
                 .collect();
             for i in 0..columns * 3 {
                 let v: f64 =
@@ -331,7 +314,7 @@ fn clustered_against_per_cluster_optimum(
         let a: Vec<f64> = (0..rank)
             .map(|t| 0.6f64.powi(t as i32) * rng.signed())
             .collect();
-        let offset = 1.5 + rng.next();
+        let offset = 1.5 + rng.unit();
         for i in 0..width {
             let v: f64 = 4.0 * patterns[q * (rank + 1) + rank][i]
                 + (0..rank)
