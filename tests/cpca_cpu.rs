@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::oracle::orthonormal;
+use common::oracle::with_spectrum;
 use common::Rng;
 use faer::Mat;
 use slfvk::cpca::cpu::{compress, error_stats, CpuReport};
@@ -169,24 +169,6 @@ fn exact_clusters_reconstruct_exactly() {
     }
 }
 
-/// F = U diag(σ) Vᵀ (+ row offset) with orthonormal U, V (V ⟂ 1, so G = U diag(σ) Vᵀ).
-fn with_spectrum(rows: usize, columns: usize, sigma: &[f64], seed: u64) -> Vec<f32> {
-    let mut rng = Rng(seed);
-
-    let mut data = vec![0f32; rows * columns * 3];
-    for c in 0..3 {
-        let u = orthonormal(&mut || rng.signed(), rows, sigma.len(), false);
-        let v = orthonormal(&mut || rng.signed(), columns, sigma.len(), true);
-        for r in 0..rows {
-            for j in 0..columns {
-                let g: f64 = (0..sigma.len()).map(|t| sigma[t] * u[t][r] * v[t][j]).sum();
-                data[(r * columns + j) * 3 + c] = (1.0 + g) as f32;
-            }
-        }
-    }
-    data
-}
-
 #[test]
 fn repeated_and_close_singular_values() {
     let cases: [&[f64]; 4] = [
@@ -198,7 +180,7 @@ fn repeated_and_close_singular_values() {
     for (i, sigma) in cases.iter().enumerate() {
         for &(rows, columns) in &[(60, 40), (40, 60)] {
             for k in [2, 3] {
-                let data = with_spectrum(rows, columns, sigma, 11 + i as u64);
+                let data = with_spectrum(rows, columns, sigma, 0.0, 11 + i as u64);
                 let p = params(k, 1);
                 let (c, report) = run(rows, columns, &data, &p);
                 let err = error_stats(&shape(rows, columns, &data), &c).eq24_error;

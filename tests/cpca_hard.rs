@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::oracle::{optimal_error, orthonormal, residual, svd, svd_of_product};
+use common::oracle::{optimal_error, orthonormal, residual, svd, svd_of_product, with_spectrum};
 use common::Rng;
 use slfvk::cpca::{Compressed, CpcaParams, ShapeMatrix};
 
@@ -146,23 +146,6 @@ fn energy(data: &[f32], columns: usize, rows: &[usize]) -> f64 {
                 .sum::<f64>()
         })
         .sum()
-}
-
-/// 1 + Σ_t σ_t u_t v_tᵀ per channel (u, v orthonormal, v centred), plus `noise`·U(−1, 1).
-fn with_spectrum(rows: usize, columns: usize, sigma: &[f64], noise: f64, seed: u64) -> Vec<f32> {
-    let mut rng = Rng(seed);
-    let mut data = vec![0f32; rows * columns * 3];
-    for c in 0..3 {
-        let u = orthonormal(&mut || rng.signed(), rows, sigma.len(), false);
-        let v = orthonormal(&mut || rng.signed(), columns, sigma.len(), true);
-        for r in 0..rows {
-            for j in 0..columns {
-                let g: f64 = (0..sigma.len()).map(|t| sigma[t] * u[t][r] * v[t][j]).sum();
-                data[(r * columns + j) * 3 + c] = (1.0 + g + noise * rng.signed()) as f32;
-            }
-        }
-    }
-    data
 }
 
 fn all_rows(rows: usize) -> Vec<usize> {

@@ -64,7 +64,7 @@ pub fn view_shares(scene: &Scene, plan: &BakePlan, integrator: &Integrator) -> R
                 let ray = camera.ray(film, aspect);
                 let hit = integrator.tracer.intersect(&ray, f32::INFINITY)?;
                 let shape = &scene.shapes[hit.shape as usize];
-                if scene.materials[shape.material].emissive.max_element() > 0.0 {
+                if scene.materials[shape.material].is_emissive() {
                     return None;
                 }
                 let estimate = |k: u64| {
@@ -81,13 +81,14 @@ pub fn view_shares(scene: &Scene, plan: &BakePlan, integrator: &Integrator) -> R
             })
         })
         .collect();
+    // Scene shape → plan shape (a shape the plan leaves out collects nothing).
+    let mut planned = vec![None; scene.shapes.len()];
+    for (i, s) in plan.shapes.iter().enumerate() {
+        planned[s.shape] = Some(i);
+    }
     let mut energy = vec![0.0f64; plan.shapes.len()];
     for (scene_shape, e) in hits {
-        if let Some(i) = plan
-            .shapes
-            .iter()
-            .position(|s| s.shape == scene_shape as usize)
-        {
+        if let Some(i) = planned[scene_shape as usize] {
             energy[i] += e;
         }
     }

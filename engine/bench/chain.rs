@@ -294,7 +294,7 @@ pub(crate) fn measured_pixels(scene: &Scene, plan: &BakePlan, truth: &Truth) -> 
         .filter_map(|(pixel, q)| {
             let query = (*q)?;
             let shape = &scene.shapes[query.shape];
-            let emissive = scene.materials[shape.material].emissive.max_element() > 0.0;
+            let emissive = scene.materials[shape.material].is_emissive();
             let planned = plan.shapes.iter().find(|p| p.shape == query.shape)?;
             (!emissive).then_some(Measured {
                 pixel,
@@ -341,19 +341,10 @@ pub(crate) fn raw_lookups(scene: &Scene, raw: &Path, truth: &Truth) -> Result<Ve
 /// The truth's own noise (module docs) over the measured pixels: all, diffuse, view-dependent.
 fn truth_floor(measured: &[Measured], truth: &Truth) -> [f64; 3] {
     let floor = |glossy: Option<bool>| {
-        let (mut energy, mut noise) = (0.0f64, 0.0f64);
-        for m in measured
+        let pixels = measured
             .iter()
-            .filter(|m| glossy.is_none_or(|g| m.glossy == g))
-        {
-            energy += f64::from(truth.image[m.pixel].length_squared());
-            noise += f64::from(truth.image_half_difference[m.pixel].length_squared()) / 4.0;
-        }
-        if energy > 0.0 {
-            (noise / energy).sqrt()
-        } else {
-            0.0
-        }
+            .filter(|m| glossy.is_none_or(|g| m.glossy == g));
+        truth.floor_over(pixels.map(|m| m.pixel))
     };
     [floor(None), floor(Some(false)), floor(Some(true))]
 }

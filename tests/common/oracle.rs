@@ -178,3 +178,33 @@ pub fn orthonormal(
     }
     basis
 }
+
+/// RGB rows × columns with 1 + Σ_t σ_t u_t v_tᵀ per channel (u, v orthonormal from
+/// [`orthonormal`], v centred so the row mean takes the 1 and G = U diag(σ) Vᵀ), plus
+/// `noise`·U(−1, 1) per value when `noise` > 0; seeded by `seed` (splitmix).
+pub fn with_spectrum(
+    rows: usize,
+    columns: usize,
+    sigma: &[f64],
+    noise: f64,
+    seed: u64,
+) -> Vec<f32> {
+    let mut rng = super::Rng(seed);
+    let mut data = vec![0f32; rows * columns * 3];
+    for c in 0..3 {
+        let u = orthonormal(&mut || rng.signed(), rows, sigma.len(), false);
+        let v = orthonormal(&mut || rng.signed(), columns, sigma.len(), true);
+        for r in 0..rows {
+            for j in 0..columns {
+                let g: f64 = (0..sigma.len()).map(|t| sigma[t] * u[t][r] * v[t][j]).sum();
+                let n = if noise > 0.0 {
+                    noise * rng.signed()
+                } else {
+                    0.0
+                };
+                data[(r * columns + j) * 3 + c] = (1.0 + g + n) as f32;
+            }
+        }
+    }
+    data
+}

@@ -101,7 +101,7 @@ impl Truth {
             .map(|q| {
                 q.is_some_and(|q| {
                     let material = scene.shapes[q.shape].material;
-                    scene.materials[material].emissive.max_element() <= 0.0
+                    !scene.materials[material].is_emissive()
                 })
             })
             .collect()
@@ -111,17 +111,15 @@ impl Truth {
     /// pixels (module docs, "Noise floor"); 0 with one path per pixel (no estimate).
     pub fn image_floor(&self, scene: &Scene) -> f64 {
         let measured = self.measured(scene);
+        self.floor_over((0..measured.len()).filter(|&p| measured[p]))
+    }
+
+    /// [`Truth::image_floor`] over the pixels `pixels` (indices into [`Truth::image`]).
+    pub fn floor_over(&self, pixels: impl IntoIterator<Item = usize>) -> f64 {
         let (mut energy, mut noise) = (0.0f64, 0.0f64);
-        for ((v, d), &m) in self
-            .image
-            .iter()
-            .zip(&self.image_half_difference)
-            .zip(&measured)
-        {
-            if m {
-                energy += f64::from(v.length_squared());
-                noise += f64::from(d.length_squared()) / 4.0;
-            }
+        for p in pixels {
+            energy += f64::from(self.image[p].length_squared());
+            noise += f64::from(self.image_half_difference[p].length_squared()) / 4.0;
         }
         if energy > 0.0 {
             (noise / energy).sqrt()
